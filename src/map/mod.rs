@@ -1,0 +1,190 @@
+//! The map model: buildings, walkable streets and intersections from OSM.
+//!
+//! Takes an OpenStreetMap extract (a `.osm.pbf` file, read by [`pbf`], or
+//! [`osm::OsmData`] built by hand) and gives a [`Map`] in a local ENU frame:
+//! [`Building`]s with footprints, names and heights; the walkable
+//! [`StreetGraph`]; consolidated [`Intersection`]s with their polygons and
+//! arms; and lookups by name, id and position.
+
+pub mod buildings;
+pub mod export;
+pub mod intersections;
+pub mod lookup;
+pub mod osm;
+pub mod pbf;
+pub mod streets;
+
+use std::path::Path;
+
+pub use buildings::{Building, BuildingOptions, BuildingStats, HeightSource};
+pub use intersections::{Arm, Intersection, IntersectionOptions};
+pub use lookup::{LookupError, MapIndex};
+pub use osm::{OsmData, OsmId};
+pub use streets::{GraphEdge, GraphNode, Street, StreetGraph};
+
+use crate::frame::{LatLon, LocalFrame};
+
+/// Options for building a map.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MapOptions {
+    /// The origin of the local frame; default: the extract's centre.
+    pub origin: Option<LatLon>,
+    /// Building assembly.
+    pub buildings: BuildingOptions,
+    /// Intersection consolidation.
+    pub intersections: IntersectionOptions,
+}
+
+/// What is wrong with a map source.
+#[derive(Debug, thiserror::Error)]
+pub enum MapError {
+    /// The PBF file could not be read or decoded.
+    #[error(transparent)]
+    Pbf(#[from] pbf::PbfError),
+    /// The extract holds no nodes at all.
+    #[error("{source_name} holds no nodes")]
+    Empty {
+        /// The file or source.
+        source_name: String,
+    },
+    /// The extract holds no buildings.
+    #[error("{source_name} holds no buildings (closed ways or multipolygons tagged building=*): wayglass needs them to segment and highlight")]
+    NoBuildings {
+        /// The file or source.
+        source_name: String,
+    },
+    /// The extract holds no walkable streets.
+    #[error("{source_name} holds no walkable streets (highway=* ways a pedestrian may use): wayglass needs them to route")]
+    NoStreets {
+        /// The file or source.
+        source_name: String,
+    },
+    /// The requested origin is not a valid coordinate.
+    #[error("the origin {0} is not a valid latitude/longitude")]
+    BadOrigin(LatLon),
+}
+
+/// Counts describing a loaded map.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct MapStats {
+    /// Building assembly counts.
+    pub buildings: BuildingStats,
+    /// Walkable ways.
+    pub walkable_ways: usize,
+    /// Junction nodes (three or more walkable neighbours) before
+    /// consolidation.
+    pub junction_nodes: usize,
+}
+
+/// The map model in a local ENU frame.
+#[derive(Debug, Clone)]
+pub struct Map {
+    /// The local frame.
+    pub frame: LocalFrame,
+    /// Buildings.
+    pub buildings: Vec<Building>,
+    /// Walkable streets.
+    pub streets: Vec<Street>,
+    /// The walkable street graph.
+    pub graph: StreetGraph,
+    /// Consolidated intersections.
+    pub intersections: Vec<Intersection>,
+    /// Counts.
+    pub stats: MapStats,
+    /// Lookups.
+    pub index: MapIndex,
+    /// Graph node index -> intersection id, for nodes that belong to one.
+    node_intersection: std::collections::HashMap<u32, usize>,
+}
+
+impl Map {
+    /// Reads a `.osm.pbf` file and builds its map.
+    pub fn load(path: &Path, options: &MapOptions) -> Result<Map, MapError> {
+        let data = pbf::read_pbf(path)?;
+        Map::build(&data, options, &path.display().to_string())
+    }
+
+    /// Builds the map of some OSM data; `source_name` names it in errors.
+    pub fn build(data: &OsmData, options: &MapOptions, source_name: &str) -> Result<Map, MapError> {
+        let origin = match options.origin {
+            Some(o) if !o.is_valid() => return Err(MapError::BadOrigin(o)),
+            Some(o) => o,
+            None => data.centre().ok_or_else(|| MapError::Empty {
+                source_name: source_name.to_owned(),
+            })?,
+        };
+        let frame = LocalFrame::new(origin);
+        let (buildings, building_stats) =
+            buildings::assemble_buildings(data, &frame, &options.buildings);
+        if buildings.is_empty() {
+            return Err(MapError::NoBuildings {
+                source_name: source_name.to_owned(),
+            });
+        }
+        let (streets, graph) = streets::build_streets(data, &frame);
+        if streets.is_empty() {
+            return Err(MapError::NoStreets {
+                source_name: source_name.to_owned(),
+            });
+        }
+        let junction_nodes = (0..graph.nodes.len() as u32)
+            .filter(|&n| graph.neighbours(n).len() >= 3)
+            .count();
+        let intersections =
+            intersections::find_intersections(&streets, &graph, &options.intersections);
+        let index = MapIndex::new(&buildings, &intersections, &graph);
+        let node_intersection = intersections
+            .iter()
+            .flat_map(|i| i.nodes.iter().map(move |&n| (n, i.id)))
+            .collect();
+        Ok(Map {
+            frame,
+            stats: MapStats {
+                buildings: building_stats,
+                walkable_ways: streets.len(),
+                junction_nodes,
+            },
+            buildings,
+            streets,
+            graph,
+            intersections,
+            index,
+            node_intersection,
+        })
+    }
+
+    /// The intersection a graph node belongs to.
+    pub fn intersection_of_node(&self, node: u32) -> Option<usize> {
+        self.node_intersection.get(&node).copied()
+    }
+
+    /// The building with an OSM id.
+    pub fn building_by_id(&self, id: OsmId) -> Result<usize, LookupError> {
+        self.buildings
+            .iter()
+            .position(|b| b.osm_id == id)
+            .ok_or(LookupError::UnknownId(id))
+    }
+
+    /// The building a name refers to; see [`MapIndex::building_by_name`].
+    pub fn building_by_name(&self, name: &str) -> Result<usize, LookupError> {
+        self.index.building_by_name(&self.buildings, name)
+    }
+
+    /// Number of buildings with a name.
+    pub fn named_buildings(&self) -> usize {
+        self.buildings
+            .iter()
+            .filter(|b| b.display_name().is_some())
+            .count()
+    }
+
+    /// Total footprint area of all buildings, in square metres.
+    pub fn footprint_area_m2(&self) -> f64 {
+        use geo::Area;
+        self.buildings
+            .iter()
+            .map(|b| b.footprint.unsigned_area())
+            .sum()
+    }
+}

@@ -1,0 +1,604 @@
+//! Reader of OpenStreetMap PBF extracts (`.osm.pbf`).
+//!
+//! Takes the bytes of a PBF file and gives [`OsmData`]. The protobuf schema
+//! and its generated types come from `osmpbfreader`; the framing and the
+//! decoding of primitive groups are done here because `osmpbfreader`'s own
+//! iterators panic on hostile input (an `assert_eq!` on a truncated blob,
+//! unchecked string-table indexing and unchecked delta sums). Here every
+//! size is checked against the buffer and the format's limits before
+//! anything is allocated, and every problem is an error naming the byte
+//! offset of the blob where it happened.
+
+use std::io::Read;
+use std::path::Path;
+
+use osmpbfreader::fileformat::{Blob, BlobHeader};
+use osmpbfreader::osmformat::{HeaderBlock, PrimitiveBlock};
+use protobuf::Message;
+
+use super::osm::{Member, MemberKind, OsmData, OsmRelation, OsmWay, Tags};
+use crate::frame::LatLon;
+
+/// The PBF format's limit on a blob header (64 KiB).
+const MAX_BLOB_HEADER: usize = 64 * 1024;
+/// The PBF format's limit on a blob, compressed or not (32 MiB).
+const MAX_BLOB: usize = 32 * 1024 * 1024;
+/// The largest file this reader loads into memory.
+pub const MAX_FILE_BYTES: u64 = 2 * 1024 * 1024 * 1024;
+
+/// What went wrong reading a PBF file.
+#[derive(Debug, thiserror::Error)]
+pub enum PbfError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is too large to load.
+    #[error("{path} is {bytes} bytes, more than the {max} this reader loads")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// Its size.
+        bytes: u64,
+        /// The limit.
+        max: u64,
+    },
+    /// The bytes are not an OSM PBF file, or a damaged one.
+    #[error("{path} is not a valid OSM PBF file: {reason} (at byte {offset})")]
+    Invalid {
+        /// The file (or `<memory>`).
+        path: String,
+        /// Byte offset of the blob where decoding failed.
+        offset: usize,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Reads a PBF file from disk.
+pub fn read_pbf(path: &Path) -> Result<OsmData, PbfError> {
+    let name = path.display().to_string();
+    let meta = std::fs::metadata(path).map_err(|source| PbfError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(PbfError::TooLarge {
+            path: name,
+            bytes: meta.len(),
+            max: MAX_FILE_BYTES,
+        });
+    }
+    let bytes = std::fs::read(path).map_err(|source| PbfError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    parse_pbf(&bytes).map_err(|e| match e {
+        PbfError::Invalid { offset, reason, .. } => PbfError::Invalid {
+            path: name,
+            offset,
+            reason,
+        },
+        other => other,
+    })
+}
+
+fn invalid(offset: usize, reason: impl Into<String>) -> PbfError {
+    PbfError::Invalid {
+        path: "<memory>".into(),
+        offset,
+        reason: reason.into(),
+    }
+}
+
+/// Parses the bytes of a PBF file.
+pub fn parse_pbf(bytes: &[u8]) -> Result<OsmData, PbfError> {
+    let mut data = OsmData::default();
+    let mut pos = 0usize;
+    let mut saw_header = false;
+    let mut blocks = 0usize;
+    if bytes.is_empty() {
+        return Err(invalid(0, "the file is empty"));
+    }
+    while pos < bytes.len() {
+        let blob_start = pos;
+        let Some(len_bytes) = bytes.get(pos..pos + 4) else {
+            return Err(invalid(pos, "truncated: a blob header length is cut off"));
+        };
+        let header_len =
+            u32::from_be_bytes([len_bytes[0], len_bytes[1], len_bytes[2], len_bytes[3]]) as usize;
+        pos += 4;
+        if header_len == 0 || header_len > MAX_BLOB_HEADER {
+            return Err(invalid(
+                blob_start,
+                format!("blob header length {header_len} is outside 1..={MAX_BLOB_HEADER}"),
+            ));
+        }
+        let Some(header_bytes) = bytes.get(pos..pos + header_len) else {
+            return Err(invalid(blob_start, "truncated: the blob header is cut off"));
+        };
+        pos += header_len;
+        let header = BlobHeader::parse_from_bytes(header_bytes)
+            .map_err(|e| invalid(blob_start, format!("bad blob header: {e}")))?;
+        let kind = header.type_.clone().unwrap_or_default();
+        let size = header.datasize.unwrap_or(-1);
+        if size < 0 || size as usize > MAX_BLOB {
+            return Err(invalid(
+                blob_start,
+                format!("blob size {size} is outside 0..={MAX_BLOB}"),
+            ));
+        }
+        let size = size as usize;
+        let Some(blob_bytes) = bytes.get(pos..pos + size) else {
+            return Err(invalid(
+                blob_start,
+                format!(
+                    "truncated: the blob claims {size} bytes but only {} remain",
+                    bytes.len() - pos
+                ),
+            ));
+        };
+        pos += size;
+        match kind.as_str() {
+            "OSMHeader" => {
+                let raw = inflate_blob(blob_bytes, blob_start)?;
+                let hb = HeaderBlock::parse_from_bytes(&raw)
+                    .map_err(|e| invalid(blob_start, format!("bad header block: {e}")))?;
+                for feature in &hb.required_features {
+                    if !matches!(feature.as_str(), "OsmSchema-V0.6" | "DenseNodes") {
+                        return Err(invalid(
+                            blob_start,
+                            format!("the file needs the unsupported feature {feature:?}"),
+                        ));
+                    }
+                }
+                if let Some(b) = hb.bbox.as_ref() {
+                    let (l, r, t, bo) = (b.left(), b.right(), b.top(), b.bottom());
+                    let sw = LatLon::new(bo as f64 * 1e-9, l as f64 * 1e-9);
+                    let ne = LatLon::new(t as f64 * 1e-9, r as f64 * 1e-9);
+                    if sw.is_valid() && ne.is_valid() && sw.lat < ne.lat && sw.lon < ne.lon {
+                        data.bbox = Some((sw, ne));
+                    }
+                }
+                saw_header = true;
+            }
+            "OSMData" => {
+                if !saw_header {
+                    return Err(invalid(
+                        blob_start,
+                        "a data blob comes before the OSMHeader",
+                    ));
+                }
+                let raw = inflate_blob(blob_bytes, blob_start)?;
+                let block = PrimitiveBlock::parse_from_bytes(&raw)
+                    .map_err(|e| invalid(blob_start, format!("bad primitive block: {e}")))?;
+                decode_block(&block, &mut data).map_err(|reason| invalid(blob_start, reason))?;
+                blocks += 1;
+            }
+            // The format says unknown blob types are to be skipped.
+            _ => {}
+        }
+    }
+    if !saw_header {
+        return Err(invalid(0, "no OSMHeader blob"));
+    }
+    if blocks == 0 {
+        return Err(invalid(0, "no OSMData blobs"));
+    }
+    Ok(data)
+}
+
+fn inflate_blob(blob_bytes: &[u8], offset: usize) -> Result<Vec<u8>, PbfError> {
+    let blob = Blob::parse_from_bytes(blob_bytes)
+        .map_err(|e| invalid(offset, format!("bad blob: {e}")))?;
+    if let Some(raw) = blob.raw {
+        return Ok(raw);
+    }
+    if let Some(z) = blob.zlib_data {
+        let expected = blob.raw_size.unwrap_or(-1);
+        if expected < 0 || expected as usize > MAX_BLOB {
+            return Err(invalid(
+                offset,
+                format!("uncompressed blob size {expected} is outside 0..={MAX_BLOB}"),
+            ));
+        }
+        let expected = expected as usize;
+        let mut out = Vec::with_capacity(expected);
+        flate2::read::ZlibDecoder::new(z.as_slice())
+            .take(expected as u64 + 1)
+            .read_to_end(&mut out)
+            .map_err(|e| invalid(offset, format!("corrupt zlib data: {e}")))?;
+        if out.len() != expected {
+            return Err(invalid(
+                offset,
+                format!(
+                    "zlib data inflates to {} bytes, not the {expected} declared",
+                    out.len()
+                ),
+            ));
+        }
+        return Ok(out);
+    }
+    Err(invalid(
+        offset,
+        "the blob uses a compression this reader does not support (only raw and zlib)",
+    ))
+}
+
+struct Strings<'a>(&'a [Vec<u8>]);
+
+impl Strings<'_> {
+    fn get(&self, i: i64) -> Result<String, String> {
+        usize::try_from(i)
+            .ok()
+            .and_then(|i| self.0.get(i))
+            .map(|b| String::from_utf8_lossy(b).into_owned())
+            .ok_or_else(|| format!("string index {i} is outside the table of {}", self.0.len()))
+    }
+
+    fn tags(&self, keys: &[u32], vals: &[u32]) -> Result<Tags, String> {
+        if keys.len() != vals.len() {
+            return Err(format!("{} tag keys but {} values", keys.len(), vals.len()));
+        }
+        let mut pairs = Vec::with_capacity(keys.len());
+        for (&k, &v) in keys.iter().zip(vals) {
+            pairs.push((self.get(k as i64)?, self.get(v as i64)?));
+        }
+        Ok(Tags::from_pairs(pairs))
+    }
+}
+
+fn coord(offset: i64, granularity: i64, value: i64) -> f64 {
+    (offset as i128 + granularity as i128 * value as i128) as f64 * 1e-9
+}
+
+fn add(acc: i64, delta: i64) -> Result<i64, String> {
+    acc.checked_add(delta)
+        .ok_or_else(|| "a delta-coded value overflows".to_string())
+}
+
+fn decode_block(block: &PrimitiveBlock, data: &mut OsmData) -> Result<(), String> {
+    let strings = Strings(block.stringtable.s.as_slice());
+    let gran = block.granularity() as i64;
+    if gran <= 0 {
+        return Err(format!("granularity {gran} is not positive"));
+    }
+    let (lat_off, lon_off) = (block.lat_offset(), block.lon_offset());
+    let node_pos = |id: i64, lat: i64, lon: i64| -> Result<LatLon, String> {
+        let ll = LatLon::new(coord(lat_off, gran, lat), coord(lon_off, gran, lon));
+        if ll.is_valid() {
+            Ok(ll)
+        } else {
+            Err(format!("node {id} has an invalid position {ll}"))
+        }
+    };
+    for group in &block.primitivegroup {
+        for n in &group.nodes {
+            let id = n.id();
+            data.nodes.insert(id, node_pos(id, n.lat(), n.lon())?);
+            let tags = strings.tags(&n.keys, &n.vals)?;
+            if !tags.is_empty() {
+                data.node_tags.insert(id, tags);
+            }
+        }
+        if let Some(dense) = group.dense.as_ref() {
+            let count = dense.id.len();
+            if dense.lat.len() != count || dense.lon.len() != count {
+                return Err(format!(
+                    "dense nodes: {count} ids, {} latitudes and {} longitudes",
+                    dense.lat.len(),
+                    dense.lon.len()
+                ));
+            }
+            data.nodes.reserve(count);
+            let (mut id, mut lat, mut lon) = (0i64, 0i64, 0i64);
+            let mut kv = dense.keys_vals.iter();
+            let has_tags = !dense.keys_vals.is_empty();
+            for i in 0..count {
+                id = add(id, dense.id[i])?;
+                lat = add(lat, dense.lat[i])?;
+                lon = add(lon, dense.lon[i])?;
+                data.nodes.insert(id, node_pos(id, lat, lon)?);
+                if has_tags {
+                    let mut pairs = Vec::new();
+                    loop {
+                        match kv.next() {
+                            None | Some(0) => break,
+                            Some(&k) => {
+                                let v = kv
+                                    .next()
+                                    .ok_or_else(|| format!("node {id}: a tag key without value"))?;
+                                pairs.push((strings.get(k as i64)?, strings.get(*v as i64)?));
+                            }
+                        }
+                    }
+                    if !pairs.is_empty() {
+                        data.node_tags.insert(id, Tags::from_pairs(pairs));
+                    }
+                }
+            }
+        }
+        for w in &group.ways {
+            let mut node_ids = Vec::with_capacity(w.refs.len());
+            let mut acc = 0i64;
+            for &d in &w.refs {
+                acc = add(acc, d)?;
+                node_ids.push(acc);
+            }
+            data.ways.push(OsmWay {
+                id: w.id(),
+                node_ids,
+                tags: strings.tags(&w.keys, &w.vals)?,
+            });
+        }
+        for r in &group.relations {
+            let n = r.memids.len();
+            if r.types.len() != n || r.roles_sid.len() != n {
+                return Err(format!(
+                    "relation {}: {n} member ids, {} types and {} roles",
+                    r.id(),
+                    r.types.len(),
+                    r.roles_sid.len()
+                ));
+            }
+            let mut members = Vec::with_capacity(n);
+            let mut acc = 0i64;
+            for i in 0..n {
+                acc = add(acc, r.memids[i])?;
+                let kind = match r.types[i].value() {
+                    0 => MemberKind::Node,
+                    1 => MemberKind::Way,
+                    2 => MemberKind::Relation,
+                    t => return Err(format!("relation {}: member type {t}", r.id())),
+                };
+                members.push(Member {
+                    kind,
+                    id: acc,
+                    role: strings.get(r.roles_sid[i] as i64)?,
+                });
+            }
+            data.relations.push(OsmRelation {
+                id: r.id(),
+                members,
+                tags: strings.tags(&r.keys, &r.vals)?,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Encodes OSM data as a PBF file: one `OSMHeader` blob and one zlib
+/// `OSMData` blob per 8000 elements (dense nodes, ways, relations), with
+/// granularity 100 nanodegrees. Used to write test extracts and clipped
+/// fixtures; [`parse_pbf`] reads it back.
+pub fn encode_pbf(data: &OsmData) -> Vec<u8> {
+    use osmpbfreader::fileformat::Blob;
+    use osmpbfreader::osmformat::{
+        relation::MemberType, DenseNodes, HeaderBBox, PrimitiveGroup, Relation, StringTable, Way,
+    };
+    use std::collections::HashMap;
+    use std::io::Write;
+
+    fn blob(out: &mut Vec<u8>, kind: &str, payload: &[u8]) {
+        let mut z = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
+        // Writing to a Vec cannot fail.
+        let _ = z.write_all(payload);
+        let zlib = z.finish().unwrap_or_default();
+        let mut b = Blob::new();
+        b.raw_size = Some(payload.len() as i32);
+        b.zlib_data = Some(zlib);
+        let body = b.write_to_bytes().unwrap_or_default();
+        let mut h = BlobHeader::new();
+        h.type_ = Some(kind.to_owned());
+        h.datasize = Some(body.len() as i32);
+        let head = h.write_to_bytes().unwrap_or_default();
+        out.extend_from_slice(&(head.len() as u32).to_be_bytes());
+        out.extend_from_slice(&head);
+        out.extend_from_slice(&body);
+    }
+
+    struct Table {
+        index: HashMap<String, u32>,
+        strings: Vec<Vec<u8>>,
+    }
+    impl Table {
+        fn new() -> Self {
+            // Index 0 is reserved (the dense-node tag delimiter).
+            Table {
+                index: HashMap::new(),
+                strings: vec![Vec::new()],
+            }
+        }
+        fn id(&mut self, s: &str) -> u32 {
+            if let Some(&i) = self.index.get(s) {
+                return i;
+            }
+            let i = self.strings.len() as u32;
+            self.strings.push(s.as_bytes().to_vec());
+            self.index.insert(s.to_owned(), i);
+            i
+        }
+        fn finish(self) -> StringTable {
+            let mut t = StringTable::new();
+            t.s = self.strings;
+            t
+        }
+    }
+    let to_units = |deg: f64| (deg * 1e7).round() as i64;
+
+    let mut out = Vec::new();
+    let mut hb = HeaderBlock::new();
+    hb.required_features = vec!["OsmSchema-V0.6".into(), "DenseNodes".into()];
+    hb.writingprogram = Some("wayglass".into());
+    if let Some((sw, ne)) = data.bbox {
+        let mut b = HeaderBBox::new();
+        b.left = Some((sw.lon * 1e9).round() as i64);
+        b.right = Some((ne.lon * 1e9).round() as i64);
+        b.bottom = Some((sw.lat * 1e9).round() as i64);
+        b.top = Some((ne.lat * 1e9).round() as i64);
+        hb.bbox = protobuf::MessageField::some(b);
+    }
+    blob(
+        &mut out,
+        "OSMHeader",
+        &hb.write_to_bytes().unwrap_or_default(),
+    );
+
+    let mut node_ids: Vec<i64> = data.nodes.keys().copied().collect();
+    node_ids.sort_unstable();
+    const CHUNK: usize = 8000;
+    let finish_block = |out: &mut Vec<u8>, table: Table, group: PrimitiveGroup| {
+        let mut block = PrimitiveBlock::new();
+        block.stringtable = protobuf::MessageField::some(table.finish());
+        block.primitivegroup = vec![group];
+        block.granularity = Some(100);
+        blob(out, "OSMData", &block.write_to_bytes().unwrap_or_default());
+    };
+    for chunk in node_ids.chunks(CHUNK) {
+        let mut table = Table::new();
+        let mut dense = DenseNodes::new();
+        let (mut pid, mut plat, mut plon) = (0i64, 0i64, 0i64);
+        for id in chunk {
+            let ll = data.nodes[id];
+            let (lat, lon) = (to_units(ll.lat), to_units(ll.lon));
+            dense.id.push(id - pid);
+            dense.lat.push(lat - plat);
+            dense.lon.push(lon - plon);
+            (pid, plat, plon) = (*id, lat, lon);
+            if let Some(tags) = data.node_tags.get(id) {
+                for (k, v) in tags.iter() {
+                    dense.keys_vals.push(table.id(k) as i32);
+                    dense.keys_vals.push(table.id(v) as i32);
+                }
+            }
+            dense.keys_vals.push(0);
+        }
+        let mut group = PrimitiveGroup::new();
+        group.dense = protobuf::MessageField::some(dense);
+        finish_block(&mut out, table, group);
+    }
+    for chunk in data.ways.chunks(CHUNK) {
+        let mut table = Table::new();
+        let mut group = PrimitiveGroup::new();
+        for w in chunk {
+            let mut way = Way::new();
+            way.id = Some(w.id);
+            for (k, v) in w.tags.iter() {
+                way.keys.push(table.id(k));
+                way.vals.push(table.id(v));
+            }
+            let mut prev = 0;
+            for &n in &w.node_ids {
+                way.refs.push(n - prev);
+                prev = n;
+            }
+            group.ways.push(way);
+        }
+        finish_block(&mut out, table, group);
+    }
+    for chunk in data.relations.chunks(CHUNK) {
+        let mut table = Table::new();
+        let mut group = PrimitiveGroup::new();
+        for r in chunk {
+            let mut rel = Relation::new();
+            rel.id = Some(r.id);
+            for (k, v) in r.tags.iter() {
+                rel.keys.push(table.id(k));
+                rel.vals.push(table.id(v));
+            }
+            let mut prev = 0;
+            for m in &r.members {
+                rel.memids.push(m.id - prev);
+                prev = m.id;
+                rel.roles_sid.push(table.id(&m.role) as i32);
+                rel.types.push(protobuf::EnumOrUnknown::new(match m.kind {
+                    MemberKind::Node => MemberType::NODE,
+                    MemberKind::Way => MemberType::WAY,
+                    MemberKind::Relation => MemberType::RELATION,
+                }));
+            }
+            group.relations.push(rel);
+        }
+        finish_block(&mut out, table, group);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::map::osm::{Member, Tags};
+
+    fn tiny() -> OsmData {
+        let mut d = OsmData::default();
+        d.nodes.insert(1, LatLon::new(60.0, 25.0));
+        d.nodes.insert(2, LatLon::new(60.001, 25.0));
+        d.nodes.insert(5, LatLon::new(60.001, 25.001));
+        d.node_tags
+            .insert(5, Tags::from_pairs([("entrance", "main")]));
+        d.ways.push(OsmWay {
+            id: 10,
+            node_ids: vec![1, 2, 5],
+            tags: Tags::from_pairs([("highway", "footway"), ("name", "Äijälänpolku")]),
+        });
+        d.relations.push(OsmRelation {
+            id: 20,
+            members: vec![Member {
+                kind: MemberKind::Way,
+                id: 10,
+                role: "outer".into(),
+            }],
+            tags: Tags::from_pairs([("type", "multipolygon")]),
+        });
+        d
+    }
+
+    #[test]
+    fn encode_then_parse_round_trips() {
+        let d = tiny();
+        let bytes = encode_pbf(&d);
+        let back = parse_pbf(&bytes).unwrap();
+        assert_eq!(back.nodes.len(), 3);
+        let p = back.nodes[&5];
+        assert!((p.lat - 60.001).abs() < 1e-7 && (p.lon - 25.001).abs() < 1e-7);
+        assert_eq!(back.node_tags[&5].get("entrance"), Some("main"));
+        assert_eq!(back.ways, d.ways);
+        assert_eq!(back.relations, d.relations);
+    }
+
+    #[test]
+    fn every_truncation_is_an_error() {
+        // PBF has no trailer: a prefix that ends between two blobs is a
+        // valid, smaller file. Any other prefix must be an error.
+        let bytes = encode_pbf(&tiny());
+        let mut valid_prefixes = 0;
+        for len in 0..bytes.len() {
+            match parse_pbf(&bytes[..len]) {
+                Err(e) => assert!(e.to_string().contains("not a valid OSM PBF"), "{e}"),
+                Ok(d) => {
+                    valid_prefixes += 1;
+                    assert!(
+                        d.relations.is_empty(),
+                        "prefix of {len} bytes has everything"
+                    );
+                }
+            }
+        }
+        // Between nodes|ways and ways|relations.
+        assert_eq!(valid_prefixes, 2);
+    }
+
+    #[test]
+    fn rejects_empty_and_garbage() {
+        assert!(matches!(parse_pbf(&[]), Err(PbfError::Invalid { .. })));
+        let e = parse_pbf(b"<?xml version='1.0'?><osm></osm>").unwrap_err();
+        assert!(e.to_string().contains("not a valid OSM PBF"), "{e}");
+        let e = parse_pbf(&[0, 0]).unwrap_err();
+        assert!(e.to_string().contains("truncated"), "{e}");
+    }
+}

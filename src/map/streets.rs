@@ -1,0 +1,309 @@
+//! Walkable streets and the street graph.
+//!
+//! Takes [`OsmData`] and the local frame, gives the [`Street`]s a pedestrian
+//! may use and a [`StreetGraph`] over their nodes: one graph node per OSM
+//! node used by a walkable way, one edge per consecutive node pair, with its
+//! length in metres.
+
+use std::collections::HashMap;
+
+use glam::DVec2;
+
+use super::buildings::parse_length_m;
+use super::osm::{OsmData, Tags};
+use crate::frame::LocalFrame;
+
+/// A walkable way.
+#[derive(Debug, Clone)]
+pub struct Street {
+    /// The OSM way id.
+    pub osm_id: i64,
+    /// The `name` tag.
+    pub name: Option<String>,
+    /// The `highway` tag's value.
+    pub highway: String,
+    /// Estimated width in metres: `width`, else `lanes` x 3 m, else by class
+    /// ([`default_width_m`]).
+    pub width_m: f64,
+    /// Whether this is a footway, path, steps or similar (not a road).
+    pub is_footway: bool,
+    /// The graph node indices along the way.
+    pub nodes: Vec<u32>,
+}
+
+/// A node of the street graph.
+#[derive(Debug, Clone, Copy)]
+pub struct GraphNode {
+    /// The OSM node id.
+    pub osm_id: i64,
+    /// Position in the map's ENU frame, metres.
+    pub pos_enu: DVec2,
+}
+
+/// An edge of the street graph: one segment of a walkable way.
+#[derive(Debug, Clone, Copy)]
+pub struct GraphEdge {
+    /// One end (graph node index).
+    pub a: u32,
+    /// The other end.
+    pub b: u32,
+    /// Index of the street it belongs to.
+    pub street: u32,
+    /// Its length in metres.
+    pub length_m: f64,
+}
+
+impl GraphEdge {
+    /// The end that is not `n` (`n` must be an end).
+    pub fn other(&self, n: u32) -> u32 {
+        if self.a == n {
+            self.b
+        } else {
+            self.a
+        }
+    }
+}
+
+/// The undirected walkable street graph (pedestrians may walk one-way streets
+/// both ways).
+#[derive(Debug, Clone, Default)]
+pub struct StreetGraph {
+    /// Nodes.
+    pub nodes: Vec<GraphNode>,
+    /// Edges.
+    pub edges: Vec<GraphEdge>,
+    /// Edge indices incident to each node.
+    pub adjacency: Vec<Vec<u32>>,
+    index_of: HashMap<i64, u32>,
+}
+
+impl StreetGraph {
+    /// The graph node of an OSM node id.
+    pub fn node_of(&self, osm_id: i64) -> Option<u32> {
+        self.index_of.get(&osm_id).copied()
+    }
+
+    /// Distinct neighbour nodes of `n`.
+    pub fn neighbours(&self, n: u32) -> Vec<u32> {
+        let mut v: Vec<u32> = self.adjacency[n as usize]
+            .iter()
+            .map(|&e| self.edges[e as usize].other(n))
+            .filter(|&m| m != n)
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
+    /// Position of a node.
+    pub fn pos(&self, n: u32) -> DVec2 {
+        self.nodes[n as usize].pos_enu
+    }
+
+    /// The edge between two nodes, if any (the shortest, if several).
+    pub fn edge_between(&self, a: u32, b: u32) -> Option<u32> {
+        self.adjacency[a as usize]
+            .iter()
+            .copied()
+            .filter(|&e| self.edges[e as usize].other(a) == b)
+            .min_by(|&x, &y| {
+                self.edges[x as usize]
+                    .length_m
+                    .total_cmp(&self.edges[y as usize].length_m)
+            })
+    }
+}
+
+/// Highway classes a pedestrian may use.
+const WALKABLE: &[&str] = &[
+    "footway",
+    "pedestrian",
+    "path",
+    "steps",
+    "living_street",
+    "residential",
+    "service",
+    "unclassified",
+    "tertiary",
+    "tertiary_link",
+    "secondary",
+    "secondary_link",
+    "primary",
+    "primary_link",
+    "crossing",
+    "corridor",
+    "track",
+];
+
+/// Whether a way's tags make it walkable.
+///
+/// Walkable: the classes in the list above (footway to primary and their
+/// links, crossings), cycleways only with `foot=yes|designated|permissive`.
+/// Not walkable: motorway and trunk, `foot=no`, `access=private|no` unless
+/// `foot` allows it, areas that are not pedestrian.
+pub fn is_walkable(tags: &Tags) -> bool {
+    let Some(hw) = tags.get("highway") else {
+        return false;
+    };
+    let foot = tags.get("foot");
+    let foot_allowed = matches!(foot, Some("yes" | "designated" | "permissive"));
+    if foot == Some("no") || foot == Some("private") {
+        return false;
+    }
+    if matches!(tags.get("access"), Some("private" | "no")) && !foot_allowed {
+        return false;
+    }
+    if hw == "cycleway" || hw == "bridleway" {
+        return foot_allowed;
+    }
+    WALKABLE.contains(&hw)
+}
+
+/// Width by class when neither `width` nor `lanes` is tagged, in metres.
+pub fn default_width_m(highway: &str) -> f64 {
+    match highway {
+        "primary" | "primary_link" => 12.0,
+        "secondary" | "secondary_link" => 10.0,
+        "tertiary" | "tertiary_link" => 8.0,
+        "residential" | "unclassified" => 6.0,
+        "living_street" | "pedestrian" => 5.0,
+        "service" => 4.0,
+        "track" => 3.0,
+        "steps" | "footway" | "crossing" | "corridor" | "cycleway" => 2.0,
+        _ => 1.5,
+    }
+}
+
+/// Whether a class is for people on foot rather than a road.
+pub fn is_footway_class(highway: &str) -> bool {
+    matches!(
+        highway,
+        "footway" | "path" | "steps" | "crossing" | "corridor" | "cycleway" | "bridleway" | "track"
+    )
+}
+
+fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
+    if let Some(w) = tags.get("width").and_then(parse_length_m) {
+        if (0.3..=100.0).contains(&w) {
+            return w;
+        }
+    }
+    if let Some(l) = tags
+        .get("lanes")
+        .and_then(|s| s.split(';').next())
+        .and_then(|s| s.trim().parse::<f64>().ok())
+    {
+        if (1.0..=20.0).contains(&l) {
+            return l * 3.0;
+        }
+    }
+    default_width_m(highway)
+}
+
+/// Extracts the walkable streets and builds their graph. Ways with missing
+/// nodes keep the runs of nodes that the extract holds.
+pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, StreetGraph) {
+    let mut graph = StreetGraph::default();
+    let mut streets = Vec::new();
+    for way in &data.ways {
+        if !is_walkable(&way.tags) {
+            continue;
+        }
+        let highway = way.tags.get("highway").unwrap_or("footway").to_owned();
+        let street_idx = streets.len() as u32;
+        let mut run: Vec<u32> = Vec::new();
+        let mut all_nodes = Vec::new();
+        let flush = |run: &mut Vec<u32>, graph: &mut StreetGraph| {
+            for pair in run.windows(2) {
+                let (a, b) = (pair[0], pair[1]);
+                if a == b {
+                    continue;
+                }
+                let length_m =
+                    (graph.nodes[a as usize].pos_enu - graph.nodes[b as usize].pos_enu).length();
+                let e = graph.edges.len() as u32;
+                graph.edges.push(GraphEdge {
+                    a,
+                    b,
+                    street: street_idx,
+                    length_m,
+                });
+                graph.adjacency[a as usize].push(e);
+                graph.adjacency[b as usize].push(e);
+            }
+            run.clear();
+        };
+        for id in &way.node_ids {
+            let Some(ll) = data.nodes.get(id) else {
+                flush(&mut run, &mut graph);
+                continue;
+            };
+            let idx = *graph.index_of.entry(*id).or_insert_with(|| {
+                graph.nodes.push(GraphNode {
+                    osm_id: *id,
+                    pos_enu: frame.to_enu(*ll),
+                });
+                graph.adjacency.push(Vec::new());
+                (graph.nodes.len() - 1) as u32
+            });
+            run.push(idx);
+            all_nodes.push(idx);
+        }
+        flush(&mut run, &mut graph);
+        if all_nodes.len() < 2 {
+            continue;
+        }
+        streets.push(Street {
+            osm_id: way.id,
+            name: way.tags.get("name").map(str::to_owned),
+            width_m: width_from_tags(&way.tags, &highway),
+            is_footway: is_footway_class(&highway),
+            highway,
+            nodes: all_nodes,
+        });
+    }
+    (streets, graph)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn walkability_rules() {
+        let t = |pairs: &[(&str, &str)]| Tags::from_pairs(pairs.iter().copied());
+        assert!(is_walkable(&t(&[("highway", "footway")])));
+        assert!(is_walkable(&t(&[("highway", "primary")])));
+        assert!(is_walkable(&t(&[("highway", "secondary_link")])));
+        assert!(!is_walkable(&t(&[("highway", "motorway")])));
+        assert!(!is_walkable(&t(&[("highway", "trunk")])));
+        assert!(!is_walkable(&t(&[("highway", "footway"), ("foot", "no")])));
+        assert!(!is_walkable(&t(&[
+            ("highway", "service"),
+            ("access", "private")
+        ])));
+        assert!(is_walkable(&t(&[
+            ("highway", "service"),
+            ("access", "private"),
+            ("foot", "yes")
+        ])));
+        assert!(!is_walkable(&t(&[("highway", "cycleway")])));
+        assert!(is_walkable(&t(&[
+            ("highway", "cycleway"),
+            ("foot", "designated")
+        ])));
+        assert!(!is_walkable(&t(&[("building", "yes")])));
+    }
+
+    #[test]
+    fn widths() {
+        let t = |pairs: &[(&str, &str)]| Tags::from_pairs(pairs.iter().copied());
+        assert_eq!(width_from_tags(&t(&[("width", "4.5")]), "footway"), 4.5);
+        assert_eq!(width_from_tags(&t(&[("lanes", "2")]), "primary"), 6.0);
+        assert_eq!(width_from_tags(&t(&[]), "primary"), 12.0);
+        assert_eq!(
+            width_from_tags(&t(&[("width", "nonsense")]), "footway"),
+            2.0
+        );
+    }
+}
