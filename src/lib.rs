@@ -26,5 +26,8 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod cloud;
 pub mod frame;
 pub mod map;
+pub mod panorama;
+pub mod route;

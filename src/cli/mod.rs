@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::{Parser, Subcommand};
 
 mod map_cmd;
+mod pano_cmd;
 
 /// Exit status for bad input (missing or malformed files, bad arguments).
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -34,6 +35,92 @@ enum Command {
     /// Inspect or export the map model of an OSM extract.
     #[command(subcommand)]
     Map(MapCommand),
+    /// Generate synthetic street-view panoramas from the map.
+    #[command(subcommand)]
+    Pano(PanoCommand),
+    /// Build the point cloud of a panorama folder, as PLY.
+    Cloud {
+        /// The panorama folder (pano.json, image, depth).
+        #[arg(long)]
+        pano: PathBuf,
+        /// Which depth to use: the Street View string or the 16-bit PNG
+        /// (default: the string if present).
+        #[arg(long, value_parser = ["gsv", "png"])]
+        depth: Option<String>,
+        /// Sample every N image pixels (default: one point per depth cell).
+        #[arg(long)]
+        step: Option<u32>,
+        /// Drop points farther than this from the camera, metres.
+        #[arg(long, default_value_t = 100.0)]
+        max_range: f64,
+        /// The PLY file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(clap::Args)]
+struct SynthArgsCli {
+    /// Image size, WIDTHxHEIGHT (2:1).
+    #[arg(long, default_value = "2048x1024", value_parser = pano_cmd::parse_size)]
+    size: (u32, u32),
+    /// Street View depth grid size (2:1).
+    #[arg(long, default_value = "512x256", value_parser = pano_cmd::parse_size)]
+    depth_size: (u32, u32),
+    /// Camera height above ground, metres.
+    #[arg(long, default_value_t = 2.5, allow_negative_numbers = true)]
+    camera_height: f64,
+}
+
+impl SynthArgsCli {
+    fn get(&self) -> pano_cmd::SynthArgs {
+        pano_cmd::SynthArgs {
+            size: self.size,
+            depth_size: self.depth_size,
+            camera_height_m: self.camera_height,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum PanoCommand {
+    /// One synthetic panorama at a point.
+    Synth {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        /// Where the camera stands, LAT,LON.
+        #[arg(long)]
+        at: wayglass::frame::LatLon,
+        /// Heading of the image's centre column, degrees clockwise from north.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        heading: f64,
+        #[command(flatten)]
+        synth: SynthArgsCli,
+        /// The folder to write (pano.png, depth.png, depth.gsv.txt, truth.png, pano.json).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Synthetic panoramas every N metres along a polyline, facing along it.
+    SynthRoute {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        /// The polyline as a GeoJSON LineString (a route file).
+        #[arg(long, conflicts_with = "along")]
+        line: Option<PathBuf>,
+        /// The polyline as "LAT,LON;LAT,LON;...".
+        #[arg(long)]
+        along: Option<String>,
+        /// Distance between panoramas, metres.
+        #[arg(long, default_value_t = 12.0)]
+        every: f64,
+        #[command(flatten)]
+        synth: SynthArgsCli,
+        /// The folder to write: one pano_NNN folder per panorama and panos.json.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Subcommand)]
@@ -71,6 +158,42 @@ pub fn run() -> i32 {
     let result = match cli.command {
         Command::Map(MapCommand::Info { osm, json }) => map_cmd::info(&osm, json),
         Command::Map(MapCommand::Export { osm, out }) => map_cmd::export(&osm, &out),
+        Command::Pano(PanoCommand::Synth {
+            osm,
+            at,
+            heading,
+            synth,
+            out,
+        }) => pano_cmd::synth(&osm, at, heading, &synth.get(), &out),
+        Command::Pano(PanoCommand::SynthRoute {
+            osm,
+            line,
+            along,
+            every,
+            synth,
+            out,
+        }) => pano_cmd::synth_route(
+            &osm,
+            line.as_deref(),
+            along.as_deref(),
+            every,
+            &synth.get(),
+            &out,
+        ),
+        Command::Cloud {
+            pano,
+            depth,
+            step,
+            max_range,
+            out,
+        } => {
+            let choice = match depth.as_deref() {
+                Some("gsv") => wayglass::panorama::folder::DepthChoice::Gsv,
+                Some("png") => wayglass::panorama::folder::DepthChoice::Png,
+                _ => wayglass::panorama::folder::DepthChoice::Auto,
+            };
+            pano_cmd::cloud(&pano, choice, step, max_range, &out)
+        }
     };
     match result {
         Ok(()) => 0,

@@ -1,0 +1,885 @@
+//! The synthetic street view: panoramas ray-cast from the map.
+//!
+//! Takes buildings (extruded from `min_height_m` to `height_m`), the map's
+//! intersections and streets (for the ground's colours and truth), a camera
+//! position, heading and height; gives a [`SynthPanorama`]: the RGB image,
+//! its exact depth (as a 16-bit PNG's grid and as a Street View plane map
+//! whose planes are the actual wall, roof and ground planes), and the truth
+//! per pixel (which building, street, intersection, ground or sky the ray
+//! hit). Every later stage gets exact ground truth from it, offline.
+//!
+//! Rays are cast through a uniform 2D grid over wall segments (8 m cells,
+//! traversed cell by cell along the ray's footprint), so a ray only tests
+//! the walls it passes near. Ground labels come from a raster (0.5 m) of
+//! the intersection polygons and the street buffers, built once per scene.
+
+use std::collections::HashMap;
+
+use geo::{Contains, MultiPolygon};
+use glam::{DVec2, DVec3};
+use image::RgbImage;
+use rayon::prelude::*;
+
+use super::depth::DepthGrid;
+use super::gsv::{plane_frame_from_enu, Plane, PlaneDepthMap};
+use super::{DepthMap, Panorama, PanoramaPose};
+use crate::frame::LocalFrame;
+use crate::map::{Building, Map, OsmId};
+
+/// Size of a wall-grid cell, metres.
+const CELL_M: f64 = 8.0;
+/// Size of a ground-raster cell, metres.
+const GROUND_CELL_M: f64 = 0.5;
+
+/// What a ray hit: the truth of one pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TruthLabel {
+    /// Nothing within range above the horizon.
+    Sky,
+    /// The ground away from streets.
+    Ground,
+    /// The ground on a walkable street outside intersections.
+    Street,
+    /// The ground inside intersection `id`'s polygon.
+    Intersection(usize),
+    /// Building `index` of the scene's building list.
+    Building(usize),
+}
+
+/// Options of the generator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SynthOptions {
+    /// Image size (2:1).
+    pub size: (u32, u32),
+    /// Size of the Street View depth grid (2:1); 512 x 256 as Street View.
+    pub depth_size: (u32, u32),
+    /// Camera height above the ground, metres.
+    pub camera_height_m: f64,
+    /// Horizontal range beyond which nothing is seen, metres.
+    pub max_range_m: f64,
+}
+
+impl Default for SynthOptions {
+    fn default() -> Self {
+        Self {
+            size: (2048, 1024),
+            depth_size: (512, 256),
+            camera_height_m: 2.5,
+            max_range_m: 300.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Wall {
+    a: DVec2,
+    b: DVec2,
+    /// Outward unit normal (away from the building's material).
+    normal: DVec2,
+    z0: f64,
+    z1: f64,
+    building: u32,
+}
+
+#[derive(Debug, Clone)]
+struct SceneBuilding {
+    osm_id: OsmId,
+    footprint: MultiPolygon<f64>,
+    z0: f64,
+    z1: f64,
+    colour: [f32; 3],
+}
+
+/// The surface a ray hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Surface {
+    Wall(u32),
+    /// A horizontal cap of a building: its roof (`up`) or its underside.
+    Cap {
+        building: u32,
+        up: bool,
+    },
+    Ground,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    t: f64,
+    surface: Surface,
+    point: DVec3,
+}
+
+/// A scene to ray-cast: buildings as walls and caps, and the ground's
+/// labels.
+#[derive(Debug, Clone)]
+pub struct SynthScene {
+    buildings: Vec<SceneBuilding>,
+    walls: Vec<Wall>,
+    grid_min: DVec2,
+    grid_dims: (i64, i64),
+    /// CSR: cell -> wall indices.
+    cell_start: Vec<u32>,
+    cell_walls: Vec<u32>,
+    ground_min: DVec2,
+    ground_dims: (i64, i64),
+    /// 0 ground, 1 street, 2 + k intersection k.
+    ground: Vec<u16>,
+}
+
+fn hash_colour(id: OsmId) -> [f32; 3] {
+    let raw = match id {
+        OsmId::Node(i) => i as u64 ^ 0x1111,
+        OsmId::Way(i) => i as u64 ^ 0x2222,
+        OsmId::Relation(i) => i as u64 ^ 0x3333,
+    };
+    let mut h = raw.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    h ^= h >> 29;
+    let hue = (h % 360) as f32;
+    let sat = 0.25 + ((h >> 12) % 100) as f32 / 400.0;
+    let val = 0.7 + ((h >> 20) % 100) as f32 / 500.0;
+    hsv(hue, sat, val)
+}
+
+fn hsv(h: f32, s: f32, v: f32) -> [f32; 3] {
+    let c = v * s;
+    let hp = h / 60.0;
+    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = v - c;
+    [r + m, g + m, b + m]
+}
+
+impl SynthScene {
+    /// The scene of a map: its own buildings.
+    pub fn from_map(map: &Map) -> Self {
+        Self::new(&map.buildings, map)
+    }
+
+    /// A scene whose buildings are `buildings` (for example the map's,
+    /// perturbed to make a "world" that differs from the map) and whose
+    /// ground labels come from `map`'s intersections and streets.
+    pub fn new(buildings: &[Building], map: &Map) -> Self {
+        let mut scene_buildings = Vec::with_capacity(buildings.len());
+        let mut walls = Vec::new();
+        for (bi, b) in buildings.iter().enumerate() {
+            scene_buildings.push(SceneBuilding {
+                osm_id: b.osm_id,
+                footprint: b.footprint.clone(),
+                z0: b.min_height_m,
+                z1: b.height_m,
+                colour: hash_colour(b.osm_id),
+            });
+            for poly in &b.footprint.0 {
+                // Exterior rings are counter-clockwise and holes clockwise
+                // (geo's default orientation), so the material is on the
+                // left of every edge and the outward normal is on the right.
+                for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+                    for line in ring.lines() {
+                        let a = DVec2::new(line.start.x, line.start.y);
+                        let b2 = DVec2::new(line.end.x, line.end.y);
+                        let d = b2 - a;
+                        if d.length() < 1e-6 {
+                            continue;
+                        }
+                        let dn = d.normalize();
+                        walls.push(Wall {
+                            a,
+                            b: b2,
+                            normal: DVec2::new(dn.y, -dn.x),
+                            z0: b.min_height_m,
+                            z1: b.height_m,
+                            building: bi as u32,
+                        });
+                    }
+                }
+            }
+        }
+        // The wall grid.
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for w in &walls {
+            lo = lo.min(w.a.min(w.b));
+            hi = hi.max(w.a.max(w.b));
+        }
+        if walls.is_empty() {
+            lo = DVec2::ZERO;
+            hi = DVec2::ONE;
+        }
+        let grid_min = lo - DVec2::splat(CELL_M);
+        let dims = (
+            ((hi.x - grid_min.x) / CELL_M).ceil() as i64 + 1,
+            ((hi.y - grid_min.y) / CELL_M).ceil() as i64 + 1,
+        );
+        let mut per_cell: Vec<Vec<u32>> = vec![Vec::new(); (dims.0 * dims.1) as usize];
+        for (wi, w) in walls.iter().enumerate() {
+            let (a, b) = (w.a.min(w.b), w.a.max(w.b));
+            let (x0, y0) = (
+                ((a.x - grid_min.x) / CELL_M) as i64,
+                ((a.y - grid_min.y) / CELL_M) as i64,
+            );
+            let (x1, y1) = (
+                ((b.x - grid_min.x) / CELL_M) as i64,
+                ((b.y - grid_min.y) / CELL_M) as i64,
+            );
+            for cy in y0..=y1 {
+                for cx in x0..=x1 {
+                    if segment_meets_cell(w.a, w.b, grid_min, cx, cy) {
+                        per_cell[(cy * dims.0 + cx) as usize].push(wi as u32);
+                    }
+                }
+            }
+        }
+        let mut cell_start = Vec::with_capacity(per_cell.len() + 1);
+        let mut cell_walls = Vec::new();
+        for c in &per_cell {
+            cell_start.push(cell_walls.len() as u32);
+            cell_walls.extend_from_slice(c);
+        }
+        cell_start.push(cell_walls.len() as u32);
+
+        let (ground_min, ground_dims, ground) = ground_raster(map);
+        Self {
+            buildings: scene_buildings,
+            walls,
+            grid_min,
+            grid_dims: dims,
+            cell_start,
+            cell_walls,
+            ground_min,
+            ground_dims,
+            ground,
+        }
+    }
+
+    /// The OSM id of scene building `index`.
+    pub fn building_id(&self, index: usize) -> Option<OsmId> {
+        self.buildings.get(index).map(|b| b.osm_id)
+    }
+
+    fn ground_label(&self, p: DVec2) -> TruthLabel {
+        let cx = ((p.x - self.ground_min.x) / GROUND_CELL_M).floor() as i64;
+        let cy = ((p.y - self.ground_min.y) / GROUND_CELL_M).floor() as i64;
+        if cx < 0 || cy < 0 || cx >= self.ground_dims.0 || cy >= self.ground_dims.1 {
+            return TruthLabel::Ground;
+        }
+        match self.ground[(cy * self.ground_dims.0 + cx) as usize] {
+            0 => TruthLabel::Ground,
+            1 => TruthLabel::Street,
+            k => TruthLabel::Intersection(k as usize - 2),
+        }
+    }
+
+    /// Casts one ray from `origin` along the unit `dir`.
+    fn cast(&self, origin: DVec3, dir: DVec3, max_range_m: f64, under: &[u32]) -> Option<Hit> {
+        let horiz = dir.x.hypot(dir.y);
+        let ground_s = if dir.z < -1e-12 {
+            origin.z * horiz / -dir.z
+        } else {
+            f64::INFINITY
+        };
+        let hit_at = |s: f64, surface: Surface| {
+            let t = if horiz > 1e-12 { s / horiz } else { s };
+            Hit {
+                t,
+                surface,
+                point: origin + dir * t,
+            }
+        };
+        if horiz < 1e-9 {
+            // Straight up or down.
+            if dir.z < 0.0 {
+                return Some(Hit {
+                    t: origin.z,
+                    surface: Surface::Ground,
+                    point: DVec3::new(origin.x, origin.y, 0.0),
+                });
+            }
+            return under
+                .iter()
+                .map(|&b| (self.buildings[b as usize].z0 - origin.z, b))
+                .filter(|(t, _)| *t > 0.0)
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(t, b)| Hit {
+                    t,
+                    surface: Surface::Cap {
+                        building: b,
+                        up: false,
+                    },
+                    point: origin + dir * t,
+                });
+        }
+        let d2 = DVec2::new(dir.x, dir.y) / horiz;
+        let slope = dir.z / horiz;
+        let o2 = DVec2::new(origin.x, origin.y);
+        let s_max = max_range_m.min(ground_s);
+        let mut best: Option<(f64, Surface)> = None;
+        // Undersides of buildings the camera stands under.
+        if slope > 0.0 {
+            for &b in under {
+                let sb = &self.buildings[b as usize];
+                let s = (sb.z0 - origin.z) / slope;
+                if s > 0.0 && s < best.map_or(f64::INFINITY, |x| x.0) {
+                    let p = o2 + d2 * s;
+                    if sb.footprint.contains(&geo::Point::new(p.x, p.y)) {
+                        best = Some((
+                            s,
+                            Surface::Cap {
+                                building: b,
+                                up: false,
+                            },
+                        ));
+                    }
+                }
+            }
+        }
+        // Amanatides-Woo traversal of the wall grid.
+        let rel = (o2 - self.grid_min) / CELL_M;
+        let (mut cx, mut cy) = (rel.x.floor() as i64, rel.y.floor() as i64);
+        let step_x: i64 = if d2.x > 0.0 { 1 } else { -1 };
+        let step_y: i64 = if d2.y > 0.0 { 1 } else { -1 };
+        let next_boundary = |c: i64, step: i64| if step > 0 { (c + 1) as f64 } else { c as f64 };
+        let inv = |v: f64| {
+            if v.abs() > 1e-15 {
+                1.0 / v.abs()
+            } else {
+                f64::INFINITY
+            }
+        };
+        let mut t_max_x = (next_boundary(cx, step_x) - rel.x).abs() * CELL_M * inv(d2.x);
+        let mut t_max_y = (next_boundary(cy, step_y) - rel.y).abs() * CELL_M * inv(d2.y);
+        let t_delta_x = CELL_M * inv(d2.x);
+        let t_delta_y = CELL_M * inv(d2.y);
+        let mut s_in = 0.0f64;
+        let (gw, gh) = self.grid_dims;
+        loop {
+            let s_out = t_max_x.min(t_max_y);
+            let inside_grid = cx >= 0 && cy >= 0 && cx < gw && cy < gh;
+            if inside_grid {
+                let cell = (cy * gw + cx) as usize;
+                let walls = &self.cell_walls
+                    [self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
+                for &wi in walls {
+                    let w = &self.walls[wi as usize];
+                    let e = w.b - w.a;
+                    let denom = d2.perp_dot(e);
+                    if denom.abs() < 1e-12 {
+                        continue;
+                    }
+                    let q = w.a - o2;
+                    let s = q.perp_dot(e) / denom;
+                    let u = q.perp_dot(d2) / denom;
+                    if !(0.0..=1.0).contains(&u) || s <= 1e-6 || s < s_in - 1e-6 || s > s_out + 1e-6
+                    {
+                        continue;
+                    }
+                    if best.is_some_and(|(b, _)| s >= b) {
+                        continue;
+                    }
+                    let z = origin.z + s * slope;
+                    if z >= w.z0 && z <= w.z1 {
+                        best = Some((s, Surface::Wall(wi)));
+                    } else if d2.dot(w.normal) < 0.0 {
+                        // Entering the footprint above its roof or below its
+                        // bottom: the ray may meet the cap inside it.
+                        let cap = if z > w.z1 && slope < 0.0 {
+                            Some(((origin.z - w.z1) / -slope, true))
+                        } else if z < w.z0 && slope > 0.0 {
+                            Some(((w.z0 - origin.z) / slope, false))
+                        } else {
+                            None
+                        };
+                        if let Some((sc, up)) = cap {
+                            let p = o2 + d2 * sc;
+                            let sb = &self.buildings[w.building as usize];
+                            if sc > s
+                                && best.is_none_or(|(b, _)| sc < b)
+                                && sb.footprint.contains(&geo::Point::new(p.x, p.y))
+                            {
+                                best = Some((
+                                    sc,
+                                    Surface::Cap {
+                                        building: w.building,
+                                        up,
+                                    },
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+            if best.is_some_and(|(b, _)| b <= s_out) || s_out >= s_max {
+                break;
+            }
+            // Leaving the grid for good?
+            let leaving = (cx < 0 && step_x < 0)
+                || (cy < 0 && step_y < 0)
+                || (cx >= gw && step_x > 0)
+                || (cy >= gh && step_y > 0);
+            if leaving {
+                break;
+            }
+            s_in = s_out;
+            if t_max_x < t_max_y {
+                t_max_x += t_delta_x;
+                cx += step_x;
+            } else {
+                t_max_y += t_delta_y;
+                cy += step_y;
+            }
+        }
+        if let Some((s, surface)) = best {
+            if s <= s_max {
+                return Some(hit_at(s, surface));
+            }
+        }
+        if ground_s <= max_range_m {
+            let mut h = hit_at(ground_s, Surface::Ground);
+            h.point.z = 0.0;
+            return Some(h);
+        }
+        None
+    }
+}
+
+fn segment_meets_cell(a: DVec2, b: DVec2, grid_min: DVec2, cx: i64, cy: i64) -> bool {
+    let lo = grid_min + DVec2::new(cx as f64, cy as f64) * CELL_M;
+    let hi = lo + DVec2::splat(CELL_M);
+    // Liang-Barsky clip of the segment against the cell.
+    let d = b - a;
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-d.x, a.x - lo.x),
+        (d.x, hi.x - a.x),
+        (-d.y, a.y - lo.y),
+        (d.y, hi.y - a.y),
+    ] {
+        if p.abs() < 1e-15 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    t0 <= t1 + 1e-9
+}
+
+/// Rasterises intersections (2 + id) over streets (1) over ground (0).
+fn ground_raster(map: &Map) -> (DVec2, (i64, i64), Vec<u16>) {
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for n in &map.graph.nodes {
+        lo = lo.min(n.pos_enu);
+        hi = hi.max(n.pos_enu);
+    }
+    if !lo.is_finite() {
+        return (DVec2::ZERO, (0, 0), Vec::new());
+    }
+    lo -= DVec2::splat(40.0);
+    hi += DVec2::splat(40.0);
+    let dims = (
+        ((hi.x - lo.x) / GROUND_CELL_M).ceil() as i64,
+        ((hi.y - lo.y) / GROUND_CELL_M).ceil() as i64,
+    );
+    let mut raster = vec![0u16; (dims.0 * dims.1) as usize];
+    let centre = |cx: i64, cy: i64| lo + (DVec2::new(cx as f64, cy as f64) + 0.5) * GROUND_CELL_M;
+    // Streets: capsules of half their width around each edge.
+    for e in &map.graph.edges {
+        let (a, b) = (map.graph.pos(e.a), map.graph.pos(e.b));
+        let r = 0.5 * map.streets[e.street as usize].width_m;
+        let (bl, bh) = (a.min(b) - DVec2::splat(r), a.max(b) + DVec2::splat(r));
+        let (x0, y0) = (
+            ((bl.x - lo.x) / GROUND_CELL_M) as i64,
+            ((bl.y - lo.y) / GROUND_CELL_M) as i64,
+        );
+        let (x1, y1) = (
+            ((bh.x - lo.x) / GROUND_CELL_M) as i64,
+            ((bh.y - lo.y) / GROUND_CELL_M) as i64,
+        );
+        let ab = b - a;
+        let len2 = ab.length_squared().max(1e-12);
+        for cy in y0.max(0)..=y1.min(dims.1 - 1) {
+            for cx in x0.max(0)..=x1.min(dims.0 - 1) {
+                let p = centre(cx, cy);
+                let t = ((p - a).dot(ab) / len2).clamp(0.0, 1.0);
+                if (a + ab * t - p).length_squared() <= r * r {
+                    raster[(cy * dims.0 + cx) as usize] = 1;
+                }
+            }
+        }
+    }
+    // Intersections: even-odd scanline fill of each polygon.
+    for isect in &map.intersections {
+        let rings: Vec<&geo::LineString<f64>> = std::iter::once(isect.polygon.exterior())
+            .chain(isect.polygon.interiors())
+            .collect();
+        let (mut pl, mut ph) = (f64::INFINITY, f64::NEG_INFINITY);
+        for c in isect.polygon.exterior().0.iter() {
+            pl = pl.min(c.y);
+            ph = ph.max(c.y);
+        }
+        let y0 = (((pl - lo.y) / GROUND_CELL_M).floor() as i64).max(0);
+        let y1 = (((ph - lo.y) / GROUND_CELL_M).ceil() as i64).min(dims.1 - 1);
+        let value = (2 + isect.id).min(u16::MAX as usize) as u16;
+        let mut xs = Vec::new();
+        for cy in y0..=y1 {
+            let y = lo.y + (cy as f64 + 0.5) * GROUND_CELL_M;
+            xs.clear();
+            for ring in &rings {
+                for l in ring.lines() {
+                    let (a, b) = (l.start, l.end);
+                    if (a.y <= y) != (b.y <= y) {
+                        xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
+                    }
+                }
+            }
+            xs.sort_by(|a, b| a.total_cmp(b));
+            for pair in xs.chunks_exact(2) {
+                let x0 = (((pair[0] - lo.x) / GROUND_CELL_M - 0.5).ceil() as i64).max(0);
+                let x1 = (((pair[1] - lo.x) / GROUND_CELL_M - 0.5).floor() as i64).min(dims.0 - 1);
+                for cx in x0..=x1 {
+                    raster[(cy * dims.0 + cx) as usize] = value;
+                }
+            }
+        }
+    }
+    (lo, dims, raster)
+}
+
+/// A generated panorama with its exact depth and truth.
+#[derive(Debug, Clone)]
+pub struct SynthPanorama {
+    /// The panorama, its depth the Street View plane map.
+    pub panorama: Panorama,
+    /// Exact depth per image pixel (metres, 0 = none), as `depth.png` holds
+    /// it.
+    pub depth_image: DepthGrid,
+    /// Truth value per image pixel; see `legend`.
+    pub truth: Vec<u16>,
+    /// Truth value -> label.
+    pub legend: Vec<(u16, TruthLabel)>,
+    /// Depth-grid cells that lost their plane because the format's byte
+    /// indices allow at most 255 planes.
+    pub gsv_dropped_cells: usize,
+}
+
+impl SynthPanorama {
+    /// The label of a truth value.
+    pub fn label_of(&self, value: u16) -> Option<TruthLabel> {
+        self.legend
+            .iter()
+            .find(|(v, _)| *v == value)
+            .map(|(_, l)| *l)
+    }
+}
+
+struct PixelOut {
+    rgb: [u8; 3],
+    depth: f32,
+    label: TruthLabel,
+}
+
+fn sky_colour(dir: DVec3) -> [f32; 3] {
+    let t = dir.z.clamp(0.0, 1.0) as f32;
+    [0.62 - 0.3 * t, 0.75 - 0.25 * t, 0.92 - 0.05 * t]
+}
+
+fn to_rgb8(c: [f32; 3]) -> [u8; 3] {
+    c.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+}
+
+impl SynthScene {
+    fn shade(&self, hit: &Hit, dir: DVec3) -> ([f32; 3], TruthLabel) {
+        const SUN: DVec3 = DVec3::new(-0.3, -0.55, 0.78);
+        match hit.surface {
+            Surface::Wall(wi) => {
+                let w = &self.walls[wi as usize];
+                let b = &self.buildings[w.building as usize];
+                let n = DVec3::new(w.normal.x, w.normal.y, 0.0);
+                let lambert = n.dot(SUN.normalize()).max(0.0) as f32;
+                let shade = 0.55 + 0.45 * lambert;
+                // Windows: 1.4 m wide every 3 m along the wall, 1.3 m tall
+                // every 3 m up, from 1 m above the building's bottom.
+                let along = (DVec2::new(hit.point.x, hit.point.y) - w.a).length();
+                let up = hit.point.z - w.z0;
+                let window = along % 3.0 > 0.8
+                    && along % 3.0 < 2.2
+                    && up > 1.0
+                    && up % 3.0 > 0.9
+                    && up % 3.0 < 2.2
+                    && hit.point.z < w.z1 - 0.6;
+                let base = b.colour;
+                let c = if window {
+                    [
+                        0.18 + 0.2 * base[0] * 0.5,
+                        0.22 + 0.1 * base[1],
+                        0.3 + 0.1 * base[2],
+                    ]
+                } else {
+                    base
+                };
+                (
+                    c.map(|v| v * shade),
+                    TruthLabel::Building(w.building as usize),
+                )
+            }
+            Surface::Cap { building, up } => {
+                let b = &self.buildings[building as usize];
+                let f = if up { 0.8 } else { 0.45 };
+                (
+                    b.colour.map(|v| v * f),
+                    TruthLabel::Building(building as usize),
+                )
+            }
+            Surface::Ground => {
+                let label = self.ground_label(DVec2::new(hit.point.x, hit.point.y));
+                // Mild distance fog so that far ground reads as far.
+                let fog = (1.0 - (-hit.t / 400.0).exp()) as f32;
+                let base = match label {
+                    TruthLabel::Street => [0.33, 0.33, 0.35],
+                    TruthLabel::Intersection(_) => [0.42, 0.41, 0.38],
+                    _ => [0.58, 0.57, 0.53],
+                };
+                let sky = sky_colour(DVec3::new(dir.x, dir.y, 0.0));
+                (
+                    [0, 1, 2].map(|i| base[i] * (1.0 - fog) + sky[i] * fog),
+                    label,
+                )
+            }
+        }
+    }
+
+    /// The plane of a surface in the Street View frame, as `(normal, d)`
+    /// with `d >= 0`.
+    fn plane_of(&self, surface: Surface, cam: DVec3, heading_deg: f64) -> ([f64; 3], f64) {
+        let (n_enu, p) = match surface {
+            Surface::Wall(wi) => {
+                let w = &self.walls[wi as usize];
+                (
+                    DVec3::new(w.normal.x, w.normal.y, 0.0),
+                    DVec3::new(w.a.x, w.a.y, 0.0),
+                )
+            }
+            Surface::Cap { building, up } => {
+                let b = &self.buildings[building as usize];
+                let z = if up { b.z1 } else { b.z0 };
+                (DVec3::Z, DVec3::new(0.0, 0.0, z))
+            }
+            Surface::Ground => (DVec3::Z, DVec3::ZERO),
+        };
+        let mut n = plane_frame_from_enu(n_enu, heading_deg);
+        let mut d = n_enu.dot(p - cam);
+        if d < 0.0 {
+            n = -n;
+            d = -d;
+        }
+        ([n.x, n.y, n.z], d)
+    }
+
+    /// Renders a panorama at `pos_enu` (ground position, map frame) facing
+    /// `heading_deg`.
+    pub fn render(
+        &self,
+        frame: &LocalFrame,
+        pos_enu: DVec2,
+        heading_deg: f64,
+        options: &SynthOptions,
+    ) -> SynthPanorama {
+        let (w, h) = options.size;
+        let cam = DVec3::new(pos_enu.x, pos_enu.y, options.camera_height_m);
+        let under: Vec<u32> = self
+            .buildings
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| b.z0 > cam.z && b.footprint.contains(&geo::Point::new(cam.x, cam.y)))
+            .map(|(i, _)| i as u32)
+            .collect();
+        // Per-column and per-row trigonometry.
+        let cols: Vec<(f64, f64)> = (0..w)
+            .map(|x| {
+                let az = super::azimuth_deg(x as f64 + 0.5, w as f64, heading_deg).to_radians();
+                az.sin_cos()
+            })
+            .collect();
+        let rows: Vec<(f64, f64)> = (0..h)
+            .map(|y| {
+                super::elevation_deg(y as f64 + 0.5, h as f64)
+                    .to_radians()
+                    .sin_cos()
+            })
+            .collect();
+        let pixels: Vec<PixelOut> = (0..h)
+            .into_par_iter()
+            .flat_map_iter(|y| {
+                let (se, ce) = rows[y as usize];
+                let cols = &cols;
+                let under = &under;
+                (0..w).map(move |x| {
+                    let (sa, ca) = cols[x as usize];
+                    let dir = DVec3::new(ce * sa, ce * ca, se);
+                    match self.cast(cam, dir, options.max_range_m, under) {
+                        Some(hit) => {
+                            let (c, label) = self.shade(&hit, dir);
+                            PixelOut {
+                                rgb: to_rgb8(c),
+                                depth: hit.t as f32,
+                                label,
+                            }
+                        }
+                        None => PixelOut {
+                            rgb: to_rgb8(sky_colour(dir)),
+                            depth: 0.0,
+                            label: if dir.z < 0.0 {
+                                TruthLabel::Ground
+                            } else {
+                                TruthLabel::Sky
+                            },
+                        },
+                    }
+                })
+            })
+            .collect();
+
+        // Truth values: fixed for sky, ground and street; the others in
+        // order of first appearance.
+        let mut legend: Vec<(u16, TruthLabel)> = vec![
+            (0, TruthLabel::Sky),
+            (1, TruthLabel::Ground),
+            (2, TruthLabel::Street),
+        ];
+        let mut value_of: HashMap<TruthLabel, u16> = legend.iter().map(|(v, l)| (*l, *v)).collect();
+        let mut truth = Vec::with_capacity(pixels.len());
+        let mut image = RgbImage::new(w, h);
+        let mut depth_m = Vec::with_capacity(pixels.len());
+        for (i, p) in pixels.iter().enumerate() {
+            let next = legend.len() as u16;
+            let v = *value_of.entry(p.label).or_insert_with(|| {
+                legend.push((next, p.label));
+                next
+            });
+            truth.push(v);
+            depth_m.push(p.depth);
+            image.put_pixel(i as u32 % w, i as u32 / w, image::Rgb(p.rgb));
+        }
+
+        // The Street View plane map: one ray per depth cell.
+        let (dw, dh) = options.depth_size;
+        let cells: Vec<Option<Surface>> = (0..dh)
+            .into_par_iter()
+            .flat_map_iter(|y| {
+                let under = &under;
+                (0..dw).map(move |x| {
+                    let dir = super::dir_enu(x as f64 + 0.5, y as f64 + 0.5, dw, dh, heading_deg);
+                    self.cast(cam, dir, options.max_range_m, under)
+                        .map(|h| h.surface)
+                })
+            })
+            .collect();
+        let (plane_map, dropped) = self.plane_map(&cells, dw, dh, cam, heading_deg);
+
+        let pose = PanoramaPose {
+            pos: frame.to_latlon(pos_enu),
+            heading_deg,
+            camera_height_m: options.camera_height_m,
+        };
+        SynthPanorama {
+            panorama: Panorama {
+                pose,
+                image,
+                depth: DepthMap::Planes(plane_map),
+            },
+            depth_image: DepthGrid {
+                width: w,
+                height: h,
+                depth_m,
+            },
+            truth,
+            legend,
+            gsv_dropped_cells: dropped,
+        }
+    }
+
+    fn plane_map(
+        &self,
+        cells: &[Option<Surface>],
+        w: u32,
+        h: u32,
+        cam: DVec3,
+        heading_deg: f64,
+    ) -> (PlaneDepthMap, usize) {
+        // Distinct planes (coplanar faces merged: normals within ~0.5
+        // degrees, distances within 5 cm) and how many cells use each.
+        let key = |n: [f64; 3], d: f64| {
+            (
+                (n[0] * 100.0).round() as i64,
+                (n[1] * 100.0).round() as i64,
+                (n[2] * 100.0).round() as i64,
+                (d * 20.0).round() as i64,
+            )
+        };
+        let mut planes: Vec<([f64; 3], f64, usize)> = Vec::new();
+        let mut by_key: HashMap<(i64, i64, i64, i64), usize> = HashMap::new();
+        let mut cell_plane: Vec<Option<usize>> = Vec::with_capacity(cells.len());
+        for c in cells {
+            cell_plane.push(c.map(|s| {
+                let (n, d) = self.plane_of(s, cam, heading_deg);
+                let k = key(n, d);
+                let i = *by_key.entry(k).or_insert_with(|| {
+                    planes.push((n, d, 0));
+                    planes.len() - 1
+                });
+                planes[i].2 += 1;
+                i
+            }));
+        }
+        // Keep the 255 most used planes (byte indices 1..=255).
+        let mut order: Vec<usize> = (0..planes.len()).collect();
+        order.sort_by(|&a, &b| planes[b].2.cmp(&planes[a].2).then(a.cmp(&b)));
+        let mut index_of = vec![0u8; planes.len()];
+        let mut out = vec![Plane {
+            normal: [0.0, 0.0, 1.0],
+            d: 0.0,
+        }];
+        for (rank, &p) in order.iter().take(255).enumerate() {
+            index_of[p] = (rank + 1) as u8;
+            let (n, d, _) = planes[p];
+            out.push(Plane {
+                normal: [n[0] as f32, n[1] as f32, n[2] as f32],
+                d: d as f32,
+            });
+        }
+        let mut dropped = 0;
+        let indices = cell_plane
+            .iter()
+            .map(|c| match c {
+                Some(p) => {
+                    let i = index_of[*p];
+                    if i == 0 {
+                        dropped += 1;
+                    }
+                    i
+                }
+                None => 0,
+            })
+            .collect();
+        (
+            PlaneDepthMap {
+                width: w,
+                height: h,
+                indices,
+                planes: out,
+            },
+            dropped,
+        )
+    }
+}
