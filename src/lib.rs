@@ -31,3 +31,4 @@ pub mod frame;
 pub mod map;
 pub mod panorama;
 pub mod route;
+pub mod segment;

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod map_cmd;
 mod pano_cmd;
+mod segment_cmd;
 
 /// Exit status for bad input (missing or malformed files, bad arguments).
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -38,6 +39,8 @@ enum Command {
     /// Generate synthetic street-view panoramas from the map.
     #[command(subcommand)]
     Pano(PanoCommand),
+    /// Label a point cloud with the map's building and intersection polygons.
+    Segment(SegmentCli),
     /// Build the point cloud of a panorama folder, as PLY.
     Cloud {
         /// The panorama folder (pano.json, image, depth).
@@ -57,6 +60,38 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(clap::Args)]
+struct SegmentCli {
+    /// The OSM extract (.osm.pbf).
+    #[arg(long)]
+    osm: PathBuf,
+    /// The point cloud (PLY, as `wayglass cloud` writes it).
+    #[arg(long)]
+    cloud: PathBuf,
+    /// The panorama folder the cloud came from (its camera centre scales
+    /// outlier removal; its map origin places a cloud that states none).
+    #[arg(long)]
+    pano: Option<PathBuf>,
+    /// A synthetic panorama folder whose truth image scores the result.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// A point up to this far outside a footprint still belongs to it, metres.
+    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true)]
+    tolerance: f64,
+    /// Remove outliers first (IMAGO's double threshold).
+    #[arg(long)]
+    remove_outliers: bool,
+    /// Colour the points by label in the output PLY.
+    #[arg(long)]
+    color_by_label: bool,
+    /// The labelled PLY to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// The report JSON to write.
+    #[arg(long)]
+    report: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -180,6 +215,17 @@ pub fn run() -> i32 {
             &synth.get(),
             &out,
         ),
+        Command::Segment(s) => segment_cmd::run(&segment_cmd::SegmentArgs {
+            osm: s.osm,
+            cloud: s.cloud,
+            pano: s.pano,
+            truth: s.truth,
+            tolerance_m: s.tolerance,
+            remove_outliers: s.remove_outliers,
+            color_by_label: s.color_by_label,
+            out: s.out,
+            report: s.report,
+        }),
         Command::Cloud {
             pano,
             depth,

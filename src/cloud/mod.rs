@@ -176,6 +176,27 @@ pub fn cloud_from_panorama(
     Ok(cloud)
 }
 
+/// Moves a cloud's positions from the frame around `cloud.origin` into
+/// `frame` (through WGS84, exact), when the origins differ.
+pub fn reframe(cloud: &mut PointCloud, frame: &LocalFrame) {
+    let Some(origin) = cloud.origin else {
+        cloud.origin = Some(frame.origin());
+        return;
+    };
+    if origin == frame.origin() {
+        return;
+    }
+    let from = LocalFrame::new(origin);
+    cloud.positions.par_iter_mut().for_each(|p| {
+        if p.iter().all(|v| v.is_finite()) {
+            let q = frame.to_enu(from.to_latlon(DVec2::new(p[0] as f64, p[1] as f64)));
+            p[0] = q.x as f32;
+            p[1] = q.y as f32;
+        }
+    });
+    cloud.origin = Some(frame.origin());
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -438,6 +438,54 @@ pub fn assemble_buildings(
     (out, stats)
 }
 
+/// Groups of buildings whose footprints overlap (a building and its part,
+/// a complex and the buildings mapped inside it): `group[i]` is the
+/// smallest index of the group building `i` belongs to. Touching footprints
+/// (party walls) do not overlap.
+pub fn overlap_groups(buildings: &[Building]) -> Vec<usize> {
+    use geo::{Area, BooleanOps, BoundingRect};
+    use rstar::primitives::{GeomWithData, Rectangle};
+    use rstar::RTreeObject;
+    let boxes: Vec<GeomWithData<Rectangle<[f64; 2]>, usize>> = buildings
+        .iter()
+        .enumerate()
+        .filter_map(|(i, b)| {
+            let r = b.footprint.bounding_rect()?;
+            Some(GeomWithData::new(
+                Rectangle::from_corners([r.min().x, r.min().y], [r.max().x, r.max().y]),
+                i,
+            ))
+        })
+        .collect();
+    let tree = rstar::RTree::bulk_load(boxes.clone());
+    let mut parent: Vec<usize> = (0..buildings.len()).collect();
+    fn find(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    for b in &boxes {
+        let i = b.data;
+        for other in tree.locate_in_envelope_intersecting(b.geom().envelope()) {
+            let j = other.data;
+            if j <= i {
+                continue;
+            }
+            let shared = buildings[i]
+                .footprint
+                .intersection(&buildings[j].footprint)
+                .unsigned_area();
+            if shared > 1.0 {
+                let (a, c) = (find(&mut parent, i), find(&mut parent, j));
+                parent[a.max(c)] = a.min(c);
+            }
+        }
+    }
+    (0..buildings.len()).map(|i| find(&mut parent, i)).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,6 +8,7 @@
 
 pub mod buildings;
 pub mod export;
+pub mod ground;
 pub mod intersections;
 pub mod lookup;
 pub mod osm;
@@ -95,6 +96,8 @@ pub struct Map {
     pub index: MapIndex,
     /// Graph node index -> intersection id, for nodes that belong to one.
     node_intersection: std::collections::HashMap<u32, usize>,
+    /// Ground classes over the whole map, built on first use.
+    ground: std::sync::OnceLock<ground::GroundIndex>,
 }
 
 impl Map {
@@ -150,7 +153,15 @@ impl Map {
             intersections,
             index,
             node_intersection,
+            ground: std::sync::OnceLock::new(),
         })
+    }
+
+    /// The ground classes (intersection, street, plain) of the whole map,
+    /// built on first use (about 40 ms for central Helsinki) and shared.
+    pub fn ground_index(&self) -> &ground::GroundIndex {
+        self.ground
+            .get_or_init(|| ground::GroundIndex::for_map(self))
     }
 
     /// The intersection a graph node belongs to.

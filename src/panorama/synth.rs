@@ -10,8 +10,8 @@
 //!
 //! Rays are cast through a uniform 2D grid over wall segments (8 m cells,
 //! traversed cell by cell along the ray's footprint), so a ray only tests
-//! the walls it passes near. Ground labels come from a raster (0.5 m) of
-//! the intersection polygons and the street buffers, built once per scene.
+//! the walls it passes near. Ground labels come from the map's
+//! [`GroundIndex`], exact at polygon and street boundaries.
 
 use std::collections::HashMap;
 
@@ -24,12 +24,11 @@ use super::depth::DepthGrid;
 use super::gsv::{plane_frame_from_enu, Plane, PlaneDepthMap};
 use super::{DepthMap, Panorama, PanoramaPose};
 use crate::frame::LocalFrame;
+use crate::map::ground::{GroundClass, GroundIndex};
 use crate::map::{Building, Map, OsmId};
 
 /// Size of a wall-grid cell, metres.
 const CELL_M: f64 = 8.0;
-/// Size of a ground-raster cell, metres.
-const GROUND_CELL_M: f64 = 0.5;
 
 /// What a ray hit: the truth of one pixel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -120,10 +119,7 @@ pub struct SynthScene {
     /// CSR: cell -> wall indices.
     cell_start: Vec<u32>,
     cell_walls: Vec<u32>,
-    ground_min: DVec2,
-    ground_dims: (i64, i64),
-    /// 0 ground, 1 street, 2 + k intersection k.
-    ground: Vec<u16>,
+    ground: GroundIndex,
 }
 
 fn hash_colour(id: OsmId) -> [f32; 3] {
@@ -243,7 +239,6 @@ impl SynthScene {
         }
         cell_start.push(cell_walls.len() as u32);
 
-        let (ground_min, ground_dims, ground) = ground_raster(map);
         Self {
             buildings: scene_buildings,
             walls,
@@ -251,9 +246,7 @@ impl SynthScene {
             grid_dims: dims,
             cell_start,
             cell_walls,
-            ground_min,
-            ground_dims,
-            ground,
+            ground: map.ground_index().clone(),
         }
     }
 
@@ -263,15 +256,10 @@ impl SynthScene {
     }
 
     fn ground_label(&self, p: DVec2) -> TruthLabel {
-        let cx = ((p.x - self.ground_min.x) / GROUND_CELL_M).floor() as i64;
-        let cy = ((p.y - self.ground_min.y) / GROUND_CELL_M).floor() as i64;
-        if cx < 0 || cy < 0 || cx >= self.ground_dims.0 || cy >= self.ground_dims.1 {
-            return TruthLabel::Ground;
-        }
-        match self.ground[(cy * self.ground_dims.0 + cx) as usize] {
-            0 => TruthLabel::Ground,
-            1 => TruthLabel::Street,
-            k => TruthLabel::Intersection(k as usize - 2),
+        match self.ground.classify(p) {
+            GroundClass::Plain => TruthLabel::Ground,
+            GroundClass::Street => TruthLabel::Street,
+            GroundClass::Intersection(k) => TruthLabel::Intersection(k),
         }
     }
 
@@ -473,87 +461,6 @@ fn segment_meets_cell(a: DVec2, b: DVec2, grid_min: DVec2, cx: i64, cy: i64) -> 
         }
     }
     t0 <= t1 + 1e-9
-}
-
-/// Rasterises intersections (2 + id) over streets (1) over ground (0).
-fn ground_raster(map: &Map) -> (DVec2, (i64, i64), Vec<u16>) {
-    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-    for n in &map.graph.nodes {
-        lo = lo.min(n.pos_enu);
-        hi = hi.max(n.pos_enu);
-    }
-    if !lo.is_finite() {
-        return (DVec2::ZERO, (0, 0), Vec::new());
-    }
-    lo -= DVec2::splat(40.0);
-    hi += DVec2::splat(40.0);
-    let dims = (
-        ((hi.x - lo.x) / GROUND_CELL_M).ceil() as i64,
-        ((hi.y - lo.y) / GROUND_CELL_M).ceil() as i64,
-    );
-    let mut raster = vec![0u16; (dims.0 * dims.1) as usize];
-    let centre = |cx: i64, cy: i64| lo + (DVec2::new(cx as f64, cy as f64) + 0.5) * GROUND_CELL_M;
-    // Streets: capsules of half their width around each edge.
-    for e in &map.graph.edges {
-        let (a, b) = (map.graph.pos(e.a), map.graph.pos(e.b));
-        let r = 0.5 * map.streets[e.street as usize].width_m;
-        let (bl, bh) = (a.min(b) - DVec2::splat(r), a.max(b) + DVec2::splat(r));
-        let (x0, y0) = (
-            ((bl.x - lo.x) / GROUND_CELL_M) as i64,
-            ((bl.y - lo.y) / GROUND_CELL_M) as i64,
-        );
-        let (x1, y1) = (
-            ((bh.x - lo.x) / GROUND_CELL_M) as i64,
-            ((bh.y - lo.y) / GROUND_CELL_M) as i64,
-        );
-        let ab = b - a;
-        let len2 = ab.length_squared().max(1e-12);
-        for cy in y0.max(0)..=y1.min(dims.1 - 1) {
-            for cx in x0.max(0)..=x1.min(dims.0 - 1) {
-                let p = centre(cx, cy);
-                let t = ((p - a).dot(ab) / len2).clamp(0.0, 1.0);
-                if (a + ab * t - p).length_squared() <= r * r {
-                    raster[(cy * dims.0 + cx) as usize] = 1;
-                }
-            }
-        }
-    }
-    // Intersections: even-odd scanline fill of each polygon.
-    for isect in &map.intersections {
-        let rings: Vec<&geo::LineString<f64>> = std::iter::once(isect.polygon.exterior())
-            .chain(isect.polygon.interiors())
-            .collect();
-        let (mut pl, mut ph) = (f64::INFINITY, f64::NEG_INFINITY);
-        for c in isect.polygon.exterior().0.iter() {
-            pl = pl.min(c.y);
-            ph = ph.max(c.y);
-        }
-        let y0 = (((pl - lo.y) / GROUND_CELL_M).floor() as i64).max(0);
-        let y1 = (((ph - lo.y) / GROUND_CELL_M).ceil() as i64).min(dims.1 - 1);
-        let value = (2 + isect.id).min(u16::MAX as usize) as u16;
-        let mut xs = Vec::new();
-        for cy in y0..=y1 {
-            let y = lo.y + (cy as f64 + 0.5) * GROUND_CELL_M;
-            xs.clear();
-            for ring in &rings {
-                for l in ring.lines() {
-                    let (a, b) = (l.start, l.end);
-                    if (a.y <= y) != (b.y <= y) {
-                        xs.push(a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x));
-                    }
-                }
-            }
-            xs.sort_by(|a, b| a.total_cmp(b));
-            for pair in xs.chunks_exact(2) {
-                let x0 = (((pair[0] - lo.x) / GROUND_CELL_M - 0.5).ceil() as i64).max(0);
-                let x1 = (((pair[1] - lo.x) / GROUND_CELL_M - 0.5).floor() as i64).min(dims.0 - 1);
-                for cx in x0..=x1 {
-                    raster[(cy * dims.0 + cx) as usize] = value;
-                }
-            }
-        }
-    }
-    (lo, dims, raster)
 }
 
 /// A generated panorama with its exact depth and truth.

@@ -1,0 +1,70 @@
+//! Segmentation speed. Targets: label a 131 k-point cloud against all
+//! Helsinki polygons in <= 5 ms, a 5.5 M-point cloud in <= 200 ms. Measured
+//! per cloud with a long-lived `Segmenter` (ground estimation and
+//! labelling); building the map-wide indexes is measured on its own.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use wayglass::cloud::{cloud_from_panorama, CloudOptions};
+use wayglass::frame::LatLon;
+use wayglass::map::{Map, MapOptions};
+use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::segment::{SegmentOptions, Segmenter};
+
+fn bench(c: &mut Criterion) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("osm_samples/helsinki-center.osm.pbf");
+    let map = Map::load(&path, &MapOptions::default()).unwrap();
+    let scene = SynthScene::from_map(&map);
+    // On Aleksanterinkatu; bench/peers/run.sh makes the same cloud with the CLI.
+    let at = map.frame.to_enu(LatLon::new(60.16866, 24.94550));
+    let big = scene.render(
+        &map.frame,
+        at,
+        80.0,
+        &SynthOptions {
+            size: (3328, 1664),
+            ..SynthOptions::default()
+        },
+    );
+    // 512 x 256 samples (131 k rays, sky dropped) and every pixel (5.5 M
+    // rays) with a 200 m range so that few are dropped.
+    let small = cloud_from_panorama(
+        &big.panorama,
+        &map.frame,
+        &CloudOptions {
+            step: Some(6),
+            max_range_m: 200.0,
+        },
+    )
+    .unwrap();
+    let full = cloud_from_panorama(
+        &big.panorama,
+        &map.frame,
+        &CloudOptions {
+            step: Some(1),
+            max_range_m: 200.0,
+        },
+    )
+    .unwrap();
+    eprintln!("clouds: {} and {} points", small.len(), full.len());
+    let o = SegmentOptions::default();
+    let mut g = c.benchmark_group("segment");
+    g.sample_size(10);
+    // The map-wide indexes, built once per map (and tolerance).
+    g.bench_function("segmenter_new_helsinki", |b| {
+        b.iter(|| Segmenter::new(&map, &map.buildings, &o).unwrap())
+    });
+    let segmenter = Segmenter::new(&map, &map.buildings, &o).unwrap();
+    g.sample_size(50);
+    g.bench_function("segment_small_cloud", |b| {
+        b.iter(|| segmenter.segment(&small, None).unwrap())
+    });
+    g.sample_size(10);
+    g.bench_function("segment_full_cloud", |b| {
+        b.iter(|| segmenter.segment(&full, None).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
