@@ -28,7 +28,9 @@
 
 pub mod cloud;
 pub mod frame;
+pub mod guidance;
 pub mod map;
 pub mod panorama;
+pub mod pose;
 pub mod route;
 pub mod segment;

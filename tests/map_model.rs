@@ -405,7 +405,8 @@ fn helsinki_intersections_are_consolidated() {
     // dual carriageway there, 22 m between the carriageways, with
     // crossings and sidewalks around: consolidation leaves one place per
     // carriageway (a pedestrian crosses them one after the other), each
-    // with both streets among its four or five arms, not the dozen
+    // with both streets among its four to seven arms (the pedestrian part
+    // of Keskuskatu forks into footways there), not the dozen
     // junction nodes that are there.
     let both: Vec<_> = map
         .intersections
@@ -425,6 +426,6 @@ fn helsinki_intersections_are_consolidated() {
     let nodes: usize = both.iter().map(|i| i.osm_node_ids.len()).sum();
     assert!(nodes >= 12, "{nodes}");
     for i in &both {
-        assert!((4..=5).contains(&i.arms.len()));
+        assert!((4..=7).contains(&i.arms.len()), "{}", i.arms.len());
     }
 }

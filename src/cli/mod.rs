@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod map_cmd;
 mod pano_cmd;
+mod route_cmd;
 mod segment_cmd;
 
 /// Exit status for bad input (missing or malformed files, bad arguments).
@@ -39,6 +40,49 @@ enum Command {
     /// Generate synthetic street-view panoramas from the map.
     #[command(subcommand)]
     Pano(PanoCommand),
+    /// A walking route: computed from --from to a destination, or a given
+    /// route (GPX, GeoJSON, OSRM) matched onto the street graph.
+    Route {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        /// Start, LAT,LON.
+        #[arg(long)]
+        from: Option<wayglass::frame::LatLon>,
+        /// Destination building by name (case- and accent-insensitive).
+        #[arg(long)]
+        to: Option<String>,
+        /// Destination building by OSM id (w123, r456).
+        #[arg(long)]
+        to_id: Option<String>,
+        /// Destination position, LAT,LON.
+        #[arg(long)]
+        to_point: Option<wayglass::frame::LatLon>,
+        /// A given route: GPX track or route.
+        #[arg(long)]
+        gpx: Option<PathBuf>,
+        /// A given route: GeoJSON LineString.
+        #[arg(long)]
+        geojson: Option<PathBuf>,
+        /// A given route: an OSRM route response.
+        #[arg(long)]
+        osrm: Option<PathBuf>,
+        /// The route GeoJSON to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Guidance per pose: one JSON line per pose line.
+    Guide {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        /// The route (GeoJSON as `wayglass route` writes it, GPX or OSRM).
+        #[arg(long)]
+        route: PathBuf,
+        /// Poses as JSON Lines (default: stdin).
+        #[arg(long)]
+        poses: Option<PathBuf>,
+    },
     /// Label a point cloud with the map's building and intersection polygons.
     Segment(SegmentCli),
     /// Build the point cloud of a panorama folder, as PLY.
@@ -215,6 +259,30 @@ pub fn run() -> i32 {
             &synth.get(),
             &out,
         ),
+        Command::Route {
+            osm,
+            from,
+            to,
+            to_id,
+            to_point,
+            gpx,
+            geojson,
+            osrm,
+            out,
+        } => route_cmd::run_route(&route_cmd::RouteArgs {
+            osm,
+            from,
+            to,
+            to_id,
+            to_point,
+            gpx,
+            geojson,
+            osrm,
+            out,
+        }),
+        Command::Guide { osm, route, poses } => {
+            route_cmd::run_guide(&osm, &route, poses.as_deref())
+        }
         Command::Segment(s) => segment_cmd::run(&segment_cmd::SegmentArgs {
             osm: s.osm,
             cloud: s.cloud,

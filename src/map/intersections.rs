@@ -25,9 +25,10 @@
 //!    The other paths leaving a cluster are followed for
 //!    [`IntersectionOptions::arm_sample_m`] to get their direction; paths
 //!    that come back into the cluster (a crossing via a kerb node, a
-//!    sidewalk loop) are internal. Paths in nearly the same direction and
-//!    side by side (a road, its sidewalks, the carriageways of a dual
-//!    carriageway) are one arm.
+//!    sidewalk loop) are internal. Paths from different nodes within 25
+//!    degrees of each other and side by side (a road, its sidewalks, the
+//!    carriageways of a dual carriageway) are one arm; paths from one node
+//!    are a fork and stay apart unless within 12 degrees of each other.
 //! 4. A cluster with at least three arms is an intersection. A mid-block
 //!    crossing (a road, two sidewalks and the crossing footway) has only two
 //!    arms and is dropped, which removes most of the false junctions that
@@ -90,7 +91,7 @@ impl Default for IntersectionOptions {
             min_arm_length_m: 12.0,
             sidewalk_reach_m: 10.0,
             arm_sample_m: 15.0,
-            arm_merge_angle_deg: 30.0,
+            arm_merge_angle_deg: 25.0,
             arm_merge_offset_m: 20.0,
             kerb_radius_m: 3.0,
             max_trim_m: 30.0,
@@ -468,10 +469,19 @@ fn build_one(
     let n = exits.len();
     let mut group: Vec<usize> = (0..n).collect();
     let cos_max = options.arm_merge_angle_deg.to_radians().cos();
+    let cos_fork = 12f64.to_radians().cos();
     for i in 0..n {
         for j in i + 1..n {
             let (a, b) = (&exits[i], &exits[j]);
-            if a.dir.dot(b.dir) < cos_max {
+            // Paths from one node are a fork unless they leave within 12
+            // degrees of each other; paths from different nodes merge
+            // within 25 degrees when side by side.
+            let limit = if a.inside == b.inside {
+                cos_fork
+            } else {
+                cos_max
+            };
+            if a.dir.dot(b.dir) < limit {
                 continue;
             }
             let mean = (a.dir + b.dir).normalize();
