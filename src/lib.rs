@@ -26,11 +26,15 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod cloud;
 pub mod frame;
 pub mod guidance;
 pub mod map;
+pub mod overlay;
 pub mod panorama;
 pub mod pose;
+pub mod render;
 pub mod route;
 pub mod segment;
+pub mod session;

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod map_cmd;
 mod pano_cmd;
+mod render_cmd;
 mod route_cmd;
 mod segment_cmd;
 
@@ -83,6 +84,52 @@ enum Command {
         #[arg(long)]
         poses: Option<PathBuf>,
     },
+    /// Render one overlay frame per pose (PNG files and frames.jsonl).
+    Render {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        #[command(flatten)]
+        route: RouteCli,
+        /// Poses: JSON Lines, CSV, COLMAP images.txt or NVM (by file name).
+        #[arg(long)]
+        poses: PathBuf,
+        /// The model-to-map similarity (JSON) for COLMAP and NVM poses.
+        #[arg(long)]
+        model_transform: Option<PathBuf>,
+        /// Panorama folders (or folders of pano_* folders).
+        #[arg(long = "pano")]
+        panos: Vec<PathBuf>,
+        #[command(flatten)]
+        frame: FrameCli,
+        /// The folder to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Stream frames for JSON Lines poses on stdin: raw RGBA (or PNG) on stdout, one per pose line.
+    Stream {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        #[command(flatten)]
+        route: RouteCli,
+        /// Panorama folders (or folders of pano_* folders).
+        #[arg(long = "pano")]
+        panos: Vec<PathBuf>,
+        #[command(flatten)]
+        frame: FrameCli,
+        /// PNG frames instead of raw RGBA.
+        #[arg(long)]
+        png: bool,
+    },
+    /// The demo: central Helsinki from the railway station to Ateneum, offline.
+    Demo {
+        /// The folder to write.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+        #[command(flatten)]
+        frame: FrameCli,
+    },
     /// Label a point cloud with the map's building and intersection polygons.
     Segment(SegmentCli),
     /// Build the point cloud of a panorama folder, as PLY.
@@ -104,6 +151,64 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+#[derive(clap::Args)]
+struct FrameCli {
+    /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
+    #[arg(long, default_value = "moverio-bt300")]
+    display: String,
+    /// One frame per eye, this interpupillary distance apart (metres; 0.063 if no value).
+    #[arg(long, num_args = 0..=1, default_missing_value = "0.063")]
+    stereo: Option<f64>,
+    /// Background: transparent (see-through), black (additive), virtual or image:PATH.
+    #[arg(long, default_value = "transparent")]
+    background: String,
+    /// Layers to draw, comma-separated: arrow, contour, alarm, highlight, hud (or all).
+    #[arg(long, default_value = "all")]
+    layers: String,
+    /// Style file (TOML or JSON).
+    #[arg(long)]
+    style: Option<PathBuf>,
+    /// Adapter preference: gpu (a GPU if any, else the CPU's) or cpu.
+    #[arg(long, default_value = "gpu")]
+    adapter: String,
+}
+
+impl FrameCli {
+    fn get(&self) -> render_cmd::FrameArgs {
+        render_cmd::FrameArgs {
+            display: self.display.clone(),
+            stereo: self.stereo,
+            background: self.background.clone(),
+            layers: self.layers.clone(),
+            style: self.style.clone(),
+            adapter: self.adapter.clone(),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+struct RouteCli {
+    /// The route (GeoJSON as `wayglass route` writes it, GPX or OSRM).
+    #[arg(long, conflicts_with_all = ["from", "to"])]
+    route: Option<PathBuf>,
+    /// Start of a computed route, LAT,LON.
+    #[arg(long)]
+    from: Option<wayglass::frame::LatLon>,
+    /// Destination building of a computed route.
+    #[arg(long)]
+    to: Option<String>,
+}
+
+impl RouteCli {
+    fn get(&self) -> render_cmd::RouteSource {
+        render_cmd::RouteSource {
+            route: self.route.clone(),
+            from: self.from,
+            to: self.to.clone(),
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -283,6 +388,40 @@ pub fn run() -> i32 {
         Command::Guide { osm, route, poses } => {
             route_cmd::run_guide(&osm, &route, poses.as_deref())
         }
+        Command::Render {
+            osm,
+            route,
+            poses,
+            model_transform,
+            panos,
+            frame,
+            out,
+        } => render_cmd::run_render(&render_cmd::RenderArgs {
+            osm,
+            route: route.get(),
+            poses,
+            model_transform,
+            panos,
+            frame: frame.get(),
+            out,
+        }),
+        Command::Stream {
+            osm,
+            route,
+            panos,
+            frame,
+            png,
+        } => render_cmd::run_stream(&render_cmd::StreamArgs {
+            osm,
+            route: route.get(),
+            panos,
+            frame: frame.get(),
+            png,
+        }),
+        Command::Demo { out, frame } => render_cmd::run_demo(&render_cmd::DemoArgs {
+            out,
+            frame: frame.get(),
+        }),
         Command::Segment(s) => segment_cmd::run(&segment_cmd::SegmentArgs {
             osm: s.osm,
             cloud: s.cloud,

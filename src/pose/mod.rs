@@ -23,6 +23,8 @@
 //! quaternion `q_world_from_camera: [w, x, y, z]`; optional `accuracy_m`
 //! and `heading_accuracy_deg`.
 
+pub mod adapters;
+
 use glam::{DMat3, DQuat, DVec2, DVec3};
 
 use crate::frame::{bearing_deg, LatLon, LocalFrame};

@@ -1,0 +1,51 @@
+// Triangles in the world with a colour per vertex: extruded buildings
+// (occluders, the virtual view's fallback, the destination highlight), the
+// turn arrow lying on the ground, the intersection contour.
+
+// Keep in sync with FrameUniform in src/render/mod.rs.
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    viewport_px: vec2<f32>,
+    focal_px: f32,
+    point_scale: f32,
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+
+// Keep in sync with MeshVertex in src/render/mesh.rs.
+struct MeshIn {
+    @location(0) pos: vec3<f32>,
+    @location(1) colour: vec4<f32>,
+};
+
+struct VsOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) colour: vec4<f32>,
+};
+
+fn transform(v: MeshIn) -> VsOut {
+    var out: VsOut;
+    out.clip = frame.clip_from_world * vec4<f32>(v.pos, 1.0);
+    out.colour = v.colour;
+    return out;
+}
+
+@vertex
+fn vs_main(v: MeshIn) -> VsOut {
+    return transform(v);
+}
+
+@fragment
+fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
+    // Premultiplied alpha.
+    return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
+}
+
+// The same, pushed 0.5% farther in depth: fallback geometry (the virtual
+// view's extruded buildings) that the cloud's own points win ties against.
+@vertex
+fn vs_behind(v: MeshIn) -> VsOut {
+    var out = transform(v);
+    out.clip = vec4<f32>(out.clip.xy, out.clip.z * 0.995, out.clip.w);
+    return out;
+}

@@ -1,0 +1,499 @@
+//! `wayglass render`, `wayglass stream` and `wayglass demo`.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use wayglass::camera::DisplayProfile;
+use wayglass::cloud::CloudOptions;
+use wayglass::frame::LatLon;
+use wayglass::map::Map;
+use wayglass::overlay::{Background, Layers, Style};
+use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
+use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::pose::adapters::{read_poses, ModelTransform, PoseFormat, PoseLine};
+use wayglass::pose::{read_pose_line, Pose};
+use wayglass::render::AdapterPreference;
+use wayglass::route::io::read_route_file;
+use wayglass::route::Route;
+use wayglass::segment::{SegmentOptions, Segmenter};
+use wayglass::session::{
+    prepare_panorama, prepare_synthetic, synth_along_route, Frame, PreparedPano, Session,
+    SessionConfig,
+};
+
+use super::map_cmd::load_map;
+use super::route_cmd::make_route;
+use super::{write_output, Internal};
+
+/// The options `render`, `stream` and `demo` share.
+pub struct FrameArgs {
+    pub display: String,
+    pub stereo: Option<f64>,
+    pub background: String,
+    pub layers: String,
+    pub style: Option<PathBuf>,
+    pub adapter: String,
+}
+
+/// Where a route comes from.
+pub struct RouteSource {
+    pub route: Option<PathBuf>,
+    pub from: Option<LatLon>,
+    pub to: Option<String>,
+}
+
+pub fn load_style(path: Option<&Path>) -> Result<Style> {
+    match path {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            Style::parse(&text).with_context(|| p.display().to_string())
+        }
+        None => Ok(Style::default()),
+    }
+}
+
+pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
+    let display: DisplayProfile = a.display.parse()?;
+    let layers: Layers = a.layers.parse().map_err(anyhow::Error::msg)?;
+    let background = match a.background.as_str() {
+        "transparent" => Background::Transparent,
+        "black" => Background::Black,
+        "virtual" => Background::Virtual,
+        s => match s.strip_prefix("image:") {
+            Some(path) => {
+                let img = image::open(path)
+                    .with_context(|| format!("cannot read the background image {path}"))?;
+                Background::Image(Arc::new(img.to_rgba8()))
+            }
+            None => {
+                bail!("unknown background {s:?}: use transparent, black, virtual or image:PATH")
+            }
+        },
+    };
+    if let Some(ipd) = a.stereo {
+        if !(ipd.is_finite() && (0.0..=0.2).contains(&ipd)) {
+            bail!("--stereo {ipd} m is not an interpupillary distance (0 to 0.2 m)");
+        }
+    }
+    let adapter = match a.adapter.as_str() {
+        "gpu" => AdapterPreference::Gpu,
+        "cpu" => AdapterPreference::Cpu,
+        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
+    };
+    Ok(SessionConfig {
+        display,
+        stereo_ipd_m: a.stereo,
+        background,
+        layers,
+        adapter,
+        style: load_style(a.style.as_deref())?,
+        ..SessionConfig::default()
+    })
+}
+
+pub fn load_route(map: &Map, src: &RouteSource) -> Result<Route> {
+    match (&src.route, &src.from, &src.to) {
+        (Some(f), None, None) => Ok(read_route_file(f, map)?),
+        (None, Some(_), Some(to)) => make_route(map, src.from, Some(to), None, None),
+        _ => bail!("give the route as --route FILE, or as --from LAT,LON --to NAME"),
+    }
+}
+
+/// Panorama folders: each given folder, or its `pano_*` subfolders.
+fn pano_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for d in dirs {
+        if d.join("pano.json").exists() {
+            out.push(d.clone());
+            continue;
+        }
+        if !d.is_dir() {
+            bail!("{}: no such panorama folder", d.display());
+        }
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
+            .with_context(|| format!("cannot read {}", d.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join("pano.json").exists())
+            .collect();
+        subs.sort();
+        if subs.is_empty() {
+            bail!(
+                "{}: neither a panorama folder (no pano.json) nor a folder of them",
+                d.display()
+            );
+        }
+        out.extend(subs);
+    }
+    Ok(out)
+}
+
+pub fn load_panos(map: &Map, dirs: &[PathBuf]) -> Result<Vec<PreparedPano>> {
+    let dirs = pano_dirs(dirs)?;
+    if dirs.is_empty() {
+        return Ok(Vec::new());
+    }
+    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
+    let mut out = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        let loaded = read_pano_folder(&d, DepthChoice::Auto)?;
+        if let Some([lat, lon]) = loaded.meta.map_origin {
+            let o = map.frame.origin();
+            if (lat - o.lat).abs() > 1e-9 || (lon - o.lon).abs() > 1e-9 {
+                eprintln!(
+                    "wayglass: warning: {} was made for a map with origin {lat},{lon}; placing it by its own lat/lon",
+                    d.display()
+                );
+            }
+        }
+        let p = prepare_panorama(&loaded.panorama, map, &segmenter, &CloudOptions::default())
+            .with_context(|| d.display().to_string())?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let t = match transform {
+        Some(p) => Some(
+            ModelTransform::from_json(
+                &std::fs::read_to_string(p)
+                    .with_context(|| format!("cannot read {}", p.display()))?,
+            )
+            .with_context(|| p.display().to_string())?,
+        ),
+        None => None,
+    };
+    read_poses(&text, PoseFormat::of_path(path), &map.frame, t.as_ref())
+        .with_context(|| path.display().to_string())
+}
+
+fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Value {
+    let ll = map.frame.to_latlon(pose.pos_enu());
+    serde_json::json!({
+        "frame": index,
+        "t": pose.t,
+        "state": f.guidance.state.name(),
+        "layers_drawn": f.layers_drawn,
+        "instruction": f.instruction,
+        "pano": f.pano,
+        "lat": ll.lat,
+        "lon": ll.lon,
+        "heading_deg": pose.heading_deg(),
+        "progress_m": f.guidance.progress_m,
+        "next_turn_distance_m": f.guidance.next_turn.as_ref().map(|t| t.distance_m),
+        "mouth_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.mouth_relative_deg),
+    })
+}
+
+fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {
+    let mut names = Vec::new();
+    for (eye, img) in &f.images {
+        let name = match eye {
+            wayglass::camera::Eye::Mono => format!("frame_{index:06}.png"),
+            wayglass::camera::Eye::Left => format!("frame_{index:06}_left.png"),
+            wayglass::camera::Eye::Right => format!("frame_{index:06}_right.png"),
+        };
+        img.save(dir.join(&name))
+            .map_err(|e| Internal(format!("cannot write {}: {e}", dir.join(&name).display())))?;
+        names.push(name);
+    }
+    Ok(names)
+}
+
+pub struct RenderArgs {
+    pub osm: PathBuf,
+    pub route: RouteSource,
+    pub poses: PathBuf,
+    pub model_transform: Option<PathBuf>,
+    pub panos: Vec<PathBuf>,
+    pub frame: FrameArgs,
+    pub out: PathBuf,
+}
+
+pub fn run_render(a: &RenderArgs) -> Result<()> {
+    let config = session_config(&a.frame)?;
+    let (map, _) = load_map(&a.osm)?;
+    let route = load_route(&map, &a.route)?;
+    let poses = read_pose_input(&a.poses, &map, a.model_transform.as_deref())?;
+    if poses.is_empty() {
+        bail!("{}: no poses", a.poses.display());
+    }
+    let panos = load_panos(&map, &a.panos)?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
+    let mut session = Session::new(&map, &route, &panos, config)?;
+    eprintln!("wayglass: rendering on {}", session.adapter());
+    let bar = indicatif::ProgressBar::new(poses.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} frames ({per_sec}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut lines = String::new();
+    let mut written = 0;
+    for (index, (line, pose)) in poses.iter().enumerate() {
+        bar.inc(1);
+        let pose = match pose {
+            Ok(p) => p,
+            Err(e) => {
+                bar.suspend(|| {
+                    eprintln!(
+                        "wayglass: warning: {}:{line}: skipped: {e}",
+                        a.poses.display()
+                    )
+                });
+                lines.push_str(&format!(
+                    "{}\n",
+                    serde_json::json!({"frame": index, "line": line, "skipped": e})
+                ));
+                continue;
+            }
+        };
+        match session.frame(pose) {
+            Ok(f) => {
+                let mut v = frame_line(index, pose, &f, &map);
+                v["files"] = serde_json::json!(save_frame(&a.out, index, &f)?);
+                lines.push_str(&format!("{v}\n"));
+                written += 1;
+            }
+            Err(wayglass::session::FrameError::Render(e)) => {
+                return Err(Internal(e.to_string()).into())
+            }
+            Err(e) => {
+                bar.suspend(|| {
+                    eprintln!(
+                        "wayglass: warning: {}:{line}: skipped: {e}",
+                        a.poses.display()
+                    )
+                });
+                lines.push_str(&format!("{}\n", serde_json::json!({"frame": index, "line": line, "t": pose.t, "skipped": e.to_string()})));
+            }
+        }
+    }
+    bar.finish_and_clear();
+    write_output(&a.out.join("frames.jsonl"), lines.as_bytes())?;
+    eprintln!(
+        "wrote {written} of {} frames to {}",
+        poses.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
+pub struct StreamArgs {
+    pub osm: PathBuf,
+    pub route: RouteSource,
+    pub panos: Vec<PathBuf>,
+    pub frame: FrameArgs,
+    pub png: bool,
+}
+
+pub fn run_stream(a: &StreamArgs) -> Result<()> {
+    let config = session_config(&a.frame)?;
+    let (w, h) = {
+        let k = config.display.intrinsics();
+        (k.width, k.height)
+    };
+    let eyes = if config.stereo_ipd_m.is_some() { 2 } else { 1 };
+    let (map, _) = load_map(&a.osm)?;
+    let route = load_route(&map, &a.route)?;
+    let panos = load_panos(&map, &a.panos)?;
+    let mut session = Session::new(&map, &route, &panos, config)?;
+    eprintln!(
+        "wayglass: streaming {w} x {h} {} frames ({} per pose) on {}",
+        if a.png { "PNG" } else { "RGBA" },
+        eyes,
+        session.adapter()
+    );
+    let stdin = std::io::stdin();
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let blank = image::RgbaImage::new(w, h);
+    for (i, line) in stdin.lock().lines().enumerate() {
+        let line = line.context("cannot read stdin")?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let images: Vec<image::RgbaImage> = match read_pose_line(&line, &map.frame)
+            .map_err(|e| e.to_string())
+            .and_then(|p| session.frame(&p).map_err(|e| e.to_string()))
+        {
+            Ok(f) => f.images.into_iter().map(|(_, img)| img).collect(),
+            Err(e) => {
+                // One frame per pose line, always: a transparent one.
+                eprintln!(
+                    "wayglass: warning: stdin:{}: {e}; sent a blank frame",
+                    i + 1
+                );
+                vec![blank.clone(); eyes]
+            }
+        };
+        for img in images {
+            if a.png {
+                let mut png = Vec::new();
+                img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+                    .map_err(|e| Internal(e.to_string()))?;
+                out.write_all(&png).map_err(|e| Internal(e.to_string()))?;
+            } else {
+                out.write_all(img.as_raw())
+                    .map_err(|e| Internal(e.to_string()))?;
+            }
+        }
+        out.flush().map_err(|e| Internal(e.to_string()))?;
+    }
+    Ok(())
+}
+
+/// The demo walk: along the route every 3 m, looking along it, with a
+/// look-around (heading swept from 100 degrees left to 100 degrees right)
+/// 10 m before the first turn.
+pub fn demo_poses(route: &Route) -> Vec<Pose> {
+    let mut poses = Vec::new();
+    let mut t = 0.0;
+    let first_turn = route.turns.first().map(|t| t.distance_m - 10.0);
+    let mut s = 0.0;
+    let mut looked = false;
+    while s <= route.length_m() {
+        let p = route.point_at(s);
+        let h = route.bearing_at(s);
+        poses.push(Pose::from_angles(t, p, 1.6, h, -4.0, 0.0));
+        t += 1.0;
+        if let Some(ft) = first_turn {
+            if !looked && s >= ft {
+                looked = true;
+                for k in 0..=10 {
+                    let dh = -100.0 + 20.0 * k as f64;
+                    poses.push(Pose::from_angles(t, p, 1.6, h + dh, -4.0, 0.0));
+                    t += 0.5;
+                }
+            }
+        }
+        s += 3.0;
+    }
+    poses
+}
+
+pub struct DemoArgs {
+    pub out: PathBuf,
+    pub frame: FrameArgs,
+}
+
+pub const DEMO_FROM: LatLon = LatLon::new(60.17100, 24.94210);
+pub const DEMO_TO: &str = "Ateneum";
+
+pub fn run_demo(a: &DemoArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let mut config = session_config(&a.frame)?;
+    let osm = Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf");
+    let osm = if osm.exists() {
+        osm
+    } else {
+        PathBuf::from("osm_samples/helsinki-center.osm.pbf")
+    };
+    let (map, _) = load_map(&osm)?;
+    let route = make_route(&map, Some(DEMO_FROM), Some(DEMO_TO), None, None)?;
+    eprintln!(
+        "demo: {:.0} m from the station ({DEMO_FROM}) to {DEMO_TO}, {} turns",
+        route.length_m(),
+        route.turns.len()
+    );
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
+    // Synthetic street view every 12 m along the route.
+    let scene = SynthScene::from_map(&map);
+    let synth = synth_along_route(&map, &scene, &route, 12.0, &SynthOptions::default());
+    let panos = prepare_synthetic(&map, &synth, &CloudOptions::default())?;
+    eprintln!(
+        "demo: {} synthetic panoramas ({:.1} s)",
+        panos.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    let poses = demo_poses(&route);
+    let mut sheet_tiles: Vec<(String, image::RgbaImage)> = Vec::new();
+    let backgrounds = [
+        ("see-through", Background::Transparent),
+        ("virtual", Background::Virtual),
+    ];
+    let mut renderer = None;
+    for (mode, bg) in backgrounds {
+        config.background = bg;
+        let mut session = match renderer.take() {
+            Some(r) => Session::with_renderer(&map, &route, &panos, config.clone(), r),
+            None => Session::new(&map, &route, &panos, config.clone())?,
+        };
+        if mode == "see-through" {
+            eprintln!("demo: rendering on {}", session.adapter());
+        }
+        let dir = a.out.join(mode);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Internal(format!("cannot create {}: {e}", dir.display())))?;
+        let mut lines = String::new();
+        let pick = |i: usize| i % 6 == 0;
+        for (i, pose) in poses.iter().enumerate() {
+            let f = session.frame(pose)?;
+            let mut v = frame_line(i, pose, &f, &map);
+            v["files"] = serde_json::json!(save_frame(&dir, i, &f)?);
+            lines.push_str(&format!("{v}\n"));
+            let interesting =
+                f.layers_drawn.contains(&"alarm") || f.layers_drawn.contains(&"highlight");
+            if pick(i) || (interesting && i % 3 == 0) {
+                sheet_tiles.push((
+                    format!("{mode} #{i} {}", f.guidance.state.name()),
+                    f.images[0].1.clone(),
+                ));
+            }
+        }
+        write_output(&dir.join("frames.jsonl"), lines.as_bytes())?;
+        renderer = Some(session.into_renderer());
+    }
+    let sheet = contact_sheet(&sheet_tiles, 6, 320);
+    sheet
+        .save(a.out.join("contact_sheet.png"))
+        .map_err(|e| Internal(format!("cannot write the contact sheet: {e}")))?;
+    eprintln!(
+        "demo: {} poses x 2 modes, contact sheet {} in {:.1} s",
+        poses.len(),
+        a.out.join("contact_sheet.png").display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Tiles on a neutral grey (so that see-through frames show), in rows of
+/// `cols`, each `tile_w` wide.
+pub fn contact_sheet(
+    tiles: &[(String, image::RgbaImage)],
+    cols: usize,
+    tile_w: u32,
+) -> image::RgbaImage {
+    let Some((_, first)) = tiles.first() else {
+        return image::RgbaImage::new(1, 1);
+    };
+    let tile_h = (tile_w as f64 * first.height() as f64 / first.width() as f64).round() as u32;
+    let rows = tiles.len().div_ceil(cols);
+    let mut sheet = image::RgbaImage::from_pixel(
+        cols as u32 * tile_w,
+        rows as u32 * tile_h,
+        image::Rgba([72, 76, 82, 255]),
+    );
+    for (k, (_, img)) in tiles.iter().enumerate() {
+        let small =
+            image::imageops::resize(img, tile_w, tile_h, image::imageops::FilterType::Triangle);
+        let (x, y) = (
+            (k % cols) as i64 * tile_w as i64,
+            (k / cols) as i64 * tile_h as i64,
+        );
+        let mut under =
+            image::RgbaImage::from_pixel(tile_w, tile_h, image::Rgba([72, 76, 82, 255]));
+        image::imageops::overlay(&mut under, &small, 0, 0);
+        image::imageops::replace(&mut sheet, &under, x, y);
+    }
+    sheet
+}

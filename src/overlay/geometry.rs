@@ -1,0 +1,236 @@
+//! Geometry of the overlays: extruded footprints, ribbons on the ground,
+//! the turn arrow's outline.
+
+use geo::MultiPolygon;
+use glam::{DVec2, DVec3};
+
+use crate::render::MeshVertex;
+
+/// A colour as bytes.
+pub fn c8(c: [f32; 4]) -> [u8; 4] {
+    crate::render::rgba8(c)
+}
+
+/// Appends the walls and the roof of a footprint extruded from `z0` to
+/// `z1`; walls shaded by their orientation when `shade` is set.
+pub fn extrude(
+    footprint: &MultiPolygon<f64>,
+    z0: f64,
+    z1: f64,
+    colour: [f32; 4],
+    shade: bool,
+    vertices: &mut Vec<MeshVertex>,
+    indices: &mut Vec<u32>,
+) {
+    let sun = DVec3::new(-0.3, -0.55, 0.78).normalize();
+    for poly in &footprint.0 {
+        for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+            for l in ring.lines() {
+                let (a, b) = (
+                    DVec2::new(l.start.x, l.start.y),
+                    DVec2::new(l.end.x, l.end.y),
+                );
+                let d = b - a;
+                if d.length() < 1e-6 {
+                    continue;
+                }
+                let n = DVec2::new(d.y, -d.x).normalize();
+                let f = if shade {
+                    0.6 + 0.4 * DVec3::new(n.x, n.y, 0.0).dot(sun).max(0.0) as f32
+                } else {
+                    1.0
+                };
+                let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
+                let base = vertices.len() as u32;
+                for (p, z) in [(a, z0), (b, z0), (b, z1), (a, z1)] {
+                    vertices.push(MeshVertex {
+                        pos: [p.x as f32, p.y as f32, z as f32],
+                        colour: c,
+                    });
+                }
+                indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            }
+        }
+        // The roof: earcut over the exterior and holes.
+        let mut flat: Vec<f64> = Vec::new();
+        let mut holes: Vec<usize> = Vec::new();
+        for (k, ring) in std::iter::once(poly.exterior())
+            .chain(poly.interiors())
+            .enumerate()
+        {
+            if k > 0 {
+                holes.push(flat.len() / 2);
+            }
+            let pts = &ring.0;
+            let n = if pts.len() > 1 && pts.first() == pts.last() {
+                pts.len() - 1
+            } else {
+                pts.len()
+            };
+            for c in &pts[..n] {
+                flat.push(c.x);
+                flat.push(c.y);
+            }
+        }
+        if let Ok(tris) = earcutr::earcut(&flat, &holes, 2) {
+            let base = vertices.len() as u32;
+            let f = if shade { 0.85 } else { 1.0 };
+            let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
+            for p in flat.chunks_exact(2) {
+                vertices.push(MeshVertex {
+                    pos: [p[0] as f32, p[1] as f32, z1 as f32],
+                    colour: c,
+                });
+            }
+            indices.extend(tris.iter().map(|&i| base + i as u32));
+        }
+    }
+}
+
+/// Appends a ribbon of `width_m` along a polyline (ENU, with heights),
+/// mitred at the joints; closed rings when `closed`.
+pub fn ribbon(
+    points: &[DVec3],
+    width_m: f64,
+    colour: [u8; 4],
+    closed: bool,
+    vertices: &mut Vec<MeshVertex>,
+    indices: &mut Vec<u32>,
+) {
+    let n = points.len();
+    if n < 2 {
+        return;
+    }
+    let half = 0.5 * width_m;
+    let dir = |i: usize, j: usize| {
+        let d = points[j] - points[i];
+        DVec2::new(d.x, d.y).try_normalize().unwrap_or(DVec2::X)
+    };
+    let base = vertices.len() as u32;
+    for (i, &p) in points.iter().enumerate() {
+        let (prev, next) = if closed {
+            ((i + n - 1) % n, (i + 1) % n)
+        } else {
+            (i.saturating_sub(1), (i + 1).min(n - 1))
+        };
+        let d_in = if i == 0 && !closed {
+            dir(0, 1)
+        } else {
+            dir(prev, i)
+        };
+        let d_out = if i == n - 1 && !closed {
+            dir(n - 2, n - 1)
+        } else {
+            dir(i, next)
+        };
+        let t = (d_in + d_out).try_normalize().unwrap_or(d_out);
+        let normal = DVec2::new(-t.y, t.x);
+        // Mitre length, capped at sharp joints.
+        let cos = normal.dot(DVec2::new(-d_out.y, d_out.x)).abs().max(0.35);
+        let off = normal * (half / cos);
+        for s in [1.0, -1.0] {
+            vertices.push(MeshVertex {
+                pos: [
+                    (p.x + off.x * s) as f32,
+                    (p.y + off.y * s) as f32,
+                    p.z as f32,
+                ],
+                colour,
+            });
+        }
+    }
+    let segs = if closed { n } else { n - 1 };
+    for i in 0..segs {
+        let a = base + 2 * i as u32;
+        let b = base + 2 * ((i + 1) % n) as u32;
+        indices.extend_from_slice(&[a, a + 1, b + 1, a, b + 1, b]);
+    }
+}
+
+/// The outline of a turn arrow: a shaft along `path` (ENU, ground
+/// heights) of `width_m`, ending in a head whose tip is the path's last
+/// point. Returns the left and right sides of the shaft and the head's
+/// triangle.
+pub fn arrow_shape(path: &[DVec3], width_m: f64) -> Option<(Vec<DVec3>, [DVec3; 3])> {
+    if path.len() < 2 {
+        return None;
+    }
+    let head_len = 1.6 * width_m;
+    // Walk back from the tip by the head's length.
+    let mut pts: Vec<DVec3> = path.to_vec();
+    let tip = *pts.last()?;
+    let mut remain = head_len;
+    let mut base = tip;
+    while pts.len() >= 2 {
+        let a = pts[pts.len() - 2];
+        let b = pts[pts.len() - 1];
+        let seg = (b - a).truncate().length();
+        if seg >= remain {
+            base = b + (a - b) * (remain / seg.max(1e-9));
+            pts.pop();
+            pts.push(base);
+            break;
+        }
+        remain -= seg;
+        pts.pop();
+        if pts.len() < 2 {
+            return None;
+        }
+    }
+    let d = (tip - base).truncate().try_normalize()?;
+    let n = DVec2::new(-d.y, d.x) * width_m;
+    let head = [
+        base + DVec3::new(n.x, n.y, 0.0),
+        tip,
+        base - DVec3::new(n.x, n.y, 0.0),
+    ];
+    Some((pts, head))
+}
+
+/// A quadratic Bezier curve sampled at `n + 1` points.
+pub fn bezier(a: DVec3, c: DVec3, b: DVec3, n: usize) -> Vec<DVec3> {
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            a * (1.0 - t) * (1.0 - t) + c * 2.0 * t * (1.0 - t) + b * t * t
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extrusion_counts() {
+        let fp = MultiPolygon::new(vec![geo::Polygon::new(
+            geo::LineString::from(vec![
+                (0.0, 0.0),
+                (10.0, 0.0),
+                (10.0, 5.0),
+                (0.0, 5.0),
+                (0.0, 0.0),
+            ]),
+            vec![],
+        )]);
+        let (mut v, mut i) = (Vec::new(), Vec::new());
+        extrude(&fp, 0.0, 12.0, [1.0; 4], true, &mut v, &mut i);
+        // Four walls of two triangles, a roof of two.
+        assert_eq!(i.len(), (4 * 2 + 2) * 3);
+        assert!(v.iter().any(|p| p.pos[2] == 12.0));
+    }
+
+    #[test]
+    fn arrow_tip_is_the_path_end() {
+        let path = [
+            DVec3::ZERO,
+            DVec3::new(0.0, 10.0, 0.0),
+            DVec3::new(10.0, 10.0, 0.0),
+        ];
+        let (shaft, head) = arrow_shape(&path, 2.0).unwrap();
+        assert_eq!(head[1], DVec3::new(10.0, 10.0, 0.0));
+        // The shaft ends where the head begins, 3.2 m before the tip.
+        assert!((shaft.last().unwrap().x - 6.8).abs() < 1e-9);
+        assert!((head[0] - head[2]).length() - 4.0 < 1e-9);
+    }
+}

@@ -1,0 +1,256 @@
+//! The style: every colour, alpha, size, font and threshold of the
+//! overlays, in one file that `render`, `stream`, `demo` and the viewer
+//! read (TOML or JSON; every field optional, defaults below).
+//!
+//! The defaults are for optical see-through displays, which add light:
+//! bright, saturated colours, no dark fills (black is transparent there).
+
+use serde::{Deserialize, Serialize};
+
+use crate::guidance::GuidanceOptions;
+use crate::render::text::Weight;
+
+/// A colour as straight RGBA, 0..1.
+pub type Rgba = [f32; 4];
+
+/// The turn arrow.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ArrowStyle {
+    /// Fill colour.
+    pub colour: Rgba,
+    /// Outline colour.
+    pub outline: Rgba,
+    /// Shaft width as a fraction of the outgoing street's width ...
+    pub width_fraction: f64,
+    /// ... clamped to this range, metres.
+    pub min_width_m: f64,
+    /// See `min_width_m`.
+    pub max_width_m: f64,
+    /// Height above the ground estimate, metres (never z-fights).
+    pub lift_m: f64,
+    /// Draw a small "straight on" chevron on straight stretches.
+    pub straight_chevron: bool,
+}
+
+impl Default for ArrowStyle {
+    fn default() -> Self {
+        Self {
+            colour: [0.0, 0.9, 1.0, 0.85],
+            outline: [1.0, 1.0, 1.0, 0.95],
+            width_fraction: 0.3,
+            min_width_m: 1.2,
+            max_width_m: 3.5,
+            lift_m: 0.06,
+            straight_chevron: false,
+        }
+    }
+}
+
+/// The intersection contour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ContourStyle {
+    /// Line colour.
+    pub colour: Rgba,
+    /// Line width, metres.
+    pub width_m: f64,
+}
+
+impl Default for ContourStyle {
+    fn default() -> Self {
+        Self {
+            colour: [1.0, 0.85, 0.2, 0.7],
+            width_m: 0.18,
+        }
+    }
+}
+
+/// The off-view alarm arrow.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AlarmStyle {
+    /// Fill colour.
+    pub colour: Rgba,
+    /// Size as a fraction of the frame's height.
+    pub size_fraction: f32,
+    /// Degrees inside the field of view's edge at which the arrow goes
+    /// (hysteresis: it comes back at the edge itself).
+    pub hysteresis_deg: f64,
+}
+
+impl Default for AlarmStyle {
+    fn default() -> Self {
+        Self {
+            colour: [1.0, 0.35, 0.2, 0.95],
+            size_fraction: 0.22,
+            hysteresis_deg: 2.0,
+        }
+    }
+}
+
+/// The destination highlight and its legend.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HighlightStyle {
+    /// Fill colour (its alpha is the fill's).
+    pub colour: Rgba,
+    /// Outline colour.
+    pub outline: Rgba,
+    /// Shown within this distance of the destination, metres.
+    pub max_distance_m: f64,
+}
+
+impl Default for HighlightStyle {
+    fn default() -> Self {
+        Self {
+            colour: [1.0, 0.2, 0.85, 0.45],
+            outline: [1.0, 0.55, 0.95, 1.0],
+            max_distance_m: 150.0,
+        }
+    }
+}
+
+/// The HUD's text and the legend's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HudStyle {
+    /// Text colour.
+    pub colour: Rgba,
+    /// Text size as a fraction of the frame's height.
+    pub size_fraction: f32,
+    /// Weight.
+    pub weight: Weight,
+    /// A faint backing behind the text (for previews; keep alpha 0 on
+    /// see-through displays).
+    pub backing: Rgba,
+    /// Use the system's fonts too (after the shipped ones). Off: frames are
+    /// the same on every machine.
+    pub system_fonts: bool,
+}
+
+impl Default for HudStyle {
+    fn default() -> Self {
+        Self {
+            colour: [1.0, 1.0, 1.0, 1.0],
+            size_fraction: 0.055,
+            weight: Weight::Bold,
+            backing: [0.0, 0.0, 0.0, 0.0],
+            system_fonts: false,
+        }
+    }
+}
+
+/// Every look and threshold of the overlays.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Style {
+    /// The turn arrow.
+    pub arrow: ArrowStyle,
+    /// The intersection contour.
+    pub contour: ContourStyle,
+    /// The alarm arrow.
+    pub alarm: AlarmStyle,
+    /// The destination highlight.
+    pub highlight: HighlightStyle,
+    /// The HUD.
+    pub hud: HudStyle,
+    /// Guidance thresholds.
+    pub guidance: GuidanceOptions,
+}
+
+/// What is wrong with a style file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StyleError {
+    /// Not valid TOML or JSON for a style.
+    #[error("bad style: {0}")]
+    Parse(String),
+    /// A value out of range.
+    #[error("bad style: {0}")]
+    Range(String),
+}
+
+impl Style {
+    /// Parses a style from TOML or JSON (JSON if it starts with `{`).
+    pub fn parse(text: &str) -> Result<Self, StyleError> {
+        let s: Style = if text.trim_start().starts_with('{') {
+            serde_json::from_str(text).map_err(|e| StyleError::Parse(e.to_string()))?
+        } else {
+            toml::from_str(text).map_err(|e| StyleError::Parse(e.to_string()))?
+        };
+        s.check()?;
+        Ok(s)
+    }
+
+    /// The style as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_default()
+    }
+
+    fn check(&self) -> Result<(), StyleError> {
+        let colours = [
+            ("arrow.colour", self.arrow.colour),
+            ("arrow.outline", self.arrow.outline),
+            ("contour.colour", self.contour.colour),
+            ("alarm.colour", self.alarm.colour),
+            ("highlight.colour", self.highlight.colour),
+            ("highlight.outline", self.highlight.outline),
+            ("hud.colour", self.hud.colour),
+            ("hud.backing", self.hud.backing),
+        ];
+        for (name, c) in colours {
+            if c.iter().any(|v| !(0.0..=1.0).contains(v)) {
+                return Err(StyleError::Range(format!(
+                    "{name} {c:?} has a component outside 0..=1"
+                )));
+            }
+        }
+        let positive = [
+            ("arrow.width_fraction", self.arrow.width_fraction),
+            ("arrow.min_width_m", self.arrow.min_width_m),
+            ("arrow.max_width_m", self.arrow.max_width_m),
+            ("contour.width_m", self.contour.width_m),
+            ("alarm.size_fraction", self.alarm.size_fraction as f64),
+            ("hud.size_fraction", self.hud.size_fraction as f64),
+            ("highlight.max_distance_m", self.highlight.max_distance_m),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(StyleError::Range(format!("{name} {v} is not positive")));
+            }
+        }
+        if self.arrow.min_width_m > self.arrow.max_width_m {
+            return Err(StyleError::Range(
+                "arrow.min_width_m exceeds arrow.max_width_m".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trips_and_partial_files() {
+        let s = Style::default();
+        assert_eq!(Style::parse(&s.to_toml()).unwrap(), s);
+        let json = serde_json::to_string(&s).unwrap();
+        assert_eq!(Style::parse(&json).unwrap(), s);
+        let p = Style::parse("[highlight]\ncolour = [0.0, 1.0, 0.0, 0.5]\n").unwrap();
+        assert_eq!(p.highlight.colour, [0.0, 1.0, 0.0, 0.5]);
+        assert_eq!(p.arrow, ArrowStyle::default());
+    }
+
+    #[test]
+    fn bad_styles() {
+        assert!(Style::parse("[arrow]\ncolour = [2.0, 0, 0, 1]\n")
+            .unwrap_err()
+            .to_string()
+            .contains("arrow.colour"));
+        assert!(Style::parse("[arrow]\nbogus = 1\n").is_err());
+        assert!(Style::parse("[contour]\nwidth_m = -1\n").is_err());
+        assert!(Style::parse("{ not json").is_err());
+    }
+}

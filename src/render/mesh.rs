@@ -1,0 +1,150 @@
+//! The mesh pipeline (`shaders/mesh.wgsl`): world triangles with a colour
+//! per vertex.
+
+use super::{FrameResources, Targets};
+
+/// One vertex: keep in sync with `MeshIn` in `shaders/mesh.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct MeshVertex {
+    /// Position, ENU metres.
+    pub pos: [f32; 3],
+    /// Colour, straight RGBA.
+    pub colour: [u8; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<MeshVertex>() == 16);
+
+/// How a mesh draw treats colour and depth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MeshMode {
+    /// Opaque colour, depth tested and written, pushed 0.5% back in depth
+    /// so that a cloud's points win ties (the virtual view's fallback).
+    Opaque,
+    /// Depth only (occluders, and a highlight's depth pass).
+    DepthOnly,
+    /// Blended where the depth equals what is there (a highlight's colour
+    /// pass: its nearest surface, once).
+    EqualBlend,
+    /// Blended, depth tested, not written (arrows, contours).
+    Overlay,
+}
+
+/// The pipelines of the modes.
+pub struct MeshPipeline {
+    pipelines: [wgpu::RenderPipeline; 4],
+}
+
+impl MeshPipeline {
+    /// Creates the pipelines.
+    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("mesh.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/mesh.wgsl").into()),
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("mesh"),
+            bind_group_layouts: &[Some(&frame.layout)],
+            immediate_size: 0,
+        });
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
+        let make = |mode: MeshMode| {
+            let buffers = [Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<MeshVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attrs,
+            })];
+            let blend = Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING);
+            let (write, compare, blend, mask) = match mode {
+                MeshMode::Opaque => (
+                    true,
+                    wgpu::CompareFunction::GreaterEqual,
+                    None,
+                    wgpu::ColorWrites::ALL,
+                ),
+                MeshMode::DepthOnly => (
+                    true,
+                    wgpu::CompareFunction::GreaterEqual,
+                    None,
+                    wgpu::ColorWrites::empty(),
+                ),
+                MeshMode::EqualBlend => (
+                    false,
+                    wgpu::CompareFunction::Equal,
+                    blend,
+                    wgpu::ColorWrites::ALL,
+                ),
+                MeshMode::Overlay => (
+                    false,
+                    wgpu::CompareFunction::GreaterEqual,
+                    blend,
+                    wgpu::ColorWrites::ALL,
+                ),
+            };
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("mesh"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some(if mode == MeshMode::Opaque {
+                        "vs_behind"
+                    } else {
+                        "vs_main"
+                    }),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: Targets::DEPTH_FORMAT,
+                    depth_write_enabled: Some(write),
+                    depth_compare: Some(compare),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: Targets::SAMPLES,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: Targets::COLOUR_FORMAT,
+                        blend,
+                        write_mask: mask,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        Self {
+            pipelines: [
+                make(MeshMode::Opaque),
+                make(MeshMode::DepthOnly),
+                make(MeshMode::EqualBlend),
+                make(MeshMode::Overlay),
+            ],
+        }
+    }
+
+    /// Draws `count` indices.
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        mode: MeshMode,
+        vertices: &wgpu::Buffer,
+        indices: &wgpu::Buffer,
+        count: u32,
+    ) {
+        if count == 0 {
+            return;
+        }
+        pass.set_pipeline(&self.pipelines[mode as usize]);
+        pass.set_vertex_buffer(0, vertices.slice(..));
+        pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..count, 0, 0..1);
+    }
+}

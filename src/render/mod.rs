@@ -1,0 +1,856 @@
+//! The headless wgpu renderer.
+//!
+//! Takes a [`FrameDraw`] (the per-frame draw data the overlay stage builds:
+//! the camera, the background, occluders, the highlight, overlay meshes,
+//! screen-space shapes and text) and gives an RGBA image: rendered into an
+//! offscreen multisampled target, resolved and read back. No window; any
+//! adapter, the CPU's included (Mesa's llvmpipe through GL/EGL, lavapipe
+//! through Vulkan).
+//!
+//! The shape is re_renderer's: a long-lived [`Renderer`] owns the device,
+//! the pipelines (each in its own file, paired with `shaders/<name>.wgsl`)
+//! and caches of static GPU buffers (a panorama's cloud, the extruded
+//! buildings), keyed by the caller; the draw data is rebuilt every frame.
+//!
+//! Depth is reverse-Z with an infinite far plane (1 at 5 cm, 0 at infinity),
+//! cleared to 0 and tested with `GreaterEqual`. Colours blend premultiplied;
+//! the image read back has straight alpha (PNG's), transparent where
+//! nothing was drawn.
+
+pub mod mesh;
+pub mod overlay2d;
+pub mod points;
+pub mod text;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use crate::camera::Camera;
+pub use mesh::{MeshMode, MeshVertex};
+pub use overlay2d::Vertex2d;
+pub use points::{PointInstance, PointMode};
+use text::{Fonts, TextItem, TextRasteriser};
+
+/// Near plane, metres.
+pub const NEAR_M: f64 = 0.05;
+/// Size of the per-frame text atlas, pixels.
+const ATLAS_SIZE: u32 = 1024;
+
+/// What went wrong in the renderer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// No adapter at all.
+    #[error("no graphics adapter found (tried {tried}); on Debian, Mesa's llvmpipe comes with libgl1-mesa-dri and libegl1 (GL) or mesa-vulkan-drivers (Vulkan)")]
+    NoAdapter {
+        /// The backends tried.
+        tried: String,
+    },
+    /// The adapter would not give a device.
+    #[error("the adapter {adapter} gave no device: {reason}")]
+    NoDevice {
+        /// The adapter's name.
+        adapter: String,
+        /// Why.
+        reason: String,
+    },
+    /// A frame's size is unusable.
+    #[error("frame size {0} x {1} is outside 1..=8192")]
+    BadSize(u32, u32),
+    /// The GPU reported an error.
+    #[error("the GPU reported an error: {0}")]
+    Gpu(String),
+    /// Reading the frame back failed.
+    #[error("reading the frame back failed: {0}")]
+    Readback(String),
+}
+
+/// Which adapter to prefer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AdapterPreference {
+    /// A discrete or integrated GPU if there is one, else the CPU.
+    #[default]
+    Gpu,
+    /// The CPU adapter (llvmpipe, lavapipe) if there is one: tests use it,
+    /// with validation on, so that images are the same everywhere.
+    Cpu,
+}
+
+/// The device and queue, and what adapter they came from.
+pub struct RenderContext {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// The adapter's description.
+    pub adapter_info: wgpu::AdapterInfo,
+}
+
+impl RenderContext {
+    /// Picks an adapter deterministically and opens a device. The choice:
+    /// `WAYGLASS_ADAPTER` (a substring of the adapter's name) if set;
+    /// else by preference and device type, then backend (Vulkan before GL),
+    /// then name.
+    pub fn new(preference: AdapterPreference) -> Result<Self, RenderError> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if preference == AdapterPreference::Cpu {
+            desc.flags |= wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG;
+        }
+        let backends = desc.backends;
+        let instance = wgpu::Instance::new(desc);
+        let mut adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        if adapters.is_empty() {
+            return Err(RenderError::NoAdapter {
+                tried: format!("{backends:?}"),
+            });
+        }
+        let want = std::env::var("WAYGLASS_ADAPTER").ok();
+        let rank = |a: &wgpu::Adapter| {
+            let i = a.get_info();
+            let named = want
+                .as_ref()
+                .is_some_and(|w| i.name.to_lowercase().contains(&w.to_lowercase()));
+            let ty = match (preference, i.device_type) {
+                (AdapterPreference::Cpu, wgpu::DeviceType::Cpu) => 0,
+                (AdapterPreference::Gpu, wgpu::DeviceType::DiscreteGpu) => 0,
+                (AdapterPreference::Gpu, wgpu::DeviceType::IntegratedGpu) => 1,
+                (_, wgpu::DeviceType::Cpu) => 2,
+                (_, wgpu::DeviceType::VirtualGpu) => 3,
+                _ => 4,
+            };
+            let backend = match i.backend {
+                wgpu::Backend::Vulkan => 0,
+                wgpu::Backend::Metal => 1,
+                wgpu::Backend::Dx12 => 2,
+                wgpu::Backend::Gl => 3,
+                _ => 4,
+            };
+            (!named, ty, backend, i.name.clone())
+        };
+        adapters.sort_by_key(|a| rank(a));
+        let adapter = adapters.swap_remove(0);
+        let adapter_info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("wayglass"),
+            required_features: wgpu::Features::empty(),
+            required_limits:
+                wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::NoDevice {
+            adapter: adapter_info.name.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(Self {
+            device,
+            queue,
+            adapter_info,
+        })
+    }
+
+    /// "name (backend, type)", for logs.
+    pub fn describe(&self) -> String {
+        let i = &self.adapter_info;
+        format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
+    }
+}
+
+/// The per-frame uniform: keep in sync with `Frame` in every shader.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct FrameUniform {
+    /// Clip from world (column-major).
+    pub clip_from_world: [[f32; 4]; 4],
+    /// Viewport, pixels.
+    pub viewport_px: [f32; 2],
+    /// Focal length, pixels (for splat sizes).
+    pub focal_px: f32,
+    /// Multiplier of splat radii.
+    pub point_scale: f32,
+}
+
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 80);
+
+/// The frame uniform's buffer, layout and bind group.
+pub struct FrameResources {
+    /// The bind group layout every pipeline takes at group 0.
+    pub layout: wgpu::BindGroupLayout,
+    buffer: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+impl FrameResources {
+    fn new(device: &wgpu::Device) -> Self {
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame"),
+            size: std::mem::size_of::<FrameUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: buffer.as_entire_binding(),
+            }],
+        });
+        Self {
+            layout,
+            buffer,
+            bind_group,
+        }
+    }
+}
+
+/// The offscreen targets of one size.
+pub struct Targets {
+    size: (u32, u32),
+    colour_msaa: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+}
+
+impl Targets {
+    /// Colour format of the frames.
+    pub const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+    /// Depth format.
+    pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+    /// Samples per pixel.
+    pub const SAMPLES: u32 = 4;
+
+    fn new(device: &wgpu::Device, w: u32, h: u32) -> Self {
+        let tex = |label, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let colour = tex(
+            "colour",
+            Self::COLOUR_FORMAT,
+            Self::SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let depth = tex(
+            "depth",
+            Self::DEPTH_FORMAT,
+            Self::SAMPLES,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let resolve = tex(
+            "resolve",
+            Self::COLOUR_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let padded_row = (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        Self {
+            size: (w, h),
+            colour_msaa: colour.create_view(&Default::default()),
+            depth: depth.create_view(&Default::default()),
+            resolve_view: resolve.create_view(&Default::default()),
+            resolve,
+            readback,
+            padded_row,
+        }
+    }
+}
+
+/// A set of point splats; `key` names it for the GPU cache (the same key
+/// must mean the same points).
+#[derive(Debug, Clone)]
+pub struct PointSet {
+    /// Cache key.
+    pub key: u64,
+    /// The points.
+    pub points: Arc<Vec<PointInstance>>,
+}
+
+/// A triangle mesh; with a `key` it is cached on the GPU (the same key must
+/// mean the same mesh), without one it is uploaded for this frame.
+#[derive(Debug, Clone, Default)]
+pub struct Mesh {
+    /// Cache key, for static meshes.
+    pub key: Option<u64>,
+    /// Vertices.
+    pub vertices: Arc<Vec<MeshVertex>>,
+    /// Triangle indices.
+    pub indices: Arc<Vec<u32>>,
+}
+
+impl Mesh {
+    /// A per-frame mesh.
+    pub fn new(vertices: Vec<MeshVertex>, indices: Vec<u32>) -> Self {
+        Self {
+            key: None,
+            vertices: Arc::new(vertices),
+            indices: Arc::new(indices),
+        }
+    }
+
+    /// Whether it has no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.indices.is_empty()
+    }
+}
+
+/// Everything one frame draws, in order.
+#[derive(Debug, Clone)]
+pub struct FrameDraw {
+    /// The camera.
+    pub camera: Camera,
+    /// Clear colour, straight RGBA.
+    pub clear: [f32; 4],
+    /// A background image, stretched to the frame.
+    pub background_image: Option<Arc<image::RgbaImage>>,
+    /// Splat radius multiplier.
+    pub point_scale: f32,
+    /// Opaque, coloured points (the virtual view's cloud).
+    pub colour_points: Vec<PointSet>,
+    /// Opaque, coloured meshes (the virtual view's buildings).
+    pub colour_meshes: Vec<Mesh>,
+    /// Depth-only points (occluders).
+    pub occluder_points: Vec<PointSet>,
+    /// Depth-only meshes (occluders).
+    pub occluder_meshes: Vec<Mesh>,
+    /// Highlighted surfaces: their depth first, then their colour where
+    /// they are the nearest surface.
+    pub highlight_points: Vec<PointSet>,
+    /// See `highlight_points`.
+    pub highlight_meshes: Vec<Mesh>,
+    /// Blended, depth-tested meshes (arrow, contour).
+    pub overlay_meshes: Vec<Mesh>,
+    /// Screen-space triangles (pixels), untextured.
+    pub shapes: Vec<Vertex2d>,
+    /// Text.
+    pub texts: Vec<TextItem>,
+}
+
+impl FrameDraw {
+    /// An empty frame for a camera, cleared transparent.
+    pub fn new(camera: Camera) -> Self {
+        Self {
+            camera,
+            clear: [0.0; 4],
+            background_image: None,
+            point_scale: 1.0,
+            colour_points: Vec::new(),
+            colour_meshes: Vec::new(),
+            occluder_points: Vec::new(),
+            occluder_meshes: Vec::new(),
+            highlight_points: Vec::new(),
+            highlight_meshes: Vec::new(),
+            overlay_meshes: Vec::new(),
+            shapes: Vec::new(),
+            texts: Vec::new(),
+        }
+    }
+}
+
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+}
+
+struct GpuPoints {
+    buffer: wgpu::Buffer,
+    count: u32,
+}
+
+/// The long-lived renderer.
+pub struct Renderer {
+    ctx: RenderContext,
+    /// wgpu errors not caught by a scope land here instead of panicking.
+    errors: Arc<std::sync::Mutex<Vec<String>>>,
+    frame: FrameResources,
+    points: points::PointsPipeline,
+    mesh: mesh::MeshPipeline,
+    overlay: overlay2d::Overlay2dPipeline,
+    targets: Option<Targets>,
+    point_cache: HashMap<u64, GpuPoints>,
+    mesh_cache: HashMap<u64, GpuMesh>,
+    white: wgpu::BindGroup,
+    /// Fonts for text.
+    pub fonts: Fonts,
+    rasteriser: TextRasteriser,
+}
+
+fn buffer(
+    device: &wgpu::Device,
+    label: &str,
+    bytes: &[u8],
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    use wgpu::util::DeviceExt;
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: if bytes.is_empty() { &[0u8; 16] } else { bytes },
+        usage,
+    })
+}
+
+fn texture_from_image(
+    ctx: &RenderContext,
+    img: &image::RgbaImage,
+    label: &str,
+) -> wgpu::TextureView {
+    let size = wgpu::Extent3d {
+        width: img.width().max(1),
+        height: img.height().max(1),
+        depth_or_array_layers: 1,
+    };
+    let tex = ctx.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size,
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba8Unorm,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    if img.width() > 0 && img.height() > 0 {
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &tex,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            img.as_raw(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * img.width()),
+                rows_per_image: Some(img.height()),
+            },
+            size,
+        );
+    }
+    tex.create_view(&Default::default())
+}
+
+/// Two triangles covering a pixel rectangle.
+pub fn quad(
+    min: [f32; 2],
+    max: [f32; 2],
+    min_uv: [f32; 2],
+    max_uv: [f32; 2],
+    colour: [u8; 4],
+) -> [Vertex2d; 6] {
+    let v = |x, y, u, w| Vertex2d {
+        pos_px: [x, y],
+        uv: [u, w],
+        colour,
+    };
+    let a = v(min[0], min[1], min_uv[0], min_uv[1]);
+    let b = v(max[0], min[1], max_uv[0], min_uv[1]);
+    let c = v(max[0], max[1], max_uv[0], max_uv[1]);
+    let d = v(min[0], max[1], min_uv[0], max_uv[1]);
+    [a, b, c, a, c, d]
+}
+
+/// A straight colour as bytes.
+pub fn rgba8(c: [f32; 4]) -> [u8; 4] {
+    c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+}
+
+impl Renderer {
+    /// A renderer on a new device.
+    pub fn new(preference: AdapterPreference, fonts: Fonts) -> Result<Self, RenderError> {
+        let r = Self::with_context(RenderContext::new(preference)?, fonts);
+        match r.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(r),
+        }
+    }
+
+    /// The GPU errors reported since the last call, if any.
+    pub fn take_errors(&self) -> Option<String> {
+        let mut e = self.errors.lock().ok()?;
+        if e.is_empty() {
+            return None;
+        }
+        let msg = e.join("; ");
+        e.clear();
+        Some(msg)
+    }
+
+    /// A renderer on a given device.
+    pub fn with_context(ctx: RenderContext, fonts: Fonts) -> Self {
+        let errors: Arc<std::sync::Mutex<Vec<String>>> = Arc::default();
+        let sink = errors.clone();
+        ctx.device
+            .on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                if let Ok(mut v) = sink.lock() {
+                    v.push(e.to_string());
+                }
+            }));
+        let frame = FrameResources::new(&ctx.device);
+        let points = points::PointsPipeline::new(&ctx.device, &frame);
+        let mesh = mesh::MeshPipeline::new(&ctx.device, &frame);
+        let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame);
+        let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
+        let white_view = texture_from_image(&ctx, &white_img, "white");
+        let white = overlay.bind(&ctx.device, &white_view);
+        Self {
+            ctx,
+            errors,
+            frame,
+            points,
+            mesh,
+            overlay,
+            targets: None,
+            point_cache: HashMap::new(),
+            mesh_cache: HashMap::new(),
+            white,
+            fonts,
+            rasteriser: TextRasteriser::new(),
+        }
+    }
+
+    /// The device's context.
+    pub fn context(&self) -> &RenderContext {
+        &self.ctx
+    }
+
+    /// Drops the cached GPU buffers (a new map, new panoramas).
+    pub fn clear_caches(&mut self) {
+        self.point_cache.clear();
+        self.mesh_cache.clear();
+    }
+
+    fn points_buffer<'a>(&'a mut self, set: &PointSet) -> &'a GpuPoints {
+        let device = &self.ctx.device;
+        self.point_cache
+            .entry(set.key)
+            .or_insert_with(|| GpuPoints {
+                buffer: buffer(
+                    device,
+                    "points",
+                    bytemuck::cast_slice(&set.points),
+                    wgpu::BufferUsages::VERTEX,
+                ),
+                count: set.points.len() as u32,
+            })
+    }
+
+    fn upload_mesh(device: &wgpu::Device, m: &Mesh) -> GpuMesh {
+        GpuMesh {
+            vertices: buffer(
+                device,
+                "mesh vertices",
+                bytemuck::cast_slice(&m.vertices),
+                wgpu::BufferUsages::VERTEX,
+            ),
+            indices: buffer(
+                device,
+                "mesh indices",
+                bytemuck::cast_slice(&m.indices),
+                wgpu::BufferUsages::INDEX,
+            ),
+            count: m.indices.len() as u32,
+        }
+    }
+
+    /// Renders a frame and reads it back (straight alpha).
+    pub fn render(&mut self, draw: &FrameDraw) -> Result<image::RgbaImage, RenderError> {
+        let k = draw.camera.intrinsics;
+        let (w, h) = (k.width, k.height);
+        if !(1..=8192).contains(&w) || !(1..=8192).contains(&h) {
+            return Err(RenderError::BadSize(w, h));
+        }
+        if self.targets.as_ref().is_none_or(|t| t.size != (w, h)) {
+            self.targets = Some(Targets::new(&self.ctx.device, w, h));
+        }
+        let m = draw.camera.clip_from_world(NEAR_M).as_mat4();
+        let uniform = FrameUniform {
+            clip_from_world: m.to_cols_array_2d(),
+            viewport_px: [w as f32, h as f32],
+            focal_px: k.fx as f32,
+            point_scale: draw.point_scale,
+        };
+        self.ctx
+            .queue
+            .write_buffer(&self.frame.buffer, 0, bytemuck::bytes_of(&uniform));
+
+        // Static buffers into the caches, per-frame ones uploaded now.
+        for set in draw
+            .colour_points
+            .iter()
+            .chain(&draw.occluder_points)
+            .chain(&draw.highlight_points)
+        {
+            self.points_buffer(set);
+        }
+        let device = &self.ctx.device;
+        let mut transient: Vec<GpuMesh> = Vec::new();
+        let mut mesh_refs =
+            |list: &[Mesh], cache: &mut HashMap<u64, GpuMesh>| -> Vec<(Option<u64>, usize)> {
+                list.iter()
+                    .filter(|m| !m.is_empty())
+                    .map(|m| match m.key {
+                        Some(key) => {
+                            cache
+                                .entry(key)
+                                .or_insert_with(|| Self::upload_mesh(device, m));
+                            (Some(key), 0)
+                        }
+                        None => {
+                            transient.push(Self::upload_mesh(device, m));
+                            (None, transient.len() - 1)
+                        }
+                    })
+                    .collect()
+            };
+        let colour_meshes = mesh_refs(&draw.colour_meshes, &mut self.mesh_cache);
+        let occluder_meshes = mesh_refs(&draw.occluder_meshes, &mut self.mesh_cache);
+        let highlight_meshes = mesh_refs(&draw.highlight_meshes, &mut self.mesh_cache);
+        let overlay_meshes = mesh_refs(&draw.overlay_meshes, &mut self.mesh_cache);
+
+        // Screen-space shapes and text.
+        let shapes_buf = (!draw.shapes.is_empty()).then(|| {
+            buffer(
+                device,
+                "shapes",
+                bytemuck::cast_slice(&draw.shapes),
+                wgpu::BufferUsages::VERTEX,
+            )
+        });
+        let (atlas, glyphs) = if draw.texts.is_empty() {
+            (None, Vec::new())
+        } else {
+            let (img, quads) = self
+                .rasteriser
+                .rasterise(&self.fonts, &draw.texts, ATLAS_SIZE);
+            // Upload only the rows in use.
+            let used = quads
+                .iter()
+                .map(|q| (q.max_uv[1] * ATLAS_SIZE as f32).ceil() as u32 + 1)
+                .max()
+                .unwrap_or(1)
+                .clamp(1, ATLAS_SIZE);
+            let scale = ATLAS_SIZE as f32 / used as f32;
+            let quads: Vec<text::GlyphQuad> = quads
+                .into_iter()
+                .map(|mut q| {
+                    q.min_uv[1] *= scale;
+                    q.max_uv[1] *= scale;
+                    q
+                })
+                .collect();
+            let img = image::imageops::crop_imm(&img, 0, 0, ATLAS_SIZE, used).to_image();
+            (Some(img), quads)
+        };
+        let text_vertices: Vec<Vertex2d> = glyphs
+            .iter()
+            .flat_map(|g| quad(g.min_px, g.max_px, g.min_uv, g.max_uv, rgba8(g.colour)))
+            .collect();
+        let text_buf = (!text_vertices.is_empty()).then(|| {
+            buffer(
+                device,
+                "text",
+                bytemuck::cast_slice(&text_vertices),
+                wgpu::BufferUsages::VERTEX,
+            )
+        });
+        let text_bind = atlas.as_ref().map(|img| {
+            let view = texture_from_image(&self.ctx, img, "text atlas");
+            self.overlay.bind(&self.ctx.device, &view)
+        });
+        let background = draw.background_image.as_ref().map(|img| {
+            let view = texture_from_image(&self.ctx, img, "background");
+            let bind = self.overlay.bind(&self.ctx.device, &view);
+            let verts = quad(
+                [0.0, 0.0],
+                [w as f32, h as f32],
+                [0.0, 0.0],
+                [1.0, 1.0],
+                [255; 4],
+            );
+            (
+                bind,
+                buffer(
+                    &self.ctx.device,
+                    "background",
+                    bytemuck::cast_slice(&verts),
+                    wgpu::BufferUsages::VERTEX,
+                ),
+            )
+        });
+
+        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(w, h))?;
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let c = draw.clear;
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &targets.colour_msaa,
+                    depth_slice: None,
+                    resolve_target: Some(&targets.resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: (c[0] * c[3]) as f64,
+                            g: (c[1] * c[3]) as f64,
+                            b: (c[2] * c[3]) as f64,
+                            a: c[3] as f64,
+                        }),
+                        store: wgpu::StoreOp::Discard,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.frame.bind_group, &[]);
+            if let Some((bind, buf)) = &background {
+                self.overlay.draw(&mut pass, bind, buf, 6);
+            }
+            let mesh_of = |r: &(Option<u64>, usize)| -> &GpuMesh {
+                match r.0 {
+                    Some(key) => &self.mesh_cache[&key],
+                    None => &transient[r.1],
+                }
+            };
+            let draw_points =
+                |pass: &mut wgpu::RenderPass<'_>, sets: &[PointSet], mode: PointMode| {
+                    for s in sets {
+                        let g = &self.point_cache[&s.key];
+                        self.points.draw(pass, mode, &g.buffer, g.count);
+                    }
+                };
+            let draw_meshes =
+                |pass: &mut wgpu::RenderPass<'_>, refs: &[(Option<u64>, usize)], mode: MeshMode| {
+                    for r in refs {
+                        let g = mesh_of(r);
+                        self.mesh.draw(pass, mode, &g.vertices, &g.indices, g.count);
+                    }
+                };
+            draw_points(&mut pass, &draw.colour_points, PointMode::Opaque);
+            draw_meshes(&mut pass, &colour_meshes, MeshMode::Opaque);
+            draw_points(&mut pass, &draw.occluder_points, PointMode::DepthOnly);
+            draw_meshes(&mut pass, &occluder_meshes, MeshMode::DepthOnly);
+            draw_points(&mut pass, &draw.highlight_points, PointMode::DepthOnly);
+            draw_meshes(&mut pass, &highlight_meshes, MeshMode::DepthOnly);
+            draw_points(&mut pass, &draw.highlight_points, PointMode::EqualBlend);
+            draw_meshes(&mut pass, &highlight_meshes, MeshMode::EqualBlend);
+            draw_meshes(&mut pass, &overlay_meshes, MeshMode::Overlay);
+            if let Some(buf) = &shapes_buf {
+                self.overlay
+                    .draw(&mut pass, &self.white, buf, draw.shapes.len() as u32);
+            }
+            if let (Some(buf), Some(bind)) = (&text_buf, &text_bind) {
+                self.overlay
+                    .draw(&mut pass, bind, buf, text_vertices.len() as u32);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &targets.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(targets.padded_row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.ctx.queue.submit([encoder.finish()]);
+        let slice = targets.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let mut img = image::RgbaImage::new(w, h);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            let out: &mut [u8] = &mut img;
+            for y in 0..h as usize {
+                let src = &data[y * targets.padded_row as usize..][..w as usize * 4];
+                let dst = &mut out[y * w as usize * 4..][..w as usize * 4];
+                for (d, s) in dst.chunks_exact_mut(4).zip(src.chunks_exact(4)) {
+                    // Premultiplied to straight alpha.
+                    let a = s[3];
+                    if a == 0 {
+                        d.copy_from_slice(&[0, 0, 0, 0]);
+                    } else if a == 255 {
+                        d.copy_from_slice(s);
+                    } else {
+                        let un =
+                            |c: u8| ((c as u32 * 255 + a as u32 / 2) / a as u32).min(255) as u8;
+                        d.copy_from_slice(&[un(s[0]), un(s[1]), un(s[2]), a]);
+                    }
+                }
+            }
+        }
+        targets.readback.unmap();
+        match self.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(img),
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! The point-splat pipeline (`shaders/points.wgsl`): clouds as
+//! screen-facing discs sized by their footprint and depth.
+
+use super::{FrameResources, Targets};
+
+/// One point: keep in sync with `PointIn` in `shaders/points.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct PointInstance {
+    /// Position, ENU metres.
+    pub pos: [f32; 3],
+    /// Radius of the disc the point stands for, metres.
+    pub radius_m: f32,
+    /// Colour, straight RGBA.
+    pub colour: [u8; 4],
+}
+
+const _: () = assert!(std::mem::size_of::<PointInstance>() == 20);
+
+/// How a splat draw treats colour and depth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PointMode {
+    /// Opaque colour, depth tested and written (the virtual view).
+    Opaque,
+    /// Depth only (occluders).
+    DepthOnly,
+    /// Blended colour where the depth equals what is there (a highlight
+    /// after its own depth pass).
+    EqualBlend,
+}
+
+/// The pipelines of the three modes.
+pub struct PointsPipeline {
+    opaque: wgpu::RenderPipeline,
+    depth_only: wgpu::RenderPipeline,
+    equal_blend: wgpu::RenderPipeline,
+}
+
+impl PointsPipeline {
+    /// Creates the pipelines.
+    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("points.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/points.wgsl").into()),
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("points"),
+            bind_group_layouts: &[Some(&frame.layout)],
+            immediate_size: 0,
+        });
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32, 2 => Unorm8x4];
+        let make = |mode: PointMode| {
+            let buffers = [Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<PointInstance>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &attrs,
+            })];
+            let (write, compare, blend, mask) = match mode {
+                PointMode::Opaque => (
+                    true,
+                    wgpu::CompareFunction::GreaterEqual,
+                    None,
+                    wgpu::ColorWrites::ALL,
+                ),
+                PointMode::DepthOnly => (
+                    true,
+                    wgpu::CompareFunction::GreaterEqual,
+                    None,
+                    wgpu::ColorWrites::empty(),
+                ),
+                PointMode::EqualBlend => (
+                    false,
+                    wgpu::CompareFunction::Equal,
+                    Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                    wgpu::ColorWrites::ALL,
+                ),
+            };
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("points"),
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: Targets::DEPTH_FORMAT,
+                    depth_write_enabled: Some(write),
+                    depth_compare: Some(compare),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: Targets::SAMPLES,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_main"),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: Targets::COLOUR_FORMAT,
+                        blend,
+                        write_mask: mask,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        Self {
+            opaque: make(PointMode::Opaque),
+            depth_only: make(PointMode::DepthOnly),
+            equal_blend: make(PointMode::EqualBlend),
+        }
+    }
+
+    /// Draws `count` instances from `buffer`.
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        mode: PointMode,
+        buffer: &wgpu::Buffer,
+        count: u32,
+    ) {
+        if count == 0 {
+            return;
+        }
+        pass.set_pipeline(match mode {
+            PointMode::Opaque => &self.opaque,
+            PointMode::DepthOnly => &self.depth_only,
+            PointMode::EqualBlend => &self.equal_blend,
+        });
+        pass.set_vertex_buffer(0, buffer.slice(..));
+        pass.draw(0..6, 0..count);
+    }
+}

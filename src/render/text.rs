@@ -1,0 +1,385 @@
+//! Text: fonts from the shipped fallbacks and the system's font database,
+//! laid out and rasterised on the CPU into a coverage atlas.
+//!
+//! Takes strings in any script the fonts hold, gives glyph quads (pixel
+//! rectangles with atlas coordinates) and the atlas image. Each character is
+//! drawn with the first face that has it: the shipped DejaVu Sans (Latin,
+//! Greek, Cyrillic: Helsinki's ä, ö, å), then the shipped Noto Sans CJK JP
+//! subset (kana and the common kanji), then, when asked for, the system's
+//! faces through `fontdb`. With the system's faces off (the default for
+//! snapshot tests) frames are the same on every machine.
+
+use std::collections::HashMap;
+
+use ab_glyph::{Font, FontArc, GlyphId, PxScale, ScaleFont};
+
+static DEJAVU: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static DEJAVU_BOLD: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans-Bold.ttf");
+static NOTO_CJK: &[u8] = include_bytes!("../../assets/fonts/NotoSansCJKjp-JIS1.otf");
+
+/// Which weight to draw with.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Weight {
+    /// Regular.
+    #[default]
+    Regular,
+    /// Bold.
+    Bold,
+}
+
+/// The faces text is drawn with, in fallback order.
+pub struct Fonts {
+    regular: Vec<FontArc>,
+    bold: Vec<FontArc>,
+    /// Names of the faces, for logs.
+    pub names: Vec<String>,
+}
+
+impl std::fmt::Debug for Fonts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fonts").field("names", &self.names).finish()
+    }
+}
+
+impl Fonts {
+    /// The shipped faces only (deterministic).
+    pub fn shipped() -> Self {
+        let load = |b: &'static [u8]| FontArc::try_from_slice(b).ok();
+        let dejavu = load(DEJAVU);
+        let dejavu_bold = load(DEJAVU_BOLD);
+        let cjk = load(NOTO_CJK);
+        let regular: Vec<FontArc> = [dejavu.clone(), cjk.clone()]
+            .into_iter()
+            .flatten()
+            .collect();
+        let bold: Vec<FontArc> = [dejavu_bold, dejavu, cjk].into_iter().flatten().collect();
+        Self {
+            regular,
+            bold,
+            names: vec![
+                "DejaVu Sans (shipped)".into(),
+                "Noto Sans CJK JP subset (shipped)".into(),
+            ],
+        }
+    }
+
+    /// The shipped faces, then every face the system's font database
+    /// finds, for characters the shipped ones lack.
+    pub fn with_system() -> Self {
+        let mut f = Self::shipped();
+        let mut db = fontdb::Database::new();
+        db.load_system_fonts();
+        let mut faces: Vec<(String, u32, fontdb::ID)> = db
+            .faces()
+            .map(|face| {
+                let name = face
+                    .families
+                    .first()
+                    .map(|(n, _)| n.clone())
+                    .unwrap_or_default();
+                (name, face.index, face.id)
+            })
+            .collect();
+        // A stable order, whatever order the directories were read in.
+        faces.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (name, _, id) in faces {
+            let font = db.with_face_data(id, |data, index| {
+                ab_glyph::FontVec::try_from_vec_and_index(data.to_vec(), index).ok()
+            });
+            if let Some(Some(font)) = font {
+                let arc = FontArc::new(font);
+                f.regular.push(arc.clone());
+                f.bold.push(arc);
+                f.names.push(name);
+            }
+        }
+        f
+    }
+
+    fn faces(&self, weight: Weight) -> &[FontArc] {
+        match weight {
+            Weight::Regular => &self.regular,
+            Weight::Bold => &self.bold,
+        }
+    }
+
+    /// The face index and glyph for a character (the first face with it;
+    /// the first face's notdef glyph when none has it).
+    fn glyph(&self, c: char, weight: Weight) -> (usize, GlyphId) {
+        let faces = self.faces(weight);
+        for (i, f) in faces.iter().enumerate() {
+            let g = f.glyph_id(c);
+            if g.0 != 0 {
+                return (i, g);
+            }
+        }
+        (0, GlyphId(0))
+    }
+
+    /// Whether every character of `text` has a glyph in some face.
+    pub fn covers(&self, text: &str) -> bool {
+        text.chars().filter(|c| !c.is_whitespace()).all(|c| {
+            self.faces(Weight::Regular)
+                .iter()
+                .any(|f| f.glyph_id(c).0 != 0)
+        })
+    }
+
+    /// Width of `text` at `size_px`, pixels.
+    pub fn measure(&self, text: &str, size_px: f32, weight: Weight) -> f32 {
+        self.layout(text, size_px, weight).1
+    }
+
+    /// Glyph positions `(face, glyph, x)` along the baseline and the width.
+    fn layout(
+        &self,
+        text: &str,
+        size_px: f32,
+        weight: Weight,
+    ) -> (Vec<(usize, GlyphId, f32)>, f32) {
+        let faces = self.faces(weight);
+        let mut x = 0.0f32;
+        let mut out = Vec::with_capacity(text.len());
+        let mut prev: Option<(usize, GlyphId)> = None;
+        for c in text.chars() {
+            let (fi, g) = self.glyph(c, weight);
+            let Some(face) = faces.get(fi) else { continue };
+            let scaled = face.as_scaled(PxScale::from(size_px));
+            if let Some((pf, pg)) = prev {
+                if pf == fi {
+                    x += scaled.kern(pg, g);
+                }
+            }
+            out.push((fi, g, x));
+            x += scaled.h_advance(g);
+            prev = Some((fi, g));
+        }
+        (out, x)
+    }
+
+    /// Ascent of the first face at `size_px`.
+    pub fn ascent(&self, size_px: f32) -> f32 {
+        self.regular.first().map_or(0.8 * size_px, |f| {
+            f.as_scaled(PxScale::from(size_px)).ascent()
+        })
+    }
+}
+
+/// A string to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextItem {
+    /// The text.
+    pub text: String,
+    /// The left end of its baseline, pixels.
+    pub origin_px: [f32; 2],
+    /// Font size (em), pixels.
+    pub size_px: f32,
+    /// Colour, straight RGBA 0..1.
+    pub colour: [f32; 4],
+    /// Weight.
+    pub weight: Weight,
+}
+
+/// A glyph's quad: pixel rectangle and atlas rectangle (0..1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlyphQuad {
+    /// Top-left, pixels.
+    pub min_px: [f32; 2],
+    /// Bottom-right, pixels.
+    pub max_px: [f32; 2],
+    /// Top-left in the atlas, 0..1.
+    pub min_uv: [f32; 2],
+    /// Bottom-right in the atlas, 0..1.
+    pub max_uv: [f32; 2],
+    /// Colour, straight RGBA.
+    pub colour: [f32; 4],
+}
+
+#[derive(Clone)]
+struct Bitmap {
+    w: u32,
+    h: u32,
+    /// Offset of the bitmap's top-left from the pen position, pixels.
+    left: f32,
+    top: f32,
+    coverage: Vec<u8>,
+}
+
+/// Rasterises text into an atlas, keeping glyph bitmaps between frames.
+pub struct TextRasteriser {
+    cache: HashMap<(usize, u16, u32, Weight), Bitmap>,
+}
+
+impl Default for TextRasteriser {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl TextRasteriser {
+    /// An empty rasteriser.
+    pub fn new() -> Self {
+        Self {
+            cache: HashMap::new(),
+        }
+    }
+
+    fn bitmap(
+        &mut self,
+        fonts: &Fonts,
+        face: usize,
+        g: GlyphId,
+        size_px: f32,
+        weight: Weight,
+    ) -> Option<&Bitmap> {
+        let key = (face, g.0, (size_px * 16.0).round() as u32, weight);
+        if let std::collections::hash_map::Entry::Vacant(slot) = self.cache.entry(key) {
+            let font = fonts.faces(weight).get(face)?;
+            let glyph =
+                g.with_scale_and_position(PxScale::from(size_px), ab_glyph::point(0.0, 0.0));
+            let bm = match font.outline_glyph(glyph) {
+                Some(o) => {
+                    let b = o.px_bounds();
+                    let (w, h) = (b.width().ceil() as u32, b.height().ceil() as u32);
+                    let mut coverage = vec![0u8; (w * h) as usize];
+                    o.draw(|x, y, c| {
+                        if x < w && y < h {
+                            coverage[(y * w + x) as usize] =
+                                (c.clamp(0.0, 1.0) * 255.0).round() as u8;
+                        }
+                    });
+                    Bitmap {
+                        w,
+                        h,
+                        left: b.min.x,
+                        top: b.min.y,
+                        coverage,
+                    }
+                }
+                None => Bitmap {
+                    w: 0,
+                    h: 0,
+                    left: 0.0,
+                    top: 0.0,
+                    coverage: Vec::new(),
+                },
+            };
+            slot.insert(bm);
+        }
+        self.cache.get(&key)
+    }
+
+    /// Lays out and rasterises `items` into an atlas of `atlas_size`
+    /// square pixels (coverage in alpha, white colour); gives the quads.
+    /// Glyphs that do not fit are left out.
+    pub fn rasterise(
+        &mut self,
+        fonts: &Fonts,
+        items: &[TextItem],
+        atlas_size: u32,
+    ) -> (image::RgbaImage, Vec<GlyphQuad>) {
+        let mut atlas =
+            image::RgbaImage::from_pixel(atlas_size, atlas_size, image::Rgba([255, 255, 255, 0]));
+        let mut quads = Vec::new();
+        // Shelf packing, one pixel of padding.
+        let (mut sx, mut sy, mut shelf_h) = (1u32, 1u32, 0u32);
+        let mut placed: HashMap<(usize, u16, u32, Weight), (u32, u32)> = HashMap::new();
+        for item in items {
+            let (glyphs, _) = fonts.layout(&item.text, item.size_px, item.weight);
+            for (face, g, x) in glyphs {
+                let key = (face, g.0, (item.size_px * 16.0).round() as u32, item.weight);
+                let Some(bm) = self
+                    .bitmap(fonts, face, g, item.size_px, item.weight)
+                    .cloned()
+                else {
+                    continue;
+                };
+                if bm.w == 0 || bm.h == 0 {
+                    continue;
+                }
+                let at = match placed.get(&key) {
+                    Some(&p) => p,
+                    None => {
+                        if sx + bm.w + 1 > atlas_size {
+                            sx = 1;
+                            sy += shelf_h + 1;
+                            shelf_h = 0;
+                        }
+                        if sy + bm.h + 1 > atlas_size {
+                            continue;
+                        }
+                        let p = (sx, sy);
+                        for yy in 0..bm.h {
+                            for xx in 0..bm.w {
+                                let a = bm.coverage[(yy * bm.w + xx) as usize];
+                                atlas.put_pixel(
+                                    p.0 + xx,
+                                    p.1 + yy,
+                                    image::Rgba([255, 255, 255, a]),
+                                );
+                            }
+                        }
+                        sx += bm.w + 1;
+                        shelf_h = shelf_h.max(bm.h);
+                        placed.insert(key, p);
+                        p
+                    }
+                };
+                // Snap to whole pixels: crisp glyphs, the same bytes every time.
+                let min = [
+                    (item.origin_px[0] + x + bm.left).round(),
+                    (item.origin_px[1] + bm.top).round(),
+                ];
+                let s = atlas_size as f32;
+                quads.push(GlyphQuad {
+                    min_px: min,
+                    max_px: [min[0] + bm.w as f32, min[1] + bm.h as f32],
+                    min_uv: [at.0 as f32 / s, at.1 as f32 / s],
+                    max_uv: [(at.0 + bm.w) as f32 / s, (at.1 + bm.h) as f32 / s],
+                    colour: item.colour,
+                });
+            }
+        }
+        (atlas, quads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_fonts_cover_finnish_russian_and_japanese() {
+        let f = Fonts::shipped();
+        assert!(f.covers("Helsingin päärautatieasema Åbo"));
+        assert!(f.covers("Музей Атенеум"));
+        assert!(f.covers("アテネウム美術館 東京駅"));
+        assert!(!f.covers("ᚠᚢᚦ"));
+        assert!(f.measure("Ateneum", 20.0, Weight::Regular) > 50.0);
+    }
+
+    #[test]
+    fn rasterises_into_the_atlas() {
+        let f = Fonts::shipped();
+        let mut r = TextRasteriser::new();
+        let items = [TextItem {
+            text: "Ää 駅".into(),
+            origin_px: [10.0, 40.0],
+            size_px: 24.0,
+            colour: [1.0, 1.0, 1.0, 1.0],
+            weight: Weight::Bold,
+        }];
+        let (atlas, quads) = r.rasterise(&f, &items, 256);
+        assert_eq!(quads.len(), 3);
+        assert!(atlas.pixels().filter(|p| p[3] > 128).count() > 50);
+        // The kanji comes from the CJK face and is drawn, not a box.
+        let q = quads[2];
+        assert!(q.max_px[0] - q.min_px[0] > 10.0);
+        // Same input, same atlas.
+        let (atlas2, _) = r.rasterise(&f, &items, 256);
+        assert_eq!(atlas, atlas2);
+    }
+}
