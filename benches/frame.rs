@@ -1,0 +1,122 @@
+//! Frame speed: 1280 x 720 (Moverio BT-300), all layers, a ~131 k-point
+//! cloud, on whatever adapter the machine has (llvmpipe here). Targets:
+//! frame p50 <= 16 ms and p99 <= 25 ms including read-back; CPU-side scene
+//! building <= 2 ms. Criterion gives the medians; p50 and p99 over 300
+//! frames are printed after.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use wayglass::camera::{Camera, DisplayProfile, Eye};
+use wayglass::cloud::CloudOptions;
+use wayglass::frame::LatLon;
+use wayglass::map::{Map, MapOptions};
+use wayglass::overlay::{build_frame, Background, FrameRequest, FrameState, Layers};
+use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::pose::Pose;
+use wayglass::render::AdapterPreference;
+use wayglass::route::router::{route, Target};
+use wayglass::segment::{SegmentOptions, Segmenter};
+use wayglass::session::{prepare_panorama, Session, SessionConfig};
+
+fn bench(c: &mut Criterion) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("osm_samples/helsinki-center.osm.pbf");
+    let map = Map::load(&path, &MapOptions::default()).unwrap();
+    let r = route(
+        &map,
+        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
+        &Target::Name("Ateneum".into()),
+    )
+    .unwrap();
+    // Approaching the second turn, the destination ahead: every layer.
+    let s = r.turns[1].distance_m - 20.0;
+    let p = r.point_at(s);
+    let scene = SynthScene::from_map(&map);
+    let synth = scene.render(
+        &map.frame,
+        p,
+        r.bearing_at(s),
+        &SynthOptions {
+            size: (2816, 1408),
+            ..Default::default()
+        },
+    );
+    let segmenter = Segmenter::new(&map, &map.buildings, &SegmentOptions::default()).unwrap();
+    let prepared = prepare_panorama(
+        &synth.panorama,
+        &map,
+        &segmenter,
+        &CloudOptions {
+            step: Some(4),
+            max_range_m: 100.0,
+        },
+    )
+    .unwrap();
+    eprintln!("cloud: {} points", prepared.segmentation.cloud.len());
+    let config = SessionConfig {
+        adapter: AdapterPreference::Gpu,
+        ..SessionConfig::default()
+    };
+    let mut session = Session::new(&map, &r, std::slice::from_ref(&prepared), config).unwrap();
+    eprintln!("adapter: {}", session.adapter());
+    let poses: Vec<Pose> = (0..20)
+        .map(|i| {
+            Pose::from_angles(
+                i as f64 * 0.1,
+                p + glam::DVec2::new(0.02 * i as f64, 0.0),
+                1.6,
+                r.bearing_at(s) - 25.0 + i as f64,
+                -4.0,
+                0.0,
+            )
+        })
+        .collect();
+    let first = session.frame(&poses[0]).unwrap();
+    let pose3 = poses[3];
+    eprintln!("layers drawn: {:?}", first.layers_drawn);
+    let mut g = c.benchmark_group("frame");
+    g.sample_size(40);
+    let mut i = 0usize;
+    let mut next = move || {
+        i += 1;
+        let mut p = poses[i % poses.len()];
+        p.t = i as f64;
+        p
+    };
+    g.bench_function("frame_1280x720_all_layers", |b| {
+        b.iter(|| session.frame(&next()).unwrap())
+    });
+    // The CPU side alone: overlay draw data for one frame.
+    let guidance = first.guidance.clone();
+    let fonts = wayglass::render::text::Fonts::shipped();
+    let k = DisplayProfile::MoverioBt300.intrinsics();
+    g.bench_function("scene_building_cpu", |b| {
+        let mut state = FrameState::default();
+        b.iter(|| {
+            let req = FrameRequest {
+                camera: Camera::new(&pose3, k, Eye::Mono, 0.063),
+                guidance: guidance.clone(),
+                background: Background::Transparent,
+                layers: Layers::ALL,
+                pano_radius_m: 25.0,
+            };
+            build_frame(&session.scene, &map, &r, &req, &mut state, &fonts)
+        })
+    });
+    g.finish();
+    let mut times: Vec<f64> = (0..300)
+        .map(|_| {
+            let p = next();
+            let t = std::time::Instant::now();
+            session.frame(&p).unwrap();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(|a, b| a.total_cmp(b));
+    eprintln!(
+        "frame over 300: p50 {:.2} ms, p99 {:.2} ms",
+        times[150], times[296]
+    );
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,317 @@
+//! `wayglass render` and `wayglass stream` end to end, and their bad input.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+const DISPLAY: &str = "custom:320,180,900,900,160,90";
+
+fn sample() -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("osm_samples/helsinki-center.osm.pbf")
+        .display()
+        .to_string()
+}
+
+fn run(args: &[&str], stdin: Option<&[u8]>, env: &[(&str, &str)]) -> (i32, Vec<u8>, String) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_wayglass"));
+    cmd.args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let mut child = cmd.spawn().unwrap();
+    let mut sin = child.stdin.take().unwrap();
+    if let Some(s) = stdin {
+        sin.write_all(s).unwrap();
+    }
+    drop(sin);
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        out.stdout,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn poses_file(dir: &Path, text: &str, name: &str) -> PathBuf {
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+/// Poses along Kaivokatu towards Ateneum, with broken lines among them.
+const POSES: &str = r#"{"t": 0, "lat": 60.17085, "lon": 24.94235, "heading": 120, "pitch": -3}
+{"t": 1, "lat": 60.17075, "lon": 24.94260, "heading": 140, "accuracy_m": 2}
+this is not json
+{"t": 0.5, "lat": 60.17075, "lon": 24.94260, "heading": 140}
+{"t": 2, "lat": 61.5, "lon": 24.94, "heading": 0}
+{"t": 3, "lat": 60.17075, "lon": 24.94260, "heading": 1e999}
+{"t": 4, "e": 0, "n": 0, "height": 1.7, "heading": 90, "roll": 3}
+"#;
+
+fn render(dir: &Path, poses: &Path, extra: &[&str]) -> (i32, String, PathBuf) {
+    let out = dir.join("frames");
+    let osm = sample();
+    let mut args = vec![
+        "render",
+        "--osm",
+        &osm,
+        "--from",
+        "60.17100,24.94210",
+        "--to",
+        "Ateneum",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--adapter",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if !extra.contains(&"--display") {
+        args.extend_from_slice(&["--display", DISPLAY]);
+    }
+    args.extend_from_slice(extra);
+    let (c, _, e) = run(&args, None, &[]);
+    (c, e, out)
+}
+
+fn lines(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("frames.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn renders_frames_and_skips_bad_poses_with_warnings() {
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = poses_file(tmp.path(), POSES, "poses.jsonl");
+    let (c, e, out) = render(tmp.path(), &poses, &[]);
+    assert_eq!(c, 0, "{e}");
+    let l = lines(&out);
+    assert_eq!(l.len(), 7);
+    let good: Vec<&serde_json::Value> = l.iter().filter(|v| v.get("skipped").is_none()).collect();
+    assert_eq!(good.len(), 3, "{l:?}");
+    for v in &good {
+        for k in ["frame", "t", "state", "layers_drawn"] {
+            assert!(!v[k].is_null(), "{k}");
+        }
+        let f = out.join(v["files"][0].as_str().unwrap());
+        let img = image::open(&f).unwrap().to_rgba8();
+        assert_eq!(img.dimensions(), (320, 180));
+        assert!(v["layers_drawn"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|x| x == "hud"));
+    }
+    assert!(e.contains("poses.jsonl:3: skipped"), "{e}");
+    assert!(e.contains("timestamps go backwards"), "{e}");
+    assert!(e.contains("outside the map"), "{e}");
+    assert!(e.contains("poses.jsonl:6"), "{e}");
+    assert!(!e.contains("panicked"));
+    let states: Vec<&str> = good.iter().map(|v| v["state"].as_str().unwrap()).collect();
+    assert!([
+        "on_route",
+        "approaching_turn",
+        "at_turn",
+        "off_route",
+        "arrived"
+    ]
+    .contains(&states[0]));
+}
+
+#[test]
+fn stereo_virtual_with_panoramas_and_csv_poses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let panos = tmp.path().join("panos");
+    let osm = sample();
+    let (c, _, e) = run(
+        &[
+            "pano",
+            "synth-route",
+            "--osm",
+            &osm,
+            "--along",
+            "60.17095,24.94230;60.17060,24.94300",
+            "--every",
+            "20",
+            "--size",
+            "512x256",
+            "--depth-size",
+            "256x128",
+            "--out",
+            panos.to_str().unwrap(),
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(c, 0, "{e}");
+    let poses = poses_file(
+        tmp.path(),
+        "t,lat,lon,heading,pitch\n0,60.17085,24.94235,120,-3\n1,60.17075,24.94260,140,-3\n",
+        "poses.csv",
+    );
+    let (c, e, out) = render(
+        tmp.path(),
+        &poses,
+        &[
+            "--stereo",
+            "--background",
+            "virtual",
+            "--pano",
+            panos.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(c, 0, "{e}");
+    let l = lines(&out);
+    assert_eq!(l.len(), 2);
+    assert!(l[0]["pano"].is_number(), "a panorama within 25 m is used");
+    let files = l[0]["files"].as_array().unwrap();
+    assert_eq!(files.len(), 2);
+    let left = image::open(out.join(files[0].as_str().unwrap()))
+        .unwrap()
+        .to_rgba8();
+    let right = image::open(out.join(files[1].as_str().unwrap()))
+        .unwrap()
+        .to_rgba8();
+    assert!(
+        left.pixels().all(|p| p[3] == 255),
+        "the virtual view is opaque"
+    );
+    assert_ne!(left, right, "the eyes see from 63 mm apart");
+}
+
+#[test]
+fn stream_gives_one_raw_frame_per_pose_line() {
+    let osm = sample();
+    let input = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\nbroken\n{\"t\": 1, \"lat\": 60.17075, \"lon\": 24.94260, \"heading\": 140}\n";
+    let (c, out, e) = run(
+        &[
+            "stream",
+            "--osm",
+            &osm,
+            "--from",
+            "60.17100,24.94210",
+            "--to",
+            "Ateneum",
+            "--display",
+            DISPLAY,
+            "--adapter",
+            "cpu",
+        ],
+        Some(input),
+        &[],
+    );
+    assert_eq!(c, 0, "{e}");
+    assert_eq!(out.len(), 3 * 320 * 180 * 4, "three frames for three lines");
+    assert!(e.contains("stdin:2"), "{e}");
+    let (c, out, e) = run(
+        &[
+            "stream",
+            "--osm",
+            &osm,
+            "--from",
+            "60.17100,24.94210",
+            "--to",
+            "Ateneum",
+            "--display",
+            DISPLAY,
+            "--adapter",
+            "cpu",
+            "--png",
+        ],
+        Some(&input[..60]),
+        &[],
+    );
+    assert_eq!(c, 0, "{e}");
+    assert!(image::load_from_memory(&out).is_ok());
+}
+
+#[test]
+fn bad_render_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = poses_file(tmp.path(), POSES, "poses.jsonl");
+    let bad = |extra: &[&str], expect: &str| {
+        let (c, e, _) = render(tmp.path(), &poses, extra);
+        assert_eq!(c, 2, "{extra:?}: {e}");
+        assert!(e.contains(expect), "{extra:?}: {e}");
+        assert!(!e.contains("panicked"), "{e}");
+    };
+    bad(&["--display", "hololens"], "unknown display profile");
+    bad(&["--layers", "arrow,sparkles"], "unknown layer");
+    bad(&["--background", "plaid"], "unknown background");
+    bad(&["--pano", "/nonexistent/pano"], "no such panorama folder");
+    bad(&["--stereo", "5"], "interpupillary");
+    let style = poses_file(tmp.path(), "[arrow]\ncolour = [9, 0, 0, 1]\n", "style.toml");
+    bad(&["--style", style.to_str().unwrap()], "arrow.colour");
+    // A panorama whose depth is not 2:1.
+    let pano = tmp.path().join("p");
+    let osm = sample();
+    let (c, _, e) = run(
+        &[
+            "pano",
+            "synth",
+            "--osm",
+            &osm,
+            "--at",
+            "60.17085,24.94235",
+            "--size",
+            "256x128",
+            "--depth-size",
+            "128x64",
+            "--out",
+            pano.to_str().unwrap(),
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(c, 0, "{e}");
+    std::fs::remove_file(pano.join("depth.gsv.txt")).unwrap();
+    std::fs::write(
+        pano.join("depth.png"),
+        wayglass::panorama::depth::gray16_png(30, 20, &vec![1000; 600], &[]),
+    )
+    .unwrap();
+    bad(&["--pano", pano.to_str().unwrap()], "not 2:1");
+    // No poses at all.
+    let empty = poses_file(tmp.path(), "\n", "empty.jsonl");
+    let (c, e, _) = render(tmp.path(), &empty, &[]);
+    assert_eq!(c, 2, "{e}");
+    assert!(e.contains("no poses"), "{e}");
+}
+
+#[test]
+fn no_adapter_is_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = poses_file(tmp.path(), POSES, "poses.jsonl");
+    let out = tmp.path().join("o");
+    let osm = sample();
+    // A backend this machine does not have.
+    let (c, _, e) = run(
+        &[
+            "render",
+            "--osm",
+            &osm,
+            "--from",
+            "60.17100,24.94210",
+            "--to",
+            "Ateneum",
+            "--poses",
+            poses.to_str().unwrap(),
+            "--display",
+            DISPLAY,
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        None,
+        &[("WGPU_BACKEND", "metal")],
+    );
+    assert_ne!(c, 0);
+    assert!(e.contains("no graphics adapter"), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+}

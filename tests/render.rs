@@ -1,0 +1,221 @@
+//! The renderer on the CPU adapter (validation on): hand-computed
+//! projections, occlusion, the highlight's nearest surface, backgrounds,
+//! text in any script, determinism.
+
+use std::sync::Arc;
+
+use glam::{DVec2, DVec3};
+use wayglass::camera::{Camera, Eye, Intrinsics, Projection};
+use wayglass::pose::Pose;
+use wayglass::render::text::{Fonts, TextItem, Weight};
+use wayglass::render::{
+    AdapterPreference, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, Renderer,
+};
+
+fn renderer() -> Renderer {
+    Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).expect("a CPU adapter (Mesa llvmpipe)")
+}
+
+fn camera() -> Camera {
+    // 400 x 300, f = 300: looking north from 1.6 m.
+    let k = Intrinsics {
+        width: 400,
+        height: 300,
+        fx: 300.0,
+        fy: 300.0,
+        cx: 200.0,
+        cy: 150.0,
+    };
+    Camera::new(
+        &Pose::from_angles(0.0, DVec2::ZERO, 1.6, 0.0, 0.0, 0.0),
+        k,
+        Eye::Mono,
+        0.063,
+    )
+}
+
+/// A vertical square facing the camera, `d` m north, `s` m wide, centred
+/// at eye height.
+fn wall(d: f32, s: f32, colour: [u8; 4]) -> Mesh {
+    let v = |x: f32, z: f32| MeshVertex {
+        pos: [x, d, 1.6 + z],
+        colour,
+    };
+    Mesh::new(
+        vec![v(-s, -s), v(s, -s), v(s, s), v(-s, s)],
+        vec![0, 1, 2, 0, 2, 3],
+    )
+}
+
+fn px(img: &image::RgbaImage, x: u32, y: u32) -> [u8; 4] {
+    img.get_pixel(x, y).0
+}
+
+#[test]
+fn a_square_lands_where_eq_3_9_puts_it() {
+    let mut r = renderer();
+    let cam = camera();
+    let mut d = FrameDraw::new(cam);
+    d.overlay_meshes.push(wall(10.0, 1.0, [255, 0, 0, 255]));
+    let img = r.render(&d).unwrap();
+    // Corners at +-1 m, 10 m away: +-30 px around the centre.
+    let Projection::InFront { u, v, .. } = cam.project(DVec3::new(1.0, 10.0, 2.6)) else {
+        panic!()
+    };
+    assert!((u - 230.0).abs() < 1e-9 && (v - 120.0).abs() < 1e-9);
+    assert_eq!(px(&img, 200, 150), [255, 0, 0, 255]);
+    assert_eq!(px(&img, 228, 122), [255, 0, 0, 255]);
+    assert_eq!(
+        px(&img, 233, 150)[3],
+        0,
+        "outside the square is transparent"
+    );
+    assert_eq!(px(&img, 200, 117)[3], 0);
+    // An edge through the middle of a pixel column is antialiased
+    // (multisampling): half of the samples, about half coverage.
+    let mut d = FrameDraw::new(cam);
+    d.overlay_meshes.push(wall(10.0, 1.05, [255, 0, 0, 255]));
+    let img = r.render(&d).unwrap();
+    let a = px(&img, 231, 150)[3];
+    assert!((96..=160).contains(&a), "{a}");
+}
+
+#[test]
+fn occluders_hide_overlays_behind_them_not_in_front() {
+    let mut r = renderer();
+    let mut d = FrameDraw::new(camera());
+    // A wall 8 m away hides the left half; the overlay square is at 10 m.
+    let occ = {
+        let v = |x: f32, z: f32| MeshVertex {
+            pos: [x, 8.0, 1.6 + z],
+            colour: [0; 4],
+        };
+        Mesh::new(
+            vec![v(-5.0, -5.0), v(0.0, -5.0), v(0.0, 5.0), v(-5.0, 5.0)],
+            vec![0, 1, 2, 0, 2, 3],
+        )
+    };
+    d.occluder_meshes.push(occ);
+    d.overlay_meshes.push(wall(10.0, 1.0, [0, 255, 0, 255]));
+    // And one in front of the occluder, at 5 m, low.
+    let v = |x: f32, z: f32| MeshVertex {
+        pos: [x, 5.0, 1.6 + z],
+        colour: [0, 0, 255, 255],
+    };
+    d.overlay_meshes.push(Mesh::new(
+        vec![v(-0.5, -0.9), v(0.0, -0.9), v(0.0, -0.6), v(-0.5, -0.6)],
+        vec![0, 1, 2, 0, 2, 3],
+    ));
+    let img = r.render(&d).unwrap();
+    assert_eq!(
+        px(&img, 185, 150)[3],
+        0,
+        "behind the occluder: hidden, and the occluder draws no colour"
+    );
+    assert_eq!(px(&img, 215, 150), [0, 255, 0, 255]);
+    assert_eq!(
+        px(&img, 190, 195),
+        [0, 0, 255, 255],
+        "in front of the occluder: shown"
+    );
+}
+
+#[test]
+fn the_highlight_fills_its_nearest_visible_surface_once() {
+    let mut r = renderer();
+    let mut d = FrameDraw::new(camera());
+    // Two faces of the "building" one behind the other, both in the
+    // highlight: the blend must happen once, not twice.
+    let mut m = wall(10.0, 1.0, [255, 0, 255, 128]);
+    let back = wall(12.0, 1.0, [255, 0, 255, 128]);
+    let n = m.vertices.len() as u32;
+    let mut vs = (*m.vertices).clone();
+    vs.extend(back.vertices.iter().copied());
+    let mut is = (*m.indices).clone();
+    is.extend(back.indices.iter().map(|i| i + n));
+    m.vertices = Arc::new(vs);
+    m.indices = Arc::new(is);
+    d.highlight_meshes.push(m);
+    // A point cloud occluder covering the right part, at 9 m.
+    let pts: Vec<PointInstance> = (0..40)
+        .flat_map(|i| {
+            (0..40).map(move |j| PointInstance {
+                pos: [0.2 + i as f32 * 0.05, 9.0, 0.6 + j as f32 * 0.05],
+                radius_m: 0.05,
+                colour: [0; 4],
+            })
+        })
+        .collect();
+    d.occluder_points.push(PointSet {
+        key: 1,
+        points: Arc::new(pts),
+    });
+    let img = r.render(&d).unwrap();
+    let c = px(&img, 190, 150);
+    assert_eq!(c[3], 128, "{c:?}: one layer of 50% alpha");
+    assert_eq!(&c[..3], &[255, 0, 255]);
+    assert_eq!(px(&img, 220, 150)[3], 0, "hidden by the cloud in front");
+}
+
+#[test]
+fn backgrounds_and_text() {
+    let mut r = renderer();
+    let mut d = FrameDraw::new(camera());
+    d.clear = [0.0, 0.0, 0.0, 1.0];
+    d.texts.push(TextItem {
+        text: "Ateneum アテネウム美術館".into(),
+        origin_px: [10.0, 60.0],
+        size_px: 24.0,
+        colour: [1.0, 1.0, 1.0, 1.0],
+        weight: Weight::Bold,
+    });
+    let img = r.render(&d).unwrap();
+    assert!(img.pixels().all(|p| p[3] == 255), "black is opaque");
+    // The Japanese half of the line is drawn: bright pixels right of the
+    // Latin word.
+    let latin_w = r.fonts.measure("Ateneum ", 24.0, Weight::Bold) as u32;
+    let bright = (10 + latin_w + 2..10 + latin_w + 150)
+        .flat_map(|x| (36..64).map(move |y| (x, y)))
+        .filter(|&(x, y)| px(&img, x, y)[0] > 200)
+        .count();
+    assert!(bright > 150, "{bright}");
+    // An image background is drawn under everything.
+    let mut d = FrameDraw::new(camera());
+    d.background_image = Some(Arc::new(image::RgbaImage::from_pixel(
+        8,
+        8,
+        image::Rgba([10, 200, 30, 255]),
+    )));
+    let img = r.render(&d).unwrap();
+    assert_eq!(px(&img, 5, 5), [10, 200, 30, 255]);
+}
+
+#[test]
+fn rendering_is_deterministic() {
+    let mut r = renderer();
+    let mut d = FrameDraw::new(camera());
+    d.overlay_meshes.push(wall(10.0, 1.3, [255, 120, 0, 200]));
+    d.texts.push(TextItem {
+        text: "Käännä vasemmalle".into(),
+        origin_px: [20.0, 280.0],
+        size_px: 20.0,
+        colour: [1.0; 4],
+        weight: Weight::Regular,
+    });
+    let a = r.render(&d).unwrap();
+    let b = r.render(&d).unwrap();
+    let mut r2 = renderer();
+    let c = r2.render(&d).unwrap();
+    assert!(
+        a == b && b == c,
+        "the same inputs on the same adapter give the same bytes"
+    );
+}
+
+#[test]
+fn bad_sizes_are_errors() {
+    let mut r = renderer();
+    let mut cam = camera();
+    cam.intrinsics.width = 0;
+    assert!(r.render(&FrameDraw::new(cam)).is_err());
+}
