@@ -98,6 +98,8 @@ fn bench(c: &mut Criterion) {
                 background: Background::Transparent,
                 layers: Layers::ALL,
                 pano_radius_m: 25.0,
+                accuracy_m: None,
+                heading_accuracy_deg: None,
             };
             build_frame(&session.scene, &map, &r, &req, &mut state, &fonts)
         })

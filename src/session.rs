@@ -152,6 +152,12 @@ pub struct Frame {
     pub pano: Option<usize>,
     /// The HUD's instruction.
     pub instruction: Option<String>,
+    /// Whether the pose was too uncertain for world-anchored overlays.
+    pub weak_position: bool,
+    /// Where the overlays' anchors landed, per eye.
+    pub anchors: Vec<crate::overlay::Anchors>,
+    /// The pose drawn (after smoothing).
+    pub pose: Pose,
 }
 
 /// Farthest a pose may be from every street and the route.
@@ -167,6 +173,7 @@ pub struct Session<'a> {
     guide: Guide<'a>,
     states: [FrameState; 3],
     last_t: Option<f64>,
+    smoother: crate::pose::smooth::PoseSmoother,
     /// The configuration.
     pub config: SessionConfig,
 }
@@ -207,7 +214,9 @@ impl<'a> Session<'a> {
                 .collect(),
         );
         let guide = Guide::new(map, route, config.style.guidance);
+        let smoother = crate::pose::smooth::PoseSmoother::new(config.style.smoothing);
         Self {
+            smoother,
             map,
             route,
             scene,
@@ -234,6 +243,7 @@ impl<'a> Session<'a> {
         self.guide.reset();
         self.states = [FrameState::default(); 3];
         self.last_t = None;
+        self.smoother.reset();
     }
 
     /// The frame of the next pose.
@@ -266,6 +276,9 @@ impl<'a> Session<'a> {
             });
         }
         self.last_t = Some(pose.t);
+        let smoothed = self.smoother.smooth(pose);
+        let pose = &smoothed;
+        let ground = DVec2::new(pose.pos_enu.x, pose.pos_enu.y);
         let guidance = self.guide.update(ground, pose.heading_deg());
         let eyes: &[Eye] = match self.config.stereo_ipd_m {
             Some(_) => &[Eye::Left, Eye::Right],
@@ -277,6 +290,8 @@ impl<'a> Session<'a> {
         let mut layers: Vec<&'static str> = Vec::new();
         let mut pano = None;
         let mut instruction = None;
+        let mut weak = false;
+        let mut anchors = Vec::new();
         for &eye in eyes {
             let camera = Camera::new(pose, intrinsics, eye, ipd);
             let req = FrameRequest {
@@ -285,6 +300,8 @@ impl<'a> Session<'a> {
                 background: self.config.background.clone(),
                 layers: self.config.layers,
                 pano_radius_m: self.config.pano_radius_m,
+                accuracy_m: pose.accuracy_m,
+                heading_accuracy_deg: pose.heading_accuracy_deg,
             };
             let state = &mut self.states[eye as usize];
             let built = build_frame(
@@ -303,6 +320,8 @@ impl<'a> Session<'a> {
             }
             pano = built.pano;
             instruction = built.instruction;
+            weak |= built.weak_position;
+            anchors.push(built.anchors);
             images.push((eye, img));
         }
         let mut ordered: Vec<&'static str> = Layers::NAMES
@@ -317,6 +336,9 @@ impl<'a> Session<'a> {
             layers_drawn: ordered,
             pano,
             instruction,
+            weak_position: weak,
+            anchors,
+            pose: *pose,
         })
     }
 }

@@ -181,6 +181,7 @@ fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Va
         "state": f.guidance.state.name(),
         "layers_drawn": f.layers_drawn,
         "instruction": f.instruction,
+        "weak_position": f.weak_position,
         "pano": f.pano,
         "lat": ll.lat,
         "lon": ll.lon,

@@ -234,3 +234,149 @@ mod tests {
         assert!((head[0] - head[2]).length() - 4.0 < 1e-9);
     }
 }
+
+/// The outline of the region covered by points (ENU xy): cells of
+/// `cell_m` holding a point, closed by one cell (holes between samples
+/// filled), traced along the cell edges; the longest ring, simplified to
+/// `cell_m`. Empty when fewer than three cells are covered.
+pub fn region_outline(points: &[DVec2], cell_m: f64) -> Vec<DVec2> {
+    use std::collections::{HashMap, HashSet};
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let key = |p: DVec2| ((p.x / cell_m).floor() as i64, (p.y / cell_m).floor() as i64);
+    let occupied: HashSet<(i64, i64)> = points.iter().map(|p| key(*p)).collect();
+    if occupied.len() < 3 {
+        return Vec::new();
+    }
+    // Closing: dilate by one cell, then erode by one.
+    let n8 =
+        |(x, y): (i64, i64)| (-1..=1).flat_map(move |dx| (-1..=1).map(move |dy| (x + dx, y + dy)));
+    let dilated: HashSet<(i64, i64)> = occupied.iter().flat_map(|&c| n8(c)).collect();
+    let cells: HashSet<(i64, i64)> = dilated
+        .iter()
+        .copied()
+        .filter(|&c| n8(c).all(|m| dilated.contains(&m)))
+        .collect();
+    // Directed boundary edges, counter-clockwise round each cell.
+    let mut next: HashMap<(i64, i64), Vec<(i64, i64)>> = HashMap::new();
+    for &(x, y) in &cells {
+        let edges = [
+            ((x, y), (x + 1, y), (x, y - 1)),
+            ((x + 1, y), (x + 1, y + 1), (x + 1, y)),
+            ((x + 1, y + 1), (x, y + 1), (x, y + 1)),
+            ((x, y + 1), (x, y), (x - 1, y)),
+        ];
+        for (a, b, nb) in edges {
+            if !cells.contains(&nb) {
+                next.entry(a).or_default().push(b);
+            }
+        }
+    }
+    let mut rings: Vec<Vec<(i64, i64)>> = Vec::new();
+    let mut starts: Vec<(i64, i64)> = next.keys().copied().collect();
+    starts.sort_unstable();
+    for s in starts {
+        while next.get(&s).is_some_and(|v| !v.is_empty()) {
+            let mut ring = vec![s];
+            let mut cur = s;
+            while let Some(n) = next.get_mut(&cur).and_then(|v| v.pop()) {
+                cur = n;
+                if cur == s || ring.len() > 1_000_000 {
+                    break;
+                }
+                ring.push(cur);
+            }
+            rings.push(ring);
+        }
+    }
+    let Some(best) = rings.into_iter().max_by_key(|r| r.len()) else {
+        return Vec::new();
+    };
+    let mut ls: Vec<geo::Coord<f64>> = best
+        .iter()
+        .map(|&(x, y)| geo::coord! { x: x as f64 * cell_m, y: y as f64 * cell_m })
+        .collect();
+    ls.push(ls[0]);
+    use geo::Simplify;
+    let simple = geo::LineString::new(ls).simplify(cell_m);
+    let mut out: Vec<DVec2> = simple.0.iter().map(|c| DVec2::new(c.x, c.y)).collect();
+    if out.len() > 1 && out.first() == out.last() {
+        out.pop();
+    }
+    out
+}
+
+/// Appends screen-facing ribbons of `width_px` along world segments, as a
+/// camera sees them (for crisp outlines), moved `toward_m` towards the
+/// camera so that they win against the surface they outline.
+pub fn screen_lines(
+    camera: &crate::camera::Camera,
+    segments: &[(DVec3, DVec3)],
+    width_px: f64,
+    toward_m: f64,
+    colour: [u8; 4],
+    vertices: &mut Vec<MeshVertex>,
+    indices: &mut Vec<u32>,
+) {
+    let f = camera.intrinsics.fx;
+    for &(a, b) in segments {
+        let mid = 0.5 * (a + b);
+        let to_cam = camera.centre_enu - mid;
+        let dist = to_cam.length();
+        if dist < 0.3 {
+            continue;
+        }
+        let view = to_cam / dist;
+        let side = (b - a).cross(view).try_normalize();
+        let Some(side) = side else { continue };
+        let za = (camera.centre_enu - a).length().max(0.1);
+        let zb = (camera.centre_enu - b).length().max(0.1);
+        let (ha, hb) = (0.5 * width_px * za / f, 0.5 * width_px * zb / f);
+        let (a2, b2) = (
+            a + (camera.centre_enu - a).normalize() * toward_m,
+            b + (camera.centre_enu - b).normalize() * toward_m,
+        );
+        let base = vertices.len() as u32;
+        for p in [
+            a2 + side * ha,
+            a2 - side * ha,
+            b2 - side * hb,
+            b2 + side * hb,
+        ] {
+            vertices.push(MeshVertex {
+                pos: [p.x as f32, p.y as f32, p.z as f32],
+                colour,
+            });
+        }
+        indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+}
+
+#[cfg(test)]
+mod outline_tests {
+    use super::*;
+
+    #[test]
+    fn outline_of_a_filled_square() {
+        // Points every 0.3 m over a 10 x 6 m rectangle.
+        let pts: Vec<DVec2> = (0..34)
+            .flat_map(|i| (0..21).map(move |j| DVec2::new(i as f64 * 0.3, j as f64 * 0.3)))
+            .collect();
+        let ring = region_outline(&pts, 0.5);
+        assert!(ring.len() >= 4 && ring.len() <= 8, "{ring:?}");
+        let (mut lo, mut hi) = (DVec2::splat(f64::MAX), DVec2::splat(f64::MIN));
+        for p in &ring {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        assert!(
+            lo.x.abs() < 0.6
+                && lo.y.abs() < 0.6
+                && (hi.x - 10.0).abs() < 0.6
+                && (hi.y - 6.0).abs() < 0.6,
+            "{lo} {hi}"
+        );
+        assert!(region_outline(&pts[..2], 0.5).is_empty());
+    }
+}

@@ -113,12 +113,15 @@ pub struct PanoLayer {
     pub centre_enu: DVec3,
     /// The segmentation.
     pub segmentation: Arc<Segmentation>,
-    /// Every point with its colour (the virtual view).
+    /// The points above the ground with their colours (the virtual view).
     pub all: PointSet,
+    /// The ground's points with their colours (the virtual view; drawn
+    /// without depth so that their discs do not stand over the arrow).
+    pub ground: PointSet,
     /// Points that hide overlays: buildings but the destination, and
     /// other things above ground (not the ground the arrow lies on).
     pub occluders: PointSet,
-    /// The destination building's own points.
+    /// The destination building's own points, in the highlight's colour.
     pub destination: PointSet,
 }
 
@@ -136,6 +139,9 @@ pub struct OverlayScene {
     buildings_virtual: Mesh,
     buildings_occluders: Mesh,
     destination_mesh: Option<Mesh>,
+    /// The outline of each intersection's segmented points, per panorama:
+    /// `(panorama, intersection) -> ring (ENU xy)`.
+    pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
 }
 
 impl std::fmt::Debug for OverlayScene {
@@ -165,9 +171,28 @@ impl OverlayScene {
     ) -> Self {
         let destination = route.destination.as_ref().and_then(|d| d.building);
         let mut layers = Vec::with_capacity(panos.len());
-        for (centre, seg, samples) in panos {
+        let mut contours = std::collections::HashMap::new();
+        for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
+            let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
+                std::collections::HashMap::new();
+            for i in 0..seg.cloud.len() {
+                if seg.label(i) == Label::Intersection && seg.cloud.instances[i] >= 0 {
+                    let p = seg.cloud.positions[i];
+                    by_isect
+                        .entry(seg.cloud.instances[i] as usize)
+                        .or_default()
+                        .push(DVec2::new(p[0] as f64, p[1] as f64));
+                }
+            }
+            for (k, pts) in by_isect {
+                let ring = geometry::region_outline(&pts, 0.75);
+                if ring.len() >= 3 {
+                    contours.insert((pi, k), ring);
+                }
+            }
             let c = &seg.cloud;
             let mut all = Vec::with_capacity(c.len());
+            let mut ground = Vec::new();
             let mut occ = Vec::new();
             let mut dest = Vec::new();
             for i in 0..c.len() {
@@ -182,12 +207,20 @@ impl OverlayScene {
                     radius_m: splat_radius(range, samples),
                     colour: [rgb[0], rgb[1], rgb[2], 255],
                 };
-                all.push(inst);
                 let label = seg.label(i);
+                if label.is_ground() {
+                    ground.push(inst);
+                } else {
+                    all.push(inst);
+                }
                 let is_dest = label == Label::Building
                     && destination.is_some_and(|d| c.instances[i] == d as i32);
                 if is_dest {
-                    dest.push(inst);
+                    // Drawn in the highlight's colour, not its own.
+                    dest.push(PointInstance {
+                        colour: c8(style.highlight.colour),
+                        ..inst
+                    });
                 } else if matches!(label, Label::Building | Label::Other) {
                     occ.push(inst);
                 }
@@ -200,6 +233,7 @@ impl OverlayScene {
                 centre_enu: centre,
                 segmentation: seg,
                 all: set(all),
+                ground: set(ground),
                 occluders: set(occ),
                 destination: set(dest),
             });
@@ -255,6 +289,7 @@ impl OverlayScene {
             buildings_virtual: keyed(vv, vi),
             buildings_occluders: keyed(ov, oi),
             destination_mesh,
+            contours,
         }
     }
 
@@ -275,6 +310,8 @@ impl OverlayScene {
 pub struct FrameState {
     /// Whether the alarm arrow was shown in the last frame.
     pub alarm_shown: bool,
+    /// Whether the pose was too uncertain for world-anchored overlays.
+    pub weak: bool,
 }
 
 /// One frame to build.
@@ -290,6 +327,10 @@ pub struct FrameRequest {
     pub layers: Layers,
     /// Largest distance to a panorama whose cloud is used, metres.
     pub pano_radius_m: f64,
+    /// The pose's claimed position accuracy, metres.
+    pub accuracy_m: Option<f64>,
+    /// The pose's claimed heading accuracy, degrees.
+    pub heading_accuracy_deg: Option<f64>,
 }
 
 /// A built frame.
@@ -303,6 +344,22 @@ pub struct BuiltFrame {
     pub pano: Option<usize>,
     /// The HUD's instruction, if any.
     pub instruction: Option<String>,
+    /// Whether the pose was too uncertain for world-anchored overlays.
+    pub weak_position: bool,
+    /// Where the arrow's tip and the highlight's centre landed (pixels),
+    /// when drawn: for stability measurements.
+    pub anchors: Anchors,
+}
+
+/// Screen positions of the overlays' anchors.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Anchors {
+    /// The turn arrow's tip.
+    pub arrow_tip_px: Option<[f64; 2]>,
+    /// The centre of the destination's footprint at mid-height.
+    pub highlight_centre_px: Option<[f64; 2]>,
+    /// The alarm arrow's centre.
+    pub alarm_px: Option<[f32; 2]>,
 }
 
 fn project_in(camera: &Camera, p: DVec3) -> Option<(f64, f64)> {
@@ -370,6 +427,18 @@ pub fn instruction(g: &Guidance, route: &Route) -> String {
     }
 }
 
+/// The name a building is shown by: in the style's language if the map has
+/// it, else its `name`.
+pub fn shown_name<'m>(b: &'m crate::map::Building, style: &Style) -> Option<&'m str> {
+    style
+        .hud
+        .name_language
+        .as_ref()
+        .and_then(|l| b.names.get(l))
+        .map(String::as_str)
+        .or_else(|| b.display_name())
+}
+
 /// Builds one frame's draw data.
 pub fn build_frame(
     scene: &OverlayScene,
@@ -386,11 +455,30 @@ pub fn build_frame(
     let g = &req.guidance;
     let mut draw = FrameDraw::new(*cam);
     let mut drawn: Vec<&'static str> = Vec::new();
+    let mut anchors = Anchors::default();
     let ground_pos = DVec2::new(cam.centre_enu.x, cam.centre_enu.y);
-    let pano = scene
-        .pano_near(ground_pos, req.pano_radius_m)
-        .map(|i| (i, &scene.panos[i]));
-    let ground_z = |p: DVec2| pano.map_or(0.0, |(_, l)| l.segmentation.ground.z_at(p.x, p.y));
+    let pano_index = scene.pano_near(ground_pos, req.pano_radius_m);
+    let pano = pano_index.map(|i| &scene.panos[i]);
+    let ground_z = |p: DVec2| pano.map_or(0.0, |l| l.segmentation.ground.z_at(p.x, p.y));
+
+    // Confidence, with slack between showing and hiding.
+    let c = &style.confidence;
+    let (acc, hacc) = (
+        req.accuracy_m.unwrap_or(0.0),
+        req.heading_accuracy_deg.unwrap_or(0.0),
+    );
+    let weak_pos = if state.weak {
+        acc > c.show_below_m
+    } else {
+        acc > c.hide_above_m
+    };
+    let weak_head = if state.weak {
+        hacc > c.show_below_deg
+    } else {
+        hacc > c.hide_above_deg
+    };
+    let weak = weak_pos || weak_head;
+    state.weak = weak;
 
     // Background.
     match &req.background {
@@ -402,19 +490,19 @@ pub fn build_frame(
         }
         Background::Virtual => {
             draw.clear = SKY;
-            if let Some((_, l)) = pano {
+            if let Some(l) = pano {
+                draw.flat_points.push(l.ground.clone());
                 draw.colour_points.push(l.all.clone());
             }
             draw.colour_meshes.push(scene.buildings_virtual.clone());
-            // The ground, 400 m round the camera.
-            let z = ground_z(ground_pos) as f32;
-            let c = c8([0.55, 0.54, 0.5, 1.0]);
+            let z = ground_z(ground_pos) as f32 - 0.02;
+            let col = c8([0.55, 0.54, 0.5, 1.0]);
             let (x, y) = (cam.centre_enu.x as f32, cam.centre_enu.y as f32);
             let v = |dx: f32, dy: f32| MeshVertex {
                 pos: [x + dx, y + dy, z],
-                colour: c,
+                colour: col,
             };
-            draw.colour_meshes.push(Mesh::new(
+            draw.colour_under.push(Mesh::new(
                 vec![
                     v(-400.0, -400.0),
                     v(400.0, -400.0),
@@ -425,9 +513,14 @@ pub fn build_frame(
             ));
         }
     }
-    // Occluders: the cloud near the pose, else the extruded buildings.
+    // Occluders: the cloud near the pose, with the extruded buildings
+    // behind it where it is sparse; the buildings alone without one.
     match pano {
-        Some((_, l)) => draw.occluder_points.push(l.occluders.clone()),
+        Some(l) => {
+            draw.occluder_points.push(l.occluders.clone());
+            draw.occluder_meshes_behind
+                .push(scene.buildings_occluders.clone());
+        }
         None => draw.occluder_meshes.push(scene.buildings_occluders.clone()),
     }
 
@@ -442,8 +535,9 @@ pub fn build_frame(
         })
         .map(|t| (t, &route.turns[t.index]));
 
-    // The turn arrow.
-    if req.layers.arrow {
+    // The turn arrow, lying on the ground from inside the intersection into
+    // the outgoing arm's mouth.
+    if req.layers.arrow && !weak {
         if let Some((_, turn)) = turn {
             let isect = &map.intersections[turn.intersection];
             let out = &isect.arms[turn.out_arm];
@@ -457,73 +551,94 @@ pub fn build_frame(
             };
             let lift = style.arrow.lift_m;
             let at = |p: DVec2| DVec3::new(p.x, p.y, ground_z(p) + lift);
-            let path = bezier(at(start2), at(centre), at(out.mouth_enu), 20);
+            let path = bezier(at(start2), at(centre), at(out.mouth_enu), 24);
             let width = (style.arrow.width_fraction * out.width_m)
                 .clamp(style.arrow.min_width_m, style.arrow.max_width_m);
             if let Some((shaft, head)) = arrow_shape(&path, width) {
                 let (mut v, mut i) = (Vec::new(), Vec::new());
-                ribbon(&shaft, width, c8(style.arrow.colour), false, &mut v, &mut i);
-                let base = v.len() as u32;
-                for p in head {
-                    v.push(MeshVertex {
-                        pos: [p.x as f32, p.y as f32, p.z as f32],
-                        colour: c8(style.arrow.colour),
-                    });
+                // Outline first (wider, below), the fill on top of it.
+                let rim = 0.12 * width;
+                let outline_c = c8(style.arrow.outline);
+                ribbon(&shaft, width + 2.0 * rim, outline_c, false, &mut v, &mut i);
+                let grow = |p: DVec3, from: DVec3, by: f64| {
+                    p + (p - from).truncate().normalize_or_zero().extend(0.0) * by
+                };
+                let hc = (head[0] + head[1] + head[2]) / 3.0;
+                let big = [
+                    grow(head[0], hc, 2.0 * rim),
+                    grow(head[1], hc, 2.0 * rim),
+                    grow(head[2], hc, 2.0 * rim),
+                ];
+                let fill_c = c8(style.arrow.colour);
+                let up = DVec3::new(0.0, 0.0, 0.005);
+                for (tri, colour, dz) in [(big, outline_c, DVec3::ZERO), (head, fill_c, up)] {
+                    let base = v.len() as u32;
+                    for p in tri {
+                        let p = p + dz;
+                        v.push(MeshVertex {
+                            pos: [p.x as f32, p.y as f32, p.z as f32],
+                            colour,
+                        });
+                    }
+                    i.extend_from_slice(&[base, base + 1, base + 2]);
                 }
-                i.extend_from_slice(&[base, base + 1, base + 2]);
-                // A crisp outline: the shaft's sides and the head's edges,
-                // a little higher.
-                let up = DVec3::new(0.0, 0.0, 0.01);
-                let outline: Vec<DVec3> = head.iter().map(|p| *p + up).collect();
-                ribbon(
-                    &outline,
-                    0.1 * width.max(1.0),
-                    c8(style.arrow.outline),
-                    false,
-                    &mut v,
-                    &mut i,
-                );
+                let lifted: Vec<DVec3> = shaft.iter().map(|p| *p + up).collect();
+                ribbon(&lifted, width, fill_c, false, &mut v, &mut i);
                 if path.iter().any(|p| project_in(cam, *p).is_some()) {
                     drawn.push("arrow");
+                }
+                if let Some((u, vv)) = project_in(cam, head[1]) {
+                    anchors.arrow_tip_px = Some([u, vv]);
                 }
                 draw.overlay_meshes.push(Mesh::new(v, i));
             }
         }
     }
 
-    // The intersection contour.
-    if req.layers.contour {
+    // The intersection's contour: the outline of its segmented points where
+    // a panorama is near (thesis Fig. 23), its OSM polygon otherwise; on
+    // the ground, hidden by what stands in front of it.
+    if req.layers.contour && !weak {
         if let Some((_, turn)) = turn {
-            let isect = &map.intersections[turn.intersection];
-            let ring: Vec<DVec3> = isect
-                .polygon
-                .exterior()
-                .0
+            let ring: Vec<DVec2> = pano_index
+                .and_then(|pi| scene.contours.get(&(pi, turn.intersection)).cloned())
+                .unwrap_or_else(|| {
+                    let ext = &map.intersections[turn.intersection].polygon.exterior().0;
+                    let n = if ext.len() > 1 && ext.first() == ext.last() {
+                        ext.len() - 1
+                    } else {
+                        ext.len()
+                    };
+                    ext[..n].iter().map(|c| DVec2::new(c.x, c.y)).collect()
+                });
+            let ring3: Vec<DVec3> = ring
                 .iter()
-                .map(|c| DVec3::new(c.x, c.y, ground_z(DVec2::new(c.x, c.y)) + 0.03))
+                .map(|p| DVec3::new(p.x, p.y, ground_z(*p) + 0.03))
                 .collect();
-            let ring = if ring.len() > 1 && ring.first() == ring.last() {
-                ring[..ring.len() - 1].to_vec()
-            } else {
-                ring
-            };
             let (mut v, mut i) = (Vec::new(), Vec::new());
             ribbon(
-                &ring,
+                &ring3,
                 style.contour.width_m,
                 c8(style.contour.colour),
                 true,
                 &mut v,
                 &mut i,
             );
-            if ring.iter().any(|p| project_in(cam, *p).is_some()) {
+            // Drawn if any part of it, sampled every metre, is in view.
+            let seen = (0..ring3.len()).any(|i| {
+                let (a, b) = (ring3[i], ring3[(i + 1) % ring3.len()]);
+                let n = ((b - a).length().ceil() as usize).clamp(1, 200);
+                (0..=n).any(|k| project_in(cam, a.lerp(b, k as f64 / n as f64)).is_some())
+            });
+            if seen {
                 drawn.push("contour");
             }
             draw.overlay_meshes.push(Mesh::new(v, i));
         }
     }
 
-    // The off-view alarm arrow.
+    // The off-view alarm arrow: shown exactly when the outgoing mouth is
+    // out of view or behind, pointing the shorter way round.
     let mut alarm_now = false;
     if let Some((t, turn)) = turn {
         let isect = &map.intersections[turn.intersection];
@@ -532,110 +647,226 @@ pub fn build_frame(
         let margin = (k.fx * style.alarm.hysteresis_deg.to_radians().tan()) as f32;
         let inside = match cam.project(p) {
             Projection::InFront { u, v, .. } => {
+                // Once shown, it goes only when the mouth is well inside.
                 let m = if state.alarm_shown { margin } else { 0.0 };
                 u as f32 >= m && v as f32 >= m && (u as f32) < w - m && (v as f32) < h - m
             }
             Projection::Behind => false,
         };
         alarm_now = !inside;
-        if alarm_now && req.layers.alarm {
+        // Horizontally in view but above or below it (the wearer looks at
+        // the ground or the sky): a chevron up or down at the edge.
+        let vertical = match cam.project(p) {
+            Projection::InFront { u, v, .. } if (0.0..w as f64).contains(&u) => {
+                if v < 0.0 {
+                    Some(-1.0f32)
+                } else if v >= h as f64 {
+                    Some(1.0)
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        };
+        if let (true, Some(down), true, false) = (alarm_now, vertical, req.layers.alarm, weak_head)
+        {
+            let size = style.alarm.size_fraction * h;
+            let hud_h = 1.3 * style.hud.size_fraction * h;
+            let cy = if down > 0.0 {
+                h - hud_h - 0.6 * size
+            } else {
+                0.6 * size
+            };
+            let (cx, col) = (0.5 * w, c8(style.alarm.colour));
+            let q = |x: f32, y: f32| Vertex2d {
+                pos_px: [cx + x * size, cy + down * y * size],
+                uv: [0.0, 0.0],
+                colour: col,
+            };
+            draw.shapes.extend_from_slice(&[
+                q(0.0, 0.45),
+                q(-0.45, 0.0),
+                q(0.45, 0.0),
+                q(0.0, 0.1),
+                q(-0.45, -0.35),
+                q(0.45, -0.35),
+            ]);
+            anchors.alarm_px = Some([cx, cy]);
+            drawn.push("alarm");
+        } else if alarm_now && req.layers.alarm && !weak_head {
             let right = t.mouth_relative_deg > 0.0;
             let size = style.alarm.size_fraction * h;
-            let cx = if right { w - 0.12 * w } else { 0.12 * w };
-            let cy = 0.5 * h;
+            // Anchored in the centre of a gap in view (another arm's mouth
+            // of this intersection), nearest in bearing to the one to take;
+            // else at the screen edge on that side.
+            let want = isect.arms[turn.out_arm].bearing_deg;
+            let gap = isect
+                .arms
+                .iter()
+                .enumerate()
+                .filter(|(ai, _)| *ai != turn.out_arm)
+                .filter_map(|(_, a)| {
+                    let m = DVec3::new(a.mouth_enu.x, a.mouth_enu.y, ground_z(a.mouth_enu) + 1.0);
+                    project_in(cam, m).map(|uv| {
+                        (
+                            crate::frame::bearing_diff_deg(want, a.bearing_deg).abs(),
+                            uv,
+                        )
+                    })
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, uv)| uv);
+            let (mut cx, mut cy) = match gap {
+                Some((u, v)) => (u as f32, v as f32),
+                None => (if right { w - 0.12 * w } else { 0.12 * w }, 0.5 * h),
+            };
+            // Never over the screen centre: keep out of the middle third,
+            // on the side it points to.
+            let keep = w / 6.0 + 0.5 * size;
+            if (cx - 0.5 * w).abs() < keep {
+                cx = 0.5 * w + if right { keep } else { -keep };
+            }
+            cx = cx.clamp(0.5 * size + 4.0, w - 0.5 * size - 4.0);
+            cy = cy.clamp(
+                0.5 * size + 4.0,
+                h - 0.5 * size - 4.0 - 1.2 * style.hud.size_fraction * h,
+            );
             let dir = if right { 1.0 } else { -1.0 };
-            let c = c8(style.alarm.colour);
-            let pt = |x: f32, y: f32| Vertex2d {
+            let col = c8(style.alarm.colour);
+            let rim = c8([1.0, 1.0, 1.0, style.alarm.colour[3]]);
+            let pt = |x: f32, y: f32, colour| Vertex2d {
                 pos_px: [cx + dir * x * size, cy + y * size],
                 uv: [0.0, 0.0],
-                colour: c,
+                colour,
             };
-            // A chevron arrow: a head and a short shaft.
-            draw.shapes.extend_from_slice(&[
-                pt(0.5, 0.0),
-                pt(0.0, -0.5),
-                pt(0.0, 0.5),
-                pt(0.0, -0.2),
-                pt(-0.5, -0.2),
-                pt(-0.5, 0.2),
-                pt(0.0, -0.2),
-                pt(-0.5, 0.2),
-                pt(0.0, 0.2),
-            ]);
+            // A chevron arrow, head and shaft, with a white rim.
+            for (s, colour) in [(1.12, rim), (1.0, col)] {
+                let q = |x: f32, y: f32| pt(x * s, y * s, colour);
+                draw.shapes.extend_from_slice(&[
+                    q(0.5, 0.0),
+                    q(0.0, -0.5),
+                    q(0.0, 0.5),
+                    q(0.02, -0.2),
+                    q(-0.5, -0.2),
+                    q(-0.5, 0.2),
+                    q(0.02, -0.2),
+                    q(-0.5, 0.2),
+                    q(0.02, 0.2),
+                ]);
+            }
             let label = format!("{:.0}°", t.mouth_relative_deg.abs());
             let size_px = style.hud.size_fraction * h;
             let tw = fonts.measure(&label, size_px, style.hud.weight);
             draw.texts.push(TextItem {
                 text: label,
-                origin_px: [cx - 0.5 * tw, cy + 0.5 * size + size_px * 1.1],
+                origin_px: [cx - 0.5 * tw, cy + 0.5 * size + size_px * 1.05],
                 size_px,
                 colour: style.alarm.colour,
                 weight: style.hud.weight,
             });
+            anchors.alarm_px = Some([cx, cy]);
             drawn.push("alarm");
         }
     }
     state.alarm_shown = alarm_now;
 
-    // The destination highlight.
-    if req.layers.highlight {
+    // The destination highlight: its visible surfaces filled once, with a
+    // crisp outline, and its name in the legend.
+    if req.layers.highlight && !weak {
         if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
             let b = &map.buildings[d];
             use geo::{Distance, Euclidean};
             let dist =
                 Euclidean.distance(&geo::Point::new(ground_pos.x, ground_pos.y), &b.footprint);
-            if dist <= style.highlight.max_distance_m {
-                let corners_in_view = b
-                    .footprint
+            let zs = [
+                b.min_height_m,
+                0.5 * (b.min_height_m + b.height_m),
+                b.height_m,
+            ];
+            let in_view = dist <= style.highlight.max_distance_m
+                && b.footprint
                     .0
                     .iter()
                     .flat_map(|p| p.exterior().0.iter())
                     .any(|c| {
-                        [
-                            b.min_height_m,
-                            0.5 * (b.min_height_m + b.height_m),
-                            b.height_m,
-                        ]
-                        .iter()
-                        .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
+                        zs.iter()
+                            .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
                     });
-                if corners_in_view {
-                    draw.highlight_meshes.push(mesh.clone());
-                    drawn.push("highlight");
-                    // The legend: a swatch, the name, the distance.
-                    let size_px = 0.8 * style.hud.size_fraction * h;
-                    let x0 = 0.03 * w;
-                    let y0 = 0.04 * h;
-                    draw.shapes.extend_from_slice(&quad(
-                        [x0, y0],
-                        [x0 + size_px, y0 + size_px],
-                        [0.0, 0.0],
-                        [0.0, 0.0],
-                        c8([
-                            style.highlight.colour[0],
-                            style.highlight.colour[1],
-                            style.highlight.colour[2],
-                            1.0,
-                        ]),
-                    ));
-                    let name = b.display_name().unwrap_or("Destination");
-                    draw.texts.push(TextItem {
-                        text: format!("{name}  {}", spoken_distance(dist)),
-                        origin_px: [x0 + 1.4 * size_px, y0 + 0.85 * size_px],
-                        size_px,
-                        colour: style.hud.colour,
-                        weight: style.hud.weight,
-                    });
+            if in_view {
+                if let Some(l) = pano {
+                    draw.highlight_points.push(l.destination.clone());
                 }
+                draw.highlight_meshes.push(mesh.clone());
+                // Outline: the footprint's top and bottom edges and its
+                // corners.
+                let mut segs = Vec::new();
+                for poly in &b.footprint.0 {
+                    for line in std::iter::once(poly.exterior())
+                        .chain(poly.interiors())
+                        .flat_map(|r| r.lines())
+                    {
+                        let (a, c) = (
+                            DVec2::new(line.start.x, line.start.y),
+                            DVec2::new(line.end.x, line.end.y),
+                        );
+                        for z in [b.min_height_m.max(ground_z(a)), b.height_m] {
+                            segs.push((a.extend(z), c.extend(z)));
+                        }
+                        segs.push((
+                            a.extend(b.min_height_m.max(ground_z(a))),
+                            a.extend(b.height_m),
+                        ));
+                    }
+                }
+                let (mut v, mut i) = (Vec::new(), Vec::new());
+                geometry::screen_lines(
+                    cam,
+                    &segs,
+                    2.5,
+                    0.05,
+                    c8(style.highlight.outline),
+                    &mut v,
+                    &mut i,
+                );
+                draw.overlay_meshes.push(Mesh::new(v, i));
+                drawn.push("highlight");
+                use geo::Centroid;
+                if let Some(cen) = b.footprint.centroid() {
+                    if let Projection::InFront { u, v, .. } =
+                        cam.project(DVec3::new(cen.x(), cen.y(), zs[1]))
+                    {
+                        anchors.highlight_centre_px = Some([u, v]);
+                    }
+                }
+                // The legend: a swatch in its colour, the name, the distance.
+                let size_px = 0.8 * style.hud.size_fraction * h;
+                let x0 = 0.03 * w;
+                let y0 = 0.04 * h;
+                let sw = style.highlight.colour;
+                draw.shapes.extend_from_slice(&quad(
+                    [x0, y0],
+                    [x0 + size_px, y0 + size_px],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                    c8([sw[0], sw[1], sw[2], 1.0]),
+                ));
+                let name = shown_name(b, style).unwrap_or("Destination");
+                draw.texts.push(TextItem {
+                    text: format!("{name}  {}", spoken_distance(dist)),
+                    origin_px: [x0 + 1.4 * size_px, y0 + 0.85 * size_px],
+                    size_px,
+                    colour: style.hud.colour,
+                    weight: style.hud.weight,
+                });
             }
         }
     }
 
-    // The instruction line.
+    // The instruction line, and the weak-position marker.
     let mut instruction_text = None;
     if req.layers.hud {
-        let text = instruction(g, route);
         let size_px = style.hud.size_fraction * h;
+        let text = instruction(g, route);
         let tw = fonts.measure(&text, size_px, style.hud.weight);
         let x = 0.5 * (w - tw);
         let y = h - 0.06 * h;
@@ -655,19 +886,57 @@ pub fn build_frame(
             colour: style.hud.colour,
             weight: style.hud.weight,
         });
+        if weak {
+            // A hollow ring (the fix is somewhere in there) and the spread.
+            let (cx, cy, r) = (w - 0.06 * w, 0.09 * h, 0.04 * h);
+            let col = c8(c.marker);
+            for k in 0..32 {
+                let a0 = k as f32 / 32.0 * std::f32::consts::TAU;
+                let a1 = (k + 1) as f32 / 32.0 * std::f32::consts::TAU;
+                let p = |a: f32, rr: f32| Vertex2d {
+                    pos_px: [cx + rr * a.cos(), cy + rr * a.sin()],
+                    uv: [0.0, 0.0],
+                    colour: col,
+                };
+                let (ri, ro) = (0.7 * r, r);
+                draw.shapes.extend_from_slice(&[
+                    p(a0, ri),
+                    p(a0, ro),
+                    p(a1, ro),
+                    p(a0, ri),
+                    p(a1, ro),
+                    p(a1, ri),
+                ]);
+            }
+            let what = if weak_pos {
+                format!("Weak position ±{:.0} m", acc)
+            } else {
+                format!("Weak heading ±{:.0}°", hacc)
+            };
+            let sz = 0.7 * size_px;
+            let tw = fonts.measure(&what, sz, style.hud.weight);
+            draw.texts.push(TextItem {
+                text: what,
+                origin_px: [w - 0.06 * w - r - 0.3 * sz - tw, cy + 0.35 * sz],
+                size_px: sz,
+                colour: c.marker,
+                weight: style.hud.weight,
+            });
+        }
         instruction_text = Some(text);
         drawn.push("hud");
     }
-    let mut layers_drawn: Vec<&'static str> = Layers::NAMES
+    let layers_drawn: Vec<&'static str> = Layers::NAMES
         .iter()
         .copied()
         .filter(|n| drawn.contains(n))
         .collect();
-    layers_drawn.dedup();
     BuiltFrame {
         draw,
         layers_drawn,
-        pano: pano.map(|(i, _)| i),
+        pano: pano_index,
         instruction: instruction_text,
+        weak_position: weak,
+        anchors,
     }
 }

@@ -127,6 +127,9 @@ pub struct HudStyle {
     /// Use the system's fonts too (after the shipped ones). Off: frames are
     /// the same on every machine.
     pub system_fonts: bool,
+    /// Show names in this language when the map has them (`name:xx`),
+    /// else `name`.
+    pub name_language: Option<String>,
 }
 
 impl Default for HudStyle {
@@ -137,6 +140,35 @@ impl Default for HudStyle {
             weight: Weight::Bold,
             backing: [0.0, 0.0, 0.0, 0.0],
             system_fonts: false,
+            name_language: None,
+        }
+    }
+}
+
+/// When the pose is too uncertain to anchor overlays in the world.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConfidenceStyle {
+    /// World-anchored overlays come back below this position accuracy ...
+    pub show_below_m: f64,
+    /// ... and go above this one (metres, the pose's `accuracy_m`).
+    pub hide_above_m: f64,
+    /// They come back below this heading accuracy ...
+    pub show_below_deg: f64,
+    /// ... and go above this one (degrees, `heading_accuracy_deg`).
+    pub hide_above_deg: f64,
+    /// The weak-position marker's colour.
+    pub marker: Rgba,
+}
+
+impl Default for ConfidenceStyle {
+    fn default() -> Self {
+        Self {
+            show_below_m: 10.0,
+            hide_above_m: 20.0,
+            show_below_deg: 15.0,
+            hide_above_deg: 25.0,
+            marker: [1.0, 0.8, 0.1, 1.0],
         }
     }
 }
@@ -157,6 +189,10 @@ pub struct Style {
     pub hud: HudStyle,
     /// Guidance thresholds.
     pub guidance: GuidanceOptions,
+    /// Hiding overlays when the pose is uncertain.
+    pub confidence: ConfidenceStyle,
+    /// Smoothing of the pose stream.
+    pub smoothing: crate::pose::smooth::SmoothingOptions,
 }
 
 /// What is wrong with a style file.
@@ -197,6 +233,7 @@ impl Style {
             ("highlight.outline", self.highlight.outline),
             ("hud.colour", self.hud.colour),
             ("hud.backing", self.hud.backing),
+            ("confidence.marker", self.confidence.marker),
         ];
         for (name, c) in colours {
             if c.iter().any(|v| !(0.0..=1.0).contains(v)) {
@@ -218,6 +255,12 @@ impl Style {
             if !(v.is_finite() && v > 0.0) {
                 return Err(StyleError::Range(format!("{name} {v} is not positive")));
             }
+        }
+        let c = &self.confidence;
+        if !(c.show_below_m <= c.hide_above_m && c.show_below_deg <= c.hide_above_deg) {
+            return Err(StyleError::Range(
+                "confidence: a show_below threshold exceeds its hide_above".into(),
+            ));
         }
         if self.arrow.min_width_m > self.arrow.max_width_m {
             return Err(StyleError::Range(

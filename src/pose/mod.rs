@@ -24,6 +24,7 @@
 //! and `heading_accuracy_deg`.
 
 pub mod adapters;
+pub mod smooth;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};
 

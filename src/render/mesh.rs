@@ -28,11 +28,14 @@ pub enum MeshMode {
     EqualBlend,
     /// Blended, depth tested, not written (arrows, contours).
     Overlay,
+    /// Depth only, pushed 0.5% back like `Opaque` (fallback occluders that
+    /// a cloud's points win ties against).
+    DepthBehind,
 }
 
 /// The pipelines of the modes.
 pub struct MeshPipeline {
-    pipelines: [wgpu::RenderPipeline; 4],
+    pipelines: [wgpu::RenderPipeline; 5],
 }
 
 impl MeshPipeline {
@@ -62,7 +65,7 @@ impl MeshPipeline {
                     None,
                     wgpu::ColorWrites::ALL,
                 ),
-                MeshMode::DepthOnly => (
+                MeshMode::DepthOnly | MeshMode::DepthBehind => (
                     true,
                     wgpu::CompareFunction::GreaterEqual,
                     None,
@@ -126,6 +129,7 @@ impl MeshPipeline {
                 make(MeshMode::DepthOnly),
                 make(MeshMode::EqualBlend),
                 make(MeshMode::Overlay),
+                make(MeshMode::DepthBehind),
             ],
         }
     }

@@ -338,6 +338,12 @@ pub struct FrameDraw {
     pub background_image: Option<Arc<image::RgbaImage>>,
     /// Splat radius multiplier.
     pub point_scale: f32,
+    /// Opaque meshes drawn first, under everything (the virtual view's
+    /// ground plane).
+    pub colour_under: Vec<Mesh>,
+    /// Coloured points that write no depth (the virtual view's ground
+    /// points: their discs must not hide what lies on the ground).
+    pub flat_points: Vec<PointSet>,
     /// Opaque, coloured points (the virtual view's cloud).
     pub colour_points: Vec<PointSet>,
     /// Opaque, coloured meshes (the virtual view's buildings).
@@ -346,6 +352,9 @@ pub struct FrameDraw {
     pub occluder_points: Vec<PointSet>,
     /// Depth-only meshes (occluders).
     pub occluder_meshes: Vec<Mesh>,
+    /// Depth-only meshes pushed 0.5% back (fallback occluders behind a
+    /// cloud's own points).
+    pub occluder_meshes_behind: Vec<Mesh>,
     /// Highlighted surfaces: their depth first, then their colour where
     /// they are the nearest surface.
     pub highlight_points: Vec<PointSet>,
@@ -367,10 +376,13 @@ impl FrameDraw {
             clear: [0.0; 4],
             background_image: None,
             point_scale: 1.0,
+            colour_under: Vec::new(),
+            flat_points: Vec::new(),
             colour_points: Vec::new(),
             colour_meshes: Vec::new(),
             occluder_points: Vec::new(),
             occluder_meshes: Vec::new(),
+            occluder_meshes_behind: Vec::new(),
             highlight_points: Vec::new(),
             highlight_meshes: Vec::new(),
             overlay_meshes: Vec::new(),
@@ -611,6 +623,7 @@ impl Renderer {
         for set in draw
             .colour_points
             .iter()
+            .chain(&draw.flat_points)
             .chain(&draw.occluder_points)
             .chain(&draw.highlight_points)
         {
@@ -636,8 +649,10 @@ impl Renderer {
                     })
                     .collect()
             };
+        let under_meshes = mesh_refs(&draw.colour_under, &mut self.mesh_cache);
         let colour_meshes = mesh_refs(&draw.colour_meshes, &mut self.mesh_cache);
         let occluder_meshes = mesh_refs(&draw.occluder_meshes, &mut self.mesh_cache);
+        let behind_meshes = mesh_refs(&draw.occluder_meshes_behind, &mut self.mesh_cache);
         let highlight_meshes = mesh_refs(&draw.highlight_meshes, &mut self.mesh_cache);
         let overlay_meshes = mesh_refs(&draw.overlay_meshes, &mut self.mesh_cache);
 
@@ -768,10 +783,13 @@ impl Renderer {
                         self.mesh.draw(pass, mode, &g.vertices, &g.indices, g.count);
                     }
                 };
+            draw_meshes(&mut pass, &under_meshes, MeshMode::Opaque);
+            draw_points(&mut pass, &draw.flat_points, PointMode::Flat);
             draw_points(&mut pass, &draw.colour_points, PointMode::Opaque);
             draw_meshes(&mut pass, &colour_meshes, MeshMode::Opaque);
             draw_points(&mut pass, &draw.occluder_points, PointMode::DepthOnly);
             draw_meshes(&mut pass, &occluder_meshes, MeshMode::DepthOnly);
+            draw_meshes(&mut pass, &behind_meshes, MeshMode::DepthBehind);
             draw_points(&mut pass, &draw.highlight_points, PointMode::DepthOnly);
             draw_meshes(&mut pass, &highlight_meshes, MeshMode::DepthOnly);
             draw_points(&mut pass, &draw.highlight_points, PointMode::EqualBlend);

@@ -24,6 +24,9 @@ pub enum PointMode {
     Opaque,
     /// Depth only (occluders).
     DepthOnly,
+    /// Opaque colour, depth tested, not written: points on the ground,
+    /// whose screen-facing discs must not hide what lies on the ground.
+    Flat,
     /// Blended colour where the depth equals what is there (a highlight
     /// after its own depth pass).
     EqualBlend,
@@ -33,6 +36,7 @@ pub enum PointMode {
 pub struct PointsPipeline {
     opaque: wgpu::RenderPipeline,
     depth_only: wgpu::RenderPipeline,
+    flat: wgpu::RenderPipeline,
     equal_blend: wgpu::RenderPipeline,
 }
 
@@ -67,6 +71,12 @@ impl PointsPipeline {
                     wgpu::CompareFunction::GreaterEqual,
                     None,
                     wgpu::ColorWrites::empty(),
+                ),
+                PointMode::Flat => (
+                    false,
+                    wgpu::CompareFunction::GreaterEqual,
+                    None,
+                    wgpu::ColorWrites::ALL,
                 ),
                 PointMode::EqualBlend => (
                     false,
@@ -113,6 +123,7 @@ impl PointsPipeline {
         Self {
             opaque: make(PointMode::Opaque),
             depth_only: make(PointMode::DepthOnly),
+            flat: make(PointMode::Flat),
             equal_blend: make(PointMode::EqualBlend),
         }
     }
@@ -131,6 +142,7 @@ impl PointsPipeline {
         pass.set_pipeline(match mode {
             PointMode::Opaque => &self.opaque,
             PointMode::DepthOnly => &self.depth_only,
+            PointMode::Flat => &self.flat,
             PointMode::EqualBlend => &self.equal_blend,
         });
         pass.set_vertex_buffer(0, buffer.slice(..));

@@ -1,0 +1,197 @@
+//! Smoothing a localiser's pose stream: a One Euro filter (Casiez et al.,
+//! CHI 2012) on position and heading.
+//!
+//! Takes poses in time order, gives poses with the jitter of standing still
+//! filtered out and little lag when walking: the filter's cut-off frequency
+//! rises with speed (`min_cutoff_hz + beta * speed`). Heading is filtered
+//! on the unit circle, so that 359 -> 1 degrees is a 2 degree step, not a
+//! 358 degree one. Pitch and roll pass through: a wearer's head nods faster
+//! than a localiser drifts.
+
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use super::Pose;
+
+/// The filter's parameters (in the style file, `[smoothing]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SmoothingOptions {
+    /// Whether to smooth at all.
+    pub enabled: bool,
+    /// Position: cut-off at rest, Hz.
+    pub position_min_cutoff_hz: f64,
+    /// Position: how much the cut-off rises per m/s.
+    pub position_beta: f64,
+    /// Heading: cut-off at rest, Hz.
+    pub heading_min_cutoff_hz: f64,
+    /// Heading: how much the cut-off rises per degree per second.
+    pub heading_beta: f64,
+    /// Cut-off of the speed estimate, Hz.
+    pub derivative_cutoff_hz: f64,
+}
+
+impl Default for SmoothingOptions {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            position_min_cutoff_hz: 0.3,
+            position_beta: 0.1,
+            heading_min_cutoff_hz: 0.5,
+            heading_beta: 0.02,
+            derivative_cutoff_hz: 0.5,
+        }
+    }
+}
+
+fn alpha(cutoff_hz: f64, dt: f64) -> f64 {
+    let tau = 1.0 / (std::f64::consts::TAU * cutoff_hz.max(1e-6));
+    1.0 / (1.0 + tau / dt)
+}
+
+/// A One Euro filter of a vector.
+#[derive(Debug, Clone, Copy)]
+struct OneEuro {
+    min_cutoff: f64,
+    beta: f64,
+    d_cutoff: f64,
+    x: Option<DVec2>,
+    dx: DVec2,
+}
+
+impl OneEuro {
+    fn new(min_cutoff: f64, beta: f64, d_cutoff: f64) -> Self {
+        Self {
+            min_cutoff,
+            beta,
+            d_cutoff,
+            x: None,
+            dx: DVec2::ZERO,
+        }
+    }
+
+    fn filter(&mut self, v: DVec2, dt: f64, speed_scale: f64) -> DVec2 {
+        let Some(prev) = self.x else {
+            self.x = Some(v);
+            return v;
+        };
+        if dt <= 0.0 {
+            return prev;
+        }
+        let raw_dx = (v - prev) / dt;
+        let a_d = alpha(self.d_cutoff, dt);
+        self.dx = self.dx + (raw_dx - self.dx) * a_d;
+        let cutoff = self.min_cutoff + self.beta * self.dx.length() * speed_scale;
+        let a = alpha(cutoff, dt);
+        let x = prev + (v - prev) * a;
+        self.x = Some(x);
+        x
+    }
+}
+
+/// Smooths a pose stream.
+#[derive(Debug, Clone)]
+pub struct PoseSmoother {
+    options: SmoothingOptions,
+    position: OneEuro,
+    heading: OneEuro,
+    last_t: Option<f64>,
+}
+
+impl PoseSmoother {
+    /// A smoother with these parameters.
+    pub fn new(options: SmoothingOptions) -> Self {
+        Self {
+            options,
+            position: OneEuro::new(
+                options.position_min_cutoff_hz,
+                options.position_beta,
+                options.derivative_cutoff_hz,
+            ),
+            heading: OneEuro::new(
+                options.heading_min_cutoff_hz,
+                options.heading_beta,
+                options.derivative_cutoff_hz,
+            ),
+            last_t: None,
+        }
+    }
+
+    /// Forgets the history (a new stream).
+    pub fn reset(&mut self) {
+        *self = Self::new(self.options);
+    }
+
+    /// The smoothed pose of the next pose of the stream.
+    pub fn smooth(&mut self, pose: &Pose) -> Pose {
+        if !self.options.enabled {
+            return *pose;
+        }
+        let dt = self.last_t.map_or(0.0, |t| pose.t - t);
+        self.last_t = Some(pose.t);
+        let p = self.position.filter(pose.pos_enu(), dt, 1.0);
+        // Heading as a unit vector; its speed in degrees per second.
+        let h = crate::frame::dir_from_bearing(pose.heading_deg());
+        let hs = self.heading.filter(h, dt, 180.0 / std::f64::consts::PI);
+        let heading = crate::frame::bearing_deg(hs);
+        let delta = crate::frame::bearing_diff_deg(pose.heading_deg(), heading);
+        let turn = glam::DQuat::from_rotation_z(-delta.to_radians());
+        let mut out = *pose;
+        out.pos_enu.x = p.x;
+        out.pos_enu.y = p.y;
+        out.world_from_camera = (turn * pose.world_from_camera).normalize();
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn still_noise_is_reduced_and_headings_wrap() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = Normal::new(0.0, 0.5).unwrap();
+        let mut s = PoseSmoother::new(SmoothingOptions::default());
+        let (mut raw, mut smoothed) = (0.0, 0.0);
+        // Standing still with 0.5 m of noise at 10 Hz.
+        for i in 0..400 {
+            let x = n.sample(&mut rng);
+            let p = Pose::from_angles(i as f64 * 0.1, DVec2::new(x, 0.0), 1.6, 0.0, 0.0, 0.0);
+            let o = s.smooth(&p);
+            if i > 50 {
+                raw += x * x;
+                smoothed += o.pos_enu.x * o.pos_enu.x;
+            }
+        }
+        // The RMS at least halves.
+        assert!(smoothed < 0.25 * raw, "{smoothed} vs {raw}");
+        // 358, 2, 358, 2 ... degrees stays near north, not near 180.
+        let mut s = PoseSmoother::new(SmoothingOptions::default());
+        for i in 0..50 {
+            let h = if i % 2 == 0 { 358.0 } else { 2.0 };
+            let o = s.smooth(&Pose::from_angles(
+                i as f64 * 0.1,
+                DVec2::ZERO,
+                1.6,
+                h,
+                0.0,
+                0.0,
+            ));
+            assert!(
+                crate::frame::bearing_diff_deg(0.0, o.heading_deg()).abs() < 3.0,
+                "{}",
+                o.heading_deg()
+            );
+        }
+        // Off: poses pass through.
+        let mut s = PoseSmoother::new(SmoothingOptions {
+            enabled: false,
+            ..Default::default()
+        });
+        let p = Pose::from_angles(0.0, DVec2::new(3.0, 4.0), 1.6, 10.0, 0.0, 0.0);
+        assert_eq!(s.smooth(&p), p);
+    }
+}

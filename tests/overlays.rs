@@ -1,0 +1,285 @@
+//! The overlays in their cases on the demo route, and their stability
+//! under localiser noise.
+
+mod common;
+
+use glam::DVec2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use wayglass::camera::{Camera, DisplayProfile, Eye};
+use wayglass::guidance::{GuidanceState, Guide};
+use wayglass::overlay::{
+    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
+};
+use wayglass::pose::smooth::{PoseSmoother, SmoothingOptions};
+use wayglass::pose::Pose;
+use wayglass::render::text::Fonts;
+
+use common::{along, world};
+
+struct Built {
+    state: GuidanceState,
+    layers: Vec<&'static str>,
+    anchors: wayglass::overlay::Anchors,
+    weak: bool,
+}
+
+fn scene() -> &'static OverlayScene {
+    static S: std::sync::OnceLock<OverlayScene> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let w = world();
+        OverlayScene::new(
+            &w.map,
+            &w.route,
+            Style::default(),
+            w.panos
+                .iter()
+                .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
+                .collect(),
+        )
+    })
+}
+
+/// The frame's overlays for a sequence of poses (the last one's).
+fn frame(poses: &[Pose], display: DisplayProfile) -> Built {
+    let w = world();
+    let style = Style::default();
+    let scene = scene();
+    let fonts = Fonts::shipped();
+    let mut guide = Guide::new(&w.map, &w.route, style.guidance);
+    let mut state = FrameState::default();
+    let mut last = None;
+    for p in poses {
+        let g = guide.update(p.pos_enu(), p.heading_deg());
+        let req = FrameRequest {
+            camera: Camera::new(p, display.intrinsics(), Eye::Mono, 0.063),
+            guidance: g.clone(),
+            background: Background::Transparent,
+            layers: Layers::ALL,
+            pano_radius_m: 25.0,
+            accuracy_m: p.accuracy_m,
+            heading_accuracy_deg: p.heading_accuracy_deg,
+        };
+        let b = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
+        last = Some(Built {
+            state: g.state,
+            layers: b.layers_drawn,
+            anchors: b.anchors,
+            weak: b.weak_position,
+        });
+    }
+    last.unwrap()
+}
+
+/// The bearing from the route at `s` to turn `k`'s outgoing mouth,
+/// relative to the route's bearing there.
+fn to_mouth(s: f64, k: usize) -> f64 {
+    let w = world();
+    let t = &w.route.turns[k];
+    let m = w.map.intersections[t.intersection].arms[t.out_arm].mouth_enu;
+    let b = wayglass::frame::bearing_deg(m - w.route.point_at(s));
+    wayglass::frame::bearing_diff_deg(w.route.bearing_at(s), b)
+}
+
+/// Walks the route up to `s`, then looks as asked.
+fn walk_to(s: f64, turn_deg: f64, pitch: f64) -> Vec<Pose> {
+    let r = &world().route;
+    let mut v: Vec<Pose> = (0..(s as usize))
+        .step_by(2)
+        .map(|d| along(r, d as f64, 0.0, -4.0, d as f64))
+        .collect();
+    v.push(along(r, s, turn_deg, pitch, s + 1.0));
+    v
+}
+
+#[test]
+fn cases_on_the_demo_route() {
+    let r = &world().route;
+    let (t1, t2) = (r.turns[0].distance_m, r.turns[1].distance_m);
+    assert_eq!(r.turns[0].class, wayglass::route::TurnClass::Right);
+    assert_eq!(r.turns[1].class, wayglass::route::TurnClass::Left);
+    let m = DisplayProfile::MoverioBt300;
+    // Approaching the right turn, looking at its mouth (45 m off, nearly
+    // level): the arrow, no alarm.
+    let b = frame(&walk_to(t1 - 20.0, to_mouth(t1 - 20.0, 0), -1.0), m);
+    assert_eq!(b.state, GuidanceState::ApproachingTurn);
+    assert!(
+        b.layers.contains(&"arrow") && !b.layers.contains(&"alarm"),
+        "{:?}",
+        b.layers
+    );
+    // Looking along the route instead: the mouth is off to the right of a
+    // 20-degree display: the alarm arrow, on the right.
+    let b = frame(&walk_to(t1 - 20.0, 0.0, -4.0), m);
+    assert!(b.layers.contains(&"alarm"), "{:?}", b.layers);
+    let [x, _] = b.anchors.alarm_px.unwrap();
+    assert!(
+        x > 0.5 * 1280.0 + 1280.0 / 6.0,
+        "right of the centre third: {x}"
+    );
+    // The left turn: alarm on the left.
+    let b = frame(&walk_to(t2 - 15.0, 0.0, -4.0), m);
+    assert!(b.layers.contains(&"alarm"), "{:?}", b.layers);
+    assert!(b.anchors.alarm_px.unwrap()[0] < 0.5 * 1280.0 - 1280.0 / 6.0);
+    // Facing back: the mouth is behind; the alarm still shows.
+    let b = frame(&walk_to(t2 - 15.0, 180.0, -4.0), m);
+    assert!(b.layers.contains(&"alarm"));
+    // Between the turns, on a straight stretch: no arrow (the documented
+    // choice: no chevron), the HUD only.
+    let b = frame(&walk_to(0.5 * (t1 + t2) - 5.0, 0.0, -4.0), m);
+    assert_eq!(b.state, GuidanceState::OnRoute);
+    assert!(
+        !b.layers.contains(&"arrow") && !b.layers.contains(&"alarm"),
+        "{:?}",
+        b.layers
+    );
+    assert!(b.layers.contains(&"hud"));
+    // At the second turn, looking at the mouth: at_turn, arrow and contour,
+    // no alarm.
+    let b = frame(&walk_to(t2, to_mouth(t2, 1), -4.0), m);
+    assert_eq!(b.state, GuidanceState::AtTurn);
+    assert!(
+        b.layers.contains(&"arrow")
+            && b.layers.contains(&"contour")
+            && !b.layers.contains(&"alarm"),
+        "{:?}",
+        b.layers
+    );
+    // Looking down at the feet there: the mouth is above the view: an
+    // upward chevron at the top centre, not a side arrow.
+    let b = frame(&walk_to(t2, to_mouth(t2, 1), -30.0), m);
+    assert!(b.layers.contains(&"alarm"));
+    let [x, y] = b.anchors.alarm_px.unwrap();
+    assert!((x - 640.0).abs() < 1.0 && y < 200.0, "{x} {y}");
+    // Near the end, facing Ateneum: the highlight.
+    let b = frame(
+        &walk_to(r.length_m() - 10.0, 0.0, 5.0),
+        DisplayProfile::Phone,
+    );
+    assert!(b.layers.contains(&"highlight"), "{:?}", b.layers);
+    // A weak position: no world-anchored overlays, the marker instead.
+    let mut weak = walk_to(t1 - 20.0, to_mouth(t1 - 20.0, 0), -6.0);
+    weak.last_mut().unwrap().accuracy_m = Some(25.0);
+    let b = frame(&weak, m);
+    assert!(b.weak && !b.layers.contains(&"arrow") && b.layers.contains(&"hud"));
+    // Hysteresis: 15 m is still weak after 25 m, fine after 5 m.
+    let mut p = weak.clone();
+    p.push(Pose {
+        t: 1000.0,
+        accuracy_m: Some(15.0),
+        ..*weak.last().unwrap()
+    });
+    assert!(frame(&p, m).weak);
+    let mut p = walk_to(t1 - 20.0, to_mouth(t1 - 20.0, 0), -6.0);
+    p.last_mut().unwrap().accuracy_m = Some(15.0);
+    assert!(!frame(&p, m).weak, "15 m from a good start is not weak");
+}
+
+fn rms(v: &[[f64; 2]]) -> f64 {
+    let n = v.len() as f64;
+    let mx = v.iter().map(|p| p[0]).sum::<f64>() / n;
+    let my = v.iter().map(|p| p[1]).sum::<f64>() / n;
+    (v.iter()
+        .map(|p| (p[0] - mx).powi(2) + (p[1] - my).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
+/// Standing still with IMAGO-level noise (0.5 m, 2 degrees) at 10 Hz: the
+/// arrow's tip and the highlight's centre jitter on screen; smoothing
+/// calms them. Walking, smoothing lags behind by little.
+#[test]
+fn jitter_and_lag_with_and_without_smoothing() {
+    let w = world();
+    let r = &w.route;
+    let d = DisplayProfile::Phone;
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let pos_noise = Normal::new(0.0, 0.5).unwrap();
+    let head_noise = Normal::new(0.0, 2.0).unwrap();
+    let measure = |still_at: f64, turn: f64, pitch: f64, smoothing: bool, rng: &mut ChaCha8Rng| {
+        let truth = along(r, still_at, turn, pitch, 0.0);
+        let mut smoother = PoseSmoother::new(SmoothingOptions {
+            enabled: smoothing,
+            ..Default::default()
+        });
+        let mut poses = walk_to(still_at, turn, pitch);
+        let t0 = poses.last().unwrap().t;
+        for i in 0..200 {
+            let p = truth.pos_enu() + DVec2::new(pos_noise.sample(rng), pos_noise.sample(rng));
+            let noisy = Pose::from_angles(
+                t0 + 1.0 + i as f64 * 0.1,
+                p,
+                1.6,
+                truth.heading_deg() + head_noise.sample(rng),
+                pitch,
+                0.0,
+            );
+            poses.push(smoother.smooth(&noisy));
+        }
+        // Anchors over the last 150 frames.
+        let mut tips = Vec::new();
+        let mut centres = Vec::new();
+        for k in (poses.len() - 150)..poses.len() {
+            let b = frame(&poses[..=k], d);
+            if let Some(t) = b.anchors.arrow_tip_px {
+                tips.push(t);
+            }
+            if let Some(c) = b.anchors.highlight_centre_px {
+                centres.push(c);
+            }
+        }
+        (tips, centres)
+    };
+    let t1 = r.turns[0].distance_m;
+    let aim = to_mouth(t1 - 15.0, 0);
+    let (tips_raw, _) = measure(t1 - 15.0, aim, -8.0, false, &mut rng);
+    let (tips_smooth, _) = measure(t1 - 15.0, aim, -8.0, true, &mut rng);
+    let (_, c_raw) = measure(r.length_m() - 20.0, 0.0, 5.0, false, &mut rng);
+    let (_, c_smooth) = measure(r.length_m() - 20.0, 0.0, 5.0, true, &mut rng);
+    assert!(
+        tips_raw.len() > 100
+            && tips_smooth.len() > 100
+            && c_raw.len() > 100
+            && c_smooth.len() > 100
+    );
+    let (a, b, c, e) = (
+        rms(&tips_raw),
+        rms(&tips_smooth),
+        rms(&c_raw),
+        rms(&c_smooth),
+    );
+    eprintln!("jitter, phone 1920 x 1080, IMAGO noise: arrow tip {a:.1} px raw, {b:.1} px smoothed; highlight centre {c:.1} px raw, {e:.1} px smoothed");
+    assert!(
+        b < 0.5 * a && e < 0.5 * c,
+        "smoothing at least halves the jitter"
+    );
+    // Lag: walking at 1.4 m/s at 10 Hz with the same noise.
+    let mut smoother = PoseSmoother::new(SmoothingOptions::default());
+    let mut lag = Vec::new();
+    for i in 0..600 {
+        let s = 1.4 * i as f64 * 0.1;
+        if s > r.length_m() {
+            break;
+        }
+        let truth = along(r, s, 0.0, 0.0, i as f64 * 0.1);
+        let p =
+            truth.pos_enu() + DVec2::new(pos_noise.sample(&mut rng), pos_noise.sample(&mut rng));
+        let o = smoother.smooth(&Pose::from_angles(
+            truth.t,
+            p,
+            1.6,
+            truth.heading_deg(),
+            0.0,
+            0.0,
+        ));
+        if i > 30 {
+            let ahead = wayglass::frame::dir_from_bearing(truth.heading_deg());
+            lag.push((truth.pos_enu() - o.pos_enu()).dot(ahead));
+        }
+    }
+    let mean_lag = lag.iter().sum::<f64>() / lag.len() as f64;
+    eprintln!("lag walking at 1.4 m/s: {mean_lag:.2} m behind on average");
+    assert!(mean_lag < 1.0, "{mean_lag}");
+}
