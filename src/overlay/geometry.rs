@@ -259,8 +259,12 @@ pub fn region_outline(points: &[DVec2], cell_m: f64) -> Vec<DVec2> {
         .filter(|&c| n8(c).all(|m| dilated.contains(&m)))
         .collect();
     // Directed boundary edges, counter-clockwise round each cell.
+    // Sorted, so that where two boundary paths meet at a corner the trace
+    // takes the same one every run.
+    let mut sorted: Vec<(i64, i64)> = cells.iter().copied().collect();
+    sorted.sort_unstable();
     let mut next: HashMap<(i64, i64), Vec<(i64, i64)>> = HashMap::new();
-    for &(x, y) in &cells {
+    for &(x, y) in &sorted {
         let edges = [
             ((x, y), (x + 1, y), (x, y - 1)),
             ((x + 1, y), (x + 1, y + 1), (x + 1, y)),

@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod snapshot;
+
 use std::sync::OnceLock;
 
 use glam::DVec2;

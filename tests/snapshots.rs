@@ -1,0 +1,414 @@
+//! Headless snapshot tests of the overlays: canonical frames on the demo
+//! route (the railway station to Ateneum) rendered on the CPU adapter with
+//! validation on, compared with `snapshots/*.png`.
+
+mod common;
+
+use glam::DVec2;
+use wayglass::camera::{Camera, Eye, Intrinsics};
+use wayglass::guidance::{GuidanceState, Guide};
+use wayglass::overlay::{
+    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
+};
+use wayglass::pose::Pose;
+use wayglass::render::text::Fonts;
+use wayglass::render::{AdapterPreference, Renderer};
+
+use common::snapshot::check;
+use common::{along, world};
+
+/// The Moverio BT-300's field of view (23 degrees diagonal) at half its
+/// resolution, to keep the references small.
+fn moverio_half() -> Intrinsics {
+    let k = wayglass::camera::DisplayProfile::MoverioBt300.intrinsics();
+    Intrinsics {
+        width: 640,
+        height: 360,
+        fx: k.fx / 2.0,
+        fy: k.fy / 2.0,
+        cx: 320.0,
+        cy: 180.0,
+    }
+}
+
+fn wide(width: u32, height: u32, hfov_deg: f64) -> Intrinsics {
+    Intrinsics::from_horizontal_fov(width, height, hfov_deg)
+}
+
+struct Case {
+    name: &'static str,
+    poses: Vec<Pose>,
+    k: Intrinsics,
+    background: Background,
+    eye: Eye,
+    expect_state: Option<GuidanceState>,
+    expect_layers: &'static [&'static str],
+    forbid_layers: &'static [&'static str],
+}
+
+fn to_mouth(s: f64, k: usize) -> f64 {
+    let w = world();
+    let t = &w.route.turns[k];
+    let m = w.map.intersections[t.intersection].arms[t.out_arm].mouth_enu;
+    wayglass::frame::bearing_diff_deg(
+        w.route.bearing_at(s),
+        wayglass::frame::bearing_deg(m - w.route.point_at(s)),
+    )
+}
+
+/// Walks the route to `s` (every 2 m), then one pose looking as asked.
+fn walk_to(s: f64, turn: f64, pitch: f64) -> Vec<Pose> {
+    let r = &world().route;
+    let mut v: Vec<Pose> = (0..(s.max(0.0) as usize))
+        .step_by(2)
+        .map(|d| along(r, d as f64, 0.0, -4.0, d as f64))
+        .collect();
+    v.push(along(r, s, turn, pitch, s + 1.0));
+    v
+}
+
+fn look_at(from: DVec2, at: DVec2, pitch: f64, t: f64) -> Pose {
+    Pose::from_angles(
+        t,
+        from,
+        1.6,
+        wayglass::frame::bearing_deg(at - from),
+        pitch,
+        0.0,
+    )
+}
+
+fn render_case(
+    renderer: &mut Renderer,
+    scene: &OverlayScene,
+    c: &Case,
+) -> (image::RgbaImage, GuidanceState, Vec<&'static str>) {
+    let w = world();
+    let mut guide = Guide::new(&w.map, &w.route, scene.style.guidance);
+    let mut state = FrameState::default();
+    let fonts = Fonts::shipped();
+    let mut last = None;
+    for (i, p) in c.poses.iter().enumerate() {
+        let g = guide.update(p.pos_enu(), p.heading_deg());
+        let req = FrameRequest {
+            camera: Camera::new(p, c.k, c.eye, 0.063),
+            guidance: g.clone(),
+            background: c.background.clone(),
+            layers: Layers::ALL,
+            pano_radius_m: 25.0,
+            accuracy_m: p.accuracy_m,
+            heading_accuracy_deg: p.heading_accuracy_deg,
+        };
+        let built = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
+        if i + 1 == c.poses.len() {
+            last = Some((
+                renderer.render(&built.draw).unwrap(),
+                g.state,
+                built.layers_drawn,
+            ));
+        }
+    }
+    last.unwrap()
+}
+
+fn cases() -> Vec<Case> {
+    let w = world();
+    let r = &w.route;
+    let (t1, t2) = (r.turns[0].distance_m, r.turns[1].distance_m);
+    let end = r.length_m();
+    let dest = &w.map.buildings[r.destination.as_ref().unwrap().building.unwrap()];
+    let centre = {
+        use geo::Centroid;
+        let c = dest.footprint.centroid().unwrap();
+        DVec2::new(c.x(), c.y())
+    };
+    let m = moverio_half();
+    let tr = Background::Transparent;
+    let case = |name, poses, k, background, expect_state, expect_layers, forbid_layers| Case {
+        name,
+        poses,
+        k,
+        background,
+        eye: Eye::Mono,
+        expect_state,
+        expect_layers,
+        forbid_layers,
+    };
+    use GuidanceState::*;
+    let mut v = vec![
+        case(
+            "approach_left",
+            walk_to(t2 - 20.0, to_mouth(t2 - 20.0, 1), -2.0),
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["arrow", "hud"],
+            &["alarm"],
+        ),
+        case(
+            "turn_right",
+            walk_to(t1 - 10.0, to_mouth(t1 - 10.0, 0) - 5.0, -3.0),
+            m,
+            tr.clone(),
+            Some(AtTurn),
+            &["arrow", "hud"],
+            &["alarm"],
+        ),
+        case(
+            "at_turn",
+            walk_to(t2, to_mouth(t2, 1), -4.0),
+            m,
+            tr.clone(),
+            Some(AtTurn),
+            &["arrow", "contour"],
+            &["alarm"],
+        ),
+        case(
+            "straight_on",
+            walk_to(0.5 * (t1 + t2) - 5.0, 0.0, -4.0),
+            m,
+            tr.clone(),
+            Some(OnRoute),
+            &["hud"],
+            &["arrow", "alarm"],
+        ),
+        case(
+            "alarm_left",
+            walk_to(t2 - 25.0, 0.0, -4.0),
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["alarm"],
+            &[],
+        ),
+        case(
+            "alarm_right",
+            walk_to(t1 - 20.0, 0.0, -4.0),
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["alarm"],
+            &[],
+        ),
+        case(
+            "alarm_behind",
+            walk_to(t2 - 25.0, 180.0, -4.0),
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["alarm"],
+            &[],
+        ),
+        case(
+            "destination_full",
+            vec![look_at(
+                r.point_at(end - 60.0) + DVec2::new(0.0, 10.0),
+                centre,
+                4.0,
+                0.0,
+            )],
+            wide(640, 360, 70.0),
+            tr.clone(),
+            None,
+            &["highlight"],
+            &[],
+        ),
+        case(
+            "destination_partial",
+            vec![{
+                let p = r.point_at(end - 25.0);
+                let mut q = look_at(p, centre, 6.0, 0.0);
+                q.world_from_camera =
+                    wayglass::pose::world_from_camera(q.heading_deg() - 25.0, 6.0, 0.0);
+                q
+            }],
+            wide(640, 360, 50.0),
+            tr.clone(),
+            None,
+            &["highlight"],
+            &[],
+        ),
+        case(
+            "destination_occluded",
+            vec![look_at(
+                w.map
+                    .frame
+                    .to_enu(wayglass::frame::LatLon::new(60.1697181, 24.9420217)),
+                centre,
+                4.0,
+                0.0,
+            )],
+            wide(640, 360, 65.0),
+            tr.clone(),
+            None,
+            &[],
+            &[],
+        ),
+        case(
+            "off_route",
+            {
+                let mut p = walk_to(100.0, 0.0, -4.0);
+                let last = p.pop().unwrap();
+                let side = wayglass::frame::dir_from_bearing(r.bearing_at(100.0) - 90.0) * 22.0;
+                p.push(Pose::from_angles(
+                    last.t,
+                    last.pos_enu() + side,
+                    1.6,
+                    last.heading_deg(),
+                    -4.0,
+                    0.0,
+                ));
+                p
+            },
+            m,
+            tr.clone(),
+            Some(OffRoute),
+            &["hud"],
+            &["arrow"],
+        ),
+        case(
+            "arrived",
+            walk_to(end, 0.0, 4.0),
+            m,
+            tr.clone(),
+            Some(Arrived),
+            &["hud"],
+            &["arrow"],
+        ),
+        case(
+            "weak_position",
+            {
+                let mut p = walk_to(t1 - 20.0, to_mouth(t1 - 20.0, 0), -1.0);
+                p.last_mut().unwrap().accuracy_m = Some(25.0);
+                p
+            },
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["hud"],
+            &["arrow", "highlight", "contour"],
+        ),
+        case(
+            "virtual_turn_right",
+            walk_to(t1 - 10.0, to_mouth(t1 - 10.0, 0) - 5.0, -3.0),
+            Intrinsics {
+                width: 320,
+                height: 180,
+                fx: m.fx / 2.0,
+                fy: m.fy / 2.0,
+                cx: 160.0,
+                cy: 90.0,
+            },
+            Background::Virtual,
+            Some(AtTurn),
+            &["arrow"],
+            &[],
+        ),
+        case(
+            "virtual_at_turn_wide",
+            walk_to(t2, to_mouth(t2, 1), -6.0),
+            wide(320, 180, 60.0),
+            Background::Virtual,
+            Some(AtTurn),
+            &["arrow"],
+            &[],
+        ),
+    ];
+    for (name, eye) in [("stereo_left", Eye::Left), ("stereo_right", Eye::Right)] {
+        let mut c = case(
+            name,
+            walk_to(t2 - 20.0, to_mouth(t2 - 20.0, 1), -2.0),
+            m,
+            tr.clone(),
+            Some(ApproachingTurn),
+            &["arrow"],
+            &[],
+        );
+        c.eye = eye;
+        v.push(c);
+    }
+    v
+}
+
+#[test]
+fn canonical_frames_match_their_snapshots() {
+    let w = world();
+    let mut style = Style::default();
+    style.smoothing.enabled = false;
+    let scene = OverlayScene::new(
+        &w.map,
+        &w.route,
+        style,
+        w.panos
+            .iter()
+            .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
+            .collect(),
+    );
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    eprintln!("snapshots on {}", renderer.context().describe());
+    let mut failures = Vec::new();
+    let mut images = std::collections::HashMap::new();
+    for c in cases() {
+        let (img, state, layers) = render_case(&mut renderer, &scene, &c);
+        if let Some(s) = c.expect_state {
+            if s != state {
+                failures.push(format!("{}: state {state:?}, expected {s:?}", c.name));
+            }
+        }
+        for l in c.expect_layers {
+            if !layers.contains(l) {
+                failures.push(format!("{}: {l} not drawn ({layers:?})", c.name));
+            }
+        }
+        for l in c.forbid_layers {
+            if layers.contains(l) {
+                failures.push(format!("{}: {l} drawn ({layers:?})", c.name));
+            }
+        }
+        if let Err(e) = std::panic::catch_unwind(|| check(c.name, &img)) {
+            failures.push(
+                e.downcast_ref::<String>()
+                    .cloned()
+                    .unwrap_or_else(|| format!("{}: snapshot mismatch", c.name)),
+            );
+        }
+        images.insert(c.name, img);
+    }
+    // The stereo pair differs (63 mm apart), but not by much.
+    let (l, r) = (&images["stereo_left"], &images["stereo_right"]);
+    assert_ne!(l, r);
+    // The destination: highlighted pixels (magenta, half transparent) fill
+    // much of the frame when it is in full view, none when it is hidden.
+    let magenta = |img: &image::RgbaImage| {
+        img.pixels()
+            .filter(|p| p[0] > 200 && p[1] < 120 && p[2] > 150 && p[3] > 60)
+            .count()
+    };
+    let full = magenta(&images["destination_full"]);
+    let hidden = magenta(&images["destination_occluded"]);
+    assert!(full > 30_000, "{full}");
+    assert!(hidden < 2_600, "{hidden}: only the legend's swatch");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn rendering_a_frame_twice_gives_the_same_bytes() {
+    let w = world();
+    let scene = OverlayScene::new(
+        &w.map,
+        &w.route,
+        Style::default(),
+        w.panos
+            .iter()
+            .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
+            .collect(),
+    );
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    let c = cases()
+        .into_iter()
+        .find(|c| c.name == "virtual_at_turn_wide")
+        .unwrap();
+    let (a, _, _) = render_case(&mut renderer, &scene, &c);
+    let (b, _, _) = render_case(&mut renderer, &scene, &c);
+    assert!(a == b);
+}
