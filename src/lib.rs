@@ -28,6 +28,7 @@
 
 pub mod camera;
 pub mod cloud;
+pub mod eval;
 pub mod frame;
 pub mod guidance;
 pub mod map;

@@ -251,9 +251,11 @@ fn jitter_and_lag_with_and_without_smoothing() {
         rms(&c_smooth),
     );
     eprintln!("jitter, phone 1920 x 1080, IMAGO noise: arrow tip {a:.1} px raw, {b:.1} px smoothed; highlight centre {c:.1} px raw, {e:.1} px smoothed");
+    // The heading filter is tuned for head turns (little lag at 60 deg/s),
+    // which costs some of the calm at rest: a third off at least.
     assert!(
-        b < 0.5 * a && e < 0.5 * c,
-        "smoothing at least halves the jitter"
+        b < 0.7 * a && e < 0.7 * c,
+        "smoothing cuts the jitter by a third at least"
     );
     // Lag: walking at 1.4 m/s at 10 Hz with the same noise.
     let mut smoother = PoseSmoother::new(SmoothingOptions::default());

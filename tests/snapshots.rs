@@ -19,6 +19,18 @@ use common::{along, world};
 
 /// The Moverio BT-300's field of view (23 degrees diagonal) at half its
 /// resolution, to keep the references small.
+/// The references are rendered by Mesa's llvmpipe through GL, which every
+/// fresh Debian machine has. lavapipe through Vulkan differs from it by up
+/// to 95 pixels (0.16%) on the small virtual-view frame, more than the
+/// tolerance: so the tests pick GL when `WGPU_BACKEND` does not say.
+fn renderer() -> Renderer {
+    if std::env::var_os("WGPU_BACKEND").is_none() {
+        // Set before any thread reads it (the renderer is made right here).
+        std::env::set_var("WGPU_BACKEND", "gl");
+    }
+    Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap()
+}
+
 fn moverio_half() -> Intrinsics {
     let k = wayglass::camera::DisplayProfile::MoverioBt300.intrinsics();
     Intrinsics {
@@ -344,7 +356,7 @@ fn canonical_frames_match_their_snapshots() {
             .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
             .collect(),
     );
-    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    let mut renderer = renderer();
     eprintln!("snapshots on {}", renderer.context().describe());
     let mut failures = Vec::new();
     let mut images = std::collections::HashMap::new();
@@ -388,27 +400,15 @@ fn canonical_frames_match_their_snapshots() {
     let hidden = magenta(&images["destination_occluded"]);
     assert!(full > 30_000, "{full}");
     assert!(hidden < 2_600, "{hidden}: only the legend's swatch");
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
-}
-
-#[test]
-fn rendering_a_frame_twice_gives_the_same_bytes() {
-    let w = world();
-    let scene = OverlayScene::new(
-        &w.map,
-        &w.route,
-        Style::default(),
-        w.panos
-            .iter()
-            .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
-            .collect(),
-    );
-    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    // Rendering is deterministic: the same frame again, the same bytes.
     let c = cases()
         .into_iter()
         .find(|c| c.name == "virtual_at_turn_wide")
         .unwrap();
-    let (a, _, _) = render_case(&mut renderer, &scene, &c);
-    let (b, _, _) = render_case(&mut renderer, &scene, &c);
-    assert!(a == b);
+    let (again, _, _) = render_case(&mut renderer, &scene, &c);
+    assert!(
+        again == images["virtual_at_turn_wide"],
+        "the same inputs gave other bytes"
+    );
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

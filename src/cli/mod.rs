@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+mod eval_cmd;
 mod map_cmd;
 mod pano_cmd;
 mod render_cmd;
@@ -121,6 +122,41 @@ enum Command {
         /// PNG frames instead of raw RGBA.
         #[arg(long)]
         png: bool,
+    },
+    /// Measure the overlays against ground truth under localiser noise.
+    Eval {
+        /// The OSM extract (.osm.pbf).
+        #[arg(long)]
+        osm: PathBuf,
+        #[command(flatten)]
+        route: RouteCli,
+        /// True poses (JSON Lines or CSV); default: a walk along the route.
+        #[arg(long)]
+        poses: Option<PathBuf>,
+        /// Walk the route (the default when no --poses).
+        #[arg(long)]
+        walk: bool,
+        /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
+        #[arg(long, default_value = "none")]
+        noise: String,
+        /// Seed of the noise and of the world.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
+        #[arg(long, default_value = "default")]
+        world_error: String,
+        /// Display profile (its field of view; frames are evaluated 320 pixels wide).
+        #[arg(long, default_value = "moverio-bt300")]
+        display: String,
+        /// Style file (TOML or JSON).
+        #[arg(long)]
+        style: Option<PathBuf>,
+        /// Adapter preference: gpu or cpu.
+        #[arg(long, default_value = "gpu")]
+        adapter: String,
+        /// The report JSON to write.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// The demo: central Helsinki from the railway station to Ateneum, offline.
     Demo {
@@ -417,6 +453,31 @@ pub fn run() -> i32 {
             panos,
             frame: frame.get(),
             png,
+        }),
+        Command::Eval {
+            osm,
+            route,
+            poses,
+            walk,
+            noise,
+            seed,
+            world_error,
+            display,
+            style,
+            adapter,
+            out,
+        } => eval_cmd::run(&eval_cmd::EvalArgs {
+            osm,
+            route: route.get(),
+            poses,
+            walk,
+            noise,
+            seed,
+            world_error,
+            display,
+            style,
+            adapter,
+            out,
         }),
         Command::Demo { out, frame } => render_cmd::run_demo(&render_cmd::DemoArgs {
             out,

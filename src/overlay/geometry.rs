@@ -187,6 +187,17 @@ pub fn arrow_shape(path: &[DVec3], width_m: f64) -> Option<(Vec<DVec3>, [DVec3; 
     Some((pts, head))
 }
 
+/// A cubic Bezier curve sampled at `n + 1` points.
+pub fn cubic(a: DVec3, c1: DVec3, c2: DVec3, b: DVec3, n: usize) -> Vec<DVec3> {
+    (0..=n)
+        .map(|i| {
+            let t = i as f64 / n as f64;
+            let u = 1.0 - t;
+            a * u * u * u + c1 * 3.0 * u * u * t + c2 * 3.0 * u * t * t + b * t * t * t
+        })
+        .collect()
+}
+
 /// A quadratic Bezier curve sampled at `n + 1` points.
 pub fn bezier(a: DVec3, c: DVec3, b: DVec3, n: usize) -> Vec<DVec3> {
     (0..=n)

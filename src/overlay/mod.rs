@@ -23,7 +23,7 @@ use crate::render::text::{Fonts, TextItem};
 use crate::render::{quad, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, Vertex2d};
 use crate::route::Route;
 use crate::segment::{Label, Segmentation};
-use geometry::{arrow_shape, bezier, c8, extrude, ribbon};
+use geometry::{arrow_shape, c8, extrude, ribbon};
 pub use style::Style;
 
 static NEXT_KEY: AtomicU64 = AtomicU64::new(1);
@@ -123,7 +123,15 @@ pub struct PanoLayer {
     pub occluders: PointSet,
     /// The destination building's own points, in the highlight's colour.
     pub destination: PointSet,
+    /// The destination's walls this panorama saw too sparsely (out of
+    /// range, or few points for their size), extruded: they complete the
+    /// highlight where the cloud has holes.
+    pub destination_patch: Option<Mesh>,
 }
+
+/// Fewest points of the destination a panorama needs for them to be the
+/// highlight (else the OSM extrusion is).
+pub const MIN_DESTINATION_POINTS: usize = 150;
 
 /// Sky colour of the virtual view.
 const SKY: [f32; 4] = [0.62, 0.75, 0.92, 1.0];
@@ -229,6 +237,22 @@ impl OverlayScene {
                 key: new_key(),
                 points: Arc::new(v),
             };
+            let destination_patch = destination.and_then(|d| {
+                sparse_walls(
+                    map,
+                    d,
+                    centre,
+                    samples,
+                    &dest,
+                    100.0,
+                    style.highlight.colour,
+                )
+                .map(|(v, i)| Mesh {
+                    key: Some(new_key()),
+                    vertices: Arc::new(v),
+                    indices: Arc::new(i),
+                })
+            });
             layers.push(PanoLayer {
                 centre_enu: centre,
                 segmentation: seg,
@@ -236,6 +260,7 @@ impl OverlayScene {
                 ground: set(ground),
                 occluders: set(occ),
                 destination: set(dest),
+                destination_patch,
             });
         }
         // Extruded buildings.
@@ -305,6 +330,88 @@ impl OverlayScene {
     }
 }
 
+/// The walls of a building that a panorama at `centre` saw too sparsely:
+/// facing it, and either beyond `max_range_m` or with fewer than a quarter
+/// of the points their angular size would give at `samples` per turn.
+/// Extruded, they fill the highlight where the cloud has holes.
+fn sparse_walls(
+    map: &Map,
+    building: usize,
+    centre: DVec3,
+    samples: f64,
+    points: &[PointInstance],
+    max_range_m: f64,
+    colour: [f32; 4],
+) -> Option<(Vec<MeshVertex>, Vec<u32>)> {
+    let b = &map.buildings[building];
+    let step = std::f64::consts::TAU / samples.max(1.0);
+    let c2 = DVec2::new(centre.x, centre.y);
+    // A party wall (another building just outside it) is nobody's facade.
+    let shared = |p: DVec2| {
+        use geo::Contains;
+        map.index.buildings_near(p, 1.0).into_iter().any(|o| {
+            o != building
+                && map.buildings[o]
+                    .footprint
+                    .contains(&geo::Point::new(p.x, p.y))
+        })
+    };
+    let (mut v, mut i) = (Vec::new(), Vec::new());
+    for poly in &b.footprint.0 {
+        for l in std::iter::once(poly.exterior())
+            .chain(poly.interiors())
+            .flat_map(|r| r.lines())
+        {
+            let (a, e) = (
+                DVec2::new(l.start.x, l.start.y),
+                DVec2::new(l.end.x, l.end.y),
+            );
+            let d = e - a;
+            let len = d.length();
+            if len < 0.5 {
+                continue;
+            }
+            let n = DVec2::new(d.y, -d.x) / len;
+            let mid = 0.5 * (a + e);
+            let to_cam = c2 - mid;
+            let r = to_cam.length().max(1.0);
+            if n.dot(to_cam) <= 0.0 || shared(mid + n * 0.7) {
+                continue; // facing away, or against a neighbour
+            }
+            let cos = n.dot(to_cam) / r;
+            let cols = len * cos / r / step;
+            let up =
+                ((b.height_m - centre.z) / r).atan() - ((b.min_height_m - centre.z) / r).atan();
+            let rows = up / step;
+            let expected = (cols * rows).max(0.0);
+            let have = points
+                .iter()
+                .filter(|p| {
+                    crate::map::ground::seg_dist(DVec2::new(p.pos[0] as f64, p.pos[1] as f64), a, e)
+                        < 2.0
+                })
+                .count() as f64;
+            if r > max_range_m || have < 0.25 * expected {
+                let base = v.len() as u32;
+                let col = c8(colour);
+                for (p, z) in [
+                    (a, b.min_height_m),
+                    (e, b.min_height_m),
+                    (e, b.height_m),
+                    (a, b.height_m),
+                ] {
+                    v.push(MeshVertex {
+                        pos: [p.x as f32, p.y as f32, z as f32],
+                        colour: col,
+                    });
+                }
+                i.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            }
+        }
+    }
+    (!i.is_empty()).then_some((v, i))
+}
+
 /// State kept between the frames of one stream (hysteresis).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FrameState {
@@ -351,9 +458,29 @@ pub struct BuiltFrame {
     pub anchors: Anchors,
 }
 
+/// Which way the alarm arrow points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlarmSide {
+    /// Turn left.
+    Left,
+    /// Turn right.
+    Right,
+    /// Look up.
+    Up,
+    /// Look down.
+    Down,
+}
+
 /// Screen positions of the overlays' anchors.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Anchors {
+    /// The turn arrow's tip in the world (ENU metres).
+    pub arrow_tip_enu: Option<[f64; 2]>,
+    /// The bearing of the arrow's head, degrees.
+    pub arrow_bearing_deg: Option<f64>,
+    /// Which way the alarm points.
+    pub alarm_side: Option<AlarmSide>,
     /// The turn arrow's tip.
     pub arrow_tip_px: Option<[f64; 2]>,
     /// The centre of the destination's footprint at mid-height.
@@ -551,7 +678,16 @@ pub fn build_frame(
             };
             let lift = style.arrow.lift_m;
             let at = |p: DVec2| DVec3::new(p.x, p.y, ground_z(p) + lift);
-            let path = bezier(at(start2), at(centre), at(out.mouth_enu), 24);
+            // A cubic from the way in to the mouth, leaving the mouth along
+            // the arm's own bearing.
+            let into = turn
+                .in_arm
+                .map_or((centre - start2).normalize_or_zero(), |a| {
+                    -isect.arms[a].dir_enu()
+                });
+            let c1 = start2 + into * 0.6 * (centre - start2).length();
+            let c2 = out.mouth_enu - out.dir_enu() * 0.6 * out.trim_m;
+            let path = geometry::cubic(at(start2), at(c1), at(c2), at(out.mouth_enu), 24);
             let width = (style.arrow.width_fraction * out.width_m)
                 .clamp(style.arrow.min_width_m, style.arrow.max_width_m);
             if let Some((shaft, head)) = arrow_shape(&path, width) {
@@ -590,6 +726,10 @@ pub fn build_frame(
                 if let Some((u, vv)) = project_in(cam, head[1]) {
                     anchors.arrow_tip_px = Some([u, vv]);
                 }
+                anchors.arrow_tip_enu = Some([head[1].x, head[1].y]);
+                let base = 0.5 * (head[0] + head[2]);
+                anchors.arrow_bearing_deg =
+                    Some(crate::frame::bearing_deg((head[1] - base).truncate()));
                 draw.overlay_meshes.push(Mesh::new(v, i));
             }
         }
@@ -692,6 +832,11 @@ pub fn build_frame(
                 q(0.45, -0.35),
             ]);
             anchors.alarm_px = Some([cx, cy]);
+            anchors.alarm_side = Some(if down > 0.0 {
+                AlarmSide::Down
+            } else {
+                AlarmSide::Up
+            });
             drawn.push("alarm");
         } else if alarm_now && req.layers.alarm && !weak_head {
             let right = t.mouth_relative_deg > 0.0;
@@ -765,6 +910,11 @@ pub fn build_frame(
                 weight: style.hud.weight,
             });
             anchors.alarm_px = Some([cx, cy]);
+            anchors.alarm_side = Some(if right {
+                AlarmSide::Right
+            } else {
+                AlarmSide::Left
+            });
             drawn.push("alarm");
         }
     }
@@ -793,29 +943,50 @@ pub fn build_frame(
                             .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
                     });
             if in_view {
-                if let Some(l) = pano {
-                    draw.highlight_points.push(l.destination.clone());
+                // The panorama's own points of the destination are its true
+                // surfaces: where it has enough of them, they are the
+                // highlight; else the OSM extrusion, hidden by what stands
+                // in front of it.
+                match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
+                    Some(l) => {
+                        draw.highlight_points.push(l.destination.clone());
+                        if let Some(patch) = &l.destination_patch {
+                            draw.highlight_meshes.push(patch.clone());
+                        }
+                    }
+                    None => draw.highlight_meshes.push(mesh.clone()),
                 }
-                draw.highlight_meshes.push(mesh.clone());
                 // Outline: the footprint's top and bottom edges and its
                 // corners.
                 let mut segs = Vec::new();
                 for poly in &b.footprint.0 {
-                    for line in std::iter::once(poly.exterior())
-                        .chain(poly.interiors())
-                        .flat_map(|r| r.lines())
-                    {
-                        let (a, c) = (
-                            DVec2::new(line.start.x, line.start.y),
-                            DVec2::new(line.end.x, line.end.y),
-                        );
-                        for z in [b.min_height_m.max(ground_z(a)), b.height_m] {
-                            segs.push((a.extend(z), c.extend(z)));
+                    for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+                        let lines: Vec<(DVec2, DVec2)> = ring
+                            .lines()
+                            .map(|l| {
+                                (
+                                    DVec2::new(l.start.x, l.start.y),
+                                    DVec2::new(l.end.x, l.end.y),
+                                )
+                            })
+                            .filter(|(a, c)| (*c - *a).length() > 0.05)
+                            .collect();
+                        for (k, &(a, c)) in lines.iter().enumerate() {
+                            for z in [b.min_height_m.max(ground_z(a)), b.height_m] {
+                                segs.push((a.extend(z), c.extend(z)));
+                            }
+                            // A corner only where the outline turns.
+                            let (pa, _) = lines[(k + lines.len() - 1) % lines.len()];
+                            let turn = (a - pa)
+                                .normalize_or_zero()
+                                .dot((c - a).normalize_or_zero());
+                            if turn < 20f64.to_radians().cos() {
+                                segs.push((
+                                    a.extend(b.min_height_m.max(ground_z(a))),
+                                    a.extend(b.height_m),
+                                ));
+                            }
                         }
-                        segs.push((
-                            a.extend(b.min_height_m.max(ground_z(a))),
-                            a.extend(b.height_m),
-                        ));
                     }
                 }
                 let (mut v, mut i) = (Vec::new(), Vec::new());
@@ -823,7 +994,7 @@ pub fn build_frame(
                     cam,
                     &segs,
                     2.5,
-                    0.05,
+                    0.15,
                     c8(style.highlight.outline),
                     &mut v,
                     &mut i,

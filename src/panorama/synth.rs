@@ -250,6 +250,43 @@ impl SynthScene {
         }
     }
 
+    /// What a ray from `origin` along the unit `dir` hits first within
+    /// `max_range_m`, and how far: the truth of one pixel of any camera.
+    pub fn label_along(&self, origin: DVec3, dir: DVec3, max_range_m: f64) -> (TruthLabel, f64) {
+        let under: Vec<u32> = if origin.z > 0.0 {
+            self.buildings
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| {
+                    b.z0 > origin.z && b.footprint.contains(&geo::Point::new(origin.x, origin.y))
+                })
+                .map(|(i, _)| i as u32)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        match self.cast(origin, dir, max_range_m, &under) {
+            Some(hit) => {
+                let label = match hit.surface {
+                    Surface::Wall(wi) => {
+                        TruthLabel::Building(self.walls[wi as usize].building as usize)
+                    }
+                    Surface::Cap { building, .. } => TruthLabel::Building(building as usize),
+                    Surface::Ground => self.ground_label(DVec2::new(hit.point.x, hit.point.y)),
+                };
+                (label, hit.t)
+            }
+            None => (
+                if dir.z < 0.0 {
+                    TruthLabel::Ground
+                } else {
+                    TruthLabel::Sky
+                },
+                f64::INFINITY,
+            ),
+        }
+    }
+
     /// The OSM id of scene building `index`.
     pub fn building_id(&self, index: usize) -> Option<OsmId> {
         self.buildings.get(index).map(|b| b.osm_id)

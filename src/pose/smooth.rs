@@ -38,7 +38,7 @@ impl Default for SmoothingOptions {
             position_min_cutoff_hz: 0.3,
             position_beta: 0.1,
             heading_min_cutoff_hz: 0.5,
-            heading_beta: 0.02,
+            heading_beta: 0.1,
             derivative_cutoff_hz: 0.5,
         }
     }

@@ -40,7 +40,11 @@ pub struct MeshPipeline {
 
 impl MeshPipeline {
     /// Creates the pipelines.
-    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+    pub fn new(
+        device: &wgpu::Device,
+        frame: &FrameResources,
+        depth_format: wgpu::TextureFormat,
+    ) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("mesh.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/mesh.wgsl").into()),
@@ -99,10 +103,10 @@ impl MeshPipeline {
                 },
                 primitive: wgpu::PrimitiveState::default(),
                 depth_stencil: Some(wgpu::DepthStencilState {
-                    format: Targets::DEPTH_FORMAT,
+                    format: depth_format,
                     depth_write_enabled: Some(write),
                     depth_compare: Some(compare),
-                    stencil: Default::default(),
+                    stencil: super::stencil_state(mode == MeshMode::EqualBlend),
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState {

@@ -83,6 +83,8 @@ pub struct RenderContext {
     pub queue: wgpu::Queue,
     /// The adapter's description.
     pub adapter_info: wgpu::AdapterInfo,
+    /// The depth-stencil format of the frames.
+    pub depth_format: wgpu::TextureFormat,
 }
 
 impl RenderContext {
@@ -129,9 +131,18 @@ impl RenderContext {
         adapters.sort_by_key(|a| rank(a));
         let adapter = adapters.swap_remove(0);
         let adapter_info = adapter.get_info();
+        // Float depth (reverse-Z keeps its precision far out) where the
+        // adapter has it with a stencil; else 24-bit.
+        let float_depth = adapter
+            .features()
+            .contains(wgpu::Features::DEPTH32FLOAT_STENCIL8);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("wayglass"),
-            required_features: wgpu::Features::empty(),
+            required_features: if float_depth {
+                wgpu::Features::DEPTH32FLOAT_STENCIL8
+            } else {
+                wgpu::Features::empty()
+            },
             required_limits:
                 wgpu::Limits::downlevel_webgl2_defaults().using_resolution(adapter.limits()),
             ..Default::default()
@@ -144,6 +155,11 @@ impl RenderContext {
             device,
             queue,
             adapter_info,
+            depth_format: if float_depth {
+                wgpu::TextureFormat::Depth32FloatStencil8
+            } else {
+                wgpu::TextureFormat::Depth24PlusStencil8
+            },
         })
     }
 
@@ -230,11 +246,12 @@ impl Targets {
     /// Colour format of the frames.
     pub const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
     /// Depth format.
-    pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-    /// Samples per pixel.
+    /// Samples per pixel. (Depth is a stencil format, float where the
+    /// adapter has one: the stencil lets a highlight blend each sample once
+    /// even where its surfaces meet at equal depth.)
     pub const SAMPLES: u32 = 4;
 
-    fn new(device: &wgpu::Device, w: u32, h: u32) -> Self {
+    fn new(device: &wgpu::Device, depth_format: wgpu::TextureFormat, w: u32, h: u32) -> Self {
         let tex = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -259,7 +276,7 @@ impl Targets {
         );
         let depth = tex(
             "depth",
-            Self::DEPTH_FORMAT,
+            depth_format,
             Self::SAMPLES,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
@@ -475,6 +492,27 @@ fn texture_from_image(
     tex.create_view(&Default::default())
 }
 
+/// The stencil state of a pipeline: highlights' colour passes draw a
+/// sample only while its stencil is 0 and then mark it; the rest leave the
+/// stencil alone.
+pub fn stencil_state(once: bool) -> wgpu::StencilState {
+    if !once {
+        return wgpu::StencilState::default();
+    }
+    let face = wgpu::StencilFaceState {
+        compare: wgpu::CompareFunction::Equal,
+        fail_op: wgpu::StencilOperation::Keep,
+        depth_fail_op: wgpu::StencilOperation::Keep,
+        pass_op: wgpu::StencilOperation::IncrementClamp,
+    };
+    wgpu::StencilState {
+        front: face,
+        back: face,
+        read_mask: 0xff,
+        write_mask: 0xff,
+    }
+}
+
 /// Two triangles covering a pixel rectangle.
 pub fn quad(
     min: [f32; 2],
@@ -532,9 +570,10 @@ impl Renderer {
                 }
             }));
         let frame = FrameResources::new(&ctx.device);
-        let points = points::PointsPipeline::new(&ctx.device, &frame);
-        let mesh = mesh::MeshPipeline::new(&ctx.device, &frame);
-        let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame);
+        let df = ctx.depth_format;
+        let points = points::PointsPipeline::new(&ctx.device, &frame, df);
+        let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df);
+        let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df);
         let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
         let white_view = texture_from_image(&ctx, &white_img, "white");
         let white = overlay.bind(&ctx.device, &white_view);
@@ -606,7 +645,7 @@ impl Renderer {
             return Err(RenderError::BadSize(w, h));
         }
         if self.targets.as_ref().is_none_or(|t| t.size != (w, h)) {
-            self.targets = Some(Targets::new(&self.ctx.device, w, h));
+            self.targets = Some(Targets::new(&self.ctx.device, self.ctx.depth_format, w, h));
         }
         let m = draw.camera.clip_from_world(NEAR_M).as_mat4();
         let uniform = FrameUniform {
@@ -753,7 +792,10 @@ impl Renderer {
                         load: wgpu::LoadOp::Clear(0.0),
                         store: wgpu::StoreOp::Discard,
                     }),
-                    stencil_ops: None,
+                    stencil_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
                 }),
                 timestamp_writes: None,
                 occlusion_query_set: None,

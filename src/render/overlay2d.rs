@@ -27,7 +27,11 @@ pub struct Overlay2dPipeline {
 
 impl Overlay2dPipeline {
     /// Creates the pipeline.
-    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+    pub fn new(
+        device: &wgpu::Device,
+        frame: &FrameResources,
+        depth_format: wgpu::TextureFormat,
+    ) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("overlay2d.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/overlay2d.wgsl").into()),
@@ -75,7 +79,7 @@ impl Overlay2dPipeline {
             },
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: Targets::DEPTH_FORMAT,
+                format: depth_format,
                 depth_write_enabled: Some(false),
                 depth_compare: Some(wgpu::CompareFunction::Always),
                 stencil: Default::default(),

@@ -42,7 +42,11 @@ pub struct PointsPipeline {
 
 impl PointsPipeline {
     /// Creates the pipelines.
-    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+    pub fn new(
+        device: &wgpu::Device,
+        frame: &FrameResources,
+        depth_format: wgpu::TextureFormat,
+    ) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("points.wgsl"),
             source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/points.wgsl").into()),
@@ -96,10 +100,10 @@ impl PointsPipeline {
                 },
                 primitive: wgpu::PrimitiveState::default(),
                 depth_stencil: Some(wgpu::DepthStencilState {
-                    format: Targets::DEPTH_FORMAT,
+                    format: depth_format,
                     depth_write_enabled: Some(write),
                     depth_compare: Some(compare),
-                    stencil: Default::default(),
+                    stencil: super::stencil_state(mode == PointMode::EqualBlend),
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState {

@@ -1,0 +1,111 @@
+//! `wayglass eval`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use wayglass::camera::DisplayProfile;
+use wayglass::eval::{
+    destination_centre, evaluate, prepare, table, walk_poses, EvalOptions, Noise, WorldError,
+};
+use wayglass::render::{AdapterPreference, Renderer};
+
+use super::map_cmd::load_map;
+use super::render_cmd::{load_route, load_style, RouteSource};
+use super::write_output;
+
+pub struct EvalArgs {
+    pub osm: PathBuf,
+    pub route: RouteSource,
+    pub poses: Option<PathBuf>,
+    pub walk: bool,
+    pub noise: String,
+    pub seed: u64,
+    pub world_error: String,
+    pub display: String,
+    pub style: Option<PathBuf>,
+    pub adapter: String,
+    pub out: PathBuf,
+}
+
+pub fn run(a: &EvalArgs) -> Result<()> {
+    let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
+    let world_error = match a.world_error.as_str() {
+        "none" => None,
+        "default" => Some(WorldError::default()),
+        s => {
+            let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| {
+                anyhow::anyhow!("--world-error {s:?}: use none, default or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION")
+            })?;
+            let [shift_m, rotate_deg, height_fraction] = v[..] else {
+                bail!(
+                    "--world-error {s:?}: use none, default or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION"
+                );
+            };
+            if !(0.0..=20.0).contains(&shift_m)
+                || !(0.0..=45.0).contains(&rotate_deg)
+                || !(0.0..0.9).contains(&height_fraction)
+            {
+                bail!("--world-error {s:?} is out of range");
+            }
+            Some(WorldError {
+                shift_m,
+                rotate_deg,
+                height_fraction,
+            })
+        }
+    };
+    let display: DisplayProfile = a.display.parse()?;
+    let adapter = match a.adapter.as_str() {
+        "gpu" => AdapterPreference::Gpu,
+        "cpu" => AdapterPreference::Cpu,
+        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
+    };
+    let (map, _) = load_map(&a.osm)?;
+    let route = load_route(&map, &a.route)?;
+    let poses = match (&a.poses, a.walk) {
+        (Some(_), true) => bail!("give --poses FILE or --walk, not both"),
+        (Some(p), false) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            let lines = wayglass::pose::adapters::read_poses(
+                &text,
+                wayglass::pose::adapters::PoseFormat::of_path(p),
+                &map.frame,
+                None,
+            )
+            .with_context(|| p.display().to_string())?;
+            let mut v = Vec::new();
+            for (line, r) in lines {
+                match r {
+                    Ok(pose) => v.push((pose, true)),
+                    Err(e) => eprintln!("wayglass: warning: {}:{line}: skipped: {e}", p.display()),
+                }
+            }
+            v
+        }
+        (None, _) => walk_poses(&route, destination_centre(&map, &route)),
+    };
+    if poses.is_empty() {
+        bail!("no poses to evaluate");
+    }
+    let options = EvalOptions {
+        noise,
+        seed: a.seed,
+        world_error,
+        intrinsics: display.intrinsics(),
+        style: load_style(a.style.as_deref())?,
+        ..EvalOptions::default()
+    };
+    let t0 = std::time::Instant::now();
+    let world = prepare(&map, &route, &options)?;
+    let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
+    let report = evaluate(&map, &route, &world, &poses, &options, &mut renderer)?;
+    write_output(&a.out, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    print!("{}", table(&report));
+    eprintln!(
+        "wrote {} ({:.1} s)",
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

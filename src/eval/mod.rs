@@ -1,0 +1,840 @@
+//! Overlay quality measured against ground truth, under localiser noise.
+//!
+//! Takes the map, a route and true poses; gives a [`Report`] of how right
+//! the overlays are. The world is not the map: a "world" is made by
+//! perturbing every building of the map ([`WorldError`]: shifted, turned,
+//! taller or lower; buildings whose footprints overlap move together, as
+//! one structure). Synthetic panoramas are taken in that world along the
+//! route; the pipeline under test segments their clouds with the
+//! unperturbed map, smooths the noisy poses the localiser would report, and
+//! draws the overlays from them. The truth is the world itself: each frame
+//! is ray-cast from the true pose into the world's exact geometry (no
+//! point cloud).
+//!
+//! Measured per frame: the destination highlight's overlap with the truth
+//! (|highlight and truth| / |truth|, the thesis's measure) and its
+//! precision, success when both reach 0.8, and IoU, for frames where the
+//! destination covers at least 0.5% of the truth frame within the
+//! highlight's distance; the same for a highlight from the OSM extrusion
+//! alone; whether the turn arrow lies in the right arm (its tip in the
+//! outgoing mouth, its head within 15 degrees of the arm's bearing) where
+//! the true frame shows one; whether the alarm is shown exactly when the
+//! outgoing mouth is out of the true view (either answer counts within the
+//! alarm's hysteresis band at the edge), and on the right side.
+
+use geo::{Centroid, Rotate, Translate};
+use glam::{DVec2, DVec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::camera::{Camera, Eye, Intrinsics, Projection};
+use crate::cloud::CloudOptions;
+use crate::frame::{bearing_deg, bearing_diff_deg};
+use crate::guidance::{GuidanceState, Guide};
+use crate::map::buildings::overlap_groups;
+use crate::map::{Building, Map};
+use crate::overlay::{
+    build_frame, AlarmSide, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
+};
+use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
+use crate::pose::smooth::PoseSmoother;
+use crate::pose::Pose;
+use crate::render::{RenderError, Renderer};
+use crate::route::Route;
+use crate::segment::{SegmentOptions, Segmenter};
+use crate::session::{prepare_panorama, synth_along_route, PreparedPano};
+
+/// How far the world is from the map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WorldError {
+    /// Largest shift, metres.
+    pub shift_m: f64,
+    /// Largest rotation, degrees.
+    pub rotate_deg: f64,
+    /// Largest relative height error.
+    pub height_fraction: f64,
+}
+
+impl Default for WorldError {
+    fn default() -> Self {
+        Self {
+            shift_m: 1.5,
+            rotate_deg: 2.0,
+            height_fraction: 0.2,
+        }
+    }
+}
+
+/// Localiser noise: Gaussian, per axis, metres and degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Noise {
+    /// Position sigma, metres.
+    pub sigma_m: f64,
+    /// Heading sigma, degrees.
+    pub sigma_deg: f64,
+}
+
+impl std::str::FromStr for Noise {
+    type Err = String;
+
+    /// `none`, `imago` (0.5 m, 2 deg), `thesis` (3 m, 5 deg), `gps` (10 m,
+    /// 20 deg) or `SIGMA_M,SIGMA_DEG`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (m, d) = match s {
+            "none" => (0.0, 0.0),
+            "imago" => (0.5, 2.0),
+            "thesis" => (3.0, 5.0),
+            "gps" => (10.0, 20.0),
+            _ => {
+                let (a, b) = s.split_once(',').ok_or_else(|| {
+                    format!(
+                        "unknown noise {s:?}: use none, imago, thesis, gps or SIGMA_M,SIGMA_DEG"
+                    )
+                })?;
+                let a: f64 = a.trim().parse().map_err(|_| format!("bad sigma {a:?}"))?;
+                let b: f64 = b.trim().parse().map_err(|_| format!("bad sigma {b:?}"))?;
+                (a, b)
+            }
+        };
+        if !(m.is_finite()
+            && d.is_finite()
+            && (0.0..=100.0).contains(&m)
+            && (0.0..=180.0).contains(&d))
+        {
+            return Err(format!("noise {m} m, {d} deg is out of range"));
+        }
+        Ok(Noise {
+            sigma_m: m,
+            sigma_deg: d,
+        })
+    }
+}
+
+/// Options of an evaluation.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Localiser noise.
+    pub noise: Noise,
+    /// Seed of the noise and the world.
+    pub seed: u64,
+    /// The world's error; `None`: the world is the map.
+    pub world_error: Option<WorldError>,
+    /// The display (its field of view; evaluated at `eval_width` pixels).
+    pub intrinsics: Intrinsics,
+    /// Width the frames are evaluated at.
+    pub eval_width: u32,
+    /// The style.
+    pub style: Style,
+    /// Panoramas every this many metres along the route.
+    pub pano_every_m: f64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            noise: Noise {
+                sigma_m: 0.0,
+                sigma_deg: 0.0,
+            },
+            seed: 1,
+            world_error: Some(WorldError::default()),
+            intrinsics: crate::camera::DisplayProfile::MoverioBt300.intrinsics(),
+            eval_width: 320,
+            style: Style::default(),
+            pano_every_m: 12.0,
+        }
+    }
+}
+
+/// The world: the map's buildings, perturbed.
+pub fn perturb_world(buildings: &[Building], error: &WorldError, seed: u64) -> Vec<Building> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0f3_071d);
+    let groups = overlap_groups(buildings);
+    // One draw per group, in index order.
+    let draws: Vec<(DVec2, f64, f64)> = (0..buildings.len())
+        .map(|_| {
+            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let r: f64 = rng.random_range(0.0..=error.shift_m);
+            let rot: f64 = rng.random_range(-error.rotate_deg..=error.rotate_deg);
+            let h: f64 = rng.random_range(-error.height_fraction..=error.height_fraction);
+            (DVec2::new(a.cos(), a.sin()) * r, rot, h)
+        })
+        .collect();
+    let centre_of_group = |g: usize| -> geo::Point<f64> {
+        let pts: Vec<geo::Point<f64>> = (0..buildings.len())
+            .filter(|&i| groups[i] == g)
+            .filter_map(|i| buildings[i].footprint.centroid())
+            .collect();
+        let n = pts.len().max(1) as f64;
+        geo::Point::new(
+            pts.iter().map(|p| p.x()).sum::<f64>() / n,
+            pts.iter().map(|p| p.y()).sum::<f64>() / n,
+        )
+    };
+    buildings
+        .iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let g = groups[i];
+            let (shift, rot, h) = draws[g];
+            let mut out = b.clone();
+            out.footprint = out.footprint.rotate_around_point(rot, centre_of_group(g));
+            out.footprint.translate_mut(shift.x, shift.y);
+            out.height_m = (b.height_m * (1.0 + h)).max(b.min_height_m + 0.5);
+            out
+        })
+        .collect()
+}
+
+/// True poses for a walk at 10 Hz, as a localiser streams them: along the
+/// route at 1.4 m/s looking along it, with a look-around 15 m before each
+/// turn (the head turning at 60 degrees per second to 60 degrees either
+/// side and back) and, over the last 60 m, a look at the destination held
+/// for two seconds every 15 m. Returns the poses and which of them are
+/// measured (one every 2 m walked, every 10 degrees turned, every held
+/// look).
+pub fn walk_poses(route: &Route, destination_centre: Option<DVec2>) -> Vec<(Pose, bool)> {
+    const DT: f64 = 0.1;
+    const SPEED: f64 = 1.4;
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    let mut s = 0.0;
+    let mut looked = vec![false; route.turns.len()];
+    let mut next_dest_look = route.length_m() - 60.0;
+    let len = route.length_m();
+    let mut since = f64::INFINITY;
+    while s <= len {
+        let p = route.point_at(s);
+        let h = route.bearing_at(s);
+        let measure = since >= 2.0;
+        if measure {
+            since = 0.0;
+        }
+        out.push((Pose::from_angles(t, p, 1.6, h, -3.0, 0.0), measure));
+        t += DT;
+        for (k, turn) in route.turns.iter().enumerate() {
+            if !looked[k] && s >= turn.distance_m - 15.0 {
+                looked[k] = true;
+                // 0 -> -60 -> +60 -> 0 at 6 degrees per frame.
+                let sweep: Vec<f64> = (1..=10)
+                    .map(|i| -6.0 * i as f64)
+                    .chain((-9..=10).map(|i| 6.0 * i as f64))
+                    .chain((0..10).rev().map(|i| 6.0 * i as f64))
+                    .collect();
+                for (i, d) in sweep.iter().enumerate() {
+                    out.push((Pose::from_angles(t, p, 1.6, h + d, -3.0, 0.0), i % 2 == 1));
+                    t += DT;
+                }
+            }
+        }
+        if let Some(c) = destination_centre {
+            if s >= next_dest_look {
+                next_dest_look += 15.0;
+                for i in 0..20 {
+                    out.push((
+                        Pose::from_angles(t, p, 1.6, bearing_deg(c - p), 4.0, 0.0),
+                        i == 19,
+                    ));
+                    t += DT;
+                }
+            }
+        }
+        s += SPEED * DT;
+        since += SPEED * DT;
+    }
+    out
+}
+
+/// One frame's measurements.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct FrameRow {
+    /// Index.
+    pub frame: usize,
+    /// Time.
+    pub t: f64,
+    /// Guidance state from the true pose.
+    pub true_state: String,
+    /// Guidance state from the reported pose.
+    pub state: String,
+    /// Fraction of the truth frame the destination covers.
+    pub destination_coverage: f64,
+    /// Whether the frame counts for the destination measures.
+    pub destination_eligible: bool,
+    /// |highlight and truth| / |truth|.
+    pub overlap: Option<f64>,
+    /// |highlight and truth| / |highlight|.
+    pub precision: Option<f64>,
+    /// Intersection over union.
+    pub iou: Option<f64>,
+    /// Overlap and precision both at least 0.8.
+    pub success: Option<bool>,
+    /// The same, highlighting the OSM extrusion alone.
+    pub osm_only_overlap: Option<f64>,
+    /// See `osm_only_overlap`.
+    pub osm_only_precision: Option<f64>,
+    /// See `osm_only_overlap`.
+    pub osm_only_iou: Option<f64>,
+    /// See `osm_only_overlap`.
+    pub osm_only_success: Option<bool>,
+    /// The true frame shows a turn arrow.
+    pub arrow_expected: bool,
+    /// The frame shows one.
+    pub arrow_shown: bool,
+    /// It lies in the right arm (when expected).
+    pub arrow_correct: Option<bool>,
+    /// An arrow shown on a straight stretch.
+    pub arrow_on_straight: bool,
+    /// The frame is about a turn (approaching or at it, truly).
+    pub alarm_relevant: bool,
+    /// The outgoing mouth is out of the true view.
+    pub alarm_expected: bool,
+    /// The alarm is shown.
+    pub alarm_shown: bool,
+    /// Shown exactly when expected, on the right side (when relevant).
+    pub alarm_correct: Option<bool>,
+}
+
+/// Summary of an evaluation.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Summary {
+    /// Frames evaluated.
+    pub frames: usize,
+    /// Frames where the destination counts.
+    pub destination_eligible: usize,
+    /// Successes / eligible.
+    pub destination_success_rate: Option<f64>,
+    /// Median IoU over eligible frames.
+    pub median_destination_iou: Option<f64>,
+    /// Mean overlap over eligible frames.
+    pub mean_destination_overlap: Option<f64>,
+    /// Mean precision over eligible frames.
+    pub mean_destination_precision: Option<f64>,
+    /// The OSM extrusion alone: successes / eligible.
+    pub osm_only_success_rate: Option<f64>,
+    /// The OSM extrusion alone: median IoU.
+    pub osm_only_median_iou: Option<f64>,
+    /// Frames whose true view shows an arrow.
+    pub arrow_frames: usize,
+    /// Of those, arrows in the right arm.
+    pub arrow_correct_rate: Option<f64>,
+    /// Frames on straight stretches with an arrow (should be 0).
+    pub arrows_on_straight: usize,
+    /// Frames about a turn.
+    pub alarm_frames: usize,
+    /// Of those, alarm right.
+    pub alarm_correct_rate: Option<f64>,
+}
+
+/// An evaluation's report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// The noise.
+    pub noise: Noise,
+    /// The seed.
+    pub seed: u64,
+    /// The world's error.
+    pub world_error: Option<WorldError>,
+    /// The evaluated resolution.
+    pub resolution: [u32; 2],
+    /// Panoramas along the route.
+    pub panoramas: usize,
+    /// The summary.
+    pub summary: Summary,
+    /// Per frame.
+    pub frames: Vec<FrameRow>,
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    Some(v[v.len() / 2])
+}
+
+fn rate(n: usize, d: usize) -> Option<f64> {
+    (d > 0).then(|| n as f64 / d as f64)
+}
+
+/// The prepared world of an evaluation.
+pub struct EvalWorld {
+    /// The world's buildings.
+    pub world: Vec<Building>,
+    /// Its ray-caster.
+    pub scene: SynthScene,
+    /// The panoramas taken in it, segmented with the map.
+    pub panos: Vec<PreparedPano>,
+}
+
+/// Makes the world and its panoramas along the route.
+pub fn prepare(
+    map: &Map,
+    route: &Route,
+    options: &EvalOptions,
+) -> Result<EvalWorld, crate::session::PrepareError> {
+    let world = match &options.world_error {
+        Some(e) => perturb_world(&map.buildings, e, options.seed),
+        None => map.buildings.clone(),
+    };
+    let scene = SynthScene::new(&world, map);
+    let synth = synth_along_route(
+        map,
+        &scene,
+        route,
+        options.pano_every_m,
+        &SynthOptions {
+            size: (1024, 512),
+            ..SynthOptions::default()
+        },
+    );
+    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())
+        .map_err(|e| crate::session::PrepareError(e.to_string()))?;
+    let panos = synth
+        .iter()
+        .map(|s| prepare_panorama(&s.panorama, map, &segmenter, &CloudOptions::default()))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(EvalWorld {
+        world,
+        scene,
+        panos,
+    })
+}
+
+fn mask_of(img: &image::RgbaImage) -> Vec<bool> {
+    img.pixels().map(|p| p[3] > 127).collect()
+}
+
+fn scores(h: &[bool], t: &[bool]) -> (f64, f64, f64) {
+    let (mut inter, mut hn, mut tn) = (0usize, 0usize, 0usize);
+    for (a, b) in h.iter().zip(t) {
+        inter += (*a && *b) as usize;
+        hn += *a as usize;
+        tn += *b as usize;
+    }
+    let overlap = if tn > 0 {
+        inter as f64 / tn as f64
+    } else {
+        0.0
+    };
+    let precision = if hn > 0 {
+        inter as f64 / hn as f64
+    } else {
+        0.0
+    };
+    let union = hn + tn - inter;
+    let iou = if union > 0 {
+        inter as f64 / union as f64
+    } else {
+        0.0
+    };
+    (overlap, precision, iou)
+}
+
+/// Runs an evaluation over true poses.
+pub fn evaluate(
+    map: &Map,
+    route: &Route,
+    world: &EvalWorld,
+    true_poses: &[(Pose, bool)],
+    options: &EvalOptions,
+    renderer: &mut Renderer,
+) -> Result<Report, RenderError> {
+    let k0 = options.intrinsics;
+    let scale = options.eval_width as f64 / k0.width as f64;
+    let k = Intrinsics {
+        width: options.eval_width,
+        height: ((k0.height as f64 * scale).round() as u32).max(1),
+        fx: k0.fx * scale,
+        fy: k0.fy * scale,
+        cx: k0.cx * scale,
+        cy: k0.cy * scale,
+    };
+    let npx = (k.width * k.height) as usize;
+    // The mask style: the highlight opaque, nothing else drawn.
+    let mut mask_style = options.style.clone();
+    mask_style.highlight.colour = [1.0, 0.0, 1.0, 1.0];
+    let pano_list: Vec<_> = world
+        .panos
+        .iter()
+        .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
+        .collect();
+    let overlay_scene = OverlayScene::new(map, route, options.style.clone(), pano_list.clone());
+    let mask_scene = OverlayScene::new(map, route, mask_style, pano_list);
+    let fonts = &crate::render::text::Fonts::shipped();
+    let dest = route.destination.as_ref().and_then(|d| d.building);
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let pos_n = Normal::new(0.0, options.noise.sigma_m.max(1e-12))
+        .map_err(|e| RenderError::Gpu(e.to_string()))?;
+    let head_n = Normal::new(0.0, options.noise.sigma_deg.max(1e-12))
+        .map_err(|e| RenderError::Gpu(e.to_string()))?;
+    let noisy_on = options.noise.sigma_m > 0.0 || options.noise.sigma_deg > 0.0;
+    let mut true_guide = Guide::new(map, route, options.style.guidance);
+    let mut guide = Guide::new(map, route, options.style.guidance);
+    let mut smoother = PoseSmoother::new(options.style.smoothing);
+    let (mut true_state, mut state, mut mask_state, mut osm_state) = (
+        FrameState::default(),
+        FrameState::default(),
+        FrameState::default(),
+        FrameState::default(),
+    );
+    let hyst = options.style.alarm.hysteresis_deg;
+    let mut rows = Vec::with_capacity(true_poses.len());
+    for (fi, (tp, measured)) in true_poses.iter().enumerate() {
+        // The pose the localiser reports.
+        let reported = if noisy_on {
+            let d = DVec2::new(pos_n.sample(&mut rng), pos_n.sample(&mut rng));
+            let mut p = Pose::from_angles(
+                tp.t,
+                tp.pos_enu() + d,
+                tp.pos_enu.z,
+                tp.heading_deg() + head_n.sample(&mut rng),
+                tp.pitch_deg(),
+                0.0,
+            );
+            p.accuracy_m = Some(options.noise.sigma_m);
+            p.heading_accuracy_deg = Some(options.noise.sigma_deg);
+            p
+        } else {
+            *tp
+        };
+        let pose = smoother.smooth(&reported);
+        let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
+        let cam = Camera::new(&pose, k, Eye::Mono, 0.063);
+        let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
+        let g = guide.update(pose.pos_enu(), pose.heading_deg());
+        let req = |camera: Camera, guidance, layers, radius, p: &Pose| FrameRequest {
+            camera,
+            guidance,
+            background: Background::Transparent,
+            layers,
+            pano_radius_m: radius,
+            accuracy_m: p.accuracy_m,
+            heading_accuracy_deg: p.heading_accuracy_deg,
+        };
+        let truth_built = build_frame(
+            &overlay_scene,
+            map,
+            route,
+            &req(tcam, tg.clone(), Layers::ALL, 25.0, tp),
+            &mut true_state,
+            fonts,
+        );
+        let built = build_frame(
+            &overlay_scene,
+            map,
+            route,
+            &req(cam, g.clone(), Layers::ALL, 25.0, &pose),
+            &mut state,
+            fonts,
+        );
+        if !measured {
+            // Fed through the stream (guidance, smoothing, hysteresis), not
+            // measured.
+            continue;
+        }
+        let mut row = FrameRow {
+            frame: fi,
+            t: tp.t,
+            true_state: tg.state.name().into(),
+            state: g.state.name().into(),
+            ..Default::default()
+        };
+
+        // The destination.
+        if let Some(d) = dest {
+            let truth: Vec<bool> = (0..k.height)
+                .into_par_iter()
+                .flat_map_iter(|y| {
+                    let tcam = &tcam;
+                    let scene = &world.scene;
+                    (0..k.width).map(move |x| {
+                        let ray_cam = DVec3::new((x as f64 + 0.5 - k.cx) / k.fx, (y as f64 + 0.5 - k.cy) / k.fy, 1.0).normalize();
+                        let dir = tcam.world_from_camera * ray_cam;
+                        matches!(scene.label_along(tcam.centre_enu, dir, 300.0).0, TruthLabel::Building(b) if b == d)
+                    })
+                })
+                .collect();
+            let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
+            row.destination_coverage = cover;
+            use geo::{Distance, Euclidean};
+            let dist = Euclidean.distance(
+                &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
+                &map.buildings[d].footprint,
+            );
+            row.destination_eligible =
+                cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
+            let highlight_only = Layers {
+                arrow: false,
+                contour: false,
+                alarm: false,
+                highlight: true,
+                hud: false,
+            };
+            let mut masks = Vec::new();
+            for (radius, st) in [(25.0, &mut mask_state), (0.0, &mut osm_state)] {
+                // The highlight has no hysteresis but the weak-position
+                // one, which follows the reported accuracy.
+                let mut b = build_frame(
+                    &mask_scene,
+                    map,
+                    route,
+                    &req(cam, g.clone(), highlight_only, radius, &pose),
+                    st,
+                    fonts,
+                );
+                b.draw.shapes.clear();
+                b.draw.texts.clear();
+                b.draw.overlay_meshes.clear();
+                masks.push(mask_of(&renderer.render(&b.draw)?));
+            }
+            if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
+                // Truth in green, the highlight in magenta, both white.
+                let mut img = image::RgbaImage::new(k.width, k.height);
+                for (i, px) in img.pixels_mut().enumerate() {
+                    *px = match (truth[i], masks[0][i]) {
+                        (true, true) => image::Rgba([255, 255, 255, 255]),
+                        (true, false) => image::Rgba([0, 200, 0, 255]),
+                        (false, true) => image::Rgba([255, 0, 255, 255]),
+                        _ => image::Rgba([40, 40, 40, 255]),
+                    };
+                }
+                let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
+            }
+            if row.destination_eligible {
+                let (o, p, i) = scores(&masks[0], &truth);
+                row.overlap = Some(o);
+                row.precision = Some(p);
+                row.iou = Some(i);
+                row.success = Some(o >= 0.8 && p >= 0.8);
+                let (o, p, i) = scores(&masks[1], &truth);
+                row.osm_only_overlap = Some(o);
+                row.osm_only_precision = Some(p);
+                row.osm_only_iou = Some(i);
+                row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+            }
+        }
+
+        // The arrow.
+        row.arrow_expected = truth_built.layers_drawn.contains(&"arrow");
+        row.arrow_shown = built.layers_drawn.contains(&"arrow");
+        row.arrow_on_straight = tg.state == GuidanceState::OnRoute && row.arrow_shown;
+        if row.arrow_expected {
+            let ok = (|| {
+                let t = tg.next_turn.as_ref()?;
+                let n = g.next_turn.as_ref()?;
+                if t.index != n.index || !row.arrow_shown {
+                    return Some(false);
+                }
+                let turn = &route.turns[t.index];
+                let arm = &map.intersections[turn.intersection].arms[turn.out_arm];
+                let tip = built.anchors.arrow_tip_enu?;
+                let in_mouth = (DVec2::new(tip[0], tip[1]) - arm.mouth_enu).length()
+                    <= 0.5 * arm.width_m + 1.0;
+                let dir_ok = bearing_diff_deg(arm.bearing_deg, built.anchors.arrow_bearing_deg?)
+                    .abs()
+                    <= 15.0;
+                Some(in_mouth && dir_ok)
+            })()
+            .unwrap_or(false);
+            row.arrow_correct = Some(ok);
+        }
+
+        // The alarm.
+        if let (Some(t), true) = (
+            tg.next_turn.as_ref(),
+            matches!(
+                tg.state,
+                GuidanceState::ApproachingTurn | GuidanceState::AtTurn
+            ),
+        ) {
+            row.alarm_relevant = true;
+            let turn = &route.turns[t.index];
+            let mouth = map.intersections[turn.intersection].arms[turn.out_arm].mouth_enu;
+            let gz = overlay_scene
+                .pano_near(tp.pos_enu(), 25.0)
+                .map_or(0.0, |i| {
+                    overlay_scene.panos[i]
+                        .segmentation
+                        .ground
+                        .z_at(mouth.x, mouth.y)
+                });
+            let p = DVec3::new(mouth.x, mouth.y, gz + 1.0);
+            let margin = k.fx * hyst.to_radians().tan();
+            let (out, band, side) = match tcam.project(p) {
+                Projection::InFront { u, v, .. } => {
+                    let (w, h) = (k.width as f64, k.height as f64);
+                    let out = !(u >= 0.0 && v >= 0.0 && u < w && v < h);
+                    let band = (u > -margin && u < margin)
+                        || (u > w - margin && u < w + margin)
+                        || (v > -margin && v < margin)
+                        || (v > h - margin && v < h + margin);
+                    let side = if (0.0..w).contains(&u) {
+                        if v < 0.0 {
+                            AlarmSide::Up
+                        } else {
+                            AlarmSide::Down
+                        }
+                    } else if t.mouth_relative_deg > 0.0 {
+                        AlarmSide::Right
+                    } else {
+                        AlarmSide::Left
+                    };
+                    (out, band, side)
+                }
+                Projection::Behind => (
+                    true,
+                    false,
+                    if t.mouth_relative_deg > 0.0 {
+                        AlarmSide::Right
+                    } else {
+                        AlarmSide::Left
+                    },
+                ),
+            };
+            row.alarm_expected = out;
+            row.alarm_shown = built.layers_drawn.contains(&"alarm");
+            let right = if row.alarm_shown {
+                // Far behind, either way round is the shorter within a few
+                // degrees of 180.
+                let side_ok =
+                    built.anchors.alarm_side == Some(side) || t.mouth_relative_deg.abs() > 170.0;
+                out && side_ok
+            } else {
+                !out
+            };
+            row.alarm_correct = Some(right || band);
+        }
+        rows.push(row);
+    }
+    let eligible: Vec<&FrameRow> = rows.iter().filter(|r| r.destination_eligible).collect();
+    let mut ious: Vec<f64> = eligible.iter().filter_map(|r| r.iou).collect();
+    let mut osm_ious: Vec<f64> = eligible.iter().filter_map(|r| r.osm_only_iou).collect();
+    let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let arrow_rows: Vec<&FrameRow> = rows.iter().filter(|r| r.arrow_expected).collect();
+    let alarm_rows: Vec<&FrameRow> = rows.iter().filter(|r| r.alarm_relevant).collect();
+    let summary = Summary {
+        frames: rows.len(),
+        destination_eligible: eligible.len(),
+        destination_success_rate: rate(
+            eligible.iter().filter(|r| r.success == Some(true)).count(),
+            eligible.len(),
+        ),
+        median_destination_iou: median(&mut ious),
+        mean_destination_overlap: mean(eligible.iter().filter_map(|r| r.overlap).collect()),
+        mean_destination_precision: mean(eligible.iter().filter_map(|r| r.precision).collect()),
+        osm_only_success_rate: rate(
+            eligible
+                .iter()
+                .filter(|r| r.osm_only_success == Some(true))
+                .count(),
+            eligible.len(),
+        ),
+        osm_only_median_iou: median(&mut osm_ious),
+        arrow_frames: arrow_rows.len(),
+        arrow_correct_rate: rate(
+            arrow_rows
+                .iter()
+                .filter(|r| r.arrow_correct == Some(true))
+                .count(),
+            arrow_rows.len(),
+        ),
+        arrows_on_straight: rows.iter().filter(|r| r.arrow_on_straight).count(),
+        alarm_frames: alarm_rows.len(),
+        alarm_correct_rate: rate(
+            alarm_rows
+                .iter()
+                .filter(|r| r.alarm_correct == Some(true))
+                .count(),
+            alarm_rows.len(),
+        ),
+    };
+    Ok(Report {
+        noise: options.noise,
+        seed: options.seed,
+        world_error: options.world_error,
+        resolution: [k.width, k.height],
+        panoramas: world.panos.len(),
+        summary,
+        frames: rows,
+    })
+}
+
+/// A human-readable table of a report.
+pub fn table(r: &Report) -> String {
+    let s = &r.summary;
+    let pct = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
+    let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
+    let mut out = String::new();
+    out.push_str(&format!(
+        "noise {:.1} m / {:.1} deg, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
+        r.noise.sigma_m,
+        r.noise.sigma_deg,
+        r.seed,
+        r.world_error.map_or("none".into(), |e| format!(
+            "{} m / {} deg / {:.0}%",
+            e.shift_m,
+            e.rotate_deg,
+            100.0 * e.height_fraction
+        )),
+        s.frames,
+        r.resolution[0],
+        r.resolution[1],
+        r.panoramas
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10} {:>10}\n",
+        "measure", "pipeline", "OSM only"
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10} {:>10}\n",
+        "destination frames (eligible)", s.destination_eligible, s.destination_eligible
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10} {:>10}\n",
+        "destination success (>= 0.8 both)",
+        pct(s.destination_success_rate),
+        pct(s.osm_only_success_rate)
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10} {:>10}\n",
+        "median destination IoU",
+        num(s.median_destination_iou),
+        num(s.osm_only_median_iou)
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10}\n",
+        "mean overlap / precision",
+        format!(
+            "{} / {}",
+            num(s.mean_destination_overlap),
+            num(s.mean_destination_precision)
+        )
+    ));
+    out.push_str(&format!("{:<34} {:>10}\n", "arrow frames", s.arrow_frames));
+    out.push_str(&format!(
+        "{:<34} {:>10}\n",
+        "arrow in the right arm",
+        pct(s.arrow_correct_rate)
+    ));
+    out.push_str(&format!(
+        "{:<34} {:>10}\n",
+        "arrows on straight stretches", s.arrows_on_straight
+    ));
+    out.push_str(&format!("{:<34} {:>10}\n", "alarm frames", s.alarm_frames));
+    out.push_str(&format!(
+        "{:<34} {:>10}\n",
+        "alarm right",
+        pct(s.alarm_correct_rate)
+    ));
+    out
+}
+
+/// The centre of the route's destination building, if any.
+pub fn destination_centre(map: &Map, route: &Route) -> Option<DVec2> {
+    let b = route.destination.as_ref()?.building?;
+    let c = map.buildings[b].footprint.centroid()?;
+    Some(DVec2::new(c.x(), c.y()))
+}
