@@ -287,6 +287,20 @@ mod tests {
     }
 
     #[test]
+    fn the_readme_lists_the_defaults() {
+        let readme = include_str!("../../README.md");
+        let start = readme
+            .find("```toml\n[arrow]")
+            .expect("style block in README")
+            + 8;
+        let len = readme[start..].find("```").expect("end of the style block");
+        assert_eq!(
+            Style::parse(&readme[start..start + len]).unwrap(),
+            Style::default()
+        );
+    }
+
+    #[test]
     fn bad_styles() {
         assert!(Style::parse("[arrow]\ncolour = [2.0, 0, 0, 1]\n")
             .unwrap_err()
