@@ -10,10 +10,25 @@
 //! 2. [`map`]: an OpenStreetMap extract -> buildings (footprint, name,
 //!    height), the walkable street graph, and consolidated intersections
 //!    with their paved-area polygons and arms.
+//! 3. [`panorama`]: a street-level panorama with its depth (Street View
+//!    depth maps, 16-bit depth images, or synthetic street view ray-cast
+//!    from the map with exact truth).
+//! 4. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).
+//! 5. [`segment`]: the cloud labelled with the map's ground, intersection,
+//!    street and building polygons (and scored against truth).
+//! 6. [`route`] and [`guidance`]: a walking route on the street graph (or a
+//!    given GPX/GeoJSON/OSRM one) with its turns, and per pose the
+//!    guidance state (IMAGO's states plus arrival).
+//! 7. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
+//!    COLMAP, NVM), smoothed, and the display's camera.
+//! 8. [`overlay`]: the turn arrow, contour, alarm arrow, destination
+//!    highlight and HUD of one frame, as draw data.
+//! 9. [`render`]: the headless wgpu renderer that draws it.
 //!
-//! Later stages (panorama and depth -> point cloud; segmentation of the
-//! cloud with the map's polygons; routes and guidance; poses and cameras;
-//! overlays; the wgpu renderer) build on these.
+//! [`session`] keeps stages 6-9 warm for a stream of poses (the glasses'
+//! display pipeline, `wayglass render` and `stream`); [`eval`] measures the
+//! overlays against ground truth; `viewer` (feature `viewer`) is the
+//! designers' egui app.
 //!
 //! # Conventions
 //!
@@ -39,3 +54,5 @@ pub mod render;
 pub mod route;
 pub mod segment;
 pub mod session;
+#[cfg(feature = "viewer")]
+pub mod viewer;

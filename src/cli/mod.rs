@@ -11,6 +11,8 @@ mod pano_cmd;
 mod render_cmd;
 mod route_cmd;
 mod segment_cmd;
+#[cfg(feature = "viewer")]
+mod view_cmd;
 
 /// Exit status for bad input (missing or malformed files, bad arguments).
 pub const EXIT_BAD_INPUT: i32 = 2;
@@ -166,6 +168,9 @@ enum Command {
         #[command(flatten)]
         frame: FrameCli,
     },
+    /// The designers' viewer: the map, a route, a timeline along it and the first-person preview, with a live style editor.
+    #[cfg(feature = "viewer")]
+    View(ViewCli),
     /// Label a point cloud with the map's building and intersection polygons.
     Segment(SegmentCli),
     /// Build the point cloud of a panorama folder, as PLY.
@@ -245,6 +250,49 @@ impl RouteCli {
             to: self.to.clone(),
         }
     }
+}
+
+#[cfg(feature = "viewer")]
+#[derive(clap::Args)]
+struct ViewCli {
+    /// The OSM extract (.osm.pbf); default: the Helsinki sample, opened on the demo's route.
+    #[arg(long)]
+    osm: Option<PathBuf>,
+    #[command(flatten)]
+    route: RouteCli,
+    /// Panorama folders to load (or folders of pano_* folders).
+    #[arg(long = "pano")]
+    panos: Vec<PathBuf>,
+    /// Do not generate synthetic panoramas along the route.
+    #[arg(long)]
+    no_synth: bool,
+    /// Style file to load and save (TOML or JSON).
+    #[arg(long)]
+    style: Option<PathBuf>,
+    /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
+    #[arg(long, default_value = "moverio-bt300")]
+    display: String,
+    /// Adapter preference for the preview: gpu or cpu.
+    #[arg(long, default_value = "gpu")]
+    adapter: String,
+    /// Where "Export PNG" and "Export GeoJSON" write.
+    #[arg(long, default_value = "out/view")]
+    export_dir: PathBuf,
+    /// Open at this many metres along the route.
+    #[arg(long, default_value_t = 0.0)]
+    at: f64,
+    /// Head turn from the route's direction, degrees (positive right).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    turn: f64,
+    /// The preview's background: see-through or virtual.
+    #[arg(long, default_value = "see-through", value_parser = ["see-through", "virtual"])]
+    background: String,
+    /// Save a screenshot of the window here once the panoramas are in, then quit.
+    #[arg(long)]
+    screenshot: Option<PathBuf>,
+    /// Window size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1600x900", value_parser = pano_cmd::parse_any_size)]
+    size: (u32, u32),
 }
 
 #[derive(clap::Args)]
@@ -482,6 +530,24 @@ pub fn run() -> i32 {
         Command::Demo { out, frame } => render_cmd::run_demo(&render_cmd::DemoArgs {
             out,
             frame: frame.get(),
+        }),
+        #[cfg(feature = "viewer")]
+        Command::View(v) => view_cmd::run(&view_cmd::ViewArgs {
+            osm: v.osm,
+            route: v.route.route,
+            from: v.route.from,
+            to: v.route.to,
+            panos: v.panos,
+            no_synth: v.no_synth,
+            style: v.style,
+            display: v.display,
+            adapter: v.adapter,
+            export_dir: v.export_dir,
+            screenshot: v.screenshot,
+            size: v.size,
+            at_m: v.at,
+            turn_deg: v.turn,
+            virtual_view: v.background == "virtual",
         }),
         Command::Segment(s) => segment_cmd::run(&segment_cmd::SegmentArgs {
             osm: s.osm,

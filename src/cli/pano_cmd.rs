@@ -14,7 +14,8 @@ use super::map_cmd::load_map;
 use super::write_output;
 
 /// Parses `WxH`.
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+/// WIDTHxHEIGHT, each 1..=16384.
+pub fn parse_any_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("expected WIDTHxHEIGHT, got {s:?}"))?;
@@ -26,6 +27,14 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
         .trim()
         .parse()
         .map_err(|_| format!("bad height in {s:?}"))?;
+    if w == 0 || h == 0 || w > 16384 || h > 16384 {
+        return Err(format!("{s}: width and height must be 1 to 16384"));
+    }
+    Ok((w, h))
+}
+
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = parse_any_size(s)?;
     if h == 0 || w != 2 * h {
         return Err(format!(
             "{s} is not 2:1 (equirectangular panoramas are twice as wide as tall)"

@@ -389,16 +389,21 @@ pub struct DemoArgs {
 pub const DEMO_FROM: LatLon = LatLon::new(60.17100, 24.94210);
 pub const DEMO_TO: &str = "Ateneum";
 
-pub fn run_demo(a: &DemoArgs) -> Result<()> {
-    let t0 = Instant::now();
-    let mut config = session_config(&a.frame)?;
+/// The embedded sample extract (central Helsinki): next to the sources,
+/// else under the working directory.
+pub fn sample_osm() -> PathBuf {
     let osm = Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf");
-    let osm = if osm.exists() {
+    if osm.exists() {
         osm
     } else {
         PathBuf::from("osm_samples/helsinki-center.osm.pbf")
-    };
-    let (map, _) = load_map(&osm)?;
+    }
+}
+
+pub fn run_demo(a: &DemoArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let mut config = session_config(&a.frame)?;
+    let (map, _) = load_map(&sample_osm())?;
     let route = make_route(&map, Some(DEMO_FROM), Some(DEMO_TO), None, None)?;
     eprintln!(
         "demo: {:.0} m from the station ({DEMO_FROM}) to {DEMO_TO}, {} turns",

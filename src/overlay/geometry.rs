@@ -52,27 +52,7 @@ pub fn extrude(
             }
         }
         // The roof: earcut over the exterior and holes.
-        let mut flat: Vec<f64> = Vec::new();
-        let mut holes: Vec<usize> = Vec::new();
-        for (k, ring) in std::iter::once(poly.exterior())
-            .chain(poly.interiors())
-            .enumerate()
-        {
-            if k > 0 {
-                holes.push(flat.len() / 2);
-            }
-            let pts = &ring.0;
-            let n = if pts.len() > 1 && pts.first() == pts.last() {
-                pts.len() - 1
-            } else {
-                pts.len()
-            };
-            for c in &pts[..n] {
-                flat.push(c.x);
-                flat.push(c.y);
-            }
-        }
-        if let Ok(tris) = earcutr::earcut(&flat, &holes, 2) {
+        if let Some((flat, tris)) = triangulate(poly) {
             let base = vertices.len() as u32;
             let f = if shade { 0.85 } else { 1.0 };
             let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
@@ -85,6 +65,34 @@ pub fn extrude(
             indices.extend(tris.iter().map(|&i| base + i as u32));
         }
     }
+}
+
+/// A polygon as triangles: its vertices flattened `[x0, y0, x1, y1, ...]`
+/// (the exterior, then the holes, closing points dropped) and the vertex
+/// indices of each triangle (earcut); `None` when earcut fails.
+pub fn triangulate(poly: &geo::Polygon<f64>) -> Option<(Vec<f64>, Vec<usize>)> {
+    let mut flat: Vec<f64> = Vec::new();
+    let mut holes: Vec<usize> = Vec::new();
+    for (k, ring) in std::iter::once(poly.exterior())
+        .chain(poly.interiors())
+        .enumerate()
+    {
+        if k > 0 {
+            holes.push(flat.len() / 2);
+        }
+        let pts = &ring.0;
+        let n = if pts.len() > 1 && pts.first() == pts.last() {
+            pts.len() - 1
+        } else {
+            pts.len()
+        };
+        for c in &pts[..n] {
+            flat.push(c.x);
+            flat.push(c.y);
+        }
+    }
+    let tris = earcutr::earcut(&flat, &holes, 2).ok()?;
+    Some((flat, tris))
 }
 
 /// Appends a ribbon of `width_m` along a polyline (ENU, with heights),

@@ -318,6 +318,42 @@ impl OverlayScene {
         }
     }
 
+    /// Changes the style without rebuilding the scene: the destination's
+    /// points and meshes, which carry the highlight colour, are recoloured.
+    pub fn set_style(&mut self, style: Style) {
+        let colour = c8(style.highlight.colour);
+        if style.highlight.colour != self.style.highlight.colour {
+            let recolour_mesh = |m: &mut Mesh| {
+                let v: Vec<MeshVertex> = m
+                    .vertices
+                    .iter()
+                    .map(|v| MeshVertex { colour, ..*v })
+                    .collect();
+                m.vertices = Arc::new(v);
+                m.key = Some(new_key());
+            };
+            for l in &mut self.panos {
+                let pts: Vec<PointInstance> = l
+                    .destination
+                    .points
+                    .iter()
+                    .map(|p| PointInstance { colour, ..*p })
+                    .collect();
+                l.destination = PointSet {
+                    key: new_key(),
+                    points: Arc::new(pts),
+                };
+                if let Some(m) = &mut l.destination_patch {
+                    recolour_mesh(m);
+                }
+            }
+            if let Some(m) = &mut self.destination_mesh {
+                recolour_mesh(m);
+            }
+        }
+        self.style = style;
+    }
+
     /// The panorama nearest a ground position within `radius_m`.
     pub fn pano_near(&self, p: DVec2, radius_m: f64) -> Option<usize> {
         self.panos

@@ -214,7 +214,7 @@ impl Style {
         } else {
             toml::from_str(text).map_err(|e| StyleError::Parse(e.to_string()))?
         };
-        s.check()?;
+        s.validate()?;
         Ok(s)
     }
 
@@ -223,7 +223,9 @@ impl Style {
         toml::to_string_pretty(self).unwrap_or_default()
     }
 
-    fn check(&self) -> Result<(), StyleError> {
+    /// Checks every value is in range (colours in 0..=1, sizes positive,
+    /// thresholds ordered).
+    pub fn validate(&self) -> Result<(), StyleError> {
         let colours = [
             ("arrow.colour", self.arrow.colour),
             ("arrow.outline", self.arrow.outline),
