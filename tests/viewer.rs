@@ -122,6 +122,47 @@ fn scrubbing_moves_the_pose_and_the_preview() {
 }
 
 #[test]
+fn dragging_in_the_preview_turns_the_head_until_the_alarm_goes() {
+    let mut h = harness(app(Some("Ateneum"), false));
+    // 15 m before the first (right) turn, looking along the route: the
+    // outgoing arm's mouth, across Rautatientori, is out of view.
+    h.state_mut().model.scrub_to(19.0);
+    h.run_steps(2);
+    let f = h.state().preview.last.as_ref().unwrap();
+    let mouth_deg = f.guidance.next_turn.as_ref().unwrap().mouth_relative_deg;
+    let fov = h.state().model.display.intrinsics().horizontal_fov_deg();
+    assert!(
+        mouth_deg > fov / 2.0,
+        "mouth {mouth_deg} deg right, fov {fov}"
+    );
+    assert!(f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
+    // Drag right (mouse-look) by the mouth's angle: the head turns to it.
+    let rect = h.get_by_label("Preview").rect();
+    let from = rect.center();
+    let to = from + egui::vec2((mouth_deg / fov) as f32 * rect.width(), 0.0);
+    h.drag_at(from);
+    h.run_steps(1);
+    h.hover_at(to);
+    h.run_steps(1);
+    h.drop_at(to);
+    h.run_steps(2);
+    let yaw = h.state().model.head_yaw_deg;
+    assert!(
+        (yaw - mouth_deg).abs() < 1.0,
+        "yaw {yaw}, mouth {mouth_deg}"
+    );
+    let f = h.state().preview.last.as_ref().unwrap();
+    let now = f.guidance.next_turn.as_ref().unwrap().mouth_relative_deg;
+    assert!(now.abs() < 1.0, "the mouth is ahead now: {now}");
+    assert!(!f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
+    assert!(f.layers_drawn.contains(&"arrow"), "{:?}", f.layers_drawn);
+    // "Look ahead" undoes it.
+    h.get_by_label("Look ahead").click();
+    h.run_steps(2);
+    assert_eq!(h.state().model.head_yaw_deg, 0.0);
+}
+
+#[test]
 fn changing_a_style_colour_changes_the_preview() {
     let mut a = app(Some("Ateneum"), false);
     // Past the second turn, Ateneum ahead on the right.

@@ -684,7 +684,7 @@ impl ViewerApp {
             .as_ref()
             .ok_or("no frame to export: choose a destination")?;
         let path = Path::new(self.export_text.trim())
-            .join(format!("frame_{:05.0}m.png", self.model.timeline_m * 10.0));
+            .join(format!("frame_at_{:.1}m.png", self.model.timeline_m));
         let mut bytes = Vec::new();
         f.image
             .write_to(
