@@ -2,9 +2,10 @@
 //! the world perturbed from the map (1.5 m, 2 degrees, 20% of height).
 //!
 //! The targets (no noise: destination success 95%, arrows and
-//! alarms 100%; IMAGO noise: destination success 90%) are not all reached
-//! yet; these floors are what the pipeline measurably does, so that it
-//! does not get worse. The figures are in the README.
+//! alarms 100%; IMAGO noise: destination success 90%): arrows and alarms
+//! reach theirs on all three routes, the destination on the demo route;
+//! the other floors are what the pipeline measurably does, so that it does
+//! not get worse. The figures are in the README.
 
 use wayglass::eval::{destination_centre, evaluate, prepare, walk_poses, EvalOptions, Noise};
 use wayglass::frame::LatLon;
@@ -28,20 +29,14 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
     let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
     // (from, to, destination success floor, arrow floor, alarm floor)
     let routes = [
-        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.9, 1.0, 1.0),
-        (
-            LatLon::new(60.16866, 24.94550),
-            "Stockmann",
-            0.75,
-            0.95,
-            0.97,
-        ),
+        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95, 1.0, 1.0),
+        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.8, 1.0, 1.0),
         (
             LatLon::new(60.16866, 24.94550),
             "tuomiokirkko",
-            0.7,
             0.8,
-            0.97,
+            1.0,
+            1.0,
         ),
     ];
     for (from, to, dest_floor, arrow_floor, alarm_floor) in routes {
@@ -79,7 +74,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             let rep = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
             let n = &rep.summary;
             eprintln!("{to} imago: {}", serde_json::to_string(n).unwrap());
-            assert!(n.destination_success_rate.unwrap() >= 0.6, "{n:?}");
+            assert!(n.destination_success_rate.unwrap() >= 0.65, "{n:?}");
             assert!(
                 n.arrow_correct_rate.unwrap() >= 0.95 && n.alarm_correct_rate.unwrap() >= 0.95,
                 "{n:?}"
@@ -87,6 +82,18 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             // Same seed, same report.
             let again = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
             assert_eq!(again.summary, rep.summary);
+            // The measure itself: in a world that is the map, the OSM
+            // extrusion is the truth's own geometry and scores every
+            // frame, and so does the pipeline on this route.
+            let exact = EvalOptions {
+                world_error: None,
+                ..EvalOptions::default()
+            };
+            let world = prepare(&map, &r, &exact).unwrap();
+            let rep = evaluate(&map, &r, &world, &poses, &exact, &mut renderer).unwrap();
+            let e = &rep.summary;
+            assert_eq!(e.osm_only_success_rate, Some(1.0), "{e:?}");
+            assert_eq!(e.destination_success_rate, Some(1.0), "{e:?}");
         }
     }
 }

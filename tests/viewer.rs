@@ -30,7 +30,9 @@ fn app(destination: Option<&str>, synthesize: bool) -> ViewerApp {
     let mut app = ViewerApp::new(
         map,
         ViewerOptions {
-            osm_path: osm,
+            // Relative, as shown in the toolbar: the snapshots do not depend
+            // on where the repository was cloned.
+            osm_path: std::path::PathBuf::from("osm_samples/helsinki-center.osm.pbf"),
             start: Some(LatLon::new(60.17100, 24.94210)),
             destination: destination.map(str::to_owned),
             synthesize,

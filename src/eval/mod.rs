@@ -263,6 +263,11 @@ pub struct FrameRow {
     pub destination_coverage: f64,
     /// Whether the frame counts for the destination measures.
     pub destination_eligible: bool,
+    /// The panorama whose cloud the frame used, if any.
+    pub pano: Option<usize>,
+    /// What the highlight was drawn from (`cloud`, `cloud_and_patch`,
+    /// `extrusion`), when drawn.
+    pub highlight_source: Option<crate::overlay::HighlightSource>,
     /// |highlight and truth| / |truth|.
     pub overlap: Option<f64>,
     /// |highlight and truth| / |highlight|.
@@ -498,7 +503,11 @@ pub fn evaluate(
             p.heading_accuracy_deg = Some(options.noise.sigma_deg);
             p
         } else {
-            *tp
+            // A perfect localiser, and it says so.
+            let mut p = *tp;
+            p.accuracy_m = Some(0.0);
+            p.heading_accuracy_deg = Some(0.0);
+            p
         };
         let pose = smoother.smooth(&reported);
         let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
@@ -540,6 +549,8 @@ pub fn evaluate(
             t: tp.t,
             true_state: tg.state.name().into(),
             state: g.state.name().into(),
+            pano: built.pano,
+            highlight_source: built.anchors.highlight_source,
             ..Default::default()
         };
 

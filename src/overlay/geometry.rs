@@ -155,6 +155,9 @@ pub fn ribbon(
     }
 }
 
+/// An arrow head's length as a multiple of the arrow's width.
+pub const ARROW_HEAD_LENGTH: f64 = 1.6;
+
 /// The outline of a turn arrow: a shaft along `path` (ENU, ground
 /// heights) of `width_m`, ending in a head whose tip is the path's last
 /// point. Returns the left and right sides of the shaft and the head's
@@ -163,7 +166,7 @@ pub fn arrow_shape(path: &[DVec3], width_m: f64) -> Option<(Vec<DVec3>, [DVec3; 
     if path.len() < 2 {
         return None;
     }
-    let head_len = 1.6 * width_m;
+    let head_len = ARROW_HEAD_LENGTH * width_m;
     // Walk back from the tip by the head's length.
     let mut pts: Vec<DVec3> = path.to_vec();
     let tip = *pts.last()?;

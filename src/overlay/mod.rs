@@ -208,8 +208,8 @@ impl OverlayScene {
                 if !p.iter().all(|v| v.is_finite()) {
                     continue;
                 }
-                let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
                 let rgb = c.colors.get(i).copied().unwrap_or([200, 200, 200]);
+                let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
                 let inst = PointInstance {
                     pos: p,
                     radius_m: splat_radius(range, samples),
@@ -366,9 +366,14 @@ impl OverlayScene {
     }
 }
 
-/// The walls of a building that a panorama at `centre` saw too sparsely:
-/// facing it, and either beyond `max_range_m` or with fewer than a quarter
-/// of the points their angular size would give at `samples` per turn.
+/// Longest piece of wall [`sparse_walls`] judges on its own, metres.
+const PATCH_PIECE_M: f64 = 2.0;
+
+/// The walls of a building that a panorama at `centre` saw too sparsely,
+/// in pieces of at most [`PATCH_PIECE_M`]:
+/// facing it, and either beyond `max_range_m`, seen at more than 45 degrees
+/// from square on, or with fewer than a quarter of the points their
+/// angular size would give at `samples` per turn.
 /// Extruded, they fill the highlight where the cloud has holes.
 fn sparse_walls(
     map: &Map,
@@ -408,40 +413,54 @@ fn sparse_walls(
                 continue;
             }
             let n = DVec2::new(d.y, -d.x) / len;
-            let mid = 0.5 * (a + e);
-            let to_cam = c2 - mid;
-            let r = to_cam.length().max(1.0);
-            if n.dot(to_cam) <= 0.0 || shared(mid + n * 0.7) {
-                continue; // facing away, or against a neighbour
-            }
-            let cos = n.dot(to_cam) / r;
-            let cols = len * cos / r / step;
-            let up =
-                ((b.height_m - centre.z) / r).atan() - ((b.min_height_m - centre.z) / r).atan();
-            let rows = up / step;
-            let expected = (cols * rows).max(0.0);
-            let have = points
-                .iter()
-                .filter(|p| {
-                    crate::map::ground::seg_dist(DVec2::new(p.pos[0] as f64, p.pos[1] as f64), a, e)
-                        < 2.0
-                })
-                .count() as f64;
-            if r > max_range_m || have < 0.25 * expected {
-                let base = v.len() as u32;
-                let col = c8(colour);
-                for (p, z) in [
-                    (a, b.min_height_m),
-                    (e, b.min_height_m),
-                    (e, b.height_m),
-                    (a, b.height_m),
-                ] {
-                    v.push(MeshVertex {
-                        pos: [p.x as f32, p.y as f32, z as f32],
-                        colour: col,
-                    });
+            let u = d / len;
+            // The wall in pieces of at most PATCH_PIECE_M: a hole where
+            // something stood between the panorama and part of a wall is
+            // patched without patching the whole wall.
+            let pieces = (len / PATCH_PIECE_M).ceil().max(1.0) as usize;
+            let mut have = vec![0usize; pieces];
+            for p in points {
+                let q = DVec2::new(p.pos[0] as f64, p.pos[1] as f64) - a;
+                let along = q.dot(u);
+                if q.dot(n).abs() < 2.0 && (0.0..=len).contains(&along) {
+                    have[((along / len * pieces as f64) as usize).min(pieces - 1)] += 1;
                 }
-                i.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            }
+            for (k, &have) in have.iter().enumerate() {
+                let pa = a + d * (k as f64 / pieces as f64);
+                let pe = a + d * ((k + 1) as f64 / pieces as f64);
+                let mid = 0.5 * (pa + pe);
+                let to_cam = c2 - mid;
+                let r = to_cam.length().max(1.0);
+                if n.dot(to_cam) <= 0.0 || shared(mid + n * 0.7) {
+                    continue; // facing away, or against a neighbour
+                }
+                let cos = n.dot(to_cam) / r;
+                let cols = (len / pieces as f64) * cos / r / step;
+                let up =
+                    ((b.height_m - centre.z) / r).atan() - ((b.min_height_m - centre.z) / r).atan();
+                let rows = up / step;
+                let expected = (cols * rows).max(0.0);
+                // Seen this obliquely, the points stand further apart along
+                // the wall than their discs reach (`splat_radius` overlaps
+                // them 1.4 times at normal incidence): from a pose that
+                // faces the wall better, the cloud is striped.
+                if r > max_range_m || (have as f64) < 0.25 * expected || cos < 0.7 {
+                    let base = v.len() as u32;
+                    let col = c8(colour);
+                    for (p, z) in [
+                        (pa, b.min_height_m),
+                        (pe, b.min_height_m),
+                        (pe, b.height_m),
+                        (pa, b.height_m),
+                    ] {
+                        v.push(MeshVertex {
+                            pos: [p.x as f32, p.y as f32, z as f32],
+                            colour: col,
+                        });
+                    }
+                    i.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+                }
             }
         }
     }
@@ -508,6 +527,18 @@ pub enum AlarmSide {
     Down,
 }
 
+/// What a frame's destination highlight was drawn from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HighlightSource {
+    /// The panorama's points of the destination.
+    Cloud,
+    /// Those, plus the extruded walls the panorama saw too sparsely.
+    CloudAndPatch,
+    /// The extruded OSM footprint alone (no panorama, or too few points).
+    Extrusion,
+}
+
 /// Screen positions of the overlays' anchors.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Anchors {
@@ -521,8 +552,28 @@ pub struct Anchors {
     pub arrow_tip_px: Option<[f64; 2]>,
     /// The centre of the destination's footprint at mid-height.
     pub highlight_centre_px: Option<[f64; 2]>,
+    /// What the highlight was drawn from, when drawn.
+    pub highlight_source: Option<HighlightSource>,
     /// The alarm arrow's centre.
     pub alarm_px: Option<[f32; 2]>,
+}
+
+/// The camera's horizontal field of view as a triangle on the ground
+/// reaching `range_m` (ENU xy), from the image's left and right edges at
+/// its middle row.
+fn view_wedge(camera: &Camera, range_m: f64) -> Option<geo::Polygon<f64>> {
+    let k = camera.intrinsics;
+    let edge = |u: f64| {
+        let ray = camera.world_from_camera * DVec3::new((u - k.cx) / k.fx, 0.0, 1.0);
+        ray.truncate().try_normalize()
+    };
+    let (l, r) = (edge(0.0)?, edge(k.width as f64)?);
+    let c = camera.centre_enu.truncate();
+    let (a, b) = (c + l * range_m, c + r * range_m);
+    Some(geo::Polygon::new(
+        geo::LineString::from(vec![(c.x, c.y), (a.x, a.y), (b.x, b.y), (c.x, c.y)]),
+        vec![],
+    ))
 }
 
 fn project_in(camera: &Camera, p: DVec3) -> Option<(f64, f64)> {
@@ -721,11 +772,18 @@ pub fn build_frame(
                 .map_or((centre - start2).normalize_or_zero(), |a| {
                     -isect.arms[a].dir_enu()
                 });
-            let c1 = start2 + into * 0.6 * (centre - start2).length();
-            let c2 = out.mouth_enu - out.dir_enu() * 0.6 * out.trim_m;
-            let path = geometry::cubic(at(start2), at(c1), at(c2), at(out.mouth_enu), 24);
             let width = (style.arrow.width_fraction * out.width_m)
                 .clamp(style.arrow.min_width_m, style.arrow.max_width_m);
+            // The head (as long as `arrow_shape` makes it) lies straight
+            // along the arm, so that it points where the arm goes however
+            // short the arm's trim is.
+            let straight =
+                (geometry::ARROW_HEAD_LENGTH * width).min(0.5 * (out.mouth_enu - start2).length());
+            let head_base = out.mouth_enu - out.dir_enu() * straight;
+            let c1 = start2 + into * 0.6 * (centre - start2).length();
+            let c2 = head_base - out.dir_enu() * 0.6 * out.trim_m;
+            let mut path = geometry::cubic(at(start2), at(c1), at(c2), at(head_base), 24);
+            path.extend((1..=4).map(|k| at(head_base + out.dir_enu() * straight * k as f64 / 4.0)));
             if let Some((shaft, head)) = arrow_shape(&path, width) {
                 let (mut v, mut i) = (Vec::new(), Vec::new());
                 // Outline first (wider, below), the fill on top of it.
@@ -969,15 +1027,21 @@ pub fn build_frame(
                 0.5 * (b.min_height_m + b.height_m),
                 b.height_m,
             ];
+            // A corner in view, or (standing close to a long wall, with
+            // every corner out of view) the footprint inside the view's
+            // horizontal wedge.
             let in_view = dist <= style.highlight.max_distance_m
-                && b.footprint
+                && (b
+                    .footprint
                     .0
                     .iter()
                     .flat_map(|p| p.exterior().0.iter())
                     .any(|c| {
                         zs.iter()
                             .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
-                    });
+                    })
+                    || view_wedge(cam, style.highlight.max_distance_m)
+                        .is_some_and(|w| geo::Intersects::intersects(&w, &b.footprint)));
             if in_view {
                 // The panorama's own points of the destination are its true
                 // surfaces: where it has enough of them, they are the
@@ -986,11 +1050,16 @@ pub fn build_frame(
                 match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
                     Some(l) => {
                         draw.highlight_points.push(l.destination.clone());
+                        anchors.highlight_source = Some(HighlightSource::Cloud);
                         if let Some(patch) = &l.destination_patch {
                             draw.highlight_meshes.push(patch.clone());
+                            anchors.highlight_source = Some(HighlightSource::CloudAndPatch);
                         }
                     }
-                    None => draw.highlight_meshes.push(mesh.clone()),
+                    None => {
+                        draw.highlight_meshes.push(mesh.clone());
+                        anchors.highlight_source = Some(HighlightSource::Extrusion);
+                    }
                 }
                 // Outline: the footprint's top and bottom edges and its
                 // corners.

@@ -7,6 +7,14 @@
 //! on the unit circle, so that 359 -> 1 degrees is a 2 degree step, not a
 //! 358 degree one. Pitch and roll pass through: a wearer's head nods faster
 //! than a localiser drifts.
+//!
+//! Where the localiser reports its accuracy (`accuracy_m`,
+//! `heading_accuracy_deg`), the cut-off at rest is the one that brings
+//! noise of that size down to the jitter the style allows
+//! (`position_jitter_m`, `heading_jitter_deg`), never below the style's
+//! `*_min_cutoff_hz`: a precise localiser's poses pass through without lag,
+//! a rough one's are smoothed as far as the style allows. Without a
+//! reported accuracy the style's cut-offs apply as they are.
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -29,6 +37,12 @@ pub struct SmoothingOptions {
     pub heading_beta: f64,
     /// Cut-off of the speed estimate, Hz.
     pub derivative_cutoff_hz: f64,
+    /// Position jitter at rest the smoothing aims for, metres (used when
+    /// poses report `accuracy_m`).
+    pub position_jitter_m: f64,
+    /// Heading jitter at rest the smoothing aims for, degrees (used when
+    /// poses report `heading_accuracy_deg`).
+    pub heading_jitter_deg: f64,
 }
 
 impl Default for SmoothingOptions {
@@ -40,6 +54,8 @@ impl Default for SmoothingOptions {
             heading_min_cutoff_hz: 0.5,
             heading_beta: 0.1,
             derivative_cutoff_hz: 0.5,
+            position_jitter_m: 0.1,
+            heading_jitter_deg: 0.5,
         }
     }
 }
@@ -47,6 +63,24 @@ impl Default for SmoothingOptions {
 fn alpha(cutoff_hz: f64, dt: f64) -> f64 {
     let tau = 1.0 / (std::f64::consts::TAU * cutoff_hz.max(1e-6));
     1.0 / (1.0 + tau / dt)
+}
+
+/// The cut-off at rest that brings white noise of `sigma` down to
+/// `target` (an exponential filter's output variance is
+/// `sigma^2 * a / (2 - a)`), never below `floor_hz`; infinite (no
+/// smoothing) when the noise is already within the target, `floor_hz`
+/// when the noise is unknown.
+fn rest_cutoff_hz(floor_hz: f64, sigma: Option<f64>, target: f64, dt: f64) -> f64 {
+    let Some(sigma) = sigma.filter(|s| s.is_finite() && *s >= 0.0) else {
+        return floor_hz;
+    };
+    if sigma <= target || dt <= 0.0 {
+        return f64::INFINITY;
+    }
+    let r = (target / sigma).powi(2);
+    let a = 2.0 * r / (1.0 + r);
+    let tau = dt * (1.0 / a - 1.0);
+    (1.0 / (std::f64::consts::TAU * tau)).max(floor_hz)
 }
 
 /// A One Euro filter of a vector.
@@ -70,7 +104,7 @@ impl OneEuro {
         }
     }
 
-    fn filter(&mut self, v: DVec2, dt: f64, speed_scale: f64) -> DVec2 {
+    fn filter(&mut self, v: DVec2, dt: f64, speed_scale: f64, min_cutoff: f64) -> DVec2 {
         let Some(prev) = self.x else {
             self.x = Some(v);
             return v;
@@ -81,7 +115,7 @@ impl OneEuro {
         let raw_dx = (v - prev) / dt;
         let a_d = alpha(self.d_cutoff, dt);
         self.dx = self.dx + (raw_dx - self.dx) * a_d;
-        let cutoff = self.min_cutoff + self.beta * self.dx.length() * speed_scale;
+        let cutoff = min_cutoff + self.beta * self.dx.length() * speed_scale;
         let a = alpha(cutoff, dt);
         let x = prev + (v - prev) * a;
         self.x = Some(x);
@@ -129,10 +163,25 @@ impl PoseSmoother {
         }
         let dt = self.last_t.map_or(0.0, |t| pose.t - t);
         self.last_t = Some(pose.t);
-        let p = self.position.filter(pose.pos_enu(), dt, 1.0);
+        let o = &self.options;
+        let pos_cutoff = rest_cutoff_hz(
+            self.position.min_cutoff,
+            pose.accuracy_m,
+            o.position_jitter_m,
+            dt,
+        );
+        let p = self.position.filter(pose.pos_enu(), dt, 1.0, pos_cutoff);
         // Heading as a unit vector; its speed in degrees per second.
+        let head_cutoff = rest_cutoff_hz(
+            self.heading.min_cutoff,
+            pose.heading_accuracy_deg,
+            o.heading_jitter_deg,
+            dt,
+        );
         let h = crate::frame::dir_from_bearing(pose.heading_deg());
-        let hs = self.heading.filter(h, dt, 180.0 / std::f64::consts::PI);
+        let hs = self
+            .heading
+            .filter(h, dt, 180.0 / std::f64::consts::PI, head_cutoff);
         let heading = crate::frame::bearing_deg(hs);
         let delta = crate::frame::bearing_diff_deg(pose.heading_deg(), heading);
         let turn = glam::DQuat::from_rotation_z(-delta.to_radians());
@@ -186,6 +235,28 @@ mod tests {
                 o.heading_deg()
             );
         }
+        // A precise localiser's poses pass through; a rough one's are
+        // smoothed as far as the style allows.
+        let mut s = PoseSmoother::new(SmoothingOptions::default());
+        for i in 0..20 {
+            let mut p =
+                Pose::from_angles(i as f64 * 0.1, DVec2::ZERO, 1.6, 6.0 * i as f64, 0.0, 0.0);
+            p.accuracy_m = Some(0.05);
+            p.heading_accuracy_deg = Some(0.2);
+            let d = crate::frame::bearing_diff_deg(s.smooth(&p).heading_deg(), p.heading_deg());
+            assert!(d.abs() < 1e-9, "{d}");
+        }
+        // 2 degrees of noise, 0.5 degrees allowed: r = 1/16, a = 2/17, so
+        // tau = 0.1 s * 7.5 and the cut-off 0.212 Hz, below the style's
+        // 0.5 Hz floor; 1 degree: r = 1/4, a = 0.4, tau = 0.15 s, 1.06 Hz.
+        assert_eq!(rest_cutoff_hz(0.5, Some(2.0), 0.5, 0.1), 0.5);
+        let f = rest_cutoff_hz(0.5, Some(1.0), 0.5, 0.1);
+        assert!(
+            (f - 1.0 / (std::f64::consts::TAU * 0.15)).abs() < 1e-9,
+            "{f}"
+        );
+        assert_eq!(rest_cutoff_hz(0.5, None, 0.5, 0.1), 0.5);
+        assert_eq!(rest_cutoff_hz(0.5, Some(0.5), 0.5, 0.1), f64::INFINITY);
         // Off: poses pass through.
         let mut s = PoseSmoother::new(SmoothingOptions {
             enabled: false,
