@@ -9,6 +9,7 @@
 //! something. Nothing here touches the GPU.
 
 pub mod geometry;
+pub mod seen;
 pub mod style;
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -244,7 +245,7 @@ impl OverlayScene {
                     centre,
                     samples,
                     &dest,
-                    100.0,
+                    &seen::RangeGrid::new(&c.positions, centre, samples),
                     style.highlight.colour,
                 )
                 .map(|(v, i)| Mesh {
@@ -369,21 +370,33 @@ impl OverlayScene {
 /// Longest piece of wall [`sparse_walls`] judges on its own, metres.
 const PATCH_PIECE_M: f64 = 2.0;
 
+/// Beyond this range, metres, a panorama's cloud (at the default 100 m
+/// `max_range`) has no points: walls further away are always patched.
+const PATCH_MAX_RANGE_M: f64 = 100.0;
+
+/// How far behind a patch cell the panorama's nearest surface must be for
+/// the cell to count as seen through, metres (the segmentation's building
+/// tolerance plus a little: a wall the map has slightly off is still
+/// there).
+const PATCH_SIGHT_MARGIN_M: f64 = 2.0;
+
 /// The walls of a building that a panorama at `centre` saw too sparsely,
 /// in pieces of at most [`PATCH_PIECE_M`]:
-/// facing it, and either beyond `max_range_m`, seen at more than 45 degrees
+/// facing it, and either beyond [`PATCH_MAX_RANGE_M`], seen at more than 45 degrees
 /// from square on, or with fewer than a quarter of the points their
-/// angular size would give at `samples` per turn.
-/// Extruded, they fill the highlight where the cloud has holes.
+/// angular size would give at `samples` per turn; less the parts where
+/// `seen` says the panorama saw past the wall. Extruded, they fill the
+/// highlight where the cloud has holes.
 fn sparse_walls(
     map: &Map,
     building: usize,
     centre: DVec3,
     samples: f64,
     points: &[PointInstance],
-    max_range_m: f64,
+    seen: &seen::RangeGrid,
     colour: [f32; 4],
 ) -> Option<(Vec<MeshVertex>, Vec<u32>)> {
+    let max_range_m = PATCH_MAX_RANGE_M;
     let b = &map.buildings[building];
     let step = std::f64::consts::TAU / samples.max(1.0);
     let c2 = DVec2::new(centre.x, centre.y);
@@ -445,15 +458,30 @@ fn sparse_walls(
                 // the wall than their discs reach (`splat_radius` overlaps
                 // them 1.4 times at normal incidence): from a pose that
                 // faces the wall better, the cloud is striped.
-                if r > max_range_m || (have as f64) < 0.25 * expected || cos < 0.7 {
+                if !(r > max_range_m || (have as f64) < 0.25 * expected || cos < 0.7) {
+                    continue;
+                }
+                // In cells of at most PATCH_PIECE_M * 1.5 high, each kept
+                // unless the panorama saw past it (free space, or nothing
+                // that way within its range): a wall the map has and the
+                // world has not is not patched in.
+                let span = b.height_m - b.min_height_m;
+                let levels = (span / (1.5 * PATCH_PIECE_M)).ceil().max(1.0) as usize;
+                let col = c8(colour);
+                for lv in 0..levels {
+                    let z0 = b.min_height_m + span * lv as f64 / levels as f64;
+                    let z1 = b.min_height_m + span * (lv + 1) as f64 / levels as f64;
+                    let probe = DVec3::new(mid.x, mid.y, 0.5 * (z0 + z1));
+                    let free = match seen.sight(probe, PATCH_SIGHT_MARGIN_M) {
+                        seen::Sight::Through => true,
+                        seen::Sight::Nothing => r <= max_range_m,
+                        seen::Sight::Surface | seen::Sight::Hidden => false,
+                    };
+                    if free {
+                        continue;
+                    }
                     let base = v.len() as u32;
-                    let col = c8(colour);
-                    for (p, z) in [
-                        (pa, b.min_height_m),
-                        (pe, b.min_height_m),
-                        (pe, b.height_m),
-                        (pa, b.height_m),
-                    ] {
+                    for (p, z) in [(pa, z0), (pe, z0), (pe, z1), (pa, z1)] {
                         v.push(MeshVertex {
                             pos: [p.x as f32, p.y as f32, z as f32],
                             colour: col,
