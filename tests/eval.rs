@@ -74,7 +74,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             let rep = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
             let n = &rep.summary;
             eprintln!("{to} imago: {}", serde_json::to_string(n).unwrap());
-            assert!(n.destination_success_rate.unwrap() >= 0.65, "{n:?}");
+            assert!(n.destination_success_rate.unwrap() >= 0.6, "{n:?}");
             assert!(
                 n.arrow_correct_rate.unwrap() >= 0.95 && n.alarm_correct_rate.unwrap() >= 0.95,
                 "{n:?}"

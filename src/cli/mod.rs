@@ -316,6 +316,9 @@ struct SegmentCli {
     /// Remove outliers first (IMAGO's double threshold).
     #[arg(long)]
     remove_outliers: bool,
+    /// Use the footprints as mapped (do not move them onto the cloud's walls).
+    #[arg(long)]
+    no_align: bool,
     /// Colour the points by label in the output PLY.
     #[arg(long)]
     color_by_label: bool,
@@ -556,6 +559,7 @@ pub fn run() -> i32 {
             truth: s.truth,
             tolerance_m: s.tolerance,
             remove_outliers: s.remove_outliers,
+            align: !s.no_align,
             color_by_label: s.color_by_label,
             out: s.out,
             report: s.report,

@@ -20,6 +20,7 @@ pub struct SegmentArgs {
     pub truth: Option<PathBuf>,
     pub tolerance_m: f64,
     pub remove_outliers: bool,
+    pub align: bool,
     pub color_by_label: bool,
     pub out: PathBuf,
     pub report: PathBuf,
@@ -57,6 +58,11 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
     let options = SegmentOptions {
         tolerance_m: a.tolerance_m,
         remove_outliers: a.remove_outliers.then(OutlierOptions::default),
+        align: if a.align {
+            SegmentOptions::default().align
+        } else {
+            None
+        },
         ..SegmentOptions::default()
     };
     let mut seg =

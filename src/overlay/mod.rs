@@ -128,6 +128,10 @@ pub struct PanoLayer {
     /// range, or few points for their size), extruded: they complete the
     /// highlight where the cloud has holes.
     pub destination_patch: Option<Mesh>,
+    /// The destination's extrusion from its footprint as this panorama's
+    /// segmentation moved it onto the walls (when it did): the highlight
+    /// where the panorama has too few of its points.
+    pub destination_aligned: Option<Mesh>,
 }
 
 /// Fewest points of the destination a panorama needs for them to be the
@@ -242,13 +246,35 @@ impl OverlayScene {
                 sparse_walls(
                     map,
                     d,
-                    centre,
-                    samples,
-                    &dest,
-                    &seen::RangeGrid::new(&c.positions, centre, samples),
+                    &PatchView {
+                        centre,
+                        samples,
+                        points: &dest,
+                        seen: &seen::RangeGrid::new(&c.positions, centre, samples),
+                        alignment: seg.alignment_of(d),
+                    },
                     style.highlight.colour,
                 )
                 .map(|(v, i)| Mesh {
+                    key: Some(new_key()),
+                    vertices: Arc::new(v),
+                    indices: Arc::new(i),
+                })
+            });
+            let destination_aligned = destination.and_then(|d| {
+                let a = seg.alignment_of(d)?;
+                let b = &map.buildings[d];
+                let (mut v, mut i) = (Vec::new(), Vec::new());
+                extrude(
+                    &a.apply_footprint(&b.footprint),
+                    b.min_height_m,
+                    b.height_m,
+                    style.highlight.colour,
+                    false,
+                    &mut v,
+                    &mut i,
+                );
+                Some(Mesh {
                     key: Some(new_key()),
                     vertices: Arc::new(v),
                     indices: Arc::new(i),
@@ -262,6 +288,7 @@ impl OverlayScene {
                 occluders: set(occ),
                 destination: set(dest),
                 destination_patch,
+                destination_aligned,
             });
         }
         // Extruded buildings.
@@ -347,6 +374,9 @@ impl OverlayScene {
                 if let Some(m) = &mut l.destination_patch {
                     recolour_mesh(m);
                 }
+                if let Some(m) = &mut l.destination_aligned {
+                    recolour_mesh(m);
+                }
             }
             if let Some(m) = &mut self.destination_mesh {
                 recolour_mesh(m);
@@ -387,17 +417,31 @@ const PATCH_SIGHT_MARGIN_M: f64 = 2.0;
 /// angular size would give at `samples` per turn; less the parts where
 /// `seen` says the panorama saw past the wall. Extruded, they fill the
 /// highlight where the cloud has holes.
+/// What [`sparse_walls`] knows of one panorama.
+struct PatchView<'a> {
+    centre: DVec3,
+    samples: f64,
+    /// The destination's points in its cloud.
+    points: &'a [PointInstance],
+    seen: &'a seen::RangeGrid,
+    /// How the segmentation moved the destination's footprint onto the
+    /// cloud, if it did: the patch stands where the walls are.
+    alignment: Option<&'a crate::segment::align::Alignment>,
+}
+
 fn sparse_walls(
     map: &Map,
     building: usize,
-    centre: DVec3,
-    samples: f64,
-    points: &[PointInstance],
-    seen: &seen::RangeGrid,
+    view: &PatchView<'_>,
     colour: [f32; 4],
 ) -> Option<(Vec<MeshVertex>, Vec<u32>)> {
     let max_range_m = PATCH_MAX_RANGE_M;
+    let (centre, samples, points, seen) = (view.centre, view.samples, view.points, view.seen);
     let b = &map.buildings[building];
+    let footprint = match view.alignment {
+        Some(a) => a.apply_footprint(&b.footprint),
+        None => b.footprint.clone(),
+    };
     let step = std::f64::consts::TAU / samples.max(1.0);
     let c2 = DVec2::new(centre.x, centre.y);
     // A party wall (another building just outside it) is nobody's facade.
@@ -411,7 +455,7 @@ fn sparse_walls(
         })
     };
     let (mut v, mut i) = (Vec::new(), Vec::new());
-    for poly in &b.footprint.0 {
+    for poly in &footprint.0 {
         for l in std::iter::once(poly.exterior())
             .chain(poly.interiors())
             .flat_map(|r| r.lines())
@@ -565,6 +609,9 @@ pub enum HighlightSource {
     CloudAndPatch,
     /// The extruded OSM footprint alone (no panorama, or too few points).
     Extrusion,
+    /// The extrusion of the footprint as the panorama's segmentation moved
+    /// it onto the walls (too few points of the destination itself).
+    AlignedExtrusion,
 }
 
 /// Screen positions of the overlays' anchors.
@@ -1085,8 +1132,12 @@ pub fn build_frame(
                         }
                     }
                     None => {
-                        draw.highlight_meshes.push(mesh.clone());
-                        anchors.highlight_source = Some(HighlightSource::Extrusion);
+                        let aligned = pano.and_then(|l| l.destination_aligned.as_ref());
+                        draw.highlight_meshes.push(aligned.unwrap_or(mesh).clone());
+                        anchors.highlight_source = Some(match aligned {
+                            Some(_) => HighlightSource::AlignedExtrusion,
+                            None => HighlightSource::Extrusion,
+                        });
                     }
                 }
                 // Outline: the footprint's top and bottom edges and its

@@ -15,18 +15,23 @@
 //! 2. **Intersection k / street**: a ground point inside intersection k's
 //!    polygon, or on a walkable street's buffer outside intersections
 //!    ([`crate::map::ground::GroundIndex`], exact).
-//! 3. **Building k**: any other point on or inside building k's footprint,
+//! 3. **Alignment** ([`align`], on by default): the footprints near the
+//!    cloud are moved (a shift and a turn, within 3 m and 4 degrees) onto
+//!    the walls the cloud found, where that fits the walls clearly better.
+//! 4. **Building k**: any other point on or inside building k's (moved)
+//!    footprint,
 //!    or up to [`SegmentOptions::tolerance_m`] (1.5 m) outside it, within
 //!    its height range above the ground (with slack: OSM heights are often
 //!    off). Where buildings compete, the nearer footprint wins (0 inside).
 //!    A raster over the cloud's region (1 m cells) keeps, per cell, the
 //!    footprint edges within reach, so each point tests a handful of edges
 //!    exactly; cells deep inside one footprint need no test at all.
-//! 4. **Other**: everything else (trees, cars, noise).
+//! 5. **Other**: everything else (trees, cars, noise).
 //!
 //! Optional outlier removal ([`outliers`]) runs first; [`eval`] scores a
 //! segmentation against a synthetic panorama's truth.
 
+pub mod align;
 pub mod eval;
 pub mod outliers;
 pub mod report;
@@ -104,6 +109,9 @@ pub struct SegmentOptions {
     pub ground_tolerance_m: Option<f64>,
     /// Remove outliers first (IMAGO's double threshold).
     pub remove_outliers: Option<outliers::OutlierOptions>,
+    /// Lay the footprints on the cloud's walls before labelling
+    /// ([`align`]); `None`: use them as mapped.
+    pub align: Option<align::AlignOptions>,
 }
 
 impl Default for SegmentOptions {
@@ -114,6 +122,7 @@ impl Default for SegmentOptions {
             height_slack_m: 2.0,
             ground_tolerance_m: None,
             remove_outliers: None,
+            align: Some(align::AlignOptions::default()),
         }
     }
 }
@@ -176,6 +185,8 @@ pub struct StageTimes {
     pub ground_ms: f64,
     /// Building the per-cloud indexes.
     pub index_ms: f64,
+    /// Aligning the footprints to the cloud.
+    pub align_ms: f64,
     /// Labelling the points.
     pub label_ms: f64,
 }
@@ -192,6 +203,8 @@ pub struct Segmentation {
     pub outliers_removed: usize,
     /// Points with non-finite coordinates, labelled other.
     pub non_finite: usize,
+    /// The footprints moved onto the cloud's walls before labelling.
+    pub alignments: Vec<align::Alignment>,
     /// Time per stage.
     pub times: StageTimes,
 }
@@ -200,6 +213,11 @@ impl Segmentation {
     /// The label of point `i`.
     pub fn label(&self, i: usize) -> Label {
         Label::from_u8(self.cloud.labels[i]).unwrap_or(Label::Other)
+    }
+
+    /// How building `b`'s footprint was moved onto this cloud, if it was.
+    pub fn alignment_of(&self, b: usize) -> Option<&align::Alignment> {
+        self.alignments.iter().find(|a| a.building == b)
     }
 }
 
@@ -357,6 +375,47 @@ impl<'a> Segmenter<'a> {
         let ground = estimate_ground(&work, options)?;
         times.ground_ms = t1.elapsed().as_secs_f64() * 1e3;
 
+        let t2 = Instant::now();
+        let alignments = match &options.align {
+            Some(ao) => {
+                let stride = (work.len() / ALIGN_SAMPLE).max(1);
+                let walls: Vec<DVec2> = work
+                    .positions
+                    .iter()
+                    .step_by(stride)
+                    .filter(|p| p.iter().all(|v| v.is_finite()))
+                    .filter(|p| {
+                        p[2] as f64 - ground.z_at(p[0] as f64, p[1] as f64)
+                            > ground.tolerance_m + 0.5
+                    })
+                    .map(|p| DVec2::new(p[0] as f64, p[1] as f64))
+                    .collect();
+                let near =
+                    near_buildings(buildings, lo - DVec2::splat(5.0), hi + DVec2::splat(5.0));
+                align::align_buildings(&walls, buildings, &near, ao)
+            }
+            None => Vec::new(),
+        };
+        // With footprints moved, the labelling uses an index of the
+        // buildings near the cloud as moved.
+        let local = (!alignments.is_empty()).then(|| {
+            let pad = DVec2::splat(options.tolerance_m + 2.0);
+            let near = near_buildings(buildings, lo - pad, hi + pad);
+            let moved: Vec<Building> = near
+                .iter()
+                .map(|&b| {
+                    let mut c = buildings[b].clone();
+                    if let Some(a) = alignments.iter().find(|a| a.building == b) {
+                        c.footprint = a.apply_footprint(&c.footprint);
+                    }
+                    c
+                })
+                .collect();
+            let index = BuildingIndex::new(&moved, lo - pad, hi + pad, options.tolerance_m);
+            (index, moved, near)
+        });
+        times.align_ms = t2.elapsed().as_secs_f64() * 1e3;
+
         let t3 = Instant::now();
         let ground_index = map.ground_index();
         let building_index = &self.building_index;
@@ -378,7 +437,13 @@ impl<'a> Segmenter<'a> {
                         GroundClass::Intersection(k) => (Label::Intersection as u8, k as i32),
                     };
                 }
-                match building_index.classify(q, z_rel, buildings, options) {
+                let hit = match &local {
+                    Some((index, moved, near)) => {
+                        index.classify(q, z_rel, moved, options).map(|i| near[i])
+                    }
+                    None => building_index.classify(q, z_rel, buildings, options),
+                };
+                match hit {
                     Some(b) => (Label::Building as u8, b as i32),
                     None => (Label::Other as u8, -1),
                 }
@@ -394,9 +459,27 @@ impl<'a> Segmenter<'a> {
             ground,
             outliers_removed,
             non_finite,
+            alignments,
             times,
         })
     }
+}
+
+/// Most wall points the alignment looks at (an even subsample).
+const ALIGN_SAMPLE: usize = 40_000;
+
+/// The buildings whose bounding boxes meet a region.
+fn near_buildings(buildings: &[Building], lo: DVec2, hi: DVec2) -> Vec<usize> {
+    buildings
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| {
+            b.footprint.bounding_rect().is_some_and(|r| {
+                r.max().x >= lo.x && r.max().y >= lo.y && r.min().x <= hi.x && r.min().y <= hi.y
+            })
+        })
+        .map(|(i, _)| i)
+        .collect()
 }
 
 /// Most points the ground fit looks at (an even subsample of the cloud).
@@ -490,7 +573,7 @@ pub fn estimate_ground(
     })
 }
 
-fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
+pub(crate) fn solve3(m: [[f64; 3]; 3], r: [f64; 3]) -> Option<[f64; 3]> {
     let det = |m: &[[f64; 3]; 3]| {
         m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
             - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])

@@ -59,6 +59,8 @@ pub struct SegmentReport {
     pub buildings: Vec<BuildingCount>,
     /// Per intersection, most points first.
     pub intersections: Vec<IntersectionCount>,
+    /// The footprints moved onto the cloud's walls before labelling.
+    pub alignments: Vec<super::align::Alignment>,
     /// Milliseconds per stage.
     pub times_ms: StageTimes,
     /// Scores against the truth, when given.
@@ -143,6 +145,7 @@ pub fn report(seg: &Segmentation, map: &Map, outliers_enabled: bool) -> SegmentR
         non_finite_skipped: seg.non_finite,
         buildings,
         intersections,
+        alignments: seg.alignments.clone(),
         times_ms: seg.times,
         truth: None,
     }

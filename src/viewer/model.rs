@@ -223,7 +223,11 @@ impl Model {
         let truth = self.true_pose();
         let n = self.noise;
         if n.sigma_m <= 0.0 && n.sigma_deg <= 0.0 {
-            return truth;
+            // A perfect localiser, and it says so (no smoothing lag).
+            let mut p = truth;
+            p.accuracy_m = Some(0.0);
+            p.heading_accuracy_deg = Some(0.0);
+            return p;
         }
         let mut rng = ChaCha8Rng::seed_from_u64(
             n.seed

@@ -1,0 +1,486 @@
+//! Registering the map's footprints to a cloud before labelling it.
+//!
+//! Takes a cloud's wall points (ENU xy, the ground left out) and the
+//! buildings near them; gives, per building the cloud sees well enough, the
+//! small rigid motion (a shift and a turn about the footprint's centre)
+//! that best lays its footprint's outline on the walls the cloud found.
+//! Real buildings differ from their OSM footprints by a metre or two (the
+//! imagery the mappers traced was offset or skewed), more than the
+//! labelling's tolerance allows for at the far corners of a big building.
+//!
+//! The method is point-to-line ICP in 2D: each wall point is matched to
+//! the nearest outline edge of any nearby footprint (so that neighbours
+//! compete for their own walls), and each building's motion is the
+//! Huber-weighted least-squares solution of the linearised distances,
+//! with a small ridge so that a single visible facade does not slide along
+//! itself. A motion is kept only if it is within [`AlignOptions`]' bounds,
+//! moves the building's outline by more than `min_motion_m` and lowers
+//! the points' robust residual by a fifth.
+
+use geo::{BoundingRect, MapCoords};
+use glam::DVec2;
+
+use crate::map::Building;
+
+/// Bounds of [`align_buildings`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignOptions {
+    /// Largest shift, metres.
+    pub max_shift_m: f64,
+    /// Largest turn, degrees.
+    pub max_rotate_deg: f64,
+    /// Fewest matched wall points to align a building.
+    pub min_points: usize,
+    /// Smallest motion of the outline worth applying, metres.
+    pub min_motion_m: f64,
+}
+
+impl Default for AlignOptions {
+    fn default() -> Self {
+        Self {
+            max_shift_m: 3.0,
+            max_rotate_deg: 4.0,
+            min_points: 200,
+            min_motion_m: 0.25,
+        }
+    }
+}
+
+/// A building's footprint laid on the cloud: `p -> R(rotate) (p - pivot) +
+/// pivot + shift`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Alignment {
+    /// Index of the building.
+    pub building: usize,
+    /// The centre of the turn (ENU metres).
+    pub pivot_enu: [f64; 2],
+    /// The shift (ENU metres).
+    pub shift_enu: [f64; 2],
+    /// The turn, degrees counter-clockwise seen from above.
+    pub rotate_deg: f64,
+    /// Wall points matched to it.
+    pub points: usize,
+    /// Robust RMS distance of those points to the outline before and after,
+    /// metres.
+    pub rms_before_m: f64,
+    /// See `rms_before_m`.
+    pub rms_after_m: f64,
+}
+
+impl Alignment {
+    /// Moves a point of the footprint.
+    pub fn apply(&self, p: DVec2) -> DVec2 {
+        let c = DVec2::from(self.pivot_enu);
+        let (s, co) = self.rotate_deg.to_radians().sin_cos();
+        let d = p - c;
+        c + DVec2::new(co * d.x - s * d.y, s * d.x + co * d.y) + DVec2::from(self.shift_enu)
+    }
+
+    /// The moved footprint.
+    pub fn apply_footprint(&self, f: &geo::MultiPolygon<f64>) -> geo::MultiPolygon<f64> {
+        f.map_coords(|c| {
+            let q = self.apply(DVec2::new(c.x, c.y));
+            geo::coord! { x: q.x, y: q.y }
+        })
+    }
+}
+
+/// Matches farther than this are not correspondences in the first round,
+/// metres; the gate then narrows round by round.
+const GATES_M: [f64; 5] = [3.5, 3.0, 2.5, 2.0, 2.0];
+
+/// Residuals beyond this weigh less (Huber), metres.
+const HUBER_M: f64 = 0.3;
+
+/// Grid cell of the point index, metres.
+const CELL_M: f64 = 2.0;
+
+struct Edge {
+    a: DVec2,
+    b: DVec2,
+    /// Index into the candidates.
+    owner: usize,
+}
+
+/// Whether two footprints overlap (a vertex of one strictly inside the
+/// other; outlines that only touch, as terraced neighbours', do not).
+fn overlaps(a: &Building, b: &Building) -> bool {
+    use geo::Contains;
+    let inside = |x: &Building, y: &Building| {
+        x.footprint
+            .0
+            .iter()
+            .flat_map(|p| p.exterior().0.iter())
+            .any(|c| y.footprint.contains(&geo::Point::new(c.x, c.y)))
+    };
+    inside(a, b) || inside(b, a)
+}
+
+/// Aligns the footprints of `candidates` (indices into `buildings`) to the
+/// wall points `walls_enu`.
+pub fn align_buildings(
+    walls_enu: &[DVec2],
+    buildings: &[Building],
+    candidates: &[usize],
+    options: &AlignOptions,
+) -> Vec<Alignment> {
+    if walls_enu.is_empty() || candidates.is_empty() {
+        return Vec::new();
+    }
+    // Points in a grid.
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for p in walls_enu {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let dims = (
+        (((hi.x - lo.x) / CELL_M) as usize + 1).min(4096),
+        (((hi.y - lo.y) / CELL_M) as usize + 1).min(4096),
+    );
+    let cell_of = |p: DVec2| {
+        let c = ((p - lo) / CELL_M).floor();
+        (c.x >= 0.0 && c.y >= 0.0 && (c.x as usize) < dims.0 && (c.y as usize) < dims.1)
+            .then(|| c.y as usize * dims.0 + c.x as usize)
+    };
+    let mut starts = vec![0u32; dims.0 * dims.1 + 1];
+    for p in walls_enu {
+        if let Some(c) = cell_of(*p) {
+            starts[c + 1] += 1;
+        }
+    }
+    for i in 1..starts.len() {
+        starts[i] += starts[i - 1];
+    }
+    let mut fill = starts.clone();
+    let mut order = vec![0u32; walls_enu.len()];
+    for (i, p) in walls_enu.iter().enumerate() {
+        if let Some(c) = cell_of(*p) {
+            order[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+    }
+
+    // Footprints that overlap (a building mapped inside another, parts of
+    // one structure) move as one: groups of candidates.
+    let mut group: Vec<usize> = (0..candidates.len()).collect();
+    fn root(g: &mut [usize], mut i: usize) -> usize {
+        while g[i] != i {
+            g[i] = g[g[i]];
+            i = g[i];
+        }
+        i
+    }
+    for i in 0..candidates.len() {
+        for j in i + 1..candidates.len() {
+            if overlaps(&buildings[candidates[i]], &buildings[candidates[j]]) {
+                let (a, b) = (root(&mut group, i), root(&mut group, j));
+                group[a] = b;
+            }
+        }
+    }
+    let roots: Vec<usize> = (0..candidates.len()).map(|i| root(&mut group, i)).collect();
+    let mut ids = vec![usize::MAX; candidates.len()];
+    let mut members: Vec<Vec<usize>> = Vec::new();
+    for i in 0..candidates.len() {
+        if ids[roots[i]] == usize::MAX {
+            ids[roots[i]] = members.len();
+            members.push(Vec::new());
+        }
+        members[ids[roots[i]]].push(i);
+    }
+    let group_of: Vec<usize> = (0..candidates.len()).map(|i| ids[roots[i]]).collect();
+    // The groups' pivots and sizes.
+    let pivots: Vec<(DVec2, f64)> = members
+        .iter()
+        .map(|m| {
+            let (mut mn, mut mx) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+            for &k in m {
+                if let Some(r) = buildings[candidates[k]].footprint.bounding_rect() {
+                    mn = mn.min(DVec2::new(r.min().x, r.min().y));
+                    mx = mx.max(DVec2::new(r.max().x, r.max().y));
+                }
+            }
+            if mn.is_finite() {
+                (0.5 * (mn + mx), (0.5 * (mx - mn).length()).max(1.0))
+            } else {
+                (DVec2::ZERO, 1.0)
+            }
+        })
+        .collect();
+    // Current motion per group: (tx, ty, theta rad).
+    let mut motion = vec![[0.0f64; 3]; members.len()];
+    let moved = |k: usize, m: &[f64; 3], p: DVec2| {
+        let c = pivots[k].0;
+        let (s, co) = m[2].sin_cos();
+        let d = p - c;
+        c + DVec2::new(co * d.x - s * d.y, s * d.x + co * d.y) + DVec2::new(m[0], m[1])
+    };
+    let edges_of = |motion: &[[f64; 3]]| {
+        let mut edges = Vec::new();
+        for (ci, &b) in candidates.iter().enumerate() {
+            let k = group_of[ci];
+            for poly in &buildings[b].footprint.0 {
+                for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+                    for l in ring.lines() {
+                        let a = moved(k, &motion[k], DVec2::new(l.start.x, l.start.y));
+                        let e = moved(k, &motion[k], DVec2::new(l.end.x, l.end.y));
+                        if (e - a).length() > 0.3 {
+                            edges.push(Edge { a, b: e, owner: k });
+                        }
+                    }
+                }
+            }
+        }
+        edges
+    };
+    // For each point, its nearest edge within the gate: (distance, edge).
+    let matches = |edges: &[Edge], gate: f64| {
+        let mut best: Vec<(f64, u32)> = vec![(f64::INFINITY, u32::MAX); walls_enu.len()];
+        for (ei, e) in edges.iter().enumerate() {
+            let (mn, mx) = (
+                e.a.min(e.b) - DVec2::splat(gate),
+                e.a.max(e.b) + DVec2::splat(gate),
+            );
+            let c0 = ((mn - lo) / CELL_M).floor().max(DVec2::ZERO);
+            let c1 = ((mx - lo) / CELL_M).floor();
+            if c1.x < 0.0 || c1.y < 0.0 {
+                continue;
+            }
+            let (x0, y0) = (c0.x as usize, c0.y as usize);
+            let (x1, y1) = (
+                (c1.x as usize).min(dims.0 - 1),
+                (c1.y as usize).min(dims.1 - 1),
+            );
+            for cy in y0..=y1 {
+                for cx in x0..=x1 {
+                    let c = cy * dims.0 + cx;
+                    for &pi in &order[starts[c] as usize..starts[c + 1] as usize] {
+                        let d = crate::map::ground::seg_dist(walls_enu[pi as usize], e.a, e.b);
+                        if d <= gate && d < best[pi as usize].0 {
+                            best[pi as usize] = (d, ei as u32);
+                        }
+                    }
+                }
+            }
+        }
+        best
+    };
+    let huber = |r: f64| {
+        if r.abs() <= HUBER_M {
+            1.0
+        } else {
+            HUBER_M / r.abs()
+        }
+    };
+    // Robust RMS per candidate for a set of matches.
+    let rms = |edges: &[Edge], best: &[(f64, u32)]| {
+        let mut acc = vec![(0.0f64, 0.0f64, 0usize); members.len()];
+        for &(d, ei) in best {
+            if ei != u32::MAX {
+                let k = edges[ei as usize].owner;
+                let w = huber(d);
+                acc[k].0 += w * d * d;
+                acc[k].1 += w;
+                acc[k].2 += 1;
+            }
+        }
+        acc.iter()
+            .map(|&(s, w, n)| {
+                (
+                    if w > 0.0 {
+                        (s / w).sqrt()
+                    } else {
+                        f64::INFINITY
+                    },
+                    n,
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+
+    let first_edges = edges_of(&motion);
+    let before = rms(&first_edges, &matches(&first_edges, GATES_M[0]));
+    for &gate in &GATES_M {
+        let edges = edges_of(&motion);
+        let best = matches(&edges, gate);
+        // Normal equations per candidate in (tx, ty, theta * size).
+        let mut sys = vec![([[0.0f64; 3]; 3], [0.0f64; 3], 0.0f64, 0usize); members.len()];
+        for (pi, &(_, ei)) in best.iter().enumerate() {
+            if ei == u32::MAX {
+                continue;
+            }
+            let e = &edges[ei as usize];
+            let k = e.owner;
+            let p = walls_enu[pi];
+            let ab = e.b - e.a;
+            let t = ((p - e.a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0);
+            let q = e.a + ab * t;
+            let off = p - q;
+            // Point-to-line: the edge's normal (or the direction to the
+            // end point beyond it).
+            let n = if t > 0.0 && t < 1.0 {
+                DVec2::new(ab.y, -ab.x).normalize()
+            } else {
+                off.try_normalize()
+                    .unwrap_or(DVec2::new(ab.y, -ab.x).normalize())
+            };
+            let r = off.dot(n);
+            let (c, size) = pivots[k];
+            // The turn is about the pivot as moved by the current shift.
+            let lever = q - c - DVec2::new(motion[k][0], motion[k][1]);
+            // Moving the outline by (t, theta): q -> q + t + theta perp(q - c).
+            let j = [n.x, n.y, n.dot(DVec2::new(-lever.y, lever.x)) / size];
+            let w = huber(r);
+            let s = &mut sys[k];
+            for a in 0..3 {
+                for b in 0..3 {
+                    s.0[a][b] += w * j[a] * j[b];
+                }
+                s.1[a] += w * j[a] * r;
+            }
+            s.2 += w;
+            s.3 += 1;
+        }
+        for (k, (mut m, rhs, wsum, n)) in sys.into_iter().enumerate() {
+            if n < options.min_points {
+                motion[k] = [0.0; 3];
+                continue;
+            }
+            let ridge = 0.02 * wsum;
+            for (a, row) in m.iter_mut().enumerate() {
+                row[a] += ridge;
+            }
+            let Some(dx) = super::solve3(m, rhs) else {
+                continue;
+            };
+            let size = pivots[k].1;
+            let cur = &mut motion[k];
+            // The step moves the outline on top of the current motion
+            // (small angles: the turn about the pivot composes additively).
+            cur[0] += dx[0];
+            cur[1] += dx[1];
+            cur[2] += dx[2] / size;
+            let shift = DVec2::new(cur[0], cur[1]);
+            let limit = options.max_shift_m;
+            if shift.length() > limit {
+                let s = shift * (limit / shift.length());
+                cur[0] = s.x;
+                cur[1] = s.y;
+            }
+            let max_rot = options.max_rotate_deg.to_radians();
+            cur[2] = cur[2].clamp(-max_rot, max_rot);
+        }
+    }
+    let last_edges = edges_of(&motion);
+    let after = rms(&last_edges, &matches(&last_edges, GATES_M[0]));
+    let mut out = Vec::new();
+    for (k, m) in motion.iter().enumerate() {
+        let (c, size) = pivots[k];
+        let reach = DVec2::new(m[0], m[1]).length() + m[2].abs() * size;
+        let (rb, nb) = before[k];
+        let (ra, na) = after[k];
+        if na >= options.min_points && reach >= options.min_motion_m && ra < 0.8 * rb {
+            for &ci in &members[k] {
+                out.push(Alignment {
+                    building: candidates[ci],
+                    pivot_enu: [c.x, c.y],
+                    shift_enu: [m[0], m[1]],
+                    rotate_deg: m[2].to_degrees(),
+                    points: na.max(nb),
+                    rms_before_m: rb,
+                    rms_after_m: ra,
+                });
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::{Building, HeightSource, OsmId};
+
+    fn building(rect: [f64; 4]) -> Building {
+        let [x0, y0, x1, y1] = rect;
+        Building {
+            osm_id: OsmId::Way(1),
+            name: None,
+            names: Default::default(),
+            kind: "yes".into(),
+            height_m: 10.0,
+            height_source: HeightSource::Default,
+            min_height_m: 0.0,
+            footprint: geo::MultiPolygon(vec![geo::Polygon::new(
+                geo::LineString::from(vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]),
+                vec![],
+            )]),
+            entrances_enu: Vec::new(),
+        }
+    }
+
+    /// Points along the outline of `rect` moved by `shift` and turned by
+    /// `deg` about its centre, every 0.2 m, on the sides facing south and
+    /// west (what a camera south-west of it sees).
+    fn walls(rect: [f64; 4], shift: DVec2, deg: f64) -> Vec<DVec2> {
+        let [x0, y0, x1, y1] = rect;
+        let a = Alignment {
+            building: 0,
+            pivot_enu: [0.5 * (x0 + x1), 0.5 * (y0 + y1)],
+            shift_enu: [shift.x, shift.y],
+            rotate_deg: deg,
+            points: 0,
+            rms_before_m: 0.0,
+            rms_after_m: 0.0,
+        };
+        let mut v = Vec::new();
+        let mut x = x0;
+        while x <= x1 {
+            v.push(a.apply(DVec2::new(x, y0)));
+            x += 0.2;
+        }
+        let mut y = y0;
+        while y <= y1 {
+            v.push(a.apply(DVec2::new(x0, y)));
+            y += 0.2;
+        }
+        v
+    }
+
+    #[test]
+    fn finds_a_known_shift_and_turn_and_leaves_a_good_footprint_alone() {
+        let rect = [0.0, 0.0, 40.0, 30.0];
+        let b = vec![building(rect)];
+        let shift = DVec2::new(1.2, -0.8);
+        let pts = walls(rect, shift, 1.5);
+        let a = align_buildings(&pts, &b, &[0], &AlignOptions::default());
+        assert_eq!(a.len(), 1, "{a:?}");
+        let a = a[0];
+        assert!((DVec2::from(a.shift_enu) - shift).length() < 0.1, "{a:?}");
+        assert!((a.rotate_deg - 1.5).abs() < 0.2, "{a:?}");
+        assert!(a.rms_after_m < 0.05 && a.rms_before_m > 0.5, "{a:?}");
+        // Moved back onto the walls: a corner lands where the world's is.
+        let corner = a.apply(DVec2::new(0.0, 0.0));
+        assert!((corner - pts[0]).length() < 0.1, "{corner} vs {}", pts[0]);
+        // Walls where the map has them: nothing to do.
+        let pts = walls(rect, DVec2::ZERO, 0.0);
+        assert!(align_buildings(&pts, &b, &[0], &AlignOptions::default()).is_empty());
+        // Too few points: nothing either.
+        let few: Vec<DVec2> = walls(rect, shift, 1.5).into_iter().take(100).collect();
+        assert!(align_buildings(&few, &b, &[0], &AlignOptions::default()).is_empty());
+    }
+
+    #[test]
+    fn one_facade_does_not_slide_along_itself() {
+        // Only the south facade seen, 1 m north of the map's: the shift is
+        // north, nothing along the facade.
+        let rect = [0.0, 0.0, 40.0, 30.0];
+        let b = vec![building(rect)];
+        let pts: Vec<DVec2> = (0..=200).map(|i| DVec2::new(i as f64 * 0.2, 1.0)).collect();
+        let a = align_buildings(&pts, &b, &[0], &AlignOptions::default());
+        assert_eq!(a.len(), 1);
+        let s = DVec2::from(a[0].shift_enu);
+        assert!((s.y - 1.0).abs() < 0.1 && s.x.abs() < 0.1, "{s}");
+        assert!(a[0].rotate_deg.abs() < 0.2, "{:?}", a[0]);
+    }
+}
