@@ -14,8 +14,9 @@
 //!    depth maps, 16-bit depth images, or synthetic street view ray-cast
 //!    from the map with exact truth).
 //! 4. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).
-//! 5. [`segment`]: the cloud labelled with the map's ground, intersection,
-//!    street and building polygons (and scored against truth).
+//! 5. [`segment`]: the footprints laid on the cloud's walls, then the cloud
+//!    labelled with the map's ground, intersection, street and building
+//!    polygons (and scored against truth).
 //! 6. [`route`] and [`guidance`]: a walking route on the street graph (or a
 //!    given GPX/GeoJSON/OSRM one) with its turns, and per pose the
 //!    guidance state (IMAGO's states plus arrival).

@@ -11,6 +11,27 @@ pub fn c8(c: [f32; 4]) -> [u8; 4] {
     crate::render::rgba8(c)
 }
 
+/// Appends the vertical quad over the ground segment `a`-`b` from height
+/// `z0` to `z1` (two triangles).
+pub fn push_wall_quad(
+    a: DVec2,
+    b: DVec2,
+    z0: f64,
+    z1: f64,
+    colour: [u8; 4],
+    vertices: &mut Vec<MeshVertex>,
+    indices: &mut Vec<u32>,
+) {
+    let base = vertices.len() as u32;
+    for (p, z) in [(a, z0), (b, z0), (b, z1), (a, z1)] {
+        vertices.push(MeshVertex {
+            pos: [p.x as f32, p.y as f32, z as f32],
+            colour,
+        });
+    }
+    indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+}
+
 /// Appends the walls and the roof of a footprint extruded from `z0` to
 /// `z1`; walls shaded by their orientation when `shade` is set.
 pub fn extrude(
@@ -41,14 +62,7 @@ pub fn extrude(
                     1.0
                 };
                 let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
-                let base = vertices.len() as u32;
-                for (p, z) in [(a, z0), (b, z0), (b, z1), (a, z1)] {
-                    vertices.push(MeshVertex {
-                        pos: [p.x as f32, p.y as f32, z as f32],
-                        colour: c,
-                    });
-                }
-                indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+                push_wall_quad(a, b, z0, z1, c, vertices, indices);
             }
         }
         // The roof: earcut over the exterior and holes.

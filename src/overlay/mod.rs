@@ -264,21 +264,11 @@ impl OverlayScene {
             let destination_aligned = destination.and_then(|d| {
                 let a = seg.alignment_of(d)?;
                 let b = &map.buildings[d];
-                let (mut v, mut i) = (Vec::new(), Vec::new());
-                extrude(
+                Some(highlight_extrusion(
+                    b,
                     &a.apply_footprint(&b.footprint),
-                    b.min_height_m,
-                    b.height_m,
                     style.highlight.colour,
-                    false,
-                    &mut v,
-                    &mut i,
-                );
-                Some(Mesh {
-                    key: Some(new_key()),
-                    vertices: Arc::new(v),
-                    indices: Arc::new(i),
-                })
+                ))
             });
             layers.push(PanoLayer {
                 centre_enu: centre,
@@ -323,17 +313,7 @@ impl OverlayScene {
         };
         let destination_mesh = destination.map(|d| {
             let b = &map.buildings[d];
-            let (mut v, mut i) = (Vec::new(), Vec::new());
-            extrude(
-                &b.footprint,
-                b.min_height_m,
-                b.height_m,
-                style.highlight.colour,
-                false,
-                &mut v,
-                &mut i,
-            );
-            keyed(v, i)
+            highlight_extrusion(b, &b.footprint, style.highlight.colour)
         });
         Self {
             style,
@@ -394,6 +374,30 @@ impl OverlayScene {
             .filter(|(_, d)| *d <= radius_m)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(i, _)| i)
+    }
+}
+
+/// Building `b` extruded from `footprint` (its own, or as aligned) in the
+/// highlight's colour.
+fn highlight_extrusion(
+    b: &crate::map::Building,
+    footprint: &geo::MultiPolygon<f64>,
+    colour: [f32; 4],
+) -> Mesh {
+    let (mut v, mut i) = (Vec::new(), Vec::new());
+    extrude(
+        footprint,
+        b.min_height_m,
+        b.height_m,
+        colour,
+        false,
+        &mut v,
+        &mut i,
+    );
+    Mesh {
+        key: Some(new_key()),
+        vertices: Arc::new(v),
+        indices: Arc::new(i),
     }
 }
 
@@ -524,14 +528,7 @@ fn sparse_walls(
                     if free {
                         continue;
                     }
-                    let base = v.len() as u32;
-                    for (p, z) in [(pa, z0), (pe, z0), (pe, z1), (pa, z1)] {
-                        v.push(MeshVertex {
-                            pos: [p.x as f32, p.y as f32, z as f32],
-                            colour: col,
-                        });
-                    }
-                    i.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+                    geometry::push_wall_quad(pa, pe, z0, z1, col, &mut v, &mut i);
                 }
             }
         }

@@ -252,10 +252,38 @@ impl Style {
             ("alarm.size_fraction", self.alarm.size_fraction as f64),
             ("hud.size_fraction", self.hud.size_fraction as f64),
             ("highlight.max_distance_m", self.highlight.max_distance_m),
+            (
+                "smoothing.position_min_cutoff_hz",
+                self.smoothing.position_min_cutoff_hz,
+            ),
+            (
+                "smoothing.heading_min_cutoff_hz",
+                self.smoothing.heading_min_cutoff_hz,
+            ),
+            (
+                "smoothing.derivative_cutoff_hz",
+                self.smoothing.derivative_cutoff_hz,
+            ),
+            (
+                "smoothing.position_jitter_m",
+                self.smoothing.position_jitter_m,
+            ),
+            (
+                "smoothing.heading_jitter_deg",
+                self.smoothing.heading_jitter_deg,
+            ),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
                 return Err(StyleError::Range(format!("{name} {v} is not positive")));
+            }
+        }
+        for (name, v) in [
+            ("smoothing.position_beta", self.smoothing.position_beta),
+            ("smoothing.heading_beta", self.smoothing.heading_beta),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(StyleError::Range(format!("{name} {v} is negative")));
             }
         }
         let c = &self.confidence;
@@ -283,6 +311,13 @@ mod tests {
         assert_eq!(Style::parse(&s.to_toml()).unwrap(), s);
         let json = serde_json::to_string(&s).unwrap();
         assert_eq!(Style::parse(&json).unwrap(), s);
+        let e = Style::parse("[smoothing]\nheading_jitter_deg = -1\n").unwrap_err();
+        assert!(
+            e.to_string().contains("smoothing.heading_jitter_deg"),
+            "{e}"
+        );
+        let e = Style::parse("[smoothing]\nheading_beta = -0.5\n").unwrap_err();
+        assert!(e.to_string().contains("smoothing.heading_beta"), "{e}");
         let p = Style::parse("[highlight]\ncolour = [0.0, 1.0, 0.0, 0.5]\n").unwrap();
         assert_eq!(p.highlight.colour, [0.0, 1.0, 0.0, 0.5]);
         assert_eq!(p.arrow, ArrowStyle::default());

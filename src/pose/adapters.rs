@@ -448,7 +448,7 @@ mod tests {
     }
 }
 
-/// The formats [`read_pose_file`] reads.
+/// The formats [`read_poses`] reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PoseFormat {
     /// JSON Lines.

@@ -187,6 +187,24 @@ pub fn style_editor(ui: &mut Ui, style: &mut Style) -> bool {
             "heading min cutoff Hz",
         );
         ch |= slider(ui, &mut s.heading_beta, 0.0..=2.0, "heading beta");
+        ch |= slider(
+            ui,
+            &mut s.derivative_cutoff_hz,
+            0.05..=5.0,
+            "speed cutoff Hz",
+        );
+        ch |= slider(
+            ui,
+            &mut s.position_jitter_m,
+            0.01..=2.0,
+            "position jitter m",
+        );
+        ch |= slider(
+            ui,
+            &mut s.heading_jitter_deg,
+            0.05..=10.0,
+            "heading jitter deg",
+        );
     });
     egui::CollapsingHeader::new("Guidance").show(ui, |ui| {
         let g = &mut style.guidance;
