@@ -1,7 +1,7 @@
 //! The mesh pipeline (`shaders/mesh.wgsl`): world triangles with a colour
 //! per vertex.
 
-use super::{FrameResources, Targets};
+use super::FrameResources;
 
 /// One vertex: keep in sync with `MeshIn` in `shaders/mesh.wgsl`.
 #[repr(C)]
@@ -88,44 +88,26 @@ impl MeshPipeline {
                     wgpu::ColorWrites::ALL,
                 ),
             };
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("mesh"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some(if mode == MeshMode::Opaque {
-                        "vs_behind"
-                    } else {
-                        "vs_main"
-                    }),
-                    compilation_options: Default::default(),
-                    buffers: &buffers,
+            super::overlay_pipeline(
+                device,
+                "mesh",
+                &layout,
+                &module,
+                if mode == MeshMode::Opaque {
+                    "vs_behind"
+                } else {
+                    "vs_main"
                 },
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: depth_format,
-                    depth_write_enabled: Some(write),
-                    depth_compare: Some(compare),
-                    stencil: super::stencil_state(mode == MeshMode::EqualBlend),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: Targets::SAMPLES,
-                    ..Default::default()
+                &buffers,
+                depth_format,
+                super::PassState {
+                    depth_write: write,
+                    depth_compare: compare,
+                    stencil_once: mode == MeshMode::EqualBlend,
+                    blend,
+                    write_mask: mask,
                 },
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: Targets::COLOUR_FORMAT,
-                        blend,
-                        write_mask: mask,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            )
         };
         Self {
             pipelines: [

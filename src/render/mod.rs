@@ -513,6 +513,71 @@ pub fn stencil_state(once: bool) -> wgpu::StencilState {
     }
 }
 
+/// How a pipeline meets the depth-stencil target and the colour target.
+#[derive(Debug, Clone, Copy)]
+pub struct PassState {
+    /// Whether it writes depth.
+    pub depth_write: bool,
+    /// Its depth test.
+    pub depth_compare: wgpu::CompareFunction,
+    /// Whether it blends each sample once ([`stencil_state`]).
+    pub stencil_once: bool,
+    /// Its colour blending.
+    pub blend: Option<wgpu::BlendState>,
+    /// Which colour channels it writes.
+    pub write_mask: wgpu::ColorWrites,
+}
+
+/// A pipeline of the renderer's shape: `vs_entry` and `fs_main` of
+/// `module`, the given vertex buffers, the frame's depth-stencil target and
+/// the multisampled colour target.
+#[allow(clippy::too_many_arguments)]
+pub fn overlay_pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    vs_entry: &str,
+    buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
+    depth_format: wgpu::TextureFormat,
+    pass: PassState,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(vs_entry),
+            compilation_options: Default::default(),
+            buffers,
+        },
+        primitive: wgpu::PrimitiveState::default(),
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: depth_format,
+            depth_write_enabled: Some(pass.depth_write),
+            depth_compare: Some(pass.depth_compare),
+            stencil: stencil_state(pass.stencil_once),
+            bias: Default::default(),
+        }),
+        multisample: wgpu::MultisampleState {
+            count: Targets::SAMPLES,
+            ..Default::default()
+        },
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: Targets::COLOUR_FORMAT,
+                blend: pass.blend,
+                write_mask: pass.write_mask,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
 /// Two triangles covering a pixel rectangle.
 pub fn quad(
     min: [f32; 2],

@@ -1,7 +1,7 @@
 //! The screen-space pipeline (`shaders/overlay2d.wgsl`): textured triangles
 //! in pixels, drawn over everything.
 
-use super::{FrameResources, Targets};
+use super::FrameResources;
 
 /// One vertex: keep in sync with `V2` in `shaders/overlay2d.wgsl`.
 #[repr(C)]
@@ -68,40 +68,22 @@ impl Overlay2dPipeline {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &attrs,
         })];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("overlay2d"),
-            layout: Some(&layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &buffers,
+        let pipeline = super::overlay_pipeline(
+            device,
+            "overlay2d",
+            &layout,
+            &module,
+            "vs_main",
+            &buffers,
+            depth_format,
+            super::PassState {
+                depth_write: false,
+                depth_compare: wgpu::CompareFunction::Always,
+                stencil_once: false,
+                blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                write_mask: wgpu::ColorWrites::ALL,
             },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: depth_format,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: Targets::SAMPLES,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: Targets::COLOUR_FORMAT,
-                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        );
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("overlay2d"),
             mag_filter: wgpu::FilterMode::Linear,

@@ -1,7 +1,7 @@
 //! The point-splat pipeline (`shaders/points.wgsl`): clouds as
 //! screen-facing discs sized by their footprint and depth.
 
-use super::{FrameResources, Targets};
+use super::FrameResources;
 
 /// One point: keep in sync with `PointIn` in `shaders/points.wgsl`.
 #[repr(C)]
@@ -89,40 +89,22 @@ impl PointsPipeline {
                     wgpu::ColorWrites::ALL,
                 ),
             };
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("points"),
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &buffers,
+            super::overlay_pipeline(
+                device,
+                "points",
+                &layout,
+                &module,
+                "vs_main",
+                &buffers,
+                depth_format,
+                super::PassState {
+                    depth_write: write,
+                    depth_compare: compare,
+                    stencil_once: mode == PointMode::EqualBlend,
+                    blend,
+                    write_mask: mask,
                 },
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: depth_format,
-                    depth_write_enabled: Some(write),
-                    depth_compare: Some(compare),
-                    stencil: super::stencil_state(mode == PointMode::EqualBlend),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: Targets::SAMPLES,
-                    ..Default::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_main"),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: Targets::COLOUR_FORMAT,
-                        blend,
-                        write_mask: mask,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+            )
         };
         Self {
             opaque: make(PointMode::Opaque),
