@@ -70,10 +70,12 @@ pub struct Alignment {
 impl Alignment {
     /// Moves a point of the footprint.
     pub fn apply(&self, p: DVec2) -> DVec2 {
-        let c = DVec2::from(self.pivot_enu);
-        let (s, co) = self.rotate_deg.to_radians().sin_cos();
-        let d = p - c;
-        c + DVec2::new(co * d.x - s * d.y, s * d.x + co * d.y) + DVec2::from(self.shift_enu)
+        rigid(
+            p,
+            DVec2::from(self.pivot_enu),
+            DVec2::from(self.shift_enu),
+            self.rotate_deg.to_radians(),
+        )
     }
 
     /// The moved footprint.
@@ -83,6 +85,14 @@ impl Alignment {
             geo::coord! { x: q.x, y: q.y }
         })
     }
+}
+
+/// `p` turned by `theta_rad` (counter-clockwise) about `pivot`, then
+/// shifted.
+fn rigid(p: DVec2, pivot: DVec2, shift: DVec2, theta_rad: f64) -> DVec2 {
+    let (s, c) = theta_rad.sin_cos();
+    let d = p - pivot;
+    pivot + DVec2::new(c * d.x - s * d.y, s * d.x + c * d.y) + shift
 }
 
 /// Matches farther than this are not correspondences in the first round,
@@ -209,12 +219,8 @@ pub fn align_buildings(
         .collect();
     // Current motion per group: (tx, ty, theta rad).
     let mut motion = vec![[0.0f64; 3]; members.len()];
-    let moved = |k: usize, m: &[f64; 3], p: DVec2| {
-        let c = pivots[k].0;
-        let (s, co) = m[2].sin_cos();
-        let d = p - c;
-        c + DVec2::new(co * d.x - s * d.y, s * d.x + co * d.y) + DVec2::new(m[0], m[1])
-    };
+    let moved =
+        |k: usize, m: &[f64; 3], p: DVec2| rigid(p, pivots[k].0, DVec2::new(m[0], m[1]), m[2]);
     let edges_of = |motion: &[[f64; 3]]| {
         let mut edges = Vec::new();
         for (ci, &b) in candidates.iter().enumerate() {

@@ -376,6 +376,12 @@ impl<'a> Segmenter<'a> {
         times.ground_ms = t1.elapsed().as_secs_f64() * 1e3;
 
         let t2 = Instant::now();
+        // The buildings the alignment may move and the moved index holds.
+        let reach = DVec2::splat((options.tolerance_m + 2.0).max(5.0));
+        let near = match options.align {
+            Some(_) => near_buildings(buildings, lo - reach, hi + reach),
+            None => Vec::new(),
+        };
         let alignments = match &options.align {
             Some(ao) => {
                 let stride = (work.len() / ALIGN_SAMPLE).max(1);
@@ -390,8 +396,6 @@ impl<'a> Segmenter<'a> {
                     })
                     .map(|p| DVec2::new(p[0] as f64, p[1] as f64))
                     .collect();
-                let near =
-                    near_buildings(buildings, lo - DVec2::splat(5.0), hi + DVec2::splat(5.0));
                 align::align_buildings(&walls, buildings, &near, ao)
             }
             None => Vec::new(),
@@ -399,8 +403,6 @@ impl<'a> Segmenter<'a> {
         // With footprints moved, the labelling uses an index of the
         // buildings near the cloud as moved.
         let local = (!alignments.is_empty()).then(|| {
-            let pad = DVec2::splat(options.tolerance_m + 2.0);
-            let near = near_buildings(buildings, lo - pad, hi + pad);
             let moved: Vec<Building> = near
                 .iter()
                 .map(|&b| {
@@ -411,7 +413,7 @@ impl<'a> Segmenter<'a> {
                     c
                 })
                 .collect();
-            let index = BuildingIndex::new(&moved, lo - pad, hi + pad, options.tolerance_m);
+            let index = BuildingIndex::new(&moved, lo - reach, hi + reach, options.tolerance_m);
             (index, moved, near)
         });
         times.align_ms = t2.elapsed().as_secs_f64() * 1e3;
