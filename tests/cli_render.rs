@@ -315,3 +315,38 @@ fn no_adapter_is_a_clear_error() {
     assert!(e.contains("no graphics adapter"), "{e}");
     assert!(!e.contains("panicked"), "{e}");
 }
+
+#[cfg(feature = "viewer")]
+#[test]
+fn view_rejects_bad_input_before_opening_a_window() {
+    let osm = sample();
+    let bad_style = std::env::temp_dir().join("wayglass-view-bad-style.toml");
+    std::fs::write(&bad_style, "[arrow]\ncolour = [2, 0, 0, 1]\n").unwrap();
+    let bad_style = bad_style.to_string_lossy().into_owned();
+    for (args, says) in [
+        (vec!["view", "--osm", "no/such.osm.pbf"], "no/such.osm.pbf"),
+        (
+            vec![
+                "view",
+                "--osm",
+                &osm,
+                "--from",
+                "60.171,24.942",
+                "--to",
+                "No Such Building",
+            ],
+            "No Such Building",
+        ),
+        (vec!["view", "--size", "0x900"], "width and height"),
+        (vec!["view", "--at=-5"], "--at"),
+        (vec!["view", "--adapter", "tpu"], "tpu"),
+        (vec!["view", "--display", "hologram"], "hologram"),
+        (vec!["view", "--style", &bad_style], "arrow.colour"),
+        (vec!["view", "--pano", "no/such/folder"], "no/such/folder"),
+    ] {
+        let (c, _, e) = run(&args, None, &[]);
+        assert_eq!(c, 2, "{args:?}: {e}");
+        assert!(e.contains(says), "{args:?}: {e}");
+        assert!(!e.contains("panicked"), "{args:?}: {e}");
+    }
+}
