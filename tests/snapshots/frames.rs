@@ -2,8 +2,6 @@
 //! route (the railway station to Ateneum) rendered on the CPU adapter with
 //! validation on, compared with `snapshots/*.png`.
 
-mod common;
-
 use glam::DVec2;
 use wayglass::camera::{Camera, Eye, Intrinsics};
 use wayglass::guidance::{GuidanceState, Guide};
@@ -14,8 +12,8 @@ use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 
-use common::snapshot::check;
-use common::{along, world};
+use crate::common::snapshot::check;
+use crate::common::{along, world};
 
 /// The Moverio BT-300's field of view (23 degrees diagonal) at half its
 /// resolution, to keep the references small.

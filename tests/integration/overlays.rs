@@ -1,8 +1,6 @@
 //! The overlays in their cases on the demo route, and their stability
 //! under localiser noise.
 
-mod common;
-
 use glam::DVec2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +14,7 @@ use wayglass::pose::smooth::{PoseSmoother, SmoothingOptions};
 use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
 
-use common::{along, world};
+use crate::common::{along, world};
 
 struct Built {
     state: GuidanceState,

@@ -4,11 +4,9 @@
 //! snapshots follow the renderer's rules (tests/common/snapshot.rs).
 #![cfg(feature = "viewer")]
 
-mod common;
-
 use std::sync::Arc;
 
-use common::snapshot;
+use crate::common::snapshot;
 use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use glam::DVec2;
