@@ -1,6 +1,7 @@
-// Point splats: each point of a cloud is a screen-facing disc whose size in
-// pixels follows its footprint in metres and its depth, so that facades
-// read as surfaces. Instanced: six vertices (two triangles) per point.
+// Point splats: each point of a cloud is a screen-facing square whose size
+// in pixels follows its footprint in metres and its depth, so that facades
+// read as surfaces: squares tile a panorama's sampling grid with the least
+// overhang at silhouettes. Instanced: six vertices (two triangles) per point.
 
 // Keep in sync with FrameUniform in src/render/mod.rs.
 struct Frame {
@@ -15,14 +16,13 @@ struct Frame {
 // Keep in sync with PointInstance in src/render/points.rs.
 struct PointIn {
     @location(0) pos: vec3<f32>,
-    @location(1) radius_m: f32,
+    @location(1) half_size_m: f32,
     @location(2) colour: vec4<f32>,
 };
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) colour: vec4<f32>,
-    @location(1) corner: vec2<f32>,
 };
 
 @vertex
@@ -35,21 +35,17 @@ fn vs_main(@builtin(vertex_index) vi: u32, p: PointIn) -> VsOut {
     var clip = frame.clip_from_world * vec4<f32>(p.pos, 1.0);
     // The clip w is the depth along the optical axis.
     let depth = max(clip.w, 0.05);
-    let r_px = clamp(p.radius_m * frame.focal_px / depth * frame.point_scale, 0.75, 96.0);
-    let offset_ndc = c * r_px * 2.0 / frame.viewport_px;
+    let half_px = clamp(p.half_size_m * frame.focal_px / depth * frame.point_scale, 0.5, 96.0);
+    let offset_ndc = c * half_px * 2.0 / frame.viewport_px;
     clip = vec4<f32>(clip.xy + offset_ndc * clip.w, clip.z, clip.w);
     var out: VsOut;
     out.clip = clip;
     out.colour = p.colour;
-    out.corner = c;
     return out;
 }
 
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
-    if (dot(in.corner, in.corner) > 1.0) {
-        discard;
-    }
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }

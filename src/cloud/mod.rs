@@ -118,10 +118,14 @@ pub fn cloud_from_panorama(
     let xs: Vec<u32> = (0..w / step).map(|i| i * step + half).collect();
     let ys: Vec<u32> = (0..h / step).map(|i| i * step + half).collect();
     // Trigonometry per column and per row.
-    let cols: Vec<(f64, f64)> = xs
-        .iter()
-        .map(|&x| {
-            crate::panorama::azimuth_deg(x as f64 + 0.5, w as f64, heading)
+    // Each sample looks along the centre of its step x step block: with
+    // the default step that is the depth cell's centre, the ray the plane
+    // map was made for. (A ray off it meets the cell's plane beyond the
+    // surface's edge where a wall ends inside the cell: points in the air.)
+    let centre = |i: u32| (i * step) as f64 + 0.5 * step as f64;
+    let cols: Vec<(f64, f64)> = (0..xs.len() as u32)
+        .map(|i| {
+            crate::panorama::azimuth_deg(centre(i), w as f64, heading)
                 .to_radians()
                 .sin_cos()
         })
@@ -133,18 +137,20 @@ pub fn cloud_from_panorama(
     type Row = (Vec<[f32; 3]>, Vec<[u8; 3]>, Vec<[u16; 2]>);
     let rows: Vec<Row> = ys
         .par_iter()
-        .map(|&y| {
-            let (se, ce) = crate::panorama::elevation_deg(y as f64 + 0.5, h as f64)
+        .enumerate()
+        .map(|(j, &y)| {
+            let yc = centre(j as u32);
+            let (se, ce) = crate::panorama::elevation_deg(yc, h as f64)
                 .to_radians()
                 .sin_cos();
-            let v_frac = (y as f64 + 0.5) / h as f64;
+            let v_frac = yc / h as f64;
             let mut pos = Vec::with_capacity(xs.len());
             let mut col = Vec::with_capacity(xs.len());
             let mut pix = Vec::with_capacity(xs.len());
             for (i, &x) in xs.iter().enumerate() {
                 let (sa, ca) = cols[i];
                 let dir = DVec3::new(ce * sa, ce * ca, se);
-                let u_frac = (x as f64 + 0.5) / w as f64;
+                let u_frac = centre(i as u32) / w as f64;
                 let Some(t) = depth.depth_at(u_frac, v_frac, dir, &plane_frame) else {
                     continue;
                 };

@@ -266,7 +266,8 @@ pub struct FrameRow {
     /// The panorama whose cloud the frame used, if any.
     pub pano: Option<usize>,
     /// What the highlight was drawn from (`cloud`, `cloud_and_patch`,
-    /// `extrusion`), when drawn.
+    /// `cloud_and_aligned_extrusion`, `aligned_extrusion`, `extrusion`),
+    /// when drawn.
     pub highlight_source: Option<crate::overlay::HighlightSource>,
     /// |highlight and truth| / |truth|.
     pub overlap: Option<f64>,

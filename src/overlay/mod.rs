@@ -117,7 +117,7 @@ pub struct PanoLayer {
     /// The points above the ground with their colours (the virtual view).
     pub all: PointSet,
     /// The ground's points with their colours (the virtual view; drawn
-    /// without depth so that their discs do not stand over the arrow).
+    /// without depth so that their splats do not stand over the arrow).
     pub ground: PointSet,
     /// Points that hide overlays: buildings but the destination, and
     /// other things above ground (not the ground the arrow lies on).
@@ -151,7 +151,16 @@ pub struct OverlayScene {
     pub destination: Option<usize>,
     buildings_virtual: Mesh,
     buildings_occluders: Mesh,
+    /// The occluders with each building where the panoramas put it (see
+    /// `destination_aligned_best`).
+    buildings_occluders_aligned: Mesh,
     destination_mesh: Option<Mesh>,
+    /// The destination extruded from its footprint as aligned by the
+    /// panorama that matched the most of its wall points, over all
+    /// panoramas: where the pose's
+    /// own panorama saw too little of it (far off, or from the side), the
+    /// building is still where the best view of it put it.
+    destination_aligned_best: Option<Mesh>,
     /// The outline of each intersection's segmented points, per panorama:
     /// `(panorama, intersection) -> ring (ENU xy)`.
     pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
@@ -166,11 +175,19 @@ impl std::fmt::Debug for OverlayScene {
     }
 }
 
-/// The radius of the disc a cloud point stands for: its range times the
-/// angle between samples, with overlap.
-fn splat_radius(range_m: f64, samples_per_turn: f64) -> f32 {
-    (0.7 * range_m * std::f64::consts::TAU / samples_per_turn.max(1.0)).max(0.02) as f32
+/// Half the side of the square a cloud point stands for: half its range
+/// times the angle between samples, 4% over so that neighbours meet without
+/// seams. Seen from its panorama the squares tile the surface, and at a
+/// silhouette they reach past the last sample by about as much as the
+/// surface does on average (a disc wide enough to leave no holes reached
+/// 0.7 of the spacing past it: it ate the edge of whatever was behind).
+fn splat_half_size(range_m: f64, samples_per_turn: f64) -> f32 {
+    (SPLAT_OVERLAP * 0.5 * range_m * std::f64::consts::TAU / samples_per_turn.max(1.0)).max(0.02)
+        as f32
 }
+
+/// How far neighbouring splats overlap (see [`splat_half_size`]).
+const SPLAT_OVERLAP: f64 = 1.04;
 
 impl OverlayScene {
     /// Prepares a scene. `panos` are the panoramas' camera centres with
@@ -217,7 +234,7 @@ impl OverlayScene {
                 let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
                 let inst = PointInstance {
                     pos: p,
-                    radius_m: splat_radius(range, samples),
+                    half_size_m: splat_half_size(range, samples),
                     colour: [rgb[0], rgb[1], rgb[2], 255],
                 };
                 let label = seg.label(i);
@@ -281,12 +298,27 @@ impl OverlayScene {
                 destination_aligned,
             });
         }
-        // Extruded buildings.
-        let (mut vv, mut vi, mut ov, mut oi) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // Where the panoramas put each building: the alignment that
+        // matched the most wall points, over all panoramas. A building's
+        // misregistration is the map's, not one view's, so the best view of
+        // it places it for every pose.
+        let mut best: std::collections::HashMap<usize, &crate::segment::align::Alignment> =
+            std::collections::HashMap::new();
+        for a in layers.iter().flat_map(|l| l.segmentation.alignments.iter()) {
+            let e = best.entry(a.building).or_insert(a);
+            if a.points > e.points {
+                *e = a;
+            }
+        }
+        // Extruded buildings: as mapped, and as aligned.
+        let (mut vv, mut vi) = (Vec::new(), Vec::new());
+        let (mut ov, mut oi, mut av, mut ai) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let grey = [0.78, 0.76, 0.72, 1.0];
         for (i, b) in map.buildings.iter().enumerate() {
+            let aligned = best.get(&i).map(|a| a.apply_footprint(&b.footprint));
+            let placed = aligned.as_ref().unwrap_or(&b.footprint);
             extrude(
-                &b.footprint,
+                placed,
                 b.min_height_m,
                 b.height_m,
                 grey,
@@ -304,6 +336,15 @@ impl OverlayScene {
                     &mut ov,
                     &mut oi,
                 );
+                extrude(
+                    placed,
+                    b.min_height_m,
+                    b.height_m,
+                    grey,
+                    false,
+                    &mut av,
+                    &mut ai,
+                );
             }
         }
         let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| Mesh {
@@ -315,13 +356,23 @@ impl OverlayScene {
             let b = &map.buildings[d];
             highlight_extrusion(b, &b.footprint, style.highlight.colour)
         });
+        let destination_aligned_best = destination.and_then(|d| {
+            let b = &map.buildings[d];
+            Some(highlight_extrusion(
+                b,
+                &best.get(&d)?.apply_footprint(&b.footprint),
+                style.highlight.colour,
+            ))
+        });
         Self {
             style,
             panos: layers,
             destination,
             buildings_virtual: keyed(vv, vi),
             buildings_occluders: keyed(ov, oi),
+            buildings_occluders_aligned: keyed(av, ai),
             destination_mesh,
+            destination_aligned_best,
             contours,
         }
     }
@@ -359,6 +410,9 @@ impl OverlayScene {
                 }
             }
             if let Some(m) = &mut self.destination_mesh {
+                recolour_mesh(m);
+            }
+            if let Some(m) = &mut self.destination_aligned_best {
                 recolour_mesh(m);
             }
         }
@@ -503,9 +557,9 @@ fn sparse_walls(
                 let rows = up / step;
                 let expected = (cols * rows).max(0.0);
                 // Seen this obliquely, the points stand further apart along
-                // the wall than their discs reach (`splat_radius` overlaps
-                // them 1.4 times at normal incidence): from a pose that
-                // faces the wall better, the cloud is striped.
+                // the wall than their squares reach (`splat_half_size`
+                // overlaps them 1.04 times as the panorama saw them): from a
+                // pose that faces the wall better, the cloud is striped.
                 if !(r > max_range_m || (have as f64) < 0.25 * expected || cos < 0.7) {
                     continue;
                 }
@@ -556,7 +610,9 @@ pub struct FrameRequest {
     pub background: Background,
     /// The layers asked for.
     pub layers: Layers,
-    /// Largest distance to a panorama whose cloud is used, metres.
+    /// Largest distance to a panorama whose cloud is used, metres. Zero
+    /// uses no panorama at all: the highlight is the OSM extrusion as
+    /// mapped, not as any panorama aligned it.
     pub pano_radius_m: f64,
     /// The pose's claimed position accuracy, metres.
     pub accuracy_m: Option<f64>,
@@ -604,10 +660,14 @@ pub enum HighlightSource {
     Cloud,
     /// Those, plus the extruded walls the panorama saw too sparsely.
     CloudAndPatch,
+    /// The points, plus the extrusion of the footprint as the panoramas
+    /// aligned it (for the walls the points miss).
+    CloudAndAlignedExtrusion,
     /// The extruded OSM footprint alone (no panorama, or too few points).
     Extrusion,
-    /// The extrusion of the footprint as the panorama's segmentation moved
-    /// it onto the walls (too few points of the destination itself).
+    /// The extrusion of the footprint as a panorama's segmentation moved it
+    /// onto the walls (too few points of the destination itself): the
+    /// pose's panorama, else the one that matched the most of its walls.
     AlignedExtrusion,
 }
 
@@ -800,14 +860,19 @@ pub fn build_frame(
         }
     }
     // Occluders: the cloud near the pose, with the extruded buildings
-    // behind it where it is sparse; the buildings alone without one.
+    // (where the panoramas put them) behind it where it is sparse; the
+    // buildings alone without one; as mapped where no panorama is used.
+    let occluders = if req.pano_radius_m > 0.0 {
+        &scene.buildings_occluders_aligned
+    } else {
+        &scene.buildings_occluders
+    };
     match pano {
         Some(l) => {
             draw.occluder_points.push(l.occluders.clone());
-            draw.occluder_meshes_behind
-                .push(scene.buildings_occluders.clone());
+            draw.occluder_meshes_behind.push(occluders.clone());
         }
-        None => draw.occluder_meshes.push(scene.buildings_occluders.clone()),
+        None => draw.occluder_meshes.push(occluders.clone()),
     }
 
     let turn = g
@@ -1119,17 +1184,33 @@ pub fn build_frame(
                 // surfaces: where it has enough of them, they are the
                 // highlight; else the OSM extrusion, hidden by what stands
                 // in front of it.
+                // Where the building is as the panoramas aligned it: this
+                // pose's panorama, else the one that matched the most of
+                // its walls; none where the request uses no panorama.
+                let aligned = pano.and_then(|l| l.destination_aligned.as_ref()).or(
+                    if req.pano_radius_m > 0.0 {
+                        scene.destination_aligned_best.as_ref()
+                    } else {
+                        None
+                    },
+                );
                 match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
                     Some(l) => {
+                        // Its points, and the walls they miss: the aligned
+                        // extrusion where there is one, else the patch of
+                        // the walls this panorama saw too sparsely.
                         draw.highlight_points.push(l.destination.clone());
                         anchors.highlight_source = Some(HighlightSource::Cloud);
-                        if let Some(patch) = &l.destination_patch {
+                        if let Some(m) = aligned {
+                            draw.highlight_meshes.push(m.clone());
+                            anchors.highlight_source =
+                                Some(HighlightSource::CloudAndAlignedExtrusion);
+                        } else if let Some(patch) = &l.destination_patch {
                             draw.highlight_meshes.push(patch.clone());
                             anchors.highlight_source = Some(HighlightSource::CloudAndPatch);
                         }
                     }
                     None => {
-                        let aligned = pano.and_then(|l| l.destination_aligned.as_ref());
                         draw.highlight_meshes.push(aligned.unwrap_or(mesh).clone());
                         anchors.highlight_source = Some(match aligned {
                             Some(_) => HighlightSource::AlignedExtrusion,

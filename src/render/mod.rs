@@ -353,13 +353,13 @@ pub struct FrameDraw {
     pub clear: [f32; 4],
     /// A background image, stretched to the frame.
     pub background_image: Option<Arc<image::RgbaImage>>,
-    /// Splat radius multiplier.
+    /// Multiplier of the splats' size.
     pub point_scale: f32,
     /// Opaque meshes drawn first, under everything (the virtual view's
     /// ground plane).
     pub colour_under: Vec<Mesh>,
     /// Coloured points that write no depth (the virtual view's ground
-    /// points: their discs must not hide what lies on the ground).
+    /// points: their splats must not hide what lies on the ground).
     pub flat_points: Vec<PointSet>,
     /// Opaque, coloured points (the virtual view's cloud).
     pub colour_points: Vec<PointSet>,

@@ -1,5 +1,5 @@
 //! The point-splat pipeline (`shaders/points.wgsl`): clouds as
-//! screen-facing discs sized by their footprint and depth.
+//! screen-facing squares sized by their footprint and depth.
 
 use super::FrameResources;
 
@@ -9,8 +9,9 @@ use super::FrameResources;
 pub struct PointInstance {
     /// Position, ENU metres.
     pub pos: [f32; 3],
-    /// Radius of the disc the point stands for, metres.
-    pub radius_m: f32,
+    /// Half the side of the screen-facing square the point stands for,
+    /// metres.
+    pub half_size_m: f32,
     /// Colour, straight RGBA.
     pub colour: [u8; 4],
 }
@@ -25,7 +26,7 @@ pub enum PointMode {
     /// Depth only (occluders).
     DepthOnly,
     /// Opaque colour, depth tested, not written: points on the ground,
-    /// whose screen-facing discs must not hide what lies on the ground.
+    /// whose screen-facing squares must not hide what lies on the ground.
     Flat,
     /// Blended colour where the depth equals what is there (a highlight
     /// after its own depth pass).

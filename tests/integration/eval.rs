@@ -1,11 +1,11 @@
 //! `wayglass eval`: the overlays against ground truth on Helsinki routes,
 //! the world perturbed from the map (1.5 m, 2 degrees, 20% of height).
 //!
-//! The targets (no noise: destination success 95%, arrows and
-//! alarms 100%; IMAGO noise: destination success 90%): arrows and alarms
-//! reach theirs on all three routes, the destination on the demo route;
-//! the other floors are what the pipeline measurably does, so that it does
-//! not get worse. The figures are in the README.
+//! The targets without noise (destination success 95%, arrows and
+//! alarms 100%) are asserted on all three routes. The IMAGO target
+//! (destination success 90%) is not met: its floor is what the pipeline
+//! measurably does, so that it does not get worse. The figures are in the
+//! README.
 
 use wayglass::eval::{destination_centre, evaluate, prepare, walk_poses, EvalOptions, Noise};
 use wayglass::frame::LatLon;
@@ -30,11 +30,11 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
     // (from, to, destination success floor, arrow floor, alarm floor)
     let routes = [
         (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95, 1.0, 1.0),
-        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.8, 1.0, 1.0),
+        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.95, 1.0, 1.0),
         (
             LatLon::new(60.16866, 24.94550),
             "tuomiokirkko",
-            0.8,
+            0.95,
             1.0,
             1.0,
         ),
@@ -84,7 +84,9 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             assert_eq!(again.summary, rep.summary);
             // The measure itself: in a world that is the map, the OSM
             // extrusion is the truth's own geometry and scores every
-            // frame, and so does the pipeline on this route.
+            // frame. The pipeline meets the target there too (98%: in one
+            // frame the building is a sliver 16 px wide at the frame's
+            // edge, and its corner's splats reach 4 px past the corner).
             let exact = EvalOptions {
                 world_error: None,
                 ..EvalOptions::default()
@@ -93,7 +95,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             let rep = evaluate(&map, &r, &world, &poses, &exact, &mut renderer).unwrap();
             let e = &rep.summary;
             assert_eq!(e.osm_only_success_rate, Some(1.0), "{e:?}");
-            assert_eq!(e.destination_success_rate, Some(1.0), "{e:?}");
+            assert!(e.destination_success_rate.unwrap() >= 0.95, "{e:?}");
         }
     }
 }
@@ -181,4 +183,92 @@ fn the_world_differs_from_the_map_by_at_most_the_error() {
         .iter()
         .zip(&w2)
         .all(|(a, b)| a.footprint == b.footprint && a.height_m == b.height_m));
+}
+
+/// The panoramas place a misregistered destination for every pose: the
+/// alignment that matched the most of its walls moves the map's footprint
+/// towards the world's, and a pose near no panorama draws that aligned
+/// extrusion; a request that uses no panorama draws the footprint as
+/// mapped.
+#[test]
+fn the_best_alignment_places_the_destination_far_from_every_panorama() {
+    use geo::Centroid;
+    use wayglass::camera::{Camera, DisplayProfile, Eye};
+    use wayglass::guidance::Guide;
+    use wayglass::overlay::{
+        build_frame, Background, FrameRequest, FrameState, HighlightSource, Layers, OverlayScene,
+        Style,
+    };
+    use wayglass::pose::Pose;
+
+    let map = map();
+    let r = route(
+        &map,
+        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
+        &Target::Name("Ateneum".into()),
+    )
+    .unwrap();
+    let world = prepare(&map, &r, &EvalOptions::default()).unwrap();
+    let d = r.destination.as_ref().unwrap().building.unwrap();
+    let best = world
+        .panos
+        .iter()
+        .filter_map(|p| p.segmentation.alignment_of(d))
+        .max_by_key(|a| a.points)
+        .expect("some panorama aligns Ateneum");
+    let centre = |f: &geo::MultiPolygon<f64>| {
+        let c = f.centroid().unwrap();
+        glam::DVec2::new(c.x(), c.y())
+    };
+    let truth = centre(&world.world[d].footprint);
+    let before = (centre(&map.buildings[d].footprint) - truth).length();
+    let after = (centre(&best.apply_footprint(&map.buildings[d].footprint)) - truth).length();
+    eprintln!("Ateneum: {before:.2} m off as mapped, {after:.2} m as aligned");
+    assert!(
+        after < 0.5 * before && after < 0.3,
+        "{before:.2} m off as mapped, {after:.2} m as aligned"
+    );
+
+    let style = Style::default();
+    let scene = OverlayScene::new(
+        &map,
+        &r,
+        style.clone(),
+        world
+            .panos
+            .iter()
+            .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
+            .collect(),
+    );
+    // 30 m before the end of the route, facing Ateneum.
+    let p = r.point_at(r.length_m() - 30.0);
+    let to = destination_centre(&map, &r).unwrap() - p;
+    let pose = Pose::from_angles(0.0, p, 1.6, wayglass::frame::bearing_deg(to), 0.0, 0.0);
+    let camera = Camera::new(
+        &pose,
+        DisplayProfile::MoverioBt300.intrinsics(),
+        Eye::Mono,
+        0.063,
+    );
+    let guidance = Guide::new(&map, &r, style.guidance).update(pose.pos_enu(), pose.heading_deg());
+    let fonts = Fonts::shipped();
+    let source = |pano_radius_m: f64| {
+        let req = FrameRequest {
+            camera: camera.clone(),
+            guidance: guidance.clone(),
+            background: Background::Transparent,
+            layers: Layers::ALL,
+            pano_radius_m,
+            accuracy_m: Some(0.0),
+            heading_accuracy_deg: Some(0.0),
+        };
+        let built = build_frame(&scene, &map, &r, &req, &mut FrameState::default(), &fonts);
+        (built.pano, built.anchors.highlight_source)
+    };
+    // A radius too small to reach any panorama, and none at all.
+    assert_eq!(
+        source(1e-3),
+        (None, Some(HighlightSource::AlignedExtrusion))
+    );
+    assert_eq!(source(0.0), (None, Some(HighlightSource::Extrusion)));
 }

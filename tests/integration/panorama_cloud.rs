@@ -88,6 +88,43 @@ fn a_wall_due_north_lands_due_north_through_both_depth_files() {
     }
 }
 
+/// One point per depth cell, along the ray through the cell's centre (the
+/// ray the plane map was made for): every point is on the building or the
+/// ground. A ray a quarter cell off met the plane of a cell that a wall's
+/// edge crosses beyond the edge, in the air.
+#[test]
+fn each_point_lies_on_its_depth_cells_centre_ray_and_on_a_surface() {
+    let map = wall_north();
+    let scene = SynthScene::from_map(&map);
+    let dir = tempfile::tempdir().unwrap();
+    let heading = 233.0;
+    let synth = scene.render(&map.frame, DVec2::ZERO, heading, &small());
+    write_synth_folder(dir.path(), &synth, &scene, &map.frame).unwrap();
+    let (cloud, loaded) = cloud_of(dir.path(), DepthChoice::Gsv, &map);
+    let centre = wayglass::cloud::camera_centre(&loaded.panorama, &map.frame);
+    let (dw, dh) = (512.0, 256.0);
+    assert!(cloud.len() > 10_000, "{}", cloud.len());
+    for p in &cloud.positions {
+        let d = glam::DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre;
+        let az = d.x.atan2(d.y).to_degrees();
+        let el = (d.z / d.length()).asin().to_degrees();
+        let u = (((az - heading) / 360.0 + 0.5).rem_euclid(1.0)) * dw;
+        let v = (90.0 - el) / 180.0 * dh;
+        for (what, c) in [("column", u), ("row", v)] {
+            let off = c - c.floor() - 0.5;
+            assert!(
+                off.abs() < 1e-3,
+                "{p:?}: {what} {c:.4} is not a cell centre"
+            );
+        }
+        let on_ground = p[2].abs() < 0.05;
+        let on_building = (-10.05..=10.05).contains(&p[0])
+            && (29.95..=45.05).contains(&p[1])
+            && (-0.01..=15.01).contains(&p[2]);
+        assert!(on_ground || on_building, "{p:?} is in the air");
+    }
+}
+
 #[test]
 fn gsv_and_png_depths_agree_and_truth_names_the_building() {
     let map = wall_north();

@@ -141,7 +141,7 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
         .flat_map(|i| {
             (0..40).map(move |j| PointInstance {
                 pos: [0.2 + i as f32 * 0.05, 9.0, 0.6 + j as f32 * 0.05],
-                radius_m: 0.05,
+                half_size_m: 0.05,
                 colour: [0; 4],
             })
         })
@@ -155,6 +155,38 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
     assert_eq!(c[3], 128, "{c:?}: one layer of 50% alpha");
     assert_eq!(&c[..3], &[255, 0, 255]);
     assert_eq!(px(&img, 220, 150)[3], 0, "hidden by the cloud in front");
+}
+
+/// A splat is a screen-facing square of side 2 h f / d pixels (half-size
+/// h metres at depth d): here h = 0.1 m at 10 m with f = 300 gives 6 px,
+/// centred where the point projects (200, 150).
+#[test]
+fn a_splat_is_a_square_of_its_size() {
+    let mut r = renderer();
+    let mut d = FrameDraw::new(camera());
+    d.colour_points.push(PointSet {
+        key: 7,
+        points: Arc::new(vec![PointInstance {
+            pos: [0.0, 10.0, 1.6],
+            half_size_m: 0.1,
+            colour: [0, 255, 0, 255],
+        }]),
+    });
+    let img = r.render(&d).unwrap();
+    let lit: Vec<(u32, u32)> = img
+        .enumerate_pixels()
+        .filter(|(_, _, p)| p[3] > 0)
+        .map(|(x, y, _)| (x, y))
+        .collect();
+    // Pixel centres inside [197, 203) x [147, 153): 6 x 6, corners included.
+    assert_eq!(lit.len(), 36, "{lit:?}");
+    for &(x, y) in &lit {
+        assert!(
+            (197..203).contains(&x) && (147..153).contains(&y),
+            "({x}, {y})"
+        );
+    }
+    assert_eq!(px(&img, 197, 147), [0, 255, 0, 255], "a square's corner");
 }
 
 #[test]
