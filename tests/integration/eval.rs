@@ -254,7 +254,7 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
     let fonts = Fonts::shipped();
     let source = |pano_radius_m: f64| {
         let req = FrameRequest {
-            camera: camera.clone(),
+            camera,
             guidance: guidance.clone(),
             background: Background::Transparent,
             layers: Layers::ALL,
