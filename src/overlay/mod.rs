@@ -202,6 +202,10 @@ impl OverlayScene {
         let destination = route.destination.as_ref().and_then(|d| d.building);
         let mut layers = Vec::with_capacity(panos.len());
         let mut contours = std::collections::HashMap::new();
+        // Per building: its top as the panorama with the most of its
+        // points saw it, and that number of points.
+        let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
+            std::collections::HashMap::new();
         for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
@@ -225,6 +229,8 @@ impl OverlayScene {
             let mut ground = Vec::new();
             let mut occ = Vec::new();
             let mut dest = Vec::new();
+            let mut by_building: std::collections::HashMap<usize, Vec<[f32; 3]>> =
+                std::collections::HashMap::new();
             for i in 0..c.len() {
                 let p = c.positions[i];
                 if !p.iter().all(|v| v.is_finite()) {
@@ -243,6 +249,12 @@ impl OverlayScene {
                 } else {
                     all.push(inst);
                 }
+                if label == Label::Building && c.instances[i] >= 0 {
+                    by_building
+                        .entry(c.instances[i] as usize)
+                        .or_default()
+                        .push(p);
+                }
                 let is_dest = label == Label::Building
                     && destination.is_some_and(|d| c.instances[i] == d as i32);
                 if is_dest {
@@ -259,6 +271,7 @@ impl OverlayScene {
                 key: new_key(),
                 points: Arc::new(v),
             };
+            let seen = seen::RangeGrid::new(&c.positions, centre, samples);
             let destination_patch = destination.and_then(|d| {
                 sparse_walls(
                     map,
@@ -267,7 +280,7 @@ impl OverlayScene {
                         centre,
                         samples,
                         points: &dest,
-                        seen: &seen::RangeGrid::new(&c.positions, centre, samples),
+                        seen: &seen,
                         alignment: seg.alignment_of(d),
                     },
                     style.highlight.colour,
@@ -278,11 +291,25 @@ impl OverlayScene {
                     indices: Arc::new(i),
                 })
             });
+            // Each building's top as this panorama saw it, with how many
+            // of its points it had.
+            for (bi, pts) in &by_building {
+                let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre);
+                let e = tops.entry(*bi).or_insert((0, None));
+                if pts.len() > e.0 {
+                    *e = (pts.len(), top);
+                }
+            }
+            let destination_top_m = destination.and_then(|d| {
+                by_building
+                    .get(&d)
+                    .and_then(|pts| seen_top_m(&map.buildings[d], pts, &seen, centre))
+            });
             let destination_aligned = destination.and_then(|d| {
                 let a = seg.alignment_of(d)?;
-                let b = &map.buildings[d];
+                let b = as_seen(&map.buildings[d], destination_top_m);
                 Some(highlight_extrusion(
-                    b,
+                    &b,
                     &a.apply_footprint(&b.footprint),
                     style.highlight.colour,
                 ))
@@ -317,15 +344,9 @@ impl OverlayScene {
         for (i, b) in map.buildings.iter().enumerate() {
             let aligned = best.get(&i).map(|a| a.apply_footprint(&b.footprint));
             let placed = aligned.as_ref().unwrap_or(&b.footprint);
-            extrude(
-                placed,
-                b.min_height_m,
-                b.height_m,
-                grey,
-                true,
-                &mut vv,
-                &mut vi,
-            );
+            // Its top as the panorama with the most of its points saw it.
+            let top = tops.get(&i).and_then(|t| t.1).unwrap_or(b.height_m);
+            extrude(placed, b.min_height_m, top, grey, true, &mut vv, &mut vi);
             if Some(i) != destination {
                 extrude(
                     &b.footprint,
@@ -336,15 +357,7 @@ impl OverlayScene {
                     &mut ov,
                     &mut oi,
                 );
-                extrude(
-                    placed,
-                    b.min_height_m,
-                    b.height_m,
-                    grey,
-                    false,
-                    &mut av,
-                    &mut ai,
-                );
+                extrude(placed, b.min_height_m, top, grey, false, &mut av, &mut ai);
             }
         }
         let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| Mesh {
@@ -357,9 +370,9 @@ impl OverlayScene {
             highlight_extrusion(b, &b.footprint, style.highlight.colour)
         });
         let destination_aligned_best = destination.and_then(|d| {
-            let b = &map.buildings[d];
+            let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
             Some(highlight_extrusion(
-                b,
+                &b,
                 &best.get(&d)?.apply_footprint(&b.footprint),
                 style.highlight.colour,
             ))
@@ -453,6 +466,63 @@ fn highlight_extrusion(
         vertices: Arc::new(v),
         indices: Arc::new(i),
     }
+}
+
+/// The top of building `b` (ENU z, metres) as a panorama at `centre` saw
+/// it through the building's `points`: their top where it stands above the
+/// mapped height (the points are the wall), or below it where the
+/// panorama saw past the mapped wall above most of the topmost points (sky,
+/// or something further); `None` where the points say nothing else than
+/// the map (too few, or the top hidden behind something nearer).
+fn seen_top_m(
+    b: &crate::map::Building,
+    points: &[[f32; 3]],
+    seen: &seen::RangeGrid,
+    centre: DVec3,
+) -> Option<f64> {
+    if points.len() < MIN_DESTINATION_POINTS {
+        return None;
+    }
+    let mut z: Vec<f32> = points.iter().map(|p| p[2]).collect();
+    z.sort_by(f32::total_cmp);
+    // The top but for one point in 200 (stray labels).
+    let top = z[z.len() - 1 - z.len() / 200] as f64;
+    if top > b.height_m + TOP_MARGIN_M {
+        return Some(top);
+    }
+    if top >= b.height_m - TOP_MARGIN_M || top <= b.min_height_m {
+        return None;
+    }
+    // Halfway between the points' top and the mapped one, above each of
+    // the topmost points, within the cloud's range.
+    let probe_z = 0.5 * (top + b.height_m);
+    let mut looked = 0;
+    let mut through = 0;
+    for p in points.iter().filter(|p| p[2] as f64 > top - 1.0) {
+        let q = DVec3::new(p[0] as f64, p[1] as f64, probe_z);
+        if (q - centre).length() > 0.9 * PATCH_MAX_RANGE_M {
+            continue;
+        }
+        looked += 1;
+        through += matches!(
+            seen.sight(q, PATCH_SIGHT_MARGIN_M),
+            seen::Sight::Through | seen::Sight::Nothing
+        ) as usize;
+    }
+    (looked >= 5 && 2 * through > looked).then_some(top)
+}
+
+/// How far the points' top must be from the mapped height to replace it,
+/// metres.
+const TOP_MARGIN_M: f64 = 0.5;
+
+/// Building `b` with its top as seen, if a panorama saw one.
+fn as_seen(b: &crate::map::Building, top_m: Option<f64>) -> crate::map::Building {
+    let mut b = b.clone();
+    if let Some(t) = top_m {
+        b.height_m = t;
+    }
+    b
 }
 
 /// Longest piece of wall [`sparse_walls`] judges on its own, metres.
@@ -1371,5 +1441,73 @@ pub fn build_frame(
         instruction: instruction_text,
         weak_position: weak,
         anchors,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A building 10 m wide whose south wall stands 20 m north of a
+    /// panorama at 2.5 m, mapped 20 m tall.
+    fn building() -> crate::map::Building {
+        let ring = geo::LineString::from(vec![
+            (-5.0, 20.0),
+            (5.0, 20.0),
+            (5.0, 30.0),
+            (-5.0, 30.0),
+            (-5.0, 20.0),
+        ]);
+        crate::map::Building {
+            osm_id: crate::map::OsmId::Way(1),
+            name: None,
+            names: Default::default(),
+            kind: "yes".into(),
+            height_m: 20.0,
+            height_source: crate::map::HeightSource::Height,
+            min_height_m: 0.0,
+            footprint: geo::MultiPolygon(vec![geo::Polygon::new(ring, vec![])]),
+            entrances_enu: Vec::new(),
+        }
+    }
+
+    /// Points on a wall at `y` over `x` and `z`, 0.2 m apart.
+    fn wall(y: f32, x: (f32, f32), z: (f32, f32)) -> Vec<[f32; 3]> {
+        let steps = |(a, b): (f32, f32)| {
+            (0..=((b - a) / 0.2).round() as i32).map(move |i| a + 0.2 * i as f32)
+        };
+        steps(x)
+            .flat_map(|px| steps(z).map(move |pz| [px, y, pz]))
+            .collect()
+    }
+
+    fn top(points: &[[f32; 3]], others: &[[f32; 3]]) -> Option<f64> {
+        let centre = DVec3::new(0.0, 0.0, 2.5);
+        let all: Vec<[f32; 3]> = points.iter().chain(others).copied().collect();
+        // Cells of 1.4 degrees: the walls' points fill every one.
+        let seen = seen::RangeGrid::new(&all, centre, 256.0);
+        seen_top_m(&building(), points, &seen, centre)
+    }
+
+    #[test]
+    fn a_top_seen_against_the_sky_replaces_the_mapped_height() {
+        // Shorter than mapped, with nothing above: 15 m.
+        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &[]).unwrap();
+        assert!((t - 15.0).abs() < 0.25, "{t}");
+        // Taller than mapped: the wall's points are the wall.
+        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 24.0)), &[]).unwrap();
+        assert!((t - 24.0).abs() < 0.25, "{t}");
+        // Within half a metre of the map: as mapped.
+        assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]), None);
+    }
+
+    #[test]
+    fn a_top_hidden_behind_something_nearer_says_nothing() {
+        // A wall 10 m out hides the view above 15 m at 20 m (rays to
+        // 17.5 m up the wall pass it at 10 m).
+        let screen = wall(10.0, (-4.0, 4.0), (8.0, 12.0));
+        assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &screen), None);
+        // Too few points say nothing either.
+        assert_eq!(top(&wall(20.0, (-1.0, 1.0), (0.0, 1.0)), &[]), None);
     }
 }
