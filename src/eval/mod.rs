@@ -255,6 +255,10 @@ pub struct FrameRow {
     pub frame: usize,
     /// Time.
     pub t: f64,
+    /// Where the true pose stands (ENU metres, x east, y north).
+    pub true_pos_enu: [f64; 2],
+    /// Which way the true pose looks, degrees clockwise from north.
+    pub true_heading_deg: f64,
     /// Guidance state from the true pose.
     pub true_state: String,
     /// Guidance state from the reported pose.
@@ -548,6 +552,8 @@ pub fn evaluate(
         let mut row = FrameRow {
             frame: fi,
             t: tp.t,
+            true_pos_enu: [tp.pos_enu.x, tp.pos_enu.y],
+            true_heading_deg: tp.heading_deg(),
             true_state: tg.state.name().into(),
             state: g.state.name().into(),
             pano: built.pano,

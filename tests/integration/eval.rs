@@ -60,6 +60,12 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
         assert!(s.arrow_correct_rate.unwrap() >= arrow_floor, "{to}: {s:?}");
         assert!(s.alarm_correct_rate.unwrap() >= alarm_floor, "{to}: {s:?}");
         assert_eq!(s.arrows_on_straight, 0, "{to}");
+        // Each row says where its true pose stood and looked.
+        for row in &rep.frames {
+            let (p, _) = &poses[row.frame];
+            assert_eq!(row.true_pos_enu, [p.pos_enu.x, p.pos_enu.y]);
+            assert_eq!(row.true_heading_deg, p.heading_deg());
+        }
         // What the point cloud buys over the OSM extrusion, on the demo
         // route: the cloud's highlight is at least as good.
         if to == "Ateneum" {
