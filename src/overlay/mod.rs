@@ -157,9 +157,9 @@ pub struct OverlayScene {
     destination_mesh: Option<Mesh>,
     /// The destination extruded from its footprint as aligned by the
     /// panorama that matched the most of its wall points, over all
-    /// panoramas: where the pose's
-    /// own panorama saw too little of it (far off, or from the side), the
-    /// building is still where the best view of it put it.
+    /// panoramas: where the pose's own panorama saw too little of it (far
+    /// off, or from the side), the building is still where the best view of
+    /// it put it.
     destination_aligned_best: Option<Mesh>,
     /// The outline of each intersection's segmented points, per panorama:
     /// `(panorama, intersection) -> ring (ENU xy)`.
@@ -206,6 +206,15 @@ impl OverlayScene {
         // points saw it, and that number of points.
         let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
             std::collections::HashMap::new();
+        // A building whose footprint overlaps another's (a part, a complex
+        // with buildings mapped inside) may carry the other's points: its
+        // top is only lowered, never raised, by what the points show.
+        let groups = crate::map::buildings::overlap_groups(&map.buildings);
+        let mut group_size = vec![0usize; groups.len()];
+        for &g in &groups {
+            group_size[g] += 1;
+        }
+        let alone = |b: usize| group_size[groups[b]] == 1;
         for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
@@ -294,7 +303,7 @@ impl OverlayScene {
             // Each building's top as this panorama saw it, with how many
             // of its points it had.
             for (bi, pts) in &by_building {
-                let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre);
+                let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre, alone(*bi));
                 let e = tops.entry(*bi).or_insert((0, None));
                 if pts.len() > e.0 {
                     *e = (pts.len(), top);
@@ -303,7 +312,7 @@ impl OverlayScene {
             let destination_top_m = destination.and_then(|d| {
                 by_building
                     .get(&d)
-                    .and_then(|pts| seen_top_m(&map.buildings[d], pts, &seen, centre))
+                    .and_then(|pts| seen_top_m(&map.buildings[d], pts, &seen, centre, alone(d)))
             });
             let destination_aligned = destination.and_then(|d| {
                 let a = seg.alignment_of(d)?;
@@ -470,7 +479,8 @@ fn highlight_extrusion(
 
 /// The top of building `b` (ENU z, metres) as a panorama at `centre` saw
 /// it through the building's `points`: their top where it stands above the
-/// mapped height (the points are the wall), or below it where the
+/// mapped height (the points are the wall; only if `may_rise`), or below it
+/// where the
 /// panorama saw past the mapped wall above most of the topmost points (sky,
 /// or something further); `None` where the points say nothing else than
 /// the map (too few, or the top hidden behind something nearer).
@@ -479,6 +489,7 @@ fn seen_top_m(
     points: &[[f32; 3]],
     seen: &seen::RangeGrid,
     centre: DVec3,
+    may_rise: bool,
 ) -> Option<f64> {
     if points.len() < MIN_DESTINATION_POINTS {
         return None;
@@ -488,7 +499,7 @@ fn seen_top_m(
     // The top but for one point in 200 (stray labels).
     let top = z[z.len() - 1 - z.len() / 200] as f64;
     if top > b.height_m + TOP_MARGIN_M {
-        return Some(top);
+        return may_rise.then_some(top);
     }
     if top >= b.height_m - TOP_MARGIN_M || top <= b.min_height_m {
         return None;
@@ -1486,7 +1497,7 @@ mod tests {
         let all: Vec<[f32; 3]> = points.iter().chain(others).copied().collect();
         // Cells of 1.4 degrees: the walls' points fill every one.
         let seen = seen::RangeGrid::new(&all, centre, 256.0);
-        seen_top_m(&building(), points, &seen, centre)
+        seen_top_m(&building(), points, &seen, centre, true)
     }
 
     #[test]
@@ -1497,6 +1508,11 @@ mod tests {
         // Taller than mapped: the wall's points are the wall.
         let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 24.0)), &[]).unwrap();
         assert!((t - 24.0).abs() < 0.25, "{t}");
+        // Not where the building overlaps another, whose points these may be.
+        let points = wall(20.0, (-5.0, 5.0), (0.0, 24.0));
+        let centre = DVec3::new(0.0, 0.0, 2.5);
+        let seen = seen::RangeGrid::new(&points, centre, 256.0);
+        assert_eq!(seen_top_m(&building(), &points, &seen, centre, false), None);
         // Within half a metre of the map: as mapped.
         assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]), None);
     }
