@@ -126,7 +126,8 @@ pub struct PanoLayer {
     pub destination: PointSet,
     /// The destination's walls this panorama saw too sparsely (out of
     /// range, or few points for their size), extruded: they complete the
-    /// highlight where the cloud has holes.
+    /// highlight where the cloud has holes. Only where no panorama aligned
+    /// the destination: else its aligned extrusion completes it.
     pub destination_patch: Option<Mesh>,
     /// The destination's extrusion from its footprint as this panorama's
     /// segmentation moved it onto the walls (when it did): the highlight
@@ -215,6 +216,18 @@ impl OverlayScene {
             group_size[g] += 1;
         }
         let alone = |b: usize| group_size[groups[b]] == 1;
+        // Where the panoramas put each building: the alignment that
+        // matched the most wall points, over all panoramas. A building's
+        // misregistration is the map's, not one view's, so the best view of
+        // it places it for every pose.
+        let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
+            std::collections::HashMap::new();
+        for a in panos.iter().flat_map(|p| p.1.alignments.iter()) {
+            let e = best.entry(a.building).or_insert(*a);
+            if a.points > e.points {
+                *e = *a;
+            }
+        }
         for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
@@ -281,7 +294,10 @@ impl OverlayScene {
                 points: Arc::new(v),
             };
             let seen = seen::RangeGrid::new(&c.positions, centre, samples);
-            let destination_patch = destination.and_then(|d| {
+            // The patch is the fallback where no panorama aligned the
+            // destination (`build_frame` draws the aligned extrusion
+            // whenever one did).
+            let destination_patch = destination.filter(|d| !best.contains_key(d)).and_then(|d| {
                 sparse_walls(
                     map,
                     d,
@@ -302,18 +318,17 @@ impl OverlayScene {
             });
             // Each building's top as this panorama saw it, with how many
             // of its points it had.
+            let mut destination_top_m = None;
             for (bi, pts) in &by_building {
                 let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre, alone(*bi));
+                if Some(*bi) == destination {
+                    destination_top_m = top;
+                }
                 let e = tops.entry(*bi).or_insert((0, None));
                 if pts.len() > e.0 {
                     *e = (pts.len(), top);
                 }
             }
-            let destination_top_m = destination.and_then(|d| {
-                by_building
-                    .get(&d)
-                    .and_then(|pts| seen_top_m(&map.buildings[d], pts, &seen, centre, alone(d)))
-            });
             let destination_aligned = destination.and_then(|d| {
                 let a = seg.alignment_of(d)?;
                 let b = as_seen(&map.buildings[d], destination_top_m);
@@ -333,18 +348,6 @@ impl OverlayScene {
                 destination_patch,
                 destination_aligned,
             });
-        }
-        // Where the panoramas put each building: the alignment that
-        // matched the most wall points, over all panoramas. A building's
-        // misregistration is the map's, not one view's, so the best view of
-        // it places it for every pose.
-        let mut best: std::collections::HashMap<usize, &crate::segment::align::Alignment> =
-            std::collections::HashMap::new();
-        for a in layers.iter().flat_map(|l| l.segmentation.alignments.iter()) {
-            let e = best.entry(a.building).or_insert(a);
-            if a.points > e.points {
-                *e = a;
-            }
         }
         // Extruded buildings: as mapped, and as aligned.
         let (mut vv, mut vi) = (Vec::new(), Vec::new());
@@ -885,6 +888,8 @@ pub fn build_frame(
     let mut anchors = Anchors::default();
     let ground_pos = DVec2::new(cam.centre_enu.x, cam.centre_enu.y);
     let pano_index = scene.pano_near(ground_pos, req.pano_radius_m);
+    // Zero radius: no panorama's data at all, the map as mapped.
+    let use_panoramas = req.pano_radius_m > 0.0;
     let pano = pano_index.map(|i| &scene.panos[i]);
     let ground_z = |p: DVec2| pano.map_or(0.0, |l| l.segmentation.ground.z_at(p.x, p.y));
 
@@ -943,7 +948,7 @@ pub fn build_frame(
     // Occluders: the cloud near the pose, with the extruded buildings
     // (where the panoramas put them) behind it where it is sparse; the
     // buildings alone without one; as mapped where no panorama is used.
-    let occluders = if req.pano_radius_m > 0.0 {
+    let occluders = if use_panoramas {
         &scene.buildings_occluders_aligned
     } else {
         &scene.buildings_occluders
@@ -1268,13 +1273,10 @@ pub fn build_frame(
                 // Where the building is as the panoramas aligned it: this
                 // pose's panorama, else the one that matched the most of
                 // its walls; none where the request uses no panorama.
-                let aligned = pano.and_then(|l| l.destination_aligned.as_ref()).or(
-                    if req.pano_radius_m > 0.0 {
-                        scene.destination_aligned_best.as_ref()
-                    } else {
-                        None
-                    },
-                );
+                let aligned = pano.and_then(|l| l.destination_aligned.as_ref()).or(scene
+                    .destination_aligned_best
+                    .as_ref()
+                    .filter(|_| use_panoramas));
                 match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
                     Some(l) => {
                         // Its points, and the walls they miss: the aligned
