@@ -23,13 +23,21 @@ pub struct World {
     pub panos: Vec<PreparedPano>,
 }
 
+/// The embedded Helsinki sample (`osm_samples/helsinki-center.osm.pbf`).
+pub fn helsinki_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf")
+}
+
+/// The Helsinki sample, loaded with the default options.
+pub fn helsinki() -> Map {
+    Map::load(&helsinki_path(), &MapOptions::default()).unwrap()
+}
+
 /// Built once per test binary.
 pub fn world() -> &'static World {
     static W: OnceLock<World> = OnceLock::new();
     W.get_or_init(|| {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("osm_samples/helsinki-center.osm.pbf");
-        let map = Map::load(&path, &MapOptions::default()).unwrap();
+        let map = helsinki();
         let route = route(
             &map,
             map.frame.to_enu(LatLon::new(60.17100, 24.94210)),

@@ -8,9 +8,7 @@ use wayglass::frame::LatLon;
 use wayglass::map::osm::OsmBuilder;
 use wayglass::map::pbf::{encode_pbf, parse_pbf};
 
-fn sample() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf")
-}
+use crate::common::helsinki_path as sample;
 
 fn wayglass(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))

@@ -5,10 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn sample() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf")
-        .display()
-        .to_string()
+    crate::common::helsinki_path().display().to_string()
 }
 
 fn wayglass(args: &[&str]) -> (i32, String) {

@@ -7,10 +7,7 @@ use std::process::{Command, Stdio};
 const DISPLAY: &str = "custom:320,180,900,900,160,90";
 
 fn sample() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf")
-        .display()
-        .to_string()
+    crate::common::helsinki_path().display().to_string()
 }
 
 fn run(args: &[&str], stdin: Option<&[u8]>, env: &[(&str, &str)]) -> (i32, Vec<u8>, String) {

@@ -1,13 +1,9 @@
 //! `wayglass route` and `wayglass guide` end to end, and their bad input.
 
-use std::path::Path;
 use std::process::{Command, Stdio};
 
 fn sample() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf")
-        .display()
-        .to_string()
+    crate::common::helsinki_path().display().to_string()
 }
 
 fn wayglass(args: &[&str], stdin: Option<&str>) -> (i32, String, String) {

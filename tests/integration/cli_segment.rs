@@ -7,10 +7,7 @@ use wayglass::cloud::{ply, PointCloud};
 use wayglass::frame::LatLon;
 
 fn sample() -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf")
-        .display()
-        .to_string()
+    crate::common::helsinki_path().display().to_string()
 }
 
 fn wayglass(args: &[&str]) -> (i32, String) {

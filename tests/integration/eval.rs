@@ -9,19 +9,11 @@
 
 use wayglass::eval::{destination_centre, evaluate, prepare, walk_poses, EvalOptions, Noise};
 use wayglass::frame::LatLon;
-use wayglass::map::{Map, MapOptions};
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
 
-fn map() -> Map {
-    Map::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("osm_samples/helsinki-center.osm.pbf"),
-        &MapOptions::default(),
-    )
-    .unwrap()
-}
+use crate::common::helsinki as map;
 
 #[test]
 fn three_routes_without_noise_and_one_with_imago_noise() {

@@ -330,11 +330,7 @@ fn multipolygon_buildings_with_holes_and_incomplete_relations() {
     assert!(map.building_by_id(OsmId::Way(1)).is_err());
 }
 
-fn helsinki() -> Map {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf");
-    Map::load(&path, &MapOptions::default()).unwrap()
-}
+use crate::common::helsinki;
 
 /// libosmium (osmium's multipolygon assembler) builds 446 buildings from the
 /// sample, 385 from ways and 61 from relations, 74 named, 512,420 m2 in all.

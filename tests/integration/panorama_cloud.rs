@@ -183,13 +183,7 @@ fn gsv_and_png_depths_agree_and_truth_names_the_building() {
     );
 }
 
-fn helsinki() -> Map {
-    Map::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf"),
-        &MapOptions::default(),
-    )
-    .unwrap()
-}
+use crate::common::helsinki;
 
 /// In Helsinki, every facade point of a Street View-style cloud (512 x 256
 /// planes) lies on the outline of the building the truth names.

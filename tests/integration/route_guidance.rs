@@ -247,14 +247,7 @@ fn off_graph_stretches_are_kept_and_flagged() {
     assert!(r.turns.is_empty());
 }
 
-fn helsinki() -> Map {
-    Map::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("osm_samples/helsinki-center.osm.pbf"),
-        &MapOptions::default(),
-    )
-    .unwrap()
-}
+use crate::common::helsinki;
 
 #[test]
 fn helsinki_routes() {

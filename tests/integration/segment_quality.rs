@@ -12,7 +12,7 @@ use rand_distr::{Distribution, Normal};
 use wayglass::cloud::{cloud_from_panorama, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::map::buildings::overlap_groups;
-use wayglass::map::{Map, MapOptions};
+use wayglass::map::Map;
 use wayglass::panorama::folder::{truth_classes, TruthImage};
 use wayglass::panorama::synth::{SynthOptions, SynthPanorama, SynthScene};
 use wayglass::panorama::{DepthGrid, DepthMap, Panorama};
@@ -31,14 +31,7 @@ fn on_street(map: &Map, at: LatLon) -> DVec2 {
     map.index.nearest_edge(map.frame.to_enu(at)).unwrap().1
 }
 
-fn helsinki() -> Map {
-    Map::load(
-        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("osm_samples/helsinki-center.osm.pbf"),
-        &MapOptions::default(),
-    )
-    .unwrap()
-}
+use crate::common::helsinki;
 
 fn truth_image(synth: &SynthPanorama, scene: &SynthScene) -> TruthImage {
     TruthImage {

@@ -11,7 +11,6 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use glam::DVec2;
 use wayglass::frame::LatLon;
-use wayglass::map::{Map, MapOptions};
 use wayglass::render::AdapterPreference;
 use wayglass::viewer::{ViewerApp, ViewerOptions};
 
@@ -22,9 +21,7 @@ fn app(destination: Option<&str>, synthesize: bool) -> ViewerApp {
     if std::env::var_os("WGPU_BACKEND").is_none() {
         std::env::set_var("WGPU_BACKEND", "gl");
     }
-    let osm = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("osm_samples/helsinki-center.osm.pbf");
-    let map = Arc::new(Map::load(&osm, &MapOptions::default()).unwrap());
+    let map = Arc::new(crate::common::helsinki());
     let mut app = ViewerApp::new(
         map,
         ViewerOptions {
