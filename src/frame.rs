@@ -205,6 +205,21 @@ pub fn dir_from_bearing(bearing_deg: f64) -> DVec2 {
     DVec2::new(s, c)
 }
 
+/// `v` turned clockwise (seen from above) by `deg` degrees: a vector of
+/// bearing `b` gets bearing `b + deg`.
+///
+/// ```
+/// use glam::DVec2;
+/// use wayglass::frame::rotate_cw_deg;
+/// // North turned 90 degrees clockwise is east.
+/// let v = rotate_cw_deg(DVec2::new(0.0, 2.0), 90.0);
+/// assert!((v - DVec2::new(2.0, 0.0)).length() < 1e-12);
+/// ```
+pub fn rotate_cw_deg(v: DVec2, deg: f64) -> DVec2 {
+    let (s, c) = deg.to_radians().sin_cos();
+    DVec2::new(v.x * c + v.y * s, -v.x * s + v.y * c)
+}
+
 /// The signed difference `to - from` of two bearings, in `(-180, 180]`
 /// degrees; positive means `to` is clockwise (to the right) of `from`.
 pub fn bearing_diff_deg(from_deg: f64, to_deg: f64) -> f64 {

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::{
-    destination_centre, evaluate, prepare, table, walk_poses, EvalOptions, Noise, WorldError,
+    destination_centre, evaluate, parse_motion, prepare, table, walk_poses, EvalOptions, Noise,
+    WorldError,
 };
 use wayglass::render::{AdapterPreference, Renderer};
 
@@ -19,6 +20,8 @@ pub struct EvalArgs {
     pub poses: Option<PathBuf>,
     pub walk: bool,
     pub noise: String,
+    pub noise_correlation_s: f64,
+    pub motion: String,
     pub seed: u64,
     pub world_error: String,
     pub display: String,
@@ -29,6 +32,13 @@ pub struct EvalArgs {
 
 pub fn run(a: &EvalArgs) -> Result<()> {
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
+    let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
+    if !(a.noise_correlation_s.is_finite() && (0.0..=3600.0).contains(&a.noise_correlation_s)) {
+        bail!(
+            "--noise-correlation-s {} is out of range 0..=3600 seconds",
+            a.noise_correlation_s
+        );
+    }
     let world_error = match a.world_error.as_str() {
         "none" => None,
         "default" => Some(WorldError::default()),
@@ -90,6 +100,8 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     let options = EvalOptions {
         noise,
+        noise_correlation_s: a.noise_correlation_s,
+        motion,
         seed: a.seed,
         world_error,
         intrinsics: display.intrinsics(),

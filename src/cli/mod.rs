@@ -141,6 +141,12 @@ enum Command {
         /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
         #[arg(long, default_value = "none")]
         noise: String,
+        /// How long the localiser's errors last, seconds: 0 (independent from fix to fix) or a Gauss-Markov time constant.
+        #[arg(long, default_value_t = 0.0)]
+        noise_correlation_s: f64,
+        /// The glasses' own tracking, simulated and fused with the localiser's fixes: none, vio (1% of the distance, 0.05 deg/sqrt(s)) or DEG_PER_SQRT_S,M_PER_SQRT_M.
+        #[arg(long, default_value = "none")]
+        motion: String,
         /// Seed of the noise and of the world.
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -511,6 +517,8 @@ pub fn run() -> i32 {
             poses,
             walk,
             noise,
+            noise_correlation_s,
+            motion,
             seed,
             world_error,
             display,
@@ -523,6 +531,8 @@ pub fn run() -> i32 {
             poses,
             walk,
             noise,
+            noise_correlation_s,
+            motion,
             seed,
             world_error,
             display,

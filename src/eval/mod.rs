@@ -26,13 +26,13 @@ use geo::{Centroid, Rotate, Translate};
 use glam::{DVec2, DVec3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::camera::{Camera, Eye, Intrinsics, Projection};
 use crate::cloud::CloudOptions;
-use crate::frame::{bearing_deg, bearing_diff_deg};
+use crate::frame::{bearing_deg, bearing_diff_deg, rotate_cw_deg};
 use crate::guidance::{GuidanceState, Guide};
 use crate::map::buildings::overlap_groups;
 use crate::map::{Building, Map};
@@ -41,7 +41,7 @@ use crate::overlay::{
 };
 use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
 use crate::pose::smooth::PoseSmoother;
-use crate::pose::Pose;
+use crate::pose::{Odometry, Pose};
 use crate::render::{RenderError, Renderer};
 use crate::route::Route;
 use crate::segment::{SegmentOptions, Segmenter};
@@ -113,11 +113,177 @@ impl std::str::FromStr for Noise {
     }
 }
 
+/// The glasses' own motion tracking, simulated beside the localiser: its
+/// drift, as random walks (the pipeline fuses it with the fixes,
+/// [`crate::pose::fuse`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Motion {
+    /// Yaw drift, degrees per square root of a second.
+    pub heading_drift_deg_per_sqrt_s: f64,
+    /// Position drift, metres per square root of a metre walked.
+    pub position_drift_m_per_sqrt_m: f64,
+}
+
+impl Motion {
+    /// Visual-inertial odometry of a phone or glasses (ARCore, ARKit):
+    /// about 1% of the distance walked (0.1 m per square root of a metre:
+    /// 1 m after 100 m) and 0.05 degrees per square root of a second (0.4
+    /// degrees after a minute).
+    pub const VIO: Motion = Motion {
+        heading_drift_deg_per_sqrt_s: 0.05,
+        position_drift_m_per_sqrt_m: 0.1,
+    };
+}
+
+impl std::str::FromStr for Motion {
+    type Err = String;
+
+    /// `vio` or `DEG_PER_SQRT_S,M_PER_SQRT_M` (`none` is no tracking:
+    /// parse it as `Option<Motion>` with [`parse_motion`]).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let (d, m) = match s {
+            "vio" => (
+                Motion::VIO.heading_drift_deg_per_sqrt_s,
+                Motion::VIO.position_drift_m_per_sqrt_m,
+            ),
+            _ => {
+                let (a, b) = s.split_once(',').ok_or_else(|| {
+                    format!("unknown motion {s:?}: use none, vio or DEG_PER_SQRT_S,M_PER_SQRT_M")
+                })?;
+                let a: f64 = a.trim().parse().map_err(|_| format!("bad drift {a:?}"))?;
+                let b: f64 = b.trim().parse().map_err(|_| format!("bad drift {b:?}"))?;
+                (a, b)
+            }
+        };
+        if !(d.is_finite()
+            && m.is_finite()
+            && (0.0..=10.0).contains(&d)
+            && (0.0..=10.0).contains(&m))
+        {
+            return Err(format!(
+                "motion drift {d} deg/sqrt(s), {m} m/sqrt(m) is out of range 0..=10"
+            ));
+        }
+        Ok(Motion {
+            heading_drift_deg_per_sqrt_s: d,
+            position_drift_m_per_sqrt_m: m,
+        })
+    }
+}
+
+/// `none` (no tracking) or a [`Motion`].
+pub fn parse_motion(s: &str) -> Result<Option<Motion>, String> {
+    if s == "none" {
+        Ok(None)
+    } else {
+        s.parse().map(Some)
+    }
+}
+
+/// The poses the localiser reports, one per true pose: the true pose plus
+/// `options.noise` (seeded; independent from fix to fix, or correlated over
+/// `options.noise_correlation_s`), each claiming the noise's sigma as its
+/// accuracy, and with the simulated tracker's odometry when
+/// `options.motion` asks for it. Without noise, the true poses claiming
+/// zero error.
+pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec<Pose> {
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let n = options.noise;
+    let noisy_on = n.sigma_m > 0.0 || n.sigma_deg > 0.0;
+    let odometry = match &options.motion {
+        Some(m) => simulate_odometry(true_poses, m, options.seed),
+        None => Vec::new(),
+    };
+    let mut last_error: Option<(f64, DVec2, f64)> = None;
+    let mut out = Vec::with_capacity(true_poses.len());
+    for (fi, (tp, _)) in true_poses.iter().enumerate() {
+        let mut reported = if noisy_on {
+            let z = |rng: &mut ChaCha8Rng| -> f64 { rng.sample(StandardNormal) };
+            let mut d = DVec2::new(z(&mut rng), z(&mut rng)) * n.sigma_m;
+            let mut h = z(&mut rng) * n.sigma_deg;
+            // Correlated noise: a first-order Gauss-Markov process of the
+            // same sigma (the last error decays by rho, fresh noise fills
+            // the variance back up).
+            if let (Some((t0, d0, h0)), true) = (last_error, options.noise_correlation_s > 0.0) {
+                let rho = (-(tp.t - t0).max(0.0) / options.noise_correlation_s).exp();
+                let fresh = (1.0 - rho * rho).sqrt();
+                d = d0 * rho + d * fresh;
+                h = h0 * rho + h * fresh;
+            }
+            last_error = Some((tp.t, d, h));
+            let mut p = Pose::from_angles(
+                tp.t,
+                tp.pos_enu() + d,
+                tp.pos_enu.z,
+                tp.heading_deg() + h,
+                tp.pitch_deg(),
+                0.0,
+            );
+            p.accuracy_m = Some(n.sigma_m);
+            p.heading_accuracy_deg = Some(n.sigma_deg);
+            p
+        } else {
+            // A perfect localiser, and it says so.
+            let mut p = *tp;
+            p.accuracy_m = Some(0.0);
+            p.heading_accuracy_deg = Some(0.0);
+            p
+        };
+        reported.odometry = odometry.get(fi).copied();
+        out.push(reported);
+    }
+    out
+}
+
+/// Simulates a tracker: the true poses seen from a frame of its own
+/// (turned and moved by a seeded offset) that drifts as `motion` says.
+fn simulate_odometry(poses: &[(Pose, bool)], motion: &Motion, seed: u64) -> Vec<Odometry> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d0_3e7e_5eed);
+    // World heading minus tracker heading, and where the tracker's origin
+    // lies: unknown to the pipeline.
+    let mut yaw_deg: f64 = rng.random_range(0.0..360.0);
+    let mut pos_m = DVec2::new(
+        rng.random_range(-100.0..100.0),
+        rng.random_range(-100.0..100.0),
+    );
+    let mut out = Vec::with_capacity(poses.len());
+    let mut prev: Option<&Pose> = None;
+    for (p, _) in poses {
+        if let Some(q) = prev {
+            let dt = (p.t - q.t).max(0.0);
+            let step = p.pos_enu() - q.pos_enu();
+            let len = step.length();
+            // The step as the tracker sees it: turned by its current yaw,
+            // with its own error.
+            let sigma = motion.position_drift_m_per_sqrt_m * len.sqrt();
+            let error = DVec2::new(rng.sample(StandardNormal), rng.sample(StandardNormal));
+            pos_m += rotate_cw_deg(step, -yaw_deg) + error * sigma;
+            let e: f64 = rng.sample(StandardNormal);
+            yaw_deg += e * motion.heading_drift_deg_per_sqrt_s * dt.sqrt();
+        } else {
+            pos_m += rotate_cw_deg(p.pos_enu(), -yaw_deg);
+        }
+        prev = Some(p);
+        out.push(Odometry {
+            pos_m,
+            heading_deg: p.heading_deg() - yaw_deg,
+        });
+    }
+    out
+}
+
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
     /// Localiser noise.
     pub noise: Noise,
+    /// How long the localiser's errors last, seconds: 0, independent from
+    /// fix to fix; else a first-order Gauss-Markov process with this time
+    /// constant (same sigma).
+    pub noise_correlation_s: f64,
+    /// The glasses' own tracking, fused with the localiser's fixes; `None`:
+    /// the fixes alone, smoothed.
+    pub motion: Option<Motion>,
     /// Seed of the noise and the world.
     pub seed: u64,
     /// The world's error; `None`: the world is the map.
@@ -139,6 +305,8 @@ impl Default for EvalOptions {
                 sigma_m: 0.0,
                 sigma_deg: 0.0,
             },
+            noise_correlation_s: 0.0,
+            motion: None,
             seed: 1,
             world_error: Some(WorldError::default()),
             intrinsics: crate::camera::DisplayProfile::MoverioBt300.intrinsics(),
@@ -259,6 +427,11 @@ pub struct FrameRow {
     pub true_pos_enu: [f64; 2],
     /// Which way the true pose looks, degrees clockwise from north.
     pub true_heading_deg: f64,
+    /// Where the pose the overlay was drawn from stands: the reported
+    /// pose after smoothing (ENU metres).
+    pub pos_enu: [f64; 2],
+    /// Which way that pose looks, degrees clockwise from north.
+    pub heading_deg: f64,
     /// Guidance state from the true pose.
     pub true_state: String,
     /// Guidance state from the reported pose.
@@ -343,6 +516,10 @@ pub struct Summary {
 pub struct Report {
     /// The noise.
     pub noise: Noise,
+    /// Its time constant, seconds (0: independent from fix to fix).
+    pub noise_correlation_s: f64,
+    /// The glasses' tracking, when simulated and fused.
+    pub motion: Option<Motion>,
     /// The seed.
     pub seed: u64,
     /// The world's error.
@@ -475,12 +652,7 @@ pub fn evaluate(
     let mask_scene = OverlayScene::new(map, route, mask_style, pano_list);
     let fonts = &crate::render::text::Fonts::shipped();
     let dest = route.destination.as_ref().and_then(|d| d.building);
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let pos_n = Normal::new(0.0, options.noise.sigma_m.max(1e-12))
-        .map_err(|e| RenderError::Gpu(e.to_string()))?;
-    let head_n = Normal::new(0.0, options.noise.sigma_deg.max(1e-12))
-        .map_err(|e| RenderError::Gpu(e.to_string()))?;
-    let noisy_on = options.noise.sigma_m > 0.0 || options.noise.sigma_deg > 0.0;
+    let reported_poses = reported_poses(true_poses, options);
     let mut true_guide = Guide::new(map, route, options.style.guidance);
     let mut guide = Guide::new(map, route, options.style.guidance);
     let mut smoother = PoseSmoother::new(options.style.smoothing);
@@ -492,29 +664,8 @@ pub fn evaluate(
     );
     let hyst = options.style.alarm.hysteresis_deg;
     let mut rows = Vec::with_capacity(true_poses.len());
-    for (fi, (tp, measured)) in true_poses.iter().enumerate() {
-        // The pose the localiser reports.
-        let reported = if noisy_on {
-            let d = DVec2::new(pos_n.sample(&mut rng), pos_n.sample(&mut rng));
-            let mut p = Pose::from_angles(
-                tp.t,
-                tp.pos_enu() + d,
-                tp.pos_enu.z,
-                tp.heading_deg() + head_n.sample(&mut rng),
-                tp.pitch_deg(),
-                0.0,
-            );
-            p.accuracy_m = Some(options.noise.sigma_m);
-            p.heading_accuracy_deg = Some(options.noise.sigma_deg);
-            p
-        } else {
-            // A perfect localiser, and it says so.
-            let mut p = *tp;
-            p.accuracy_m = Some(0.0);
-            p.heading_accuracy_deg = Some(0.0);
-            p
-        };
-        let pose = smoother.smooth(&reported);
+    for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
+        let pose = smoother.smooth(reported);
         let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
         let cam = Camera::new(&pose, k, Eye::Mono, 0.063);
         let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
@@ -554,6 +705,8 @@ pub fn evaluate(
             t: tp.t,
             true_pos_enu: [tp.pos_enu.x, tp.pos_enu.y],
             true_heading_deg: tp.heading_deg(),
+            pos_enu: [pose.pos_enu.x, pose.pos_enu.y],
+            heading_deg: pose.heading_deg(),
             true_state: tg.state.name().into(),
             state: g.state.name().into(),
             pano: built.pano,
@@ -771,6 +924,8 @@ pub fn evaluate(
     };
     Ok(Report {
         noise: options.noise,
+        noise_correlation_s: options.noise_correlation_s,
+        motion: options.motion,
         seed: options.seed,
         world_error: options.world_error,
         resolution: [k.width, k.height],
@@ -787,9 +942,14 @@ pub fn table(r: &Report) -> String {
     let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
     let mut out = String::new();
     out.push_str(&format!(
-        "noise {:.1} m / {:.1} deg, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
+        "noise {:.1} m / {:.1} deg (correlated over {} s), tracking {}, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
         r.noise.sigma_m,
         r.noise.sigma_deg,
+        r.noise_correlation_s,
+        r.motion.map_or("none".into(), |m| format!(
+            "{} deg/sqrt(s) / {} m/sqrt(m)",
+            m.heading_drift_deg_per_sqrt_s, m.position_drift_m_per_sqrt_m
+        )),
         r.seed,
         r.world_error.map_or("none".into(), |e| format!(
             "{} m / {} deg / {:.0}%",

@@ -272,6 +272,22 @@ impl Style {
                 "smoothing.heading_jitter_deg",
                 self.smoothing.heading_jitter_deg,
             ),
+            (
+                "smoothing.fusion.unclaimed_accuracy_m",
+                self.smoothing.fusion.unclaimed_accuracy_m,
+            ),
+            (
+                "smoothing.fusion.unclaimed_heading_accuracy_deg",
+                self.smoothing.fusion.unclaimed_heading_accuracy_deg,
+            ),
+            (
+                "smoothing.fusion.gate_sigma",
+                self.smoothing.fusion.gate_sigma,
+            ),
+            (
+                "smoothing.fusion.max_speed_m_per_s",
+                self.smoothing.fusion.max_speed_m_per_s,
+            ),
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -281,6 +297,14 @@ impl Style {
         for (name, v) in [
             ("smoothing.position_beta", self.smoothing.position_beta),
             ("smoothing.heading_beta", self.smoothing.heading_beta),
+            (
+                "smoothing.fusion.heading_drift_deg_per_sqrt_s",
+                self.smoothing.fusion.heading_drift_deg_per_sqrt_s,
+            ),
+            (
+                "smoothing.fusion.position_drift_m_per_sqrt_m",
+                self.smoothing.fusion.position_drift_m_per_sqrt_m,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(StyleError::Range(format!("{name} {v} is negative")));
@@ -318,6 +342,20 @@ mod tests {
         );
         let e = Style::parse("[smoothing]\nheading_beta = -0.5\n").unwrap_err();
         assert!(e.to_string().contains("smoothing.heading_beta"), "{e}");
+        let e =
+            Style::parse("[smoothing.fusion]\nheading_drift_deg_per_sqrt_s = -1\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("heading_drift_deg_per_sqrt_s -1 is negative"),
+            "{e}"
+        );
+        let e = Style::parse("[smoothing.fusion]\ngate_sigma = 0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("gate_sigma 0 is not positive"),
+            "{e}"
+        );
+        let s = Style::parse("[smoothing.fusion]\nposition_drift_m_per_sqrt_m = 0.3\n").unwrap();
+        assert_eq!(s.smoothing.fusion.position_drift_m_per_sqrt_m, 0.3);
         let p = Style::parse("[highlight]\ncolour = [0.0, 1.0, 0.0, 0.5]\n").unwrap();
         assert_eq!(p.highlight.colour, [0.0, 1.0, 0.0, 0.5]);
         assert_eq!(p.arrow, ArrowStyle::default());

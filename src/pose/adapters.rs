@@ -224,6 +224,7 @@ fn finish(
             world_from_camera: q,
             accuracy_m: None,
             heading_accuracy_deg: None,
+            odometry: None,
         })
         .collect())
 }

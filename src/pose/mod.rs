@@ -21,9 +21,11 @@
 //! above the ground, default 1.6: eye height); the orientation as
 //! `heading`, `pitch`, `roll` (degrees; pitch and roll default 0) or as a
 //! quaternion `q_world_from_camera: [w, x, y, z]`; optional `accuracy_m`
-//! and `heading_accuracy_deg`.
+//! and `heading_accuracy_deg`; optional `odometry: {x, y, heading}`, the
+//! glasses' own motion tracking at the same instant (see [`Odometry`]).
 
 pub mod adapters;
+pub mod fuse;
 pub mod smooth;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};
@@ -46,6 +48,27 @@ pub struct Pose {
     pub accuracy_m: Option<f64>,
     /// Claimed heading accuracy (one sigma), degrees.
     pub heading_accuracy_deg: Option<f64>,
+    /// The wearer's own motion tracking at the same instant, when the
+    /// glasses give it.
+    pub odometry: Option<Odometry>,
+}
+
+/// Where the glasses' own motion tracker (visual-inertial odometry, or a
+/// gyro with step counting) puts the camera, in the tracker's frame.
+///
+/// The tracker's frame is level (gravity-aligned) with an origin and a
+/// yaw of its own, unknown to us and drifting slowly: smooth and precise
+/// from one frame to the next, wrong by an offset that grows with time and
+/// distance. Its axes have ENU's handedness: heading `h` (degrees
+/// clockwise from the tracker's `y`) points along `(sin h, cos h)`.
+/// [`fuse`] combines it with the localiser's absolute but noisy fixes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Odometry {
+    /// Horizontal position in the tracker's frame, metres.
+    pub pos_m: DVec2,
+    /// Heading of the viewing direction in the tracker's frame, degrees
+    /// clockwise.
+    pub heading_deg: f64,
 }
 
 /// What is wrong with a pose.
@@ -94,6 +117,7 @@ impl Pose {
             world_from_camera: world_from_camera(heading_deg, pitch_deg, roll_deg),
             accuracy_m: None,
             heading_accuracy_deg: None,
+            odometry: None,
         }
     }
 
@@ -231,12 +255,40 @@ pub fn read_pose_line(line: &str, frame: &LocalFrame) -> Result<Pose, PoseError>
             return Err(bad("heading_accuracy_deg", a, "negative"));
         }
     }
+    let odometry = match v.get("odometry") {
+        None | Some(serde_json::Value::Null) => None,
+        Some(o) if o.is_object() => {
+            let x = num(o, "x")?.ok_or(PoseError::Missing("odometry.x (metres)"))?;
+            let y = num(o, "y")?.ok_or(PoseError::Missing("odometry.y (metres)"))?;
+            let h = num(o, "heading")?.ok_or(PoseError::Missing("odometry.heading (degrees)"))?;
+            for (field, value) in [("odometry.x", x), ("odometry.y", y)] {
+                if value.abs() > 1e7 {
+                    return Err(bad(field, value, "beyond 10000 km"));
+                }
+            }
+            if h.abs() > 1e6 {
+                return Err(bad("odometry.heading", h, "beyond a million degrees"));
+            }
+            Some(Odometry {
+                pos_m: DVec2::new(x, y),
+                heading_deg: h,
+            })
+        }
+        Some(o) => {
+            return Err(PoseError::Bad {
+                field: "odometry",
+                value: o.to_string(),
+                why: "not an object {x, y, heading}",
+            })
+        }
+    };
     Ok(Pose {
         t,
         pos_enu: DVec3::new(ground.x, ground.y, height),
         world_from_camera: rotation,
         accuracy_m,
         heading_accuracy_deg,
+        odometry,
     })
 }
 
@@ -274,6 +326,7 @@ mod tests {
                 world_from_camera: world_from_camera(70.0, pitch, 0.0),
                 accuracy_m: None,
                 heading_accuracy_deg: None,
+                odometry: None,
             };
             assert!(
                 (p.heading_deg() - 70.0).abs() < 1e-6,
@@ -310,6 +363,20 @@ mod tests {
         );
         let p = read_pose_line(&line, &f).unwrap();
         assert!((p.heading_deg() - 90.0).abs() < 1e-9);
+        assert_eq!(p.odometry, None);
+        // The glasses' own tracking beside the fix.
+        let p = read_pose_line(
+            r#"{"t": 0, "e": 1, "n": 2, "heading": 0, "odometry": {"x": -3.5, "y": 4, "heading": 271}}"#,
+            &f,
+        )
+        .unwrap();
+        assert_eq!(
+            p.odometry,
+            Some(Odometry {
+                pos_m: DVec2::new(-3.5, 4.0),
+                heading_deg: 271.0
+            })
+        );
     }
 
     #[test]
@@ -333,5 +400,19 @@ mod tests {
                 .contains("norm")
         );
         assert!(err(r#"{"t": 1e400, "e": 0, "n": 0, "heading": 0}"#).contains("not a JSON pose"));
+        // Broken odometry: not an object, a part missing, not a number,
+        // absurd.
+        let with = |o: &str| {
+            err(&format!(
+                r#"{{"t": 0, "e": 0, "n": 0, "heading": 0, "odometry": {o}}}"#
+            ))
+        };
+        assert!(with("[1, 2, 3]").contains("odometry is [1,2,3]: not an object"));
+        assert!(with(r#"{"x": 1, "y": 2}"#).contains("no odometry.heading"));
+        assert!(with(r#"{"x": 1, "heading": 2}"#).contains("no odometry.y"));
+        assert!(with(r#"{"x": "a", "y": 0, "heading": 2}"#).contains("x is \"a\": not a number"));
+        assert!(with(r#"{"x": 1e9, "y": 0, "heading": 2}"#)
+            .contains("odometry.x is 1000000000: beyond"));
+        assert!(with(r#"{"x": 0, "y": 0, "heading": 1e7}"#).contains("odometry.heading"));
     }
 }

@@ -15,10 +15,15 @@
 //! `*_min_cutoff_hz`: a precise localiser's poses pass through without lag,
 //! a rough one's are smoothed as far as the style allows. Without a
 //! reported accuracy the style's cut-offs apply as they are.
+//!
+//! Poses that carry the glasses' own tracking ([`super::Odometry`]) are
+//! fused with it instead ([`super::fuse`]): the tracker carries the motion
+//! without lag and the fixes only correct its drift.
 
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
+use super::fuse::{Fusion, FusionOptions};
 use super::Pose;
 
 /// The filter's parameters (in the style file, `[smoothing]`).
@@ -43,6 +48,8 @@ pub struct SmoothingOptions {
     /// Heading jitter at rest the smoothing aims for, degrees (used when
     /// poses report `heading_accuracy_deg`).
     pub heading_jitter_deg: f64,
+    /// Fusion with the glasses' tracking, for poses that carry odometry.
+    pub fusion: FusionOptions,
 }
 
 impl Default for SmoothingOptions {
@@ -56,6 +63,7 @@ impl Default for SmoothingOptions {
             derivative_cutoff_hz: 0.5,
             position_jitter_m: 0.1,
             heading_jitter_deg: 0.5,
+            fusion: FusionOptions::default(),
         }
     }
 }
@@ -130,6 +138,7 @@ pub struct PoseSmoother {
     position: OneEuro,
     heading: OneEuro,
     last_t: Option<f64>,
+    fusion: Fusion,
 }
 
 impl PoseSmoother {
@@ -148,6 +157,7 @@ impl PoseSmoother {
                 options.derivative_cutoff_hz,
             ),
             last_t: None,
+            fusion: Fusion::new(options.fusion),
         }
     }
 
@@ -161,6 +171,15 @@ impl PoseSmoother {
         if !self.options.enabled {
             return *pose;
         }
+        if let Some(odometry) = pose.odometry {
+            // The tracker carries the motion; the One Euro filters start
+            // afresh if the odometry stops.
+            let fusion = std::mem::replace(&mut self.fusion, Fusion::new(self.options.fusion));
+            self.reset();
+            self.fusion = fusion;
+            return self.fusion.fuse(pose, odometry);
+        }
+        self.fusion.reset();
         let dt = self.last_t.map_or(0.0, |t| pose.t - t);
         self.last_t = Some(pose.t);
         let o = &self.options;
@@ -264,5 +283,52 @@ mod tests {
         });
         let p = Pose::from_angles(0.0, DVec2::new(3.0, 4.0), 1.6, 10.0, 0.0, 0.0);
         assert_eq!(s.smooth(&p), p);
+    }
+
+    #[test]
+    fn poses_with_odometry_are_fused_and_without_it_smoothed() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let n = Normal::new(0.0, 2.0).unwrap();
+        // Standing, looking at 90 degrees, then a head turn to 150 at 60
+        // degrees a second; fixes of 2 degrees' noise at 10 Hz.
+        let heading = |i: usize| 90.0 + (6.0 * i.saturating_sub(100) as f64).min(60.0);
+        let run = |with_odometry: bool, rng: &mut rand_chacha::ChaCha8Rng| {
+            let mut s = PoseSmoother::new(SmoothingOptions::default());
+            let mut worst_after_turn: f64 = 0.0;
+            for i in 0..130 {
+                let mut p = Pose::from_angles(
+                    i as f64 * 0.1,
+                    DVec2::ZERO,
+                    1.6,
+                    heading(i) + n.sample(rng),
+                    0.0,
+                    0.0,
+                );
+                p.accuracy_m = Some(0.5);
+                p.heading_accuracy_deg = Some(2.0);
+                if with_odometry {
+                    p.odometry = Some(super::super::Odometry {
+                        pos_m: DVec2::new(1.0, 2.0),
+                        heading_deg: heading(i) - 40.0,
+                    });
+                }
+                let o = s.smooth(&p);
+                if i >= 110 {
+                    let e = crate::frame::bearing_diff_deg(heading(i), o.heading_deg()).abs();
+                    worst_after_turn = worst_after_turn.max(e);
+                }
+            }
+            worst_after_turn
+        };
+        // Fused, the turn shows at once and the noise is averaged away
+        // (100 fixes before it: 0.2 degrees; a worst case of 4 sigma).
+        let fused = run(true, &mut rng);
+        assert!(fused < 0.8, "{fused}");
+        // Smoothed from the fixes alone, the One Euro filter lags the turn
+        // and lets noise through: worse by far.
+        let smoothed = run(false, &mut rng);
+        assert!(smoothed > 3.0 * fused, "{smoothed} vs {fused}");
     }
 }

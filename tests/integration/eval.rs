@@ -2,13 +2,19 @@
 //! the world perturbed from the map (1.5 m, 2 degrees, 20% of height).
 //!
 //! The targets without noise (destination success 95%, arrows and
-//! alarms 100%) are asserted on all three routes. The IMAGO target
-//! (destination success 90%) is not met: its floor is what the pipeline
-//! measurably does, so that it does not get worse. The figures are in the
-//! README.
+//! alarms 100%) are asserted on all three routes, and so is the IMAGO
+//! target (90%) with the glasses' tracking fused with the fixes. From the
+//! fixes alone the IMAGO target is not met: that floor is what the
+//! pipeline measurably does, so that it does not get worse. The figures
+//! are in the README.
 
-use wayglass::eval::{destination_centre, evaluate, prepare, walk_poses, EvalOptions, Noise};
+use glam::DVec2;
+use wayglass::eval::{
+    destination_centre, evaluate, parse_motion, prepare, reported_poses, walk_poses, EvalOptions,
+    Motion, Noise,
+};
 use wayglass::frame::LatLon;
+use wayglass::frame::{bearing_diff_deg, rotate_cw_deg};
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
@@ -52,12 +58,30 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
         assert!(s.arrow_correct_rate.unwrap() >= arrow_floor, "{to}: {s:?}");
         assert!(s.alarm_correct_rate.unwrap() >= alarm_floor, "{to}: {s:?}");
         assert_eq!(s.arrows_on_straight, 0, "{to}");
-        // Each row says where its true pose stood and looked.
+        // Each row says where its true pose stood and looked, and, with a
+        // perfect localiser, the pose drawn is the true one.
         for row in &rep.frames {
             let (p, _) = &poses[row.frame];
             assert_eq!(row.true_pos_enu, [p.pos_enu.x, p.pos_enu.y]);
             assert_eq!(row.true_heading_deg, p.heading_deg());
+            assert_eq!(row.pos_enu, row.true_pos_enu);
+            assert!(bearing_diff_deg(row.heading_deg, row.true_heading_deg).abs() < 1e-9);
         }
+        // IMAGO's noise with the glasses' tracking (VIO-class drift) fused
+        // in: the 90%.
+        let fused = EvalOptions {
+            noise: "imago".parse::<Noise>().unwrap(),
+            motion: Some(Motion::VIO),
+            ..EvalOptions::default()
+        };
+        let rep = evaluate(&map, &r, &world, &poses, &fused, &mut renderer).unwrap();
+        let f = &rep.summary;
+        eprintln!("{to} imago + vio: {}", serde_json::to_string(f).unwrap());
+        assert!(f.destination_success_rate.unwrap() >= 0.9, "{to}: {f:?}");
+        assert!(
+            f.arrow_correct_rate.unwrap() >= 0.95 && f.alarm_correct_rate.unwrap() >= 0.95,
+            "{to}: {f:?}"
+        );
         // What the point cloud buys over the OSM extrusion, on the demo
         // route: the cloud's highlight is at least as good.
         if to == "Ateneum" {
@@ -149,6 +173,126 @@ fn noise_presets_and_bad_arguments() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown noise"));
+}
+
+/// Mean, standard deviation and lag-1 autocorrelation.
+fn stats(x: &[f64]) -> (f64, f64, f64) {
+    let n = x.len() as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    let lag1 = x
+        .windows(2)
+        .map(|w| (w[0] - mean) * (w[1] - mean))
+        .sum::<f64>()
+        / (n - 1.0)
+        / var;
+    (mean, var.sqrt(), lag1)
+}
+
+#[test]
+fn the_localiser_noise_and_the_tracker_are_what_they_say() {
+    use wayglass::pose::Pose;
+    // Standing still for 2000 s at 10 Hz, then walking east 100 m.
+    let mut truth: Vec<(Pose, bool)> = (0..20_000)
+        .map(|i| {
+            let p = Pose::from_angles(i as f64 * 0.1, DVec2::new(5.0, 7.0), 1.6, 30.0, 0.0, 0.0);
+            (p, true)
+        })
+        .collect();
+    for i in 1..=715 {
+        let t = 2000.0 + i as f64 * 0.1;
+        let p = DVec2::new(5.0 + 0.14 * i as f64, 7.0);
+        truth.push((Pose::from_angles(t, p, 1.6, 90.0, 0.0, 0.0), true));
+    }
+    let errors = |options: &EvalOptions| {
+        let rep = reported_poses(&truth[..20_000], options);
+        let dx: Vec<f64> = rep.iter().map(|p| p.pos_enu.x - 5.0).collect();
+        let dh: Vec<f64> = rep
+            .iter()
+            .map(|p| bearing_diff_deg(30.0, p.heading_deg()))
+            .collect();
+        assert!(rep.iter().all(|p| p.accuracy_m == Some(0.5)));
+        assert!(rep.iter().all(|p| p.heading_accuracy_deg == Some(2.0)));
+        (stats(&dx), stats(&dh))
+    };
+    // IMAGO's noise, independent from fix to fix: sigma 0.5 m and 2
+    // degrees (20000 samples: within 3%), no correlation.
+    let imago = EvalOptions {
+        noise: "imago".parse().unwrap(),
+        ..EvalOptions::default()
+    };
+    let ((mx, sx, rx), (mh, sh, rh)) = errors(&imago);
+    assert!(
+        mx.abs() < 0.02 && (sx - 0.5).abs() < 0.015 && rx.abs() < 0.03,
+        "{mx} {sx} {rx}"
+    );
+    assert!(
+        mh.abs() < 0.06 && (sh - 2.0).abs() < 0.06 && rh.abs() < 0.03,
+        "{mh} {sh} {rh}"
+    );
+    // Correlated over 10 s: the same sigma (200 time constants: within
+    // 15%), lag-1 correlation exp(-0.1 / 10) = 0.990.
+    let slow = EvalOptions {
+        noise_correlation_s: 10.0,
+        ..imago.clone()
+    };
+    let ((_, sx, rx), (_, sh, rh)) = errors(&slow);
+    assert!(
+        (sx - 0.5).abs() < 0.075 && (rx - 0.990).abs() < 0.005,
+        "{sx} {rx}"
+    );
+    assert!(
+        (sh - 2.0).abs() < 0.3 && (rh - 0.990).abs() < 0.005,
+        "{sh} {rh}"
+    );
+    // No noise: the true poses, claiming zero error, with no odometry.
+    let exact = reported_poses(&truth[..10], &EvalOptions::default());
+    assert!(exact
+        .iter()
+        .zip(&truth)
+        .all(|(r, (t, _))| r.pos_enu == t.pos_enu
+            && r.world_from_camera == t.world_from_camera
+            && r.accuracy_m == Some(0.0)
+            && r.odometry.is_none()));
+    // A tracker without drift is the truth in a frame of its own: one
+    // rigid turn and shift for every pose.
+    let rigid = EvalOptions {
+        motion: Some(parse_motion("0,0").unwrap().unwrap()),
+        ..EvalOptions::default()
+    };
+    let rep = reported_poses(&truth, &rigid);
+    let o0 = rep[0].odometry.unwrap();
+    let yaw = bearing_diff_deg(o0.heading_deg, 30.0);
+    for (r, (t, _)) in rep.iter().zip(&truth) {
+        let o = r.odometry.unwrap();
+        assert!(bearing_diff_deg(o.heading_deg + yaw, t.heading_deg()).abs() < 1e-9);
+        let moved = rotate_cw_deg(o.pos_m - o0.pos_m, yaw);
+        assert!((moved - (t.pos_enu() - truth[0].0.pos_enu())).length() < 1e-9);
+    }
+    // VIO's drift: after 2000 s standing, the yaw has wandered by about
+    // 0.05 * sqrt(2000) = 2.2 degrees (within 5 sigma), the position not
+    // at all; after walking 100 m, the position by about 0.1 * sqrt(100) =
+    // 1 m per axis.
+    let vio = EvalOptions {
+        motion: Some(Motion::VIO),
+        ..EvalOptions::default()
+    };
+    let rep = reported_poses(&truth, &vio);
+    let o = |i: usize| rep[i].odometry.unwrap();
+    let yaw0 = bearing_diff_deg(o(0).heading_deg, 30.0);
+    let wandered = bearing_diff_deg(yaw0, bearing_diff_deg(o(19_999).heading_deg, 30.0));
+    assert!(wandered.abs() < 5.0 * 2.24 && wandered != 0.0, "{wandered}");
+    assert_eq!(o(19_999).pos_m, o(0).pos_m);
+    let yaw_end = bearing_diff_deg(o(19_999).heading_deg, 30.0);
+    let walked = rotate_cw_deg(o(truth.len() - 1).pos_m - o(19_999).pos_m, yaw_end);
+    let err = walked - DVec2::new(0.14 * 715.0, 0.0);
+    assert!(err.length() < 5.0 * 1.42 && err.length() > 1e-3, "{err}");
+    // Bad tracker arguments.
+    assert!(parse_motion("none").unwrap().is_none());
+    assert_eq!(parse_motion("vio").unwrap(), Some(Motion::VIO));
+    assert!(parse_motion("fast").unwrap_err().contains("unknown motion"));
+    assert!(parse_motion("-1,0").unwrap_err().contains("out of range"));
+    assert!(parse_motion("0.1,x").unwrap_err().contains("bad drift"));
 }
 
 #[test]

@@ -1,0 +1,408 @@
+//! Fusing the localiser's fixes with the glasses' own motion tracking.
+//!
+//! Takes poses that carry [`Odometry`] (the glasses' visual-inertial or
+//! inertial tracking, in a frame of its own) beside the localiser's fix,
+//! gives poses in the map's frame: the tracker's motion, turned and placed
+//! by the offset between its frame and the map, which the fixes estimate.
+//!
+//! A localiser's fixes are absolute but noisy from one to the next (IMAGO:
+//! 0.5 m, 2 degrees); a tracker is smooth and precise from one frame to the
+//! next but drifts (visual-inertial odometry: about 1% of the distance
+//! walked, a fraction of a degree a minute). So the offset is what is
+//! filtered, not the pose: two Kalman filters, one on the yaw offset
+//! (world heading minus tracker heading; a random walk of
+//! `heading_drift_deg_per_sqrt_s`) and one on the world position, moved by
+//! the tracker's steps turned into the map's frame (isotropic; a random
+//! walk of `position_drift_m_per_sqrt_m` per metre walked, plus the step's
+//! share of the yaw offset's uncertainty). Head turns and steps then show
+//! at once, with no smoothing lag, while the fixes' noise averages out.
+//!
+//! The filter gives the accuracy it has reached as the pose's
+//! `accuracy_m` and `heading_accuracy_deg`. A fix more than `gate_sigma`
+//! from the prediction is set aside; after `max_rejected` in a row the
+//! filter starts again from the fix (the tracker or the localiser jumped).
+//! A fix that claims no accuracy counts with `unclaimed_accuracy_m` and
+//! `unclaimed_heading_accuracy_deg`; one that claims zero is taken as it
+//! is. Time running backwards, or a tracker step faster than
+//! `max_speed_m_per_s`, restarts the filter.
+
+use glam::{DMat3, DQuat, DVec3};
+use serde::{Deserialize, Serialize};
+
+use super::{Odometry, Pose};
+use crate::frame::{bearing_diff_deg, rotate_cw_deg as rotate_cw};
+
+/// The fusion's parameters (in the style file, `[smoothing.fusion]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FusionOptions {
+    /// How fast the tracker's yaw drifts: the sigma of a random walk,
+    /// degrees per square root of a second.
+    pub heading_drift_deg_per_sqrt_s: f64,
+    /// How fast the tracker's position drifts: the sigma of a random walk,
+    /// metres per square root of a metre walked.
+    pub position_drift_m_per_sqrt_m: f64,
+    /// A fix's position accuracy when it claims none, metres.
+    pub unclaimed_accuracy_m: f64,
+    /// A fix's heading accuracy when it claims none, degrees.
+    pub unclaimed_heading_accuracy_deg: f64,
+    /// A fix further than this many sigmas from the prediction is set
+    /// aside.
+    pub gate_sigma: f64,
+    /// After this many fixes set aside in a row, start again.
+    pub max_rejected: u32,
+    /// A tracker step faster than this restarts the filter, m/s.
+    pub max_speed_m_per_s: f64,
+}
+
+impl Default for FusionOptions {
+    fn default() -> Self {
+        Self {
+            heading_drift_deg_per_sqrt_s: 0.05,
+            position_drift_m_per_sqrt_m: 0.1,
+            unclaimed_accuracy_m: 3.0,
+            unclaimed_heading_accuracy_deg: 5.0,
+            gate_sigma: 4.0,
+            max_rejected: 10,
+            max_speed_m_per_s: 15.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct State {
+    t: f64,
+    odometry: Odometry,
+    /// The estimate: world heading minus tracker heading (degrees), and
+    /// the world position (ENU metres).
+    x: DVec3,
+    /// Its covariance (degrees squared, metres squared).
+    p: DMat3,
+    /// Fixes set aside in a row.
+    rejected: u32,
+}
+
+/// Fuses a stream of poses that carry odometry: an extended Kalman filter
+/// on the yaw offset and the position, whose covariance couples them (a
+/// yaw error turns every step the tracker reports, so a walk's fixes
+/// correct the yaw too).
+#[derive(Debug, Clone)]
+pub struct Fusion {
+    options: FusionOptions,
+    state: Option<State>,
+}
+
+impl Fusion {
+    /// A fusion with these parameters.
+    pub fn new(options: FusionOptions) -> Self {
+        Self {
+            options,
+            state: None,
+        }
+    }
+
+    /// Forgets the history.
+    pub fn reset(&mut self) {
+        self.state = None;
+    }
+
+    /// The fused pose of the next fix of the stream and the tracker's
+    /// odometry at the same instant. Pitch, roll and height are the fix's.
+    pub fn fuse(&mut self, fix: &Pose, odometry: Odometry) -> Pose {
+        let o = self.options;
+        let sigma_m = fix.accuracy_m.unwrap_or(o.unclaimed_accuracy_m).max(0.0);
+        let sigma_deg = fix
+            .heading_accuracy_deg
+            .unwrap_or(o.unclaimed_heading_accuracy_deg)
+            .max(0.0);
+        let (r_m, r_deg) = (sigma_m * sigma_m, sigma_deg * sigma_deg);
+        let fix_yaw = bearing_diff_deg(odometry.heading_deg, fix.heading_deg());
+        let fresh = State {
+            t: fix.t,
+            odometry,
+            x: DVec3::new(fix_yaw, fix.pos_enu().x, fix.pos_enu().y),
+            p: DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m)),
+            rejected: 0,
+        };
+        let state = match self.state {
+            Some(s) => {
+                let dt = fix.t - s.t;
+                let step = odometry.pos_m - s.odometry.pos_m;
+                let too_fast = step.length() > o.max_speed_m_per_s * dt.max(0.1);
+                if dt < 0.0 || too_fast {
+                    fresh
+                } else {
+                    match self.step(s, fix, odometry, dt, r_m, r_deg) {
+                        Some(s) => s,
+                        None => fresh,
+                    }
+                }
+            }
+            None => fresh,
+        };
+        self.state = Some(state);
+        // The pose: the tracker's heading turned by the offset, at the
+        // filtered position.
+        let heading = odometry.heading_deg + state.x.x;
+        let delta = bearing_diff_deg(fix.heading_deg(), heading);
+        let turn = DQuat::from_rotation_z(-delta.to_radians());
+        let mut out = *fix;
+        out.pos_enu.x = state.x.y;
+        out.pos_enu.y = state.x.z;
+        out.world_from_camera = (turn * fix.world_from_camera).normalize();
+        out.accuracy_m = Some(
+            (0.5 * (state.p.y_axis.y + state.p.z_axis.z))
+                .max(0.0)
+                .sqrt(),
+        );
+        out.heading_accuracy_deg = Some(state.p.x_axis.x.max(0.0).sqrt());
+        out
+    }
+
+    /// Predicts `s` forward by the tracker's motion and updates it with the
+    /// fix; `None` when the filter should start again from the fix.
+    fn step(
+        &self,
+        s: State,
+        fix: &Pose,
+        odometry: Odometry,
+        dt: f64,
+        r_m: f64,
+        r_deg: f64,
+    ) -> Option<State> {
+        let o = self.options;
+        // Predict: the yaw offset drifts with time; the position moves by
+        // the tracker's step turned into the map's frame, which a yaw
+        // error turns with it (d step / d yaw: the step turned a further
+        // 90 degrees, per radian).
+        let step = odometry.pos_m - s.odometry.pos_m;
+        let step_enu = rotate_cw(step, s.x.x);
+        let d_step = rotate_cw(step, s.x.x + 90.0) * 1f64.to_radians();
+        let mut x = s.x + DVec3::new(0.0, step_enu.x, step_enu.y);
+        let f = DMat3::from_cols(DVec3::new(1.0, d_step.x, d_step.y), DVec3::Y, DVec3::Z);
+        let len = step.length();
+        let q = DMat3::from_diagonal(DVec3::new(
+            o.heading_drift_deg_per_sqrt_s.powi(2) * dt,
+            o.position_drift_m_per_sqrt_m.powi(2) * len,
+            o.position_drift_m_per_sqrt_m.powi(2) * len,
+        ));
+        let mut p = f * s.p * f.transpose() + q;
+        // A localiser that claims no error is taken as it is.
+        if r_m <= 0.0 && r_deg <= 0.0 {
+            return None;
+        }
+        // The fix: its yaw offset and position at once (their errors are
+        // independent of each other), z = H x + noise with H the identity.
+        let fix_yaw = bearing_diff_deg(odometry.heading_deg, fix.heading_deg());
+        let nu = DVec3::new(
+            bearing_diff_deg(x.x, fix_yaw),
+            fix.pos_enu().x - x.y,
+            fix.pos_enu().y - x.z,
+        );
+        let r = DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m));
+        let s_mat = p + r;
+        if s_mat.determinant().abs() < 1e-300 {
+            return None;
+        }
+        let s_inv = s_mat.inverse();
+        let mut rejected = s.rejected;
+        let trusted = r_m <= 0.0 || r_deg <= 0.0;
+        if !trusted && nu.dot(s_inv * nu) > o.gate_sigma * o.gate_sigma * 3.0 {
+            rejected += 1;
+            if rejected > o.max_rejected {
+                return None;
+            }
+        } else {
+            let k = p * s_inv;
+            x += k * nu;
+            let i_k = DMat3::IDENTITY - k;
+            // Joseph form: stays symmetric and positive.
+            p = i_k * p * i_k.transpose() + k * r * k.transpose();
+            rejected = 0;
+        }
+        Some(State {
+            t: fix.t,
+            odometry,
+            x,
+            p,
+            rejected,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::{bearing_deg, dir_from_bearing};
+    use glam::DVec2;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    fn fix(t: f64, pos: DVec2, heading: f64, sigma_m: f64, sigma_deg: f64) -> Pose {
+        let mut p = Pose::from_angles(t, pos, 1.6, heading, -3.0, 0.0);
+        p.accuracy_m = Some(sigma_m);
+        p.heading_accuracy_deg = Some(sigma_deg);
+        p
+    }
+
+    /// The tracker's frame: turned 130 degrees from the map's and 50 m away.
+    fn tracker(pos_enu: DVec2, heading_deg: f64) -> Odometry {
+        Odometry {
+            pos_m: rotate_cw(pos_enu - DVec2::new(50.0, -20.0), -130.0),
+            heading_deg: heading_deg - 130.0,
+        }
+    }
+
+    #[test]
+    fn turning_clockwise_adds_to_the_bearing() {
+        for b in [0.0, 37.0, 200.0] {
+            for d in [-130.0, 15.0, 90.0] {
+                let v = rotate_cw(dir_from_bearing(b) * 2.0, d);
+                assert!((v.length() - 2.0).abs() < 1e-12);
+                assert!(bearing_diff_deg(b + d, bearing_deg(v)).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn fixes_average_out_while_the_tracker_carries_the_motion() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let (nm, nd) = (
+            Normal::new(0.0, 0.5).unwrap(),
+            Normal::new(0.0, 2.0).unwrap(),
+        );
+        let mut f = Fusion::new(FusionOptions {
+            // A perfect tracker: the offset is constant, and after n fixes
+            // it is known to sigma / sqrt(n).
+            heading_drift_deg_per_sqrt_s: 0.0,
+            position_drift_m_per_sqrt_m: 0.0,
+            ..Default::default()
+        });
+        let (mut sq_m, mut sq_deg, mut n) = (0.0, 0.0, 0);
+        let mut last = None;
+        // Walk east at 1.4 m/s with a head turn of 90 degrees a second
+        // every 10 s, at 10 Hz, for 60 s.
+        for i in 0..600 {
+            let t = i as f64 * 0.1;
+            let pos = DVec2::new(1.4 * t, 0.0);
+            let heading = 90.0 + 45.0 * (t * std::f64::consts::PI / 10.0).sin();
+            let noisy = fix(
+                t,
+                pos + DVec2::new(nm.sample(&mut rng), nm.sample(&mut rng)),
+                heading + nd.sample(&mut rng),
+                0.5,
+                2.0,
+            );
+            let out = f.fuse(&noisy, tracker(pos, heading));
+            if i == 0 {
+                // The first fix is taken as it is.
+                assert_eq!(out.pos_enu(), noisy.pos_enu());
+            }
+            if i >= 100 {
+                sq_m += (out.pos_enu() - pos).length_squared();
+                sq_deg += bearing_diff_deg(heading, out.heading_deg()).powi(2);
+                n += 1;
+            }
+            last = Some(out);
+        }
+        let (rms_m, rms_deg) = ((sq_m / n as f64).sqrt(), (sq_deg / n as f64).sqrt());
+        // After 100 fixes the filter's sigma is 1/10 of a fix's: 0.05 m
+        // per axis (0.07 m radial) and 0.2 degrees; over the last 500 the
+        // error is below that, turns and all (one fix alone: 0.71 m, 2
+        // degrees).
+        assert!(rms_m < 0.07, "{rms_m} m");
+        assert!(rms_deg < 0.2, "{rms_deg} deg");
+        // And it says so: within a factor of two of the RMS errors above
+        // (the heading's better than 600 fixes averaged, 0.08 degrees,
+        // because the walk's fixes tell it too).
+        let last = last.unwrap();
+        let acc = last.accuracy_m.unwrap();
+        assert!(acc < 0.05 && acc > 0.01, "{acc}");
+        let acc = last.heading_accuracy_deg.unwrap();
+        assert!(acc < 2.0 / 600f64.sqrt() && acc > 0.01, "{acc}");
+        // Pitch passes through.
+        assert!((last.pitch_deg() + 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_drifting_tracker_is_pulled_back_by_the_fixes() {
+        // A tracker whose yaw drifts 0.1 degrees a second, and an exact
+        // localiser every frame: the pose is the fix, whatever the drift.
+        let mut f = Fusion::new(FusionOptions::default());
+        for i in 0..100 {
+            let t = i as f64 * 0.1;
+            let pos = DVec2::new(0.0, 1.4 * t);
+            let odo = tracker(pos, 0.1 * t);
+            let out = f.fuse(&fix(t, pos, 0.0, 0.0, 0.0), odo);
+            assert!((out.pos_enu() - pos).length() < 1e-9);
+            assert!(bearing_diff_deg(0.0, out.heading_deg()).abs() < 1e-9);
+            assert_eq!(out.accuracy_m, Some(0.0));
+        }
+        // With fixes of 2 degrees' noise and a yaw drift of 0.6 degrees a
+        // minute, the filter (steady-state sigma sqrt(sqrt(q r)) = 0.18
+        // degrees for q = 0.05^2 * 0.1, r = 4; lag behind the drift 0.001
+        // / gain 0.0079 = 0.13 degrees) keeps the heading's RMS error
+        // within 0.35 degrees, a sixth of a fix's.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let nd = Normal::new(0.0, 2.0).unwrap();
+        let mut f = Fusion::new(FusionOptions::default());
+        let (mut sq, mut n) = (0.0, 0);
+        for i in 0..1200 {
+            let t = i as f64 * 0.1;
+            let drift = 0.01 * t;
+            let out = f.fuse(
+                &fix(t, DVec2::ZERO, 10.0 + nd.sample(&mut rng), 0.5, 2.0),
+                tracker(DVec2::ZERO, 10.0 + drift),
+            );
+            if i >= 300 {
+                sq += bearing_diff_deg(10.0, out.heading_deg()).powi(2);
+                n += 1;
+            }
+        }
+        let rms = (sq / n as f64).sqrt();
+        assert!(rms < 0.35, "{rms}");
+    }
+
+    #[test]
+    fn outliers_are_set_aside_and_a_jump_restarts() {
+        let mut f = Fusion::new(FusionOptions::default());
+        let pos = DVec2::new(3.0, 4.0);
+        for i in 0..50 {
+            f.fuse(
+                &fix(i as f64 * 0.1, pos, 45.0, 0.5, 2.0),
+                tracker(pos, 45.0),
+            );
+        }
+        // A fix 20 m off is set aside: the pose stays.
+        let out = f.fuse(
+            &fix(5.0, pos + DVec2::new(20.0, 0.0), 45.0, 0.5, 2.0),
+            tracker(pos, 45.0),
+        );
+        assert!((out.pos_enu() - pos).length() < 1e-6, "{:?}", out.pos_enu());
+        // Eleven in a row: the localiser was right, start again from it.
+        let mut out = out;
+        for i in 0..11 {
+            out = f.fuse(
+                &fix(
+                    5.1 + 0.1 * i as f64,
+                    pos + DVec2::new(20.0, 0.0),
+                    45.0,
+                    0.5,
+                    2.0,
+                ),
+                tracker(pos, 45.0),
+            );
+        }
+        assert!((out.pos_enu() - pos - DVec2::new(20.0, 0.0)).length() < 1e-6);
+        // A tracker step of 100 m in 0.1 s restarts from the fix too, and
+        // so does time running backwards.
+        let q = DVec2::new(-7.0, 2.0);
+        let out = f.fuse(
+            &fix(6.3, q, 45.0, 0.5, 2.0),
+            tracker(pos + DVec2::new(100.0, 0.0), 45.0),
+        );
+        assert_eq!(out.pos_enu(), q);
+        let out = f.fuse(&fix(1.0, pos, 45.0, 0.5, 2.0), tracker(pos, 45.0));
+        assert_eq!(out.pos_enu(), pos);
+    }
+}
