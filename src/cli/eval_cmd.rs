@@ -21,6 +21,7 @@ pub struct EvalArgs {
     pub walk: bool,
     pub noise: String,
     pub noise_correlation_s: f64,
+    pub fix_interval_s: f64,
     pub motion: String,
     pub seed: u64,
     pub world_error: String,
@@ -33,6 +34,12 @@ pub struct EvalArgs {
 pub fn run(a: &EvalArgs) -> Result<()> {
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
     let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
+    if !(a.fix_interval_s.is_finite() && (0.0..=3600.0).contains(&a.fix_interval_s)) {
+        bail!(
+            "--fix-interval-s {} is out of range 0..=3600 seconds",
+            a.fix_interval_s
+        );
+    }
     if !(a.noise_correlation_s.is_finite() && (0.0..=3600.0).contains(&a.noise_correlation_s)) {
         bail!(
             "--noise-correlation-s {} is out of range 0..=3600 seconds",
@@ -101,6 +108,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let options = EvalOptions {
         noise,
         noise_correlation_s: a.noise_correlation_s,
+        fix_interval_s: a.fix_interval_s,
         motion,
         seed: a.seed,
         world_error,

@@ -144,6 +144,9 @@ enum Command {
         /// How long the localiser's errors last, seconds: 0 (independent from fix to fix) or a Gauss-Markov time constant.
         #[arg(long, default_value_t = 0.0)]
         noise_correlation_s: f64,
+        /// Seconds between the localiser's fixes: 0 (one every frame) or more (frames between get none; the tracker carries them, or the display holds the last fix).
+        #[arg(long, default_value_t = 0.0)]
+        fix_interval_s: f64,
         /// The glasses' own tracking, simulated and fused with the localiser's fixes: none, vio (1% of the distance, 0.05 deg/sqrt(s)) or DEG_PER_SQRT_S,M_PER_SQRT_M.
         #[arg(long, default_value = "none")]
         motion: String,
@@ -518,6 +521,7 @@ pub fn run() -> i32 {
             walk,
             noise,
             noise_correlation_s,
+            fix_interval_s,
             motion,
             seed,
             world_error,
@@ -532,6 +536,7 @@ pub fn run() -> i32 {
             walk,
             noise,
             noise_correlation_s,
+            fix_interval_s,
             motion,
             seed,
             world_error,

@@ -175,6 +175,7 @@ fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<V
 
 fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Value {
     let ll = map.frame.to_latlon(pose.pos_enu());
+    let drawn = map.frame.to_latlon(f.pose.pos_enu());
     serde_json::json!({
         "frame": index,
         "t": pose.t,
@@ -186,6 +187,13 @@ fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Va
         "lat": ll.lat,
         "lon": ll.lon,
         "heading_deg": pose.heading_deg(),
+        "drawn": {
+            "lat": drawn.lat,
+            "lon": drawn.lon,
+            "heading_deg": f.pose.heading_deg(),
+            "accuracy_m": f.pose.accuracy_m,
+            "heading_accuracy_deg": f.pose.heading_accuracy_deg,
+        },
         "progress_m": f.guidance.progress_m,
         "next_turn_distance_m": f.guidance.next_turn.as_ref().map(|t| t.distance_m),
         "mouth_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.mouth_relative_deg),

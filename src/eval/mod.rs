@@ -185,7 +185,9 @@ pub fn parse_motion(s: &str) -> Result<Option<Motion>, String> {
 /// `options.noise_correlation_s`), each claiming the noise's sigma as its
 /// accuracy, and with the simulated tracker's odometry when
 /// `options.motion` asks for it. Without noise, the true poses claiming
-/// zero error.
+/// zero error. With `options.fix_interval_s`, frames between fixes get the
+/// last fix at the current pitch: claiming [`crate::pose::fuse::NO_FIX_SIGMA`]
+/// when tracking carries them, else as it was (the display holds it).
 pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec<Pose> {
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let n = options.noise;
@@ -195,8 +197,33 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec
         None => Vec::new(),
     };
     let mut last_error: Option<(f64, DVec2, f64)> = None;
+    let mut last_fix: Option<Pose> = None;
     let mut out = Vec::with_capacity(true_poses.len());
     for (fi, (tp, _)) in true_poses.iter().enumerate() {
+        let due = options.fix_interval_s <= 0.0
+            || last_fix.is_none_or(|f| tp.t - f.t >= options.fix_interval_s - 1e-9);
+        if let (false, Some(last)) = (due, last_fix) {
+            // No fix this frame: the localiser's last one, at the wearer's
+            // current pitch (the glasses' own attitude). With tracking it
+            // says it brings nothing new; without, the display holds it.
+            let mut p = Pose::from_angles(
+                tp.t,
+                last.pos_enu(),
+                tp.pos_enu.z,
+                last.heading_deg(),
+                tp.pitch_deg(),
+                0.0,
+            );
+            p.accuracy_m = last.accuracy_m;
+            p.heading_accuracy_deg = last.heading_accuracy_deg;
+            p.odometry = odometry.get(fi).copied();
+            if p.odometry.is_some() {
+                p.accuracy_m = Some(crate::pose::fuse::NO_FIX_SIGMA);
+                p.heading_accuracy_deg = Some(crate::pose::fuse::NO_FIX_SIGMA);
+            }
+            out.push(p);
+            continue;
+        }
         let mut reported = if noisy_on {
             let z = |rng: &mut ChaCha8Rng| -> f64 { rng.sample(StandardNormal) };
             let mut d = DVec2::new(z(&mut rng), z(&mut rng)) * n.sigma_m;
@@ -230,6 +257,7 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec
             p
         };
         reported.odometry = odometry.get(fi).copied();
+        last_fix = Some(reported);
         out.push(reported);
     }
     out
@@ -277,6 +305,9 @@ fn simulate_odometry(poses: &[(Pose, bool)], motion: &Motion, seed: u64) -> Vec<
 pub struct EvalOptions {
     /// Localiser noise.
     pub noise: Noise,
+    /// Seconds between the localiser's fixes: 0, one every frame; else
+    /// frames in between get none (see [`reported_poses`]).
+    pub fix_interval_s: f64,
     /// How long the localiser's errors last, seconds: 0, independent from
     /// fix to fix; else a first-order Gauss-Markov process with this time
     /// constant (same sigma).
@@ -306,6 +337,7 @@ impl Default for EvalOptions {
                 sigma_deg: 0.0,
             },
             noise_correlation_s: 0.0,
+            fix_interval_s: 0.0,
             motion: None,
             seed: 1,
             world_error: Some(WorldError::default()),
@@ -518,6 +550,8 @@ pub struct Report {
     pub noise: Noise,
     /// Its time constant, seconds (0: independent from fix to fix).
     pub noise_correlation_s: f64,
+    /// Seconds between fixes (0: every frame).
+    pub fix_interval_s: f64,
     /// The glasses' tracking, when simulated and fused.
     pub motion: Option<Motion>,
     /// The seed.
@@ -925,6 +959,7 @@ pub fn evaluate(
     Ok(Report {
         noise: options.noise,
         noise_correlation_s: options.noise_correlation_s,
+        fix_interval_s: options.fix_interval_s,
         motion: options.motion,
         seed: options.seed,
         world_error: options.world_error,
@@ -942,10 +977,15 @@ pub fn table(r: &Report) -> String {
     let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
     let mut out = String::new();
     out.push_str(&format!(
-        "noise {:.1} m / {:.1} deg (correlated over {} s), tracking {}, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
+        "noise {:.1} m / {:.1} deg (correlated over {} s), a fix every {}, tracking {}, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
         r.noise.sigma_m,
         r.noise.sigma_deg,
         r.noise_correlation_s,
+        if r.fix_interval_s > 0.0 {
+            format!("{} s", r.fix_interval_s)
+        } else {
+            "frame".into()
+        },
         r.motion.map_or("none".into(), |m| format!(
             "{} deg/sqrt(s) / {} m/sqrt(m)",
             m.heading_drift_deg_per_sqrt_s, m.position_drift_m_per_sqrt_m

@@ -23,14 +23,20 @@
 //! filter starts again from the fix (the tracker or the localiser jumped).
 //! A fix that claims no accuracy counts with `unclaimed_accuracy_m` and
 //! `unclaimed_heading_accuracy_deg`; one that claims zero is taken as it
-//! is. Time running backwards, or a tracker step faster than
-//! `max_speed_m_per_s`, restarts the filter.
+//! is; a frame between fixes sends the last fix claiming [`NO_FIX_SIGMA`]
+//! (it brings nothing, the tracker carries the frame). Time running
+//! backwards, or a tracker step faster than `max_speed_m_per_s`, restarts
+//! the filter.
 
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
 use super::{Odometry, Pose};
 use crate::frame::{bearing_diff_deg, rotate_cw_deg as rotate_cw};
+
+/// The accuracy (metres and degrees) a pose claims when it brings no fix,
+/// only the tracker's odometry: the last fix, repeated, weighs nothing.
+pub const NO_FIX_SIGMA: f64 = 1e9;
 
 /// The fusion's parameters (in the style file, `[smoothing.fusion]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -361,6 +367,26 @@ mod tests {
         }
         let rms = (sq / n as f64).sqrt();
         assert!(rms < 0.35, "{rms}");
+    }
+
+    #[test]
+    fn between_fixes_the_tracker_carries_the_pose() {
+        let mut f = Fusion::new(FusionOptions::default());
+        let start = DVec2::new(3.0, 4.0);
+        let first = f.fuse(&fix(0.0, start, 45.0, 0.5, 2.0), tracker(start, 45.0));
+        // A second later, 1.4 m on and turned 30 degrees, with no fix: the
+        // last fix repeated, claiming nothing, is the tracker's pose.
+        let on = start + DVec2::new(1.4, 0.0);
+        let out = f.fuse(
+            &fix(1.0, start, 45.0, NO_FIX_SIGMA, NO_FIX_SIGMA),
+            tracker(on, 75.0),
+        );
+        assert!((out.pos_enu() - on).length() < 1e-9, "{:?}", out.pos_enu());
+        assert!(bearing_diff_deg(75.0, out.heading_deg()).abs() < 1e-9);
+        // No better known than before, a little worse for the drift.
+        assert!(out.accuracy_m.unwrap() >= first.accuracy_m.unwrap());
+        assert!(out.heading_accuracy_deg.unwrap() >= first.heading_accuracy_deg.unwrap());
+        assert!(out.heading_accuracy_deg.unwrap() < 2.01);
     }
 
     #[test]

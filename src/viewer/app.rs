@@ -441,6 +441,10 @@ impl ViewerApp {
                 self.model.noise_tick += 1;
             }
         });
+        ui.checkbox(&mut self.model.noise.tracking, "glasses tracking")
+            .on_hover_text(
+                "The glasses track their own motion; playing, it is fused with the noisy fixes",
+            );
         ui.separator();
         self.panorama_controls(ui);
         ui.separator();

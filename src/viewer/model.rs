@@ -43,7 +43,15 @@ pub struct PoseNoise {
     pub sigma_deg: f64,
     /// Seed; with the tick, it fixes the draw.
     pub seed: u64,
+    /// The glasses track their own motion: the previewed poses carry
+    /// odometry (exact, in a frame of its own), which playback fuses with
+    /// the noisy fixes ([`crate::pose::fuse`]).
+    pub tracking: bool,
 }
+
+/// The yaw of the preview's tracker frame from the map's, degrees: any
+/// value; the fusion does not know it.
+const TRACKER_YAW_DEG: f64 = 37.0;
 
 impl Default for PoseNoise {
     fn default() -> Self {
@@ -51,6 +59,7 @@ impl Default for PoseNoise {
             sigma_m: 0.0,
             sigma_deg: 0.0,
             seed: 1,
+            tracking: false,
         }
     }
 }
@@ -248,6 +257,12 @@ impl Model {
         );
         p.accuracy_m = Some(n.sigma_m);
         p.heading_accuracy_deg = Some(n.sigma_deg);
+        if n.tracking {
+            p.odometry = Some(crate::pose::Odometry {
+                pos_m: crate::frame::rotate_cw_deg(truth.pos_enu(), -TRACKER_YAW_DEG),
+                heading_deg: truth.heading_deg() - TRACKER_YAW_DEG,
+            });
+        }
         p
     }
 
@@ -369,6 +384,16 @@ mod tests {
         assert_eq!(a.pos_enu, m.reported_pose().pos_enu, "fixed within a tick");
         m.noise_tick += 1;
         assert_ne!(a.pos_enu, m.reported_pose().pos_enu);
+        assert_eq!(a.odometry, None);
+        // With the glasses' tracking: odometry of the true pose, in a frame
+        // turned from the map's.
+        m.noise.tracking = true;
+        let o = m.reported_pose().odometry.unwrap();
+        let yaw = crate::frame::bearing_diff_deg(o.heading_deg, m.true_pose().heading_deg());
+        assert!((yaw - TRACKER_YAW_DEG).abs() < 1e-9);
+        let back = crate::frame::rotate_cw_deg(o.pos_m, yaw);
+        assert!((back - m.true_pose().pos_enu()).length() < 1e-9);
+        m.noise.tracking = false;
         let c = m.completions("aten");
         assert_eq!(c.first().map(|x| x.1.as_str()), Some("Ateneum"));
         assert!(m.completions("").is_empty());

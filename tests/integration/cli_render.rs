@@ -184,6 +184,45 @@ fn stereo_virtual_with_panoramas_and_csv_poses() {
 }
 
 #[test]
+fn poses_with_the_glasses_tracking_are_fused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let at = r#""lat": 60.17085, "lon": 24.94235, "accuracy_m": 0.5, "heading_accuracy_deg": 2"#;
+    let text = [
+        format!(
+            r#"{{"t": 0, {at}, "heading": 120, "odometry": {{"x": 0, "y": 0, "heading": 10}}}}"#
+        ),
+        // 30 degrees off while the tracker saw no turn: set aside (15
+        // sigma), the drawn heading stays.
+        format!(
+            r#"{{"t": 0.1, {at}, "heading": 150, "odometry": {{"x": 0, "y": 0, "heading": 10}}}}"#
+        ),
+        // A head turn of 30 degrees that the tracker saw: drawn at once.
+        format!(
+            r#"{{"t": 0.2, {at}, "heading": 150, "odometry": {{"x": 0, "y": 0, "heading": 40}}}}"#
+        ),
+        format!(r#"{{"t": 0.3, {at}, "heading": 150, "odometry": [0, 0, 40]}}"#),
+    ]
+    .join("\n");
+    let poses = poses_file(tmp.path(), &text, "fused.jsonl");
+    let (c, e, out) = render(tmp.path(), &poses, &[]);
+    assert_eq!(c, 0, "{e}");
+    let l = lines(&out);
+    assert_eq!(l.len(), 4, "{l:?}");
+    let heading = |i: usize| l[i]["drawn"]["heading_deg"].as_f64().unwrap();
+    assert!((heading(0) - 120.0).abs() < 1e-6, "{l:?}");
+    assert!((heading(1) - 120.0).abs() < 1e-6, "{l:?}");
+    assert!((heading(2) - 150.0).abs() < 1e-6, "{l:?}");
+    // Two fixes taken: the heading's sigma is 2 / sqrt(2).
+    let acc = l[2]["drawn"]["heading_accuracy_deg"].as_f64().unwrap();
+    assert!((acc - 2f64.sqrt()).abs() < 0.01, "{acc}");
+    assert!(
+        l[3]["skipped"].as_str().unwrap().contains("odometry"),
+        "{l:?}"
+    );
+    assert!(e.contains("fused.jsonl:4: skipped"), "{e}");
+}
+
+#[test]
 fn stream_gives_one_raw_frame_per_pose_line() {
     let osm = sample();
     let input = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\nbroken\n{\"t\": 1, \"lat\": 60.17075, \"lon\": 24.94260, \"heading\": 140}\n";

@@ -15,6 +15,7 @@ use wayglass::eval::{
 };
 use wayglass::frame::LatLon;
 use wayglass::frame::{bearing_diff_deg, rotate_cw_deg};
+use wayglass::pose::fuse::NO_FIX_SIGMA;
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
@@ -287,6 +288,32 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
     let walked = rotate_cw_deg(o(truth.len() - 1).pos_m - o(19_999).pos_m, yaw_end);
     let err = walked - DVec2::new(0.14 * 715.0, 0.0);
     assert!(err.length() < 5.0 * 1.42 && err.length() > 1e-3, "{err}");
+    // A fix a second: the nine frames between repeat the last fix; with
+    // tracking they claim to bring nothing, without it they hold it.
+    let holds = [
+        (Some(Motion::VIO), NO_FIX_SIGMA, NO_FIX_SIGMA),
+        (None, 0.5, 2.0),
+    ];
+    for (motion, claim_m, claim_deg) in holds {
+        let sparse = EvalOptions {
+            noise: "imago".parse().unwrap(),
+            fix_interval_s: 1.0,
+            motion,
+            ..EvalOptions::default()
+        };
+        let rep = reported_poses(&truth[..100], &sparse);
+        for (i, p) in rep.iter().enumerate() {
+            let last = &rep[i - i % 10];
+            if i % 10 == 0 {
+                assert_eq!(p.accuracy_m, Some(0.5), "{i}");
+            } else {
+                assert_eq!(p.accuracy_m, Some(claim_m), "{i}");
+                assert_eq!(p.heading_accuracy_deg, Some(claim_deg), "{i}");
+                assert_eq!(p.pos_enu(), last.pos_enu(), "{i}");
+            }
+            assert_eq!(p.odometry.is_some(), motion.is_some());
+        }
+    }
     // Bad tracker arguments.
     assert!(parse_motion("none").unwrap().is_none());
     assert_eq!(parse_motion("vio").unwrap(), Some(Motion::VIO));
