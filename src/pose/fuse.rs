@@ -116,6 +116,16 @@ impl Fusion {
     /// odometry at the same instant. Pitch, roll and height are the fix's.
     pub fn fuse(&mut self, fix: &Pose, odometry: Odometry) -> Pose {
         let o = self.options;
+        let finite = fix.t.is_finite()
+            && fix.pos_enu.is_finite()
+            && fix.heading_deg().is_finite()
+            && odometry.pos_m.is_finite()
+            && odometry.heading_deg.is_finite();
+        if !finite {
+            // Nothing to learn from, nothing to carry: the fix as it is,
+            // the history kept.
+            return *fix;
+        }
         let sigma_m = fix.accuracy_m.unwrap_or(o.unclaimed_accuracy_m).max(0.0);
         let sigma_deg = fix
             .heading_accuracy_deg
@@ -226,7 +236,10 @@ impl Fusion {
             p = i_k * p * i_k.transpose() + k * r * k.transpose();
             rejected = 0;
         }
-        Some(State {
+        // The yaw offset kept in (-180, 180].
+        x.x = bearing_diff_deg(0.0, x.x);
+        let ok = x.is_finite() && p.is_finite();
+        ok.then_some(State {
             t: fix.t,
             odometry,
             x,
@@ -430,5 +443,14 @@ mod tests {
         assert_eq!(out.pos_enu(), q);
         let out = f.fuse(&fix(1.0, pos, 45.0, 0.5, 2.0), tracker(pos, 45.0));
         assert_eq!(out.pos_enu(), pos);
+        // A tracker that gives NaN: the fix passes through and the history
+        // is kept.
+        let mut bad = tracker(pos, 45.0);
+        bad.heading_deg = f64::NAN;
+        let out = f.fuse(&fix(1.1, q, 45.0, 0.5, 2.0), bad);
+        assert_eq!(out.pos_enu(), q);
+        let out = f.fuse(&fix(1.2, pos, 45.0, 0.5, 2.0), tracker(pos, 45.0));
+        assert!((out.pos_enu() - pos).length() < 1e-9);
+        assert!(out.accuracy_m.unwrap() < 0.5);
     }
 }
