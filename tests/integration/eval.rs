@@ -174,6 +174,39 @@ fn noise_presets_and_bad_arguments() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown noise"));
+    // The tracker and the fixes' timing: bad values are bad input too.
+    for (arg, says) in [
+        ("--motion=fast", "unknown motion"),
+        ("--motion=0.1,-2", "out of range"),
+        (
+            "--noise-correlation-s=-1",
+            "--noise-correlation-s -1 is out of range",
+        ),
+        (
+            "--fix-interval-s=NaN",
+            "--fix-interval-s NaN is out of range",
+        ),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
+            .args([
+                "eval",
+                "--osm",
+                "osm_samples/helsinki-center.osm.pbf",
+                "--from",
+                "60.171,24.942",
+                "--to",
+                "Ateneum",
+                arg,
+                "--out",
+                "/tmp/x.json",
+            ])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{arg}: {err}");
+        assert!(err.contains(says), "{arg}: {err}");
+    }
 }
 
 /// Mean, standard deviation and lag-1 autocorrelation.
