@@ -21,7 +21,8 @@
 //!    given GPX/GeoJSON/OSRM one) with its turns, and per pose the
 //!    guidance state (IMAGO's states plus arrival).
 //! 7. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
-//!    COLMAP, NVM), smoothed, and the display's camera.
+//!    COLMAP, NVM), smoothed, or fused with the glasses' own tracking where
+//!    the pose carries it, and the display's camera.
 //! 8. [`overlay`]: the turn arrow, contour, alarm arrow, destination
 //!    highlight and HUD of one frame, as draw data.
 //! 9. [`render`]: the headless wgpu renderer that draws it.

@@ -9,17 +9,21 @@
 //! 0.5 m, 2 degrees); a tracker is smooth and precise from one frame to the
 //! next but drifts (visual-inertial odometry: about 1% of the distance
 //! walked, a fraction of a degree a minute). So the offset is what is
-//! filtered, not the pose: two Kalman filters, one on the yaw offset
+//! filtered, not the pose: an extended Kalman filter on the yaw offset
 //! (world heading minus tracker heading; a random walk of
-//! `heading_drift_deg_per_sqrt_s`) and one on the world position, moved by
-//! the tracker's steps turned into the map's frame (isotropic; a random
-//! walk of `position_drift_m_per_sqrt_m` per metre walked, plus the step's
-//! share of the yaw offset's uncertainty). Head turns and steps then show
-//! at once, with no smoothing lag, while the fixes' noise averages out.
+//! `heading_drift_deg_per_sqrt_s`) and the world position, moved by the
+//! tracker's steps turned into the map's frame (a random walk of
+//! `position_drift_m_per_sqrt_m` per metre walked). Its covariance couples
+//! the two: a yaw error turns every step, so a walk's position fixes
+//! correct the yaw as well. Head turns and steps then show at once, with
+//! no smoothing lag, while the fixes' noise averages out. This gain rests
+//! on the fixes' errors being independent from one to the next: errors
+//! that last average out less (`wayglass eval --noise-correlation-s`).
 //!
 //! The filter gives the accuracy it has reached as the pose's
 //! `accuracy_m` and `heading_accuracy_deg`. A fix more than `gate_sigma`
-//! from the prediction is set aside; after `max_rejected` in a row the
+//! per axis from the prediction (chi-square over the three) is set aside;
+//! after `max_rejected` in a row the
 //! filter starts again from the fix (the tracker or the localiser jumped).
 //! A fix that claims no accuracy counts with `unclaimed_accuracy_m` and
 //! `unclaimed_heading_accuracy_deg`; one that claims zero is taken as it

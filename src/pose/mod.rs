@@ -3,7 +3,9 @@
 //! Takes a localiser's output (JSON Lines here; the adapters for other
 //! formats sit beside it) and the map's frame, gives [`Pose`]s: a time, the
 //! camera centre in the map's ENU frame (z = height above the ground) and
-//! the camera-to-world rotation, with the accuracy the localiser claims.
+//! the camera-to-world rotation, with the accuracy the localiser claims
+//! and, where the glasses give it, their own tracking ([`Odometry`]).
+//! [`smooth`] filters the stream; [`fuse`] combines fixes with tracking.
 //!
 //! # The convention, written once
 //!
