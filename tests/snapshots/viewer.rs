@@ -277,3 +277,31 @@ fn panoramas_arrive_in_the_background() {
     let f = h.state().preview.last.as_ref().unwrap();
     assert!(f.pano.is_some(), "the preview uses a panorama's cloud");
 }
+
+#[test]
+fn with_the_glasses_tracking_playback_fuses_the_noisy_fixes() {
+    let mut h = harness(app(Some("Ateneum"), false));
+    h.run_steps(2);
+    h.get_by_label("IMAGO").click();
+    h.get_by_label("Play").click();
+    h.run_steps(30);
+    // From the fixes alone: smoothed, and as unsure as IMAGO says.
+    let alone = h.state().preview.last.as_ref().unwrap().pose;
+    assert_eq!(alone.odometry, None);
+    assert_eq!(alone.heading_accuracy_deg, Some(2.0));
+    // With the glasses' tracking, playback fuses: after 30 fixes of 2
+    // degrees the heading is known to about 2 / sqrt(30) = 0.37 degrees.
+    h.get_by_label("glasses tracking").click();
+    h.run_steps(30);
+    assert!(h.state().model.playing && h.state().model.noise.tracking);
+    let fused = h.state().preview.last.as_ref().unwrap().pose;
+    assert!(fused.odometry.is_some());
+    let acc = fused.heading_accuracy_deg.unwrap();
+    assert!(acc < 0.7, "{acc}");
+    let truth = h.state().model.true_pose();
+    let off = wayglass::frame::bearing_diff_deg(truth.heading_deg(), fused.heading_deg());
+    assert!(
+        off.abs() < 4.0 * acc.max(0.1) + 0.5,
+        "{off} deg off, sigma {acc}"
+    );
+}
