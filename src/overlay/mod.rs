@@ -157,8 +157,8 @@ pub struct OverlayScene {
     buildings_occluders_aligned: Mesh,
     destination_mesh: Option<Mesh>,
     /// The destination extruded from its footprint as aligned by the
-    /// panorama that matched the most of its wall points, over all
-    /// panoramas: where the pose's own panorama saw too little of it (far
+    /// panorama whose wall points pin its shift best
+    /// (`Alignment::weakest_points`), over all panoramas: where the pose's own panorama saw too little of it (far
     /// off, or from the side), the building is still where the best view of
     /// it put it.
     destination_aligned_best: Option<Mesh>,
@@ -216,15 +216,17 @@ impl OverlayScene {
             group_size[g] += 1;
         }
         let alone = |b: usize| group_size[groups[b]] == 1;
-        // Where the panoramas put each building: the alignment that
-        // matched the most wall points, over all panoramas. A building's
-        // misregistration is the map's, not one view's, so the best view of
-        // it places it for every pose.
+        // Where the panoramas put each building: the alignment whose
+        // points pin its shift down best in the weakest direction, over all
+        // panoramas (a panorama that sees two walls beats one that sees a
+        // single wall with more points: along that wall the shift is free).
+        // A building's misregistration is the map's, not one view's, so the
+        // best view of it places it for every pose.
         let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
             std::collections::HashMap::new();
         for a in panos.iter().flat_map(|p| p.1.alignments.iter()) {
             let e = best.entry(a.building).or_insert(*a);
-            if a.points > e.points {
+            if (a.weakest_points, a.points) > (e.weakest_points, e.points) {
                 *e = *a;
             }
         }
@@ -751,7 +753,7 @@ pub enum HighlightSource {
     Extrusion,
     /// The extrusion of the footprint as a panorama's segmentation moved it
     /// onto the walls (too few points of the destination itself): the
-    /// pose's panorama, else the one that matched the most of its walls.
+    /// panorama that pins it best, else the pose's own.
     AlignedExtrusion,
 }
 
@@ -1270,13 +1272,14 @@ pub fn build_frame(
                 // surfaces: where it has enough of them, they are the
                 // highlight; else the OSM extrusion, hidden by what stands
                 // in front of it.
-                // Where the building is as the panoramas aligned it: this
-                // pose's panorama, else the one that matched the most of
-                // its walls; none where the request uses no panorama.
-                let aligned = pano.and_then(|l| l.destination_aligned.as_ref()).or(scene
+                // Where the building is as the panoramas aligned it: the
+                // panorama that pins it best, else this pose's; none where
+                // the request uses no panorama.
+                let aligned = scene
                     .destination_aligned_best
                     .as_ref()
-                    .filter(|_| use_panoramas));
+                    .filter(|_| use_panoramas)
+                    .or(pano.and_then(|l| l.destination_aligned.as_ref()));
                 match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
                     Some(l) => {
                         // Its points, and the walls they miss: the aligned

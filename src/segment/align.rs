@@ -65,6 +65,12 @@ pub struct Alignment {
     pub rms_before_m: f64,
     /// See `rms_before_m`.
     pub rms_after_m: f64,
+    /// How well the points pin the shift down in its weakest direction:
+    /// the smaller eigenvalue of the shift's normal equations, `sum w (n .
+    /// u)^2` over the matched points (robust weights `w`, outline normals
+    /// `n`), in points. Walls in two directions pin both; one straight wall
+    /// leaves the shift along it free (near 0), however many points it has.
+    pub weakest_points: f64,
 }
 
 impl Alignment {
@@ -306,6 +312,9 @@ pub fn align_buildings(
 
     let first_edges = edges_of(&motion);
     let before = rms(&first_edges, &matches(&first_edges, GATES_M[0]));
+    // The last iteration's shift information per group (see
+    // `Alignment::weakest_points`).
+    let mut weakest = vec![0.0f64; members.len()];
     for &gate in &GATES_M {
         let edges = edges_of(&motion);
         let best = matches(&edges, gate);
@@ -348,6 +357,9 @@ pub fn align_buildings(
             s.3 += 1;
         }
         for (k, (mut m, rhs, wsum, n)) in sys.into_iter().enumerate() {
+            // The smaller eigenvalue of the 2 x 2 shift block.
+            let (a, b, c) = (m[0][0], m[0][1], m[1][1]);
+            weakest[k] = (0.5 * (a + c) - (0.25 * (a - c).powi(2) + b * b).sqrt()).max(0.0);
             if n < options.min_points {
                 motion[k] = [0.0; 3];
                 continue;
@@ -395,6 +407,7 @@ pub fn align_buildings(
                     points: na.max(nb),
                     rms_before_m: rb,
                     rms_after_m: ra,
+                    weakest_points: weakest[k],
                 });
             }
         }
@@ -438,6 +451,7 @@ mod tests {
             points: 0,
             rms_before_m: 0.0,
             rms_after_m: 0.0,
+            weakest_points: 0.0,
         };
         let mut v = Vec::new();
         let mut x = x0;
@@ -488,5 +502,14 @@ mod tests {
         let s = DVec2::from(a[0].shift_enu);
         assert!((s.y - 1.0).abs() < 0.1 && s.x.abs() < 0.1, "{s}");
         assert!(a[0].rotate_deg.abs() < 0.2, "{:?}", a[0]);
+        // And it says the shift along the facade is free: no point's
+        // normal has an east component (the end points' few at most).
+        assert!(a[0].weakest_points < 5.0, "{:?}", a[0]);
+        // Two facades pin it: about the 151 points of the west one (30 m
+        // every 0.2 m), the south one's 201 pinning north-south.
+        let two = walls(rect, DVec2::new(1.2, -0.8), 0.0);
+        let a = align_buildings(&two, &b, &[0], &AlignOptions::default());
+        let w = a[0].weakest_points;
+        assert!((130.0..=160.0).contains(&w), "{w}");
     }
 }
