@@ -77,6 +77,21 @@ pub struct Noise {
     pub sigma_deg: f64,
 }
 
+/// `A,B` as two numbers, for the presets' custom values: an unknown
+/// `kind` (with its `usage`) without a comma, a bad `what` where a part is
+/// not a number.
+fn number_pair(s: &str, kind: &str, usage: &str, what: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or_else(|| format!("unknown {kind} {s:?}: use {usage}"))?;
+    let number = |x: &str| {
+        x.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("bad {what} {x:?}"))
+    };
+    Ok((number(a)?, number(b)?))
+}
+
 impl std::str::FromStr for Noise {
     type Err = String;
 
@@ -88,16 +103,12 @@ impl std::str::FromStr for Noise {
             "imago" => (0.5, 2.0),
             "thesis" => (3.0, 5.0),
             "gps" => (10.0, 20.0),
-            _ => {
-                let (a, b) = s.split_once(',').ok_or_else(|| {
-                    format!(
-                        "unknown noise {s:?}: use none, imago, thesis, gps or SIGMA_M,SIGMA_DEG"
-                    )
-                })?;
-                let a: f64 = a.trim().parse().map_err(|_| format!("bad sigma {a:?}"))?;
-                let b: f64 = b.trim().parse().map_err(|_| format!("bad sigma {b:?}"))?;
-                (a, b)
-            }
+            _ => number_pair(
+                s,
+                "noise",
+                "none, imago, thesis, gps or SIGMA_M,SIGMA_DEG",
+                "sigma",
+            )?,
         };
         if !(m.is_finite()
             && d.is_finite()
@@ -146,14 +157,12 @@ impl std::str::FromStr for Motion {
                 Motion::VIO.heading_drift_deg_per_sqrt_s,
                 Motion::VIO.position_drift_m_per_sqrt_m,
             ),
-            _ => {
-                let (a, b) = s.split_once(',').ok_or_else(|| {
-                    format!("unknown motion {s:?}: use none, vio or DEG_PER_SQRT_S,M_PER_SQRT_M")
-                })?;
-                let a: f64 = a.trim().parse().map_err(|_| format!("bad drift {a:?}"))?;
-                let b: f64 = b.trim().parse().map_err(|_| format!("bad drift {b:?}"))?;
-                (a, b)
-            }
+            _ => number_pair(
+                s,
+                "motion",
+                "none, vio or DEG_PER_SQRT_S,M_PER_SQRT_M",
+                "drift",
+            )?,
         };
         if !(d.is_finite()
             && m.is_finite()
@@ -214,13 +223,14 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec
                 tp.pitch_deg(),
                 0.0,
             );
-            p.accuracy_m = last.accuracy_m;
-            p.heading_accuracy_deg = last.heading_accuracy_deg;
             p.odometry = odometry.get(fi).copied();
-            if p.odometry.is_some() {
-                p.accuracy_m = Some(crate::pose::fuse::NO_FIX_SIGMA);
-                p.heading_accuracy_deg = Some(crate::pose::fuse::NO_FIX_SIGMA);
-            }
+            (p.accuracy_m, p.heading_accuracy_deg) = match p.odometry {
+                Some(_) => (
+                    Some(crate::pose::fuse::NO_FIX_SIGMA),
+                    Some(crate::pose::fuse::NO_FIX_SIGMA),
+                ),
+                None => (last.accuracy_m, last.heading_accuracy_deg),
+            };
             out.push(p);
             continue;
         }

@@ -191,6 +191,10 @@ impl Fusion {
         r_deg: f64,
     ) -> Option<State> {
         let o = self.options;
+        // A localiser that claims no error is taken as it is.
+        if r_m <= 0.0 && r_deg <= 0.0 {
+            return None;
+        }
         // Predict: the yaw offset drifts with time; the position moves by
         // the tracker's step turned into the map's frame, which a yaw
         // error turns with it (d step / d yaw: the step turned a further
@@ -207,10 +211,6 @@ impl Fusion {
             o.position_drift_m_per_sqrt_m.powi(2) * len,
         ));
         let mut p = f * s.p * f.transpose() + q;
-        // A localiser that claims no error is taken as it is.
-        if r_m <= 0.0 && r_deg <= 0.0 {
-            return None;
-        }
         // The fix: its yaw offset and position at once (their errors are
         // independent of each other), z = H x + noise with H the identity.
         let fix_yaw = bearing_diff_deg(odometry.heading_deg, fix.heading_deg());

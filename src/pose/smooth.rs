@@ -144,21 +144,36 @@ pub struct PoseSmoother {
 impl PoseSmoother {
     /// A smoother with these parameters.
     pub fn new(options: SmoothingOptions) -> Self {
+        let (position, heading) = Self::one_euro_filters(&options);
         Self {
             options,
-            position: OneEuro::new(
-                options.position_min_cutoff_hz,
-                options.position_beta,
-                options.derivative_cutoff_hz,
-            ),
-            heading: OneEuro::new(
-                options.heading_min_cutoff_hz,
-                options.heading_beta,
-                options.derivative_cutoff_hz,
-            ),
+            position,
+            heading,
             last_t: None,
             fusion: Fusion::new(options.fusion),
         }
+    }
+
+    /// Fresh One Euro filters of position and heading.
+    fn one_euro_filters(o: &SmoothingOptions) -> (OneEuro, OneEuro) {
+        (
+            OneEuro::new(
+                o.position_min_cutoff_hz,
+                o.position_beta,
+                o.derivative_cutoff_hz,
+            ),
+            OneEuro::new(
+                o.heading_min_cutoff_hz,
+                o.heading_beta,
+                o.derivative_cutoff_hz,
+            ),
+        )
+    }
+
+    /// Forgets the One Euro filters' history, keeping the fusion's.
+    fn restart_one_euro(&mut self) {
+        (self.position, self.heading) = Self::one_euro_filters(&self.options);
+        self.last_t = None;
     }
 
     /// Forgets the history (a new stream).
@@ -174,9 +189,7 @@ impl PoseSmoother {
         if let Some(odometry) = pose.odometry {
             // The tracker carries the motion; the One Euro filters start
             // afresh if the odometry stops.
-            let fusion = std::mem::replace(&mut self.fusion, Fusion::new(self.options.fusion));
-            self.reset();
-            self.fusion = fusion;
+            self.restart_one_euro();
             return self.fusion.fuse(pose, odometry);
         }
         self.fusion.reset();

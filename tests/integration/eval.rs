@@ -75,14 +75,21 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             motion: Some(Motion::VIO),
             ..EvalOptions::default()
         };
-        let rep = evaluate(&map, &r, &world, &poses, &fused, &mut renderer).unwrap();
-        let f = &rep.summary;
-        eprintln!("{to} imago + vio: {}", serde_json::to_string(f).unwrap());
-        assert!(f.destination_success_rate.unwrap() >= 0.9, "{to}: {f:?}");
-        assert!(
-            f.arrow_correct_rate.unwrap() >= 0.95 && f.alarm_correct_rate.unwrap() >= 0.95,
-            "{to}: {f:?}"
-        );
+        let under_noise = |renderer: &mut Renderer, options: &EvalOptions, label, floor| {
+            let rep = evaluate(&map, &r, &world, &poses, options, renderer).unwrap();
+            let n = &rep.summary;
+            eprintln!("{to} {label}: {}", serde_json::to_string(n).unwrap());
+            assert!(
+                n.destination_success_rate.unwrap() >= floor,
+                "{to} {label}: {n:?}"
+            );
+            assert!(
+                n.arrow_correct_rate.unwrap() >= 0.95 && n.alarm_correct_rate.unwrap() >= 0.95,
+                "{to} {label}: {n:?}"
+            );
+            rep
+        };
+        under_noise(&mut renderer, &fused, "imago + vio", 0.9);
         // What the point cloud buys over the OSM extrusion, on the demo
         // route: the cloud's highlight is at least as good.
         if to == "Ateneum" {
@@ -94,14 +101,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
                 noise: "imago".parse::<Noise>().unwrap(),
                 ..EvalOptions::default()
             };
-            let rep = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
-            let n = &rep.summary;
-            eprintln!("{to} imago: {}", serde_json::to_string(n).unwrap());
-            assert!(n.destination_success_rate.unwrap() >= 0.6, "{n:?}");
-            assert!(
-                n.arrow_correct_rate.unwrap() >= 0.95 && n.alarm_correct_rate.unwrap() >= 0.95,
-                "{n:?}"
-            );
+            let rep = under_noise(&mut renderer, &noisy, "imago", 0.6);
             // Same seed, same report.
             let again = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
             assert_eq!(again.summary, rep.summary);
