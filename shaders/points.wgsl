@@ -2,6 +2,9 @@
 // in pixels follows its footprint in metres and its depth, so that facades
 // read as surfaces: squares tile a panorama's sampling grid with the least
 // overhang at silhouettes. Instanced: six vertices (two triangles) per point.
+// A splat of a building whose centre lies inside that building's silhouette
+// (`silhouettes.wgsl`) is clipped to it: the splats' overhang at a corner
+// is the depth map's cell, the silhouette's the alignment's centimetres.
 
 // Keep in sync with FrameUniform in src/render/mod.rs.
 struct Frame {
@@ -12,17 +15,24 @@ struct Frame {
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
+// The building seen at each pixel, index + 1 (0: none).
+@group(1) @binding(0) var silhouette_ids: texture_2d<u32>;
 
 // Keep in sync with PointInstance in src/render/points.rs.
 struct PointIn {
     @location(0) pos: vec3<f32>,
     @location(1) half_size_m: f32,
     @location(2) colour: vec4<f32>,
+    @location(3) building: u32,
 };
 
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) colour: vec4<f32>,
+    // The point's building (index + 1, 0: not clipped).
+    @location(1) @interpolate(flat) building: u32,
+    // The pixel of the point's centre.
+    @location(2) @interpolate(flat) centre_px: vec2<i32>,
 };
 
 @vertex
@@ -37,15 +47,29 @@ fn vs_main(@builtin(vertex_index) vi: u32, p: PointIn) -> VsOut {
     let depth = max(clip.w, 0.05);
     let half_px = clamp(p.half_size_m * frame.focal_px / depth * frame.point_scale, 0.5, 96.0);
     let offset_ndc = c * half_px * 2.0 / frame.viewport_px;
+    let ndc = clip.xy / max(clip.w, 1e-6);
+    let px = vec2<f32>(0.5 * (ndc.x + 1.0), 0.5 * (1.0 - ndc.y)) * frame.viewport_px;
+    let inside = clip.w > 0.0 && px.x >= 0.0 && px.y >= 0.0
+        && px.x < frame.viewport_px.x && px.y < frame.viewport_px.y;
     clip = vec4<f32>(clip.xy + offset_ndc * clip.w, clip.z, clip.w);
     var out: VsOut;
     out.clip = clip;
     out.colour = p.colour;
+    // A centre off the frame reads no silhouette: not clipped.
+    out.building = select(0u, p.building, inside);
+    out.centre_px = vec2<i32>(clamp(px, vec2<f32>(0.0), frame.viewport_px - 1.0));
     return out;
 }
 
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
+    if in.building != 0u {
+        let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
+        let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
+        if centre == in.building && here != in.building {
+            discard;
+        }
+    }
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }

@@ -21,7 +21,10 @@ use crate::camera::{Camera, Projection};
 use crate::guidance::{Guidance, GuidanceState};
 use crate::map::Map;
 use crate::render::text::{Fonts, TextItem};
-use crate::render::{quad, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, Vertex2d};
+use crate::render::{
+    quad, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, SilhouetteMesh, SilhouetteVertex,
+    Vertex2d,
+};
 use crate::route::Route;
 use crate::segment::{Label, Segmentation};
 use geometry::{arrow_shape, c8, extrude, ribbon};
@@ -155,13 +158,21 @@ pub struct OverlayScene {
     /// The occluders with each building where the panoramas put it (see
     /// `destination_aligned_best`).
     buildings_occluders_aligned: Mesh,
+    /// The buildings some panorama aligned, where it put them, and those
+    /// some panorama confirmed where they are mapped, as silhouettes that
+    /// clip their splats (`render::silhouettes`).
+    silhouettes: SilhouetteMesh,
     destination_mesh: Option<Mesh>,
     /// The destination extruded from its footprint as aligned by the
     /// panorama whose wall points pin its shift best
-    /// (`Alignment::weakest_points`), over all panoramas: where the pose's own panorama saw too little of it (far
-    /// off, or from the side), the building is still where the best view of
-    /// it put it.
+    /// (`Alignment::shift_precision`), over all panoramas: where the pose's
+    /// own panorama saw too little of it (far off, or from the side), the
+    /// building is still where the best view of it put it.
     destination_aligned_best: Option<Mesh>,
+    /// The destination's footprint as that alignment placed it: where the
+    /// highlight's outline is drawn and where the frame is asked whether it
+    /// sees the building.
+    destination_placed: Option<geo::MultiPolygon<f64>>,
     /// The outline of each intersection's segmented points, per panorama:
     /// `(panorama, intersection) -> ring (ENU xy)`.
     pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
@@ -219,17 +230,27 @@ impl OverlayScene {
         // Where the panoramas put each building: the alignment whose
         // points pin its shift down best in the weakest direction, over all
         // panoramas (a panorama that sees two walls beats one that sees a
-        // single wall with more points: along that wall the shift is free).
+        // single wall with more points: along that wall the shift is free;
+        // and one whose points fit the moved outline closely beats one with
+        // more points that fit it loosely).
         // A building's misregistration is the map's, not one view's, so the
         // best view of it places it for every pose.
         let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
             std::collections::HashMap::new();
         for a in panos.iter().flat_map(|p| p.1.alignments.iter()) {
             let e = best.entry(a.building).or_insert(*a);
-            if (a.weakest_points, a.points) > (e.weakest_points, e.points) {
+            if (a.shift_precision(), a.points) > (e.shift_precision(), e.points) {
                 *e = *a;
             }
         }
+        // Buildings some panorama's walls confirm where they are mapped
+        // (and none moved): their outline is as good as an aligned one.
+        let confirmed: std::collections::HashSet<usize> = panos
+            .iter()
+            .flat_map(|p| p.1.confirmed.iter().copied())
+            .filter(|b| !best.contains_key(b))
+            .collect();
+        let has_silhouette = |b: usize| best.contains_key(&b) || confirmed.contains(&b);
         for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
@@ -266,6 +287,7 @@ impl OverlayScene {
                     pos: p,
                     half_size_m: splat_half_size(range, samples),
                     colour: [rgb[0], rgb[1], rgb[2], 255],
+                    building: 0,
                 };
                 let label = seg.label(i);
                 if label.is_ground() {
@@ -281,14 +303,24 @@ impl OverlayScene {
                 }
                 let is_dest = label == Label::Building
                     && destination.is_some_and(|d| c.instances[i] == d as i32);
+                // A building's occluding or highlighted splats are clipped
+                // at its silhouette where a panorama aligned it (see
+                // `render::silhouettes`).
+                let clipped = PointInstance {
+                    building: match (label, usize::try_from(c.instances[i])) {
+                        (Label::Building, Ok(b)) if has_silhouette(b) => b as u32 + 1,
+                        _ => 0,
+                    },
+                    ..inst
+                };
                 if is_dest {
                     // Drawn in the highlight's colour, not its own.
                     dest.push(PointInstance {
                         colour: c8(style.highlight.colour),
-                        ..inst
+                        ..clipped
                     });
                 } else if matches!(label, Label::Building | Label::Other) {
-                    occ.push(inst);
+                    occ.push(clipped);
                 }
             }
             let set = |v: Vec<PointInstance>| PointSet {
@@ -354,6 +386,7 @@ impl OverlayScene {
         // Extruded buildings: as mapped, and as aligned.
         let (mut vv, mut vi) = (Vec::new(), Vec::new());
         let (mut ov, mut oi, mut av, mut ai) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut sv, mut si) = (Vec::new(), Vec::new());
         let grey = [0.78, 0.76, 0.72, 1.0];
         for (i, b) in map.buildings.iter().enumerate() {
             let aligned = best.get(&i).map(|a| a.apply_footprint(&b.footprint));
@@ -361,6 +394,17 @@ impl OverlayScene {
             // Its top as the panorama with the most of its points saw it.
             let top = tops.get(&i).and_then(|t| t.1).unwrap_or(b.height_m);
             extrude(placed, b.min_height_m, top, grey, true, &mut vv, &mut vi);
+            if has_silhouette(i) {
+                // Its silhouette, which clips its splats.
+                let (mut v, mut t) = (Vec::new(), Vec::new());
+                extrude(placed, b.min_height_m, top, grey, false, &mut v, &mut t);
+                let base = sv.len() as u32;
+                si.extend(t.into_iter().map(|k| k + base));
+                sv.extend(v.into_iter().map(|v| SilhouetteVertex {
+                    pos: v.pos,
+                    building: i as u32 + 1,
+                }));
+            }
             if Some(i) != destination {
                 extrude(
                     &b.footprint,
@@ -383,6 +427,8 @@ impl OverlayScene {
             let b = &map.buildings[d];
             highlight_extrusion(b, &b.footprint, style.highlight.colour)
         });
+        let destination_placed = destination
+            .and_then(|d| Some(best.get(&d)?.apply_footprint(&map.buildings[d].footprint)));
         let destination_aligned_best = destination.and_then(|d| {
             let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
             Some(highlight_extrusion(
@@ -398,8 +444,14 @@ impl OverlayScene {
             buildings_virtual: keyed(vv, vi),
             buildings_occluders: keyed(ov, oi),
             buildings_occluders_aligned: keyed(av, ai),
+            silhouettes: SilhouetteMesh {
+                key: Some(new_key()),
+                vertices: Arc::new(sv),
+                indices: Arc::new(si),
+            },
             destination_mesh,
             destination_aligned_best,
+            destination_placed,
             contours,
         }
     }
@@ -957,6 +1009,7 @@ pub fn build_frame(
     };
     match pano {
         Some(l) => {
+            draw.silhouettes.push(scene.silhouettes.clone());
             draw.occluder_points.push(l.occluders.clone());
             draw.occluder_meshes_behind.push(occluders.clone());
         }
@@ -1255,9 +1308,15 @@ pub fn build_frame(
             // A corner in view, or (standing close to a long wall, with
             // every corner out of view) the footprint inside the view's
             // horizontal wedge.
+            // Where the panoramas put it (where the highlight stands), else
+            // as mapped.
+            let footprint = scene
+                .destination_placed
+                .as_ref()
+                .filter(|_| use_panoramas)
+                .unwrap_or(&b.footprint);
             let in_view = dist <= style.highlight.max_distance_m
-                && (b
-                    .footprint
+                && (footprint
                     .0
                     .iter()
                     .flat_map(|p| p.exterior().0.iter())
@@ -1266,7 +1325,7 @@ pub fn build_frame(
                             .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
                     })
                     || view_wedge(cam, style.highlight.max_distance_m)
-                        .is_some_and(|w| geo::Intersects::intersects(&w, &b.footprint)));
+                        .is_some_and(|w| geo::Intersects::intersects(&w, footprint)));
             if in_view {
                 // The panorama's own points of the destination are its true
                 // surfaces: where it has enough of them, they are the
@@ -1304,10 +1363,10 @@ pub fn build_frame(
                         });
                     }
                 }
-                // Outline: the footprint's top and bottom edges and its
-                // corners.
+                // Outline: the footprint's (where the highlight stands) top
+                // and bottom edges and its corners.
                 let mut segs = Vec::new();
-                for poly in &b.footprint.0 {
+                for poly in &footprint.0 {
                     for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
                         let lines: Vec<(DVec2, DVec2)> = ring
                             .lines()
@@ -1350,7 +1409,7 @@ pub fn build_frame(
                 draw.overlay_meshes.push(Mesh::new(v, i));
                 drawn.push("highlight");
                 use geo::Centroid;
-                if let Some(cen) = b.footprint.centroid() {
+                if let Some(cen) = footprint.centroid() {
                     if let Projection::InFront { u, v, .. } =
                         cam.project(DVec3::new(cen.x(), cen.y(), zs[1]))
                     {

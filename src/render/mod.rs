@@ -12,6 +12,9 @@
 //! and caches of static GPU buffers (a panorama's cloud, the extruded
 //! buildings), keyed by the caller; the draw data is rebuilt every frame.
 //!
+//! Each frame is two passes: the buildings' silhouettes into an id image
+//! ([`silhouettes`]), which clips their point splats, then everything else.
+//!
 //! Depth is reverse-Z with an infinite far plane (1 at 5 cm, 0 at infinity),
 //! cleared to 0 and tested with `GreaterEqual`. Colours blend premultiplied;
 //! the image read back has straight alpha (PNG's), transparent where
@@ -20,6 +23,7 @@
 pub mod mesh;
 pub mod overlay2d;
 pub mod points;
+pub mod silhouettes;
 pub mod text;
 
 use std::collections::HashMap;
@@ -29,6 +33,7 @@ use crate::camera::Camera;
 pub use mesh::{MeshMode, MeshVertex};
 pub use overlay2d::Vertex2d;
 pub use points::{PointInstance, PointMode};
+pub use silhouettes::{SilhouetteMesh, SilhouetteVertex};
 use text::{Fonts, TextItem, TextRasteriser};
 
 /// Near plane, metres.
@@ -236,6 +241,11 @@ pub struct Targets {
     size: (u32, u32),
     colour_msaa: wgpu::TextureView,
     depth: wgpu::TextureView,
+    /// The silhouettes' id image, its depth, and the splats' bind group
+    /// reading it.
+    ids: wgpu::TextureView,
+    ids_depth: wgpu::TextureView,
+    ids_bind: wgpu::BindGroup,
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
     readback: wgpu::Buffer,
@@ -251,7 +261,13 @@ impl Targets {
     /// even where its surfaces meet at equal depth.)
     pub const SAMPLES: u32 = 4;
 
-    fn new(device: &wgpu::Device, depth_format: wgpu::TextureFormat, w: u32, h: u32) -> Self {
+    fn new(
+        device: &wgpu::Device,
+        silhouettes: &silhouettes::SilhouettesPipeline,
+        depth_format: wgpu::TextureFormat,
+        w: u32,
+        h: u32,
+    ) -> Self {
         let tex = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -280,6 +296,21 @@ impl Targets {
             Self::SAMPLES,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
+        let ids = tex(
+            "silhouette ids",
+            silhouettes::ID_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+        )
+        .create_view(&Default::default());
+        let ids_depth = tex(
+            "silhouette depth",
+            silhouettes::DEPTH_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let ids_bind = silhouettes.bind(device, &ids);
         let resolve = tex(
             "resolve",
             Self::COLOUR_FORMAT,
@@ -298,6 +329,9 @@ impl Targets {
             size: (w, h),
             colour_msaa: colour.create_view(&Default::default()),
             depth: depth.create_view(&Default::default()),
+            ids,
+            ids_depth,
+            ids_bind,
             resolve_view: resolve.create_view(&Default::default()),
             resolve,
             readback,
@@ -365,6 +399,9 @@ pub struct FrameDraw {
     pub colour_points: Vec<PointSet>,
     /// Opaque, coloured meshes (the virtual view's buildings).
     pub colour_meshes: Vec<Mesh>,
+    /// The buildings' silhouettes, which clip their splats (occluders and
+    /// highlight; see [`silhouettes`]).
+    pub silhouettes: Vec<SilhouetteMesh>,
     /// Depth-only points (occluders).
     pub occluder_points: Vec<PointSet>,
     /// Depth-only meshes (occluders).
@@ -397,6 +434,7 @@ impl FrameDraw {
             flat_points: Vec::new(),
             colour_points: Vec::new(),
             colour_meshes: Vec::new(),
+            silhouettes: Vec::new(),
             occluder_points: Vec::new(),
             occluder_meshes: Vec::new(),
             occluder_meshes_behind: Vec::new(),
@@ -427,11 +465,13 @@ pub struct Renderer {
     errors: Arc<std::sync::Mutex<Vec<String>>>,
     frame: FrameResources,
     points: points::PointsPipeline,
+    silhouettes: silhouettes::SilhouettesPipeline,
     mesh: mesh::MeshPipeline,
     overlay: overlay2d::Overlay2dPipeline,
     targets: Option<Targets>,
     point_cache: HashMap<u64, GpuPoints>,
     mesh_cache: HashMap<u64, GpuMesh>,
+    silhouette_cache: HashMap<u64, GpuMesh>,
     white: wgpu::BindGroup,
     /// Fonts for text.
     pub fonts: Fonts,
@@ -636,7 +676,8 @@ impl Renderer {
             }));
         let frame = FrameResources::new(&ctx.device);
         let df = ctx.depth_format;
-        let points = points::PointsPipeline::new(&ctx.device, &frame, df);
+        let silhouettes = silhouettes::SilhouettesPipeline::new(&ctx.device, &frame);
+        let points = points::PointsPipeline::new(&ctx.device, &frame, &silhouettes, df);
         let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df);
         let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df);
         let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
@@ -647,11 +688,13 @@ impl Renderer {
             errors,
             frame,
             points,
+            silhouettes,
             mesh,
             overlay,
             targets: None,
             point_cache: HashMap::new(),
             mesh_cache: HashMap::new(),
+            silhouette_cache: HashMap::new(),
             white,
             fonts,
             rasteriser: TextRasteriser::new(),
@@ -667,6 +710,7 @@ impl Renderer {
     pub fn clear_caches(&mut self) {
         self.point_cache.clear();
         self.mesh_cache.clear();
+        self.silhouette_cache.clear();
     }
 
     fn points_buffer<'a>(&'a mut self, set: &PointSet) -> &'a GpuPoints {
@@ -685,20 +729,24 @@ impl Renderer {
     }
 
     fn upload_mesh(device: &wgpu::Device, m: &Mesh) -> GpuMesh {
+        Self::upload_triangles(device, bytemuck::cast_slice(&m.vertices), &m.indices)
+    }
+
+    fn upload_triangles(device: &wgpu::Device, vertices: &[u8], indices: &[u32]) -> GpuMesh {
         GpuMesh {
             vertices: buffer(
                 device,
                 "mesh vertices",
-                bytemuck::cast_slice(&m.vertices),
+                vertices,
                 wgpu::BufferUsages::VERTEX,
             ),
             indices: buffer(
                 device,
                 "mesh indices",
-                bytemuck::cast_slice(&m.indices),
+                bytemuck::cast_slice(indices),
                 wgpu::BufferUsages::INDEX,
             ),
-            count: m.indices.len() as u32,
+            count: indices.len() as u32,
         }
     }
 
@@ -710,7 +758,13 @@ impl Renderer {
             return Err(RenderError::BadSize(w, h));
         }
         if self.targets.as_ref().is_none_or(|t| t.size != (w, h)) {
-            self.targets = Some(Targets::new(&self.ctx.device, self.ctx.depth_format, w, h));
+            self.targets = Some(Targets::new(
+                &self.ctx.device,
+                &self.silhouettes,
+                self.ctx.depth_format,
+                w,
+                h,
+            ));
         }
         let m = draw.camera.clip_from_world(NEAR_M).as_mat4();
         let uniform = FrameUniform {
@@ -759,6 +813,27 @@ impl Renderer {
         let behind_meshes = mesh_refs(&draw.occluder_meshes_behind, &mut self.mesh_cache);
         let highlight_meshes = mesh_refs(&draw.highlight_meshes, &mut self.mesh_cache);
         let overlay_meshes = mesh_refs(&draw.overlay_meshes, &mut self.mesh_cache);
+        let mut silhouette_transient = Vec::new();
+        let silhouette_refs: Vec<(Option<u64>, usize)> = draw
+            .silhouettes
+            .iter()
+            .filter(|m| !m.indices.is_empty())
+            .map(|m| {
+                let up = || {
+                    Self::upload_triangles(device, bytemuck::cast_slice(&m.vertices), &m.indices)
+                };
+                match m.key {
+                    Some(key) => {
+                        self.silhouette_cache.entry(key).or_insert_with(up);
+                        (Some(key), 0)
+                    }
+                    None => {
+                        silhouette_transient.push(up());
+                        (None, silhouette_transient.len() - 1)
+                    }
+                }
+            })
+            .collect();
 
         // Screen-space shapes and text.
         let shapes_buf = (!draw.shapes.is_empty()).then(|| {
@@ -834,6 +909,42 @@ impl Renderer {
         let targets = self.targets.as_ref().ok_or(RenderError::BadSize(w, h))?;
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         {
+            // The silhouettes first, into their own id image (cleared to
+            // "none" even when there are none, so that nothing is clipped).
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("silhouettes"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &targets.ids,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &targets.ids_depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.frame.bind_group, &[]);
+            for r in &silhouette_refs {
+                let g = match r.0 {
+                    Some(key) => &self.silhouette_cache[&key],
+                    None => &silhouette_transient[r.1],
+                };
+                self.silhouettes
+                    .draw(&mut pass, &g.vertices, &g.indices, g.count);
+            }
+        }
+        {
             let c = draw.clear;
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("frame"),
@@ -880,7 +991,8 @@ impl Renderer {
                 |pass: &mut wgpu::RenderPass<'_>, sets: &[PointSet], mode: PointMode| {
                     for s in sets {
                         let g = &self.point_cache[&s.key];
-                        self.points.draw(pass, mode, &g.buffer, g.count);
+                        self.points
+                            .draw(pass, mode, &targets.ids_bind, &g.buffer, g.count);
                     }
                 };
             let draw_meshes =

@@ -1,6 +1,7 @@
 //! The point-splat pipeline (`shaders/points.wgsl`): clouds as
 //! screen-facing squares sized by their footprint and depth.
 
+use super::silhouettes::SilhouettesPipeline;
 use super::FrameResources;
 
 /// One point: keep in sync with `PointIn` in `shaders/points.wgsl`.
@@ -14,9 +15,12 @@ pub struct PointInstance {
     pub half_size_m: f32,
     /// Colour, straight RGBA.
     pub colour: [u8; 4],
+    /// The building whose silhouette clips the splat, index + 1 (0: none;
+    /// see [`super::silhouettes`]).
+    pub building: u32,
 }
 
-const _: () = assert!(std::mem::size_of::<PointInstance>() == 20);
+const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
 
 /// How a splat draw treats colour and depth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -46,6 +50,7 @@ impl PointsPipeline {
     pub fn new(
         device: &wgpu::Device,
         frame: &FrameResources,
+        silhouettes: &SilhouettesPipeline,
         depth_format: wgpu::TextureFormat,
     ) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -54,10 +59,11 @@ impl PointsPipeline {
         });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("points"),
-            bind_group_layouts: &[Some(&frame.layout)],
+            bind_group_layouts: &[Some(&frame.layout), Some(&silhouettes.ids_layout)],
             immediate_size: 0,
         });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32, 2 => Unorm8x4];
+        let attrs =
+            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32, 2 => Unorm8x4, 3 => Uint32];
         let make = |mode: PointMode| {
             let buffers = [Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<PointInstance>() as u64,
@@ -115,11 +121,13 @@ impl PointsPipeline {
         }
     }
 
-    /// Draws `count` instances from `buffer`.
+    /// Draws `count` instances from `buffer`, clipped by the silhouettes'
+    /// id image bound in `ids` ([`SilhouettesPipeline::bind`]).
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         mode: PointMode,
+        ids: &wgpu::BindGroup,
         buffer: &wgpu::Buffer,
         count: u32,
     ) {
@@ -132,6 +140,7 @@ impl PointsPipeline {
             PointMode::Flat => &self.flat,
             PointMode::EqualBlend => &self.equal_blend,
         });
+        pass.set_bind_group(1, ids, &[]);
         pass.set_vertex_buffer(0, buffer.slice(..));
         pass.draw(0..6, 0..count);
     }

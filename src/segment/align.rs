@@ -84,6 +84,36 @@ impl Alignment {
         )
     }
 
+    /// How precisely the points pin the shift down in its weakest
+    /// direction: [`Self::weakest_points`] over the squared residual
+    /// ([`Self::rms_after_m`], at least [`RMS_FLOOR_M`]), the inverse
+    /// variance of a least-squares shift, 1/m². Of two alignments of one
+    /// building, the greater places it better: more points seen across
+    /// more directions, and points that fit the moved outline closer (a
+    /// panorama near a long building sees many points of it, but over a
+    /// short stretch of its walls, and leaves its turn loose).
+    ///
+    /// ```
+    /// # use wayglass::segment::align::Alignment;
+    /// let a = |weakest_points, rms_after_m| Alignment {
+    ///     building: 0,
+    ///     pivot_enu: [0.0; 2],
+    ///     shift_enu: [0.0; 2],
+    ///     rotate_deg: 0.0,
+    ///     points: 1000,
+    ///     rms_before_m: 0.5,
+    ///     rms_after_m,
+    ///     weakest_points,
+    /// };
+    /// // Three times the points at 2.5 times the residual: worse.
+    /// assert!(a(600.0, 0.01).shift_precision() > a(1800.0, 0.025).shift_precision());
+    /// // Below the floor a residual says nothing more.
+    /// assert_eq!(a(600.0, 0.0001).shift_precision(), a(600.0, 0.01).shift_precision());
+    /// ```
+    pub fn shift_precision(&self) -> f64 {
+        self.weakest_points / self.rms_after_m.max(RMS_FLOOR_M).powi(2)
+    }
+
     /// The moved footprint.
     pub fn apply_footprint(&self, f: &geo::MultiPolygon<f64>) -> geo::MultiPolygon<f64> {
         f.map_coords(|c| {
@@ -100,6 +130,11 @@ fn rigid(p: DVec2, pivot: DVec2, shift: DVec2, theta_rad: f64) -> DVec2 {
     let d = p - pivot;
     pivot + DVec2::new(c * d.x - s * d.y, s * d.x + c * d.y) + shift
 }
+
+/// The smallest residual [`Alignment::shift_precision`] counts, metres:
+/// a wall's own roughness (real facades are not planes to the centimetre;
+/// a synthetic one fits its outline exactly).
+pub const RMS_FLOOR_M: f64 = 0.01;
 
 /// Matches farther than this are not correspondences in the first round,
 /// metres; the gate then narrows round by round.
@@ -140,8 +175,26 @@ pub fn align_buildings(
     candidates: &[usize],
     options: &AlignOptions,
 ) -> Vec<Alignment> {
+    align_and_confirm(walls_enu, buildings, candidates, options).0
+}
+
+/// Largest RMS distance of a building's matched wall points to its outline
+/// as mapped for the outline to count as confirmed (see
+/// [`align_and_confirm`]), metres.
+pub const CONFIRM_RMS_M: f64 = 0.1;
+
+/// [`align_buildings`], and the buildings the walls confirm where they are
+/// mapped: not moved (the motion was too small to be worth it, or did not
+/// fit clearly better), with at least `min_points` wall points matched
+/// within [`CONFIRM_RMS_M`] RMS of the mapped outline.
+pub fn align_and_confirm(
+    walls_enu: &[DVec2],
+    buildings: &[Building],
+    candidates: &[usize],
+    options: &AlignOptions,
+) -> (Vec<Alignment>, Vec<usize>) {
     if walls_enu.is_empty() || candidates.is_empty() {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     // Points in a grid.
     let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
@@ -391,13 +444,18 @@ pub fn align_buildings(
     }
     let last_edges = edges_of(&motion);
     let after = rms(&last_edges, &matches(&last_edges, GATES_M[0]));
-    let mut out = Vec::new();
+    let (mut out, mut confirmed) = (Vec::new(), Vec::new());
     for (k, m) in motion.iter().enumerate() {
         let (c, size) = pivots[k];
         let reach = DVec2::new(m[0], m[1]).length() + m[2].abs() * size;
         let (rb, nb) = before[k];
         let (ra, na) = after[k];
-        if na >= options.min_points && reach >= options.min_motion_m && ra < 0.8 * rb {
+        if !(reach >= options.min_motion_m && ra < 0.8 * rb)
+            && nb >= options.min_points
+            && rb <= CONFIRM_RMS_M
+        {
+            confirmed.extend(members[k].iter().map(|&ci| candidates[ci]));
+        } else if na >= options.min_points && reach >= options.min_motion_m && ra < 0.8 * rb {
             for &ci in &members[k] {
                 out.push(Alignment {
                     building: candidates[ci],
@@ -412,7 +470,7 @@ pub fn align_buildings(
             }
         }
     }
-    out
+    (out, confirmed)
 }
 
 #[cfg(test)]
@@ -482,12 +540,30 @@ mod tests {
         // Moved back onto the walls: a corner lands where the world's is.
         let corner = a.apply(DVec2::new(0.0, 0.0));
         assert!((corner - pts[0]).length() < 0.1, "{corner} vs {}", pts[0]);
-        // Walls where the map has them: nothing to do.
+        // Moved, it is not confirmed where it is mapped.
+        let (_, confirmed) = align_and_confirm(&pts, &b, &[0], &AlignOptions::default());
+        assert!(confirmed.is_empty());
+        // Walls where the map has them: nothing to do, and the outline is
+        // confirmed as mapped.
         let pts = walls(rect, DVec2::ZERO, 0.0);
-        assert!(align_buildings(&pts, &b, &[0], &AlignOptions::default()).is_empty());
+        let (a, confirmed) = align_and_confirm(&pts, &b, &[0], &AlignOptions::default());
+        assert!(a.is_empty() && confirmed == [0], "{a:?} {confirmed:?}");
+        // 5 cm off: too little to move it, and within CONFIRM_RMS_M, so
+        // confirmed too.
+        let near = walls(rect, DVec2::new(0.05, 0.0), 0.0);
+        let (a, confirmed) = align_and_confirm(&near, &b, &[0], &AlignOptions::default());
+        assert!(a.is_empty() && confirmed == [0], "{a:?} {confirmed:?}");
         // Too few points: nothing either.
         let few: Vec<DVec2> = walls(rect, shift, 1.5).into_iter().take(100).collect();
         assert!(align_buildings(&few, &b, &[0], &AlignOptions::default()).is_empty());
+        let few: Vec<DVec2> = walls(rect, DVec2::ZERO, 0.0)
+            .into_iter()
+            .take(100)
+            .collect();
+        assert_eq!(
+            align_and_confirm(&few, &b, &[0], &AlignOptions::default()),
+            (Vec::new(), Vec::new())
+        );
     }
 
     #[test]

@@ -205,6 +205,10 @@ pub struct Segmentation {
     pub non_finite: usize,
     /// The footprints moved onto the cloud's walls before labelling.
     pub alignments: Vec<align::Alignment>,
+    /// The buildings near the cloud whose walls it confirms where they are
+    /// mapped ([`align::align_and_confirm`]): not moved, and as good as
+    /// aligned.
+    pub confirmed: Vec<usize>,
     /// Time per stage.
     pub times: StageTimes,
 }
@@ -382,7 +386,7 @@ impl<'a> Segmenter<'a> {
             Some(_) => near_buildings(buildings, lo - reach, hi + reach),
             None => Vec::new(),
         };
-        let alignments = match &options.align {
+        let (alignments, confirmed) = match &options.align {
             Some(ao) => {
                 let stride = (work.len() / ALIGN_SAMPLE).max(1);
                 let walls: Vec<DVec2> = work
@@ -396,9 +400,9 @@ impl<'a> Segmenter<'a> {
                     })
                     .map(|p| DVec2::new(p[0] as f64, p[1] as f64))
                     .collect();
-                align::align_buildings(&walls, buildings, &near, ao)
+                align::align_and_confirm(&walls, buildings, &near, ao)
             }
-            None => Vec::new(),
+            None => (Vec::new(), Vec::new()),
         };
         // With footprints moved, the labelling uses an index of the
         // buildings near the cloud as moved.
@@ -462,6 +466,7 @@ impl<'a> Segmenter<'a> {
             outliers_removed,
             non_finite,
             alignments,
+            confirmed,
             times,
         })
     }

@@ -2,11 +2,12 @@
 //! the world perturbed from the map (1.5 m, 2 degrees, 20% of height).
 //!
 //! The targets without noise (destination success 95%, arrows and
-//! alarms 100%) are asserted on all three routes, and so is the IMAGO
-//! target (90%) with the glasses' tracking fused with the fixes. From the
-//! fixes alone the IMAGO target is not met: that floor is what the
-//! pipeline measurably does, so that it does not get worse. The figures
-//! are in the README.
+//! alarms 100%) are asserted on all three routes, in the tests' world
+//! (seed 1) and in two others (seeds 2 and 3). The IMAGO target (90%) is
+//! asserted in seed 1's world with the glasses' tracking fused with the
+//! fixes. From the fixes alone the IMAGO target is not met: that floor is
+//! what the pipeline measurably does, so that it does not get worse. The
+//! figures are in the README.
 
 use glam::DVec2;
 use wayglass::eval::{
@@ -107,9 +108,9 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             assert_eq!(again.summary, rep.summary);
             // The measure itself: in a world that is the map, the OSM
             // extrusion is the truth's own geometry and scores every
-            // frame. The pipeline meets the target there too (98%: in one
-            // frame the building is a sliver 16 px wide at the frame's
-            // edge, and its corner's splats reach 4 px past the corner).
+            // frame. The pipeline meets the target there too (100% as
+            // measured: the panoramas confirm every footprint where it is
+            // mapped, so the splats are clipped at its silhouettes).
             let exact = EvalOptions {
                 world_error: None,
                 ..EvalOptions::default()
@@ -119,6 +120,40 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             let e = &rep.summary;
             assert_eq!(e.osm_only_success_rate, Some(1.0), "{e:?}");
             assert!(e.destination_success_rate.unwrap() >= 0.95, "{e:?}");
+        }
+    }
+}
+
+/// The no-noise targets hold in other worlds too: seeds 2 and 3 perturb
+/// every building differently (the tests' world above is seed 1).
+#[test]
+fn other_worlds_meet_the_targets_without_noise() {
+    let map = map();
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    let routes = [
+        (LatLon::new(60.17100, 24.94210), "Ateneum"),
+        (LatLon::new(60.16866, 24.94550), "Stockmann"),
+        (LatLon::new(60.16866, 24.94550), "tuomiokirkko"),
+    ];
+    for (from, to) in routes {
+        let r = route(&map, map.frame.to_enu(from), &Target::Name(to.into())).unwrap();
+        let poses = walk_poses(&r, destination_centre(&map, &r));
+        for seed in [2, 3] {
+            let options = EvalOptions {
+                seed,
+                ..EvalOptions::default()
+            };
+            let world = prepare(&map, &r, &options).unwrap();
+            let rep = evaluate(&map, &r, &world, &poses, &options, &mut renderer).unwrap();
+            let s = &rep.summary;
+            eprintln!("{to}, seed {seed}: {}", serde_json::to_string(s).unwrap());
+            assert!(s.destination_eligible >= 20, "{to}, seed {seed}: {s:?}");
+            assert!(
+                s.destination_success_rate.unwrap() >= 0.95,
+                "{to}, seed {seed}: {s:?}"
+            );
+            assert_eq!(s.arrow_correct_rate, Some(1.0), "{to}, seed {seed}: {s:?}");
+            assert_eq!(s.alarm_correct_rate, Some(1.0), "{to}, seed {seed}: {s:?}");
         }
     }
 }

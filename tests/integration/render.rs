@@ -10,6 +10,7 @@ use wayglass::pose::Pose;
 use wayglass::render::text::{Fonts, TextItem, Weight};
 use wayglass::render::{
     AdapterPreference, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, Renderer,
+    SilhouetteMesh, SilhouetteVertex,
 };
 
 fn renderer() -> Renderer {
@@ -143,6 +144,7 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
                 pos: [0.2 + i as f32 * 0.05, 9.0, 0.6 + j as f32 * 0.05],
                 half_size_m: 0.05,
                 colour: [0; 4],
+                building: 0,
             })
         })
         .collect();
@@ -170,6 +172,7 @@ fn a_splat_is_a_square_of_its_size() {
             pos: [0.0, 10.0, 1.6],
             half_size_m: 0.1,
             colour: [0, 255, 0, 255],
+            building: 0,
         }]),
     });
     let img = r.render(&d).unwrap();
@@ -187,6 +190,72 @@ fn a_splat_is_a_square_of_its_size() {
         );
     }
     assert_eq!(px(&img, 197, 147), [0, 255, 0, 255], "a square's corner");
+}
+
+/// A building's splats are clipped at its silhouette when their centre
+/// lies inside it. Building 4 (id 5) is a face 10 m north from x = -1 to
+/// 0 m: its silhouette ends at pixel column 200 (f = 300). Its splats (half
+/// 0.1 m: 3 px) run to x = -0.02 m, so unclipped they would hide the
+/// highlight behind (12 m) up to column 202.
+#[test]
+fn splats_are_clipped_at_their_buildings_silhouette() {
+    let mut r = renderer();
+    let silhouette = {
+        let v = |x: f32, z: f32| SilhouetteVertex {
+            pos: [x, 10.0, 1.6 + z],
+            building: 5,
+        };
+        SilhouetteMesh {
+            key: None,
+            vertices: Arc::new(vec![v(-1.0, -1.0), v(0.0, -1.0), v(0.0, 1.0), v(-1.0, 1.0)]),
+            indices: Arc::new(vec![0, 1, 2, 0, 2, 3]),
+        }
+    };
+    let splat = |x: f32, z: f32, building: u32| PointInstance {
+        pos: [x, 10.0, 1.6 + z],
+        half_size_m: 0.1,
+        colour: [0; 4],
+        building,
+    };
+    let points = vec![
+        // The building's own row of splats, up to its edge (v = 150).
+        splat(-0.62, 0.0, 5),
+        splat(-0.42, 0.0, 5),
+        splat(-0.22, 0.0, 5),
+        splat(-0.02, 0.0, 5),
+        // Its splat centred outside the silhouette (the building is bigger
+        // than mapped there): kept whole, (215, 168).
+        splat(0.5, -0.6, 5),
+        // A splat of nothing aligned (a tree) at the edge: kept, v = 132.
+        splat(-0.02, 0.6, 0),
+    ];
+    let frame = |with_silhouettes: bool| {
+        let mut d = FrameDraw::new(camera());
+        d.highlight_meshes.push(wall(12.0, 3.0, [255, 0, 255, 255]));
+        d.occluder_points.push(PointSet {
+            key: 11,
+            points: Arc::new(points.clone()),
+        });
+        if with_silhouettes {
+            d.silhouettes.push(silhouette.clone());
+        }
+        d
+    };
+    let img = r.render(&frame(true)).unwrap();
+    assert_eq!(px(&img, 198, 150)[3], 0, "its splats hide what is behind");
+    for x in [200, 201] {
+        assert_eq!(
+            px(&img, x, 150),
+            [255, 0, 255, 255],
+            "column {x}: past the silhouette, its splats are clipped"
+        );
+    }
+    assert_eq!(px(&img, 215, 168)[3], 0, "a splat centred outside: whole");
+    assert_eq!(px(&img, 201, 132)[3], 0, "a splat of no building: whole");
+    let img = r.render(&frame(false)).unwrap();
+    for x in [200, 201] {
+        assert_eq!(px(&img, x, 150)[3], 0, "without the silhouettes: overhang");
+    }
 }
 
 #[test]

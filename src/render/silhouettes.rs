@@ -1,0 +1,149 @@
+//! The silhouette pipeline (`shaders/silhouettes.wgsl`): the buildings'
+//! extrusions as an id image, so that point splats can be clipped at their
+//! building's outline (see [`super::points`]).
+//!
+//! A panorama's cloud has one point per depth-map cell (512 around a turn,
+//! 0.7 degrees), and each splat covers its cell: at a building's vertical
+//! edge the splats overhang the true edge by up to half a cell, which hides
+//! up to half a cell of whatever stands behind (seen from the panorama; on
+//! a 320-pixel frame 20 degrees across, 5 pixels). Where a panorama
+//! aligned the building's footprint onto its walls, the outline ends within
+//! centimetres of the wall's: a splat whose centre lies inside its
+//! building's silhouette is clipped to it. A splat whose centre lies outside (the building is bigger than
+//! mapped, or taller) is kept whole: the cloud knows better there.
+
+use super::FrameResources;
+
+/// One vertex: keep in sync with `SilhouetteIn` in
+/// `shaders/silhouettes.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct SilhouetteVertex {
+    /// Position, ENU metres.
+    pub pos: [f32; 3],
+    /// The building's index in the map plus one (0: none).
+    pub building: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<SilhouetteVertex>() == 16);
+
+/// The id target's format.
+pub const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+/// The id pass's own depth format.
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// The pipeline, and the layout the splats read the id image through.
+pub struct SilhouettesPipeline {
+    pipeline: wgpu::RenderPipeline,
+    /// The layout of the id image's bind group (group 1 of `points.wgsl`).
+    pub ids_layout: wgpu::BindGroupLayout,
+}
+
+impl SilhouettesPipeline {
+    /// Creates the pipeline.
+    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("silhouettes.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/silhouettes.wgsl").into()),
+        });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("silhouettes"),
+            bind_group_layouts: &[Some(&frame.layout)],
+            immediate_size: 0,
+        });
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("silhouettes"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<SilhouetteVertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attrs,
+                })],
+            },
+            primitive: wgpu::PrimitiveState::default(),
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: ID_FORMAT,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let ids_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("silhouette ids"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Uint,
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            }],
+        });
+        Self {
+            pipeline,
+            ids_layout,
+        }
+    }
+
+    /// The bind group through which the splats read `ids`.
+    pub fn bind(&self, device: &wgpu::Device, ids: &wgpu::TextureView) -> wgpu::BindGroup {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("silhouette ids"),
+            layout: &self.ids_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(ids),
+            }],
+        })
+    }
+
+    /// Draws `count` indices.
+    pub fn draw(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        vertices: &wgpu::Buffer,
+        indices: &wgpu::Buffer,
+        count: u32,
+    ) {
+        if count == 0 {
+            return;
+        }
+        pass.set_pipeline(&self.pipeline);
+        pass.set_vertex_buffer(0, vertices.slice(..));
+        pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..count, 0, 0..1);
+    }
+}
+
+/// Buildings' silhouettes as triangles; with a `key` cached on the GPU (the
+/// same key must mean the same mesh).
+#[derive(Debug, Clone, Default)]
+pub struct SilhouetteMesh {
+    /// Cache key, for static meshes.
+    pub key: Option<u64>,
+    /// Vertices.
+    pub vertices: std::sync::Arc<Vec<SilhouetteVertex>>,
+    /// Triangle indices.
+    pub indices: std::sync::Arc<Vec<u32>>,
+}
