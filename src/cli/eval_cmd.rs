@@ -34,17 +34,13 @@ pub struct EvalArgs {
 pub fn run(a: &EvalArgs) -> Result<()> {
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
     let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
-    if !(a.fix_interval_s.is_finite() && (0.0..=3600.0).contains(&a.fix_interval_s)) {
-        bail!(
-            "--fix-interval-s {} is out of range 0..=3600 seconds",
-            a.fix_interval_s
-        );
-    }
-    if !(a.noise_correlation_s.is_finite() && (0.0..=3600.0).contains(&a.noise_correlation_s)) {
-        bail!(
-            "--noise-correlation-s {} is out of range 0..=3600 seconds",
-            a.noise_correlation_s
-        );
+    for (flag, seconds) in [
+        ("--fix-interval-s", a.fix_interval_s),
+        ("--noise-correlation-s", a.noise_correlation_s),
+    ] {
+        if !(seconds.is_finite() && (0.0..=3600.0).contains(&seconds)) {
+            bail!("{flag} {seconds} is out of range 0..=3600 seconds");
+        }
     }
     let world_error = match a.world_error.as_str() {
         "none" => None,

@@ -394,13 +394,15 @@ impl OverlayScene {
             // Its top as the panorama with the most of its points saw it.
             let top = tops.get(&i).and_then(|t| t.1).unwrap_or(b.height_m);
             extrude(placed, b.min_height_m, top, grey, true, &mut vv, &mut vi);
+            // Where the panoramas put it, once: an occluder (but the
+            // destination) and, where it has one, its silhouette, which
+            // clips its splats.
+            let (mut pv, mut pi) = (Vec::new(), Vec::new());
+            extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
             if has_silhouette(i) {
-                // Its silhouette, which clips its splats.
-                let (mut v, mut t) = (Vec::new(), Vec::new());
-                extrude(placed, b.min_height_m, top, grey, false, &mut v, &mut t);
                 let base = sv.len() as u32;
-                si.extend(t.into_iter().map(|k| k + base));
-                sv.extend(v.into_iter().map(|v| SilhouetteVertex {
+                si.extend(pi.iter().map(|k| k + base));
+                sv.extend(pv.iter().map(|v| SilhouetteVertex {
                     pos: v.pos,
                     building: i as u32 + 1,
                 }));
@@ -415,7 +417,9 @@ impl OverlayScene {
                     &mut ov,
                     &mut oi,
                 );
-                extrude(placed, b.min_height_m, top, grey, false, &mut av, &mut ai);
+                let base = av.len() as u32;
+                ai.extend(pi.iter().map(|k| k + base));
+                av.extend(pv);
             }
         }
         let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| Mesh {
@@ -429,14 +433,11 @@ impl OverlayScene {
         });
         let destination_placed = destination
             .and_then(|d| Some(best.get(&d)?.apply_footprint(&map.buildings[d].footprint)));
-        let destination_aligned_best = destination.and_then(|d| {
-            let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
-            Some(highlight_extrusion(
-                &b,
-                &best.get(&d)?.apply_footprint(&b.footprint),
-                style.highlight.colour,
-            ))
-        });
+        let destination_aligned_best =
+            destination.zip(destination_placed.as_ref()).map(|(d, f)| {
+                let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
+                highlight_extrusion(&b, f, style.highlight.colour)
+            });
         Self {
             style,
             panos: layers,

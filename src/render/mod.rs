@@ -453,6 +453,51 @@ struct GpuMesh {
     count: u32,
 }
 
+/// Triangles the renderer uploads and caches alike: [`Mesh`] and
+/// [`SilhouetteMesh`].
+trait Triangles {
+    fn key(&self) -> Option<u64>;
+    fn vertex_bytes(&self) -> &[u8];
+    fn indices(&self) -> &[u32];
+}
+
+impl Triangles for Mesh {
+    fn key(&self) -> Option<u64> {
+        self.key
+    }
+    fn vertex_bytes(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.vertices)
+    }
+    fn indices(&self) -> &[u32] {
+        &self.indices
+    }
+}
+
+impl Triangles for SilhouetteMesh {
+    fn key(&self) -> Option<u64> {
+        self.key
+    }
+    fn vertex_bytes(&self) -> &[u8] {
+        bytemuck::cast_slice(&self.vertices)
+    }
+    fn indices(&self) -> &[u32] {
+        &self.indices
+    }
+}
+
+/// Where [`Renderer::triangle_refs`] put a list: in `cache` under its key,
+/// or at its index in this frame's `transient` ones.
+fn gpu_mesh<'a>(
+    cache: &'a HashMap<u64, GpuMesh>,
+    transient: &'a [GpuMesh],
+    r: &(Option<u64>, usize),
+) -> &'a GpuMesh {
+    match r.0 {
+        Some(key) => &cache[&key],
+        None => &transient[r.1],
+    }
+}
+
 struct GpuPoints {
     buffer: wgpu::Buffer,
     count: u32,
@@ -728,26 +773,43 @@ impl Renderer {
             })
     }
 
-    fn upload_mesh(device: &wgpu::Device, m: &Mesh) -> GpuMesh {
-        Self::upload_triangles(device, bytemuck::cast_slice(&m.vertices), &m.indices)
-    }
-
-    fn upload_triangles(device: &wgpu::Device, vertices: &[u8], indices: &[u32]) -> GpuMesh {
-        GpuMesh {
+    /// Uploads each non-empty list of triangles: a keyed one into `cache`
+    /// (once), an unkeyed one into `transient` (this frame); gives where
+    /// each is, for [`gpu_mesh`].
+    fn triangle_refs<T: Triangles>(
+        device: &wgpu::Device,
+        list: &[T],
+        cache: &mut HashMap<u64, GpuMesh>,
+        transient: &mut Vec<GpuMesh>,
+    ) -> Vec<(Option<u64>, usize)> {
+        let upload = |m: &T| GpuMesh {
             vertices: buffer(
                 device,
                 "mesh vertices",
-                vertices,
+                m.vertex_bytes(),
                 wgpu::BufferUsages::VERTEX,
             ),
             indices: buffer(
                 device,
                 "mesh indices",
-                bytemuck::cast_slice(indices),
+                bytemuck::cast_slice(m.indices()),
                 wgpu::BufferUsages::INDEX,
             ),
-            count: indices.len() as u32,
-        }
+            count: m.indices().len() as u32,
+        };
+        list.iter()
+            .filter(|m| !m.indices().is_empty())
+            .map(|m| match m.key() {
+                Some(key) => {
+                    cache.entry(key).or_insert_with(|| upload(m));
+                    (Some(key), 0)
+                }
+                None => {
+                    transient.push(upload(m));
+                    (None, transient.len() - 1)
+                }
+            })
+            .collect()
     }
 
     /// Renders a frame and reads it back (straight alpha).
@@ -790,50 +852,19 @@ impl Renderer {
         let device = &self.ctx.device;
         let mut transient: Vec<GpuMesh> = Vec::new();
         let mut mesh_refs =
-            |list: &[Mesh], cache: &mut HashMap<u64, GpuMesh>| -> Vec<(Option<u64>, usize)> {
-                list.iter()
-                    .filter(|m| !m.is_empty())
-                    .map(|m| match m.key {
-                        Some(key) => {
-                            cache
-                                .entry(key)
-                                .or_insert_with(|| Self::upload_mesh(device, m));
-                            (Some(key), 0)
-                        }
-                        None => {
-                            transient.push(Self::upload_mesh(device, m));
-                            (None, transient.len() - 1)
-                        }
-                    })
-                    .collect()
-            };
-        let under_meshes = mesh_refs(&draw.colour_under, &mut self.mesh_cache);
-        let colour_meshes = mesh_refs(&draw.colour_meshes, &mut self.mesh_cache);
-        let occluder_meshes = mesh_refs(&draw.occluder_meshes, &mut self.mesh_cache);
-        let behind_meshes = mesh_refs(&draw.occluder_meshes_behind, &mut self.mesh_cache);
-        let highlight_meshes = mesh_refs(&draw.highlight_meshes, &mut self.mesh_cache);
-        let overlay_meshes = mesh_refs(&draw.overlay_meshes, &mut self.mesh_cache);
-        let mut silhouette_transient = Vec::new();
-        let silhouette_refs: Vec<(Option<u64>, usize)> = draw
-            .silhouettes
-            .iter()
-            .filter(|m| !m.indices.is_empty())
-            .map(|m| {
-                let up = || {
-                    Self::upload_triangles(device, bytemuck::cast_slice(&m.vertices), &m.indices)
-                };
-                match m.key {
-                    Some(key) => {
-                        self.silhouette_cache.entry(key).or_insert_with(up);
-                        (Some(key), 0)
-                    }
-                    None => {
-                        silhouette_transient.push(up());
-                        (None, silhouette_transient.len() - 1)
-                    }
-                }
-            })
-            .collect();
+            |list: &[Mesh]| Self::triangle_refs(device, list, &mut self.mesh_cache, &mut transient);
+        let under_meshes = mesh_refs(&draw.colour_under);
+        let colour_meshes = mesh_refs(&draw.colour_meshes);
+        let occluder_meshes = mesh_refs(&draw.occluder_meshes);
+        let behind_meshes = mesh_refs(&draw.occluder_meshes_behind);
+        let highlight_meshes = mesh_refs(&draw.highlight_meshes);
+        let overlay_meshes = mesh_refs(&draw.overlay_meshes);
+        let silhouette_refs = Self::triangle_refs(
+            device,
+            &draw.silhouettes,
+            &mut self.silhouette_cache,
+            &mut transient,
+        );
 
         // Screen-space shapes and text.
         let shapes_buf = (!draw.shapes.is_empty()).then(|| {
@@ -936,10 +967,7 @@ impl Renderer {
             });
             pass.set_bind_group(0, &self.frame.bind_group, &[]);
             for r in &silhouette_refs {
-                let g = match r.0 {
-                    Some(key) => &self.silhouette_cache[&key],
-                    None => &silhouette_transient[r.1],
-                };
+                let g = gpu_mesh(&self.silhouette_cache, &transient, r);
                 self.silhouettes
                     .draw(&mut pass, &g.vertices, &g.indices, g.count);
             }
@@ -981,12 +1009,7 @@ impl Renderer {
             if let Some((bind, buf)) = &background {
                 self.overlay.draw(&mut pass, bind, buf, 6);
             }
-            let mesh_of = |r: &(Option<u64>, usize)| -> &GpuMesh {
-                match r.0 {
-                    Some(key) => &self.mesh_cache[&key],
-                    None => &transient[r.1],
-                }
-            };
+            let mesh_of = |r: &(Option<u64>, usize)| gpu_mesh(&self.mesh_cache, &transient, r);
             let draw_points =
                 |pass: &mut wgpu::RenderPass<'_>, sets: &[PointSet], mode: PointMode| {
                     for s in sets {

@@ -450,12 +450,11 @@ pub fn align_and_confirm(
         let reach = DVec2::new(m[0], m[1]).length() + m[2].abs() * size;
         let (rb, nb) = before[k];
         let (ra, na) = after[k];
-        if !(reach >= options.min_motion_m && ra < 0.8 * rb)
-            && nb >= options.min_points
-            && rb <= CONFIRM_RMS_M
-        {
+        // Far enough to be worth moving, and fitting clearly better moved.
+        let worth = reach >= options.min_motion_m && ra < 0.8 * rb;
+        if !worth && nb >= options.min_points && rb <= CONFIRM_RMS_M {
             confirmed.extend(members[k].iter().map(|&ci| candidates[ci]));
-        } else if na >= options.min_points && reach >= options.min_motion_m && ra < 0.8 * rb {
+        } else if worth && na >= options.min_points {
             for &ci in &members[k] {
                 out.push(Alignment {
                     building: candidates[ci],

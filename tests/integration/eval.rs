@@ -190,27 +190,9 @@ fn noise_presets_and_bad_arguments() {
     );
     assert!("loud".parse::<Noise>().is_err());
     assert!("-1,2".parse::<Noise>().is_err());
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
-        .args([
-            "eval",
-            "--osm",
-            "osm_samples/helsinki-center.osm.pbf",
-            "--from",
-            "60.171,24.942",
-            "--to",
-            "Ateneum",
-            "--noise",
-            "loud",
-            "--out",
-            "/tmp/x.json",
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown noise"));
-    // The tracker and the fixes' timing: bad values are bad input too.
+    // Bad noise, tracker and fix timing: bad input, exit 2.
     for (arg, says) in [
+        ("--noise=loud", "unknown noise"),
         ("--motion=fast", "unknown motion"),
         ("--motion=0.1,-2", "out of range"),
         (
