@@ -350,21 +350,35 @@ pub struct PointSet {
     pub points: Arc<Vec<PointInstance>>,
 }
 
-/// A triangle mesh; with a `key` it is cached on the GPU (the same key must
-/// mean the same mesh), without one it is uploaded for this frame.
-#[derive(Debug, Clone, Default)]
-pub struct Mesh {
+/// A triangle mesh of vertices `V`; with a `key` it is cached on the GPU
+/// (the same key must mean the same mesh), without one it is uploaded for
+/// this frame.
+#[derive(Debug, Clone)]
+pub struct TriangleMesh<V> {
     /// Cache key, for static meshes.
     pub key: Option<u64>,
     /// Vertices.
-    pub vertices: Arc<Vec<MeshVertex>>,
+    pub vertices: Arc<Vec<V>>,
     /// Triangle indices.
     pub indices: Arc<Vec<u32>>,
 }
 
-impl Mesh {
+/// A mesh with a colour per vertex (the mesh pipeline's).
+pub type Mesh = TriangleMesh<MeshVertex>;
+
+impl<V> Default for TriangleMesh<V> {
+    fn default() -> Self {
+        Self {
+            key: None,
+            vertices: Arc::default(),
+            indices: Arc::default(),
+        }
+    }
+}
+
+impl<V> TriangleMesh<V> {
     /// A per-frame mesh.
-    pub fn new(vertices: Vec<MeshVertex>, indices: Vec<u32>) -> Self {
+    pub fn new(vertices: Vec<V>, indices: Vec<u32>) -> Self {
         Self {
             key: None,
             vertices: Arc::new(vertices),
@@ -451,38 +465,6 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
-}
-
-/// Triangles the renderer uploads and caches alike: [`Mesh`] and
-/// [`SilhouetteMesh`].
-trait Triangles {
-    fn key(&self) -> Option<u64>;
-    fn vertex_bytes(&self) -> &[u8];
-    fn indices(&self) -> &[u32];
-}
-
-impl Triangles for Mesh {
-    fn key(&self) -> Option<u64> {
-        self.key
-    }
-    fn vertex_bytes(&self) -> &[u8] {
-        bytemuck::cast_slice(&self.vertices)
-    }
-    fn indices(&self) -> &[u32] {
-        &self.indices
-    }
-}
-
-impl Triangles for SilhouetteMesh {
-    fn key(&self) -> Option<u64> {
-        self.key
-    }
-    fn vertex_bytes(&self) -> &[u8] {
-        bytemuck::cast_slice(&self.vertices)
-    }
-    fn indices(&self) -> &[u32] {
-        &self.indices
-    }
 }
 
 /// Where [`Renderer::triangle_refs`] put a list: in `cache` under its key,
@@ -776,30 +758,30 @@ impl Renderer {
     /// Uploads each non-empty list of triangles: a keyed one into `cache`
     /// (once), an unkeyed one into `transient` (this frame); gives where
     /// each is, for [`gpu_mesh`].
-    fn triangle_refs<T: Triangles>(
+    fn triangle_refs<V: bytemuck::Pod>(
         device: &wgpu::Device,
-        list: &[T],
+        list: &[TriangleMesh<V>],
         cache: &mut HashMap<u64, GpuMesh>,
         transient: &mut Vec<GpuMesh>,
     ) -> Vec<(Option<u64>, usize)> {
-        let upload = |m: &T| GpuMesh {
+        let upload = |m: &TriangleMesh<V>| GpuMesh {
             vertices: buffer(
                 device,
                 "mesh vertices",
-                m.vertex_bytes(),
+                bytemuck::cast_slice(&m.vertices),
                 wgpu::BufferUsages::VERTEX,
             ),
             indices: buffer(
                 device,
                 "mesh indices",
-                bytemuck::cast_slice(m.indices()),
+                bytemuck::cast_slice(&m.indices),
                 wgpu::BufferUsages::INDEX,
             ),
-            count: m.indices().len() as u32,
+            count: m.indices.len() as u32,
         };
         list.iter()
-            .filter(|m| !m.indices().is_empty())
-            .map(|m| match m.key() {
+            .filter(|m| !m.is_empty())
+            .map(|m| match m.key {
                 Some(key) => {
                     cache.entry(key).or_insert_with(|| upload(m));
                     (Some(key), 0)

@@ -136,14 +136,5 @@ impl SilhouettesPipeline {
     }
 }
 
-/// Buildings' silhouettes as triangles; with a `key` cached on the GPU (the
-/// same key must mean the same mesh).
-#[derive(Debug, Clone, Default)]
-pub struct SilhouetteMesh {
-    /// Cache key, for static meshes.
-    pub key: Option<u64>,
-    /// Vertices.
-    pub vertices: std::sync::Arc<Vec<SilhouetteVertex>>,
-    /// Triangle indices.
-    pub indices: std::sync::Arc<Vec<u32>>,
-}
+/// Buildings' silhouettes as triangles.
+pub type SilhouetteMesh = super::TriangleMesh<SilhouetteVertex>;
