@@ -538,10 +538,18 @@ fn highlight_extrusion(
 /// The top of building `b` (ENU z, metres) as a panorama at `centre` saw
 /// it through the building's `points`: their top where it stands above the
 /// mapped height (the points are the wall; only if `may_rise`), or below it
-/// where the
-/// panorama saw past the mapped wall above most of the topmost points (sky,
-/// or something further); `None` where the points say nothing else than
-/// the map (too few, or the top hidden behind something nearer).
+/// where the panorama saw past the mapped wall above most of the topmost
+/// points (sky, or something further); `None` where the points say nothing
+/// else than the map (too few, or the top hidden behind something nearer).
+///
+/// The cloud has one point per cell of `seen`, so the wall's top lies up
+/// to a cell above the points'; a top lower than mapped counts from two
+/// cells at the top point's range (plus [`TOP_SLACK_M`]) below the map
+/// on, where a probe two cells above the points' top (clear of their cell
+/// and its neighbours, which [`seen::RangeGrid::sight`] looks at) still
+/// lies under the mapped top. A fixed half metre kept a podium 0.44 m
+/// lower than mapped, seen from 15 m, at its mapped height, and the band
+/// it hid of what stands far behind went missing from the highlight.
 fn seen_top_m(
     b: &crate::map::Building,
     points: &[[f32; 3]],
@@ -552,19 +560,22 @@ fn seen_top_m(
     if points.len() < MIN_DESTINATION_POINTS {
         return None;
     }
-    let mut z: Vec<f32> = points.iter().map(|p| p[2]).collect();
-    z.sort_by(f32::total_cmp);
+    let mut by_z: Vec<&[f32; 3]> = points.iter().collect();
+    by_z.sort_by(|a, b| a[2].total_cmp(&b[2]));
     // The top but for one point in 200 (stray labels).
-    let top = z[z.len() - 1 - z.len() / 200] as f64;
+    let top_point = by_z[by_z.len() - 1 - by_z.len() / 200];
+    let top = top_point[2] as f64;
     if top > b.height_m + TOP_MARGIN_M {
         return may_rise.then_some(top);
     }
-    if top >= b.height_m - TOP_MARGIN_M || top <= b.min_height_m {
+    let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top) - centre;
+    let cos_el = (to_top.truncate().length() / to_top.length().max(1e-6)).max(0.1);
+    let cell_m = to_top.length() * seen.step_rad() / cos_el;
+    if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) || top <= b.min_height_m {
         return None;
     }
-    // Halfway between the points' top and the mapped one, above each of
-    // the topmost points, within the cloud's range.
-    let probe_z = 0.5 * (top + b.height_m);
+    // Two cells above each of the topmost points, within the cloud's range.
+    let probe_z = top + 2.0 * cell_m;
     let mut looked = 0;
     let mut through = 0;
     for p in points.iter().filter(|p| p[2] as f64 > top - 1.0) {
@@ -581,9 +592,14 @@ fn seen_top_m(
     (looked >= 5 && 2 * through > looked).then_some(top)
 }
 
-/// How far the points' top must be from the mapped height to replace it,
-/// metres.
+/// How far the points' top must stand above the mapped height to replace
+/// it, metres (nothing checks a rise: the margin keeps a stray label from
+/// raising a building).
 const TOP_MARGIN_M: f64 = 0.5;
+
+/// How much lower than the map, metres, beyond the two cells, a top
+/// must be to count as lower: a depth map's range error at a wall's top.
+const TOP_SLACK_M: f64 = 0.05;
 
 /// Building `b` with its top as seen, if a panorama saw one.
 fn as_seen(b: &crate::map::Building, top_m: Option<f64>) -> crate::map::Building {
@@ -1580,6 +1596,29 @@ mod tests {
         assert_eq!(seen_top_m(&building(), &points, &seen, centre, false), None);
         // Within half a metre of the map: as mapped.
         assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]), None);
+    }
+
+    #[test]
+    fn a_finely_sampled_top_counts_from_two_cells_below_the_map() {
+        let seen_with = |points: &[[f32; 3]], samples: f64| {
+            let centre = DVec3::new(0.0, 0.0, 2.5);
+            let seen = seen::RangeGrid::new(points, centre, samples);
+            seen_top_m(&building(), points, &seen, centre, true)
+        };
+        // At 2048 cells a turn a cell is 3.07 mrad: 20 m out and 17.1 m up
+        // (range 26.3 m, cos of the elevation 0.76) that is 0.106 m of
+        // wall, so a top 0.4 m under the map's 20 m is seen (margin 0.26 m).
+        let wall_19_6 = wall(20.0, (-5.0, 5.0), (0.0, 19.6));
+        let t = seen_with(&wall_19_6, 2048.0).unwrap();
+        assert!((t - 19.6).abs() < 0.01, "{t}");
+        // At 256 a cell is 0.85 m there: the same top may be the points'
+        // sampling, and the map stands.
+        assert_eq!(seen_with(&wall_19_6, 256.0), None);
+        // Within two cells and the slack of the map: as mapped.
+        assert_eq!(
+            seen_with(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), 2048.0),
+            None
+        );
     }
 
     #[test]

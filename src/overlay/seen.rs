@@ -64,6 +64,11 @@ impl RangeGrid {
         g
     }
 
+    /// The angle a cell spans, both ways, radians.
+    pub fn step_rad(&self) -> f64 {
+        self.step_rad
+    }
+
     fn col_row(&self, d: DVec3) -> Option<(usize, usize)> {
         let r = d.length();
         if !(r.is_finite() && r > 1e-6) {

@@ -2,10 +2,10 @@
 //! the world perturbed from the map (1.5 m, 2 degrees, 20% of height).
 //!
 //! The targets without noise (destination success 95%, arrows and
-//! alarms 100%) are asserted on all three routes, in the tests' world
-//! (seed 1) and in two others (seeds 2 and 3). The IMAGO target (90%) is
-//! asserted in seed 1's world with the glasses' tracking fused with the
-//! fixes. From the fixes alone the IMAGO target is not met: that floor is
+//! alarms 100%) are asserted on the three routes in the tests' world
+//! (seed 1), and on those and Kiasma's in two others (seeds 2 and 3). The
+//! IMAGO target (90%) is asserted in seed 1's world with the glasses'
+//! tracking fused with the fixes. From the fixes alone the IMAGO target is not met: that floor is
 //! what the pipeline measurably does, so that it does not get worse. The
 //! figures are in the README.
 
@@ -134,6 +134,9 @@ fn other_worlds_meet_the_targets_without_noise() {
         (LatLon::new(60.17100, 24.94210), "Ateneum"),
         (LatLon::new(60.16866, 24.94550), "Stockmann"),
         (LatLon::new(60.16866, 24.94550), "tuomiokirkko"),
+        // Seed 3's Kiasma is seen from far off over a podium its world
+        // has 0.44 m lower than mapped (`seen_top_m`'s margin).
+        (LatLon::new(60.16990, 24.94430), "Kiasma"),
     ];
     for (from, to) in routes {
         let r = route(&map, map.frame.to_enu(from), &Target::Name(to.into())).unwrap();
