@@ -153,6 +153,9 @@ enum Command {
         /// Seed of the noise and of the world.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Seed of the world alone (default: --seed), to tell the world's part from the noise's.
+        #[arg(long)]
+        world_seed: Option<u64>,
         /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
         #[arg(long, default_value = "default")]
         world_error: String,
@@ -524,6 +527,7 @@ pub fn run() -> i32 {
             fix_interval_s,
             motion,
             seed,
+            world_seed,
             world_error,
             display,
             style,
@@ -539,6 +543,7 @@ pub fn run() -> i32 {
             fix_interval_s,
             motion,
             seed,
+            world_seed,
             world_error,
             display,
             style,

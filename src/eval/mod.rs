@@ -327,6 +327,10 @@ pub struct EvalOptions {
     pub motion: Option<Motion>,
     /// Seed of the noise and the world.
     pub seed: u64,
+    /// Seed of the world alone; `None`: `seed`. Evaluating one world under
+    /// several noise seeds (or one noise under several worlds) tells what
+    /// a figure owes to each.
+    pub world_seed: Option<u64>,
     /// The world's error; `None`: the world is the map.
     pub world_error: Option<WorldError>,
     /// The display (its field of view; evaluated at `eval_width` pixels).
@@ -337,6 +341,13 @@ pub struct EvalOptions {
     pub style: Style,
     /// Panoramas every this many metres along the route.
     pub pano_every_m: f64,
+}
+
+impl EvalOptions {
+    /// The seed the world is perturbed with.
+    pub fn world_seed(&self) -> u64 {
+        self.world_seed.unwrap_or(self.seed)
+    }
 }
 
 impl Default for EvalOptions {
@@ -350,6 +361,7 @@ impl Default for EvalOptions {
             fix_interval_s: 0.0,
             motion: None,
             seed: 1,
+            world_seed: None,
             world_error: Some(WorldError::default()),
             intrinsics: crate::camera::DisplayProfile::MoverioBt300.intrinsics(),
             eval_width: 320,
@@ -566,6 +578,8 @@ pub struct Report {
     pub motion: Option<Motion>,
     /// The seed.
     pub seed: u64,
+    /// The world's seed (`seed` unless set apart).
+    pub world_seed: u64,
     /// The world's error.
     pub world_error: Option<WorldError>,
     /// The evaluated resolution.
@@ -607,7 +621,7 @@ pub fn prepare(
     options: &EvalOptions,
 ) -> Result<EvalWorld, crate::session::PrepareError> {
     let world = match &options.world_error {
-        Some(e) => perturb_world(&map.buildings, e, options.seed),
+        Some(e) => perturb_world(&map.buildings, e, options.world_seed()),
         None => map.buildings.clone(),
     };
     let scene = SynthScene::new(&world, map);
@@ -972,6 +986,7 @@ pub fn evaluate(
         fix_interval_s: options.fix_interval_s,
         motion: options.motion,
         seed: options.seed,
+        world_seed: options.world_seed(),
         world_error: options.world_error,
         resolution: [k.width, k.height],
         panoramas: world.panos.len(),
@@ -987,7 +1002,7 @@ pub fn table(r: &Report) -> String {
     let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
     let mut out = String::new();
     out.push_str(&format!(
-        "noise {:.1} m / {:.1} deg (correlated over {} s), a fix every {}, tracking {}, seed {}, world error {}, {} frames at {} x {}, {} panoramas\n",
+        "noise {:.1} m / {:.1} deg (correlated over {} s), a fix every {}, tracking {}, seed {}, world error {} (seed {}), {} frames at {} x {}, {} panoramas\n",
         r.noise.sigma_m,
         r.noise.sigma_deg,
         r.noise_correlation_s,
@@ -1007,6 +1022,7 @@ pub fn table(r: &Report) -> String {
             e.rotate_deg,
             100.0 * e.height_fraction
         )),
+        r.world_seed,
         s.frames,
         r.resolution[0],
         r.resolution[1],

@@ -206,6 +206,7 @@ fn noise_presets_and_bad_arguments() {
             "--fix-interval-s=NaN",
             "--fix-interval-s NaN is out of range",
         ),
+        ("--world-seed=-1", "--world-seed"),
     ] {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
             .args([
@@ -401,10 +402,31 @@ fn the_world_differs_from_the_map_by_at_most_the_error() {
     assert!(moved > 400);
     // Seeded: the same world again.
     let w2 = wayglass::eval::perturb_world(&map.buildings, &e, 7);
-    assert!(w
-        .iter()
-        .zip(&w2)
-        .all(|(a, b)| a.footprint == b.footprint && a.height_m == b.height_m));
+    let same = |a: &[wayglass::map::Building], b: &[wayglass::map::Building]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(a, b)| a.footprint == b.footprint && a.height_m == b.height_m)
+    };
+    assert!(same(&w, &w2));
+    // The world's seed set apart from the noise's: an evaluation with
+    // noise seed 1 and world seed 7 takes its panoramas in world 7.
+    let r = route(
+        &map,
+        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
+        &Target::Name("Ateneum".into()),
+    )
+    .unwrap();
+    let apart = EvalOptions {
+        seed: 1,
+        world_seed: Some(7),
+        ..EvalOptions::default()
+    };
+    assert_eq!(apart.world_seed(), 7);
+    assert!(same(&prepare(&map, &r, &apart).unwrap().world, &w));
+    let seed_1 = EvalOptions::default();
+    assert_eq!(seed_1.world_seed(), 1);
+    assert!(!same(&prepare(&map, &r, &seed_1).unwrap().world, &w));
 }
 
 /// The panoramas place a misregistered destination for every pose: the
