@@ -5,7 +5,9 @@
 //! alarms 100%) are asserted on the three routes in the tests' world
 //! (seed 1), and on those and Kiasma's in two others (seeds 2 and 3). The
 //! IMAGO target (90%) is asserted in seed 1's world with the glasses'
-//! tracking fused with the fixes. From the fixes alone the IMAGO target is not met: that floor is
+//! tracking fused with the fixes, for one draw of the noise (seed 1): a
+//! regression check, since other draws score 81-100% there (the README
+//! gives five draws per world). From the fixes alone the IMAGO target is not met: that floor is
 //! what the pipeline measurably does, so that it does not get worse. The
 //! figures are in the README.
 
