@@ -548,8 +548,9 @@ fn highlight_extrusion(
 /// on, where a probe two cells above the points' top (clear of their cell
 /// and its neighbours, which [`seen::RangeGrid::sight`] looks at) still
 /// lies under the mapped top. A fixed half metre kept a podium 0.44 m
-/// lower than mapped, seen from 15 m, at its mapped height, and the band
-/// it hid of what stands far behind went missing from the highlight.
+/// lower than mapped at its mapped height, and the band it hid of what
+/// stands far behind went missing from the highlight; at 512 cells a turn
+/// such a top now counts from within 15.9 m of the panorama.
 fn seen_top_m(
     b: &crate::map::Building,
     points: &[[f32; 3]],
