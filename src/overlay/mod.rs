@@ -243,14 +243,19 @@ impl OverlayScene {
                 *e = *a;
             }
         }
-        // Buildings some panorama's walls confirm where they are mapped
-        // (and none moved): their outline is as good as an aligned one.
-        let confirmed: std::collections::HashSet<usize> = panos
-            .iter()
-            .flat_map(|p| p.1.confirmed.iter().copied())
-            .filter(|b| !best.contains_key(b))
-            .collect();
-        let has_silhouette = |b: usize| best.contains_key(&b) || confirmed.contains(&b);
+        // Each building's silhouette id (index + 1; 0: none): those some
+        // panorama aligned, and those some panorama's walls confirm where
+        // they are mapped, whose outline is as good as an aligned one.
+        let mut silhouette_id = vec![0u32; map.buildings.len()];
+        for b in best
+            .keys()
+            .copied()
+            .chain(panos.iter().flat_map(|p| p.1.confirmed.iter().copied()))
+        {
+            if let Some(id) = silhouette_id.get_mut(b) {
+                *id = b as u32 + 1;
+            }
+        }
         for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
@@ -308,7 +313,7 @@ impl OverlayScene {
                 // `render::silhouettes`).
                 let clipped = PointInstance {
                     building: match (label, usize::try_from(c.instances[i])) {
-                        (Label::Building, Ok(b)) if has_silhouette(b) => b as u32 + 1,
+                        (Label::Building, Ok(b)) => silhouette_id.get(b).copied().unwrap_or(0),
                         _ => 0,
                     },
                     ..inst
@@ -399,12 +404,12 @@ impl OverlayScene {
             // clips its splats.
             let (mut pv, mut pi) = (Vec::new(), Vec::new());
             extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
-            if has_silhouette(i) {
+            if silhouette_id[i] != 0 {
                 let base = sv.len() as u32;
                 si.extend(pi.iter().map(|k| k + base));
                 sv.extend(pv.iter().map(|v| SilhouetteVertex {
                     pos: v.pos,
-                    building: i as u32 + 1,
+                    building: silhouette_id[i],
                 }));
             }
             if Some(i) != destination {
