@@ -25,6 +25,7 @@ pub struct EvalArgs {
     pub motion: String,
     pub seed: u64,
     pub world_seed: Option<u64>,
+    pub register: bool,
     pub world_error: String,
     pub display: String,
     pub style: Option<PathBuf>,
@@ -109,6 +110,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         motion,
         seed: a.seed,
         world_seed: a.world_seed,
+        register: a
+            .register
+            .then(wayglass::pose::register::RegisterOptions::default),
         world_error,
         intrinsics: display.intrinsics(),
         style: load_style(a.style.as_deref())?,

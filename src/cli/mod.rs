@@ -156,6 +156,9 @@ enum Command {
         /// Seed of the world alone (default: --seed), to tell the world's part from the noise's.
         #[arg(long)]
         world_seed: Option<u64>,
+        /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn heading.
+        #[arg(long)]
+        register: bool,
         /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
         #[arg(long, default_value = "default")]
         world_error: String,
@@ -528,6 +531,7 @@ pub fn run() -> i32 {
             motion,
             seed,
             world_seed,
+            register,
             world_error,
             display,
             style,
@@ -544,6 +548,7 @@ pub fn run() -> i32 {
             motion,
             seed,
             world_seed,
+            register,
             world_error,
             display,
             style,

@@ -40,6 +40,7 @@ use crate::overlay::{
     build_frame, AlarmSide, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
 use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
+use crate::pose::register::{register_heading, PanoramaReference, RegisterOptions};
 use crate::pose::smooth::PoseSmoother;
 use crate::pose::{Odometry, Pose};
 use crate::render::{RenderError, Renderer};
@@ -341,6 +342,10 @@ pub struct EvalOptions {
     pub style: Style,
     /// Panoramas every this many metres along the route.
     pub pano_every_m: f64,
+    /// Register the glasses' camera frame (simulated, see
+    /// [`simulate_camera_frame`]) against the nearest panorama and correct
+    /// the drawn pose's heading by it; `None`: no camera.
+    pub register: Option<RegisterOptions>,
 }
 
 impl EvalOptions {
@@ -367,6 +372,7 @@ impl Default for EvalOptions {
             eval_width: 320,
             style: Style::default(),
             pano_every_m: 12.0,
+            register: None,
         }
     }
 }
@@ -532,6 +538,14 @@ pub struct FrameRow {
     pub alarm_shown: bool,
     /// Shown exactly when expected, on the right side (when relevant).
     pub alarm_correct: Option<bool>,
+    /// With a camera: the heading correction registration applied (its
+    /// measured offset weighed against the pose's own heading), degrees;
+    /// already in `heading_deg`.
+    pub registration_offset_deg: Option<f64>,
+    /// With a camera: the match's correlation.
+    pub registration_score: Option<f64>,
+    /// With a camera: why registration gave no correction.
+    pub registration_refused: Option<String>,
 }
 
 /// Summary of an evaluation.
@@ -563,6 +577,10 @@ pub struct Summary {
     pub alarm_frames: usize,
     /// Of those, alarm right.
     pub alarm_correct_rate: Option<f64>,
+    /// RMS of the drawn heading's error over the frames, degrees.
+    pub heading_rms_error_deg: Option<f64>,
+    /// With a camera: the fraction of frames registration corrected.
+    pub registration_rate: Option<f64>,
 }
 
 /// An evaluation's report.
@@ -586,6 +604,8 @@ pub struct Report {
     pub resolution: [u32; 2],
     /// Panoramas along the route.
     pub panoramas: usize,
+    /// Registration of the camera frame, when on.
+    pub register: Option<RegisterOptions>,
     /// The summary.
     pub summary: Summary,
     /// Per frame.
@@ -612,6 +632,9 @@ pub struct EvalWorld {
     pub scene: SynthScene,
     /// The panoramas taken in it, segmented with the map.
     pub panos: Vec<PreparedPano>,
+    /// The same panoramas as references for registering camera frames
+    /// (empty unless the options register).
+    pub references: Vec<PanoramaReference>,
 }
 
 /// Makes the world and its panoramas along the route.
@@ -641,10 +664,19 @@ pub fn prepare(
         .iter()
         .map(|s| prepare_panorama(&s.panorama, map, &segmenter, &CloudOptions::default()))
         .collect::<Result<Vec<_>, _>>()?;
+    let references = match options.register {
+        Some(_) => synth
+            .iter()
+            .map(|s| PanoramaReference::new(&s.panorama, &map.frame))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| crate::session::PrepareError(e.to_string()))?,
+        None => Vec::new(),
+    };
     Ok(EvalWorld {
         world,
         scene,
         panos,
+        references,
     })
 }
 
@@ -722,8 +754,31 @@ pub fn evaluate(
     );
     let hyst = options.style.alarm.hysteresis_deg;
     let mut rows = Vec::with_capacity(true_poses.len());
+    let (mut registered, mut register_tries) = (0usize, 0usize);
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
-        let pose = smoother.smooth(reported);
+        let mut pose = smoother.smooth(reported);
+        let mut registration = None;
+        if let (Some(ro), true) = (&options.register, *measured) {
+            // The glasses' camera sees the world from the true pose; the
+            // frame is matched from the drawn pose against the panorama
+            // nearest it. A registration corrects its own frame's pose and
+            // does not feed back into the filter, so the measured frames
+            // alone are registered: the others would draw the poses they
+            // draw now (only the hysteresis between measured frames sees
+            // them unregistered).
+            let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
+            let result = match overlay_scene.pano_near(pose.pos_enu(), 25.0) {
+                Some(i) => register_heading(&frame, &k, &pose, &world.references[i], ro)
+                    .map_err(|e| e.to_string()),
+                None => Err("no panorama within 25 m".to_string()),
+            };
+            register_tries += 1;
+            if let Ok(r) = &result {
+                registered += 1;
+                pose = r.apply(&pose);
+            }
+            registration = Some(result);
+        }
         let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
         let cam = Camera::new(&pose, k, Eye::Mono, 0.063);
         let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
@@ -769,6 +824,15 @@ pub fn evaluate(
             state: g.state.name().into(),
             pano: built.pano,
             highlight_source: built.anchors.highlight_source,
+            registration_offset_deg: registration
+                .as_ref()
+                .and_then(|r| r.as_ref().ok())
+                .map(|r| r.fused_offset_deg()),
+            registration_score: registration
+                .as_ref()
+                .and_then(|r| r.as_ref().ok())
+                .map(|r| r.score),
+            registration_refused: registration.and_then(|r| r.err()),
             ..Default::default()
         };
 
@@ -979,6 +1043,15 @@ pub fn evaluate(
                 .count(),
             alarm_rows.len(),
         ),
+        heading_rms_error_deg: mean(
+            rows.iter()
+                .map(|r| bearing_diff_deg(r.true_heading_deg, r.heading_deg).powi(2))
+                .collect(),
+        )
+        .map(f64::sqrt),
+        registration_rate: options
+            .register
+            .and_then(|_| rate(registered, register_tries)),
     };
     Ok(Report {
         noise: options.noise,
@@ -990,6 +1063,7 @@ pub fn evaluate(
         world_error: options.world_error,
         resolution: [k.width, k.height],
         panoramas: world.panos.len(),
+        register: options.register,
         summary,
         frames: rows,
     })
@@ -1073,7 +1147,93 @@ pub fn table(r: &Report) -> String {
         "alarm right",
         pct(s.alarm_correct_rate)
     ));
+    out.push_str(&format!(
+        "{:<34} {:>10}\n",
+        "drawn heading RMS error (deg)",
+        num(s.heading_rms_error_deg)
+    ));
+    if r.register.is_some() {
+        out.push_str(&format!(
+            "{:<34} {:>10}\n",
+            "frames registered",
+            pct(s.registration_rate)
+        ));
+    }
     out
+}
+
+/// The glasses' camera frame as `eval` simulates it, for `true_pose`.
+///
+/// The world ray-cast from the true pose through `k` (the display's field
+/// of view: the camera is taken as calibrated to the display, and no
+/// wider), and then what a panorama taken on another day did not see and a
+/// small camera adds, drawn from `seed`:
+///
+/// - up to three people in view, 4-25 m off, 0.5 m wide and 1.6-1.9 m
+///   tall, of any shade from dark to light;
+/// - an exposure gain of 0.75-1.25 and an offset of up to 0.06 of full
+///   scale;
+/// - pixel noise of 0.02 of full scale.
+pub fn simulate_camera_frame(
+    scene: &SynthScene,
+    true_pose: &Pose,
+    k: Intrinsics,
+    seed: u64,
+) -> image::RgbImage {
+    let camera = Camera::new(true_pose, k, Eye::Mono, 0.063);
+    let mut view = scene.render_view(&camera, 300.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0ca3_e7af_7a3e);
+    let eye = camera.centre_enu;
+    let half_fov = 0.5 * k.horizontal_fov_deg();
+    let people: Vec<(DVec2, f64, f32)> = (0..rng.random_range(0..=3))
+        .map(|_| {
+            let bearing = true_pose.heading_deg() + rng.random_range(-half_fov..half_fov);
+            let dist: f64 = rng.random_range(4.0..25.0);
+            let at = DVec2::new(eye.x, eye.y) + crate::frame::dir_from_bearing(bearing) * dist;
+            (at, rng.random_range(1.6..1.9), rng.random_range(0.1..0.8))
+        })
+        .collect();
+    let gain: f32 = rng.random_range(0.75..1.25);
+    let offset: f32 = rng.random_range(-0.06..0.06);
+    let (w, h) = (k.width, k.height);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            let ray = DVec3::new(
+                (x as f64 + 0.5 - k.cx) / k.fx,
+                (y as f64 + 0.5 - k.cy) / k.fy,
+                1.0,
+            );
+            let dir = (camera.world_from_camera * ray).normalize();
+            let px = view.image.get_pixel_mut(x, y);
+            // The nearest person the ray meets, each a board facing the
+            // camera.
+            for (at, height, shade) in &people {
+                let n = (*at - DVec2::new(eye.x, eye.y)).normalize();
+                let along = n.dot(DVec2::new(dir.x, dir.y));
+                if along <= 1e-9 {
+                    continue;
+                }
+                let t = n.dot(*at - DVec2::new(eye.x, eye.y)) / along;
+                let hit = eye + dir * t;
+                let side = DVec2::new(-n.y, n.x).dot(DVec2::new(hit.x, hit.y) - *at);
+                if t < view.range_m[i] as f64
+                    && side.abs() <= 0.25
+                    && (0.0..=*height).contains(&hit.z)
+                {
+                    view.range_m[i] = t as f32;
+                    let v = (shade * 255.0) as u8;
+                    *px = image::Rgb([v, v, v]);
+                }
+            }
+            for c in px.0.iter_mut() {
+                let noise: f32 = rng.sample::<f32, _>(StandardNormal) * 0.02;
+                let v = gain * (*c as f32 / 255.0) + offset + noise;
+                *c = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+    }
+    view.image
 }
 
 /// The centre of the route's destination building, if any.

@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use super::depth::DepthGrid;
 use super::gsv::{plane_frame_from_enu, Plane, PlaneDepthMap};
 use super::{DepthMap, Panorama, PanoramaPose};
+use crate::camera::Camera;
 use crate::frame::LocalFrame;
 use crate::map::ground::{GroundClass, GroundIndex};
 use crate::map::{Building, Map, OsmId};
@@ -43,6 +44,16 @@ pub enum TruthLabel {
     Intersection(usize),
     /// Building `index` of the scene's building list.
     Building(usize),
+}
+
+/// A pinhole view ray-cast from a scene ([`SynthScene::render_view`]).
+#[derive(Debug, Clone)]
+pub struct SynthView {
+    /// The image.
+    pub image: RgbImage,
+    /// Range along each pixel's ray, row-major, metres (infinite where the
+    /// ray meets nothing).
+    pub range_m: Vec<f32>,
 }
 
 /// Options of the generator.
@@ -253,18 +264,7 @@ impl SynthScene {
     /// What a ray from `origin` along the unit `dir` hits first within
     /// `max_range_m`, and how far: the truth of one pixel of any camera.
     pub fn label_along(&self, origin: DVec3, dir: DVec3, max_range_m: f64) -> (TruthLabel, f64) {
-        let under: Vec<u32> = if origin.z > 0.0 {
-            self.buildings
-                .iter()
-                .enumerate()
-                .filter(|(_, b)| {
-                    b.z0 > origin.z && b.footprint.contains(&geo::Point::new(origin.x, origin.y))
-                })
-                .map(|(i, _)| i as u32)
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let under = self.under(origin);
         match self.cast(origin, dir, max_range_m, &under) {
             Some(hit) => {
                 let label = match hit.surface {
@@ -285,6 +285,57 @@ impl SynthScene {
                 f64::INFINITY,
             ),
         }
+    }
+
+    /// A pinhole view of the scene from `camera`, shaded as the panoramas
+    /// are: what a camera at that pose sees of this world, with the range
+    /// along each pixel's ray.
+    pub fn render_view(&self, camera: &Camera, max_range_m: f64) -> SynthView {
+        let k = camera.intrinsics;
+        let origin = camera.centre_enu;
+        let under = self.under(origin);
+        let pixels: Vec<([u8; 3], f32)> = (0..k.height)
+            .into_par_iter()
+            .flat_map_iter(|y| {
+                let under = &under;
+                (0..k.width).map(move |x| {
+                    let ray = DVec3::new(
+                        (x as f64 + 0.5 - k.cx) / k.fx,
+                        (y as f64 + 0.5 - k.cy) / k.fy,
+                        1.0,
+                    );
+                    let dir = (camera.world_from_camera * ray).normalize();
+                    match self.cast(origin, dir, max_range_m, under) {
+                        Some(hit) => (to_rgb8(self.shade(&hit, dir).0), hit.t as f32),
+                        None => (to_rgb8(sky_colour(dir)), f32::INFINITY),
+                    }
+                })
+            })
+            .collect();
+        let mut image = RgbImage::new(k.width, k.height);
+        for (px, (c, _)) in image.pixels_mut().zip(&pixels) {
+            *px = image::Rgb(*c);
+        }
+        SynthView {
+            image,
+            range_m: pixels.iter().map(|p| p.1).collect(),
+        }
+    }
+
+    /// The buildings whose undersides lie above `origin` (a passage or an
+    /// arcade the camera stands under).
+    fn under(&self, origin: DVec3) -> Vec<u32> {
+        if origin.z <= 0.0 {
+            return Vec::new();
+        }
+        self.buildings
+            .iter()
+            .enumerate()
+            .filter(|(_, b)| {
+                b.z0 > origin.z && b.footprint.contains(&geo::Point::new(origin.x, origin.y))
+            })
+            .map(|(i, _)| i as u32)
+            .collect()
     }
 
     /// The OSM id of scene building `index`.

@@ -5,7 +5,9 @@
 //! camera centre in the map's ENU frame (z = height above the ground) and
 //! the camera-to-world rotation, with the accuracy the localiser claims
 //! and, where the glasses give it, their own tracking ([`Odometry`]).
-//! [`smooth`] filters the stream; [`fuse`] combines fixes with tracking.
+//! [`smooth`] filters the stream; [`fuse`] combines fixes with tracking;
+//! [`register`] measures the heading from the glasses' camera frame
+//! against a panorama.
 //!
 //! # The convention, written once
 //!
@@ -28,6 +30,7 @@
 
 pub mod adapters;
 pub mod fuse;
+pub mod register;
 pub mod smooth;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};

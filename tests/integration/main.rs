@@ -17,6 +17,7 @@ mod eval;
 mod map_model;
 mod overlays;
 mod panorama_cloud;
+mod register;
 mod render;
 mod route_guidance;
 mod segment_quality;

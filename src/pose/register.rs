@@ -1,0 +1,666 @@
+//! Registering the glasses' camera frame against a panorama: the heading,
+//! measured from the image.
+//!
+//! Takes a frame of the glasses' camera (rigid with the display and
+//! calibrated to it, so that it shares the display's pose), its
+//! [`Intrinsics`], the pose the localiser gives for it (after smoothing or
+//! fusion), and a [`PanoramaReference`]: a panorama's pixels placed in the
+//! map's frame by their depth, with its sky as directions. Gives the
+//! heading correction that lines the frame up with the panorama as seen
+//! from that pose ([`Registration`]), or says why there is none
+//! ([`RegisterError`]).
+//!
+//! Pitch and roll come from the glasses' gravity sensor and are taken as
+//! they are. Heading is what localisers get worst (IMAGO's 2 degrees move
+//! a highlight by a tenth of the Moverio's view), and a turn about the
+//! vertical is exactly a shift in azimuth. So both images are resampled
+//! onto one grid of azimuth (from the pose's heading) by elevation,
+//! [`RegisterOptions::cell_deg`] a cell, about the pose's position:
+//!
+//! - the frame through its intrinsics and the pose's rotation (bilinear);
+//! - the panorama by projecting its points from the pose's position, the
+//!   nearest winning each cell and each covering the cells its panorama
+//!   pixel covers from there; the sky fills what no point reaches.
+//!
+//! The correction is the shift, within three of the pose's claimed heading
+//! sigmas (at least [`RegisterOptions::min_search_deg`], at most
+//! [`RegisterOptions::max_search_deg`]), that maximises the zero-mean
+//! normalised cross-correlation of the two grids' brightness (so the
+//! camera's gain and offset do not matter), refined to a fraction of a
+//! cell by a parabola through the peak. A match is refused when it is
+//! weak, compares too little of the frame, or has a rival peak nearly as
+//! good (a repeating facade).
+//!
+//! Position is taken as given: its error shows as parallax, which the
+//! shift absorbs for what is far and cannot for what is near. So a
+//! registration's sigma is the matching's own (about 0.03 degrees with the
+//! position exact) and [`RegisterOptions::parallax_deg_per_m`] per metre
+//! of the pose's claimed position accuracy, and [`Registration::apply`]
+//! weighs the measured offset against the pose's own heading by their
+//! variances: a rough localiser's heading is all but replaced, a fused
+//! one's corrected in part.
+
+use glam::{DQuat, DVec3};
+use image::RgbImage;
+
+use super::Pose;
+use crate::camera::Intrinsics;
+use crate::cloud::{camera_centre, cloud_from_panorama, CloudOptions};
+use crate::frame::{bearing_deg, bearing_diff_deg, LocalFrame};
+use crate::panorama::{image_pos_of_dir, Panorama};
+use rayon::prelude::*;
+
+/// How far the reference keeps the panorama's points, metres: beyond it
+/// they count as sky (a few pixels of parallax at most).
+pub const REFERENCE_RANGE_M: f64 = 250.0;
+
+/// The most cells a registration grid may have.
+const MAX_GRID_CELLS: usize = 4_000_000;
+
+/// The widest splat of one panorama point, in cells each side.
+const MAX_SPLAT_CELLS: i64 = 6;
+
+/// What is wrong with a registration's input, or why a match is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegisterError {
+    /// The panorama cannot be turned into points.
+    #[error("cannot use the panorama as a reference: {0}")]
+    Reference(String),
+    /// The frame's size is not the intrinsics'.
+    #[error("the camera frame is {width} x {height}, its intrinsics say {k_width} x {k_height}")]
+    FrameSize {
+        /// The frame's width.
+        width: u32,
+        /// The frame's height.
+        height: u32,
+        /// The intrinsics' width.
+        k_width: u32,
+        /// The intrinsics' height.
+        k_height: u32,
+    },
+    /// The intrinsics or the pose hold a non-finite or non-positive value.
+    #[error("the {0} is not finite or not positive")]
+    BadInput(&'static str),
+    /// The options are out of range.
+    #[error("registration option {0} is out of range")]
+    BadOption(&'static str),
+    /// The grid the frame spans would be too large.
+    #[error("the frame spans {0} grid cells, more than {MAX_GRID_CELLS}")]
+    TooLarge(usize),
+    /// Too little of the frame could be compared with the panorama.
+    #[error("only {:.0}% of the frame could be compared with the panorama", 100.0 * .0)]
+    TooLittleOverlap(f64),
+    /// The best match is too weak to trust.
+    #[error("the best match scores {0:.2}, below the {1:.2} asked for")]
+    WeakMatch(f64, f64),
+    /// The best match lies at the end of the span searched: the heading is
+    /// likely beyond it.
+    #[error("the best match lies at the end of the {0:.2} degrees searched")]
+    AtSearchEdge(f64),
+    /// Another heading matches nearly as well.
+    #[error(
+        "ambiguous: {best_deg:+.2} degrees scores {best:.3}, {rival_deg:+.2} degrees {rival:.3}"
+    )]
+    Ambiguous {
+        /// The best offset, degrees.
+        best_deg: f64,
+        /// Its score.
+        best: f64,
+        /// The rival peak's offset, degrees.
+        rival_deg: f64,
+        /// Its score.
+        rival: f64,
+    },
+}
+
+/// Parameters of a registration.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegisterOptions {
+    /// Grid cell size, degrees.
+    pub cell_deg: f64,
+    /// The search spans at least this much either side, degrees.
+    pub min_search_deg: f64,
+    /// And at most this much, degrees.
+    pub max_search_deg: f64,
+    /// The search spans this many of the pose's heading sigmas.
+    pub search_sigmas: f64,
+    /// The heading sigma assumed when the pose claims none, degrees.
+    pub unclaimed_heading_accuracy_deg: f64,
+    /// The least correlation a match must reach.
+    pub min_score: f64,
+    /// The least fraction of the frame's cells a match must compare.
+    pub min_overlap: f64,
+    /// A rival peak more than `rival_apart_deg` from the best and within
+    /// `rival_margin` of its score makes the match ambiguous.
+    pub rival_margin: f64,
+    /// See `rival_margin`, degrees.
+    pub rival_apart_deg: f64,
+    /// The matching's own error (one sigma), degrees: what is left with
+    /// the position exact.
+    pub match_sigma_deg: f64,
+    /// What the pose's position error adds to the match's error (parallax),
+    /// degrees per metre of claimed accuracy.
+    pub parallax_deg_per_m: f64,
+    /// The position sigma assumed when the pose claims none, metres.
+    pub unclaimed_accuracy_m: f64,
+}
+
+impl Default for RegisterOptions {
+    fn default() -> Self {
+        Self {
+            cell_deg: 0.1,
+            min_search_deg: 1.0,
+            max_search_deg: 8.0,
+            search_sigmas: 3.0,
+            unclaimed_heading_accuracy_deg: 2.0,
+            min_score: 0.5,
+            min_overlap: 0.5,
+            rival_margin: 0.03,
+            rival_apart_deg: 0.5,
+            match_sigma_deg: 0.03,
+            parallax_deg_per_m: 0.75,
+            unclaimed_accuracy_m: 1.0,
+        }
+    }
+}
+
+/// A heading correction found by matching a frame against a panorama.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Registration {
+    /// Add this to the pose's heading, degrees (clockwise positive).
+    pub heading_offset_deg: f64,
+    /// The match's correlation, in `[-1, 1]`.
+    pub score: f64,
+    /// The fraction of the frame's cells compared at the match.
+    pub overlap: f64,
+    /// Half the span searched, degrees.
+    pub search_deg: f64,
+    /// The measured offset's sigma, degrees: the matching's own error and
+    /// the parallax of the pose's position error.
+    pub sigma_deg: f64,
+    /// The pose's own heading sigma, degrees (claimed, or assumed).
+    pub prior_sigma_deg: f64,
+}
+
+impl Registration {
+    /// The correction to apply: the measured offset weighed against the
+    /// pose's own heading by their variances (a Kalman update of heading
+    /// alone), degrees.
+    pub fn fused_offset_deg(&self) -> f64 {
+        let (p, r) = (self.prior_sigma_deg.powi(2), self.sigma_deg.powi(2));
+        if p + r <= 0.0 {
+            return self.heading_offset_deg;
+        }
+        self.heading_offset_deg * p / (p + r)
+    }
+
+    /// The sigma of the fused heading, degrees.
+    pub fn fused_sigma_deg(&self) -> f64 {
+        let (p, r) = (self.prior_sigma_deg.powi(2), self.sigma_deg.powi(2));
+        if p + r <= 0.0 {
+            return 0.0;
+        }
+        (p * r / (p + r)).sqrt()
+    }
+
+    /// `pose` turned about the vertical by [`Self::fused_offset_deg`],
+    /// claiming [`Self::fused_sigma_deg`] of heading.
+    pub fn apply(&self, pose: &Pose) -> Pose {
+        let turn = DQuat::from_rotation_z(-self.fused_offset_deg().to_radians());
+        let mut out = *pose;
+        out.world_from_camera = (turn * pose.world_from_camera).normalize();
+        out.heading_accuracy_deg = Some(self.fused_sigma_deg());
+        out
+    }
+}
+
+/// One panorama pixel in the map's frame.
+#[derive(Debug, Clone, Copy)]
+struct RefPoint {
+    pos_enu: [f32; 3],
+    /// How wide its pixel is where it lies, metres.
+    size_m: f32,
+}
+
+/// A panorama made ready to register frames against: its pixels placed in
+/// the map's frame by their depth (within [`REFERENCE_RANGE_M`]), and its
+/// brightness to sample.
+#[derive(Debug, Clone)]
+pub struct PanoramaReference {
+    /// The panorama's camera centre, ENU metres.
+    pub centre_enu: DVec3,
+    points: Vec<RefPoint>,
+    heading_deg: f64,
+    width: u32,
+    height: u32,
+    luma: Vec<f32>,
+}
+
+/// Brightness of an sRGB pixel, in `[0, 1]` (Rec. 601 weights).
+fn luma(c: [u8; 3]) -> f32 {
+    (0.299 * c[0] as f32 + 0.587 * c[1] as f32 + 0.114 * c[2] as f32) / 255.0
+}
+
+impl PanoramaReference {
+    /// Places every pixel of `pano` in `frame`'s ENU frame.
+    pub fn new(pano: &Panorama, frame: &LocalFrame) -> Result<Self, RegisterError> {
+        let cloud = cloud_from_panorama(
+            pano,
+            frame,
+            &CloudOptions {
+                step: Some(1),
+                max_range_m: REFERENCE_RANGE_M,
+            },
+        )
+        .map_err(|e| RegisterError::Reference(e.to_string()))?;
+        let centre = camera_centre(pano, frame);
+        let (w, h) = (pano.image.width(), pano.image.height());
+        let pixel_rad = std::f64::consts::TAU / w as f64;
+        let points = cloud
+            .positions
+            .iter()
+            .map(|p| {
+                let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
+                RefPoint {
+                    pos_enu: *p,
+                    size_m: (range * pixel_rad) as f32,
+                }
+            })
+            .collect();
+        Ok(Self {
+            centre_enu: centre,
+            points,
+            heading_deg: pano.pose.heading_deg,
+            width: w,
+            height: h,
+            luma: pano.image.pixels().map(|p| luma(p.0)).collect(),
+        })
+    }
+
+    /// How many of its pixels are placed points.
+    pub fn points(&self) -> usize {
+        self.points.len()
+    }
+
+    /// The panorama's brightness along ENU direction `dir` from its centre
+    /// (bilinear, wrapping round in azimuth).
+    fn luma_along(&self, dir: DVec3) -> f32 {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let (u, v) = image_pos_of_dir(dir, self.width, self.height, self.heading_deg);
+        let (x, y) = (u - 0.5, (v - 0.5).clamp(0.0, (h - 1) as f64));
+        let x0f = x.floor();
+        let (fx, fy) = ((x - x0f) as f32, (y - y.floor()) as f32);
+        let x0 = (x0f as i64).rem_euclid(w as i64) as usize;
+        let x1 = (x0 + 1) % w;
+        let y0 = y.floor() as usize;
+        let y1 = (y0 + 1).min(h - 1);
+        let at = |xx: usize, yy: usize| self.luma[yy * w + xx];
+        let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
+        let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
+        top * (1.0 - fy) + bottom * fy
+    }
+}
+
+/// An azimuth x elevation grid of brightness; NaN where nothing is known.
+struct Grid {
+    /// Azimuth of column 0's left edge relative to the heading, degrees.
+    az0_deg: f64,
+    /// Elevation of row 0's top edge, degrees.
+    el0_deg: f64,
+    cell_deg: f64,
+    luma: Vec<f32>,
+}
+
+impl Grid {
+    fn cell_of(&self, az_rel_deg: f64, el_deg: f64) -> (i64, i64) {
+        (
+            ((az_rel_deg - self.az0_deg) / self.cell_deg).floor() as i64,
+            ((self.el0_deg - el_deg) / self.cell_deg).floor() as i64,
+        )
+    }
+}
+
+/// Azimuth (degrees, relative to `heading_deg`) and elevation (degrees) of
+/// an ENU direction.
+fn az_el_deg(d: DVec3, heading_deg: f64) -> (f64, f64) {
+    let az = bearing_deg(glam::DVec2::new(d.x, d.y));
+    (
+        bearing_diff_deg(heading_deg, az),
+        d.z.atan2(d.x.hypot(d.y)).to_degrees(),
+    )
+}
+
+/// A 3 x 3 binomial blur (1 2 1 each way), NaN where any input is: both
+/// grids alike, so that the correlation peak is smooth enough for the
+/// parabola.
+fn smooth(v: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let mut out = vec![f32::NAN; v.len()];
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            let mut acc = 0.0;
+            for (dy, wy) in [(-1i64, 1.0f32), (0, 2.0), (1, 1.0)] {
+                for (dx, wx) in [(-1i64, 1.0f32), (0, 2.0), (1, 1.0)] {
+                    let i = (y as i64 + dy) as usize * w + (x as i64 + dx) as usize;
+                    acc += v[i] * wx * wy;
+                }
+            }
+            out[y * w + x] = acc / 16.0;
+        }
+    }
+    out
+}
+
+fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
+    let (x, y) = (u - 0.5, v - 0.5);
+    if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f64 && y <= (h - 1) as f64) {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let at = |xx: usize, yy: usize| img[yy * w + xx];
+    let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
+    let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// Finds the heading correction of `pose` that lines `frame` up with
+/// `reference`. A correction is applied with [`Registration::apply`]:
+///
+/// ```
+/// use wayglass::pose::register::Registration;
+/// use wayglass::pose::Pose;
+/// # use glam::DVec2;
+/// let pose = Pose::from_angles(0.0, DVec2::ZERO, 1.6, 10.0, 5.0, 0.0);
+/// // A 2 degree offset measured to 0.5 degrees (sigma), against a pose
+/// // that claims 2 degrees: the pose moves by 2 * 4 / (4 + 0.25).
+/// let r = Registration {
+///     heading_offset_deg: 2.0,
+///     score: 0.9,
+///     overlap: 1.0,
+///     search_deg: 6.0,
+///     sigma_deg: 0.5,
+///     prior_sigma_deg: 2.0,
+/// };
+/// let turned = r.apply(&pose);
+/// assert!((turned.heading_deg() - (10.0 + 2.0 * 4.0 / 4.25)).abs() < 1e-9);
+/// // It claims the fused sigma, sqrt(4 * 0.25 / 4.25).
+/// assert!((turned.heading_accuracy_deg.unwrap() - (1.0f64 / 4.25).sqrt()).abs() < 1e-12);
+/// // Only the heading moves: pitch and position stay.
+/// assert!((turned.pitch_deg() - 5.0).abs() < 1e-9);
+/// assert_eq!(turned.pos_enu, pose.pos_enu);
+/// ```
+pub fn register_heading(
+    frame: &RgbImage,
+    k: &Intrinsics,
+    pose: &Pose,
+    reference: &PanoramaReference,
+    options: &RegisterOptions,
+) -> Result<Registration, RegisterError> {
+    if frame.width() != k.width || frame.height() != k.height {
+        return Err(RegisterError::FrameSize {
+            width: frame.width(),
+            height: frame.height(),
+            k_width: k.width,
+            k_height: k.height,
+        });
+    }
+    let o = options;
+    if !(o.cell_deg.is_finite() && o.cell_deg >= 0.005 && o.cell_deg <= 5.0) {
+        return Err(RegisterError::BadOption("cell_deg"));
+    }
+    if !(o.min_search_deg >= 0.0
+        && o.max_search_deg >= o.min_search_deg
+        && o.max_search_deg <= 45.0)
+    {
+        return Err(RegisterError::BadOption("search span"));
+    }
+    if !(o.search_sigmas.is_finite()
+        && o.search_sigmas >= 0.0
+        && o.unclaimed_heading_accuracy_deg.is_finite()
+        && o.min_score.is_finite()
+        && (0.0..=1.0).contains(&o.min_overlap)
+        && o.rival_margin.is_finite()
+        && o.rival_apart_deg.is_finite()
+        && o.match_sigma_deg.is_finite()
+        && o.match_sigma_deg >= 0.0
+        && o.parallax_deg_per_m.is_finite()
+        && o.parallax_deg_per_m >= 0.0
+        && o.unclaimed_accuracy_m.is_finite())
+    {
+        return Err(RegisterError::BadOption("score thresholds"));
+    }
+    let k_ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
+        && k.fx > 0.0
+        && k.fy > 0.0
+        && k.width > 1
+        && k.height > 1;
+    if !k_ok {
+        return Err(RegisterError::BadInput("intrinsics"));
+    }
+    let heading = pose.heading_deg();
+    if !(pose.pos_enu.is_finite() && heading.is_finite() && pose.world_from_camera.is_finite()) {
+        return Err(RegisterError::BadInput("pose"));
+    }
+    let (w, h) = (k.width as usize, k.height as usize);
+    let image: Vec<f32> = frame.pixels().map(|p| luma(p.0)).collect();
+    let camera_from_world = pose.world_from_camera.inverse();
+    let world_from_camera = pose.world_from_camera;
+
+    // The frame's extent in azimuth and elevation, from its border.
+    let (mut az_min, mut az_max, mut el_min, mut el_max) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    let mut edge = |u: f64, v: f64| {
+        let ray = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        let (az, el) = az_el_deg(world_from_camera * ray, heading);
+        az_min = az_min.min(az);
+        az_max = az_max.max(az);
+        el_min = el_min.min(el);
+        el_max = el_max.max(el);
+    };
+    let steps = 16;
+    for i in 0..=steps {
+        let f = i as f64 / steps as f64;
+        let (wf, hf) = (k.width as f64, k.height as f64);
+        edge(f * wf, 0.0);
+        edge(f * wf, hf);
+        edge(0.0, f * hf);
+        edge(wf, f * hf);
+    }
+    if az_max - az_min > 170.0 {
+        return Err(RegisterError::BadInput("field of view (over 170 degrees)"));
+    }
+    let sigma = pose
+        .heading_accuracy_deg
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .unwrap_or(o.unclaimed_heading_accuracy_deg);
+    let search_deg = (o.search_sigmas * sigma).clamp(o.min_search_deg, o.max_search_deg);
+    let cell = o.cell_deg;
+    let shifts = (search_deg / cell).ceil() as i64;
+    let cols = ((az_max - az_min) / cell).ceil() as usize + 1;
+    let rows = ((el_max - el_min) / cell).ceil() as usize + 1;
+    let pred_cols = cols + 2 * shifts as usize;
+    let cells = rows.saturating_mul(pred_cols);
+    if cells > MAX_GRID_CELLS {
+        return Err(RegisterError::TooLarge(cells));
+    }
+
+    // The frame on the grid.
+    let obs = Grid {
+        az0_deg: az_min,
+        el0_deg: el_max,
+        cell_deg: cell,
+        luma: (0..rows * cols)
+            .map(|i| {
+                let (c, r) = (i % cols, i / cols);
+                let az = az_min + (c as f64 + 0.5) * cell;
+                let el = el_max - (r as f64 + 0.5) * cell;
+                let d = crate::panorama::dir_from_az_el(heading + az, el);
+                let cam = camera_from_world * d;
+                if cam.z <= 1e-6 {
+                    return f32::NAN;
+                }
+                let u = k.fx * cam.x / cam.z + k.cx;
+                let v = k.fy * cam.y / cam.z + k.cy;
+                bilinear(&image, w, h, u, v).unwrap_or(f32::NAN)
+            })
+            .collect(),
+    };
+
+    // The panorama seen from the pose, on a grid wider by the search:
+    // first how far each cell's ray goes (the nearest of the points that
+    // cover it), then the panorama's brightness where the ray ends, seen
+    // from the panorama's centre (along the ray's direction where no point
+    // covers it: the sky, or what is beyond the reference's range).
+    let pred_az0 = az_min - shifts as f64 * cell;
+    let mut range = Grid {
+        az0_deg: pred_az0,
+        el0_deg: el_max,
+        cell_deg: cell,
+        luma: vec![f32::INFINITY; rows * pred_cols],
+    };
+    let eye = pose.pos_enu;
+    // A cheap test before the trigonometry: the point lies within the
+    // grid's azimuths (a cone about the heading) and elevations.
+    let forward = crate::frame::dir_from_bearing(heading);
+    let half_az = pred_az0
+        .abs()
+        .max((pred_az0 + pred_cols as f64 * cell).abs());
+    let cos_half = (half_az.min(89.0) + 2.0).to_radians().cos();
+    for p in &reference.points {
+        let rel = DVec3::new(
+            p.pos_enu[0] as f64,
+            p.pos_enu[1] as f64,
+            p.pos_enu[2] as f64,
+        ) - eye;
+        let flat = rel.x.hypot(rel.y);
+        if flat < 0.3 || rel.x * forward.x + rel.y * forward.y < cos_half * flat {
+            continue;
+        }
+        let (az, el) = az_el_deg(rel, heading);
+        if el < el_min - 1.0 || el > el_max + 1.0 {
+            continue;
+        }
+        let r = rel.length();
+        let size_deg = (p.size_m as f64 / r).to_degrees();
+        let half = ((0.5 * size_deg / cell).ceil() as i64).clamp(0, MAX_SPLAT_CELLS);
+        let (cx, cy) = range.cell_of(az, el);
+        for y in (cy - half).max(0)..=(cy + half).min(rows as i64 - 1) {
+            for x in (cx - half).max(0)..=(cx + half).min(pred_cols as i64 - 1) {
+                let i = y as usize * pred_cols + x as usize;
+                range.luma[i] = range.luma[i].min(r as f32);
+            }
+        }
+    }
+    let pred: Vec<f32> = (0..rows * pred_cols)
+        .into_par_iter()
+        .map(|i| {
+            let (c, r) = (i % pred_cols, i / pred_cols);
+            let az = pred_az0 + (c as f64 + 0.5) * cell;
+            let el = el_max - (r as f64 + 0.5) * cell;
+            let d = crate::panorama::dir_from_az_el(heading + az, el);
+            let t = range.luma[i];
+            let from_pano = if t.is_finite() {
+                eye + d * t as f64 - reference.centre_enu
+            } else {
+                d
+            };
+            reference.luma_along(from_pano)
+        })
+        .collect();
+    let obs = smooth(&obs.luma, cols, rows);
+    let pred = smooth(&pred, pred_cols, rows);
+
+    // Correlate at every shift.
+    let frame_cells = obs.iter().filter(|v| !v.is_nan()).count();
+    if frame_cells == 0 {
+        return Err(RegisterError::TooLittleOverlap(0.0));
+    }
+    let scores: Vec<(f64, f64)> = (0..=2 * shifts)
+        .into_par_iter()
+        .map(|s| {
+            let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) =
+                (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            for r in 0..rows {
+                let orow = &obs[r * cols..(r + 1) * cols];
+                let prow = &pred[r * pred_cols + s as usize..r * pred_cols + s as usize + cols];
+                for (a, b) in orow.iter().zip(prow) {
+                    if a.is_nan() || b.is_nan() {
+                        continue;
+                    }
+                    let (a, b) = (*a as f64, *b as f64);
+                    n += 1.0;
+                    sx += a;
+                    sy += b;
+                    sxx += a * a;
+                    syy += b * b;
+                    sxy += a * b;
+                }
+            }
+            let overlap = n / frame_cells as f64;
+            let var = (n * sxx - sx * sx) * (n * syy - sy * sy);
+            let zncc = if n >= 2.0 && var > 1e-12 {
+                (n * sxy - sx * sy) / var.sqrt()
+            } else {
+                -1.0
+            };
+            (zncc, overlap)
+        })
+        .collect();
+    // Only shifts that compare enough of the frame take part.
+    let usable = |i: usize| scores[i].1 >= o.min_overlap;
+    let Some(best) = (0..scores.len())
+        .filter(|i| usable(*i))
+        .max_by(|a, b| scores[*a].0.total_cmp(&scores[*b].0))
+    else {
+        let most = scores.iter().map(|s| s.1).fold(0.0, f64::max);
+        return Err(RegisterError::TooLittleOverlap(most));
+    };
+    let (score, overlap) = scores[best];
+    let offset_of = |i: f64| (i - shifts as f64) * cell;
+    let mut refined = best as f64;
+    if best > 0 && best + 1 < scores.len() && usable(best - 1) && usable(best + 1) {
+        let (l, c, r) = (scores[best - 1].0, score, scores[best + 1].0);
+        let denom = l - 2.0 * c + r;
+        if denom < -1e-12 {
+            refined += (0.5 * (l - r) / denom).clamp(-0.5, 0.5);
+        }
+    }
+    let best_deg = offset_of(refined);
+    if score < o.min_score {
+        return Err(RegisterError::WeakMatch(score, o.min_score));
+    }
+    if best == 0 || best + 1 == scores.len() {
+        return Err(RegisterError::AtSearchEdge(search_deg));
+    }
+    // A rival: a local maximum far enough from the best.
+    let apart = (o.rival_apart_deg / cell).ceil() as usize;
+    for i in 0..scores.len() {
+        if !usable(i) || i.abs_diff(best) <= apart {
+            continue;
+        }
+        let left = i == 0 || scores[i - 1].0 <= scores[i].0;
+        let right = i + 1 == scores.len() || scores[i + 1].0 <= scores[i].0;
+        let edge = i == 0 || i + 1 == scores.len();
+        if left && right && !edge && scores[i].0 > score - o.rival_margin {
+            return Err(RegisterError::Ambiguous {
+                best_deg,
+                best: score,
+                rival_deg: offset_of(i as f64),
+                rival: scores[i].0,
+            });
+        }
+    }
+    let accuracy_m = pose
+        .accuracy_m
+        .filter(|a| a.is_finite() && *a >= 0.0)
+        .unwrap_or(o.unclaimed_accuracy_m);
+    Ok(Registration {
+        heading_offset_deg: best_deg,
+        score,
+        overlap,
+        search_deg,
+        sigma_deg: o.match_sigma_deg.hypot(o.parallax_deg_per_m * accuracy_m),
+        prior_sigma_deg: sigma,
+    })
+}

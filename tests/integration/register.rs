@@ -1,0 +1,241 @@
+//! Registering the glasses' camera frame against a panorama
+//! (`pose::register`): in the Helsinki sample's synthetic street view, a
+//! frame ray-cast from a known pose, reported with a known heading error,
+//! is turned back by that error; and what cannot be matched is refused.
+
+use std::sync::OnceLock;
+
+use glam::DVec2;
+use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
+use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::pose::register::{
+    register_heading, PanoramaReference, RegisterError, RegisterOptions,
+};
+use wayglass::pose::Pose;
+
+use crate::common::{along, world};
+
+struct Fixture {
+    scene: SynthScene,
+    reference: PanoramaReference,
+}
+
+/// A panorama 60 m along the demo route, facing along it, as the
+/// reference.
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let w = world();
+        let scene = SynthScene::from_map(&w.map);
+        let at: DVec2 = w.route.point_at(60.0);
+        let synth = scene.render(
+            &w.map.frame,
+            at,
+            w.route.bearing_at(60.0),
+            &SynthOptions {
+                size: (1024, 512),
+                ..SynthOptions::default()
+            },
+        );
+        let reference = PanoramaReference::new(&synth.panorama, &w.map.frame).unwrap();
+        Fixture { scene, reference }
+    })
+}
+
+/// The Moverio's field of view at 320 pixels across, as `eval` uses it.
+fn moverio_320() -> Intrinsics {
+    let k = DisplayProfile::MoverioBt300.intrinsics();
+    let s = 320.0 / k.width as f64;
+    Intrinsics {
+        width: 320,
+        height: (k.height as f64 * s).round() as u32,
+        fx: k.fx * s,
+        fy: k.fy * s,
+        cx: k.cx * s,
+        cy: k.cy * s,
+    }
+}
+
+/// The true pose 3 m past the panorama, turned `turn_deg` off the route.
+fn true_pose(turn_deg: f64) -> Pose {
+    along(&world().route, 63.0, turn_deg, 2.0, 0.0)
+}
+
+fn frame_of(pose: &Pose, k: Intrinsics) -> image::RgbImage {
+    let camera = Camera::new(pose, k, Eye::Mono, 0.063);
+    fixture().scene.render_view(&camera, 300.0).image
+}
+
+/// `pose` with its heading turned by `error_deg`, claiming a 2 degree sigma
+/// (IMAGO's).
+fn reported(pose: &Pose, error_deg: f64) -> Pose {
+    let mut p = Pose::from_angles(
+        pose.t,
+        pose.pos_enu(),
+        pose.pos_enu.z,
+        pose.heading_deg() + error_deg,
+        pose.pitch_deg(),
+        0.0,
+    );
+    p.heading_accuracy_deg = Some(2.0);
+    p
+}
+
+/// The frame is the world itself (the panorama's scene), so the only error
+/// left is resampling: a panorama pixel is 0.35 degrees, a grid cell 0.1.
+/// Looking along the route and 8 degrees to either side.
+#[test]
+fn a_known_heading_error_is_measured_to_a_tenth_of_a_degree() {
+    let k = moverio_320();
+    let f = fixture();
+    for turn in [-8.0, 0.0, 8.0] {
+        let truth = true_pose(turn);
+        let frame = frame_of(&truth, k);
+        for error in [-5.0, -1.5, 0.0, 0.7, 3.0] {
+            let r = register_heading(
+                &frame,
+                &k,
+                &reported(&truth, error),
+                &f.reference,
+                &RegisterOptions::default(),
+            )
+            .unwrap_or_else(|e| panic!("turn {turn}, error {error}: {e}"));
+            assert!(
+                (r.heading_offset_deg + error).abs() <= 0.1,
+                "turn {turn}, error {error}: offset {:.3}",
+                r.heading_offset_deg
+            );
+            assert!(
+                r.score > 0.8,
+                "turn {turn}, error {error}: score {}",
+                r.score
+            );
+            // Three sigmas of 2 degrees.
+            assert!((r.search_deg - 6.0).abs() < 1e-9);
+        }
+    }
+}
+
+/// The correlation is blind to gain and offset, so a darker, flatter
+/// exposure of the same view gives the same answer (up to 8-bit rounding).
+#[test]
+fn exposure_does_not_move_the_match() {
+    let k = moverio_320();
+    let f = fixture();
+    let truth = true_pose(0.0);
+    let frame = frame_of(&truth, k);
+    let mut dim = frame.clone();
+    for p in dim.pixels_mut() {
+        for c in p.0.iter_mut() {
+            *c = (*c as f32 * 0.7 + 30.0).round() as u8;
+        }
+    }
+    let pose = reported(&truth, 1.2);
+    let o = RegisterOptions::default();
+    let a = register_heading(&frame, &k, &pose, &f.reference, &o).unwrap();
+    let b = register_heading(&dim, &k, &pose, &f.reference, &o).unwrap();
+    assert!(
+        (a.heading_offset_deg - b.heading_offset_deg).abs() < 0.02,
+        "{} vs {}",
+        a.heading_offset_deg,
+        b.heading_offset_deg
+    );
+}
+
+/// The search spans three claimed sigmas: an error beyond it is not found
+/// (the best match within the span is wrong or refused, never the error).
+#[test]
+fn the_search_spans_three_claimed_sigmas() {
+    let k = moverio_320();
+    let f = fixture();
+    let truth = true_pose(0.0);
+    let frame = frame_of(&truth, k);
+    let mut pose = reported(&truth, 1.5);
+    pose.heading_accuracy_deg = Some(0.4);
+    let r = register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default());
+    // 3 x 0.4 = 1.2 < 1.5: the true offset lies outside, and the best
+    // match within is the end of the span, which says so.
+    assert!(
+        matches!(r, Err(RegisterError::AtSearchEdge(s)) if (s - 1.2).abs() < 1e-9),
+        "{r:?}"
+    );
+    pose.heading_accuracy_deg = Some(0.6);
+    let r = register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default()).unwrap();
+    assert!((r.heading_offset_deg + 1.5).abs() <= 0.1, "{r:?}");
+}
+
+#[test]
+fn what_cannot_be_matched_is_refused() {
+    let k = moverio_320();
+    let f = fixture();
+    let truth = true_pose(0.0);
+    let o = RegisterOptions::default();
+    // A featureless frame (a lens cap, fog) correlates with nothing.
+    let grey = image::RgbImage::from_pixel(k.width, k.height, image::Rgb([128, 128, 128]));
+    let r = register_heading(&grey, &k, &truth, &f.reference, &o);
+    assert!(matches!(r, Err(RegisterError::WeakMatch(..))), "{r:?}");
+    // A frame of another size than its intrinsics.
+    let small = image::RgbImage::new(100, 50);
+    let r = register_heading(&small, &k, &truth, &f.reference, &o);
+    assert!(matches!(r, Err(RegisterError::FrameSize { .. })), "{r:?}");
+    // A pose that is not finite.
+    let mut bad = truth;
+    bad.pos_enu.x = f64::NAN;
+    let frame = frame_of(&truth, k);
+    let r = register_heading(&frame, &k, &bad, &f.reference, &o);
+    assert!(matches!(r, Err(RegisterError::BadInput("pose"))), "{r:?}");
+    // Intrinsics that are not.
+    let mut kk = k;
+    kk.fx = 0.0;
+    let r = register_heading(&frame, &kk, &truth, &f.reference, &o);
+    assert!(
+        matches!(r, Err(RegisterError::BadInput("intrinsics"))),
+        "{r:?}"
+    );
+    // Options out of range.
+    for bad in [
+        RegisterOptions { cell_deg: 0.0, ..o },
+        RegisterOptions {
+            max_search_deg: 0.5,
+            ..o
+        },
+        RegisterOptions {
+            min_overlap: 1.5,
+            ..o
+        },
+    ] {
+        let r = register_heading(&frame, &k, &truth, &f.reference, &bad);
+        assert!(
+            matches!(r, Err(RegisterError::BadOption(_))),
+            "{bad:?}: {r:?}"
+        );
+    }
+    // Looking at the sky: little of the panorama's sky differs, so the
+    // frame is flat and nothing matches.
+    let up = along(&world().route, 63.0, 0.0, 80.0, 0.0);
+    let r = register_heading(&frame_of(&up, k), &k, &up, &f.reference, &o);
+    assert!(r.is_err(), "{r:?}");
+}
+
+/// The eval's camera frame: its people, exposure and noise are drawn from
+/// the seed, so one seed gives one frame and another seed another.
+#[test]
+fn the_simulated_camera_is_seeded() {
+    let k = moverio_320();
+    let truth = true_pose(0.0);
+    let a = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 5);
+    let b = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 5);
+    let c = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 6);
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    // And it still registers: noise and people do not move the match.
+    let r = register_heading(
+        &a,
+        &k,
+        &reported(&truth, -2.5),
+        &fixture().reference,
+        &RegisterOptions::default(),
+    )
+    .unwrap();
+    assert!((r.heading_offset_deg - 2.5).abs() <= 0.15, "{r:?}");
+}
