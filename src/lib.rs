@@ -22,7 +22,9 @@
 //!    guidance state (IMAGO's states plus arrival).
 //! 7. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
 //!    COLMAP, NVM), smoothed, or fused with the glasses' own tracking where
-//!    the pose carries it, and the display's camera.
+//!    the pose carries it, its heading (and optionally position) refined by
+//!    registering the glasses' camera frame against the nearest panorama
+//!    ([`pose::register`]), and the display's camera.
 //! 8. [`overlay`]: the turn arrow, contour, alarm arrow, destination
 //!    highlight and HUD of one frame, as draw data.
 //! 9. [`render`]: the headless wgpu renderer that draws it.

@@ -26,6 +26,7 @@ pub struct EvalArgs {
     pub seed: u64,
     pub world_seed: Option<u64>,
     pub register: bool,
+    pub register_position_step_m: f64,
     pub world_error: String,
     pub display: String,
     pub style: Option<PathBuf>,
@@ -69,6 +70,15 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             })
         }
     };
+    if !(0.0..=5.0).contains(&a.register_position_step_m) {
+        bail!(
+            "--register-position-step-m {} is out of range 0..=5 metres",
+            a.register_position_step_m
+        );
+    }
+    if a.register_position_step_m > 0.0 && !a.register {
+        bail!("--register-position-step-m needs --register");
+    }
     let display: DisplayProfile = a.display.parse()?;
     let adapter = match a.adapter.as_str() {
         "gpu" => AdapterPreference::Gpu,
@@ -112,7 +122,10 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         world_seed: a.world_seed,
         register: a
             .register
-            .then(wayglass::pose::register::RegisterOptions::default),
+            .then(|| wayglass::pose::register::RegisterOptions {
+                position_search_m: a.register_position_step_m,
+                ..Default::default()
+            }),
         world_error,
         intrinsics: display.intrinsics(),
         style: load_style(a.style.as_deref())?,

@@ -159,6 +159,9 @@ enum Command {
         /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn heading.
         #[arg(long)]
         register: bool,
+        /// With --register, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+        #[arg(long, default_value_t = 0.0)]
+        register_position_step_m: f64,
         /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
         #[arg(long, default_value = "default")]
         world_error: String,
@@ -532,6 +535,7 @@ pub fn run() -> i32 {
             seed,
             world_seed,
             register,
+            register_position_step_m,
             world_error,
             display,
             style,
@@ -549,6 +553,7 @@ pub fn run() -> i32 {
             seed,
             world_seed,
             register,
+            register_position_step_m,
             world_error,
             display,
             style,

@@ -6,8 +6,10 @@
 //! taller or lower; buildings whose footprints overlap move together, as
 //! one structure). Synthetic panoramas are taken in that world along the
 //! route; the pipeline under test segments their clouds with the
-//! unperturbed map, smooths the noisy poses the localiser would report, and
-//! draws the overlays from them. The truth is the world itself: each frame
+//! unperturbed map, smooths the noisy poses the localiser would report
+//! (with [`EvalOptions::register`], registers the glasses' camera frame,
+//! simulated by [`simulate_camera_frame`], against the nearest panorama),
+//! and draws the overlays from them. The truth is the world itself: each frame
 //! is ray-cast from the true pose into the world's exact geometry (no
 //! point cloud).
 //!
@@ -632,9 +634,9 @@ pub struct EvalWorld {
     pub scene: SynthScene,
     /// The panoramas taken in it, segmented with the map.
     pub panos: Vec<PreparedPano>,
-    /// The same panoramas as references for registering camera frames
-    /// (empty unless the options register).
-    pub references: Vec<PanoramaReference>,
+    /// The same panoramas as taken (their images and depth), for
+    /// registering camera frames against.
+    pub panoramas: Vec<crate::panorama::Panorama>,
 }
 
 /// Makes the world and its panoramas along the route.
@@ -664,19 +666,11 @@ pub fn prepare(
         .iter()
         .map(|s| prepare_panorama(&s.panorama, map, &segmenter, &CloudOptions::default()))
         .collect::<Result<Vec<_>, _>>()?;
-    let references = match options.register {
-        Some(_) => synth
-            .iter()
-            .map(|s| PanoramaReference::new(&s.panorama, &map.frame))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| crate::session::PrepareError(e.to_string()))?,
-        None => Vec::new(),
-    };
     Ok(EvalWorld {
         world,
         scene,
         panos,
-        references,
+        panoramas: synth.into_iter().map(|s| s.panorama).collect(),
     })
 }
 
@@ -755,6 +749,9 @@ pub fn evaluate(
     let hyst = options.style.alarm.hysteresis_deg;
     let mut rows = Vec::with_capacity(true_poses.len());
     let (mut registered, mut register_tries) = (0usize, 0usize);
+    // Built when a frame first registers against them.
+    let mut references: Vec<Option<Result<PanoramaReference, String>>> =
+        vec![None; world.panoramas.len()];
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
         let mut pose = smoother.smooth(reported);
         let mut registration = None;
@@ -767,9 +764,20 @@ pub fn evaluate(
             // draw now (only the hysteresis between measured frames sees
             // them unregistered).
             let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
-            let result = match overlay_scene.pano_near(pose.pos_enu(), 25.0) {
-                Some(i) => register_heading(&frame, &k, &pose, &world.references[i], ro)
-                    .map_err(|e| e.to_string()),
+            let near = overlay_scene
+                .pano_near(pose.pos_enu(), 25.0)
+                .and_then(|i| Some((i, world.panoramas.get(i)?)));
+            let result = match near {
+                Some((i, pano)) => {
+                    let reference = references[i].get_or_insert_with(|| {
+                        PanoramaReference::new(pano, &map.frame).map_err(|e| e.to_string())
+                    });
+                    match reference {
+                        Ok(reference) => register_heading(&frame, &k, &pose, reference, ro)
+                            .map_err(|e| e.to_string()),
+                        Err(e) => Err(e.clone()),
+                    }
+                }
                 None => Err("no panorama within 25 m".to_string()),
             };
             register_tries += 1;

@@ -47,7 +47,7 @@ use super::Pose;
 use crate::camera::Intrinsics;
 use crate::cloud::{camera_centre, cloud_from_panorama, CloudOptions};
 use crate::frame::{bearing_deg, bearing_diff_deg, LocalFrame};
-use crate::panorama::{image_pos_of_dir, Panorama};
+use crate::panorama::Panorama;
 use rayon::prelude::*;
 
 /// How far the reference keeps the panorama's points, metres: beyond it
@@ -144,6 +144,11 @@ pub struct RegisterOptions {
     pub parallax_deg_per_m: f64,
     /// The position sigma assumed when the pose claims none, metres.
     pub unclaimed_accuracy_m: f64,
+    /// Search the ground position too, from this step (metres) down to a
+    /// quarter of it, 1.75 steps either way; 0: the position as given.
+    pub position_search_m: f64,
+    /// The error of a position so found (one sigma per axis), metres.
+    pub position_match_sigma_m: f64,
 }
 
 impl Default for RegisterOptions {
@@ -161,6 +166,8 @@ impl Default for RegisterOptions {
             match_sigma_deg: 0.03,
             parallax_deg_per_m: 0.75,
             unclaimed_accuracy_m: 1.0,
+            position_search_m: 0.0,
+            position_match_sigma_m: 0.3,
         }
     }
 }
@@ -181,6 +188,13 @@ pub struct Registration {
     pub sigma_deg: f64,
     /// The pose's own heading sigma, degrees (claimed, or assumed).
     pub prior_sigma_deg: f64,
+    /// With the position searched: where the match puts the eye, less
+    /// where the pose does (ENU metres, x east, y north); else zero.
+    pub position_offset_enu: [f64; 2],
+    /// The measured position's sigma, metres (0 when not searched).
+    pub position_sigma_m: f64,
+    /// The pose's own position sigma, metres (claimed, or assumed).
+    pub prior_accuracy_m: f64,
 }
 
 impl Registration {
@@ -204,13 +218,38 @@ impl Registration {
         (p * r / (p + r)).sqrt()
     }
 
+    /// The position correction to apply, weighed as the heading's (ENU
+    /// metres), and the fused position's sigma; zero and the prior's when
+    /// the position was not searched.
+    pub fn fused_position(&self) -> ([f64; 2], f64) {
+        let (p, r) = (self.prior_accuracy_m.powi(2), self.position_sigma_m.powi(2));
+        if self.position_sigma_m <= 0.0 || p + r <= 0.0 {
+            return ([0.0, 0.0], self.prior_accuracy_m);
+        }
+        let w = p / (p + r);
+        (
+            [
+                self.position_offset_enu[0] * w,
+                self.position_offset_enu[1] * w,
+            ],
+            (p * r / (p + r)).sqrt(),
+        )
+    }
+
     /// `pose` turned about the vertical by [`Self::fused_offset_deg`],
-    /// claiming [`Self::fused_sigma_deg`] of heading.
+    /// claiming [`Self::fused_sigma_deg`] of heading, and moved by
+    /// [`Self::fused_position`] when the position was searched.
     pub fn apply(&self, pose: &Pose) -> Pose {
         let turn = DQuat::from_rotation_z(-self.fused_offset_deg().to_radians());
         let mut out = *pose;
         out.world_from_camera = (turn * pose.world_from_camera).normalize();
         out.heading_accuracy_deg = Some(self.fused_sigma_deg());
+        if self.position_sigma_m > 0.0 {
+            let (d, sigma) = self.fused_position();
+            out.pos_enu.x += d[0];
+            out.pos_enu.y += d[1];
+            out.accuracy_m = Some(sigma);
+        }
         out
     }
 }
@@ -287,7 +326,16 @@ impl PanoramaReference {
     /// (bilinear, wrapping round in azimuth).
     fn luma_along(&self, dir: DVec3) -> f32 {
         let (w, h) = (self.width as usize, self.height as usize);
-        let (u, v) = image_pos_of_dir(dir, self.width, self.height, self.heading_deg);
+        // `image_pos_of_dir`'s convention, without its `hypot` (this runs
+        // for every cell of every prediction).
+        let az = dir.x.atan2(dir.y).to_degrees();
+        let el = dir
+            .z
+            .atan2((dir.x * dir.x + dir.y * dir.y).sqrt())
+            .to_degrees();
+        let mut frac = (az - self.heading_deg) / 360.0 + 0.5;
+        frac -= frac.floor();
+        let (u, v) = (frac * w as f64, (90.0 - el) / 180.0 * h as f64);
         let (x, y) = (u - 0.5, (v - 0.5).clamp(0.0, (h - 1) as f64));
         let x0f = x.floor();
         let (fx, fy) = ((x - x0f) as f32, (y - y.floor()) as f32);
@@ -327,7 +375,7 @@ fn az_el_deg(d: DVec3, heading_deg: f64) -> (f64, f64) {
     let az = bearing_deg(glam::DVec2::new(d.x, d.y));
     (
         bearing_diff_deg(heading_deg, az),
-        d.z.atan2(d.x.hypot(d.y)).to_degrees(),
+        d.z.atan2((d.x * d.x + d.y * d.y).sqrt()).to_degrees(),
     )
 }
 
@@ -349,6 +397,135 @@ fn smooth(v: &[f32], w: usize, h: usize) -> Vec<f32> {
         }
     }
     out
+}
+
+/// The panorama's brightness seen from `eye` on the grid whose column 0
+/// starts `az0_deg` from `heading_deg`: first how far each cell's ray goes
+/// (the nearest of the points that cover it), then the panorama's
+/// brightness where the ray ends, seen from the panorama's centre (along
+/// the ray's direction where no point covers it: the sky, or what is
+/// beyond the reference's range). Smoothed as the frame is.
+#[allow(clippy::too_many_arguments)]
+fn predict(
+    reference: &PanoramaReference,
+    points: &[RefPoint],
+    eye: DVec3,
+    heading: f64,
+    az0_deg: f64,
+    el0_deg: f64,
+    cell: f64,
+    cols: usize,
+    rows: usize,
+    (el_min, el_max): (f64, f64),
+) -> Vec<f32> {
+    let mut range = Grid {
+        az0_deg,
+        el0_deg,
+        cell_deg: cell,
+        luma: vec![f32::INFINITY; rows * cols],
+    };
+    // A cheap test before the trigonometry: the point lies within the
+    // grid's azimuths (a cone about the heading) and elevations.
+    let forward = crate::frame::dir_from_bearing(heading);
+    let half_az = az0_deg.abs().max((az0_deg + cols as f64 * cell).abs());
+    let cos_half = (half_az.min(89.0) + 2.0).to_radians().cos();
+    let (tan_lo, tan_hi) = (
+        (el_min - 1.0).max(-89.0).to_radians().tan(),
+        (el_max + 1.0).min(89.0).to_radians().tan(),
+    );
+    for p in points {
+        let rel = DVec3::new(
+            p.pos_enu[0] as f64,
+            p.pos_enu[1] as f64,
+            p.pos_enu[2] as f64,
+        ) - eye;
+        let flat = (rel.x * rel.x + rel.y * rel.y).sqrt();
+        if flat < 0.3
+            || rel.x * forward.x + rel.y * forward.y < cos_half * flat
+            || rel.z < tan_lo * flat
+            || rel.z > tan_hi * flat
+        {
+            continue;
+        }
+        let (az, el) = az_el_deg(rel, heading);
+        let r = rel.length();
+        let size_deg = (p.size_m as f64 / r).to_degrees();
+        let half = ((0.5 * size_deg / cell).ceil() as i64).clamp(0, MAX_SPLAT_CELLS);
+        let (cx, cy) = range.cell_of(az, el);
+        for y in (cy - half).max(0)..=(cy + half).min(rows as i64 - 1) {
+            for x in (cx - half).max(0)..=(cx + half).min(cols as i64 - 1) {
+                let i = y as usize * cols + x as usize;
+                range.luma[i] = range.luma[i].min(r as f32);
+            }
+        }
+    }
+    let pred: Vec<f32> = (0..rows * cols)
+        .into_par_iter()
+        .map(|i| {
+            let (c, r) = (i % cols, i / cols);
+            let az = az0_deg + (c as f64 + 0.5) * cell;
+            let el = el0_deg - (r as f64 + 0.5) * cell;
+            let d = crate::panorama::dir_from_az_el(heading + az, el);
+            let t = range.luma[i];
+            let from_pano = if t.is_finite() {
+                eye + d * t as f64 - reference.centre_enu
+            } else {
+                d
+            };
+            reference.luma_along(from_pano)
+        })
+        .collect();
+    smooth(&pred, cols, rows)
+}
+
+/// ZNCC of the frame's grid (`cols` x `rows`) against the prediction's
+/// (`pred_cols` x `rows`), shifted by
+/// `0..=2 * shifts` cells (those in `window` alone when given; the others
+/// score -2), with the fraction of the frame's `frame_cells` each compares.
+fn correlate(
+    obs: &[f32],
+    pred: &[f32],
+    (cols, pred_cols, rows): (usize, usize, usize),
+    shifts: i64,
+    window: Option<(i64, i64)>,
+    frame_cells: usize,
+) -> Vec<(f64, f64)> {
+    (0..=2 * shifts)
+        .into_par_iter()
+        .map(|s| {
+            if let Some((lo, hi)) = window {
+                if s < lo || s > hi {
+                    return (-2.0, 0.0);
+                }
+            }
+            let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) =
+                (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            for r in 0..rows {
+                let orow = &obs[r * cols..(r + 1) * cols];
+                let prow = &pred[r * pred_cols + s as usize..r * pred_cols + s as usize + cols];
+                for (a, b) in orow.iter().zip(prow) {
+                    if a.is_nan() || b.is_nan() {
+                        continue;
+                    }
+                    let (a, b) = (*a as f64, *b as f64);
+                    n += 1.0;
+                    sx += a;
+                    sy += b;
+                    sxx += a * a;
+                    syy += b * b;
+                    sxy += a * b;
+                }
+            }
+            let overlap = n / frame_cells as f64;
+            let var = (n * sxx - sx * sx) * (n * syy - sy * sy);
+            let zncc = if n >= 2.0 && var > 1e-12 {
+                (n * sxy - sx * sy) / var.sqrt()
+            } else {
+                -1.0
+            };
+            (zncc, overlap)
+        })
+        .collect()
 }
 
 fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
@@ -382,6 +559,9 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
 ///     search_deg: 6.0,
 ///     sigma_deg: 0.5,
 ///     prior_sigma_deg: 2.0,
+///     position_offset_enu: [0.0, 0.0],
+///     position_sigma_m: 0.0,
+///     prior_accuracy_m: 0.5,
 /// };
 /// let turned = r.apply(&pose);
 /// assert!((turned.heading_deg() - (10.0 + 2.0 * 4.0 / 4.25)).abs() < 1e-9);
@@ -427,7 +607,11 @@ pub fn register_heading(
         && o.match_sigma_deg >= 0.0
         && o.parallax_deg_per_m.is_finite()
         && o.parallax_deg_per_m >= 0.0
-        && o.unclaimed_accuracy_m.is_finite())
+        && o.unclaimed_accuracy_m.is_finite()
+        && o.position_search_m.is_finite()
+        && (0.0..=5.0).contains(&o.position_search_m)
+        && o.position_match_sigma_m.is_finite()
+        && o.position_match_sigma_m > 0.0)
     {
         return Err(RegisterError::BadOption("score thresholds"));
     }
@@ -507,106 +691,112 @@ pub fn register_heading(
             .collect(),
     };
 
-    // The panorama seen from the pose, on a grid wider by the search:
-    // first how far each cell's ray goes (the nearest of the points that
-    // cover it), then the panorama's brightness where the ray ends, seen
-    // from the panorama's centre (along the ray's direction where no point
-    // covers it: the sky, or what is beyond the reference's range).
-    let pred_az0 = az_min - shifts as f64 * cell;
-    let mut range = Grid {
-        az0_deg: pred_az0,
-        el0_deg: el_max,
-        cell_deg: cell,
-        luma: vec![f32::INFINITY; rows * pred_cols],
-    };
-    let eye = pose.pos_enu;
-    // A cheap test before the trigonometry: the point lies within the
-    // grid's azimuths (a cone about the heading) and elevations.
-    let forward = crate::frame::dir_from_bearing(heading);
-    let half_az = pred_az0
-        .abs()
-        .max((pred_az0 + pred_cols as f64 * cell).abs());
-    let cos_half = (half_az.min(89.0) + 2.0).to_radians().cos();
-    for p in &reference.points {
-        let rel = DVec3::new(
-            p.pos_enu[0] as f64,
-            p.pos_enu[1] as f64,
-            p.pos_enu[2] as f64,
-        ) - eye;
-        let flat = rel.x.hypot(rel.y);
-        if flat < 0.3 || rel.x * forward.x + rel.y * forward.y < cos_half * flat {
-            continue;
-        }
-        let (az, el) = az_el_deg(rel, heading);
-        if el < el_min - 1.0 || el > el_max + 1.0 {
-            continue;
-        }
-        let r = rel.length();
-        let size_deg = (p.size_m as f64 / r).to_degrees();
-        let half = ((0.5 * size_deg / cell).ceil() as i64).clamp(0, MAX_SPLAT_CELLS);
-        let (cx, cy) = range.cell_of(az, el);
-        for y in (cy - half).max(0)..=(cy + half).min(rows as i64 - 1) {
-            for x in (cx - half).max(0)..=(cx + half).min(pred_cols as i64 - 1) {
-                let i = y as usize * pred_cols + x as usize;
-                range.luma[i] = range.luma[i].min(r as f32);
-            }
-        }
-    }
-    let pred: Vec<f32> = (0..rows * pred_cols)
-        .into_par_iter()
-        .map(|i| {
-            let (c, r) = (i % pred_cols, i / pred_cols);
-            let az = pred_az0 + (c as f64 + 0.5) * cell;
-            let el = el_max - (r as f64 + 0.5) * cell;
-            let d = crate::panorama::dir_from_az_el(heading + az, el);
-            let t = range.luma[i];
-            let from_pano = if t.is_finite() {
-                eye + d * t as f64 - reference.centre_enu
-            } else {
-                d
-            };
-            reference.luma_along(from_pano)
-        })
-        .collect();
     let obs = smooth(&obs.luma, cols, rows);
-    let pred = smooth(&pred, pred_cols, rows);
-
-    // Correlate at every shift.
     let frame_cells = obs.iter().filter(|v| !v.is_nan()).count();
     if frame_cells == 0 {
         return Err(RegisterError::TooLittleOverlap(0.0));
     }
-    let scores: Vec<(f64, f64)> = (0..=2 * shifts)
-        .into_par_iter()
-        .map(|s| {
-            let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) =
-                (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-            for r in 0..rows {
-                let orow = &obs[r * cols..(r + 1) * cols];
-                let prow = &pred[r * pred_cols + s as usize..r * pred_cols + s as usize + cols];
-                for (a, b) in orow.iter().zip(prow) {
-                    if a.is_nan() || b.is_nan() {
-                        continue;
-                    }
-                    let (a, b) = (*a as f64, *b as f64);
-                    n += 1.0;
-                    sx += a;
-                    sy += b;
-                    sxx += a * a;
-                    syy += b * b;
-                    sxy += a * b;
+    let pred_az0 = az_min - shifts as f64 * cell;
+    // The correlation at every shift, the panorama seen from `eye`.
+    // The points that may land on the grid from within the position
+    // search: in a cone 10 degrees wider than the grid, or within 6 m.
+    let points: Vec<RefPoint> = {
+        let f2 = crate::frame::dir_from_bearing(heading);
+        let half_az = pred_az0
+            .abs()
+            .max((pred_az0 + pred_cols as f64 * cell).abs());
+        let cos_half = (half_az.min(80.0) + 10.0).to_radians().cos();
+        let near_m = if o.position_search_m > 0.0 { 6.0 } else { 0.0 };
+        reference
+            .points
+            .iter()
+            .filter(|p| {
+                let rel = glam::DVec2::new(
+                    p.pos_enu[0] as f64 - pose.pos_enu.x,
+                    p.pos_enu[1] as f64 - pose.pos_enu.y,
+                );
+                let flat = rel.length();
+                flat < near_m || rel.dot(f2) >= cos_half * flat
+            })
+            .copied()
+            .collect()
+    };
+    let scores_at = |eye: DVec3, window: Option<(i64, i64)>| -> Vec<(f64, f64)> {
+        let pred = predict(
+            reference,
+            &points,
+            eye,
+            heading,
+            pred_az0,
+            el_max,
+            cell,
+            pred_cols,
+            rows,
+            (el_min, el_max),
+        );
+        correlate(
+            &obs,
+            &pred,
+            (cols, pred_cols, rows),
+            shifts,
+            window,
+            frame_cells,
+        )
+    };
+    let mut eye = pose.pos_enu;
+    let mut scores = scores_at(eye, None);
+    if o.position_search_m > 0.0 {
+        // A pattern search over the ground position: the 8 neighbours at
+        // the step, then at half and a quarter of it, around the best so
+        // far (by its best usable score).
+        let peak = |sc: &[(f64, f64)]| {
+            sc.iter()
+                .filter(|s| s.1 >= o.min_overlap)
+                .map(|s| s.0)
+                .fold(-2.0, f64::max)
+        };
+        let mut best_peak = peak(&scores);
+        let f2 = crate::frame::dir_from_bearing(heading);
+        let (fwd, right) = (DVec3::new(f2.x, f2.y, 0.0), DVec3::new(f2.y, -f2.x, 0.0));
+        for step in [
+            o.position_search_m,
+            0.5 * o.position_search_m,
+            0.25 * o.position_search_m,
+        ] {
+            let centre = eye;
+            // Moving the eye by a step turns what is seen by less than a
+            // degree beyond 30 m: the shifts near the best so far.
+            let at_best = (0..scores.len())
+                .max_by(|a, b| scores[*a].0.total_cmp(&scores[*b].0))
+                .unwrap_or(0) as i64;
+            let reach = (1.0 / cell).ceil() as i64;
+            let window = Some((at_best - reach, at_best + reach));
+            for (dl, df) in [
+                (-1.0, -1.0),
+                (0.0, -1.0),
+                (1.0, -1.0),
+                (-1.0, 0.0),
+                (1.0, 0.0),
+                (-1.0, 1.0),
+                (0.0, 1.0),
+                (1.0, 1.0),
+            ] {
+                let at = centre + (right * dl + fwd * df) * step;
+                let sc = scores_at(at, window);
+                let p = peak(&sc);
+                if p > best_peak {
+                    best_peak = p;
+                    eye = at;
+                    scores = sc;
                 }
             }
-            let overlap = n / frame_cells as f64;
-            let var = (n * sxx - sx * sx) * (n * syy - sy * sy);
-            let zncc = if n >= 2.0 && var > 1e-12 {
-                (n * sxy - sx * sy) / var.sqrt()
-            } else {
-                -1.0
-            };
-            (zncc, overlap)
-        })
-        .collect();
+        }
+        if eye != pose.pos_enu {
+            // The whole span again, for the peak's checks.
+            scores = scores_at(eye, None);
+        }
+    }
+
     // Only shifts that compare enough of the frame take part.
     let usable = |i: usize| scores[i].1 >= o.min_overlap;
     let Some(best) = (0..scores.len())
@@ -655,12 +845,24 @@ pub fn register_heading(
         .accuracy_m
         .filter(|a| a.is_finite() && *a >= 0.0)
         .unwrap_or(o.unclaimed_accuracy_m);
-    Ok(Registration {
+    let mut reg = Registration {
         heading_offset_deg: best_deg,
         score,
         overlap,
         search_deg,
-        sigma_deg: o.match_sigma_deg.hypot(o.parallax_deg_per_m * accuracy_m),
+        sigma_deg: 0.0,
         prior_sigma_deg: sigma,
-    })
+        position_offset_enu: [eye.x - pose.pos_enu.x, eye.y - pose.pos_enu.y],
+        position_sigma_m: if o.position_search_m > 0.0 {
+            o.position_match_sigma_m
+        } else {
+            0.0
+        },
+        prior_accuracy_m: accuracy_m,
+    };
+    // What is left of the position's error shows as parallax.
+    reg.sigma_deg = o
+        .match_sigma_deg
+        .hypot(o.parallax_deg_per_m * reg.fused_position().1);
+    Ok(reg)
 }

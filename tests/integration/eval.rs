@@ -19,6 +19,7 @@ use wayglass::eval::{
 use wayglass::frame::LatLon;
 use wayglass::frame::{bearing_diff_deg, rotate_cw_deg};
 use wayglass::pose::fuse::NO_FIX_SIGMA;
+use wayglass::pose::register::RegisterOptions;
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
@@ -92,7 +93,26 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             );
             rep
         };
-        under_noise(&mut renderer, &fused, "imago + vio", 0.9);
+        let plain = under_noise(&mut renderer, &fused, "imago + vio", 0.9);
+        // And with the glasses' camera registered against the panoramas
+        // (heading alone): measured 100% / 97.8% / 100%.
+        let camera = EvalOptions {
+            register: Some(RegisterOptions::default()),
+            ..fused.clone()
+        };
+        let registered = under_noise(&mut renderer, &camera, "imago + vio + camera", 0.95);
+        // Not the heading's RMS: before a near wall, the match turns the
+        // heading to absorb the position's error as parallax (Ateneum's
+        // is 0.29 degrees with, 0.11 without), which is what lines the
+        // wall up on the display; so the overlays, not the heading.
+        assert!(
+            registered.summary.destination_success_rate >= plain.summary.destination_success_rate,
+            "{to}: {:?} with, {:?} without",
+            registered.summary.destination_success_rate,
+            plain.summary.destination_success_rate
+        );
+        assert!(registered.summary.registration_rate.unwrap() >= 0.7, "{to}");
+        assert_eq!(plain.summary.registration_rate, None);
         // What the point cloud buys over the OSM extrusion, on the demo
         // route: the cloud's highlight is at least as good.
         if to == "Ateneum" {
@@ -105,6 +125,27 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
                 ..EvalOptions::default()
             };
             let rep = under_noise(&mut renderer, &noisy, "imago", 0.6);
+            // From the fixes alone, the camera's registration takes the
+            // heading from 1.89 degrees RMS to 1.18 (the rest is the
+            // position's 0.5 m, as parallax, and the odd wrong match):
+            // measured 85.7% against 63.3%.
+            let camera = EvalOptions {
+                register: Some(RegisterOptions::default()),
+                ..noisy.clone()
+            };
+            let registered = under_noise(&mut renderer, &camera, "imago + camera", 0.8);
+            let (a, b) = (
+                rep.summary.heading_rms_error_deg.unwrap(),
+                registered.summary.heading_rms_error_deg.unwrap(),
+            );
+            assert!(b < 0.8 * a, "heading RMS {a:.3} without, {b:.3} with");
+            // Every measured row says what registration did.
+            for row in &registered.frames {
+                assert!(
+                    row.registration_offset_deg.is_some() != row.registration_refused.is_some(),
+                    "{row:?}"
+                );
+            }
             // Same seed, same report.
             let again = evaluate(&map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
             assert_eq!(again.summary, rep.summary);
@@ -209,6 +250,10 @@ fn noise_presets_and_bad_arguments() {
             "--fix-interval-s NaN is out of range",
         ),
         ("--world-seed=-1", "--world-seed"),
+        (
+            "--register-position-step-m=0.4",
+            "--register-position-step-m needs --register",
+        ),
     ] {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
             .args([

@@ -239,3 +239,49 @@ fn the_simulated_camera_is_seeded() {
     .unwrap();
     assert!((r.heading_offset_deg - 2.5).abs() <= 0.15, "{r:?}");
 }
+
+/// With the position searched, a pose 0.5 m to the side of the truth and
+/// 1.5 degrees off is moved towards the truth, and its heading with it:
+/// the parallax that a heading alone absorbs badly is the position's.
+#[test]
+fn the_position_search_moves_the_pose_towards_the_truth() {
+    let k = moverio_320();
+    let f = fixture();
+    let truth = true_pose(0.0);
+    let frame = frame_of(&truth, k);
+    let h = truth.heading_deg().to_radians();
+    let right = DVec2::new(h.cos(), -h.sin());
+    let mut pose = Pose::from_angles(
+        0.0,
+        truth.pos_enu() + right * 0.5,
+        truth.pos_enu.z,
+        truth.heading_deg() + 1.5,
+        truth.pitch_deg(),
+        0.0,
+    );
+    pose.accuracy_m = Some(0.5);
+    pose.heading_accuracy_deg = Some(2.0);
+    let heading_only =
+        register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default())
+            .unwrap()
+            .apply(&pose);
+    let o = RegisterOptions {
+        position_search_m: 0.4,
+        ..RegisterOptions::default()
+    };
+    let r = register_heading(&frame, &k, &pose, &f.reference, &o).unwrap();
+    let moved = r.apply(&pose);
+    let before = (pose.pos_enu() - truth.pos_enu()).length();
+    let after = (moved.pos_enu() - truth.pos_enu()).length();
+    assert!(after < 0.6 * before, "{before:.2} m -> {after:.2} m: {r:?}");
+    let err =
+        |p: &Pose| wayglass::frame::bearing_diff_deg(truth.heading_deg(), p.heading_deg()).abs();
+    assert!(
+        err(&moved) < err(&heading_only) && err(&moved) < 0.15,
+        "heading {:.3} alone, {:.3} with the position: {r:?}",
+        err(&heading_only),
+        err(&moved)
+    );
+    // It claims what the weighing gives.
+    assert!(moved.accuracy_m.unwrap() < 0.5);
+}
