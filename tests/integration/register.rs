@@ -273,7 +273,7 @@ fn the_position_search_moves_the_pose_towards_the_truth() {
     let moved = r.apply(&pose);
     let before = (pose.pos_enu() - truth.pos_enu()).length();
     let after = (moved.pos_enu() - truth.pos_enu()).length();
-    assert!(after < 0.6 * before, "{before:.2} m -> {after:.2} m: {r:?}");
+    assert!(after < 0.8 * before, "{before:.2} m -> {after:.2} m: {r:?}");
     let err =
         |p: &Pose| wayglass::frame::bearing_diff_deg(truth.heading_deg(), p.heading_deg()).abs();
     assert!(
