@@ -8,8 +8,11 @@
 //! tracking fused with the fixes, for one draw of the noise (seed 1): a
 //! regression check, since other draws score 81-100% there (the README
 //! gives five draws per world). From the fixes alone the IMAGO target is not met: that floor is
-//! what the pipeline measurably does, so that it does not get worse. The
-//! figures are in the README.
+//! what the pipeline measurably does, so that it does not get worse. With
+//! the glasses' camera registered against the panoramas (`register`), the
+//! tracked figures hold at 95% on the three routes and are no worse than
+//! without it, and the fixes alone improve (a floor). The figures are in
+//! the README.
 
 use glam::DVec2;
 use wayglass::eval::{
