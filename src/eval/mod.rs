@@ -1193,7 +1193,12 @@ pub fn simulate_camera_frame(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0ca3_e7af_7a3e);
     let eye = camera.centre_enu;
     let half_fov = 0.5 * k.horizontal_fov_deg();
-    let people: Vec<(DVec2, f64, f32)> = (0..rng.random_range(0..=3))
+    let count = if half_fov.is_finite() && half_fov > 0.0 {
+        rng.random_range(0..=3)
+    } else {
+        0
+    };
+    let people: Vec<(DVec2, f64, f32)> = (0..count)
         .map(|_| {
             let bearing = true_pose.heading_deg() + rng.random_range(-half_fov..half_fov);
             let dist: f64 = rng.random_range(4.0..25.0);

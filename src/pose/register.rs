@@ -295,6 +295,11 @@ impl PanoramaReference {
         .map_err(|e| RegisterError::Reference(e.to_string()))?;
         let centre = camera_centre(pano, frame);
         let (w, h) = (pano.image.width(), pano.image.height());
+        if w < 2 || h < 2 {
+            return Err(RegisterError::Reference(format!(
+                "the panorama image is {w} x {h}"
+            )));
+        }
         let pixel_rad = std::f64::consts::TAU / w as f64;
         let points = cloud
             .positions
