@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::DVec2;
-use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
+use wayglass::camera::{Camera, DisplayProfile, Eye};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
 use wayglass::panorama::synth::{SynthOptions, SynthScene};
@@ -36,16 +36,9 @@ fn bench(c: &mut Criterion) {
         },
     );
     let reference = PanoramaReference::new(&synth.panorama, &map.frame).unwrap();
-    let k0 = DisplayProfile::MoverioBt300.intrinsics();
-    let s = 320.0 / k0.width as f64;
-    let k = Intrinsics {
-        width: 320,
-        height: (k0.height as f64 * s).round() as u32,
-        fx: k0.fx * s,
-        fy: k0.fy * s,
-        cx: k0.cx * s,
-        cy: k0.cy * s,
-    };
+    let k = DisplayProfile::MoverioBt300
+        .intrinsics()
+        .scaled_to_width(320);
     let at: DVec2 = r.point_at(63.0);
     let truth = Pose::from_angles(0.0, at, 1.6, r.bearing_at(63.0), 2.0, 0.0);
     let frame = scene

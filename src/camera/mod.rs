@@ -54,6 +54,20 @@ impl Intrinsics {
         }
     }
 
+    /// The same field of view `width` pixels across (the height scaled
+    /// alike and rounded, at least 1).
+    pub fn scaled_to_width(&self, width: u32) -> Self {
+        let scale = width as f64 / self.width as f64;
+        Self {
+            width,
+            height: ((self.height as f64 * scale).round() as u32).max(1),
+            fx: self.fx * scale,
+            fy: self.fy * scale,
+            cx: self.cx * scale,
+            cy: self.cy * scale,
+        }
+    }
+
     /// The matrix K.
     pub fn k(&self) -> DMat3 {
         DMat3::from_cols(
@@ -268,6 +282,13 @@ impl Camera {
             v: p.y / p.z,
             z: c.z,
         }
+    }
+
+    /// The unit ENU direction of the ray through image position `(u, v)`
+    /// (pixel centres at half-integers).
+    pub fn ray_enu(&self, u: f64, v: f64) -> DVec3 {
+        let k = &self.intrinsics;
+        (self.world_from_camera * DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0)).normalize()
     }
 
     /// Whether a pixel position lies on the image.

@@ -713,16 +713,7 @@ pub fn evaluate(
     options: &EvalOptions,
     renderer: &mut Renderer,
 ) -> Result<Report, RenderError> {
-    let k0 = options.intrinsics;
-    let scale = options.eval_width as f64 / k0.width as f64;
-    let k = Intrinsics {
-        width: options.eval_width,
-        height: ((k0.height as f64 * scale).round() as u32).max(1),
-        fx: k0.fx * scale,
-        fy: k0.fy * scale,
-        cx: k0.cx * scale,
-        cy: k0.cy * scale,
-    };
+    let k = options.intrinsics.scaled_to_width(options.eval_width);
     let npx = (k.width * k.height) as usize;
     // The mask style: the highlight opaque, nothing else drawn.
     let mut mask_style = options.style.clone();
@@ -748,7 +739,6 @@ pub fn evaluate(
     );
     let hyst = options.style.alarm.hysteresis_deg;
     let mut rows = Vec::with_capacity(true_poses.len());
-    let (mut registered, mut register_tries) = (0usize, 0usize);
     // Built when a frame first registers against them.
     let mut references: Vec<Option<Result<PanoramaReference, String>>> =
         vec![None; world.panoramas.len()];
@@ -780,9 +770,7 @@ pub fn evaluate(
                 }
                 None => Err("no panorama within 25 m".to_string()),
             };
-            register_tries += 1;
             if let Ok(r) = &result {
-                registered += 1;
                 pose = r.apply(&pose);
             }
             registration = Some(result);
@@ -821,6 +809,7 @@ pub fn evaluate(
             // measured.
             continue;
         }
+        let registered = registration.as_ref().and_then(|r| r.as_ref().ok());
         let mut row = FrameRow {
             frame: fi,
             t: tp.t,
@@ -832,14 +821,8 @@ pub fn evaluate(
             state: g.state.name().into(),
             pano: built.pano,
             highlight_source: built.anchors.highlight_source,
-            registration_offset_deg: registration
-                .as_ref()
-                .and_then(|r| r.as_ref().ok())
-                .map(|r| r.fused_offset_deg()),
-            registration_score: registration
-                .as_ref()
-                .and_then(|r| r.as_ref().ok())
-                .map(|r| r.score),
+            registration_offset_deg: registered.map(|r| r.fused_offset_deg()),
+            registration_score: registered.map(|r| r.score),
             registration_refused: registration.and_then(|r| r.err()),
             ..Default::default()
         };
@@ -1057,9 +1040,15 @@ pub fn evaluate(
                 .collect(),
         )
         .map(f64::sqrt),
-        registration_rate: options
-            .register
-            .and_then(|_| rate(registered, register_tries)),
+        // Every measured frame registers when the options say so.
+        registration_rate: options.register.and_then(|_| {
+            rate(
+                rows.iter()
+                    .filter(|r| r.registration_offset_deg.is_some())
+                    .count(),
+                rows.len(),
+            )
+        }),
     };
     Ok(Report {
         noise: options.noise,
@@ -1212,12 +1201,7 @@ pub fn simulate_camera_frame(
     for y in 0..h {
         for x in 0..w {
             let i = (y * w + x) as usize;
-            let ray = DVec3::new(
-                (x as f64 + 0.5 - k.cx) / k.fx,
-                (y as f64 + 0.5 - k.cy) / k.fy,
-                1.0,
-            );
-            let dir = (camera.world_from_camera * ray).normalize();
+            let dir = camera.ray_enu(x as f64 + 0.5, y as f64 + 0.5);
             let px = view.image.get_pixel_mut(x, y);
             // The nearest person the ray meets, each a board facing the
             // camera.

@@ -299,12 +299,7 @@ impl SynthScene {
             .flat_map_iter(|y| {
                 let under = &under;
                 (0..k.width).map(move |x| {
-                    let ray = DVec3::new(
-                        (x as f64 + 0.5 - k.cx) / k.fx,
-                        (y as f64 + 0.5 - k.cy) / k.fy,
-                        1.0,
-                    );
-                    let dir = (camera.world_from_camera * ray).normalize();
+                    let dir = camera.ray_enu(x as f64 + 0.5, y as f64 + 0.5);
                     match self.cast(origin, dir, max_range_m, under) {
                         Some(hit) => (to_rgb8(self.shade(&hit, dir).0), hit.t as f32),
                         None => (to_rgb8(sky_colour(dir)), f32::INFINITY),

@@ -322,11 +322,6 @@ impl PanoramaReference {
         })
     }
 
-    /// How many of its pixels are placed points.
-    pub fn points(&self) -> usize {
-        self.points.len()
-    }
-
     /// The panorama's brightness along ENU direction `dir` from its centre
     /// (bilinear, wrapping round in azimuth).
     fn luma_along(&self, dir: DVec3) -> f32 {
@@ -355,14 +350,14 @@ impl PanoramaReference {
     }
 }
 
-/// An azimuth x elevation grid of brightness; NaN where nothing is known.
+/// An azimuth x elevation grid of values (the prediction's ranges).
 struct Grid {
     /// Azimuth of column 0's left edge relative to the heading, degrees.
     az0_deg: f64,
     /// Elevation of row 0's top edge, degrees.
     el0_deg: f64,
     cell_deg: f64,
-    luma: Vec<f32>,
+    values: Vec<f32>,
 }
 
 impl Grid {
@@ -427,7 +422,7 @@ fn predict(
         az0_deg,
         el0_deg,
         cell_deg: cell,
-        luma: vec![f32::INFINITY; rows * cols],
+        values: vec![f32::INFINITY; rows * cols],
     };
     // A cheap test before the trigonometry: the point lies within the
     // grid's azimuths (a cone about the heading) and elevations.
@@ -460,7 +455,7 @@ fn predict(
         for y in (cy - half).max(0)..=(cy + half).min(rows as i64 - 1) {
             for x in (cx - half).max(0)..=(cx + half).min(cols as i64 - 1) {
                 let i = y as usize * cols + x as usize;
-                range.luma[i] = range.luma[i].min(r as f32);
+                range.values[i] = range.values[i].min(r as f32);
             }
         }
     }
@@ -471,7 +466,7 @@ fn predict(
             let az = az0_deg + (c as f64 + 0.5) * cell;
             let el = el0_deg - (r as f64 + 0.5) * cell;
             let d = crate::panorama::dir_from_az_el(heading + az, el);
-            let t = range.luma[i];
+            let t = range.values[i];
             let from_pano = if t.is_finite() {
                 eye + d * t as f64 - reference.centre_enu
             } else {
@@ -675,28 +670,22 @@ pub fn register_heading(
     }
 
     // The frame on the grid.
-    let obs = Grid {
-        az0_deg: az_min,
-        el0_deg: el_max,
-        cell_deg: cell,
-        luma: (0..rows * cols)
-            .map(|i| {
-                let (c, r) = (i % cols, i / cols);
-                let az = az_min + (c as f64 + 0.5) * cell;
-                let el = el_max - (r as f64 + 0.5) * cell;
-                let d = crate::panorama::dir_from_az_el(heading + az, el);
-                let cam = camera_from_world * d;
-                if cam.z <= 1e-6 {
-                    return f32::NAN;
-                }
-                let u = k.fx * cam.x / cam.z + k.cx;
-                let v = k.fy * cam.y / cam.z + k.cy;
-                bilinear(&image, w, h, u, v).unwrap_or(f32::NAN)
-            })
-            .collect(),
-    };
-
-    let obs = smooth(&obs.luma, cols, rows);
+    let obs: Vec<f32> = (0..rows * cols)
+        .map(|i| {
+            let (c, r) = (i % cols, i / cols);
+            let az = az_min + (c as f64 + 0.5) * cell;
+            let el = el_max - (r as f64 + 0.5) * cell;
+            let d = crate::panorama::dir_from_az_el(heading + az, el);
+            let cam = camera_from_world * d;
+            if cam.z <= 1e-6 {
+                return f32::NAN;
+            }
+            let u = k.fx * cam.x / cam.z + k.cx;
+            let v = k.fy * cam.y / cam.z + k.cy;
+            bilinear(&image, w, h, u, v).unwrap_or(f32::NAN)
+        })
+        .collect();
+    let obs = smooth(&obs, cols, rows);
     let frame_cells = obs.iter().filter(|v| !v.is_nan()).count();
     if frame_cells == 0 {
         return Err(RegisterError::TooLittleOverlap(0.0));

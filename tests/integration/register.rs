@@ -44,16 +44,9 @@ fn fixture() -> &'static Fixture {
 
 /// The Moverio's field of view at 320 pixels across, as `eval` uses it.
 fn moverio_320() -> Intrinsics {
-    let k = DisplayProfile::MoverioBt300.intrinsics();
-    let s = 320.0 / k.width as f64;
-    Intrinsics {
-        width: 320,
-        height: (k.height as f64 * s).round() as u32,
-        fx: k.fx * s,
-        fy: k.fy * s,
-        cx: k.cx * s,
-        cy: k.cy * s,
-    }
+    DisplayProfile::MoverioBt300
+        .intrinsics()
+        .scaled_to_width(320)
 }
 
 /// The true pose 3 m past the panorama, turned `turn_deg` off the route.
