@@ -541,11 +541,18 @@ pub struct FrameRow {
     /// Shown exactly when expected, on the right side (when relevant).
     pub alarm_correct: Option<bool>,
     /// With a camera: the heading correction registration applied (its
-    /// measured offset weighed against the pose's own heading), degrees;
-    /// already in `heading_deg`.
+    /// measured offset weighed by the filter against its own heading),
+    /// degrees; already in `heading_deg`.
     pub registration_offset_deg: Option<f64>,
     /// With a camera: the match's correlation.
     pub registration_score: Option<f64>,
+    /// With a camera: the match's claimed sigma, degrees (its own error
+    /// and the parallax of the pose's position error at
+    /// `registration_range_m`).
+    pub registration_sigma_deg: Option<f64>,
+    /// With a camera: the median range of what the match compared, metres
+    /// (none when all of it was sky).
+    pub registration_range_m: Option<f64>,
     /// With a camera: why registration gave no correction.
     pub registration_refused: Option<String>,
 }
@@ -748,11 +755,11 @@ pub fn evaluate(
         if let (Some(ro), true) = (&options.register, *measured) {
             // The glasses' camera sees the world from the true pose; the
             // frame is matched from the drawn pose against the panorama
-            // nearest it. A registration corrects its own frame's pose and
-            // does not feed back into the filter, so the measured frames
-            // alone are registered: the others would draw the poses they
-            // draw now (only the hysteresis between measured frames sees
-            // them unregistered).
+            // nearest it. The filter takes the registration in, so the
+            // frames after it draw from it too; the measured frames alone
+            // are registered (about one a second while walking, every
+            // other frame of a head turn), as a camera with a registration
+            // budget of that rate would.
             let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
             let near = overlay_scene
                 .pano_near(pose.pos_enu(), 25.0)
@@ -770,9 +777,16 @@ pub fn evaluate(
                 }
                 None => Err("no panorama within 25 m".to_string()),
             };
-            if let Ok(r) = &result {
-                pose = r.apply(&pose);
-            }
+            let result = result.and_then(|r| {
+                let before = pose;
+                pose = smoother
+                    .absorb(&pose, &r)
+                    .ok_or_else(|| "set aside by the filter (beyond its gate)".to_string())?;
+                Ok((
+                    r,
+                    bearing_diff_deg(before.heading_deg(), pose.heading_deg()),
+                ))
+            });
             registration = Some(result);
         }
         let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
@@ -821,8 +835,12 @@ pub fn evaluate(
             state: g.state.name().into(),
             pano: built.pano,
             highlight_source: built.anchors.highlight_source,
-            registration_offset_deg: registered.map(|r| r.fused_offset_deg()),
-            registration_score: registered.map(|r| r.score),
+            registration_offset_deg: registered.map(|r| r.1),
+            registration_score: registered.map(|r| r.0.score),
+            registration_sigma_deg: registered.map(|r| r.0.sigma_deg),
+            registration_range_m: registered
+                .map(|r| r.0.median_range_m)
+                .filter(|m| m.is_finite()),
             registration_refused: registration.and_then(|r| r.err()),
             ..Default::default()
         };

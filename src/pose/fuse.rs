@@ -35,12 +35,18 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
+use super::register::Registration;
 use super::{Odometry, Pose};
 use crate::frame::{bearing_diff_deg, rotate_cw_deg as rotate_cw};
 
 /// The accuracy (metres and degrees) a pose claims when it brings no fix,
 /// only the tracker's odometry: the last fix, repeated, weighs nothing.
 pub const NO_FIX_SIGMA: f64 = 1e9;
+
+/// Registrations beyond the gate in a row after which the filter takes
+/// the next one, its variance grown by the innovation's
+/// ([`Fusion::absorb`]).
+pub const MAX_REGISTRATIONS_REJECTED: u32 = 3;
 
 /// The fusion's parameters (in the style file, `[smoothing.fusion]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -90,6 +96,8 @@ struct State {
     p: DMat3,
     /// Fixes set aside in a row.
     rejected: u32,
+    /// Registrations set aside in a row.
+    registrations_rejected: u32,
 }
 
 /// Fuses a stream of poses that carry odometry: an extended Kalman filter
@@ -143,6 +151,7 @@ impl Fusion {
             x: DVec3::new(fix_yaw, fix.pos_enu().x, fix.pos_enu().y),
             p: DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m)),
             rejected: 0,
+            registrations_rejected: 0,
         };
         let state = match self.state {
             Some(s) => {
@@ -161,22 +170,102 @@ impl Fusion {
             None => fresh,
         };
         self.state = Some(state);
-        // The pose: the tracker's heading turned by the offset, at the
-        // filtered position.
-        let heading = odometry.heading_deg + state.x.x;
-        let delta = bearing_diff_deg(fix.heading_deg(), heading);
-        let turn = DQuat::from_rotation_z(-delta.to_radians());
-        let mut out = *fix;
-        out.pos_enu.x = state.x.y;
-        out.pos_enu.y = state.x.z;
-        out.world_from_camera = (turn * fix.world_from_camera).normalize();
-        out.accuracy_m = Some(
-            (0.5 * (state.p.y_axis.y + state.p.z_axis.z))
-                .max(0.0)
-                .sqrt(),
+        pose_of(&state, fix)
+    }
+
+    /// Takes in a registration of the camera frame ([`super::register`])
+    /// made from `pose`, the pose [`Fusion::fuse`] gave last: a measurement
+    /// of the yaw offset (the registered heading less the tracker's) and,
+    /// if the position was searched, of the position, each with the sigma
+    /// the registration claims. The filter's state moves to it, so the
+    /// frames after this one draw from it too, not only this frame.
+    /// Returns this frame's pose from the updated state; when the filter
+    /// holds no state (it was reset, or the pose carried no odometry),
+    /// `pose` with the registration applied by itself
+    /// ([`Registration::apply`]).
+    ///
+    /// `None`, the state unchanged, for a measurement further than
+    /// `gate_sigma` from the state (chi-square over its axes) or one that
+    /// is not finite. After [`MAX_REGISTRATIONS_REJECTED`] set aside in a
+    /// row, the state's variance grows by the last one's innovation and it
+    /// is taken: the state, not the camera, was wrong.
+    pub fn absorb(&mut self, pose: &Pose, registration: &Registration) -> Option<Pose> {
+        let Some(mut s) = self.state else {
+            return Some(registration.apply(pose));
+        };
+        let (r_deg, r_m) = (
+            registration.sigma_deg.powi(2),
+            registration.position_sigma_m.powi(2),
         );
-        out.heading_accuracy_deg = Some(state.p.x_axis.x.max(0.0).sqrt());
-        out
+        let offset = registration.heading_offset_deg;
+        let [dx, dy] = registration.position_offset_enu;
+        let finite = offset.is_finite() && dx.is_finite() && dy.is_finite();
+        if !finite || !r_deg.is_finite() || !r_m.is_finite() {
+            return None;
+        }
+        // The registration measured from `pose`, which is the state's: its
+        // offsets are the innovation.
+        let searched = registration.position_sigma_m > 0.0;
+        let nu = DVec3::new(offset, dx, dy);
+        let gate = self.options.gate_sigma.powi(2);
+        let beyond = if searched {
+            let s_mat = s.p + DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m));
+            s_mat.determinant().abs() < 1e-300 || nu.dot(s_mat.inverse() * nu) > gate * 3.0
+        } else {
+            let s_yaw = s.p.x_axis.x + r_deg;
+            s_yaw <= 0.0 || offset * offset / s_yaw > gate
+        };
+        if beyond {
+            s.registrations_rejected += 1;
+            if s.registrations_rejected < MAX_REGISTRATIONS_REJECTED {
+                self.state = Some(s);
+                return None;
+            }
+            // Matches that agree with each other and not with the state,
+            // several in a row: the state claims more than it knows. Its
+            // variance grows by the innovation's, and the match is taken.
+            let grown = if searched {
+                nu * nu
+            } else {
+                DVec3::new(offset * offset, 0.0, 0.0)
+            };
+            s.p += DMat3::from_diagonal(grown);
+        }
+        s.registrations_rejected = 0;
+        let (x, p) = if searched {
+            let r = DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m));
+            let s_mat = s.p + r;
+            if s_mat.determinant().abs() < 1e-300 {
+                return None;
+            }
+            let s_inv = s_mat.inverse();
+            let k = s.p * s_inv;
+            let i_k = DMat3::IDENTITY - k;
+            (
+                s.x + k * nu,
+                i_k * s.p * i_k.transpose() + k * r * k.transpose(),
+            )
+        } else {
+            // The yaw alone: H = (1, 0, 0), so the gain is the state's
+            // first column over the yaw's variance plus the measurement's.
+            let s_yaw = s.p.x_axis.x + r_deg;
+            if s_yaw <= 0.0 {
+                return None;
+            }
+            let k = s.p.x_axis / s_yaw;
+            let i_k = DMat3::IDENTITY - outer(k, DVec3::X);
+            (
+                s.x + k * offset,
+                i_k * s.p * i_k.transpose() + outer(k, k) * r_deg,
+            )
+        };
+        if !(x.is_finite() && p.is_finite()) {
+            return None;
+        }
+        s.x = DVec3::new(bearing_diff_deg(0.0, x.x), x.y, x.z);
+        s.p = p;
+        self.state = Some(s);
+        Some(pose_of(&s, pose))
     }
 
     /// Predicts `s` forward by the tracker's motion and updates it with the
@@ -249,8 +338,34 @@ impl Fusion {
             x,
             p,
             rejected,
+            registrations_rejected: s.registrations_rejected,
         })
     }
+}
+
+/// The pose a state gives for `fix`: the tracker's heading turned by the
+/// offset, at the filtered position, with the accuracy reached. Pitch,
+/// roll and height are the fix's.
+fn pose_of(state: &State, fix: &Pose) -> Pose {
+    let heading = state.odometry.heading_deg + state.x.x;
+    let delta = bearing_diff_deg(fix.heading_deg(), heading);
+    let turn = DQuat::from_rotation_z(-delta.to_radians());
+    let mut out = *fix;
+    out.pos_enu.x = state.x.y;
+    out.pos_enu.y = state.x.z;
+    out.world_from_camera = (turn * fix.world_from_camera).normalize();
+    out.accuracy_m = Some(
+        (0.5 * (state.p.y_axis.y + state.p.z_axis.z))
+            .max(0.0)
+            .sqrt(),
+    );
+    out.heading_accuracy_deg = Some(state.p.x_axis.x.max(0.0).sqrt());
+    out
+}
+
+/// The outer product `a b^T`.
+fn outer(a: DVec3, b: DVec3) -> DMat3 {
+    DMat3::from_cols(a * b.x, a * b.y, a * b.z)
 }
 
 #[cfg(test)]
@@ -456,5 +571,105 @@ mod tests {
         let out = f.fuse(&fix(1.2, pos, 45.0, 0.5, 2.0), tracker(pos, 45.0));
         assert!((out.pos_enu() - pos).length() < 1e-9);
         assert!(out.accuracy_m.unwrap() < 0.5);
+    }
+    /// A registration measuring `offset_deg` (and, with a position sigma,
+    /// the position offset) from a pose.
+    fn registration(offset_deg: f64, sigma_deg: f64, pos: [f64; 2], sigma_m: f64) -> Registration {
+        Registration {
+            heading_offset_deg: offset_deg,
+            score: 0.9,
+            overlap: 1.0,
+            search_deg: 6.0,
+            sigma_deg,
+            prior_sigma_deg: 2.0,
+            position_offset_enu: pos,
+            position_sigma_m: sigma_m,
+            prior_accuracy_m: 0.5,
+            median_range_m: 20.0,
+        }
+    }
+
+    #[test]
+    fn a_registration_moves_the_state_and_the_frames_after_it() {
+        let mut f = Fusion::new(FusionOptions::default());
+        let start = DVec2::new(3.0, 4.0);
+        // One fix: the state's variance is the fix's, 4 deg^2 and 0.25 m^2,
+        // with nothing coupling yaw and position yet.
+        let first = f.fuse(&fix(0.0, start, 45.0, 0.5, 2.0), tracker(start, 45.0));
+        // A heading 2 degrees further clockwise, measured to 1 degree: the
+        // yaw moves by 2 * 4 / (4 + 1) = 1.6 degrees, its sigma becomes
+        // sqrt(4 * 1 / 5), and the position stays.
+        let out = f
+            .absorb(&first, &registration(2.0, 1.0, [0.0, 0.0], 0.0))
+            .unwrap();
+        assert!((bearing_diff_deg(45.0, out.heading_deg()) - 1.6).abs() < 1e-9);
+        assert!((out.heading_accuracy_deg.unwrap() - 0.8f64.sqrt()).abs() < 1e-9);
+        assert!((out.pos_enu() - start).length() < 1e-12);
+        // The next frame, with no fix, walks 1.4 m along the tracker's 45
+        // degrees: the state's heading carries the correction, so the step
+        // is turned 1.6 degrees clockwise too, and the heading too.
+        let next = f.fuse(
+            &fix(1.0, start, 45.0, NO_FIX_SIGMA, NO_FIX_SIGMA),
+            tracker(start + dir_from_bearing(45.0) * 1.4, 45.0),
+        );
+        assert!((bearing_diff_deg(45.0, next.heading_deg()) - 1.6).abs() < 1e-6);
+        let moved = next.pos_enu() - start;
+        assert!((bearing_deg(moved) - 46.6).abs() < 1e-6, "{moved:?}");
+        // A position found 1 m east to 0.5 m, against the state's 0.5 m:
+        // it moves half of that, its variance halves, and the yaw,
+        // measured at no offset, stays.
+        let mut g = Fusion::new(FusionOptions::default());
+        let first = g.fuse(&fix(0.0, start, 45.0, 0.5, 2.0), tracker(start, 45.0));
+        let out = g
+            .absorb(&first, &registration(0.0, 1.0, [1.0, 0.0], 0.5))
+            .unwrap();
+        assert!((out.pos_enu() - start - DVec2::new(0.5, 0.0)).length() < 1e-9);
+        assert!((out.accuracy_m.unwrap() - 0.125f64.sqrt()).abs() < 1e-9);
+        assert!(bearing_diff_deg(45.0, out.heading_deg()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_registration_far_from_the_state_is_set_aside() {
+        let mut f = Fusion::new(FusionOptions::default());
+        let pos = DVec2::new(3.0, 4.0);
+        let mut last = None;
+        for i in 0..50 {
+            last = Some(f.fuse(
+                &fix(i as f64 * 0.1, pos, 45.0, 0.5, 2.0),
+                tracker(pos, 45.0),
+            ));
+        }
+        let last = last.unwrap();
+        // The state is known to about 0.3 degrees: a match 10 degrees off
+        // claiming 0.1 is beyond 4 sigmas, and changes nothing.
+        assert_eq!(
+            f.absorb(&last, &registration(10.0, 0.1, [0.0, 0.0], 0.0)),
+            None
+        );
+        let next = f.fuse(&fix(5.0, pos, 45.0, 0.5, 2.0), tracker(pos, 45.0));
+        assert!(bearing_diff_deg(45.0, next.heading_deg()).abs() < 1e-6);
+        // Nor does the next; the third in a row is taken, the state's yaw
+        // variance grown by its innovation (100 deg^2), so it moves almost
+        // all the way, and claims about the match's sigma.
+        assert_eq!(
+            f.absorb(&next, &registration(10.0, 0.1, [0.0, 0.0], 0.0)),
+            None
+        );
+        let taken = f
+            .absorb(&next, &registration(10.0, 0.1, [0.0, 0.0], 0.0))
+            .unwrap();
+        let moved = bearing_diff_deg(45.0, taken.heading_deg());
+        assert!(moved > 9.99 && moved < 10.0, "{moved}");
+        assert!((taken.heading_accuracy_deg.unwrap() - 0.1).abs() < 1e-3);
+        // A non-finite one changes nothing; and with no state, the
+        // registration is applied by itself.
+        assert_eq!(
+            f.absorb(&last, &registration(f64::NAN, 0.1, [0.0, 0.0], 0.0)),
+            None
+        );
+        let mut empty = Fusion::new(FusionOptions::default());
+        let r = registration(1.0, 2.0, [0.0, 0.0], 0.0);
+        let out = empty.absorb(&last, &r).unwrap();
+        assert!((bearing_diff_deg(last.heading_deg(), out.heading_deg()) - 0.5).abs() < 1e-9);
     }
 }

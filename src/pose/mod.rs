@@ -7,7 +7,8 @@
 //! and, where the glasses give it, their own tracking ([`Odometry`]).
 //! [`smooth`] filters the stream; [`fuse`] combines fixes with tracking;
 //! [`register`] measures the heading from the glasses' camera frame
-//! against a panorama.
+//! against a panorama, which the filters then take in
+//! ([`smooth::PoseSmoother::absorb`], [`fuse::Fusion::absorb`]).
 //!
 //! # The convention, written once
 //!

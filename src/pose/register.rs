@@ -38,7 +38,11 @@
 //! of the pose's claimed position accuracy, and [`Registration::apply`]
 //! weighs the measured offset against the pose's own heading by their
 //! variances: a rough localiser's heading is all but replaced, a fused
-//! one's corrected in part.
+//! one's corrected in part. A stream's filter takes it in instead
+//! ([`super::smooth::PoseSmoother::absorb`]), so that the frames after it
+//! start from it too. A match at the very end of the span searched says
+//! the pose's heading may be off by more than it claims: it is searched
+//! once more, [`RegisterOptions::edge_retry_factor`] times wider.
 
 use glam::{DQuat, DVec3};
 use image::RgbImage;
@@ -149,6 +153,11 @@ pub struct RegisterOptions {
     pub position_search_m: f64,
     /// The error of a position so found (one sigma per axis), metres.
     pub position_match_sigma_m: f64,
+    /// A best match at the end of the span searched is searched once more
+    /// over this many times the span (within `max_search_deg`), the pose's
+    /// heading sigma taken as that much larger: a pose that claims more
+    /// than it has is caught rather than refused for ever. 1: no retry.
+    pub edge_retry_factor: f64,
 }
 
 impl Default for RegisterOptions {
@@ -168,6 +177,7 @@ impl Default for RegisterOptions {
             unclaimed_accuracy_m: 1.0,
             position_search_m: 0.0,
             position_match_sigma_m: 0.3,
+            edge_retry_factor: 3.0,
         }
     }
 }
@@ -195,6 +205,10 @@ pub struct Registration {
     pub position_sigma_m: f64,
     /// The pose's own position sigma, metres (claimed, or assumed).
     pub prior_accuracy_m: f64,
+    /// The median range of what the frame compared with the panorama at
+    /// the match, metres (infinite when all of it was sky): a metre of
+    /// position error turns the match by a radian over this.
+    pub median_range_m: f64,
 }
 
 impl Registration {
@@ -417,7 +431,8 @@ fn predict(
     cols: usize,
     rows: usize,
     (el_min, el_max): (f64, f64),
-) -> Vec<f32> {
+    rays: &GridRays,
+) -> (Vec<f32>, Vec<f32>) {
     let mut range = Grid {
         az0_deg,
         el0_deg,
@@ -462,20 +477,45 @@ fn predict(
     let pred: Vec<f32> = (0..rows * cols)
         .into_par_iter()
         .map(|i| {
-            let (c, r) = (i % cols, i / cols);
-            let az = az0_deg + (c as f64 + 0.5) * cell;
-            let el = el0_deg - (r as f64 + 0.5) * cell;
-            let d = crate::panorama::dir_from_az_el(heading + az, el);
             let t = range.values[i];
-            let from_pano = if t.is_finite() {
-                eye + d * t as f64 - reference.centre_enu
+            if t.is_finite() {
+                reference.luma_along(eye + rays.dirs[i] * t as f64 - reference.centre_enu)
             } else {
-                d
-            };
-            reference.luma_along(from_pano)
+                rays.beyond[i]
+            }
         })
         .collect();
-    smooth(&pred, cols, rows)
+    (smooth(&pred, cols, rows), range.values)
+}
+
+/// What every prediction of one registration shares: each cell's ray
+/// (ENU, unit), and the panorama's brightness along it where no point
+/// covers the cell (the sky, or what lies beyond the reference's range),
+/// which does not depend on the eye.
+struct GridRays {
+    dirs: Vec<DVec3>,
+    beyond: Vec<f32>,
+}
+
+impl GridRays {
+    fn new(
+        reference: &PanoramaReference,
+        heading: f64,
+        (az0_deg, el0_deg, cell): (f64, f64, f64),
+        cols: usize,
+        rows: usize,
+    ) -> Self {
+        let dirs: Vec<DVec3> = (0..rows * cols)
+            .map(|i| {
+                let (c, r) = (i % cols, i / cols);
+                let az = az0_deg + (c as f64 + 0.5) * cell;
+                let el = el0_deg - (r as f64 + 0.5) * cell;
+                crate::panorama::dir_from_az_el(heading + az, el)
+            })
+            .collect();
+        let beyond = dirs.par_iter().map(|d| reference.luma_along(*d)).collect();
+        Self { dirs, beyond }
+    }
 }
 
 /// ZNCC of the frame's grid (`cols` x `rows`) against the prediction's
@@ -562,6 +602,7 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
 ///     position_offset_enu: [0.0, 0.0],
 ///     position_sigma_m: 0.0,
 ///     prior_accuracy_m: 0.5,
+///     median_range_m: 20.0,
 /// };
 /// let turned = r.apply(&pose);
 /// assert!((turned.heading_deg() - (10.0 + 2.0 * 4.0 / 4.25)).abs() < 1e-9);
@@ -611,7 +652,9 @@ pub fn register_heading(
         && o.position_search_m.is_finite()
         && (0.0..=5.0).contains(&o.position_search_m)
         && o.position_match_sigma_m.is_finite()
-        && o.position_match_sigma_m > 0.0)
+        && o.position_match_sigma_m > 0.0
+        && o.edge_retry_factor.is_finite()
+        && (1.0..=10.0).contains(&o.edge_retry_factor))
     {
         return Err(RegisterError::BadOption("score thresholds"));
     }
@@ -715,8 +758,15 @@ pub fn register_heading(
             .copied()
             .collect()
     };
-    let scores_at = |eye: DVec3, window: Option<(i64, i64)>| -> Vec<(f64, f64)> {
-        let pred = predict(
+    let rays = GridRays::new(
+        reference,
+        heading,
+        (pred_az0, el_max, cell),
+        pred_cols,
+        rows,
+    );
+    let scores_at = |eye: DVec3, window: Option<(i64, i64)>| {
+        let (pred, ranges) = predict(
             reference,
             &points,
             eye,
@@ -727,18 +777,20 @@ pub fn register_heading(
             pred_cols,
             rows,
             (el_min, el_max),
+            &rays,
         );
-        correlate(
+        let scores = correlate(
             &obs,
             &pred,
             (cols, pred_cols, rows),
             shifts,
             window,
             frame_cells,
-        )
+        );
+        (scores, ranges)
     };
     let mut eye = pose.pos_enu;
-    let mut scores = scores_at(eye, None);
+    let (mut scores, mut ranges) = scores_at(eye, None);
     if o.position_search_m > 0.0 {
         // A pattern search over the ground position: the 8 neighbours at
         // the step, then at half and a quarter of it, around the best so
@@ -776,18 +828,18 @@ pub fn register_heading(
                 (1.0, 1.0),
             ] {
                 let at = centre + (right * dl + fwd * df) * step;
-                let sc = scores_at(at, window);
+                let (sc, rg) = scores_at(at, window);
                 let p = peak(&sc);
                 if p > best_peak {
                     best_peak = p;
                     eye = at;
-                    scores = sc;
+                    (scores, ranges) = (sc, rg);
                 }
             }
         }
         if eye != pose.pos_enu {
             // The whole span again, for the peak's checks.
-            scores = scores_at(eye, None);
+            (scores, ranges) = scores_at(eye, None);
         }
     }
 
@@ -815,6 +867,17 @@ pub fn register_heading(
         return Err(RegisterError::WeakMatch(score, o.min_score));
     }
     if best == 0 || best + 1 == scores.len() {
+        if o.edge_retry_factor > 1.0 && search_deg < o.max_search_deg {
+            // The heading may be off by more than the pose claims: search
+            // once more, wider, as if it claimed that much less.
+            let mut wider = *pose;
+            wider.heading_accuracy_deg = Some(sigma * o.edge_retry_factor);
+            let once = RegisterOptions {
+                edge_retry_factor: 1.0,
+                ..*o
+            };
+            return register_heading(frame, k, &wider, reference, &once);
+        }
         return Err(RegisterError::AtSearchEdge(search_deg));
     }
     // A rival: a local maximum far enough from the best.
@@ -835,6 +898,22 @@ pub fn register_heading(
             });
         }
     }
+    // How far what the frame compares lies: the median, over the frame's
+    // cells that a point covers at the match, of the inverse range (the
+    // parallax a metre of position error makes, radians).
+    let mut inverse: Vec<f64> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| (r, c)))
+        .filter(|&(r, c)| !obs[r * cols + c].is_nan())
+        .map(|(r, c)| ranges[r * pred_cols + c + best])
+        .filter(|t| t.is_finite() && *t > 0.0)
+        .map(|t| 1.0 / t as f64)
+        .collect();
+    let inverse_range_per_m = if inverse.is_empty() {
+        0.0
+    } else {
+        let mid = inverse.len() / 2;
+        *inverse.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
     let accuracy_m = pose
         .accuracy_m
         .filter(|a| a.is_finite() && *a >= 0.0)
@@ -853,6 +932,7 @@ pub fn register_heading(
             0.0
         },
         prior_accuracy_m: accuracy_m,
+        median_range_m: 1.0 / inverse_range_per_m,
     };
     // What is left of the position's error shows as parallax.
     reg.sigma_deg = o

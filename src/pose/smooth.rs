@@ -24,6 +24,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use super::fuse::{Fusion, FusionOptions};
+use super::register::Registration;
 use super::Pose;
 
 /// The filter's parameters (in the style file, `[smoothing]`).
@@ -223,6 +224,32 @@ impl PoseSmoother {
         out.world_from_camera = (turn * pose.world_from_camera).normalize();
         out
     }
+
+    /// Takes in a registration of the camera frame ([`super::register`])
+    /// made from `pose`, the pose [`PoseSmoother::smooth`] gave last, and
+    /// returns that frame's pose corrected. The filter's state moves with
+    /// it, so the frames after this one start from the registered pose
+    /// rather than only this frame showing it: the fusion takes it in as a
+    /// measurement ([`Fusion::absorb`]); the One Euro filters, which keep
+    /// no variance, restart their heading and position from the corrected
+    /// pose (weighed by [`Registration::apply`]). `None` when the fusion
+    /// sets the registration aside, too far from its state.
+    pub fn absorb(&mut self, pose: &Pose, registration: &Registration) -> Option<Pose> {
+        if !self.options.enabled {
+            return Some(registration.apply(pose));
+        }
+        if pose.odometry.is_some() {
+            return self.fusion.absorb(pose, registration);
+        }
+        let out = registration.apply(pose);
+        if self.heading.x.is_some() {
+            self.heading.x = Some(crate::frame::dir_from_bearing(out.heading_deg()));
+        }
+        if self.position.x.is_some() {
+            self.position.x = Some(out.pos_enu());
+        }
+        Some(out)
+    }
 }
 
 #[cfg(test)]
@@ -343,5 +370,53 @@ mod tests {
         // and lets noise through: worse by far.
         let smoothed = run(false, &mut rng);
         assert!(smoothed > 3.0 * fused, "{smoothed} vs {fused}");
+    }
+    #[test]
+    fn a_registration_carries_into_the_frames_after_it() {
+        let pose = |i: usize| {
+            let mut p = Pose::from_angles(i as f64 * 0.1, DVec2::ZERO, 1.6, 10.0, 0.0, 0.0);
+            p.heading_accuracy_deg = Some(2.0);
+            p.accuracy_m = Some(0.5);
+            p
+        };
+        let registration = Registration {
+            heading_offset_deg: 2.0,
+            score: 0.9,
+            overlap: 1.0,
+            search_deg: 6.0,
+            sigma_deg: 0.0,
+            prior_sigma_deg: 2.0,
+            position_offset_enu: [0.0, 0.0],
+            position_sigma_m: 0.0,
+            prior_accuracy_m: 0.5,
+            median_range_m: 20.0,
+        };
+        let mut s = PoseSmoother::new(SmoothingOptions::default());
+        let mut last = s.smooth(&pose(0));
+        for i in 1..20 {
+            last = s.smooth(&pose(i));
+        }
+        assert!((last.heading_deg() - 10.0).abs() < 1e-9);
+        // A registration measuring 2 degrees more, exactly: this frame
+        // shows 12.
+        let out = s.absorb(&last, &registration).unwrap();
+        assert!((out.heading_deg() - 12.0).abs() < 1e-9);
+        // The next fix says 10 again: the filter starts from 12, and moves
+        // a fraction of the way back (the heading's cut-off here is 0.5 Hz
+        // at rest, raised by the step: a weight of about 0.4), where
+        // without the registration it would stay at 10.
+        let next = s.smooth(&pose(20));
+        assert!(
+            next.heading_deg() > 11.0 && next.heading_deg() < 12.0,
+            "{}",
+            next.heading_deg()
+        );
+        // Not smoothing at all, the registration is applied alone.
+        let mut off = PoseSmoother::new(SmoothingOptions {
+            enabled: false,
+            ..SmoothingOptions::default()
+        });
+        let raw = off.smooth(&pose(0));
+        assert!((off.absorb(&raw, &registration).unwrap().heading_deg() - 12.0).abs() < 1e-9);
     }
 }

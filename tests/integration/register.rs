@@ -136,24 +136,36 @@ fn exposure_does_not_move_the_match() {
 }
 
 /// The search spans three claimed sigmas: an error beyond it is not found
-/// (the best match within the span is wrong or refused, never the error).
+/// there (the best match within the span is wrong or refused, never the
+/// error), and a match at the span's end is searched again three times
+/// wider, which finds it.
 #[test]
-fn the_search_spans_three_claimed_sigmas() {
+fn the_search_spans_three_claimed_sigmas_and_widens_at_its_end() {
     let k = moverio_320();
     let f = fixture();
     let truth = true_pose(0.0);
     let frame = frame_of(&truth, k);
     let mut pose = reported(&truth, 1.5);
     pose.heading_accuracy_deg = Some(0.4);
-    let r = register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default());
+    let once = RegisterOptions {
+        edge_retry_factor: 1.0,
+        ..RegisterOptions::default()
+    };
+    let r = register_heading(&frame, &k, &pose, &f.reference, &once);
     // 3 x 0.4 = 1.2 < 1.5: the true offset lies outside, and the best
     // match within is the end of the span, which says so.
     assert!(
         matches!(r, Err(RegisterError::AtSearchEdge(s)) if (s - 1.2).abs() < 1e-9),
         "{r:?}"
     );
-    pose.heading_accuracy_deg = Some(0.6);
+    // Searched again over 3.6 degrees, as if the pose claimed 1.2: found,
+    // and weighed against that larger prior.
     let r = register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default()).unwrap();
+    assert!((r.heading_offset_deg + 1.5).abs() <= 0.1, "{r:?}");
+    assert!((r.search_deg - 3.6).abs() < 1e-9, "{r:?}");
+    assert!((r.prior_sigma_deg - 1.2).abs() < 1e-9, "{r:?}");
+    pose.heading_accuracy_deg = Some(0.6);
+    let r = register_heading(&frame, &k, &pose, &f.reference, &once).unwrap();
     assert!((r.heading_offset_deg + 1.5).abs() <= 0.1, "{r:?}");
 }
 
@@ -194,6 +206,10 @@ fn what_cannot_be_matched_is_refused() {
         },
         RegisterOptions {
             min_overlap: 1.5,
+            ..o
+        },
+        RegisterOptions {
+            edge_retry_factor: 0.5,
             ..o
         },
     ] {
