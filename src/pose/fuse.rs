@@ -238,13 +238,7 @@ impl Fusion {
             if s_mat.determinant().abs() < 1e-300 {
                 return None;
             }
-            let s_inv = s_mat.inverse();
-            let k = s.p * s_inv;
-            let i_k = DMat3::IDENTITY - k;
-            (
-                s.x + k * nu,
-                i_k * s.p * i_k.transpose() + k * r * k.transpose(),
-            )
+            update(s.x, s.p, nu, r, s_mat.inverse())
         } else {
             // The yaw alone: H = (1, 0, 0), so the gain is the state's
             // first column over the yaw's variance plus the measurement's.
@@ -322,11 +316,7 @@ impl Fusion {
                 return None;
             }
         } else {
-            let k = p * s_inv;
-            x += k * nu;
-            let i_k = DMat3::IDENTITY - k;
-            // Joseph form: stays symmetric and positive.
-            p = i_k * p * i_k.transpose() + k * r * k.transpose();
+            (x, p) = update(x, p, nu, r, s_inv);
             rejected = 0;
         }
         // The yaw offset kept in (-180, 180].
@@ -361,6 +351,19 @@ fn pose_of(state: &State, fix: &Pose) -> Pose {
     );
     out.heading_accuracy_deg = Some(state.p.x_axis.x.max(0.0).sqrt());
     out
+}
+
+/// The Kalman update of state `x` with covariance `p` by innovation `nu`
+/// of a measurement of the whole state (H = I) with covariance `r`, given
+/// the innovation covariance's inverse: the Joseph form, which stays
+/// symmetric and positive.
+fn update(x: DVec3, p: DMat3, nu: DVec3, r: DMat3, s_inv: DMat3) -> (DVec3, DMat3) {
+    let k = p * s_inv;
+    let i_k = DMat3::IDENTITY - k;
+    (
+        x + k * nu,
+        i_k * p * i_k.transpose() + k * r * k.transpose(),
+    )
 }
 
 /// The outer product `a b^T`.
