@@ -20,6 +20,9 @@ use crate::overlay::{
 };
 use crate::panorama::synth::{SynthOptions, SynthPanorama, SynthScene};
 use crate::panorama::Panorama;
+use crate::pose::register::{
+    RegisterOptions, Registrar, RegistrarError, Registration, REGISTER_PANO_RADIUS_M,
+};
 use crate::pose::Pose;
 use crate::render::text::Fonts;
 use crate::render::{AdapterPreference, RenderError, Renderer};
@@ -156,9 +159,29 @@ pub struct Frame {
     pub weak_position: bool,
     /// Where the overlays' anchors landed, per eye.
     pub anchors: Vec<crate::overlay::Anchors>,
-    /// The pose drawn (after smoothing).
+    /// The pose drawn (after smoothing, and the camera's registration when
+    /// one was taken in).
     pub pose: Pose,
+    /// What the camera frame given with the pose did
+    /// ([`Session::frame_with_camera`]): the registration the filter took
+    /// in, or why there is none. `None` when no frame was given.
+    pub registration: Option<Result<Registration, RegistrarError>>,
 }
+
+/// The panoramas given to [`Session::enable_registration`] are not the
+/// session's.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{given} panoramas given to register against, for the session's {prepared}")]
+pub struct PanoramaCountError {
+    /// How many were given.
+    pub given: usize,
+    /// How many the session was made with.
+    pub prepared: usize,
+}
+
+/// A stream keeps the references of this many panoramas: the one it walks
+/// by and the last.
+const STREAM_REFERENCES_KEPT: usize = 2;
 
 /// Farthest a pose may be from every street and the route.
 pub const MAX_POSE_DISTANCE_M: f64 = 500.0;
@@ -174,6 +197,9 @@ pub struct Session<'a> {
     states: [FrameState; 3],
     last_t: Option<f64>,
     smoother: crate::pose::smooth::PoseSmoother,
+    /// The panoramas behind the prepared ones (same order) and the
+    /// registrar, once [`Session::enable_registration`] was called.
+    registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
     /// The configuration.
     pub config: SessionConfig,
 }
@@ -224,8 +250,28 @@ impl<'a> Session<'a> {
             guide,
             states: [FrameState::default(); 3],
             last_t: None,
+            registration: None,
             config,
         }
+    }
+
+    /// Lets [`Session::frame_with_camera`] register the glasses' camera
+    /// frames against `panoramas`: the panoramas the session's prepared
+    /// ones were made from, in the same order.
+    pub fn enable_registration(
+        &mut self,
+        panoramas: Vec<Arc<Panorama>>,
+        options: RegisterOptions,
+    ) -> Result<(), PanoramaCountError> {
+        let prepared = self.scene.panos.len();
+        if panoramas.len() != prepared {
+            return Err(PanoramaCountError {
+                given: panoramas.len(),
+                prepared,
+            });
+        }
+        self.registration = Some((panoramas, Registrar::new(options, STREAM_REFERENCES_KEPT)));
+        Ok(())
     }
 
     /// Ends the session, keeping its renderer (and device) for another.
@@ -248,6 +294,34 @@ impl<'a> Session<'a> {
 
     /// The frame of the next pose.
     pub fn frame(&mut self, pose: &Pose) -> Result<Frame, FrameError> {
+        self.frame_inner(pose, None)
+    }
+
+    /// The frame of the next pose, with the glasses' camera frame taken at
+    /// it (`image`, through intrinsics `k`; the camera rigid with the
+    /// display and calibrated to it, so that it shares the display's
+    /// pose). After smoothing, the image is registered against the
+    /// panorama nearest the pose (within [`REGISTER_PANO_RADIUS_M`]) and
+    /// the filter takes the registration in, so this frame and the ones
+    /// after it are drawn with the heading (and, with
+    /// [`RegisterOptions::position_search_m`], the position) it measured.
+    /// Without [`Session::enable_registration`] or where the match is
+    /// refused, the frame is drawn as [`Session::frame`] would, and
+    /// [`Frame::registration`] says why.
+    pub fn frame_with_camera(
+        &mut self,
+        pose: &Pose,
+        image: &image::RgbImage,
+        k: &crate::camera::Intrinsics,
+    ) -> Result<Frame, FrameError> {
+        self.frame_inner(pose, Some((image, k)))
+    }
+
+    fn frame_inner(
+        &mut self,
+        pose: &Pose,
+        camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
+    ) -> Result<Frame, FrameError> {
         let finite =
             pose.t.is_finite() && pose.pos_enu.is_finite() && pose.world_from_camera.is_finite();
         if !finite {
@@ -276,7 +350,24 @@ impl<'a> Session<'a> {
             });
         }
         self.last_t = Some(pose.t);
-        let smoothed = self.smoother.smooth(pose);
+        let mut smoothed = self.smoother.smooth(pose);
+        let registration = camera_frame.map(|(image, k)| -> Result<Registration, RegistrarError> {
+            let (panoramas, registrar) = self
+                .registration
+                .as_mut()
+                .ok_or(RegistrarError::NotEnabled)?;
+            let i = self
+                .scene
+                .pano_near(smoothed.pos_enu(), REGISTER_PANO_RADIUS_M)
+                .filter(|&i| i < panoramas.len())
+                .ok_or(RegistrarError::NoPanorama(REGISTER_PANO_RADIUS_M))?;
+            let r = registrar.register(image, k, &smoothed, i, &panoramas[i], &self.map.frame)?;
+            smoothed = self
+                .smoother
+                .absorb(&smoothed, &r)
+                .ok_or(RegistrarError::SetAside)?;
+            Ok(r)
+        });
         let pose = &smoothed;
         let ground = DVec2::new(pose.pos_enu.x, pose.pos_enu.y);
         let guidance = self.guide.update(ground, pose.heading_deg());
@@ -339,6 +430,7 @@ impl<'a> Session<'a> {
             weak_position: weak,
             anchors,
             pose: *pose,
+            registration,
         })
     }
 }

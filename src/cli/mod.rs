@@ -103,6 +103,12 @@ enum Command {
         /// Panorama folders (or folders of pano_* folders).
         #[arg(long = "pano")]
         panos: Vec<PathBuf>,
+        /// The glasses' camera frames: DIR/camera_NNNNNN.png for pose NNNNNN (numbered from 0 in the file), the camera calibrated to the display (its field of view at the image's size). Each is registered against the nearest --pano panorama, and the pose filter takes the heading it measures in. A pose without one is drawn as it is.
+        #[arg(long)]
+        camera: Option<PathBuf>,
+        /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+        #[arg(long, default_value_t = 0.0)]
+        register_position_step_m: f64,
         #[command(flatten)]
         frame: FrameCli,
         /// The folder to write.
@@ -499,6 +505,8 @@ pub fn run() -> i32 {
             poses,
             model_transform,
             panos,
+            camera,
+            register_position_step_m,
             frame,
             out,
         } => render_cmd::run_render(&render_cmd::RenderArgs {
@@ -507,6 +515,8 @@ pub fn run() -> i32 {
             poses,
             model_transform,
             panos,
+            camera,
+            register_position_step_m,
             frame: frame.get(),
             out,
         }),

@@ -13,7 +13,9 @@ use wayglass::map::Map;
 use wayglass::overlay::{Background, Layers, Style};
 use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
 use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::panorama::Panorama;
 use wayglass::pose::adapters::{read_poses, ModelTransform, PoseFormat, PoseLine};
+use wayglass::pose::register::RegisterOptions;
 use wayglass::pose::{read_pose_line, Pose};
 use wayglass::render::AdapterPreference;
 use wayglass::route::io::read_route_file;
@@ -132,9 +134,20 @@ fn pano_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 }
 
 pub fn load_panos(map: &Map, dirs: &[PathBuf]) -> Result<Vec<PreparedPano>> {
+    Ok(load_panos_keeping(map, dirs, false)?.0)
+}
+
+/// The panoramas prepared and, with `keep`, the panoramas themselves (to
+/// register camera frames against), in the same order.
+fn load_panos_keeping(
+    map: &Map,
+    dirs: &[PathBuf],
+    keep: bool,
+) -> Result<(Vec<PreparedPano>, Vec<Arc<Panorama>>)> {
     let dirs = pano_dirs(dirs)?;
+    let mut kept = Vec::new();
     if dirs.is_empty() {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), kept));
     }
     let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
     let mut out = Vec::with_capacity(dirs.len());
@@ -152,8 +165,25 @@ pub fn load_panos(map: &Map, dirs: &[PathBuf]) -> Result<Vec<PreparedPano>> {
         let p = prepare_panorama(&loaded.panorama, map, &segmenter, &CloudOptions::default())
             .with_context(|| d.display().to_string())?;
         out.push(p);
+        if keep {
+            kept.push(Arc::new(loaded.panorama));
+        }
     }
-    Ok(out)
+    Ok((out, kept))
+}
+
+/// What the camera frame given with a pose did, for `frames.jsonl`.
+fn registration_json(f: &Frame) -> serde_json::Value {
+    match &f.registration {
+        None => serde_json::Value::Null,
+        Some(Ok(r)) => serde_json::json!({
+            "heading_offset_deg": r.heading_offset_deg,
+            "score": r.score,
+            "sigma_deg": r.sigma_deg,
+            "position_offset_enu": r.position_offset_enu,
+        }),
+        Some(Err(e)) => serde_json::json!({ "refused": e.to_string() }),
+    }
 }
 
 fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
@@ -221,22 +251,51 @@ pub struct RenderArgs {
     pub poses: PathBuf,
     pub model_transform: Option<PathBuf>,
     pub panos: Vec<PathBuf>,
+    pub camera: Option<PathBuf>,
+    pub register_position_step_m: f64,
     pub frame: FrameArgs,
     pub out: PathBuf,
 }
 
 pub fn run_render(a: &RenderArgs) -> Result<()> {
     let config = session_config(&a.frame)?;
+    if !(0.0..=5.0).contains(&a.register_position_step_m) {
+        bail!(
+            "--register-position-step-m {} is out of range 0..=5 metres",
+            a.register_position_step_m
+        );
+    }
+    if a.register_position_step_m > 0.0 && a.camera.is_none() {
+        bail!("--register-position-step-m needs --camera");
+    }
+    if let Some(dir) = &a.camera {
+        if !dir.is_dir() {
+            bail!("--camera {}: no such folder", dir.display());
+        }
+        if a.panos.is_empty() {
+            bail!("--camera needs --pano panoramas to register its frames against");
+        }
+    }
+    let display_k = config.display.intrinsics();
     let (map, _) = load_map(&a.osm)?;
     let route = load_route(&map, &a.route)?;
     let poses = read_pose_input(&a.poses, &map, a.model_transform.as_deref())?;
     if poses.is_empty() {
         bail!("{}: no poses", a.poses.display());
     }
-    let panos = load_panos(&map, &a.panos)?;
+    let (panos, panoramas) = load_panos_keeping(&map, &a.panos, a.camera.is_some())?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
     let mut session = Session::new(&map, &route, &panos, config)?;
+    if a.camera.is_some() {
+        session.enable_registration(
+            panoramas,
+            RegisterOptions {
+                position_search_m: a.register_position_step_m,
+                ..RegisterOptions::default()
+            },
+        )?;
+    }
     eprintln!("wayglass: rendering on {}", session.adapter());
     let bar = indicatif::ProgressBar::new(poses.len() as u64);
     bar.set_style(
@@ -265,9 +324,39 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
                 continue;
             }
         };
-        match session.frame(pose) {
+        // The camera's frame for this pose, if there is one: one that
+        // cannot be read is a warning, and the pose is drawn without it.
+        let camera_frame = match &a.camera {
+            Some(dir) => {
+                let path = dir.join(format!("camera_{index:06}.png"));
+                if path.exists() {
+                    match image::open(&path) {
+                        Ok(img) => {
+                            let img = img.to_rgb8();
+                            Some(Ok((display_k.scaled_to_width(img.width()), img)))
+                        }
+                        Err(e) => Some(Err(format!("cannot read {}: {e}", path.display()))),
+                    }
+                } else {
+                    None
+                }
+            }
+            None => None,
+        };
+        let result = match &camera_frame {
+            Some(Ok((k, img))) => session.frame_with_camera(pose, img, k),
+            _ => session.frame(pose),
+        };
+        match result {
             Ok(f) => {
                 let mut v = frame_line(index, pose, &f, &map);
+                v["registration"] = match &camera_frame {
+                    Some(Err(e)) => {
+                        bar.suspend(|| eprintln!("wayglass: warning: {e}; drawn without it"));
+                        serde_json::json!({ "refused": e })
+                    }
+                    _ => registration_json(&f),
+                };
                 v["files"] = serde_json::json!(save_frame(&a.out, index, &f)?);
                 lines.push_str(&format!("{v}\n"));
                 written += 1;

@@ -42,7 +42,7 @@ use crate::overlay::{
     build_frame, AlarmSide, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
 use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
-use crate::pose::register::{register_heading, PanoramaReference, RegisterOptions};
+use crate::pose::register::{RegisterOptions, Registrar, RegistrarError, REGISTER_PANO_RADIUS_M};
 use crate::pose::smooth::PoseSmoother;
 use crate::pose::{Odometry, Pose};
 use crate::render::{RenderError, Renderer};
@@ -746,13 +746,16 @@ pub fn evaluate(
     );
     let hyst = options.style.alarm.hysteresis_deg;
     let mut rows = Vec::with_capacity(true_poses.len());
-    // Built when a frame first registers against them.
-    let mut references: Vec<Option<Result<PanoramaReference, String>>> =
-        vec![None; world.panoramas.len()];
+    // References built when a frame first registers against them, and all
+    // kept (the walk's look-arounds come back to a panorama).
+    let mut registrar = options
+        .register
+        .as_ref()
+        .map(|ro| Registrar::new(*ro, world.panoramas.len()));
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
         let mut pose = smoother.smooth(reported);
         let mut registration = None;
-        if let (Some(ro), true) = (&options.register, *measured) {
+        if let (Some(registrar), true) = (&mut registrar, *measured) {
             // The glasses' camera sees the world from the true pose; the
             // frame is matched from the drawn pose against the panorama
             // nearest it. The filter takes the registration in, so the
@@ -761,27 +764,17 @@ pub fn evaluate(
             // other frame of a head turn), as a camera with a registration
             // budget of that rate would.
             let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
-            let near = overlay_scene
-                .pano_near(pose.pos_enu(), 25.0)
-                .and_then(|i| Some((i, world.panoramas.get(i)?)));
-            let result = match near {
-                Some((i, pano)) => {
-                    let reference = references[i].get_or_insert_with(|| {
-                        PanoramaReference::new(pano, &map.frame).map_err(|e| e.to_string())
-                    });
-                    match reference {
-                        Ok(reference) => register_heading(&frame, &k, &pose, reference, ro)
-                            .map_err(|e| e.to_string()),
-                        Err(e) => Err(e.clone()),
-                    }
-                }
-                None => Err("no panorama within 25 m".to_string()),
-            };
+            let result = overlay_scene
+                .pano_near(pose.pos_enu(), REGISTER_PANO_RADIUS_M)
+                .and_then(|i| Some((i, world.panoramas.get(i)?)))
+                .ok_or(RegistrarError::NoPanorama(REGISTER_PANO_RADIUS_M))
+                .and_then(|(i, pano)| registrar.register(&frame, &k, &pose, i, pano, &map.frame))
+                .map_err(|e| e.to_string());
             let result = result.and_then(|r| {
                 let before = pose;
                 pose = smoother
                     .absorb(&pose, &r)
-                    .ok_or_else(|| "set aside by the filter (beyond its gate)".to_string())?;
+                    .ok_or_else(|| RegistrarError::SetAside.to_string())?;
                 Ok((
                     r,
                     bearing_diff_deg(before.heading_deg(), pose.heading_deg()),

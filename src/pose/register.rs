@@ -940,3 +940,97 @@ pub fn register_heading(
         .hypot(o.parallax_deg_per_m * reg.fused_position().1);
     Ok(reg)
 }
+
+/// Why a stream's frame was not registered.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RegistrarError {
+    /// The stream was not given the panoramas to register against.
+    #[error("registration is not enabled: no panoramas to register against")]
+    NotEnabled,
+    /// No panorama lies near enough to the pose.
+    #[error("no panorama within {0} m")]
+    NoPanorama(f64),
+    /// The match itself failed or was refused.
+    #[error(transparent)]
+    Register(#[from] RegisterError),
+    /// The match was made, but the pose filter set it aside: it lies
+    /// beyond the filter's gate ([`super::smooth::PoseSmoother::absorb`]).
+    #[error("set aside by the filter (beyond its gate)")]
+    SetAside,
+}
+
+/// How far from the pose a panorama may lie to register a frame against,
+/// metres (the overlays' own radius by default).
+pub const REGISTER_PANO_RADIUS_M: f64 = 25.0;
+
+/// Registers a stream's camera frames against the panoramas along a route,
+/// each against the one nearest its pose, keeping the references it built
+/// for the next frames.
+///
+/// A [`PanoramaReference`] holds every pixel of its panorama placed in the
+/// map (tens of megabytes for a Street View panorama), so only the
+/// `keep` most recently used are kept; a walk moves from one panorama to
+/// the next, so two are enough for a stream and every one for an
+/// evaluation that may come back. The panoramas themselves stay the
+/// caller's ([`Registrar::register`] takes the one to use), so that a
+/// session and an evaluation share the panoramas they already hold.
+#[derive(Debug)]
+pub struct Registrar {
+    /// How frames are matched.
+    pub options: RegisterOptions,
+    keep: usize,
+    /// Panorama index and its reference (or why there is none), the most
+    /// recently used last.
+    references: Vec<(usize, Result<PanoramaReference, RegisterError>)>,
+}
+
+impl Registrar {
+    /// A registrar that keeps at most `keep` references (at least one).
+    pub fn new(options: RegisterOptions, keep: usize) -> Self {
+        Self {
+            options,
+            keep: keep.max(1),
+            references: Vec::new(),
+        }
+    }
+
+    /// How many references are built and kept.
+    pub fn references_kept(&self) -> usize {
+        self.references.len()
+    }
+
+    /// Registers `frame` (with intrinsics `k`, taken at `pose`) against
+    /// panorama number `index`, `pano`, building its reference in `map_frame`
+    /// on first use. A panorama that cannot be a reference says so on
+    /// every frame that would use it, without being rebuilt.
+    pub fn register(
+        &mut self,
+        frame: &RgbImage,
+        k: &Intrinsics,
+        pose: &Pose,
+        index: usize,
+        pano: &Panorama,
+        map_frame: &LocalFrame,
+    ) -> Result<Registration, RegistrarError> {
+        let at = match self.references.iter().position(|(i, _)| *i == index) {
+            Some(at) => {
+                // Most recently used last.
+                let entry = self.references.remove(at);
+                self.references.push(entry);
+                self.references.len() - 1
+            }
+            None => {
+                if self.references.len() >= self.keep {
+                    drop(self.references.remove(0));
+                }
+                self.references
+                    .push((index, PanoramaReference::new(pano, map_frame)));
+                self.references.len() - 1
+            }
+        };
+        match &self.references[at].1 {
+            Ok(reference) => Ok(register_heading(frame, k, pose, reference, &self.options)?),
+            Err(e) => Err(e.clone().into()),
+        }
+    }
+}

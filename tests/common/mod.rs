@@ -5,13 +5,14 @@
 
 pub mod snapshot;
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use glam::DVec2;
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
 use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::panorama::Panorama;
 use wayglass::pose::Pose;
 use wayglass::route::router::{route, Target};
 use wayglass::route::Route;
@@ -21,6 +22,8 @@ pub struct World {
     pub map: Map,
     pub route: Route,
     pub panos: Vec<PreparedPano>,
+    /// The synthetic panoramas `panos` were prepared from, in their order.
+    pub panoramas: Vec<Arc<Panorama>>,
 }
 
 /// The embedded Helsinki sample (`osm_samples/helsinki-center.osm.pbf`).
@@ -56,7 +59,13 @@ pub fn world() -> &'static World {
             },
         );
         let panos = prepare_synthetic(&map, &synth, &CloudOptions::default()).unwrap();
-        World { map, route, panos }
+        let panoramas = synth.into_iter().map(|s| Arc::new(s.panorama)).collect();
+        World {
+            map,
+            route,
+            panos,
+            panoramas,
+        }
     })
 }
 

@@ -386,3 +386,119 @@ fn view_rejects_bad_input_before_opening_a_window() {
         assert!(!e.contains("panicked"), "{args:?}: {e}");
     }
 }
+
+/// `render --camera DIR`: a pose with its camera frame is drawn with the
+/// heading the frame measured against the panorama; a pose without one is
+/// drawn as given; a frame that cannot be read is a warning, not the end.
+#[test]
+fn render_registers_the_cameras_frames() {
+    use wayglass::camera::{Camera, DisplayProfile, Eye};
+    use wayglass::panorama::synth::SynthScene;
+
+    let tmp = tempfile::tempdir().unwrap();
+    let osm = sample();
+    let pano = tmp.path().join("pano");
+    let (c, _, e) = run(
+        &[
+            "pano",
+            "synth",
+            "--osm",
+            &osm,
+            "--at",
+            "60.17085,24.94235",
+            "--heading",
+            "120",
+            "--size",
+            "1024x512",
+            "--out",
+            pano.to_str().unwrap(),
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(c, 0, "{e}");
+    // The true pose 2 m from the panorama; the localiser reports it 1.5
+    // degrees off, claiming IMAGO's accuracy.
+    let truth_line = r#"{"t": 0, "lat": 60.17084, "lon": 24.94238, "heading": 120, "pitch": -3}"#;
+    let map = crate::common::helsinki();
+    let truth = wayglass::pose::read_pose_line(truth_line, &map.frame).unwrap();
+    let reported = |t: u32| {
+        format!(
+            r#"{{"t": {t}, "lat": 60.17084, "lon": 24.94238, "heading": 121.5, "pitch": -3, "accuracy_m": 0.5, "heading_accuracy_deg": 2}}"#
+        )
+    };
+    let poses = poses_file(
+        tmp.path(),
+        &format!("{}\n{}\n{}\n", reported(0), reported(1), reported(2)),
+        "poses.jsonl",
+    );
+    // The camera is the display's field of view: frame 0 sees the world
+    // from the true pose, frame 1 has none, frame 2's file is broken.
+    let camera_dir = tmp.path().join("camera");
+    std::fs::create_dir_all(&camera_dir).unwrap();
+    let k: wayglass::camera::Intrinsics = DISPLAY.parse::<DisplayProfile>().unwrap().intrinsics();
+    let view =
+        SynthScene::from_map(&map).render_view(&Camera::new(&truth, k, Eye::Mono, 0.063), 300.0);
+    view.image
+        .save(camera_dir.join("camera_000000.png"))
+        .unwrap();
+    std::fs::write(camera_dir.join("camera_000002.png"), b"not a png").unwrap();
+
+    let (c, e, out) = render(
+        tmp.path(),
+        &poses,
+        &[
+            "--pano",
+            pano.to_str().unwrap(),
+            "--camera",
+            camera_dir.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(c, 0, "{e}");
+    let l = lines(&out);
+    assert_eq!(l.len(), 3, "{l:?}");
+    let r = &l[0]["registration"];
+    let offset = r["heading_offset_deg"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{r}"));
+    assert!((offset + 1.5).abs() <= 0.15, "measured {offset}");
+    let drawn = l[0]["drawn"]["heading_deg"].as_f64().unwrap();
+    assert!((drawn - 120.0).abs() < 0.2, "drawn at {drawn}");
+    assert!(l[1]["registration"].is_null());
+    let refused = l[2]["registration"]["refused"].as_str().unwrap();
+    assert!(refused.contains("cannot read"), "{refused}");
+    assert!(
+        e.contains("camera_000002.png") && e.contains("drawn without it"),
+        "{e}"
+    );
+    assert_eq!(l[2]["files"].as_array().unwrap().len(), 1);
+
+    // Bad input: exit status 2, before anything is drawn.
+    let bad = |extra: &[&str], expect: &str| {
+        let (c, e, _) = render(tmp.path(), &poses, extra);
+        assert_eq!(c, 2, "{extra:?}: {e}");
+        assert!(e.contains(expect), "{extra:?}: {e}");
+    };
+    bad(&["--camera", camera_dir.to_str().unwrap()], "needs --pano");
+    bad(
+        &[
+            "--camera",
+            "/nonexistent/camera",
+            "--pano",
+            pano.to_str().unwrap(),
+        ],
+        "no such folder",
+    );
+    bad(&["--register-position-step-m", "0.4"], "needs --camera");
+    bad(
+        &[
+            "--camera",
+            camera_dir.to_str().unwrap(),
+            "--pano",
+            pano.to_str().unwrap(),
+            "--register-position-step-m",
+            "9",
+        ],
+        "out of range",
+    );
+}

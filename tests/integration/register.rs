@@ -9,9 +9,11 @@ use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
 use wayglass::panorama::synth::{SynthOptions, SynthScene};
 use wayglass::pose::register::{
-    register_heading, PanoramaReference, RegisterError, RegisterOptions,
+    register_heading, PanoramaReference, RegisterError, RegisterOptions, RegistrarError,
 };
 use wayglass::pose::Pose;
+use wayglass::render::AdapterPreference;
+use wayglass::session::{PanoramaCountError, Session, SessionConfig};
 
 use crate::common::{along, world};
 
@@ -293,4 +295,77 @@ fn the_position_search_moves_the_pose_towards_the_truth() {
     );
     // It claims what the weighing gives.
     assert!(moved.accuracy_m.unwrap() < 0.5);
+}
+
+/// The glasses' display pipeline gives the camera's frame with each pose
+/// (`Session::frame_with_camera`): the frame is drawn with the heading the
+/// camera measured, and a session that cannot register says why and draws
+/// as it would without the camera.
+#[test]
+fn a_session_draws_with_the_heading_its_camera_measured() {
+    let w = world();
+    let k = moverio_320();
+    let config = SessionConfig {
+        adapter: AdapterPreference::Cpu,
+        ..SessionConfig::default()
+    };
+    let mut session = Session::new(&w.map, &w.route, &w.panos, config).unwrap();
+    let truth = true_pose(0.0);
+    let image = frame_of(&truth, k);
+    let mut rep = reported(&truth, 1.5);
+    rep.accuracy_m = Some(0.5);
+    let heading_error =
+        |p: &Pose| (p.heading_deg() - truth.heading_deg() + 540.0).rem_euclid(360.0) - 180.0;
+
+    // Not enabled: drawn as reported (a first pose passes the filter as it
+    // is), and the frame says why.
+    let plain = session.frame_with_camera(&rep, &image, &k).unwrap();
+    assert_eq!(plain.registration, Some(Err(RegistrarError::NotEnabled)));
+    assert!((heading_error(&plain.pose) - 1.5).abs() < 1e-6);
+    assert_eq!(session.frame(&rep).unwrap().registration, None);
+
+    // The panoramas must be the session's.
+    assert_eq!(
+        session.enable_registration(w.panoramas[..1].to_vec(), RegisterOptions::default()),
+        Err(PanoramaCountError {
+            given: 1,
+            prepared: w.panos.len()
+        })
+    );
+    session
+        .enable_registration(w.panoramas.clone(), RegisterOptions::default())
+        .unwrap();
+    session.reset();
+    let registered = session.frame_with_camera(&rep, &image, &k).unwrap();
+    let r = registered
+        .registration
+        .clone()
+        .expect("a frame was given")
+        .unwrap_or_else(|e| panic!("refused: {e}"));
+    assert!(
+        (r.heading_offset_deg + 1.5).abs() <= 0.1,
+        "measured {:.3}",
+        r.heading_offset_deg
+    );
+    // The pose claims IMAGO's 2 degrees and 0.5 m, so the match claims
+    // 0.375 degrees (0.75 a metre of parallax): the heading drawn keeps
+    // 0.14 / 4.14 = 3% of the error, and the match's own error, within 0.1.
+    assert!(
+        heading_error(&registered.pose).abs() < 0.15,
+        "drawn {:.3} degrees off",
+        heading_error(&registered.pose)
+    );
+    assert!(registered.pose.heading_accuracy_deg.unwrap() < 0.5);
+    assert!(registered.pano.is_some());
+
+    // A frame of the wrong size is refused, and the frame drawn anyway.
+    let small = image::RgbImage::new(16, 9);
+    let refused = session.frame_with_camera(&rep, &small, &k).unwrap();
+    assert!(matches!(
+        refused.registration,
+        Some(Err(RegistrarError::Register(
+            RegisterError::FrameSize { .. }
+        )))
+    ));
+    assert_eq!(refused.images.len(), 1);
 }
