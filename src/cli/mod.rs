@@ -125,6 +125,12 @@ enum Command {
         /// Panorama folders (or folders of pano_* folders).
         #[arg(long = "pano")]
         panos: Vec<PathBuf>,
+        /// Register the glasses' camera frames: a pose line may name its frame, "camera": "PATH" (PNG or JPEG; the camera calibrated to the display, its field of view at the image's size), registered against the nearest --pano panorama; the pose filter takes the heading it measures in.
+        #[arg(long)]
+        camera: bool,
+        /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+        #[arg(long, default_value_t = 0.0)]
+        register_position_step_m: f64,
         #[command(flatten)]
         frame: FrameCli,
         /// PNG frames instead of raw RGBA.
@@ -524,12 +530,16 @@ pub fn run() -> i32 {
             osm,
             route,
             panos,
+            camera,
+            register_position_step_m,
             frame,
             png,
         } => render_cmd::run_stream(&render_cmd::StreamArgs {
             osm,
             route: route.get(),
             panos,
+            camera,
+            register_position_step_m,
             frame: frame.get(),
             png,
         }),

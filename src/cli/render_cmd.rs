@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use wayglass::camera::DisplayProfile;
+use wayglass::camera::{DisplayProfile, Intrinsics};
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::Map;
@@ -133,13 +133,9 @@ fn pano_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-pub fn load_panos(map: &Map, dirs: &[PathBuf]) -> Result<Vec<PreparedPano>> {
-    Ok(load_panos_keeping(map, dirs, false)?.0)
-}
-
 /// The panoramas prepared and, with `keep`, the panoramas themselves (to
 /// register camera frames against), in the same order.
-fn load_panos_keeping(
+fn load_panos(
     map: &Map,
     dirs: &[PathBuf],
     keep: bool,
@@ -257,23 +253,49 @@ pub struct RenderArgs {
     pub out: PathBuf,
 }
 
+/// The registration options `--camera` and `--register-position-step-m`
+/// ask for (`None` without `--camera`), checked.
+fn camera_options(
+    camera: bool,
+    position_step_m: f64,
+    panos: &[PathBuf],
+) -> Result<Option<RegisterOptions>> {
+    if !(0.0..=5.0).contains(&position_step_m) {
+        bail!("--register-position-step-m {position_step_m} is out of range 0..=5 metres");
+    }
+    if !camera {
+        if position_step_m > 0.0 {
+            bail!("--register-position-step-m needs --camera");
+        }
+        return Ok(None);
+    }
+    if panos.is_empty() {
+        bail!("--camera needs --pano panoramas to register its frames against");
+    }
+    Ok(Some(RegisterOptions {
+        position_search_m: position_step_m,
+        ..RegisterOptions::default()
+    }))
+}
+
+/// A camera frame read for registration, with the display's intrinsics at
+/// its size, or why it cannot be used.
+fn read_camera_frame(
+    path: &Path,
+    display_k: &Intrinsics,
+) -> std::result::Result<(Intrinsics, image::RgbImage), String> {
+    let img = image::open(path)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?
+        .to_rgb8();
+    Ok((display_k.scaled_to_width(img.width()), img))
+}
+
 pub fn run_render(a: &RenderArgs) -> Result<()> {
     let config = session_config(&a.frame)?;
-    if !(0.0..=5.0).contains(&a.register_position_step_m) {
-        bail!(
-            "--register-position-step-m {} is out of range 0..=5 metres",
-            a.register_position_step_m
-        );
-    }
-    if a.register_position_step_m > 0.0 && a.camera.is_none() {
-        bail!("--register-position-step-m needs --camera");
-    }
+    let register = camera_options(a.camera.is_some(), a.register_position_step_m, &a.panos)?;
     if let Some(dir) = &a.camera {
         if !dir.is_dir() {
             bail!("--camera {}: no such folder", dir.display());
-        }
-        if a.panos.is_empty() {
-            bail!("--camera needs --pano panoramas to register its frames against");
         }
     }
     let display_k = config.display.intrinsics();
@@ -283,18 +305,12 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     if poses.is_empty() {
         bail!("{}: no poses", a.poses.display());
     }
-    let (panos, panoramas) = load_panos_keeping(&map, &a.panos, a.camera.is_some())?;
+    let (panos, panoramas) = load_panos(&map, &a.panos, a.camera.is_some())?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
     let mut session = Session::new(&map, &route, &panos, config)?;
-    if a.camera.is_some() {
-        session.enable_registration(
-            panoramas,
-            RegisterOptions {
-                position_search_m: a.register_position_step_m,
-                ..RegisterOptions::default()
-            },
-        )?;
+    if let Some(options) = register {
+        session.enable_registration(panoramas, options)?;
     }
     eprintln!("wayglass: rendering on {}", session.adapter());
     let bar = indicatif::ProgressBar::new(poses.len() as u64);
@@ -329,17 +345,7 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
         let camera_frame = match &a.camera {
             Some(dir) => {
                 let path = dir.join(format!("camera_{index:06}.png"));
-                if path.exists() {
-                    match image::open(&path) {
-                        Ok(img) => {
-                            let img = img.to_rgb8();
-                            Some(Ok((display_k.scaled_to_width(img.width()), img)))
-                        }
-                        Err(e) => Some(Err(format!("cannot read {}: {e}", path.display()))),
-                    }
-                } else {
-                    None
-                }
+                path.exists().then(|| read_camera_frame(&path, &display_k))
             }
             None => None,
         };
@@ -389,21 +395,25 @@ pub struct StreamArgs {
     pub osm: PathBuf,
     pub route: RouteSource,
     pub panos: Vec<PathBuf>,
+    pub camera: bool,
+    pub register_position_step_m: f64,
     pub frame: FrameArgs,
     pub png: bool,
 }
 
 pub fn run_stream(a: &StreamArgs) -> Result<()> {
     let config = session_config(&a.frame)?;
-    let (w, h) = {
-        let k = config.display.intrinsics();
-        (k.width, k.height)
-    };
+    let register = camera_options(a.camera, a.register_position_step_m, &a.panos)?;
+    let display_k = config.display.intrinsics();
+    let (w, h) = (display_k.width, display_k.height);
     let eyes = if config.stereo_ipd_m.is_some() { 2 } else { 1 };
     let (map, _) = load_map(&a.osm)?;
     let route = load_route(&map, &a.route)?;
-    let panos = load_panos(&map, &a.panos)?;
+    let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
     let mut session = Session::new(&map, &route, &panos, config)?;
+    if let Some(options) = register {
+        session.enable_registration(panoramas, options)?;
+    }
     eprintln!(
         "wayglass: streaming {w} x {h} {} frames ({} per pose) on {}",
         if a.png { "PNG" } else { "RGBA" },
@@ -419,10 +429,29 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         if line.trim().is_empty() {
             continue;
         }
+        // The camera frame the line names, with --camera: one that cannot
+        // be read is a warning, and the pose is drawn without it.
+        let camera_frame = a
+            .camera
+            .then(|| serde_json::from_str::<serde_json::Value>(&line).ok())
+            .flatten()
+            .and_then(|v| v.get("camera")?.as_str().map(PathBuf::from))
+            .and_then(|path| match read_camera_frame(&path, &display_k) {
+                Ok(frame) => Some(frame),
+                Err(e) => {
+                    eprintln!("wayglass: warning: stdin:{}: {e}; drawn without it", i + 1);
+                    None
+                }
+            });
         let images: Vec<image::RgbaImage> = match read_pose_line(&line, &map.frame)
             .map_err(|e| e.to_string())
-            .and_then(|p| session.frame(&p).map_err(|e| e.to_string()))
-        {
+            .and_then(|p| {
+                match &camera_frame {
+                    Some((k, img)) => session.frame_with_camera(&p, img, k),
+                    None => session.frame(&p),
+                }
+                .map_err(|e| e.to_string())
+            }) {
             Ok(f) => f.images.into_iter().map(|(_, img)| img).collect(),
             Err(e) => {
                 // One frame per pose line, always: a transparent one.

@@ -473,6 +473,51 @@ fn render_registers_the_cameras_frames() {
     );
     assert_eq!(l[2]["files"].as_array().unwrap().len(), 1);
 
+    // `stream --camera`: a pose line names its frame. The first frame is
+    // the one `render` drew from the same pose and camera frame, and not
+    // the one drawn without the camera.
+    let rendered = image::open(out.join("frame_000000.png"))
+        .unwrap()
+        .to_rgba8();
+    let with_camera = |line: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
+        v["camera"] = serde_json::json!(camera_dir.join("camera_000000.png"));
+        v.to_string()
+    };
+    let mut broken: serde_json::Value = serde_json::from_str(&reported(1)).unwrap();
+    broken["camera"] = serde_json::json!(camera_dir.join("camera_000002.png"));
+    let input = format!("{}\n{broken}\n", with_camera(&reported(0)));
+    let stream = |extra: &[&str]| {
+        let mut args = vec![
+            "stream",
+            "--osm",
+            &osm,
+            "--from",
+            "60.17100,24.94210",
+            "--to",
+            "Ateneum",
+            "--display",
+            DISPLAY,
+            "--adapter",
+            "cpu",
+            "--pano",
+            pano.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let (c, out, e) = run(&args, Some(input.as_bytes()), &[]);
+        assert_eq!(c, 0, "{e}");
+        assert_eq!(out.len(), 2 * 320 * 180 * 4, "two frames for two lines");
+        (out, e)
+    };
+    let (registered, e) = stream(&["--camera"]);
+    assert_eq!(&registered[..320 * 180 * 4], rendered.as_raw().as_slice());
+    assert!(
+        e.contains("stdin:2") && e.contains("drawn without it"),
+        "{e}"
+    );
+    let (unregistered, _) = stream(&[]);
+    assert_ne!(&unregistered[..320 * 180 * 4], rendered.as_raw().as_slice());
+
     // Bad input: exit status 2, before anything is drawn.
     let bad = |extra: &[&str], expect: &str| {
         let (c, e, _) = render(tmp.path(), &poses, extra);
