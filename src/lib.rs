@@ -30,7 +30,9 @@
 //! 9. [`render`]: the headless wgpu renderer that draws it.
 //!
 //! [`session`] keeps stages 6-9 warm for a stream of poses (the glasses'
-//! display pipeline, `wayglass render` and `stream`); [`eval`] measures the
+//! display pipeline, `wayglass render` and `stream`), registering the
+//! camera frame given with a pose when there is one
+//! ([`session::Session::frame_with_camera`]); [`eval`] measures the
 //! overlays against ground truth; `viewer` (feature `viewer`) is the
 //! designers' egui app.
 //!

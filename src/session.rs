@@ -5,7 +5,11 @@
 //! rendered [`Frame`] (one image per eye), with the guidance and the layers
 //! that drew. The map, the labelled clouds and the GPU resources stay loaded
 //! between poses: this is what the glasses' display pipeline links against
-//! and what `wayglass render` and `wayglass stream` run.
+//! and what `wayglass render` and `wayglass stream` run. Given the
+//! panoramas behind the prepared ones ([`Session::enable_registration`]),
+//! it also takes the glasses' camera frame with a pose
+//! ([`Session::frame_with_camera`]) and draws with the heading the frame
+//! measured.
 
 use std::sync::Arc;
 
