@@ -360,12 +360,10 @@ impl<'a> Session<'a> {
                 .registration
                 .as_mut()
                 .ok_or(RegistrarError::NotEnabled)?;
-            let i = self
+            let near = self
                 .scene
-                .pano_near(smoothed.pos_enu(), REGISTER_PANO_RADIUS_M)
-                .filter(|&i| i < panoramas.len())
-                .ok_or(RegistrarError::NoPanorama(REGISTER_PANO_RADIUS_M))?;
-            let r = registrar.register(image, k, &smoothed, i, &panoramas[i], &self.map.frame)?;
+                .pano_near(smoothed.pos_enu(), REGISTER_PANO_RADIUS_M);
+            let r = registrar.register(image, k, &smoothed, near, panoramas, &self.map.frame)?;
             smoothed = self
                 .smoother
                 .absorb(&smoothed, &r)

@@ -305,7 +305,7 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     if poses.is_empty() {
         bail!("{}: no poses", a.poses.display());
     }
-    let (panos, panoramas) = load_panos(&map, &a.panos, a.camera.is_some())?;
+    let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
     let mut session = Session::new(&map, &route, &panos, config)?;

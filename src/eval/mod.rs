@@ -764,11 +764,9 @@ pub fn evaluate(
             // other frame of a head turn), as a camera with a registration
             // budget of that rate would.
             let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
-            let result = overlay_scene
-                .pano_near(pose.pos_enu(), REGISTER_PANO_RADIUS_M)
-                .and_then(|i| Some((i, world.panoramas.get(i)?)))
-                .ok_or(RegistrarError::NoPanorama(REGISTER_PANO_RADIUS_M))
-                .and_then(|(i, pano)| registrar.register(&frame, &k, &pose, i, pano, &map.frame))
+            let near = overlay_scene.pano_near(pose.pos_enu(), REGISTER_PANO_RADIUS_M);
+            let result = registrar
+                .register(&frame, &k, &pose, near, &world.panoramas, &map.frame)
                 .map_err(|e| e.to_string());
             let result = result.and_then(|r| {
                 let before = pose;

@@ -994,24 +994,24 @@ impl Registrar {
         }
     }
 
-    /// How many references are built and kept.
-    pub fn references_kept(&self) -> usize {
-        self.references.len()
-    }
-
     /// Registers `frame` (with intrinsics `k`, taken at `pose`) against
-    /// panorama number `index`, `pano`, building its reference in `map_frame`
-    /// on first use. A panorama that cannot be a reference says so on
-    /// every frame that would use it, without being rebuilt.
-    pub fn register(
+    /// `panoramas[near]`, the panorama nearest the pose within
+    /// [`REGISTER_PANO_RADIUS_M`] (`None`, or an index beyond `panoramas`:
+    /// [`RegistrarError::NoPanorama`]), building its reference in
+    /// `map_frame` on first use. A panorama that cannot be a reference
+    /// says so on every frame that would use it, without being rebuilt.
+    pub fn register<P: std::borrow::Borrow<Panorama>>(
         &mut self,
         frame: &RgbImage,
         k: &Intrinsics,
         pose: &Pose,
-        index: usize,
-        pano: &Panorama,
+        near: Option<usize>,
+        panoramas: &[P],
         map_frame: &LocalFrame,
     ) -> Result<Registration, RegistrarError> {
+        let (index, pano) = near
+            .and_then(|i| Some((i, panoramas.get(i)?.borrow())))
+            .ok_or(RegistrarError::NoPanorama(REGISTER_PANO_RADIUS_M))?;
         let at = match self.references.iter().position(|(i, _)| *i == index) {
             Some(at) => {
                 // Most recently used last.

@@ -222,48 +222,35 @@ fn poses_with_the_glasses_tracking_are_fused() {
     assert!(e.contains("fused.jsonl:4: skipped"), "{e}");
 }
 
+/// `wayglass stream` on the demo route at `DISPLAY` on the CPU adapter,
+/// with `extra` options and `stdin`.
+fn stream(extra: &[&str], stdin: &[u8]) -> (i32, Vec<u8>, String) {
+    let osm = sample();
+    let mut args = vec![
+        "stream",
+        "--osm",
+        &osm,
+        "--from",
+        "60.17100,24.94210",
+        "--to",
+        "Ateneum",
+        "--display",
+        DISPLAY,
+        "--adapter",
+        "cpu",
+    ];
+    args.extend_from_slice(extra);
+    run(&args, Some(stdin), &[])
+}
+
 #[test]
 fn stream_gives_one_raw_frame_per_pose_line() {
-    let osm = sample();
     let input = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\nbroken\n{\"t\": 1, \"lat\": 60.17075, \"lon\": 24.94260, \"heading\": 140}\n";
-    let (c, out, e) = run(
-        &[
-            "stream",
-            "--osm",
-            &osm,
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--display",
-            DISPLAY,
-            "--adapter",
-            "cpu",
-        ],
-        Some(input),
-        &[],
-    );
+    let (c, out, e) = stream(&[], input);
     assert_eq!(c, 0, "{e}");
     assert_eq!(out.len(), 3 * 320 * 180 * 4, "three frames for three lines");
     assert!(e.contains("stdin:2"), "{e}");
-    let (c, out, e) = run(
-        &[
-            "stream",
-            "--osm",
-            &osm,
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--display",
-            DISPLAY,
-            "--adapter",
-            "cpu",
-            "--png",
-        ],
-        Some(&input[..60]),
-        &[],
-    );
+    let (c, out, e) = stream(&["--png"], &input[..60]);
     assert_eq!(c, 0, "{e}");
     assert!(image::load_from_memory(&out).is_ok());
 }
@@ -479,43 +466,31 @@ fn render_registers_the_cameras_frames() {
     let rendered = image::open(out.join("frame_000000.png"))
         .unwrap()
         .to_rgba8();
-    let with_camera = |line: &str| {
+    let naming = |line: &str, file: &str| {
         let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
-        v["camera"] = serde_json::json!(camera_dir.join("camera_000000.png"));
+        v["camera"] = serde_json::json!(camera_dir.join(file));
         v.to_string()
     };
-    let mut broken: serde_json::Value = serde_json::from_str(&reported(1)).unwrap();
-    broken["camera"] = serde_json::json!(camera_dir.join("camera_000002.png"));
-    let input = format!("{}\n{broken}\n", with_camera(&reported(0)));
-    let stream = |extra: &[&str]| {
-        let mut args = vec![
-            "stream",
-            "--osm",
-            &osm,
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--display",
-            DISPLAY,
-            "--adapter",
-            "cpu",
-            "--pano",
-            pano.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        let (c, out, e) = run(&args, Some(input.as_bytes()), &[]);
+    let input = format!(
+        "{}\n{}\n",
+        naming(&reported(0), "camera_000000.png"),
+        naming(&reported(1), "camera_000002.png")
+    );
+    let pano_arg = pano.to_str().unwrap();
+    let stream_with_pano = |extra: &[&str]| {
+        let args = [&["--pano", pano_arg], extra].concat();
+        let (c, out, e) = stream(&args, input.as_bytes());
         assert_eq!(c, 0, "{e}");
         assert_eq!(out.len(), 2 * 320 * 180 * 4, "two frames for two lines");
         (out, e)
     };
-    let (registered, e) = stream(&["--camera"]);
+    let (registered, e) = stream_with_pano(&["--camera"]);
     assert_eq!(&registered[..320 * 180 * 4], rendered.as_raw().as_slice());
     assert!(
         e.contains("stdin:2") && e.contains("drawn without it"),
         "{e}"
     );
-    let (unregistered, _) = stream(&[]);
+    let (unregistered, _) = stream_with_pano(&[]);
     assert_ne!(&unregistered[..320 * 180 * 4], rendered.as_raw().as_slice());
 
     // Bad input: exit status 2, before anything is drawn.
