@@ -50,6 +50,10 @@ pub struct SessionConfig {
     pub adapter: AdapterPreference,
     /// The style.
     pub style: Style,
+    /// Count the pixels the destination highlight covers (its
+    /// [`crate::overlay::HighlightRecord::pixels`]): one more render of
+    /// the highlight alone per frame that draws it.
+    pub count_highlight_pixels: bool,
 }
 
 impl Default for SessionConfig {
@@ -62,6 +66,7 @@ impl Default for SessionConfig {
             pano_radius_m: 25.0,
             adapter: AdapterPreference::Gpu,
             style: Style::default(),
+            count_highlight_pixels: false,
         }
     }
 }
@@ -163,6 +168,9 @@ pub struct Frame {
     pub weak_position: bool,
     /// Where the overlays' anchors landed, per eye.
     pub anchors: Vec<crate::overlay::Anchors>,
+    /// What each layer drew (screen geometry), per eye in the order of
+    /// `images`.
+    pub records: Vec<crate::overlay::LayerRecords>,
     /// The pose drawn (after smoothing, and the camera's registration when
     /// one was taken in).
     pub pose: Pose,
@@ -385,6 +393,7 @@ impl<'a> Session<'a> {
         let mut instruction = None;
         let mut weak = false;
         let mut anchors = Vec::new();
+        let mut records = Vec::new();
         for &eye in eyes {
             let camera = Camera::new(pose, intrinsics, eye, ipd);
             let req = FrameRequest {
@@ -406,6 +415,15 @@ impl<'a> Session<'a> {
                 &self.renderer.fonts,
             );
             let img = self.renderer.render(&built.draw)?;
+            let mut record = built.records;
+            if let (true, Some(h)) = (
+                self.config.count_highlight_pixels,
+                record.highlight.as_mut(),
+            ) {
+                let mask = self.renderer.render(&built.draw.highlight_alone())?;
+                h.pixels = Some(mask.pixels().filter(|p| p[3] > 0).count() as u64);
+            }
+            records.push(record);
             for l in built.layers_drawn {
                 if !layers.contains(&l) {
                     layers.push(l);
@@ -431,6 +449,7 @@ impl<'a> Session<'a> {
             instruction,
             weak_position: weak,
             anchors,
+            records,
             pose: *pose,
             registration,
         })

@@ -108,7 +108,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             }
             v
         }
-        (None, _) => walk_poses(&route, destination_centre(&map, &route)),
+        (None, _) => walk_poses(&map, &route, destination_centre(&map, &route)),
     };
     if poses.is_empty() {
         bail!("no poses to evaluate");

@@ -223,6 +223,9 @@ fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Va
         "progress_m": f.guidance.progress_m,
         "next_turn_distance_m": f.guidance.next_turn.as_ref().map(|t| t.distance_m),
         "mouth_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.mouth_relative_deg),
+        "gap_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.gap_relative_deg),
+        // Per eye (one for a mono frame; left, right in stereo).
+        "layers": f.records,
     })
 }
 
@@ -291,7 +294,9 @@ fn read_camera_frame(
 }
 
 pub fn run_render(a: &RenderArgs) -> Result<()> {
-    let config = session_config(&a.frame)?;
+    let mut config = session_config(&a.frame)?;
+    // Offline: frames.jsonl says how many pixels the highlight covers.
+    config.count_highlight_pixels = true;
     let register = camera_options(a.camera.is_some(), a.register_position_step_m, &a.panos)?;
     if let Some(dir) = &a.camera {
         if !dir.is_dir() {
@@ -529,6 +534,7 @@ pub fn sample_osm() -> PathBuf {
 pub fn run_demo(a: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut config = session_config(&a.frame)?;
+    config.count_highlight_pixels = true;
     let (map, _) = load_map(&sample_osm())?;
     let route = make_route(&map, Some(DEMO_FROM), Some(DEMO_TO), None, None)?;
     eprintln!(

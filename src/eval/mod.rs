@@ -32,14 +32,16 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::camera::{Camera, Eye, Intrinsics, Projection};
+pub mod judge;
+
+use crate::camera::{Camera, Eye, Intrinsics};
 use crate::cloud::CloudOptions;
 use crate::frame::{bearing_deg, bearing_diff_deg, rotate_cw_deg};
 use crate::guidance::{GuidanceState, Guide};
 use crate::map::buildings::overlap_groups;
 use crate::map::{Building, Map};
 use crate::overlay::{
-    build_frame, AlarmSide, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
+    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
 use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
 use crate::pose::register::{RegisterOptions, Registrar, RegistrarError, REGISTER_PANO_RADIUS_M};
@@ -348,6 +350,10 @@ pub struct EvalOptions {
     /// [`simulate_camera_frame`]) against the nearest panorama and correct
     /// the drawn pose's heading by it; `None`: no camera.
     pub register: Option<RegisterOptions>,
+    /// Measure the destination highlight (the truth ray-cast and the
+    /// highlight rendered every measured frame); `false` measures the
+    /// guidance alone, without rendering.
+    pub destination: bool,
 }
 
 impl EvalOptions {
@@ -375,6 +381,7 @@ impl Default for EvalOptions {
             style: Style::default(),
             pano_every_m: 12.0,
             register: None,
+            destination: true,
         }
     }
 }
@@ -420,22 +427,68 @@ pub fn perturb_world(buildings: &[Building], error: &WorldError, seed: u64) -> V
 }
 
 /// True poses for a walk at 10 Hz, as a localiser streams them: along the
-/// route at 1.4 m/s looking along it, with a look-around 15 m before each
-/// turn (the head turning at 60 degrees per second to 60 degrees either
-/// side and back) and, over the last 60 m, a look at the destination held
-/// for two seconds every 15 m. Returns the poses and which of them are
-/// measured (one every 2 m walked, every 10 degrees turned, every held
-/// look).
-pub fn walk_poses(route: &Route, destination_centre: Option<DVec2>) -> Vec<(Pose, bool)> {
+/// route at 1.4 m/s looking along it, and at every turn
+/// - a look-around 15 m before it (the head turning at 60 degrees per
+///   second to 60 degrees either side and back),
+/// - a pause of two seconds at its centre,
+/// - a wrong turn: 22 m into the arm of its intersection nearest straight
+///   on that the route does not take (where it has one), a half turn, and
+///   back,
+/// - a look-around 10 m after it;
+///
+/// on every stretch of 30 m or more between turns (and the start and the
+/// end), a glance back at its middle (the head to 170 degrees, one side
+/// then the other from stretch to stretch, and back); and over the last
+/// 60 m, a look at the destination held for two seconds every 15 m.
+/// Returns the poses and which of them are measured (one every 2 m walked,
+/// every metre of a wrong turn, every 10 degrees turned, every half second
+/// paused, every held look).
+pub fn walk_poses(
+    map: &Map,
+    route: &Route,
+    destination_centre: Option<DVec2>,
+) -> Vec<(Pose, bool)> {
     const DT: f64 = 0.1;
     const SPEED: f64 = 1.4;
+    const WRONG_TURN_M: f64 = 22.0;
     let mut out = Vec::new();
     let mut t = 0.0;
     let mut s = 0.0;
-    let mut looked = vec![false; route.turns.len()];
-    let mut next_dest_look = route.length_m() - 60.0;
     let len = route.length_m();
+    let n = route.turns.len();
+    let (mut looked_before, mut paused, mut looked_after) =
+        (vec![false; n], vec![false; n], vec![false; n]);
+    // The middles of the stretches between turns, start and end.
+    let mut marks: Vec<f64> = std::iter::once(0.0)
+        .chain(route.turns.iter().map(|t| t.distance_m))
+        .chain(std::iter::once(len))
+        .collect();
+    marks.dedup();
+    let glances: Vec<f64> = marks
+        .windows(2)
+        .filter(|w| w[1] - w[0] >= 30.0)
+        .map(|w| 0.5 * (w[0] + w[1]))
+        .collect();
+    let mut glanced = vec![false; glances.len()];
+    let mut next_dest_look = len - 60.0;
     let mut since = f64::INFINITY;
+    let pose = |t: f64, p: DVec2, h: f64, pitch: f64| Pose::from_angles(t, p, 1.6, h, pitch, 0.0);
+    // The head from `from` by `by` degrees in steps of `step`, measured
+    // every `every` steps.
+    let turn_head = |out: &mut Vec<(Pose, bool)>,
+                     t: &mut f64,
+                     p: DVec2,
+                     from: f64,
+                     by: f64,
+                     step: f64,
+                     every: usize| {
+        let k = (by.abs() / step).ceil().max(1.0) as usize;
+        for i in 1..=k {
+            let h = from + by * i as f64 / k as f64;
+            out.push((pose(*t, p, h, -3.0), i % every == 0));
+            *t += DT;
+        }
+    };
     while s <= len {
         let p = route.point_at(s);
         let h = route.bearing_at(s);
@@ -443,31 +496,91 @@ pub fn walk_poses(route: &Route, destination_centre: Option<DVec2>) -> Vec<(Pose
         if measure {
             since = 0.0;
         }
-        out.push((Pose::from_angles(t, p, 1.6, h, -3.0, 0.0), measure));
+        out.push((pose(t, p, h, -3.0), measure));
         t += DT;
         for (k, turn) in route.turns.iter().enumerate() {
-            if !looked[k] && s >= turn.distance_m - 15.0 {
-                looked[k] = true;
+            let d = turn.distance_m;
+            if !looked_before[k] && s >= d - 15.0 {
+                looked_before[k] = true;
                 // 0 -> -60 -> +60 -> 0 at 6 degrees per frame.
-                let sweep: Vec<f64> = (1..=10)
-                    .map(|i| -6.0 * i as f64)
-                    .chain((-9..=10).map(|i| 6.0 * i as f64))
-                    .chain((0..10).rev().map(|i| 6.0 * i as f64))
-                    .collect();
-                for (i, d) in sweep.iter().enumerate() {
-                    out.push((Pose::from_angles(t, p, 1.6, h + d, -3.0, 0.0), i % 2 == 1));
+                turn_head(&mut out, &mut t, p, h, -60.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h - 60.0, 120.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h + 60.0, -60.0, 6.0, 2);
+            }
+            if !paused[k] && s >= d {
+                paused[k] = true;
+                let h_in = route.bearing_at(d - 1.0);
+                for i in 0..20 {
+                    out.push((pose(t, p, h_in, -3.0), i % 5 == 4));
                     t += DT;
                 }
+                // The wrong turn: the arm nearest straight on that the
+                // route does not take.
+                let isect = &map.intersections[turn.intersection];
+                let wrong = isect
+                    .arms
+                    .iter()
+                    .enumerate()
+                    .filter(|(ai, _)| Some(*ai) != turn.in_arm && *ai != turn.out_arm)
+                    .min_by(|a, b| {
+                        bearing_diff_deg(h_in, a.1.bearing_deg)
+                            .abs()
+                            .total_cmp(&bearing_diff_deg(h_in, b.1.bearing_deg).abs())
+                    })
+                    .map(|(_, a)| a.bearing_deg);
+                if let Some(b) = wrong {
+                    turn_head(&mut out, &mut t, p, h_in, bearing_diff_deg(h_in, b), 9.0, 2);
+                    let dir = crate::frame::dir_from_bearing(b);
+                    let steps = (WRONG_TURN_M / (SPEED * DT)).ceil() as usize;
+                    let every = (1.0 / (SPEED * DT)).round() as usize;
+                    for i in 1..=steps {
+                        let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
+                        out.push((pose(t, q, b, -3.0), i % every == 0));
+                        t += DT;
+                    }
+                    let end = p + dir * WRONG_TURN_M;
+                    turn_head(&mut out, &mut t, end, b, 180.0, 18.0, 2);
+                    for i in 1..=steps {
+                        let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
+                        out.push((pose(t, q, b + 180.0, -3.0), i % every == 0));
+                        t += DT;
+                    }
+                    let h_out = route.bearing_at(d + 1.0);
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        b + 180.0,
+                        bearing_diff_deg(b + 180.0, h_out),
+                        9.0,
+                        2,
+                    );
+                }
+            }
+            if !looked_after[k] && s >= d + 10.0 && d + 10.0 < len {
+                looked_after[k] = true;
+                turn_head(&mut out, &mut t, p, h, 60.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h + 60.0, -120.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h - 60.0, 60.0, 6.0, 2);
+            }
+        }
+        for (gi, &g) in glances.iter().enumerate() {
+            if !glanced[gi] && s >= g {
+                glanced[gi] = true;
+                let by = if gi % 2 == 0 { 170.0 } else { -170.0 };
+                turn_head(&mut out, &mut t, p, h, by, 12.0, 2);
+                for i in 0..5 {
+                    out.push((pose(t, p, h + by, -3.0), i == 4));
+                    t += DT;
+                }
+                turn_head(&mut out, &mut t, p, h + by, -by, 12.0, 2);
             }
         }
         if let Some(c) = destination_centre {
             if s >= next_dest_look {
                 next_dest_look += 15.0;
                 for i in 0..20 {
-                    out.push((
-                        Pose::from_angles(t, p, 1.6, bearing_deg(c - p), 4.0, 0.0),
-                        i == 19,
-                    ));
+                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == 19));
                     t += DT;
                 }
             }
@@ -524,22 +637,37 @@ pub struct FrameRow {
     pub osm_only_iou: Option<f64>,
     /// See `osm_only_overlap`.
     pub osm_only_success: Option<bool>,
-    /// The true frame shows a turn arrow.
-    pub arrow_expected: bool,
-    /// The frame shows one.
-    pub arrow_shown: bool,
-    /// It lies in the right arm (when expected).
-    pub arrow_correct: Option<bool>,
-    /// An arrow shown on a straight stretch.
-    pub arrow_on_straight: bool,
-    /// The frame is about a turn (approaching or at it, truly).
-    pub alarm_relevant: bool,
-    /// The outgoing mouth is out of the true view.
-    pub alarm_expected: bool,
-    /// The alarm is shown.
-    pub alarm_shown: bool,
-    /// Shown exactly when expected, on the right side (when relevant).
-    pub alarm_correct: Option<bool>,
+    /// The instruction line the frame drew.
+    pub instruction: Option<String>,
+    /// What the frame drew, layer by layer (screen geometry).
+    pub layers: crate::overlay::LayerRecords,
+    /// The judge's verdict from the true pose and the route alone.
+    pub judge: judge::Verdict,
+    /// The instruction names a manoeuvre, and its direction agrees with
+    /// the judge's next manoeuvre (when it names one and the walker is on
+    /// the route).
+    pub hud_direction_consistent: Option<bool>,
+    /// 12 m or more past a completed turn, the frame still says "now" for
+    /// it (when that far past one).
+    pub stale_turn: Option<bool>,
+    /// The frame counts for the alarm's measures: on the route (within
+    /// 3 m), the next manoeuvre within 40 m ahead (or passed, while the
+    /// frame's guidance is still about it), not at the end.
+    pub alarm_judged: bool,
+    /// A drawn alarm is on the side of the gap (when drawn and judged).
+    pub alarm_side_correct: Option<bool>,
+    /// An alarm drawn while the gap is in view by more than 3 degrees
+    /// (when it is).
+    pub false_alarm: Option<bool>,
+    /// No alarm while the gap is out of view by more than 10 degrees and
+    /// not behind (when it is).
+    pub missed_alarm: Option<bool>,
+    /// With the gap in view by 3 degrees or more: the arrow's head is on
+    /// screen and nothing of the world stands between the true eye and it.
+    pub arrow_head_visible: Option<bool>,
+    /// Truly 16 m or more off the route (a wrong turn): the drawn state is
+    /// `off_route`.
+    pub off_route_detected: Option<bool>,
     /// With a camera: the heading correction registration applied (its
     /// measured offset weighed by the filter against its own heading),
     /// degrees; already in `heading_deg`.
@@ -576,16 +704,36 @@ pub struct Summary {
     pub osm_only_success_rate: Option<f64>,
     /// The OSM extrusion alone: median IoU.
     pub osm_only_median_iou: Option<f64>,
-    /// Frames whose true view shows an arrow.
-    pub arrow_frames: usize,
-    /// Of those, arrows in the right arm.
-    pub arrow_correct_rate: Option<f64>,
-    /// Frames on straight stretches with an arrow (should be 0).
-    pub arrows_on_straight: usize,
-    /// Frames about a turn.
+    /// Frames whose instruction names a manoeuvre, on the route.
+    pub hud_direction_frames: usize,
+    /// Of those, the instruction's left/right/straight agrees with the
+    /// judge's manoeuvre (target 1).
+    pub hud_direction_consistent_rate: Option<f64>,
+    /// Frames 12 m or more past a completed turn.
+    pub stale_turn_frames: usize,
+    /// Of those, frames still saying "now" for it (target 0).
+    pub stale_turn_rate: Option<f64>,
+    /// Judged frames with an alarm drawn.
     pub alarm_frames: usize,
-    /// Of those, alarm right.
-    pub alarm_correct_rate: Option<f64>,
+    /// Of those, on the side of the gap (target 1).
+    pub alarm_side_correct_rate: Option<f64>,
+    /// Judged frames with the gap in view by more than 3 degrees.
+    pub gap_in_view_frames: usize,
+    /// Of those, with an alarm drawn (target 0).
+    pub false_alarm_rate: Option<f64>,
+    /// Judged frames with the gap out of view by more than 10 degrees, not
+    /// behind.
+    pub gap_out_of_view_frames: usize,
+    /// Of those, with no alarm drawn (target 0).
+    pub missed_alarm_rate: Option<f64>,
+    /// Judged frames with the gap in view by 3 degrees or more.
+    pub arrow_head_frames: usize,
+    /// Of those, the arrow's head on screen and unoccluded.
+    pub arrow_head_visible_rate: Option<f64>,
+    /// Frames truly 16 m or more off the route.
+    pub off_route_frames: usize,
+    /// Of those, drawn as off route.
+    pub off_route_detected_rate: Option<f64>,
     /// RMS of the drawn heading's error over the frames, degrees.
     pub heading_rms_error_deg: Option<f64>,
     /// With a camera: the fraction of frames registration corrected.
@@ -738,13 +886,12 @@ pub fn evaluate(
     let mut true_guide = Guide::new(map, route, options.style.guidance);
     let mut guide = Guide::new(map, route, options.style.guidance);
     let mut smoother = PoseSmoother::new(options.style.smoothing);
-    let (mut true_state, mut state, mut mask_state, mut osm_state) = (
-        FrameState::default(),
+    let (mut state, mut mask_state, mut osm_state) = (
         FrameState::default(),
         FrameState::default(),
         FrameState::default(),
     );
-    let hyst = options.style.alarm.hysteresis_deg;
+    let mut judge = judge::Judge::new(route, k);
     let mut rows = Vec::with_capacity(true_poses.len());
     // References built when a frame first registers against them, and all
     // kept (the walk's look-arounds come back to a panorama).
@@ -784,6 +931,7 @@ pub fn evaluate(
         let cam = Camera::new(&pose, k, Eye::Mono, 0.063);
         let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
         let g = guide.update(pose.pos_enu(), pose.heading_deg());
+        let verdict = judge.judge(tp);
         let req = |camera: Camera, guidance, layers, radius, p: &Pose| FrameRequest {
             camera,
             guidance,
@@ -793,14 +941,6 @@ pub fn evaluate(
             accuracy_m: p.accuracy_m,
             heading_accuracy_deg: p.heading_accuracy_deg,
         };
-        let truth_built = build_frame(
-            &overlay_scene,
-            map,
-            route,
-            &req(tcam, tg.clone(), Layers::ALL, 25.0, tp),
-            &mut true_state,
-            fonts,
-        );
         let built = build_frame(
             &overlay_scene,
             map,
@@ -833,11 +973,14 @@ pub fn evaluate(
                 .map(|r| r.0.median_range_m)
                 .filter(|m| m.is_finite()),
             registration_refused: registration.and_then(|r| r.err()),
+            instruction: built.instruction.clone(),
+            layers: built.records.clone(),
+            judge: verdict,
             ..Default::default()
         };
 
         // The destination.
-        if let Some(d) = dest {
+        if let (Some(d), true) = (dest, options.destination) {
             let truth: Vec<bool> = (0..k.height)
                 .into_par_iter()
                 .flat_map_iter(|y| {
@@ -910,104 +1053,29 @@ pub fn evaluate(
             }
         }
 
-        // The arrow.
-        row.arrow_expected = truth_built.layers_drawn.contains(&"arrow");
-        row.arrow_shown = built.layers_drawn.contains(&"arrow");
-        row.arrow_on_straight = tg.state == GuidanceState::OnRoute && row.arrow_shown;
-        if row.arrow_expected {
-            let ok = (|| {
-                let t = tg.next_turn.as_ref()?;
-                let n = g.next_turn.as_ref()?;
-                if t.index != n.index || !row.arrow_shown {
-                    return Some(false);
-                }
-                let turn = &route.turns[t.index];
-                let arm = &map.intersections[turn.intersection].arms[turn.out_arm];
-                let tip = built.anchors.arrow_tip_enu?;
-                let in_mouth = (DVec2::new(tip[0], tip[1]) - arm.mouth_enu).length()
-                    <= 0.5 * arm.width_m + 1.0;
-                let dir_ok = bearing_diff_deg(arm.bearing_deg, built.anchors.arrow_bearing_deg?)
-                    .abs()
-                    <= 15.0;
-                Some(in_mouth && dir_ok)
-            })()
-            .unwrap_or(false);
-            row.arrow_correct = Some(ok);
-        }
-
-        // The alarm.
-        if let (Some(t), true) = (
-            tg.next_turn.as_ref(),
-            matches!(
-                tg.state,
-                GuidanceState::ApproachingTurn | GuidanceState::AtTurn
-            ),
-        ) {
-            row.alarm_relevant = true;
-            let turn = &route.turns[t.index];
-            let mouth = map.intersections[turn.intersection].arms[turn.out_arm].mouth_enu;
-            let gz = overlay_scene
-                .pano_near(tp.pos_enu(), 25.0)
-                .map_or(0.0, |i| {
-                    overlay_scene.panos[i]
-                        .segmentation
-                        .ground
-                        .z_at(mouth.x, mouth.y)
-                });
-            let p = DVec3::new(mouth.x, mouth.y, gz + 1.0);
-            let margin = k.fx * hyst.to_radians().tan();
-            let (out, band, side) = match tcam.project(p) {
-                Projection::InFront { u, v, .. } => {
-                    let (w, h) = (k.width as f64, k.height as f64);
-                    let out = !(u >= 0.0 && v >= 0.0 && u < w && v < h);
-                    let band = (u > -margin && u < margin)
-                        || (u > w - margin && u < w + margin)
-                        || (v > -margin && v < margin)
-                        || (v > h - margin && v < h + margin);
-                    let side = if (0.0..w).contains(&u) {
-                        if v < 0.0 {
-                            AlarmSide::Up
-                        } else {
-                            AlarmSide::Down
-                        }
-                    } else if t.mouth_relative_deg > 0.0 {
-                        AlarmSide::Right
-                    } else {
-                        AlarmSide::Left
-                    };
-                    (out, band, side)
-                }
-                Projection::Behind => (
-                    true,
-                    false,
-                    if t.mouth_relative_deg > 0.0 {
-                        AlarmSide::Right
-                    } else {
-                        AlarmSide::Left
-                    },
-                ),
-            };
-            row.alarm_expected = out;
-            row.alarm_shown = built.layers_drawn.contains(&"alarm");
-            let right = if row.alarm_shown {
-                // Far behind, either way round is the shorter within a few
-                // degrees of 180.
-                let side_ok =
-                    built.anchors.alarm_side == Some(side) || t.mouth_relative_deg.abs() > 170.0;
-                out && side_ok
-            } else {
-                !out
-            };
-            row.alarm_correct = Some(right || band);
-        }
+        judge_guidance(&mut row, &g, &world.scene, tp);
         rows.push(row);
     }
     let eligible: Vec<&FrameRow> = rows.iter().filter(|r| r.destination_eligible).collect();
     let mut ious: Vec<f64> = eligible.iter().filter_map(|r| r.iou).collect();
     let mut osm_ious: Vec<f64> = eligible.iter().filter_map(|r| r.osm_only_iou).collect();
     let mean = |v: Vec<f64>| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    let arrow_rows: Vec<&FrameRow> = rows.iter().filter(|r| r.arrow_expected).collect();
-    let alarm_rows: Vec<&FrameRow> = rows.iter().filter(|r| r.alarm_relevant).collect();
+    // Rows where the measure counts, and the rate of `true` among them.
+    let measure = |f: fn(&FrameRow) -> Option<bool>| {
+        let n = rows.iter().filter_map(f).count();
+        (
+            n,
+            rate(rows.iter().filter(|r| f(r) == Some(true)).count(), n),
+        )
+    };
+    let (hud_direction_frames, hud_direction_consistent_rate) =
+        measure(|r| r.hud_direction_consistent);
+    let (stale_turn_frames, stale_turn_rate) = measure(|r| r.stale_turn);
+    let (alarm_frames, alarm_side_correct_rate) = measure(|r| r.alarm_side_correct);
+    let (gap_in_view_frames, false_alarm_rate) = measure(|r| r.false_alarm);
+    let (gap_out_of_view_frames, missed_alarm_rate) = measure(|r| r.missed_alarm);
+    let (arrow_head_frames, arrow_head_visible_rate) = measure(|r| r.arrow_head_visible);
+    let (off_route_frames, off_route_detected_rate) = measure(|r| r.off_route_detected);
     let summary = Summary {
         frames: rows.len(),
         destination_eligible: eligible.len(),
@@ -1026,23 +1094,20 @@ pub fn evaluate(
             eligible.len(),
         ),
         osm_only_median_iou: median(&mut osm_ious),
-        arrow_frames: arrow_rows.len(),
-        arrow_correct_rate: rate(
-            arrow_rows
-                .iter()
-                .filter(|r| r.arrow_correct == Some(true))
-                .count(),
-            arrow_rows.len(),
-        ),
-        arrows_on_straight: rows.iter().filter(|r| r.arrow_on_straight).count(),
-        alarm_frames: alarm_rows.len(),
-        alarm_correct_rate: rate(
-            alarm_rows
-                .iter()
-                .filter(|r| r.alarm_correct == Some(true))
-                .count(),
-            alarm_rows.len(),
-        ),
+        hud_direction_frames,
+        hud_direction_consistent_rate,
+        stale_turn_frames,
+        stale_turn_rate,
+        alarm_frames,
+        alarm_side_correct_rate,
+        gap_in_view_frames,
+        false_alarm_rate,
+        gap_out_of_view_frames,
+        missed_alarm_rate,
+        arrow_head_frames,
+        arrow_head_visible_rate,
+        off_route_frames,
+        off_route_detected_rate,
         heading_rms_error_deg: mean(
             rows.iter()
                 .map(|r| bearing_diff_deg(r.true_heading_deg, r.heading_deg).powi(2))
@@ -1073,6 +1138,92 @@ pub fn evaluate(
         summary,
         frames: rows,
     })
+}
+
+/// Fills a row's guidance measures: the frame's guidance `g`, its records
+/// (`row.layers`) and instruction against the judge's verdict
+/// (`row.judge`); the world `scene` says whether the arrow's head is in
+/// sight of the true eye (`tp`).
+fn judge_guidance(
+    row: &mut FrameRow,
+    g: &crate::guidance::Guidance,
+    scene: &SynthScene,
+    tp: &Pose,
+) {
+    use crate::overlay::AlarmSide;
+    let v = row.judge;
+    let on_route = v.off_route_m <= 3.0;
+    if let (Some(n), Some(text), true) = (v.next, row.instruction.as_deref(), on_route) {
+        if let Some(said) = judge::instruction_direction(text) {
+            // Past a turn's vertex, a guide may already speak of the next;
+            // until the turn is stale, it may still speak of the turn.
+            let agree = judge::directions_agree(said, &n.manoeuvre)
+                || n.following
+                    .is_some_and(|f| judge::directions_agree(said, &f))
+                || v.completed.is_some_and(|(m, past)| {
+                    past < judge::COMPLETED_M + 12.0 && judge::directions_agree(said, &m)
+                });
+            row.hud_direction_consistent = Some(agree);
+        }
+    }
+    if let Some((m, past)) = v.completed {
+        if past >= judge::COMPLETED_M + 12.0 {
+            let now_for_it = g.state == GuidanceState::AtTurn
+                && g.next_turn.as_ref().is_some_and(|t| t.index == m.index);
+            row.stale_turn = Some(now_for_it);
+        }
+    }
+    if v.off_route_m >= 16.0 {
+        row.off_route_detected = Some(g.state == GuidanceState::OffRoute);
+    }
+    // Past the turn's vertex, only while the frame's guidance is still
+    // about it (a guide that has counted it done is about the next).
+    let same_turn = |n: &judge::NextVerdict| {
+        n.to_go_m >= 0.0
+            || g.next_turn
+                .as_ref()
+                .is_some_and(|t| t.index == n.manoeuvre.index)
+    };
+    let Some(n) = v
+        .next
+        .filter(|n| on_route && n.to_go_m <= 40.0 && v.remaining_m > 15.0 && same_turn(n))
+    else {
+        return;
+    };
+    row.alarm_judged = true;
+    let alarm = row.layers.alarm.as_ref();
+    let az = n.gap_azimuth_deg;
+    if let Some(a) = alarm {
+        let behind = az.abs() >= 150.0;
+        row.alarm_side_correct = Some(match a.side {
+            AlarmSide::Left => az < 0.0 || behind,
+            AlarmSide::Right => az > 0.0 || behind,
+            AlarmSide::Behind => az.abs() >= 130.0,
+            AlarmSide::Up => n.gap_elevation_deg > 0.0,
+            AlarmSide::Down => n.gap_elevation_deg < 0.0,
+        });
+    }
+    if n.in_view_by_deg > 3.0 {
+        row.false_alarm = Some(alarm.is_some());
+    }
+    if n.in_view_by_deg < -10.0 && az.abs() < 150.0 {
+        row.missed_alarm = Some(alarm.is_none());
+    }
+    if n.in_view_by_deg >= 3.0 {
+        let visible = row.layers.arrow.as_ref().is_some_and(|a| {
+            a.tip_px.is_some() && {
+                let tip = DVec3::from_array(a.tip_enu);
+                let to = tip - tp.pos_enu;
+                let range = to.length();
+                range > 0.0
+                    && !matches!(
+                        scene.label_along(tp.pos_enu, to / range, range),
+                        (TruthLabel::Building(_), t) if t < range - 0.3
+                    )
+            }
+        });
+        row.arrow_head_visible = Some(visible);
+    }
 }
 
 /// A human-readable table of a report.
@@ -1137,22 +1288,46 @@ pub fn table(r: &Report) -> String {
             num(s.mean_destination_precision)
         )
     ));
-    out.push_str(&format!("{:<34} {:>10}\n", "arrow frames", s.arrow_frames));
-    out.push_str(&format!(
-        "{:<34} {:>10}\n",
-        "arrow in the right arm",
-        pct(s.arrow_correct_rate)
-    ));
-    out.push_str(&format!(
-        "{:<34} {:>10}\n",
-        "arrows on straight stretches", s.arrows_on_straight
-    ));
-    out.push_str(&format!("{:<34} {:>10}\n", "alarm frames", s.alarm_frames));
-    out.push_str(&format!(
-        "{:<34} {:>10}\n",
-        "alarm right",
-        pct(s.alarm_correct_rate)
-    ));
+    out.push_str("guidance, judged from the true pose and the route    rate   frames\n");
+    for (name, v, n) in [
+        (
+            "HUD direction consistent",
+            s.hud_direction_consistent_rate,
+            s.hud_direction_frames,
+        ),
+        (
+            "stale \"now\" past a turn",
+            s.stale_turn_rate,
+            s.stale_turn_frames,
+        ),
+        (
+            "alarm on the gap's side",
+            s.alarm_side_correct_rate,
+            s.alarm_frames,
+        ),
+        (
+            "false alarm (gap in view)",
+            s.false_alarm_rate,
+            s.gap_in_view_frames,
+        ),
+        (
+            "missed alarm (gap out of view)",
+            s.missed_alarm_rate,
+            s.gap_out_of_view_frames,
+        ),
+        (
+            "arrow head visible (gap in view)",
+            s.arrow_head_visible_rate,
+            s.arrow_head_frames,
+        ),
+        (
+            "off route detected (wrong turn)",
+            s.off_route_detected_rate,
+            s.off_route_frames,
+        ),
+    ] {
+        out.push_str(&format!("{name:<34} {:>10} {n:>8}\n", pct(v)));
+    }
     out.push_str(&format!(
         "{:<34} {:>10}\n",
         "drawn heading RMS error (deg)",

@@ -16,6 +16,28 @@
 //! state has an entry threshold and a looser exit threshold (hysteresis),
 //! so a noisy pose at a threshold does not flicker between states.
 //! Everything is deterministic: the same poses give the same answers.
+//!
+//! A turn is *done* once the progress along the route is past the
+//! junction's exit on the outgoing street plus [`GuidanceOptions::turn_done_m`]
+//! (the exit, [`exit_along_m`]: the outgoing arm's mouth, or where the kerbs
+//! of the widest street it crosses end, half that street's width plus
+//! [`GuidanceOptions::kerb_radius_m`], whichever is nearer the centre);
+//! guidance then moves to the next turn or the destination, whatever the
+//! head does, and a done turn comes back only if the wearer walks back 10 m
+//! before its junction. A wearer who walks into an arm of a junction the
+//! route passes that is neither the way in nor the way out (more than
+//! [`GuidanceOptions::wrong_arm_m`] past that arm's exit, and at least
+//! [`GuidanceOptions::wrong_arm_offset_m`] off the route) is off route, led
+//! back, until back at that arm's exit or within half a metre less of the
+//! route.
+//!
+//! The *gap* of a turn is where the wearer must look to take it: the
+//! route's point [`GuidanceOptions::gap_m`] past the turn, in the outgoing
+//! street, or [`GuidanceOptions::gap_lead_m`] ahead of the wearer's
+//! progress once nearer ([`NextTurn::gap_enu`]). It follows the route, not
+//! the arm's axis: a consolidated junction's centre and arms can lie many
+//! metres from where the route crosses it. The turn arrow ends there and
+//! the alarm points to it.
 
 use glam::DVec2;
 use serde::Serialize;
@@ -49,6 +71,26 @@ pub struct GuidanceOptions {
     pub window_back_m: f64,
     /// Matching window ahead of the last progress.
     pub window_ahead_m: f64,
+    /// A turn is done this far past its junction's exit on the outgoing
+    /// street.
+    pub turn_done_m: f64,
+    /// A junction's exit along an arm is at most half the widest street
+    /// it crosses plus this (the kerbs' corner radius), metres ...
+    pub kerb_radius_m: f64,
+    /// ... and at most this far from the centre, however wide the street
+    /// crossed: a walker keeps to the pavement, at its kerb, not to the
+    /// middle of a 60 m boulevard.
+    pub max_exit_m: f64,
+    /// Off route in a wrong arm this far past its exit ...
+    pub wrong_arm_m: f64,
+    /// ... and at least this far from the route (back on at its exit, or
+    /// half a metre nearer the route).
+    pub wrong_arm_offset_m: f64,
+    /// The gap is this far past the turn along the route ...
+    pub gap_m: f64,
+    /// ... or this far ahead of the wearer's progress, whichever is
+    /// farther, metres.
+    pub gap_lead_m: f64,
 }
 
 impl Default for GuidanceOptions {
@@ -64,6 +106,13 @@ impl Default for GuidanceOptions {
             arrive_exit_m: 15.0,
             window_back_m: 15.0,
             window_ahead_m: 60.0,
+            turn_done_m: 1.0,
+            kerb_radius_m: 3.0,
+            max_exit_m: 15.0,
+            wrong_arm_m: 2.0,
+            wrong_arm_offset_m: 4.0,
+            gap_m: 8.0,
+            gap_lead_m: 10.0,
         }
     }
 }
@@ -118,8 +167,21 @@ pub struct NextTurn {
     /// Bearing from the pose to the mouth, degrees clockwise from north.
     pub mouth_bearing_deg: f64,
     /// That bearing relative to the heading, in (-180, 180] (positive
-    /// right): what the alarm arrow points along.
+    /// right).
     pub mouth_relative_deg: f64,
+    /// The gap: where the wearer must look to take the turn, the route's
+    /// point [`GuidanceOptions::gap_m`] past it or
+    /// [`GuidanceOptions::gap_lead_m`] ahead of the wearer's progress (ENU
+    /// metres). The arrow ends here; the alarm points to it.
+    pub gap_enu: [f64; 2],
+    /// The gap's distance along the route, metres.
+    pub gap_along_m: f64,
+    /// Bearing from the pose to the gap relative to the heading, in
+    /// (-180, 180] (positive right).
+    pub gap_relative_deg: f64,
+    /// Distance along the route past the turn's centre at which it is done,
+    /// metres.
+    pub done_at_m: f64,
     /// The outgoing street's name.
     pub out_street: Option<String>,
 }
@@ -154,6 +216,29 @@ pub struct Guidance {
     pub destination_distance_m: f64,
     /// Bearing to the destination point relative to the heading.
     pub destination_relative_deg: f64,
+    /// Off route because the wearer walked into an arm of a junction that
+    /// the route does not take (the intersection's id).
+    pub wrong_arm_at: Option<usize>,
+}
+
+/// How far from an intersection's centre its exit lies along arm `arm`:
+/// the mouth, half the widest street it crosses (an arm 45 to 135
+/// degrees from it) plus the kerb radius, or [`GuidanceOptions::max_exit_m`],
+/// whichever is nearest. The junction
+/// polygons reach far along some arms; the crossing street's kerb is where
+/// a walker has crossed the junction.
+pub fn exit_along_m(isect: &crate::map::Intersection, arm: usize, o: &GuidanceOptions) -> f64 {
+    let own = isect.arms[arm].bearing_deg;
+    let widest = isect
+        .arms
+        .iter()
+        .filter(|a| (45.0..=135.0).contains(&bearing_diff_deg(own, a.bearing_deg).abs()))
+        .map(|a| 0.5 * a.width_m)
+        .fold(0.0, f64::max);
+    isect.arms[arm]
+        .trim_m
+        .min(widest + o.kerb_radius_m)
+        .min(o.max_exit_m)
 }
 
 /// Keeps a pose sequence's progress along a route.
@@ -169,6 +254,8 @@ pub struct Guide<'a> {
     /// Turns left behind (they stay behind unless the wearer walks back
     /// past them by 10 m: no flicker at a turn's exit).
     passed: usize,
+    /// In a wrong arm: (passage index, arm).
+    wrong_arm: Option<(usize, usize)>,
 }
 
 impl<'a> Guide<'a> {
@@ -182,6 +269,7 @@ impl<'a> Guide<'a> {
             state: None,
             turn: None,
             passed: 0,
+            wrong_arm: None,
         }
     }
 
@@ -191,6 +279,43 @@ impl<'a> Guide<'a> {
         self.state = None;
         self.turn = None;
         self.passed = 0;
+        self.wrong_arm = None;
+    }
+
+    /// Whether `pos_enu` stands in an arm of a junction the route passes
+    /// that it neither comes in by nor leaves by: the passage and arm.
+    fn wrong_arm(&self, pos_enu: DVec2, route_dist_m: f64, along_m: f64) -> Option<(usize, usize)> {
+        let o = &self.options;
+        // The arm stayed in: until back at its exit, or on the route.
+        if let Some((pi, ai)) = self.wrong_arm {
+            let isect = &self.map.intersections[self.route.passages[pi].intersection];
+            let s = (pos_enu - isect.centre_enu).dot(isect.arms[ai].dir_enu());
+            if s >= exit_along_m(isect, ai, o) && route_dist_m > o.wrong_arm_offset_m - 0.5 {
+                return Some((pi, ai));
+            }
+        }
+        if route_dist_m < o.wrong_arm_offset_m {
+            return None;
+        }
+        self.route
+            .passages
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| (p.distance_m - along_m).abs() < 60.0)
+            .find_map(|(pi, p)| {
+                let isect = &self.map.intersections[p.intersection];
+                let rel = pos_enu - isect.centre_enu;
+                isect.arms.iter().enumerate().find_map(|(ai, a)| {
+                    if Some(ai) == p.in_arm || Some(ai) == p.out_arm {
+                        return None;
+                    }
+                    let d = a.dir_enu();
+                    let s = rel.dot(d);
+                    let lateral = (rel.x * d.y - rel.y * d.x).abs();
+                    let into = s - exit_along_m(isect, ai, o);
+                    (into >= o.wrong_arm_m && lateral <= 0.5 * a.width_m + 4.0).then_some((pi, ai))
+                })
+            })
     }
 
     /// The guidance for the next pose of the sequence.
@@ -229,10 +354,11 @@ impl<'a> Guide<'a> {
         let remaining_m = len - along;
 
         // The next turn: the first not yet left behind.
-        let exit_of = |t: &crate::route::Turn| {
+        let done_at = |t: &crate::route::Turn| {
             let isect = &self.map.intersections[t.intersection];
-            t.distance_m + isect.arms[t.out_arm].trim_m + 2.0
+            exit_along_m(isect, t.out_arm, &o) + o.turn_done_m
         };
+        let exit_of = |t: &crate::route::Turn| t.distance_m + done_at(t);
         while self.passed < route.turns.len() && exit_of(&route.turns[self.passed]) <= along {
             self.passed += 1;
         }
@@ -242,11 +368,13 @@ impl<'a> Guide<'a> {
         let next = route.turns.iter().enumerate().nth(self.passed);
 
         let was = |s: GuidanceState| prev == Some(s);
-        let off = if was(GuidanceState::OffRoute) {
-            dist > o.rejoin_m
-        } else {
-            dist > o.off_route_m
-        };
+        self.wrong_arm = self.wrong_arm(pos_enu, dist, along);
+        let off = self.wrong_arm.is_some()
+            || if was(GuidanceState::OffRoute) {
+                dist > o.rejoin_m
+            } else {
+                dist > o.off_route_m
+            };
         let arrived = if was(GuidanceState::Arrived) {
             destination_distance_m < o.arrive_exit_m
         } else {
@@ -259,13 +387,14 @@ impl<'a> Guide<'a> {
         } else if let Some((_, t)) = next {
             let isect = &self.map.intersections[t.intersection];
             let to_turn = t.distance_m - along;
-            let inside =
-                geo::Contains::contains(&isect.polygon, &geo::Point::new(pos_enu.x, pos_enu.y));
-            let at_limit = if was(GuidanceState::AtTurn) {
+            // At the junction's entry (its exit along the way in), or the
+            // entry threshold before the centre when that is farther.
+            let entry = t.in_arm.map_or(0.0, |a| exit_along_m(isect, a, &o));
+            let at_limit = entry.max(if was(GuidanceState::AtTurn) {
                 o.at_turn_exit_m
             } else {
                 o.at_turn_m
-            };
+            });
             // The looser exit threshold only for the turn already
             // approached (a new turn is entered at the entry threshold).
             let same_turn = self.turn == next.map(|n| n.0);
@@ -274,9 +403,11 @@ impl<'a> Guide<'a> {
             } else {
                 o.approach_m
             };
-            // Once at a turn, at it until it is left behind.
-            let still_at = was(GuidanceState::AtTurn) && self.turn == next.map(|n| n.0);
-            if still_at || inside || to_turn <= at_limit {
+            // Once at a turn, at it until it is done (or walked back from).
+            let still_at = was(GuidanceState::AtTurn)
+                && self.turn == next.map(|n| n.0)
+                && to_turn <= at_limit + (o.at_turn_exit_m - o.at_turn_m);
+            if still_at || to_turn <= at_limit {
                 GuidanceState::AtTurn
             } else if to_turn <= approach_limit {
                 GuidanceState::ApproachingTurn
@@ -293,6 +424,8 @@ impl<'a> Guide<'a> {
             let isect = &self.map.intersections[t.intersection];
             let arm = &isect.arms[t.out_arm];
             let b = bearing_deg(arm.mouth_enu - pos_enu);
+            let gap_along_m = (t.distance_m + o.gap_m).max(along + o.gap_lead_m);
+            let gap = route.point_at(gap_along_m);
             NextTurn {
                 index,
                 intersection: t.intersection,
@@ -303,6 +436,10 @@ impl<'a> Guide<'a> {
                 mouth_enu: [arm.mouth_enu.x, arm.mouth_enu.y],
                 mouth_bearing_deg: b,
                 mouth_relative_deg: bearing_diff_deg(heading_deg, b),
+                gap_enu: [gap.x, gap.y],
+                gap_along_m,
+                gap_relative_deg: bearing_diff_deg(heading_deg, bearing_deg(gap - pos_enu)),
+                done_at_m: done_at(t),
                 out_street: arm.name.clone(),
             }
         });
@@ -323,6 +460,9 @@ impl<'a> Guide<'a> {
             remaining_m,
             destination_distance_m,
             destination_relative_deg: bearing_diff_deg(heading_deg, bearing_deg(dest - pos_enu)),
+            wrong_arm_at: self
+                .wrong_arm
+                .map(|(pi, _)| route.passages[pi].intersection),
         }
     }
 }

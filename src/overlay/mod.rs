@@ -756,6 +756,11 @@ fn sparse_walls(
 pub struct FrameState {
     /// Whether the alarm arrow was shown in the last frame.
     pub alarm_shown: bool,
+    /// Whether it was the turn-around cue (the gap behind the wearer).
+    pub alarm_behind: bool,
+    /// Which way the turn-around cue's hook turns (kept while it shows,
+    /// so that it does not flip with small head movements): right.
+    pub behind_right: bool,
     /// Whether the pose was too uncertain for world-anchored overlays.
     pub weak: bool,
 }
@@ -797,6 +802,193 @@ pub struct BuiltFrame {
     /// Where the arrow's tip and the highlight's centre landed (pixels),
     /// when drawn: for stability measurements.
     pub anchors: Anchors,
+    /// What each layer drew, in screen pixels.
+    pub records: LayerRecords,
+}
+
+/// What one frame drew, layer by layer, in the frame's pixels (x right,
+/// y down, from the top-left corner): tools and tests check overlays from
+/// these instead of from pixels. A box is `[x0, y0, x1, y1]`, clipped to
+/// the frame.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LayerRecords {
+    /// The turn arrow, when drawn.
+    pub arrow: Option<ArrowRecord>,
+    /// The alarm, when drawn.
+    pub alarm: Option<AlarmRecord>,
+    /// The destination highlight, when drawn.
+    pub highlight: Option<HighlightRecord>,
+    /// The destination's label, when drawn.
+    pub label: Option<TextRecord>,
+    /// The instruction line, when drawn.
+    pub hud: Option<TextRecord>,
+}
+
+/// The turn arrow as drawn.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ArrowRecord {
+    /// The head's tip in the world (ENU metres, at the arrow's height).
+    pub tip_enu: [f64; 3],
+    /// The head's tip on screen, when in front of the eye and inside the
+    /// frame.
+    pub tip_px: Option<[f64; 2]>,
+    /// The way the head points on screen (a unit vector), when both its
+    /// base and tip are in front of the eye.
+    pub direction_px: Option<[f64; 2]>,
+    /// The bounding box of its vertices in front of the eye, when any
+    /// land in the frame (occlusion not accounted).
+    pub bbox_px: Option<[f64; 4]>,
+}
+
+/// The alarm as drawn.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct AlarmRecord {
+    /// Which way the wearer must turn their head.
+    pub side: AlarmSide,
+    /// Its centre.
+    pub centre_px: [f32; 2],
+    /// The way it points on screen (a unit vector); for the turn-around
+    /// cue, the way its hook turns.
+    pub direction_px: [f32; 2],
+    /// Its bounding box.
+    pub bbox_px: [f32; 4],
+    /// The gap's bearing relative to the heading it was drawn for,
+    /// degrees (positive right).
+    pub gap_relative_deg: f64,
+}
+
+/// The destination highlight as drawn.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct HighlightRecord {
+    /// What it was drawn from.
+    pub source: HighlightSource,
+    /// The bounding box of its geometry in front of the eye, when any
+    /// lands in the frame (occlusion not accounted).
+    pub bbox_px: Option<[f64; 4]>,
+    /// The pixels it covers after occlusion, when counted (the renderer's
+    /// highlight alone: see `Session`'s `count_highlight_pixels`).
+    pub pixels: Option<u64>,
+}
+
+/// A line of text as drawn.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TextRecord {
+    /// The text.
+    pub text: String,
+    /// Its baseline's left end.
+    pub origin_px: [f32; 2],
+    /// Its box (advance width by size, ascent to descent).
+    pub bbox_px: [f32; 4],
+}
+
+/// Grows `bbox` (`[x0, y0, x1, y1]`, or none yet) by the frame-clipped
+/// projections of `points` in front of the camera.
+fn screen_bbox(cam: &Camera, points: impl IntoIterator<Item = DVec3>) -> Option<[f64; 4]> {
+    let k = cam.intrinsics;
+    let (w, h) = (k.width as f64, k.height as f64);
+    let mut b: Option<[f64; 4]> = None;
+    for p in points {
+        if let Projection::InFront { u, v, .. } = cam.project(p) {
+            let (u, v) = (u.clamp(0.0, w), v.clamp(0.0, h));
+            b = Some(match b {
+                None => [u, v, u, v],
+                Some([x0, y0, x1, y1]) => [x0.min(u), y0.min(v), x1.max(u), y1.max(v)],
+            });
+        }
+    }
+    b.filter(|[x0, y0, x1, y1]| x1 > x0 || y1 > y0)
+}
+
+/// The box of the screen-space triangles' vertices.
+fn shapes_bbox(shapes: &[Vertex2d]) -> [f32; 4] {
+    shapes.iter().fold(
+        [
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+        ],
+        |[x0, y0, x1, y1], v| {
+            [
+                x0.min(v.pos_px[0]),
+                y0.min(v.pos_px[1]),
+                x1.max(v.pos_px[0]),
+                y1.max(v.pos_px[1]),
+            ]
+        },
+    )
+}
+
+/// Where a world point lies from the camera: its azimuth (positive right)
+/// and elevation (positive up) in the camera's frame, degrees.
+fn camera_angles_deg(cam: &Camera, p: DVec3) -> (f64, f64) {
+    let d = cam.world_from_camera.inverse() * (p - cam.centre_enu);
+    (
+        d.x.atan2(d.z).to_degrees(),
+        (-d.y).atan2(d.x.hypot(d.z)).to_degrees(),
+    )
+}
+
+/// The turn-around cue: a hook (a bar up, a half turn over, a bar down
+/// ending in a head) centred on `(cx, cy)`, `size` high; its head on the
+/// right when `right`; every stroke `grow` pixels fatter on each side (its
+/// rim).
+fn turn_around_shape(
+    cx: f32,
+    cy: f32,
+    size: f32,
+    right: bool,
+    grow: f32,
+    colour: [u8; 4],
+) -> Vec<Vertex2d> {
+    let s = if right { 1.0 } else { -1.0 };
+    let (r, t) = (0.24 * size, 0.09 * size + grow);
+    let top = cy - 0.14 * size;
+    let leg = 0.36 * size;
+    let mut out = Vec::new();
+    let mut quad = |a: [f32; 2], b: [f32; 2], c: [f32; 2], d: [f32; 2]| {
+        let v = |p: [f32; 2]| Vertex2d {
+            pos_px: p,
+            uv: [0.0, 0.0],
+            colour,
+        };
+        out.extend_from_slice(&[v(a), v(b), v(c), v(a), v(c), v(d)]);
+    };
+    // The leg it starts from, the half turn, the leg it ends on.
+    let x_from = cx - s * r;
+    let x_to = cx + s * r;
+    quad(
+        [x_from - t, top],
+        [x_from + t, top],
+        [x_from + t, top + leg + grow],
+        [x_from - t, top + leg + grow],
+    );
+    let n = 16;
+    for i in 0..n {
+        let a0 = std::f32::consts::PI * i as f32 / n as f32;
+        let a1 = std::f32::consts::PI * (i + 1) as f32 / n as f32;
+        let p = |a: f32, rr: f32| [cx - s * rr * a.cos(), top - rr * a.sin()];
+        quad(p(a0, r - t), p(a0, r + t), p(a1, r + t), p(a1, r - t));
+    }
+    let head_y = top + 0.42 * leg;
+    quad(
+        [x_to - t, top],
+        [x_to + t, top],
+        [x_to + t, head_y],
+        [x_to - t, head_y],
+    );
+    let hw = 0.2 * size + 1.5 * grow;
+    let v = |p: [f32; 2]| Vertex2d {
+        pos_px: p,
+        uv: [0.0, 0.0],
+        colour,
+    };
+    out.extend_from_slice(&[
+        v([x_to - hw, head_y - 0.2 * grow]),
+        v([x_to + hw, head_y - 0.2 * grow]),
+        v([x_to, top + leg + 1.5 * grow]),
+    ]);
+    out
 }
 
 /// Which way the alarm arrow points.
@@ -811,7 +1003,16 @@ pub enum AlarmSide {
     Up,
     /// Look down.
     Down,
+    /// Turn around: the gap is behind (150 degrees or more from the
+    /// heading; it stays until 140).
+    Behind,
 }
+
+/// From how far from the heading (degrees) the gap counts as behind the
+/// wearer, and the alarm becomes the turn-around cue ...
+pub const BEHIND_ENTER_DEG: f64 = 150.0;
+/// ... and back under which it is a side alarm again.
+pub const BEHIND_EXIT_DEG: f64 = 140.0;
 
 /// What a frame's destination highlight was drawn from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -1049,42 +1250,98 @@ pub fn build_frame(
             )
         })
         .map(|t| (t, &route.turns[t.index]));
+    let mut records = LayerRecords::default();
+
+    // The alarm, decided first (it and the turn arrow are never drawn
+    // together): shown while the point to look at is out of view, with
+    // hysteresis at the view's edge. That point is the next turn's gap
+    // (within `alarm.within_m` along the route) or, off route, the nearest
+    // point of the route. Its side is the sign of that point's bearing
+    // from the pose; from 150 degrees round (until back under 140) it is
+    // the turn-around cue.
+    let look_at = match g.state {
+        GuidanceState::OffRoute => g.back_to_route.map(|b| {
+            let p = ground_pos + crate::frame::dir_from_bearing(b.bearing_deg) * b.distance_m;
+            (p, b.relative_deg)
+        }),
+        GuidanceState::Arrived => None,
+        _ => g
+            .next_turn
+            .as_ref()
+            .filter(|t| t.distance_m <= style.alarm.within_m)
+            .map(|t| (DVec2::new(t.gap_enu[0], t.gap_enu[1]), t.gap_relative_deg)),
+    };
+    let mut alarm_now = false;
+    let mut alarm_side = None;
+    if let Some((target, relative_deg)) = look_at {
+        let p = DVec3::new(target.x, target.y, ground_z(target) + 1.0);
+        let (az, el) = camera_angles_deg(cam, p);
+        let half = |c: f64, f: f64| c.max(0.0).atan2(f).to_degrees();
+        let out_h = (az - half(k.width as f64 - k.cx, k.fx)).max(-half(k.cx, k.fx) - az);
+        let out_v = (el - half(k.cy, k.fy)).max(-half(k.height as f64 - k.cy, k.fy) - el);
+        let band = 0.5 * style.alarm.hysteresis_deg;
+        let out = out_h.max(out_v);
+        alarm_now = if state.alarm_shown {
+            out > -band
+        } else {
+            out > band
+        };
+        let behind = alarm_now
+            && if state.alarm_behind {
+                relative_deg.abs() >= BEHIND_EXIT_DEG
+            } else {
+                relative_deg.abs() >= BEHIND_ENTER_DEG
+            };
+        if behind && !state.alarm_behind {
+            state.behind_right = relative_deg > 0.0;
+        }
+        state.alarm_behind = behind;
+        alarm_side = alarm_now.then(|| {
+            if behind {
+                AlarmSide::Behind
+            } else if out_h > 0.0 || out_v <= 0.0 {
+                if relative_deg > 0.0 {
+                    AlarmSide::Right
+                } else {
+                    AlarmSide::Left
+                }
+            } else if el > 0.0 {
+                AlarmSide::Up
+            } else {
+                AlarmSide::Down
+            }
+        });
+    } else {
+        state.alarm_behind = false;
+    }
+    state.alarm_shown = alarm_now;
+    let alarm_drawn = alarm_now && req.layers.alarm && !weak_head;
 
     // The turn arrow, lying on the ground from inside the intersection into
-    // the outgoing arm's mouth.
-    if req.layers.arrow && !weak {
-        if let Some((_, turn)) = turn {
-            let isect = &map.intersections[turn.intersection];
-            let out = &isect.arms[turn.out_arm];
-            let centre = isect.centre_enu;
-            let start2 = match turn.in_arm {
-                Some(a) => {
-                    let arm = &isect.arms[a];
-                    centre + arm.dir_enu() * (0.6 * arm.trim_m).min(8.0)
-                }
-                None => route.point_at(turn.distance_m - 6.0),
-            };
+    // the outgoing arm, its head at the turn's gap.
+    if req.layers.arrow && !weak && !alarm_drawn {
+        if let Some((t, turn)) = turn {
+            let out = &map.intersections[turn.intersection].arms[turn.out_arm];
+            // Along the route: from 6 m before the turn, round its corner,
+            // to the gap, the head lying along the route there.
+            let d = turn.distance_m;
+            let gap = DVec2::new(t.gap_enu[0], t.gap_enu[1]);
+            let start2 = route.point_at(d - 6.0);
+            let into = (route.point_at(d) - start2).normalize_or_zero();
+            let out_dir = (gap - route.point_at(t.gap_along_m - 2.0)).normalize_or_zero();
             let lift = style.arrow.lift_m;
             let at = |p: DVec2| DVec3::new(p.x, p.y, ground_z(p) + lift);
-            // A cubic from the way in to the mouth, leaving the mouth along
-            // the arm's own bearing.
-            let into = turn
-                .in_arm
-                .map_or((centre - start2).normalize_or_zero(), |a| {
-                    -isect.arms[a].dir_enu()
-                });
             let width = (style.arrow.width_fraction * out.width_m)
                 .clamp(style.arrow.min_width_m, style.arrow.max_width_m);
             // The head (as long as `arrow_shape` makes it) lies straight
-            // along the arm, so that it points where the arm goes however
-            // short the arm's trim is.
-            let straight =
-                (geometry::ARROW_HEAD_LENGTH * width).min(0.5 * (out.mouth_enu - start2).length());
-            let head_base = out.mouth_enu - out.dir_enu() * straight;
-            let c1 = start2 + into * 0.6 * (centre - start2).length();
-            let c2 = head_base - out.dir_enu() * 0.6 * out.trim_m;
+            // along the route, so that it points where the route goes
+            // however near the gap is.
+            let straight = (geometry::ARROW_HEAD_LENGTH * width).min(0.5 * (gap - start2).length());
+            let head_base = gap - out_dir * straight;
+            let c1 = start2 + into * 3.6;
+            let c2 = head_base - out_dir * 0.6 * (t.gap_along_m - d).max(1.0);
             let mut path = geometry::cubic(at(start2), at(c1), at(c2), at(head_base), 24);
-            path.extend((1..=4).map(|k| at(head_base + out.dir_enu() * straight * k as f64 / 4.0)));
+            path.extend((1..=4).map(|k| at(head_base + out_dir * straight * k as f64 / 4.0)));
             if let Some((shaft, head)) = arrow_shape(&path, width) {
                 let (mut v, mut i) = (Vec::new(), Vec::new());
                 // Outline first (wider, below), the fill on top of it.
@@ -1117,6 +1374,25 @@ pub fn build_frame(
                 ribbon(&lifted, width, fill_c, false, &mut v, &mut i);
                 if path.iter().any(|p| project_in(cam, *p).is_some()) {
                     drawn.push("arrow");
+                    let base = 0.5 * (head[0] + head[2]);
+                    let direction_px = match (cam.project(base), cam.project(head[1])) {
+                        (
+                            Projection::InFront { u: u0, v: v0, .. },
+                            Projection::InFront { u: u1, v: v1, .. },
+                        ) => DVec2::new(u1 - u0, v1 - v0)
+                            .try_normalize()
+                            .map(|d| [d.x, d.y]),
+                        _ => None,
+                    };
+                    records.arrow = Some(ArrowRecord {
+                        tip_enu: head[1].to_array(),
+                        tip_px: project_in(cam, head[1]).map(|(u, v)| [u, v]),
+                        direction_px,
+                        bbox_px: screen_bbox(
+                            cam,
+                            v.iter().map(|m| DVec3::from(m.pos.map(f64::from))),
+                        ),
+                    });
                 }
                 if let Some((u, vv)) = project_in(cam, head[1]) {
                     anchors.arrow_tip_px = Some([u, vv]);
@@ -1172,116 +1448,53 @@ pub fn build_frame(
         }
     }
 
-    // The off-view alarm arrow: shown exactly when the outgoing mouth is
-    // out of view or behind, pointing the shorter way round.
-    let mut alarm_now = false;
-    if let Some((t, turn)) = turn {
-        let isect = &map.intersections[turn.intersection];
-        let mouth = isect.arms[turn.out_arm].mouth_enu;
-        let p = DVec3::new(mouth.x, mouth.y, ground_z(mouth) + 1.0);
-        let margin = (k.fx * style.alarm.hysteresis_deg.to_radians().tan()) as f32;
-        let inside = match cam.project(p) {
-            Projection::InFront { u, v, .. } => {
-                // Once shown, it goes only when the mouth is well inside.
-                let m = if state.alarm_shown { margin } else { 0.0 };
-                u as f32 >= m && v as f32 >= m && (u as f32) < w - m && (v as f32) < h - m
+    // The alarm, drawn: a chevron at the frame's edge on the side to turn
+    // the head to (up or down at the top or bottom edge's middle), or the
+    // turn-around cue at the bottom centre, above the HUD.
+    if let (true, Some(side), Some((_, relative_deg))) = (alarm_drawn, alarm_side, look_at) {
+        let size = (style.alarm.size_fraction * h).min(0.4 * w).min(0.4 * h);
+        let hud_h = 1.3 * style.hud.size_fraction * h;
+        let col = c8(style.alarm.colour);
+        let rim = c8([1.0, 1.0, 1.0, style.alarm.colour[3]]);
+        let margin = 0.5 * size + 0.02 * w;
+        let (cx, cy) = match side {
+            AlarmSide::Left => (margin, 0.45 * h),
+            AlarmSide::Right => (w - margin, 0.45 * h),
+            AlarmSide::Up => (0.5 * w, margin),
+            AlarmSide::Down | AlarmSide::Behind => {
+                (0.5 * w, (h - hud_h - margin).max(margin.min(0.5 * h)))
             }
-            Projection::Behind => false,
         };
-        alarm_now = !inside;
-        // Horizontally in view but above or below it (the wearer looks at
-        // the ground or the sky): a chevron up or down at the edge.
-        let vertical = match cam.project(p) {
-            Projection::InFront { u, v, .. } if (0.0..w as f64).contains(&u) => {
-                if v < 0.0 {
-                    Some(-1.0f32)
-                } else if v >= h as f64 {
-                    Some(1.0)
-                } else {
-                    None
-                }
-            }
-            _ => None,
+        let first = draw.shapes.len();
+        let direction_px: [f32; 2] = match side {
+            AlarmSide::Left => [-1.0, 0.0],
+            AlarmSide::Right => [1.0, 0.0],
+            AlarmSide::Up => [0.0, -1.0],
+            AlarmSide::Down => [0.0, 1.0],
+            AlarmSide::Behind => [if state.behind_right { 1.0 } else { -1.0 }, 0.0],
         };
-        if let (true, Some(down), true, false) = (alarm_now, vertical, req.layers.alarm, weak_head)
-        {
-            let size = style.alarm.size_fraction * h;
-            let hud_h = 1.3 * style.hud.size_fraction * h;
-            let cy = if down > 0.0 {
-                h - hud_h - 0.6 * size
-            } else {
-                0.6 * size
-            };
-            let (cx, col) = (0.5 * w, c8(style.alarm.colour));
-            let q = |x: f32, y: f32| Vertex2d {
-                pos_px: [cx + x * size, cy + down * y * size],
-                uv: [0.0, 0.0],
-                colour: col,
-            };
-            draw.shapes.extend_from_slice(&[
-                q(0.0, 0.45),
-                q(-0.45, 0.0),
-                q(0.45, 0.0),
-                q(0.0, 0.1),
-                q(-0.45, -0.35),
-                q(0.45, -0.35),
-            ]);
-            anchors.alarm_px = Some([cx, cy]);
-            anchors.alarm_side = Some(if down > 0.0 {
-                AlarmSide::Down
-            } else {
-                AlarmSide::Up
-            });
-            drawn.push("alarm");
-        } else if alarm_now && req.layers.alarm && !weak_head {
-            let right = t.mouth_relative_deg > 0.0;
-            let size = style.alarm.size_fraction * h;
-            // Anchored in the centre of a gap in view (another arm's mouth
-            // of this intersection), nearest in bearing to the one to take;
-            // else at the screen edge on that side.
-            let want = isect.arms[turn.out_arm].bearing_deg;
-            let gap = isect
-                .arms
-                .iter()
-                .enumerate()
-                .filter(|(ai, _)| *ai != turn.out_arm)
-                .filter_map(|(_, a)| {
-                    let m = DVec3::new(a.mouth_enu.x, a.mouth_enu.y, ground_z(a.mouth_enu) + 1.0);
-                    project_in(cam, m).map(|uv| {
-                        (
-                            crate::frame::bearing_diff_deg(want, a.bearing_deg).abs(),
-                            uv,
-                        )
-                    })
-                })
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(_, uv)| uv);
-            let (mut cx, mut cy) = match gap {
-                Some((u, v)) => (u as f32, v as f32),
-                None => (if right { w - 0.12 * w } else { 0.12 * w }, 0.5 * h),
-            };
-            // Never over the screen centre: keep out of the middle third,
-            // on the side it points to.
-            let keep = w / 6.0 + 0.5 * size;
-            if (cx - 0.5 * w).abs() < keep {
-                cx = 0.5 * w + if right { keep } else { -keep };
+        if side == AlarmSide::Behind {
+            for (grow, colour) in [(0.06 * size, rim), (0.0, col)] {
+                draw.shapes.extend(turn_around_shape(
+                    cx,
+                    cy,
+                    size,
+                    state.behind_right,
+                    grow,
+                    colour,
+                ));
             }
-            cx = cx.clamp(0.5 * size + 4.0, w - 0.5 * size - 4.0);
-            cy = cy.clamp(
-                0.5 * size + 4.0,
-                h - 0.5 * size - 4.0 - 1.2 * style.hud.size_fraction * h,
-            );
-            let dir = if right { 1.0 } else { -1.0 };
-            let col = c8(style.alarm.colour);
-            let rim = c8([1.0, 1.0, 1.0, style.alarm.colour[3]]);
+        } else {
+            // A chevron arrow, head and shaft, with a white rim, pointing
+            // along `direction_px`.
+            let [dx, dy] = direction_px;
             let pt = |x: f32, y: f32, colour| Vertex2d {
-                pos_px: [cx + dir * x * size, cy + y * size],
+                pos_px: [cx + (dx * x - dy * y) * size, cy + (dy * x + dx * y) * size],
                 uv: [0.0, 0.0],
                 colour,
             };
-            // A chevron arrow, head and shaft, with a white rim.
-            for (s, colour) in [(1.12, rim), (1.0, col)] {
-                let q = |x: f32, y: f32| pt(x * s, y * s, colour);
+            for (sc, colour) in [(1.12, rim), (1.0, col)] {
+                let q = |x: f32, y: f32| pt(x * sc, y * sc, colour);
                 draw.shapes.extend_from_slice(&[
                     q(0.5, 0.0),
                     q(0.0, -0.5),
@@ -1294,26 +1507,18 @@ pub fn build_frame(
                     q(0.02, 0.2),
                 ]);
             }
-            let label = format!("{:.0}°", t.mouth_relative_deg.abs());
-            let size_px = style.hud.size_fraction * h;
-            let tw = fonts.measure(&label, size_px, style.hud.weight);
-            draw.texts.push(TextItem {
-                text: label,
-                origin_px: [cx - 0.5 * tw, cy + 0.5 * size + size_px * 1.05],
-                size_px,
-                colour: style.alarm.colour,
-                weight: style.hud.weight,
-            });
-            anchors.alarm_px = Some([cx, cy]);
-            anchors.alarm_side = Some(if right {
-                AlarmSide::Right
-            } else {
-                AlarmSide::Left
-            });
-            drawn.push("alarm");
         }
+        anchors.alarm_px = Some([cx, cy]);
+        anchors.alarm_side = Some(side);
+        records.alarm = Some(AlarmRecord {
+            side,
+            centre_px: [cx, cy],
+            direction_px,
+            bbox_px: shapes_bbox(&draw.shapes[first..]),
+            gap_relative_deg: relative_deg,
+        });
+        drawn.push("alarm");
     }
-    state.alarm_shown = alarm_now;
 
     // The destination highlight: its visible surfaces filled once, with a
     // crisp outline, and its name in the legend.
@@ -1431,6 +1636,22 @@ pub fn build_frame(
                 );
                 draw.overlay_meshes.push(Mesh::new(v, i));
                 drawn.push("highlight");
+                if let Some(source) = anchors.highlight_source {
+                    records.highlight = Some(HighlightRecord {
+                        source,
+                        bbox_px: screen_bbox(
+                            cam,
+                            segs.iter().flat_map(|(a, c)| [*a, *c]).flat_map(|p| {
+                                [
+                                    p,
+                                    DVec3::new(p.x, p.y, b.min_height_m),
+                                    DVec3::new(p.x, p.y, b.height_m),
+                                ]
+                            }),
+                        ),
+                        pixels: None,
+                    });
+                }
                 use geo::Centroid;
                 if let Some(cen) = footprint.centroid() {
                     if let Projection::InFront { u, v, .. } =
@@ -1452,9 +1673,12 @@ pub fn build_frame(
                     c8([sw[0], sw[1], sw[2], 1.0]),
                 ));
                 let name = shown_name(b, style).unwrap_or("Destination");
+                let text = format!("{name}  {}", spoken_distance(dist));
+                let origin_px = [x0 + 1.4 * size_px, y0 + 0.85 * size_px];
+                records.label = Some(text_record(fonts, &text, origin_px, size_px, style));
                 draw.texts.push(TextItem {
-                    text: format!("{name}  {}", spoken_distance(dist)),
-                    origin_px: [x0 + 1.4 * size_px, y0 + 0.85 * size_px],
+                    text,
+                    origin_px,
                     size_px,
                     colour: style.hud.colour,
                     weight: style.hud.weight,
@@ -1480,6 +1704,7 @@ pub fn build_frame(
                 c8(style.hud.backing),
             ));
         }
+        records.hud = Some(text_record(fonts, &text, [x, y], size_px, style));
         draw.texts.push(TextItem {
             text: text.clone(),
             origin_px: [x, y],
@@ -1539,6 +1764,29 @@ pub fn build_frame(
         instruction: instruction_text,
         weak_position: weak,
         anchors,
+        records,
+    }
+}
+
+/// The record of a line of text drawn at `origin_px` (its baseline's left
+/// end).
+fn text_record(
+    fonts: &Fonts,
+    text: &str,
+    origin_px: [f32; 2],
+    size_px: f32,
+    style: &Style,
+) -> TextRecord {
+    let tw = fonts.measure(text, size_px, style.hud.weight);
+    TextRecord {
+        text: text.to_string(),
+        origin_px,
+        bbox_px: [
+            origin_px[0],
+            origin_px[1] - 0.8 * size_px,
+            origin_px[0] + tw,
+            origin_px[1] + 0.25 * size_px,
+        ],
     }
 }
 

@@ -74,9 +74,12 @@ pub struct AlarmStyle {
     pub colour: Rgba,
     /// Size as a fraction of the frame's height.
     pub size_fraction: f32,
-    /// Degrees inside the field of view's edge at which the arrow goes
-    /// (hysteresis: it comes back at the edge itself).
+    /// Width of the band about the field of view's edge, degrees: the
+    /// alarm comes when the gap is half of it outside the view and goes
+    /// when it is half of it inside (hysteresis).
     pub hysteresis_deg: f64,
+    /// Shown for a turn this far ahead along the route or nearer, metres.
+    pub within_m: f64,
 }
 
 impl Default for AlarmStyle {
@@ -85,6 +88,7 @@ impl Default for AlarmStyle {
             colour: [1.0, 0.35, 0.2, 0.95],
             size_fraction: 0.22,
             hysteresis_deg: 2.0,
+            within_m: 45.0,
         }
     }
 }
@@ -252,6 +256,7 @@ impl Style {
             ("alarm.size_fraction", self.alarm.size_fraction as f64),
             ("hud.size_fraction", self.hud.size_fraction as f64),
             ("highlight.max_distance_m", self.highlight.max_distance_m),
+            ("alarm.within_m", self.alarm.within_m),
             (
                 "smoothing.position_min_cutoff_hz",
                 self.smoothing.position_min_cutoff_hz,

@@ -461,6 +461,26 @@ impl FrameDraw {
     }
 }
 
+impl FrameDraw {
+    /// The same frame with the destination highlight alone in colour:
+    /// everything that hides it kept as depth (the virtual view's cloud and
+    /// buildings too), nothing else drawn, cleared transparent. Its
+    /// non-transparent pixels are the highlight's after occlusion.
+    pub fn highlight_alone(&self) -> FrameDraw {
+        let mut d = FrameDraw::new(self.camera);
+        d.point_scale = self.point_scale;
+        d.silhouettes = self.silhouettes.clone();
+        d.occluder_points = self.occluder_points.clone();
+        d.occluder_points.extend(self.colour_points.iter().cloned());
+        d.occluder_meshes = self.occluder_meshes.clone();
+        d.occluder_meshes.extend(self.colour_meshes.iter().cloned());
+        d.occluder_meshes_behind = self.occluder_meshes_behind.clone();
+        d.highlight_points = self.highlight_points.clone();
+        d.highlight_meshes = self.highlight_meshes.clone();
+        d
+    }
+}
+
 struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,

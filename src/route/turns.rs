@@ -6,6 +6,14 @@
 //! from); likewise the arm it leaves by. Going straight through is not a
 //! turn unless another arm is nearly straight too (within 35 degrees of
 //! straight on), where the wearer needs telling which.
+//!
+//! The angle is the arms' (from the way in, opposite the in arm's bearing,
+//! to the out arm's bearing) where it agrees with the route's own heading
+//! change through the passage (its bearing over [`HEADING_SAMPLE_M`]
+//! before the passage against the same after it) within
+//! [`ARMS_AGREE_DEG`]; else the route's. A consolidated junction's merged
+//! arms can lie tens of metres from the street the route takes, and then
+//! the arm an edge exits through says little of the way the wearer walks.
 
 use super::{Passage, Route, Turn, TurnClass};
 use crate::frame::{bearing_deg, bearing_diff_deg};
@@ -15,6 +23,13 @@ use crate::map::{Intersection, Map};
 const NEARLY_STRAIGHT_DEG: f64 = 35.0;
 /// How far along the route its heading in and out is measured.
 const HEADING_SAMPLE_M: f64 = 12.0;
+/// A passage's vertex where the route turns by this much over
+/// [`CORNER_SAMPLE_M`] either side is where its turn is.
+const CORNER_DEG: f64 = 30.0;
+/// See [`CORNER_DEG`].
+const CORNER_SAMPLE_M: f64 = 5.0;
+/// The arms' angle is kept within this of the route's own.
+const ARMS_AGREE_DEG: f64 = 45.0;
 
 fn nearest_arm(isect: &Intersection, bearing: f64) -> Option<usize> {
     (0..isect.arms.len()).min_by(|&a, &b| {
@@ -78,16 +93,45 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
         } else {
             None
         };
-        // Where along the route the centre is passed.
+        // Where along the route the centre is passed; where the route turns
+        // at one of the passage's vertices (by 30 degrees or more over 5 m
+        // either side), there: a consolidated junction's centre can lie
+        // tens of metres past the corner the wearer turns at.
         let from_m = route.cum_m[i.saturating_sub(1)];
         let to_m = route.cum_m[(j + 1).min(n - 1)];
-        let distance_m = route
-            .project(isect.centre_enu, from_m, to_m)
-            .map_or(route.cum_m[i], |p| p.0);
+        let corner = (i.max(1)..=j.min(n.saturating_sub(2)))
+            .map(|k| {
+                let (p, s) = (route.points_enu[k], route.cum_m[k]);
+                let h_in = bearing_deg(p - route.point_at(s - CORNER_SAMPLE_M));
+                let h_out = bearing_deg(route.point_at(s + CORNER_SAMPLE_M) - p);
+                (s, bearing_diff_deg(h_in, h_out).abs())
+            })
+            .filter(|(_, a)| *a >= CORNER_DEG)
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(s, _)| s);
+        let distance_m = corner.unwrap_or_else(|| {
+            route
+                .project(isect.centre_enu, from_m, to_m)
+                .map_or(route.cum_m[i], |p| p.0)
+        });
+        // The route's own heading in and out of the passage.
+        let walked = (i > 0 && j + 1 < n).then(|| {
+            let (pi, pj) = (route.points_enu[i], route.points_enu[j]);
+            let before = route.point_at(route.cum_m[i] - HEADING_SAMPLE_M);
+            let after = route.point_at(route.cum_m[j] + HEADING_SAMPLE_M);
+            let h_in = bearing_deg(pi - before);
+            (h_in, bearing_diff_deg(h_in, bearing_deg(after - pj)))
+        });
         let (angle_deg, is_turn) = match (in_arm, out_arm) {
             (Some(a), Some(b)) => {
-                let heading_in = isect.arms[a].bearing_deg + 180.0;
-                let angle = bearing_diff_deg(heading_in, isect.arms[b].bearing_deg);
+                let mut heading_in = isect.arms[a].bearing_deg + 180.0;
+                let mut angle = bearing_diff_deg(heading_in, isect.arms[b].bearing_deg);
+                if let Some((h_in, walked)) = walked {
+                    if bearing_diff_deg(walked, angle).abs() > ARMS_AGREE_DEG {
+                        heading_in = h_in;
+                        angle = walked;
+                    }
+                }
                 let straight = TurnClass::of_angle(angle) == TurnClass::Straight;
                 let rival = (0..isect.arms.len()).any(|c| {
                     c != a

@@ -75,3 +75,99 @@ pub fn along(route: &Route, s: f64, turn_deg: f64, pitch_deg: f64, t: f64) -> Po
     let p: DVec2 = route.point_at(s);
     Pose::from_angles(t, p, 1.6, route.bearing_at(s) + turn_deg, pitch_deg, 0.0)
 }
+
+/// A second city, generated: a piece of Barcelona's Eixample (Cerdà's
+/// grid, origin 41.3935 N, 2.1620 E). Streets every 113.3 m (the grid's
+/// pitch), 20 m wide between facades (`width=20`), tagged as the real ones
+/// are (residential, with Passeig de Gràcia a primary of 60 m); each block
+/// one building of 93.3 m with its corners cut by 15 m chamfers (the
+/// Eixample's "xamfrans", which make every junction an octagonal plaza), 7
+/// levels; one block named "Casa Milà". Junctions here differ from
+/// Helsinki's: four-way, wide, chamfered. Made with the crate's
+/// `OsmBuilder`, not taken from OSM: no licence applies.
+pub fn eixample() -> Map {
+    use wayglass::map::osm::OsmBuilder;
+    let pitch = 113.3;
+    let half = 0.5 * (pitch - 20.0);
+    let chamfer = 15.0 / std::f64::consts::SQRT_2;
+    let mut b = OsmBuilder::new(LatLon::new(41.3935, 2.1620));
+    let names_ew = [
+        "Carrer de Provença",
+        "Carrer de Mallorca",
+        "Carrer de València",
+        "Carrer d'Aragó",
+        "Carrer del Consell de Cent",
+    ];
+    let names_ns = [
+        "Carrer de Pau Claris",
+        "Passeig de Gràcia",
+        "Rambla de Catalunya",
+        "Carrer d'Enric Granados",
+        "Carrer d'Aribau",
+    ];
+    // Street nodes shared at every crossing.
+    let mut grid = vec![vec![0i64; 5]; 5];
+    for (i, row) in grid.iter_mut().enumerate() {
+        for (j, id) in row.iter_mut().enumerate() {
+            *id = b.node(
+                j as f64 * pitch - 2.0 * pitch,
+                2.0 * pitch - i as f64 * pitch,
+            );
+        }
+    }
+    for (i, name) in names_ew.iter().enumerate() {
+        let row: Vec<i64> = (0..5).map(|j| grid[i][j]).collect();
+        b.way(
+            &row,
+            &[("highway", "residential"), ("name", name), ("width", "20")],
+        );
+    }
+    for (j, name) in names_ns.iter().enumerate() {
+        let col: Vec<i64> = (0..5).map(|i| grid[i][j]).collect();
+        let tags: Vec<(&str, &str)> = if j == 1 {
+            vec![("highway", "primary"), ("name", name), ("width", "60")]
+        } else {
+            vec![("highway", "residential"), ("name", name), ("width", "20")]
+        };
+        b.way(&col, &tags);
+    }
+    for i in 0..4 {
+        for j in 0..4 {
+            let (ce, cn) = (
+                (j as f64 + 0.5) * pitch - 2.0 * pitch,
+                2.0 * pitch - (i as f64 + 0.5) * pitch,
+            );
+            // Passeig de Gràcia's blocks are set back by its width.
+            let (w, e) = (
+                if j == 1 { half - 20.0 } else { half },
+                if j == 0 { half - 20.0 } else { half },
+            );
+            let corners = [
+                (ce - w, cn - half),
+                (ce + e, cn - half),
+                (ce + e, cn + half),
+                (ce - w, cn + half),
+            ];
+            let mut ring = Vec::new();
+            for (k, &(x, y)) in corners.iter().enumerate() {
+                let (px, py) = corners[(k + 3) % 4];
+                let (nx, ny) = corners[(k + 1) % 4];
+                let to = |ax: f64, ay: f64| {
+                    let (dx, dy) = (ax - x, ay - y);
+                    let l = dx.hypot(dy);
+                    (x + dx / l * chamfer, y + dy / l * chamfer)
+                };
+                ring.push(to(px, py));
+                ring.push(to(nx, ny));
+            }
+            let mut ids: Vec<i64> = ring.iter().map(|&(x, y)| b.node(x, y)).collect();
+            ids.push(ids[0]);
+            let mut tags = vec![("building", "apartments"), ("building:levels", "7")];
+            if (i, j) == (0, 1) {
+                tags.push(("name", "Casa Milà"));
+            }
+            b.way(&ids, &tags);
+        }
+    }
+    Map::build(&b.finish(), &MapOptions::default(), "eixample (generated)").unwrap()
+}

@@ -33,23 +33,17 @@ use crate::common::helsinki as map;
 fn three_routes_without_noise_and_one_with_imago_noise() {
     let map = map();
     let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
-    // (from, to, destination success floor, arrow floor, alarm floor)
+    // (from, to, destination success floor)
     let routes = [
-        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95, 1.0, 1.0),
-        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.95, 1.0, 1.0),
-        (
-            LatLon::new(60.16866, 24.94550),
-            "tuomiokirkko",
-            0.95,
-            1.0,
-            1.0,
-        ),
+        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95),
+        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.95),
+        (LatLon::new(60.16866, 24.94550), "tuomiokirkko", 0.95),
     ];
-    for (from, to, dest_floor, arrow_floor, alarm_floor) in routes {
+    for (from, to, dest_floor) in routes {
         let r = route(&map, map.frame.to_enu(from), &Target::Name(to.into())).unwrap();
         let options = EvalOptions::default();
         let world = prepare(&map, &r, &options).unwrap();
-        let poses = walk_poses(&r, destination_centre(&map, &r));
+        let poses = walk_poses(&map, &r, destination_centre(&map, &r));
         let rep = evaluate(&map, &r, &world, &poses, &options, &mut renderer).unwrap();
         let s = &rep.summary;
         eprintln!("{to}: {}", serde_json::to_string(s).unwrap());
@@ -58,14 +52,14 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             "{to}: {} eligible frames",
             s.destination_eligible
         );
-        assert!(s.arrow_frames >= 10 && s.alarm_frames >= 20, "{to}");
+        assert!(s.alarm_frames >= 20, "{to}");
         assert!(
             s.destination_success_rate.unwrap() >= dest_floor,
             "{to}: {s:?}"
         );
-        assert!(s.arrow_correct_rate.unwrap() >= arrow_floor, "{to}: {s:?}");
-        assert!(s.alarm_correct_rate.unwrap() >= alarm_floor, "{to}: {s:?}");
-        assert_eq!(s.arrows_on_straight, 0, "{to}");
+        // The guidance, judged (see `guidance_judge` for all its targets).
+        assert_eq!(s.stale_turn_rate, Some(0.0), "{to}: {s:?}");
+        assert_eq!(s.alarm_side_correct_rate, Some(1.0), "{to}: {s:?}");
         // Each row says where its true pose stood and looked, and, with a
         // perfect localiser, the pose drawn is the true one.
         for row in &rep.frames {
@@ -90,10 +84,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
                 n.destination_success_rate.unwrap() >= floor,
                 "{to} {label}: {n:?}"
             );
-            assert!(
-                n.arrow_correct_rate.unwrap() >= 0.95 && n.alarm_correct_rate.unwrap() >= 0.95,
-                "{to} {label}: {n:?}"
-            );
+            assert_eq!(n.stale_turn_rate, Some(0.0), "{to} {label}: {n:?}");
             rep
         };
         let plain = under_noise(&mut renderer, &fused, "imago + vio", 0.9);
@@ -193,7 +184,7 @@ fn other_worlds_meet_the_targets_without_noise() {
     ];
     for (from, to) in routes {
         let r = route(&map, map.frame.to_enu(from), &Target::Name(to.into())).unwrap();
-        let poses = walk_poses(&r, destination_centre(&map, &r));
+        let poses = walk_poses(&map, &r, destination_centre(&map, &r));
         for seed in [2, 3] {
             let options = EvalOptions {
                 seed,
@@ -208,8 +199,12 @@ fn other_worlds_meet_the_targets_without_noise() {
                 s.destination_success_rate.unwrap() >= 0.95,
                 "{to}, seed {seed}: {s:?}"
             );
-            assert_eq!(s.arrow_correct_rate, Some(1.0), "{to}, seed {seed}: {s:?}");
-            assert_eq!(s.alarm_correct_rate, Some(1.0), "{to}, seed {seed}: {s:?}");
+            assert_eq!(s.stale_turn_rate, Some(0.0), "{to}, seed {seed}: {s:?}");
+            assert_eq!(
+                s.alarm_side_correct_rate,
+                Some(1.0),
+                "{to}, seed {seed}: {s:?}"
+            );
         }
     }
 }

@@ -14,6 +14,7 @@ mod cli_render;
 mod cli_route;
 mod cli_segment;
 mod eval;
+mod guidance_judge;
 mod map_model;
 mod overlays;
 mod panorama_cloud;

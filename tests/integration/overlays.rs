@@ -70,13 +70,14 @@ fn frame(poses: &[Pose], display: DisplayProfile) -> Built {
     last.unwrap()
 }
 
-/// The bearing from the route at `s` to turn `k`'s outgoing mouth,
+/// The bearing from the route at `s` to turn `k`'s gap (the route's point
+/// 8 m past the turn, or 10 m ahead once nearer: the guidance's defaults),
 /// relative to the route's bearing there.
 fn to_mouth(s: f64, k: usize) -> f64 {
     let w = world();
     let t = &w.route.turns[k];
-    let m = w.map.intersections[t.intersection].arms[t.out_arm].mouth_enu;
-    let b = wayglass::frame::bearing_deg(m - w.route.point_at(s));
+    let gap = w.route.point_at((t.distance_m + 8.0).max(s + 10.0));
+    let b = wayglass::frame::bearing_deg(gap - w.route.point_at(s));
     wayglass::frame::bearing_diff_deg(w.route.bearing_at(s), b)
 }
 
@@ -282,4 +283,131 @@ fn jitter_and_lag_with_and_without_smoothing() {
     let mean_lag = lag.iter().sum::<f64>() / lag.len() as f64;
     eprintln!("lag walking at 1.4 m/s: {mean_lag:.2} m behind on average");
     assert!(mean_lag < 1.0, "{mean_lag}");
+}
+
+/// What a frame records of its layers agrees with its pixels: the alarm's
+/// box holds every pixel of the alarm's colour and its centre is on its
+/// side; the arrow's box holds every arrow pixel, and pixels of it lie
+/// near its recorded tip; the HUD's box holds the text's pixels at the
+/// bottom; the highlight's counted pixels are the frame's highlight-
+/// coloured ones, up to its outline. Through `Session` (the CPU adapter),
+/// on the demo route at the Moverio's 1280 x 720.
+#[test]
+fn layer_records_agree_with_the_pixels() {
+    use wayglass::overlay::AlarmSide;
+    use wayglass::render::AdapterPreference;
+    use wayglass::session::{Session, SessionConfig};
+    let w = world();
+    let r = &w.route;
+    let config = SessionConfig {
+        adapter: AdapterPreference::Cpu,
+        count_highlight_pixels: true,
+        ..SessionConfig::default()
+    };
+    let mut session = Session::new(&w.map, r, &w.panos, config).unwrap();
+    let style = Style::default();
+    let near = |p: &image::Rgba<u8>, c: [f32; 4]| {
+        p[3] > 0 && (0..3).all(|i| (p[i] as f32 - 255.0 * c[i]).abs() <= 12.0)
+    };
+    let inside = |x: u32, y: u32, b: [f64; 4], slack: f64| {
+        let (x, y) = (x as f64 + 0.5, y as f64 + 0.5);
+        x >= b[0] - slack && x <= b[2] + slack && y >= b[1] - slack && y <= b[3] + slack
+    };
+    let (t1, t2) = (r.turns[0].distance_m, r.turns[1].distance_m);
+    let mut checked = (0, 0, 0, 0);
+    // (distance along, head turn): the right turn's gap ahead; looking
+    // along the route before it (alarm right); looking back before the
+    // left turn (the turn-around cue); the left turn's gap ahead; Ateneum
+    // ahead near the end.
+    for (s, turn) in [
+        (t1 - 12.0, to_mouth(t1 - 12.0, 0)),
+        (t1 - 20.0, 0.0),
+        (t2 - 15.0, 180.0),
+        (t2 - 12.0, to_mouth(t2 - 12.0, 1)),
+        (r.length_m() - 25.0, 0.0),
+    ] {
+        session.reset();
+        let mut f = None;
+        for p in walk_to(s, turn, -4.0) {
+            f = Some(session.frame(&p).unwrap());
+        }
+        let f = f.unwrap();
+        let img = &f.images[0].1;
+        let rec = &f.records[0];
+        if let Some(a) = &rec.alarm {
+            let b = a.bbox_px.map(f64::from);
+            let mut n = 0;
+            for (x, y, p) in img.enumerate_pixels() {
+                if near(p, style.alarm.colour) {
+                    assert!(inside(x, y, b, 1.0), "alarm pixel {x},{y} outside {b:?}");
+                    n += 1;
+                }
+            }
+            assert!(n > 500, "{n} alarm pixels");
+            let cx = a.centre_px[0];
+            match a.side {
+                AlarmSide::Right => assert!(cx > 0.8 * 1280.0, "{a:?}"),
+                AlarmSide::Left => assert!(cx < 0.2 * 1280.0, "{a:?}"),
+                AlarmSide::Behind => assert!((cx - 640.0).abs() < 1.0 && a.centre_px[1] > 360.0),
+                _ => {}
+            }
+            checked.0 += 1;
+        }
+        if let Some(a) = &rec.arrow {
+            let b = a.bbox_px.unwrap();
+            let mut n = 0;
+            let mut near_tip = 0;
+            for (x, y, p) in img.enumerate_pixels() {
+                if near(p, style.arrow.colour) {
+                    assert!(inside(x, y, b, 2.0), "arrow pixel {x},{y} outside {b:?}");
+                    n += 1;
+                    if let Some([tx, ty]) = a.tip_px {
+                        if (x as f64 - tx).hypot(y as f64 - ty) < 25.0 {
+                            near_tip += 1;
+                        }
+                    }
+                }
+            }
+            assert!(n > 50, "{n} arrow pixels");
+            if a.tip_px.is_some() {
+                assert!(near_tip > 0, "no arrow pixel near its tip {a:?}");
+            }
+            checked.1 += 1;
+        }
+        if let Some(h) = &rec.hud {
+            let b = h.bbox_px.map(f64::from);
+            for (x, y, p) in img.enumerate_pixels() {
+                // The text is white; below the HUD's top nothing else is.
+                if y as f64 > b[1] - 2.0 && p[3] > 200 && p[0] > 240 && p[1] > 240 && p[2] > 240 {
+                    assert!(
+                        inside(x, y, b, 3.0),
+                        "text pixel {x},{y} outside {b:?} ({})",
+                        h.text
+                    );
+                }
+            }
+            assert_eq!(Some(&h.text), f.instruction.as_ref());
+            checked.2 += 1;
+        }
+        if let Some(h) = &rec.highlight {
+            let counted = h.pixels.unwrap() as f64;
+            let fill = img
+                .pixels()
+                .filter(|p| {
+                    let a = p[3] as f32 / 255.0;
+                    (a - style.highlight.colour[3]).abs() < 0.03 && near(p, style.highlight.colour)
+                })
+                .count() as f64;
+            // The outline (2.5 px) covers the fill along its edges.
+            assert!(
+                fill <= counted + 1.0 && fill >= 0.7 * counted,
+                "{fill} of {counted}"
+            );
+            checked.3 += 1;
+        }
+    }
+    assert!(
+        checked.0 >= 2 && checked.1 >= 1 && checked.2 == 5 && checked.3 >= 1,
+        "{checked:?}"
+    );
 }
