@@ -27,8 +27,8 @@
 //! before its junction. A wearer who walks into an arm of a junction the
 //! route passes that is neither the way in nor the way out (more than
 //! [`GuidanceOptions::wrong_arm_m`] past that arm's exit, and at least
-//! [`GuidanceOptions::wrong_arm_offset_m`] off the route) is off route, led
-//! back, until back at that arm's exit or within half a metre less of the
+//! [`GuidanceOptions::wrong_arm_offset_m`] off the route, three poses in a
+//! row) is off route, led back, until back at that arm's exit or within half a metre less of the
 //! route.
 //!
 //! The *gap* of a turn is where the wearer must look to take it: the
@@ -221,6 +221,12 @@ pub struct Guidance {
     pub wrong_arm_at: Option<usize>,
 }
 
+/// A turn reached stays reached (and one done stays done) unless the
+/// wearer walks this far back before it, metres.
+const WALKED_BACK_M: f64 = 10.0;
+/// A wrong arm counts after this many poses in a row in it.
+const WRONG_ARM_POSES: u32 = 3;
+
 /// How far from an intersection's centre its exit lies along arm `arm`:
 /// the mouth, half the widest street it crosses (an arm 45 to 135
 /// degrees from it) plus the kerb radius, or [`GuidanceOptions::max_exit_m`],
@@ -256,6 +262,8 @@ pub struct Guide<'a> {
     passed: usize,
     /// In a wrong arm: (passage index, arm).
     wrong_arm: Option<(usize, usize)>,
+    /// Poses in a row found in a wrong arm.
+    wrong_arm_poses: u32,
 }
 
 impl<'a> Guide<'a> {
@@ -270,6 +278,7 @@ impl<'a> Guide<'a> {
             turn: None,
             passed: 0,
             wrong_arm: None,
+            wrong_arm_poses: 0,
         }
     }
 
@@ -280,6 +289,7 @@ impl<'a> Guide<'a> {
         self.turn = None;
         self.passed = 0;
         self.wrong_arm = None;
+        self.wrong_arm_poses = 0;
     }
 
     /// Whether `pos_enu` stands in an arm of a junction the route passes
@@ -362,13 +372,25 @@ impl<'a> Guide<'a> {
         while self.passed < route.turns.len() && exit_of(&route.turns[self.passed]) <= along {
             self.passed += 1;
         }
-        while self.passed > 0 && along < route.turns[self.passed - 1].distance_m - 10.0 {
+        while self.passed > 0 && along < route.turns[self.passed - 1].distance_m - WALKED_BACK_M {
             self.passed -= 1;
         }
         let next = route.turns.iter().enumerate().nth(self.passed);
 
         let was = |s: GuidanceState| prev == Some(s);
-        self.wrong_arm = self.wrong_arm(pos_enu, dist, along);
+        // A wrong arm from the third pose in a row in it (a noisy fix
+        // alone does not send the wearer off), kept until back.
+        let found = self.wrong_arm(pos_enu, dist, along);
+        self.wrong_arm_poses = if found.is_some() {
+            self.wrong_arm_poses.saturating_add(1)
+        } else {
+            0
+        };
+        self.wrong_arm = if self.wrong_arm.is_some() || self.wrong_arm_poses >= WRONG_ARM_POSES {
+            found
+        } else {
+            None
+        };
         let off = self.wrong_arm.is_some()
             || if was(GuidanceState::OffRoute) {
                 dist > o.rejoin_m
@@ -406,7 +428,7 @@ impl<'a> Guide<'a> {
             // Once at a turn, at it until it is done (or walked back from).
             let still_at = was(GuidanceState::AtTurn)
                 && self.turn == next.map(|n| n.0)
-                && to_turn <= at_limit + (o.at_turn_exit_m - o.at_turn_m);
+                && to_turn <= at_limit + WALKED_BACK_M;
             if still_at || to_turn <= at_limit {
                 GuidanceState::AtTurn
             } else if to_turn <= approach_limit {

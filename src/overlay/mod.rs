@@ -855,6 +855,9 @@ pub struct AlarmRecord {
     /// The gap's bearing relative to the heading it was drawn for,
     /// degrees (positive right).
     pub gap_relative_deg: f64,
+    /// What it points to, written under it: the outgoing street's name
+    /// ("Next turn" without one), "Route" off route, "Turn around" behind.
+    pub label: TextRecord,
 }
 
 /// The destination highlight as drawn.
@@ -1508,14 +1511,48 @@ pub fn build_frame(
                 ]);
             }
         }
+        let bbox_px = shapes_bbox(&draw.shapes[first..]);
+        // What it points to, under it, inside the frame: the street's name
+        // says why it may point against the turn's own direction (the
+        // head turned past the gap).
+        let text = match (side, g.state) {
+            (AlarmSide::Behind, _) => "Turn around".to_string(),
+            (_, GuidanceState::OffRoute) => "Route".to_string(),
+            _ => g
+                .next_turn
+                .as_ref()
+                .and_then(|t| t.out_street.clone())
+                .unwrap_or_else(|| "Next turn".to_string()),
+        };
+        let size_px = 0.7 * style.hud.size_fraction * h;
+        let tw = fonts.measure(&text, size_px, style.hud.weight);
+        // Below it; above it at the bottom (clear of the HUD).
+        let y = if matches!(side, AlarmSide::Behind | AlarmSide::Down) {
+            bbox_px[1] - 0.35 * size_px
+        } else {
+            bbox_px[3] + 1.1 * size_px
+        };
+        let origin_px = [
+            (cx - 0.5 * tw).clamp(4.0, (w - tw - 4.0).max(4.0)),
+            y.clamp(size_px, h - 4.0),
+        ];
+        let label = text_record(fonts, &text, origin_px, size_px, style);
+        draw.texts.push(TextItem {
+            text,
+            origin_px,
+            size_px,
+            colour: style.hud.colour,
+            weight: style.hud.weight,
+        });
         anchors.alarm_px = Some([cx, cy]);
         anchors.alarm_side = Some(side);
         records.alarm = Some(AlarmRecord {
             side,
             centre_px: [cx, cy],
             direction_px,
-            bbox_px: shapes_bbox(&draw.shapes[first..]),
+            bbox_px,
             gap_relative_deg: relative_deg,
+            label,
         });
         drawn.push("alarm");
     }

@@ -148,7 +148,10 @@ fn the_turn_completes_and_a_wrong_arm_is_off_route() {
     assert_eq!(at(&mut g, 0.0, -5.0, 0.0).state, GuidanceState::AtTurn);
     // A look back there changes nothing.
     assert_eq!(at(&mut g, 0.0, -5.0, 180.0).state, GuidanceState::AtTurn);
-    // The wrong arm: 15 m north of the centre, 15 m off the route.
+    // The wrong arm: 15 m north of the centre, 15 m off the route; one
+    // pose there is not enough (a noisy fix), the third in a row is.
+    assert_eq!(at(&mut g, 0.0, 14.0, 0.0).state, GuidanceState::AtTurn);
+    at(&mut g, 0.0, 14.5, 0.0);
     let wrong = at(&mut g, 0.0, 15.0, 0.0);
     assert_eq!(wrong.state, GuidanceState::OffRoute, "{wrong:?}");
     let back = wrong.back_to_route.unwrap();

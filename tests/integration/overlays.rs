@@ -358,7 +358,9 @@ fn layer_records_agree_with_the_pixels() {
             let mut n = 0;
             let mut near_tip = 0;
             for (x, y, p) in img.enumerate_pixels() {
-                if near(p, style.arrow.colour) {
+                // The fill (0, 0.9, 1) over its white rim: cyan, a little
+                // paler (red up to 0.15).
+                if p[3] > 100 && p[0] < 60 && p[1] > 200 && p[2] > 240 {
                     assert!(inside(x, y, b, 2.0), "arrow pixel {x},{y} outside {b:?}");
                     n += 1;
                     if let Some([tx, ty]) = a.tip_px {
@@ -376,16 +378,27 @@ fn layer_records_agree_with_the_pixels() {
         }
         if let Some(h) = &rec.hud {
             let b = h.bbox_px.map(f64::from);
+            let arrow_box = rec.arrow.as_ref().and_then(|a| a.bbox_px);
+            let mut n = 0;
             for (x, y, p) in img.enumerate_pixels() {
-                // The text is white; below the HUD's top nothing else is.
-                if y as f64 > b[1] - 2.0 && p[3] > 200 && p[0] > 240 && p[1] > 240 && p[2] > 240 {
-                    assert!(
-                        inside(x, y, b, 3.0),
-                        "text pixel {x},{y} outside {b:?} ({})",
-                        h.text
-                    );
+                // The text is white; in its rows nothing else is but the
+                // arrow's rim and the alarm's label.
+                let in_rows = (y as f64) > b[1] - 2.0 && (y as f64) < b[3] + 2.0;
+                if in_rows && p[3] > 200 && p[0] > 240 && p[1] > 240 && p[2] > 240 {
+                    if inside(x, y, b, 3.0) {
+                        n += 1;
+                    } else {
+                        let label_box = rec.alarm.as_ref().map(|a| a.label.bbox_px.map(f64::from));
+                        assert!(
+                            arrow_box.is_some_and(|a| inside(x, y, a, 2.0))
+                                || label_box.is_some_and(|a| inside(x, y, a, 3.0)),
+                            "text pixel {x},{y} outside {b:?} ({})",
+                            h.text
+                        );
+                    }
                 }
             }
+            assert!(n > 200, "{n} text pixels in {b:?}");
             assert_eq!(Some(&h.text), f.instruction.as_ref());
             checked.2 += 1;
         }

@@ -56,10 +56,13 @@ struct Case {
     forbid_layers: &'static [&'static str],
 }
 
+/// The bearing from the route at `s` to turn `k`'s gap (the route's point
+/// 8 m past it, or 10 m ahead once nearer: the guidance's defaults),
+/// relative to the route's bearing there.
 fn to_mouth(s: f64, k: usize) -> f64 {
     let w = world();
     let t = &w.route.turns[k];
-    let m = w.map.intersections[t.intersection].arms[t.out_arm].mouth_enu;
+    let m = w.route.point_at((t.distance_m + 8.0).max(s + 10.0));
     wayglass::frame::bearing_diff_deg(
         w.route.bearing_at(s),
         wayglass::frame::bearing_deg(m - w.route.point_at(s)),

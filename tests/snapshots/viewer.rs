@@ -74,7 +74,8 @@ fn typing_a_destination_and_picking_it_shows_the_route_and_its_turns() {
     // The demo route (see tests/route_guidance.rs): 204 m, right then left.
     assert!((r.length_m() - 204.0).abs() < 5.0, "{}", r.length_m());
     assert!(h.query_by_label_contains("1. Turn right at 34 m").is_some());
-    assert!(h.query_by_label_contains("2. Turn left at 140 m").is_some());
+    // At the route's corner (137 m), not where it passes the junction's centre.
+    assert!(h.query_by_label_contains("2. Turn left at 137 m").is_some());
     assert!(h.state().preview.last.is_some(), "the preview rendered");
     let img = h.render().unwrap();
     snapshot::check("viewer_route", &img);
@@ -121,19 +122,19 @@ fn scrubbing_moves_the_pose_and_the_preview() {
 #[test]
 fn dragging_in_the_preview_turns_the_head_until_the_alarm_goes() {
     let mut h = harness(app(Some("Ateneum"), false));
-    // 15 m before the first (right) turn, looking along the route: the
-    // outgoing arm's mouth, across Rautatientori, is out of view.
+    // 15 m before the first (right) turn, looking along the route: its gap
+    // (the route 8 m past the turn), down Rautatientori, is out of view.
     h.state_mut().model.scrub_to(19.0);
     h.run_steps(2);
     let f = h.state().preview.last.as_ref().unwrap();
-    let mouth_deg = f.guidance.next_turn.as_ref().unwrap().mouth_relative_deg;
+    let mouth_deg = f.guidance.next_turn.as_ref().unwrap().gap_relative_deg;
     let fov = h.state().model.display.intrinsics().horizontal_fov_deg();
     assert!(
         mouth_deg > fov / 2.0,
         "mouth {mouth_deg} deg right, fov {fov}"
     );
     assert!(f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
-    // Drag right (mouse-look) by the mouth's angle: the head turns to it.
+    // Drag right (mouse-look) by the gap's angle: the head turns to it.
     let rect = h.get_by_label("Preview").rect();
     let from = rect.center();
     let to = from + egui::vec2((mouth_deg / fov) as f32 * rect.width(), 0.0);
@@ -149,8 +150,8 @@ fn dragging_in_the_preview_turns_the_head_until_the_alarm_goes() {
         "yaw {yaw}, mouth {mouth_deg}"
     );
     let f = h.state().preview.last.as_ref().unwrap();
-    let now = f.guidance.next_turn.as_ref().unwrap().mouth_relative_deg;
-    assert!(now.abs() < 1.0, "the mouth is ahead now: {now}");
+    let now = f.guidance.next_turn.as_ref().unwrap().gap_relative_deg;
+    assert!(now.abs() < 1.0, "the gap is ahead now: {now}");
     assert!(!f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
     assert!(f.layers_drawn.contains(&"arrow"), "{:?}", f.layers_drawn);
     // "Look ahead" undoes it.
