@@ -19,21 +19,24 @@
 //!    polygons (and scored against truth).
 //! 6. [`route`] and [`guidance`]: a walking route on the street graph (or a
 //!    given GPX/GeoJSON/OSRM one) with its turns, and per pose the
-//!    guidance state (IMAGO's states plus arrival).
+//!    guidance state (IMAGO's states plus arrival; a turn done once past
+//!    its junction, a wrong arm off route) and the turn's gap.
 //! 7. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
 //!    COLMAP, NVM), smoothed, or fused with the glasses' own tracking where
 //!    the pose carries it, its heading (and optionally position) refined by
 //!    registering the glasses' camera frame against the nearest panorama
 //!    ([`pose::register`]), and the display's camera.
 //! 8. [`overlay`]: the turn arrow, contour, alarm arrow, destination
-//!    highlight and HUD of one frame, as draw data.
+//!    highlight and HUD of one frame, as draw data, with a record of what
+//!    each layer drew on screen ([`overlay::LayerRecords`]).
 //! 9. [`render`]: the headless wgpu renderer that draws it.
 //!
 //! [`session`] keeps stages 6-9 warm for a stream of poses (the glasses'
 //! display pipeline, `wayglass render` and `stream`), registering the
 //! camera frame given with a pose when there is one
 //! ([`session::Session::frame_with_camera`]); [`eval`] measures the
-//! overlays against ground truth; `viewer` (feature `viewer`) is the
+//! overlays against ground truth, the guidance against a judge that sees
+//! only the true pose and the route ([`eval::judge`]); `viewer` (feature `viewer`) is the
 //! designers' egui app.
 //!
 //! # Conventions

@@ -18,11 +18,10 @@
 //! precision, success when both reach 0.8, and IoU, for frames where the
 //! destination covers at least 0.5% of the truth frame within the
 //! highlight's distance; the same for a highlight from the OSM extrusion
-//! alone; whether the turn arrow lies in the right arm (its tip in the
-//! outgoing mouth, its head within 15 degrees of the arm's bearing) where
-//! the true frame shows one; whether the alarm is shown exactly when the
-//! outgoing mouth is out of the true view (either answer counts within the
-//! alarm's hysteresis band at the edge), and on the right side.
+//! alone. The guidance (the HUD's words, the alarm, the arrow's head, a
+//! wrong turn) against the [`judge`], which knows only the true pose and
+//! the route: nothing is measured against `build_frame` run on the true
+//! pose, nor against the renderer's own projection.
 
 use geo::{Centroid, Rotate, Translate};
 use glam::{DVec2, DVec3};

@@ -4,8 +4,8 @@
 //! Takes a [`Route`] and a sequence of poses (position in the map's frame,
 //! heading); gives, per pose, a [`Guidance`] with IMAGO's four states plus
 //! arrival ([`GuidanceState`]), the next turn with its intersection and
-//! outgoing arm, the bearing to that arm's mouth relative to the heading
-//! (what the alarm arrow needs), the way back to the route when off it, and
+//! outgoing arm, the bearing to its gap relative to the heading (what the
+//! alarm arrow needs), the way back to the route when off it, and
 //! the distance to the destination.
 //!
 //! A [`Guide`] keeps the progress along the route between poses: a pose is

@@ -5,8 +5,9 @@
 //! Takes the map, the route, the panoramas' labelled clouds (an
 //! [`OverlayScene`], built once), and per frame a camera, the guidance for
 //! its pose, the background and the layers asked for; gives a
-//! [`FrameDraw`] for the renderer and the names of the layers that drew
-//! something. Nothing here touches the GPU.
+//! [`FrameDraw`] for the renderer, the names of the layers that drew
+//! something and a record of each one's screen geometry
+//! ([`LayerRecords`]). Nothing here touches the GPU.
 
 pub mod geometry;
 pub mod seen;
@@ -1299,7 +1300,7 @@ pub fn build_frame(
             state.behind_right = relative_deg > 0.0;
         }
         state.alarm_behind = behind;
-        alarm_side = alarm_now.then(|| {
+        alarm_side = alarm_now.then_some({
             if behind {
                 AlarmSide::Behind
             } else if out_h > 0.0 || out_v <= 0.0 {
