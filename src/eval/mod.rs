@@ -979,8 +979,12 @@ pub fn evaluate(
         };
 
         // The destination.
+        // The destination's truth is ray-cast only where it can be in view
+        // (elsewhere it covers nothing of the frame).
+        let seen = |d: usize| may_be_seen(&tcam, &world.world[d]);
         if let (Some(d), true) = (dest, options.destination) {
-            let truth: Vec<bool> = (0..k.height)
+            if seen(d) {
+                let truth: Vec<bool> = (0..k.height)
                 .into_par_iter()
                 .flat_map_iter(|y| {
                     let tcam = &tcam;
@@ -992,63 +996,64 @@ pub fn evaluate(
                     })
                 })
                 .collect();
-            let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
-            row.destination_coverage = cover;
-            use geo::{Distance, Euclidean};
-            let dist = Euclidean.distance(
-                &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
-                &map.buildings[d].footprint,
-            );
-            row.destination_eligible =
-                cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
-            let highlight_only = Layers {
-                arrow: false,
-                contour: false,
-                alarm: false,
-                highlight: true,
-                hud: false,
-            };
-            let mut masks = Vec::new();
-            for (radius, st) in [(25.0, &mut mask_state), (0.0, &mut osm_state)] {
-                // The highlight has no hysteresis but the weak-position
-                // one, which follows the reported accuracy.
-                let mut b = build_frame(
-                    &mask_scene,
-                    map,
-                    route,
-                    &req(cam, g.clone(), highlight_only, radius, &pose),
-                    st,
-                    fonts,
+                let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
+                row.destination_coverage = cover;
+                use geo::{Distance, Euclidean};
+                let dist = Euclidean.distance(
+                    &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
+                    &map.buildings[d].footprint,
                 );
-                b.draw.shapes.clear();
-                b.draw.texts.clear();
-                b.draw.overlay_meshes.clear();
-                masks.push(mask_of(&renderer.render(&b.draw)?));
-            }
-            if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
-                // Truth in green, the highlight in magenta, both white.
-                let mut img = image::RgbaImage::new(k.width, k.height);
-                for (i, px) in img.pixels_mut().enumerate() {
-                    *px = match (truth[i], masks[0][i]) {
-                        (true, true) => image::Rgba([255, 255, 255, 255]),
-                        (true, false) => image::Rgba([0, 200, 0, 255]),
-                        (false, true) => image::Rgba([255, 0, 255, 255]),
-                        _ => image::Rgba([40, 40, 40, 255]),
-                    };
+                row.destination_eligible =
+                    cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
+                let highlight_only = Layers {
+                    arrow: false,
+                    contour: false,
+                    alarm: false,
+                    highlight: true,
+                    hud: false,
+                };
+                let mut masks = Vec::new();
+                for (radius, st) in [(25.0, &mut mask_state), (0.0, &mut osm_state)] {
+                    // The highlight has no hysteresis but the weak-position
+                    // one, which follows the reported accuracy.
+                    let mut b = build_frame(
+                        &mask_scene,
+                        map,
+                        route,
+                        &req(cam, g.clone(), highlight_only, radius, &pose),
+                        st,
+                        fonts,
+                    );
+                    b.draw.shapes.clear();
+                    b.draw.texts.clear();
+                    b.draw.overlay_meshes.clear();
+                    masks.push(mask_of(&renderer.render(&b.draw)?));
                 }
-                let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
-            }
-            if row.destination_eligible {
-                let (o, p, i) = scores(&masks[0], &truth);
-                row.overlap = Some(o);
-                row.precision = Some(p);
-                row.iou = Some(i);
-                row.success = Some(o >= 0.8 && p >= 0.8);
-                let (o, p, i) = scores(&masks[1], &truth);
-                row.osm_only_overlap = Some(o);
-                row.osm_only_precision = Some(p);
-                row.osm_only_iou = Some(i);
-                row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+                if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
+                    // Truth in green, the highlight in magenta, both white.
+                    let mut img = image::RgbaImage::new(k.width, k.height);
+                    for (i, px) in img.pixels_mut().enumerate() {
+                        *px = match (truth[i], masks[0][i]) {
+                            (true, true) => image::Rgba([255, 255, 255, 255]),
+                            (true, false) => image::Rgba([0, 200, 0, 255]),
+                            (false, true) => image::Rgba([255, 0, 255, 255]),
+                            _ => image::Rgba([40, 40, 40, 255]),
+                        };
+                    }
+                    let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
+                }
+                if row.destination_eligible {
+                    let (o, p, i) = scores(&masks[0], &truth);
+                    row.overlap = Some(o);
+                    row.precision = Some(p);
+                    row.iou = Some(i);
+                    row.success = Some(o >= 0.8 && p >= 0.8);
+                    let (o, p, i) = scores(&masks[1], &truth);
+                    row.osm_only_overlap = Some(o);
+                    row.osm_only_precision = Some(p);
+                    row.osm_only_iou = Some(i);
+                    row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+                }
             }
         }
 
@@ -1223,6 +1228,28 @@ fn judge_guidance(
         });
         row.arrow_head_visible = Some(visible);
     }
+}
+
+/// Whether any of building `b` can be in `cam`'s view: a corner of its
+/// footprint, at its bottom or its top, in the frame, or its footprint in
+/// the view's horizontal wedge (to 300 m, the truth's range). Its walls
+/// stand on its footprint, so a building neither way in view has none of
+/// its pixels in the frame.
+fn may_be_seen(cam: &Camera, b: &Building) -> bool {
+    let corner_in = b
+        .footprint
+        .0
+        .iter()
+        .flat_map(|p| p.exterior().0.iter())
+        .any(|c| {
+            [b.min_height_m, b.height_m].iter().any(|&z| {
+                matches!(cam.project(DVec3::new(c.x, c.y, z)),
+                crate::camera::Projection::InFront { u, v, .. } if cam.in_image(u, v))
+            })
+        });
+    corner_in
+        || crate::overlay::view_wedge(cam, 300.0)
+            .is_some_and(|w| geo::Intersects::intersects(&w, &b.footprint))
 }
 
 /// A human-readable table of a report.

@@ -1059,7 +1059,7 @@ pub struct Anchors {
 /// The camera's horizontal field of view as a triangle on the ground
 /// reaching `range_m` (ENU xy), from the image's left and right edges at
 /// its middle row.
-fn view_wedge(camera: &Camera, range_m: f64) -> Option<geo::Polygon<f64>> {
+pub(crate) fn view_wedge(camera: &Camera, range_m: f64) -> Option<geo::Polygon<f64>> {
     let k = camera.intrinsics;
     let edge = |u: f64| {
         let ray = camera.world_from_camera * DVec3::new((u - k.cx) / k.fx, 0.0, 1.0);
