@@ -1016,7 +1016,7 @@ pub fn evaluate(
                 for (radius, st) in [(25.0, &mut mask_state), (0.0, &mut osm_state)] {
                     // The highlight has no hysteresis but the weak-position
                     // one, which follows the reported accuracy.
-                    let mut b = build_frame(
+                    let b = build_frame(
                         &mask_scene,
                         map,
                         route,
@@ -1024,10 +1024,7 @@ pub fn evaluate(
                         st,
                         fonts,
                     );
-                    b.draw.shapes.clear();
-                    b.draw.texts.clear();
-                    b.draw.overlay_meshes.clear();
-                    masks.push(mask_of(&renderer.render(&b.draw)?));
+                    masks.push(mask_of(&renderer.render(&b.draw.highlight_alone())?));
                 }
                 if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
                     // Truth in green, the highlight in magenta, both white.

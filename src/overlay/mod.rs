@@ -1376,9 +1376,10 @@ pub fn build_frame(
                 }
                 let lifted: Vec<DVec3> = shaft.iter().map(|p| *p + up).collect();
                 ribbon(&lifted, width, fill_c, false, &mut v, &mut i);
+                let base = 0.5 * (head[0] + head[2]);
+                let tip_px = project_in(cam, head[1]).map(|(u, v)| [u, v]);
                 if path.iter().any(|p| project_in(cam, *p).is_some()) {
                     drawn.push("arrow");
-                    let base = 0.5 * (head[0] + head[2]);
                     let direction_px = match (cam.project(base), cam.project(head[1])) {
                         (
                             Projection::InFront { u: u0, v: v0, .. },
@@ -1390,7 +1391,7 @@ pub fn build_frame(
                     };
                     records.arrow = Some(ArrowRecord {
                         tip_enu: head[1].to_array(),
-                        tip_px: project_in(cam, head[1]).map(|(u, v)| [u, v]),
+                        tip_px,
                         direction_px,
                         bbox_px: screen_bbox(
                             cam,
@@ -1398,11 +1399,8 @@ pub fn build_frame(
                         ),
                     });
                 }
-                if let Some((u, vv)) = project_in(cam, head[1]) {
-                    anchors.arrow_tip_px = Some([u, vv]);
-                }
+                anchors.arrow_tip_px = tip_px;
                 anchors.arrow_tip_enu = Some([head[1].x, head[1].y]);
-                let base = 0.5 * (head[0] + head[2]);
                 anchors.arrow_bearing_deg =
                     Some(crate::frame::bearing_deg((head[1] - base).truncate()));
                 draw.overlay_meshes.push(Mesh::new(v, i));
@@ -1537,14 +1535,7 @@ pub fn build_frame(
             (cx - 0.5 * tw).clamp(4.0, (w - tw - 4.0).max(4.0)),
             y.clamp(size_px, h - 4.0),
         ];
-        let label = text_record(fonts, &text, origin_px, size_px, style);
-        draw.texts.push(TextItem {
-            text,
-            origin_px,
-            size_px,
-            colour: style.hud.colour,
-            weight: style.hud.weight,
-        });
+        let label = push_text(&mut draw, fonts, text, origin_px, size_px, style);
         anchors.alarm_px = Some([cx, cy]);
         anchors.alarm_side = Some(side);
         records.alarm = Some(AlarmRecord {
@@ -1713,14 +1704,7 @@ pub fn build_frame(
                 let name = shown_name(b, style).unwrap_or("Destination");
                 let text = format!("{name}  {}", spoken_distance(dist));
                 let origin_px = [x0 + 1.4 * size_px, y0 + 0.85 * size_px];
-                records.label = Some(text_record(fonts, &text, origin_px, size_px, style));
-                draw.texts.push(TextItem {
-                    text,
-                    origin_px,
-                    size_px,
-                    colour: style.hud.colour,
-                    weight: style.hud.weight,
-                });
+                records.label = Some(push_text(&mut draw, fonts, text, origin_px, size_px, style));
             }
         }
     }
@@ -1742,14 +1726,14 @@ pub fn build_frame(
                 c8(style.hud.backing),
             ));
         }
-        records.hud = Some(text_record(fonts, &text, [x, y], size_px, style));
-        draw.texts.push(TextItem {
-            text: text.clone(),
-            origin_px: [x, y],
+        records.hud = Some(push_text(
+            &mut draw,
+            fonts,
+            text.clone(),
+            [x, y],
             size_px,
-            colour: style.hud.colour,
-            weight: style.hud.weight,
-        });
+            style,
+        ));
         if weak {
             // A hollow ring (the fix is somewhere in there) and the spread.
             let (cx, cy, r) = (w - 0.06 * w, 0.09 * h, 0.04 * h);
@@ -1804,6 +1788,27 @@ pub fn build_frame(
         anchors,
         records,
     }
+}
+
+/// Draws a line of text in the HUD's colour and weight at `origin_px`
+/// (its baseline's left end), and gives its record.
+fn push_text(
+    draw: &mut FrameDraw,
+    fonts: &Fonts,
+    text: String,
+    origin_px: [f32; 2],
+    size_px: f32,
+    style: &Style,
+) -> TextRecord {
+    let record = text_record(fonts, &text, origin_px, size_px, style);
+    draw.texts.push(TextItem {
+        text,
+        origin_px,
+        size_px,
+        colour: style.hud.colour,
+        weight: style.hud.weight,
+    });
+    record
 }
 
 /// The record of a line of text drawn at `origin_px` (its baseline's left

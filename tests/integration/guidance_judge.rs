@@ -190,37 +190,29 @@ fn assert_targets(label: &str, rep: &Report) {
         s.hud_direction_frames >= 20 && s.gap_out_of_view_frames >= 10,
         "{label}: {s:?}"
     );
-    assert_eq!(
-        s.hud_direction_consistent_rate,
-        Some(1.0),
-        "{label}: {:?}",
-        bad(&|r| r.hud_direction_consistent == Some(false))
-    );
     assert!(s.stale_turn_frames >= 10, "{label}: {s:?}");
-    assert_eq!(
-        s.stale_turn_rate,
-        Some(0.0),
-        "{label}: {:?}",
-        bad(&|r| r.stale_turn == Some(true))
-    );
-    assert_eq!(
-        s.alarm_side_correct_rate,
-        Some(1.0),
-        "{label}: {:?}",
-        bad(&|r| r.alarm_side_correct == Some(false))
-    );
-    assert_eq!(
-        s.false_alarm_rate,
-        Some(0.0),
-        "{label}: {:?}",
-        bad(&|r| r.false_alarm == Some(true))
-    );
-    assert_eq!(
-        s.missed_alarm_rate,
-        Some(0.0),
-        "{label}: {:?}",
-        bad(&|r| r.missed_alarm == Some(true))
-    );
+    // (measure, its rate, the target, a row that misses it)
+    type Miss = fn(&wayglass::eval::FrameRow) -> bool;
+    let targets: [(&str, Option<f64>, f64, Miss); 5] = [
+        ("hud direction", s.hud_direction_consistent_rate, 1.0, |r| {
+            r.hud_direction_consistent == Some(false)
+        }),
+        ("stale turn", s.stale_turn_rate, 0.0, |r| {
+            r.stale_turn == Some(true)
+        }),
+        ("alarm side", s.alarm_side_correct_rate, 1.0, |r| {
+            r.alarm_side_correct == Some(false)
+        }),
+        ("false alarm", s.false_alarm_rate, 0.0, |r| {
+            r.false_alarm == Some(true)
+        }),
+        ("missed alarm", s.missed_alarm_rate, 0.0, |r| {
+            r.missed_alarm == Some(true)
+        }),
+    ];
+    for (name, rate, want, miss) in targets {
+        assert_eq!(rate, Some(want), "{label}, {name}: {:?}", bad(&miss));
+    }
 }
 
 #[test]
