@@ -10,7 +10,7 @@ use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
 use wayglass::overlay::{build_frame, Background, FrameRequest, FrameState, Layers};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::pose::Pose;
 use wayglass::render::AdapterPreference;
 use wayglass::route::router::{route, Target};

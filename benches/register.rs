@@ -10,7 +10,7 @@ use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::pose::register::{register_heading, PanoramaReference, RegisterOptions};
 use wayglass::pose::Pose;
 use wayglass::route::router::{route, Target};

@@ -7,7 +7,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use wayglass::cloud::{cloud_from_panorama, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::segment::{SegmentOptions, Segmenter};
 
 fn bench(c: &mut Criterion) {

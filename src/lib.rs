@@ -63,5 +63,6 @@ pub mod render;
 pub mod route;
 pub mod segment;
 pub mod session;
+pub mod sim;
 #[cfg(feature = "viewer")]
 pub mod viewer;

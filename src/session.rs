@@ -17,21 +17,22 @@ use glam::{DVec2, DVec3};
 
 use crate::camera::{Camera, DisplayProfile, Eye, DEFAULT_IPD_M};
 use crate::cloud::{camera_centre, cloud_from_panorama, CloudOptions};
-use crate::guidance::{Guidance, Guide};
+use crate::frame::bearing_diff_deg;
+use crate::guidance::{Guidance, Guide, GuideMemory};
 use crate::map::Map;
 use crate::overlay::{
     build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
-use crate::panorama::synth::{SynthOptions, SynthPanorama, SynthScene};
 use crate::panorama::Panorama;
 use crate::pose::register::{
     RegisterOptions, Registrar, RegistrarError, Registration, REGISTER_PANO_RADIUS_M,
 };
+use crate::pose::smooth::PoseSmoother;
 use crate::pose::Pose;
 use crate::render::text::Fonts;
 use crate::render::{AdapterPreference, RenderError, Renderer};
-use crate::route::{stations_along, Route};
-use crate::segment::{SegmentOptions, Segmentation, Segmenter};
+use crate::route::Route;
+use crate::segment::{Segmentation, Segmenter};
 
 /// How frames are made.
 #[derive(Debug, Clone)]
@@ -54,6 +55,19 @@ pub struct SessionConfig {
     /// [`crate::overlay::HighlightRecord::pixels`]): one more render of
     /// the highlight alone per frame that draws it.
     pub count_highlight_pixels: bool,
+    /// Keep that render of the highlight alone in the frame
+    /// ([`Frame::highlight_images`]), for measuring it.
+    pub keep_highlight_images: bool,
+    /// Render the images; `false` builds each frame (its guidance,
+    /// instruction and [`Frame::records`]) without rendering it, and
+    /// [`Frame::images`] is empty: for measuring the guidance without the
+    /// GPU's time.
+    pub render: bool,
+    /// The panoramas' registration references kept built
+    /// ([`Session::enable_registration`]): a stream keeps the one it walks
+    /// by and the last; a walk that comes back to panoramas (eval's
+    /// look-arounds) may keep them all.
+    pub registration_references: usize,
 }
 
 impl Default for SessionConfig {
@@ -67,6 +81,9 @@ impl Default for SessionConfig {
             adapter: AdapterPreference::Gpu,
             style: Style::default(),
             count_highlight_pixels: false,
+            keep_highlight_images: false,
+            render: true,
+            registration_references: STREAM_REFERENCES_KEPT,
         }
     }
 }
@@ -110,20 +127,6 @@ pub fn prepare_panorama(
 #[error("cannot use the panorama: {0}")]
 pub struct PrepareError(pub String);
 
-/// Synthetic panoramas every `every_m` along a route, facing along it.
-pub fn synth_along_route(
-    map: &Map,
-    scene: &SynthScene,
-    route: &Route,
-    every_m: f64,
-    options: &SynthOptions,
-) -> Vec<SynthPanorama> {
-    stations_along(&route.points_enu, every_m)
-        .into_iter()
-        .map(|(p, heading)| scene.render(&map.frame, p, heading, options))
-        .collect()
-}
-
 /// Why a pose gave no frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FrameError {
@@ -154,7 +157,8 @@ pub enum FrameError {
 /// One rendered frame.
 #[derive(Debug, Clone)]
 pub struct Frame {
-    /// One image per eye (one for mono).
+    /// One image per eye (one for mono); none without
+    /// [`SessionConfig::render`].
     pub images: Vec<(Eye, image::RgbaImage)>,
     /// Guidance for the pose.
     pub guidance: Guidance,
@@ -178,6 +182,14 @@ pub struct Frame {
     /// ([`Session::frame_with_camera`]): the registration the filter took
     /// in, or why there is none. `None` when no frame was given.
     pub registration: Option<Result<Registration, RegistrarError>>,
+    /// How far taking that registration in turned the drawn heading
+    /// (degrees, clockwise positive; the filter's weighing of the measured
+    /// offset against its own heading), when it did.
+    pub heading_correction_deg: Option<f64>,
+    /// With [`SessionConfig::keep_highlight_images`], per eye: the
+    /// highlight rendered alone (behind the same occluders), when the
+    /// frame drew it.
+    pub highlight_images: Vec<Option<image::RgbaImage>>,
 }
 
 /// The panoramas given to [`Session::enable_registration`] are not the
@@ -198,21 +210,66 @@ const STREAM_REFERENCES_KEPT: usize = 2;
 /// Farthest a pose may be from every street and the route.
 pub const MAX_POSE_DISTANCE_M: f64 = 500.0;
 
+/// The renderer a session draws with: its own, or one lent for the
+/// session's lifetime.
+enum RendererSlot<'a> {
+    Owned(Box<Renderer>),
+    Lent(&'a mut Renderer),
+}
+
+impl RendererSlot<'_> {
+    fn get(&mut self) -> &mut Renderer {
+        match self {
+            Self::Owned(r) => r,
+            Self::Lent(r) => r,
+        }
+    }
+
+    fn get_ref(&self) -> &Renderer {
+        match self {
+            Self::Owned(r) => r,
+            Self::Lent(r) => r,
+        }
+    }
+}
+
+/// What a [`Session`] keeps between poses apart from the map, the route
+/// and the renderer: the overlay scene, the guide's progress, the
+/// filter, the layers' hysteresis, the clock and the registrar. A caller
+/// that cannot keep the session itself (it borrows the map and route:
+/// the viewer, whose route changes under it) keeps these
+/// ([`Session::into_parts`]) and [`Session::resume`]s.
+pub struct SessionParts {
+    scene: OverlayScene,
+    guide: GuideMemory,
+    states: [FrameState; 3],
+    last_t: Option<f64>,
+    smoother: PoseSmoother,
+    registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
+}
+
+impl SessionParts {
+    /// The overlay scene.
+    pub fn scene(&self) -> &OverlayScene {
+        &self.scene
+    }
+}
+
 /// The pipeline, warm, for a sequence of poses.
 pub struct Session<'a> {
     map: &'a Map,
     route: &'a Route,
     /// The overlay scene.
     pub scene: OverlayScene,
-    renderer: Renderer,
+    renderer: RendererSlot<'a>,
     guide: Guide<'a>,
     states: [FrameState; 3],
     last_t: Option<f64>,
-    smoother: crate::pose::smooth::PoseSmoother,
+    smoother: PoseSmoother,
     /// The panoramas behind the prepared ones (same order) and the
     /// registrar, once [`Session::enable_registration`] was called.
     registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
-    /// The configuration.
+    /// The configuration (change the style with [`Session::set_style`]).
     pub config: SessionConfig,
 }
 
@@ -239,9 +296,37 @@ impl<'a> Session<'a> {
         route: &'a Route,
         panos: &[PreparedPano],
         config: SessionConfig,
-        mut renderer: Renderer,
+        renderer: Renderer,
     ) -> Self {
-        renderer.clear_caches();
+        Self::build(
+            map,
+            route,
+            panos,
+            config,
+            RendererSlot::Owned(Box::new(renderer)),
+        )
+    }
+
+    /// A session drawing with a renderer lent for its lifetime (one
+    /// device for several sessions in turn: eval, the viewer).
+    pub fn on_renderer(
+        map: &'a Map,
+        route: &'a Route,
+        panos: &[PreparedPano],
+        config: SessionConfig,
+        renderer: &'a mut Renderer,
+    ) -> Self {
+        Self::build(map, route, panos, config, RendererSlot::Lent(renderer))
+    }
+
+    fn build(
+        map: &'a Map,
+        route: &'a Route,
+        panos: &[PreparedPano],
+        config: SessionConfig,
+        mut renderer: RendererSlot<'a>,
+    ) -> Self {
+        renderer.get().clear_caches();
         let scene = OverlayScene::new(
             map,
             route,
@@ -251,20 +336,86 @@ impl<'a> Session<'a> {
                 .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
                 .collect(),
         );
-        let guide = Guide::new(map, route, config.style.guidance);
-        let smoother = crate::pose::smooth::PoseSmoother::new(config.style.smoothing);
-        Self {
-            smoother,
-            map,
-            route,
+        let parts = SessionParts {
+            guide: GuideMemory::default(),
+            smoother: PoseSmoother::new(config.style.smoothing),
             scene,
-            renderer,
-            guide,
             states: [FrameState::default(); 3],
             last_t: None,
             registration: None,
-            config,
+        };
+        Self::assemble(map, route, parts, config, renderer)
+    }
+
+    fn assemble(
+        map: &'a Map,
+        route: &'a Route,
+        parts: SessionParts,
+        config: SessionConfig,
+        renderer: RendererSlot<'a>,
+    ) -> Self {
+        let guide = Guide::resume(map, route, config.style.guidance, parts.guide);
+        let mut session = Self {
+            map,
+            route,
+            scene: parts.scene,
+            renderer,
+            guide,
+            states: parts.states,
+            last_t: parts.last_t,
+            smoother: parts.smoother,
+            registration: parts.registration,
+            config: config.clone(),
+        };
+        session.set_style(config.style);
+        session
+    }
+
+    /// Goes on from `parts` (an earlier session's on the same map and
+    /// route, with the same panoramas), drawing with `renderer` and
+    /// `config`; its style is taken in as [`Session::set_style`] does.
+    pub fn resume(
+        map: &'a Map,
+        route: &'a Route,
+        parts: SessionParts,
+        config: SessionConfig,
+        renderer: &'a mut Renderer,
+    ) -> Self {
+        Self::assemble(map, route, parts, config, RendererSlot::Lent(renderer))
+    }
+
+    /// Ends the session, keeping what it remembers for
+    /// [`Session::resume`].
+    pub fn into_parts(self) -> SessionParts {
+        SessionParts {
+            scene: self.scene,
+            guide: self.guide.memory(),
+            states: self.states,
+            last_t: self.last_t,
+            smoother: self.smoother,
+            registration: self.registration,
         }
+    }
+
+    /// Takes a new style: the scene restyled (no rebuild), the guide's
+    /// options (keeping its progress) and, when they changed, a fresh
+    /// filter. The renderer's fonts stay (they follow
+    /// `hud.system_fonts` when the session opens its device).
+    pub fn set_style(&mut self, style: Style) {
+        if self.scene.style != style {
+            self.scene.set_style(style.clone());
+        }
+        self.guide.set_options(style.guidance);
+        if self.smoother.options() != style.smoothing {
+            self.smoother = PoseSmoother::new(style.smoothing);
+        }
+        self.config.style = style;
+    }
+
+    /// The time of the last pose drawn, if any since the start or
+    /// [`Session::reset`].
+    pub fn last_t(&self) -> Option<f64> {
+        self.last_t
     }
 
     /// Lets [`Session::frame_with_camera`] register the glasses' camera
@@ -282,18 +433,25 @@ impl<'a> Session<'a> {
                 prepared,
             });
         }
-        self.registration = Some((panoramas, Registrar::new(options, STREAM_REFERENCES_KEPT)));
+        self.registration = Some((
+            panoramas,
+            Registrar::new(options, self.config.registration_references.max(1)),
+        ));
         Ok(())
     }
 
-    /// Ends the session, keeping its renderer (and device) for another.
-    pub fn into_renderer(self) -> Renderer {
-        self.renderer
+    /// Ends the session, keeping its renderer (and device) for another;
+    /// `None` when the renderer was lent ([`Session::on_renderer`]).
+    pub fn into_renderer(self) -> Option<Renderer> {
+        match self.renderer {
+            RendererSlot::Owned(r) => Some(*r),
+            RendererSlot::Lent(_) => None,
+        }
     }
 
     /// The renderer's adapter, for logs.
     pub fn adapter(&self) -> String {
-        self.renderer.context().describe()
+        self.renderer.get_ref().context().describe()
     }
 
     /// Starts a new pose sequence (progress, hysteresis and clock reset).
@@ -363,6 +521,7 @@ impl<'a> Session<'a> {
         }
         self.last_t = Some(pose.t);
         let mut smoothed = self.smoother.smooth(pose);
+        let mut heading_correction_deg = None;
         let registration = camera_frame.map(|(image, k)| -> Result<Registration, RegistrarError> {
             let (panoramas, registrar) = self
                 .registration
@@ -372,10 +531,12 @@ impl<'a> Session<'a> {
                 .scene
                 .pano_near(smoothed.pos_enu(), REGISTER_PANO_RADIUS_M);
             let r = registrar.register(image, k, &smoothed, near, panoramas, &self.map.frame)?;
+            let before = smoothed.heading_deg();
             smoothed = self
                 .smoother
                 .absorb(&smoothed, &r)
                 .ok_or(RegistrarError::SetAside)?;
+            heading_correction_deg = Some(bearing_diff_deg(before, smoothed.heading_deg()));
             Ok(r)
         });
         let pose = &smoothed;
@@ -394,6 +555,7 @@ impl<'a> Session<'a> {
         let mut weak = false;
         let mut anchors = Vec::new();
         let mut records = Vec::new();
+        let mut highlight_images = Vec::new();
         for &eye in eyes {
             let camera = Camera::new(pose, intrinsics, eye, ipd);
             let req = FrameRequest {
@@ -412,17 +574,26 @@ impl<'a> Session<'a> {
                 self.route,
                 &req,
                 state,
-                &self.renderer.fonts,
+                &self.renderer.get_ref().fonts,
             );
-            let img = self.renderer.render(&built.draw)?;
+            let renderer = self.renderer.get();
             let mut record = built.records;
-            if let (true, Some(h)) = (
-                self.config.count_highlight_pixels,
-                record.highlight.as_mut(),
-            ) {
-                let mask = self.renderer.render(&built.draw.highlight_alone())?;
-                h.pixels = Some(mask.pixels().filter(|p| p[3] > 0).count() as u64);
+            let mut highlight_image = None;
+            if self.config.render {
+                images.push((eye, renderer.render(&built.draw)?));
+                let c = &self.config;
+                if let (true, Some(h)) = (
+                    c.count_highlight_pixels || c.keep_highlight_images,
+                    record.highlight.as_mut(),
+                ) {
+                    let alone = renderer.render(&built.draw.highlight_alone())?;
+                    if c.count_highlight_pixels {
+                        h.pixels = Some(alone.pixels().filter(|p| p[3] > 0).count() as u64);
+                    }
+                    highlight_image = c.keep_highlight_images.then_some(alone);
+                }
             }
+            highlight_images.push(highlight_image);
             records.push(record);
             for l in built.layers_drawn {
                 if !layers.contains(&l) {
@@ -433,7 +604,6 @@ impl<'a> Session<'a> {
             instruction = built.instruction;
             weak |= built.weak_position;
             anchors.push(built.anchors);
-            images.push((eye, img));
         }
         let mut ordered: Vec<&'static str> = Layers::NAMES
             .iter()
@@ -452,20 +622,8 @@ impl<'a> Session<'a> {
             records,
             pose: *pose,
             registration,
+            heading_correction_deg,
+            highlight_images,
         })
     }
-}
-
-/// Prepares synthetic panoramas (segmented with the map's own buildings).
-pub fn prepare_synthetic(
-    map: &Map,
-    synth: &[SynthPanorama],
-    cloud: &CloudOptions,
-) -> Result<Vec<PreparedPano>, PrepareError> {
-    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())
-        .map_err(|e| PrepareError(e.to_string()))?;
-    synth
-        .iter()
-        .map(|s| prepare_panorama(&s.panorama, map, &segmenter, cloud))
-        .collect()
 }

@@ -4,10 +4,10 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
-use wayglass::eval::{
-    destination_centre, evaluate, parse_motion, prepare, table, walk_poses, EvalOptions, Noise,
-    WorldError,
-};
+use wayglass::eval::{evaluate, prepare, table, EvalOptions};
+use wayglass::sim::localiser::{parse_motion, Noise};
+use wayglass::sim::walk::{destination_centre, walk_poses};
+use wayglass::sim::world::WorldError;
 use wayglass::render::{AdapterPreference, Renderer};
 
 use super::map_cmd::load_map;

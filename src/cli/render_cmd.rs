@@ -12,7 +12,7 @@ use wayglass::frame::LatLon;
 use wayglass::map::Map;
 use wayglass::overlay::{Background, Layers, Style};
 use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::panorama::Panorama;
 use wayglass::pose::adapters::{read_poses, ModelTransform, PoseFormat, PoseLine};
 use wayglass::pose::register::RegisterOptions;
@@ -21,10 +21,8 @@ use wayglass::render::AdapterPreference;
 use wayglass::route::io::read_route_file;
 use wayglass::route::Route;
 use wayglass::segment::{SegmentOptions, Segmenter};
-use wayglass::session::{
-    prepare_panorama, prepare_synthetic, synth_along_route, Frame, PreparedPano, Session,
-    SessionConfig,
-};
+use wayglass::session::{prepare_panorama, Frame, PreparedPano, Session, SessionConfig};
+use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 
 use super::map_cmd::load_map;
 use super::route_cmd::make_route;
@@ -589,7 +587,7 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
             }
         }
         write_output(&dir.join("frames.jsonl"), lines.as_bytes())?;
-        renderer = Some(session.into_renderer());
+        renderer = session.into_renderer();
     }
     let sheet = contact_sheet(&sheet_tiles, 6, 320);
     sheet

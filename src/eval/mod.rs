@@ -23,296 +23,31 @@
 //! the route: nothing is measured against `build_frame` run on the true
 //! pose, nor against the renderer's own projection.
 
-use geo::{Centroid, Rotate, Translate};
-use glam::{DVec2, DVec3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
+use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
 pub mod judge;
 
-use crate::camera::{Camera, Eye, Intrinsics};
+use crate::camera::{Camera, DisplayProfile, Eye, Intrinsics, DEFAULT_IPD_M};
 use crate::cloud::CloudOptions;
-use crate::frame::{bearing_deg, bearing_diff_deg, rotate_cw_deg};
+use crate::frame::bearing_diff_deg;
 use crate::guidance::{GuidanceState, Guide};
-use crate::map::buildings::overlap_groups;
 use crate::map::{Building, Map};
-use crate::overlay::{
-    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
-};
-use crate::panorama::synth::{SynthOptions, SynthScene, TruthLabel};
-use crate::pose::register::{RegisterOptions, Registrar, RegistrarError, REGISTER_PANO_RADIUS_M};
-use crate::pose::smooth::PoseSmoother;
-use crate::pose::{Odometry, Pose};
-use crate::render::{RenderError, Renderer};
+use crate::overlay::{Background, Layers, Style};
+use crate::sim::localiser::{reported_poses, Localiser, Motion, Noise};
+use crate::sim::synth::{synth_along_route, SynthOptions, SynthScene, TruthLabel};
+use crate::sim::world::{perturb_world, WorldError};
+use crate::sim::camera_frame::simulate_camera_frame;
+use crate::pose::register::RegisterOptions;
+use crate::pose::Pose;
+use crate::render::Renderer;
 use crate::route::Route;
 use crate::segment::{SegmentOptions, Segmenter};
-use crate::session::{prepare_panorama, synth_along_route, PreparedPano};
-
-/// How far the world is from the map.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct WorldError {
-    /// Largest shift, metres.
-    pub shift_m: f64,
-    /// Largest rotation, degrees.
-    pub rotate_deg: f64,
-    /// Largest relative height error.
-    pub height_fraction: f64,
-}
-
-impl Default for WorldError {
-    fn default() -> Self {
-        Self {
-            shift_m: 1.5,
-            rotate_deg: 2.0,
-            height_fraction: 0.2,
-        }
-    }
-}
-
-/// Localiser noise: Gaussian, per axis, metres and degrees.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Noise {
-    /// Position sigma, metres.
-    pub sigma_m: f64,
-    /// Heading sigma, degrees.
-    pub sigma_deg: f64,
-}
-
-/// `A,B` as two numbers, for the presets' custom values: an unknown
-/// `kind` (with its `usage`) without a comma, a bad `what` where a part is
-/// not a number.
-fn number_pair(s: &str, kind: &str, usage: &str, what: &str) -> Result<(f64, f64), String> {
-    let (a, b) = s
-        .split_once(',')
-        .ok_or_else(|| format!("unknown {kind} {s:?}: use {usage}"))?;
-    let number = |x: &str| {
-        x.trim()
-            .parse::<f64>()
-            .map_err(|_| format!("bad {what} {x:?}"))
-    };
-    Ok((number(a)?, number(b)?))
-}
-
-impl std::str::FromStr for Noise {
-    type Err = String;
-
-    /// `none`, `imago` (0.5 m, 2 deg), `thesis` (3 m, 5 deg), `gps` (10 m,
-    /// 20 deg) or `SIGMA_M,SIGMA_DEG`.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (m, d) = match s {
-            "none" => (0.0, 0.0),
-            "imago" => (0.5, 2.0),
-            "thesis" => (3.0, 5.0),
-            "gps" => (10.0, 20.0),
-            _ => number_pair(
-                s,
-                "noise",
-                "none, imago, thesis, gps or SIGMA_M,SIGMA_DEG",
-                "sigma",
-            )?,
-        };
-        if !(m.is_finite()
-            && d.is_finite()
-            && (0.0..=100.0).contains(&m)
-            && (0.0..=180.0).contains(&d))
-        {
-            return Err(format!("noise {m} m, {d} deg is out of range"));
-        }
-        Ok(Noise {
-            sigma_m: m,
-            sigma_deg: d,
-        })
-    }
-}
-
-/// The glasses' own motion tracking, simulated beside the localiser: its
-/// drift, as random walks (the pipeline fuses it with the fixes,
-/// [`crate::pose::fuse`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Motion {
-    /// Yaw drift, degrees per square root of a second.
-    pub heading_drift_deg_per_sqrt_s: f64,
-    /// Position drift, metres per square root of a metre walked.
-    pub position_drift_m_per_sqrt_m: f64,
-}
-
-impl Motion {
-    /// Visual-inertial odometry of a phone or glasses (ARCore, ARKit):
-    /// about 1% of the distance walked (0.1 m per square root of a metre:
-    /// 1 m after 100 m) and 0.05 degrees per square root of a second (0.4
-    /// degrees after a minute).
-    pub const VIO: Motion = Motion {
-        heading_drift_deg_per_sqrt_s: 0.05,
-        position_drift_m_per_sqrt_m: 0.1,
-    };
-}
-
-impl std::str::FromStr for Motion {
-    type Err = String;
-
-    /// `vio` or `DEG_PER_SQRT_S,M_PER_SQRT_M` (`none` is no tracking:
-    /// parse it as `Option<Motion>` with [`parse_motion`]).
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let (d, m) = match s {
-            "vio" => (
-                Motion::VIO.heading_drift_deg_per_sqrt_s,
-                Motion::VIO.position_drift_m_per_sqrt_m,
-            ),
-            _ => number_pair(
-                s,
-                "motion",
-                "none, vio or DEG_PER_SQRT_S,M_PER_SQRT_M",
-                "drift",
-            )?,
-        };
-        if !(d.is_finite()
-            && m.is_finite()
-            && (0.0..=10.0).contains(&d)
-            && (0.0..=10.0).contains(&m))
-        {
-            return Err(format!(
-                "motion drift {d} deg/sqrt(s), {m} m/sqrt(m) is out of range 0..=10"
-            ));
-        }
-        Ok(Motion {
-            heading_drift_deg_per_sqrt_s: d,
-            position_drift_m_per_sqrt_m: m,
-        })
-    }
-}
-
-/// `none` (no tracking) or a [`Motion`].
-pub fn parse_motion(s: &str) -> Result<Option<Motion>, String> {
-    if s == "none" {
-        Ok(None)
-    } else {
-        s.parse().map(Some)
-    }
-}
-
-/// The poses the localiser reports, one per true pose: the true pose plus
-/// `options.noise` (seeded; independent from fix to fix, or correlated over
-/// `options.noise_correlation_s`), each claiming the noise's sigma as its
-/// accuracy, and with the simulated tracker's odometry when
-/// `options.motion` asks for it. Without noise, the true poses claiming
-/// zero error. With `options.fix_interval_s`, frames between fixes get the
-/// last fix at the current pitch: claiming [`crate::pose::fuse::NO_FIX_SIGMA`]
-/// when tracking carries them, else as it was (the display holds it).
-pub fn reported_poses(true_poses: &[(Pose, bool)], options: &EvalOptions) -> Vec<Pose> {
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let n = options.noise;
-    let noisy_on = n.sigma_m > 0.0 || n.sigma_deg > 0.0;
-    let odometry = match &options.motion {
-        Some(m) => simulate_odometry(true_poses, m, options.seed),
-        None => Vec::new(),
-    };
-    let mut last_error: Option<(f64, DVec2, f64)> = None;
-    let mut last_fix: Option<Pose> = None;
-    let mut out = Vec::with_capacity(true_poses.len());
-    for (fi, (tp, _)) in true_poses.iter().enumerate() {
-        let due = options.fix_interval_s <= 0.0
-            || last_fix.is_none_or(|f| tp.t - f.t >= options.fix_interval_s - 1e-9);
-        if let (false, Some(last)) = (due, last_fix) {
-            // No fix this frame: the localiser's last one, at the wearer's
-            // current pitch (the glasses' own attitude). With tracking it
-            // says it brings nothing new; without, the display holds it.
-            let mut p = Pose::from_angles(
-                tp.t,
-                last.pos_enu(),
-                tp.pos_enu.z,
-                last.heading_deg(),
-                tp.pitch_deg(),
-                0.0,
-            );
-            p.odometry = odometry.get(fi).copied();
-            (p.accuracy_m, p.heading_accuracy_deg) = match p.odometry {
-                Some(_) => (
-                    Some(crate::pose::fuse::NO_FIX_SIGMA),
-                    Some(crate::pose::fuse::NO_FIX_SIGMA),
-                ),
-                None => (last.accuracy_m, last.heading_accuracy_deg),
-            };
-            out.push(p);
-            continue;
-        }
-        let mut reported = if noisy_on {
-            let z = |rng: &mut ChaCha8Rng| -> f64 { rng.sample(StandardNormal) };
-            let mut d = DVec2::new(z(&mut rng), z(&mut rng)) * n.sigma_m;
-            let mut h = z(&mut rng) * n.sigma_deg;
-            // Correlated noise: a first-order Gauss-Markov process of the
-            // same sigma (the last error decays by rho, fresh noise fills
-            // the variance back up).
-            if let (Some((t0, d0, h0)), true) = (last_error, options.noise_correlation_s > 0.0) {
-                let rho = (-(tp.t - t0).max(0.0) / options.noise_correlation_s).exp();
-                let fresh = (1.0 - rho * rho).sqrt();
-                d = d0 * rho + d * fresh;
-                h = h0 * rho + h * fresh;
-            }
-            last_error = Some((tp.t, d, h));
-            let mut p = Pose::from_angles(
-                tp.t,
-                tp.pos_enu() + d,
-                tp.pos_enu.z,
-                tp.heading_deg() + h,
-                tp.pitch_deg(),
-                0.0,
-            );
-            p.accuracy_m = Some(n.sigma_m);
-            p.heading_accuracy_deg = Some(n.sigma_deg);
-            p
-        } else {
-            // A perfect localiser, and it says so.
-            let mut p = *tp;
-            p.accuracy_m = Some(0.0);
-            p.heading_accuracy_deg = Some(0.0);
-            p
-        };
-        reported.odometry = odometry.get(fi).copied();
-        last_fix = Some(reported);
-        out.push(reported);
-    }
-    out
-}
-
-/// Simulates a tracker: the true poses seen from a frame of its own
-/// (turned and moved by a seeded offset) that drifts as `motion` says.
-fn simulate_odometry(poses: &[(Pose, bool)], motion: &Motion, seed: u64) -> Vec<Odometry> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d0_3e7e_5eed);
-    // World heading minus tracker heading, and where the tracker's origin
-    // lies: unknown to the pipeline.
-    let mut yaw_deg: f64 = rng.random_range(0.0..360.0);
-    let mut pos_m = DVec2::new(
-        rng.random_range(-100.0..100.0),
-        rng.random_range(-100.0..100.0),
-    );
-    let mut out = Vec::with_capacity(poses.len());
-    let mut prev: Option<&Pose> = None;
-    for (p, _) in poses {
-        if let Some(q) = prev {
-            let dt = (p.t - q.t).max(0.0);
-            let step = p.pos_enu() - q.pos_enu();
-            let len = step.length();
-            // The step as the tracker sees it: turned by its current yaw,
-            // with its own error.
-            let sigma = motion.position_drift_m_per_sqrt_m * len.sqrt();
-            let error = DVec2::new(rng.sample(StandardNormal), rng.sample(StandardNormal));
-            pos_m += rotate_cw_deg(step, -yaw_deg) + error * sigma;
-            let e: f64 = rng.sample(StandardNormal);
-            yaw_deg += e * motion.heading_drift_deg_per_sqrt_s * dt.sqrt();
-        } else {
-            pos_m += rotate_cw_deg(p.pos_enu(), -yaw_deg);
-        }
-        prev = Some(p);
-        out.push(Odometry {
-            pos_m,
-            heading_deg: p.heading_deg() - yaw_deg,
-        });
-    }
-    out
-}
+use crate::session::{
+    prepare_panorama, Frame, FrameError, PanoramaCountError, PreparedPano, Session,
+    SessionConfig,
+};
 
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
@@ -356,6 +91,17 @@ pub struct EvalOptions {
 }
 
 impl EvalOptions {
+    /// The localiser these options simulate.
+    pub fn localiser(&self) -> Localiser {
+        Localiser {
+            noise: self.noise,
+            noise_correlation_s: self.noise_correlation_s,
+            fix_interval_s: self.fix_interval_s,
+            motion: self.motion,
+            seed: self.seed,
+        }
+    }
+
     /// The seed the world is perturbed with.
     pub fn world_seed(&self) -> u64 {
         self.world_seed.unwrap_or(self.seed)
@@ -383,211 +129,6 @@ impl Default for EvalOptions {
             destination: true,
         }
     }
-}
-
-/// The world: the map's buildings, perturbed.
-pub fn perturb_world(buildings: &[Building], error: &WorldError, seed: u64) -> Vec<Building> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0f3_071d);
-    let groups = overlap_groups(buildings);
-    // One draw per group, in index order.
-    let draws: Vec<(DVec2, f64, f64)> = (0..buildings.len())
-        .map(|_| {
-            let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
-            let r: f64 = rng.random_range(0.0..=error.shift_m);
-            let rot: f64 = rng.random_range(-error.rotate_deg..=error.rotate_deg);
-            let h: f64 = rng.random_range(-error.height_fraction..=error.height_fraction);
-            (DVec2::new(a.cos(), a.sin()) * r, rot, h)
-        })
-        .collect();
-    let centre_of_group = |g: usize| -> geo::Point<f64> {
-        let pts: Vec<geo::Point<f64>> = (0..buildings.len())
-            .filter(|&i| groups[i] == g)
-            .filter_map(|i| buildings[i].footprint.centroid())
-            .collect();
-        let n = pts.len().max(1) as f64;
-        geo::Point::new(
-            pts.iter().map(|p| p.x()).sum::<f64>() / n,
-            pts.iter().map(|p| p.y()).sum::<f64>() / n,
-        )
-    };
-    buildings
-        .iter()
-        .enumerate()
-        .map(|(i, b)| {
-            let g = groups[i];
-            let (shift, rot, h) = draws[g];
-            let mut out = b.clone();
-            out.footprint = out.footprint.rotate_around_point(rot, centre_of_group(g));
-            out.footprint.translate_mut(shift.x, shift.y);
-            out.height_m = (b.height_m * (1.0 + h)).max(b.min_height_m + 0.5);
-            out
-        })
-        .collect()
-}
-
-/// True poses for a walk at 10 Hz, as a localiser streams them: along the
-/// route at 1.4 m/s looking along it, and at every turn
-/// - a look-around 15 m before it (the head turning at 60 degrees per
-///   second to 60 degrees either side and back),
-/// - a pause of two seconds at its centre,
-/// - a wrong turn: 22 m into the arm of its intersection nearest straight
-///   on that the route does not take (where it has one), a half turn, and
-///   back,
-/// - a look-around 10 m after it;
-///
-/// on every stretch of 30 m or more between turns (and the start and the
-/// end), a glance back at its middle (the head to 170 degrees, one side
-/// then the other from stretch to stretch, and back); and over the last
-/// 60 m, a look at the destination held for two seconds every 15 m.
-/// Returns the poses and which of them are measured (one every 2 m walked,
-/// every metre of a wrong turn, every 10 degrees turned, every half second
-/// paused, every held look).
-pub fn walk_poses(
-    map: &Map,
-    route: &Route,
-    destination_centre: Option<DVec2>,
-) -> Vec<(Pose, bool)> {
-    const DT: f64 = 0.1;
-    const SPEED: f64 = 1.4;
-    const WRONG_TURN_M: f64 = 22.0;
-    let mut out = Vec::new();
-    let mut t = 0.0;
-    let mut s = 0.0;
-    let len = route.length_m();
-    let n = route.turns.len();
-    let (mut looked_before, mut paused, mut looked_after) =
-        (vec![false; n], vec![false; n], vec![false; n]);
-    // The middles of the stretches between turns, start and end.
-    let mut marks: Vec<f64> = std::iter::once(0.0)
-        .chain(route.turns.iter().map(|t| t.distance_m))
-        .chain(std::iter::once(len))
-        .collect();
-    marks.dedup();
-    let glances: Vec<f64> = marks
-        .windows(2)
-        .filter(|w| w[1] - w[0] >= 30.0)
-        .map(|w| 0.5 * (w[0] + w[1]))
-        .collect();
-    let mut glanced = vec![false; glances.len()];
-    let mut next_dest_look = len - 60.0;
-    let mut since = f64::INFINITY;
-    let pose = |t: f64, p: DVec2, h: f64, pitch: f64| Pose::from_angles(t, p, 1.6, h, pitch, 0.0);
-    // The head from `from` by `by` degrees in steps of `step`, measured
-    // every `every` steps.
-    let turn_head = |out: &mut Vec<(Pose, bool)>,
-                     t: &mut f64,
-                     p: DVec2,
-                     from: f64,
-                     by: f64,
-                     step: f64,
-                     every: usize| {
-        let k = (by.abs() / step).ceil().max(1.0) as usize;
-        for i in 1..=k {
-            let h = from + by * i as f64 / k as f64;
-            out.push((pose(*t, p, h, -3.0), i % every == 0));
-            *t += DT;
-        }
-    };
-    while s <= len {
-        let p = route.point_at(s);
-        let h = route.bearing_at(s);
-        let measure = since >= 2.0;
-        if measure {
-            since = 0.0;
-        }
-        out.push((pose(t, p, h, -3.0), measure));
-        t += DT;
-        for (k, turn) in route.turns.iter().enumerate() {
-            let d = turn.distance_m;
-            if !looked_before[k] && s >= d - 15.0 {
-                looked_before[k] = true;
-                // 0 -> -60 -> +60 -> 0 at 6 degrees per frame.
-                turn_head(&mut out, &mut t, p, h, -60.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h - 60.0, 120.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h + 60.0, -60.0, 6.0, 2);
-            }
-            if !paused[k] && s >= d {
-                paused[k] = true;
-                let h_in = route.bearing_at(d - 1.0);
-                for i in 0..20 {
-                    out.push((pose(t, p, h_in, -3.0), i % 5 == 4));
-                    t += DT;
-                }
-                // The wrong turn: the arm nearest straight on that the
-                // route does not take.
-                let isect = &map.intersections[turn.intersection];
-                let wrong = isect
-                    .arms
-                    .iter()
-                    .enumerate()
-                    .filter(|(ai, _)| Some(*ai) != turn.in_arm && *ai != turn.out_arm)
-                    .min_by(|a, b| {
-                        bearing_diff_deg(h_in, a.1.bearing_deg)
-                            .abs()
-                            .total_cmp(&bearing_diff_deg(h_in, b.1.bearing_deg).abs())
-                    })
-                    .map(|(_, a)| a.bearing_deg);
-                if let Some(b) = wrong {
-                    turn_head(&mut out, &mut t, p, h_in, bearing_diff_deg(h_in, b), 9.0, 2);
-                    let dir = crate::frame::dir_from_bearing(b);
-                    let steps = (WRONG_TURN_M / (SPEED * DT)).ceil() as usize;
-                    let every = (1.0 / (SPEED * DT)).round() as usize;
-                    for i in 1..=steps {
-                        let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
-                        out.push((pose(t, q, b, -3.0), i % every == 0));
-                        t += DT;
-                    }
-                    let end = p + dir * WRONG_TURN_M;
-                    turn_head(&mut out, &mut t, end, b, 180.0, 18.0, 2);
-                    for i in 1..=steps {
-                        let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
-                        out.push((pose(t, q, b + 180.0, -3.0), i % every == 0));
-                        t += DT;
-                    }
-                    let h_out = route.bearing_at(d + 1.0);
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        b + 180.0,
-                        bearing_diff_deg(b + 180.0, h_out),
-                        9.0,
-                        2,
-                    );
-                }
-            }
-            if !looked_after[k] && s >= d + 10.0 && d + 10.0 < len {
-                looked_after[k] = true;
-                turn_head(&mut out, &mut t, p, h, 60.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h + 60.0, -120.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h - 60.0, 60.0, 6.0, 2);
-            }
-        }
-        for (gi, &g) in glances.iter().enumerate() {
-            if !glanced[gi] && s >= g {
-                glanced[gi] = true;
-                let by = if gi % 2 == 0 { 170.0 } else { -170.0 };
-                turn_head(&mut out, &mut t, p, h, by, 12.0, 2);
-                for i in 0..5 {
-                    out.push((pose(t, p, h + by, -3.0), i == 4));
-                    t += DT;
-                }
-                turn_head(&mut out, &mut t, p, h + by, -by, 12.0, 2);
-            }
-        }
-        if let Some(c) = destination_centre {
-            if s >= next_dest_look {
-                next_dest_look += 15.0;
-                for i in 0..20 {
-                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == 19));
-                    t += DT;
-                }
-            }
-        }
-        s += SPEED * DT;
-        since += SPEED * DT;
-    }
-    out
 }
 
 /// One frame's measurements.
@@ -790,7 +331,7 @@ pub struct EvalWorld {
     pub panos: Vec<PreparedPano>,
     /// The same panoramas as taken (their images and depth), for
     /// registering camera frames against.
-    pub panoramas: Vec<crate::panorama::Panorama>,
+    pub panoramas: Vec<std::sync::Arc<crate::panorama::Panorama>>,
 }
 
 /// Makes the world and its panoramas along the route.
@@ -824,12 +365,11 @@ pub fn prepare(
         world,
         scene,
         panos,
-        panoramas: synth.into_iter().map(|s| s.panorama).collect(),
+        panoramas: synth
+            .into_iter()
+            .map(|s| std::sync::Arc::new(s.panorama))
+            .collect(),
     })
-}
-
-fn mask_of(img: &image::RgbaImage) -> Vec<bool> {
-    img.pixels().map(|p| p[3] > 127).collect()
 }
 
 fn scores(h: &[bool], t: &[bool]) -> (f64, f64, f64) {
@@ -858,7 +398,39 @@ fn scores(h: &[bool], t: &[bool]) -> (f64, f64, f64) {
     (overlap, precision, iou)
 }
 
-/// Runs an evaluation over true poses.
+/// Whether the highlight covers at least half of each pixel, from the
+/// highlight rendered alone in a fill of alpha `fill_alpha` (the resolve
+/// averages its samples: a pixel covered by a fraction c has alpha about
+/// 255 c `fill_alpha`; half a step of slack for the rounding).
+fn mask_of(img: Option<&image::RgbaImage>, npx: usize, fill_alpha: f32) -> Vec<bool> {
+    let half = 127.5 * f64::from(fill_alpha.clamp(0.0, 1.0));
+    match img {
+        Some(img) => img
+            .pixels()
+            .map(|p| f64::from(p[3]) + 0.5 >= half && p[3] > 0)
+            .collect(),
+        None => vec![false; npx],
+    }
+}
+
+/// Why an evaluation stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A pose gave no frame.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// The world's panoramas are not the session's.
+    #[error(transparent)]
+    Panoramas(#[from] PanoramaCountError),
+}
+
+/// Runs an evaluation over true poses: the reported poses go through a
+/// [`Session`] (the loop the glasses run, with the display at
+/// `eval_width` pixels and the session's defaults for everything the
+/// options do not set), and the frames it returns are measured. The
+/// OSM-only highlight is a second session without panoramas, drawn at the
+/// first one's drawn poses (its smoothing off: they are smoothed already).
+/// Both sessions draw with `renderer` in turn.
 pub fn evaluate(
     map: &Map,
     route: &Route,
@@ -866,94 +438,90 @@ pub fn evaluate(
     true_poses: &[(Pose, bool)],
     options: &EvalOptions,
     renderer: &mut Renderer,
-) -> Result<Report, RenderError> {
+) -> Result<Report, EvalError> {
+    evaluate_with(map, route, world, true_poses, options, renderer, |_, _| {})
+}
+
+/// [`evaluate`], giving `on_frame` each pose's index and the frame the
+/// session returned for it (rendered where the destination was measured,
+/// [`Frame::images`] empty elsewhere).
+pub fn evaluate_with(
+    map: &Map,
+    route: &Route,
+    world: &EvalWorld,
+    true_poses: &[(Pose, bool)],
+    options: &EvalOptions,
+    renderer: &mut Renderer,
+    mut on_frame: impl FnMut(usize, &Frame),
+) -> Result<Report, EvalError> {
     let k = options.intrinsics.scaled_to_width(options.eval_width);
     let npx = (k.width * k.height) as usize;
-    // The mask style: the highlight opaque, nothing else drawn.
-    let mut mask_style = options.style.clone();
-    mask_style.highlight.colour = [1.0, 0.0, 1.0, 1.0];
-    let pano_list: Vec<_> = world
-        .panos
-        .iter()
-        .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
-        .collect();
-    let overlay_scene = OverlayScene::new(map, route, options.style.clone(), pano_list.clone());
-    let mask_scene = OverlayScene::new(map, route, mask_style, pano_list);
-    let fonts = &crate::render::text::Fonts::shipped();
+    let fill_alpha = options.style.highlight.colour[3];
+    let config = SessionConfig {
+        display: DisplayProfile::Custom(k),
+        stereo_ipd_m: None,
+        background: Background::Transparent,
+        layers: Layers::ALL,
+        style: options.style.clone(),
+        keep_highlight_images: true,
+        registration_references: world.panoramas.len(),
+        ..SessionConfig::default()
+    };
     let dest = route.destination.as_ref().and_then(|d| d.building);
-    let reported_poses = reported_poses(true_poses, options);
+    let reported_poses = reported_poses(true_poses, &options.localiser());
     let mut true_guide = Guide::new(map, route, options.style.guidance);
-    let mut guide = Guide::new(map, route, options.style.guidance);
-    let mut smoother = PoseSmoother::new(options.style.smoothing);
-    let (mut state, mut mask_state, mut osm_state) = (
-        FrameState::default(),
-        FrameState::default(),
-        FrameState::default(),
-    );
     let mut judge = judge::Judge::new(route, k);
     let mut rows = Vec::with_capacity(true_poses.len());
-    // References built when a frame first registers against them, and all
-    // kept (the walk's look-arounds come back to a panorama).
-    let mut registrar = options
-        .register
-        .as_ref()
-        .map(|ro| Registrar::new(*ro, world.panoramas.len()));
+    // The frames whose destination is measured: their row and truth.
+    let mut truths: Vec<(usize, Vec<bool>)> = Vec::new();
+    // Each frame's drawn pose, and whether its highlight is measured.
+    let mut drawn: Vec<(Pose, bool)> = Vec::with_capacity(true_poses.len());
+    let mut session = Session::on_renderer(map, route, &world.panos, config.clone(), renderer);
+    if let Some(ro) = options.register {
+        // All references kept: the walk's look-arounds come back to a
+        // panorama. Cannot fail: the panoramas are the prepared ones'.
+        session
+            .enable_registration(world.panoramas.clone(), ro)?;
+    }
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
-        let mut pose = smoother.smooth(reported);
-        let mut registration = None;
-        if let (Some(registrar), true) = (&mut registrar, *measured) {
+        // The true eye.
+        let tcam = Camera::new(tp, k, Eye::Mono, DEFAULT_IPD_M);
+        // The destination's truth is ray-cast, and the frame rendered,
+        // only where it can be in view (elsewhere it covers nothing of the
+        // frame); frames not measured are fed through the stream
+        // (guidance, smoothing, hysteresis) without rendering.
+        let seen = dest.filter(|&d| {
+            *measured && options.destination && may_be_seen(&tcam, &world.world[d])
+        });
+        session.config.render = seen.is_some();
+        let frame = match (options.register.is_some(), *measured) {
             // The glasses' camera sees the world from the true pose; the
-            // frame is matched from the drawn pose against the panorama
-            // nearest it. The filter takes the registration in, so the
-            // frames after it draw from it too; the measured frames alone
+            // session matches it from the drawn pose against the panorama
+            // nearest it, and the filter takes the registration in, so the
+            // frames after it draw from it too. The measured frames alone
             // are registered (about one a second while walking, every
-            // other frame of a head turn), as a camera with a registration
-            // budget of that rate would.
-            let frame = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
-            let near = overlay_scene.pano_near(pose.pos_enu(), REGISTER_PANO_RADIUS_M);
-            let result = registrar
-                .register(&frame, &k, &pose, near, &world.panoramas, &map.frame)
-                .map_err(|e| e.to_string());
-            let result = result.and_then(|r| {
-                let before = pose;
-                pose = smoother
-                    .absorb(&pose, &r)
-                    .ok_or_else(|| RegistrarError::SetAside.to_string())?;
-                Ok((
-                    r,
-                    bearing_diff_deg(before.heading_deg(), pose.heading_deg()),
-                ))
-            });
-            registration = Some(result);
-        }
-        let tcam = Camera::new(tp, k, Eye::Mono, 0.063);
-        let cam = Camera::new(&pose, k, Eye::Mono, 0.063);
-        let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
-        let g = guide.update(pose.pos_enu(), pose.heading_deg());
-        let verdict = judge.judge(tp);
-        let req = |camera: Camera, guidance, layers, radius, p: &Pose| FrameRequest {
-            camera,
-            guidance,
-            background: Background::Transparent,
-            layers,
-            pano_radius_m: radius,
-            accuracy_m: p.accuracy_m,
-            heading_accuracy_deg: p.heading_accuracy_deg,
+            // other frame of a head turn), as a camera with a
+            // registration budget of that rate would.
+            (true, true) => {
+                let image = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
+                session.frame_with_camera(reported, &image, &k)?
+            }
+            _ => session.frame(reported)?,
         };
-        let built = build_frame(
-            &overlay_scene,
-            map,
-            route,
-            &req(cam, g.clone(), Layers::ALL, 25.0, &pose),
-            &mut state,
-            fonts,
-        );
+        on_frame(fi, &frame);
+        drawn.push((frame.pose, false));
+        let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
         if !measured {
-            // Fed through the stream (guidance, smoothing, hysteresis), not
-            // measured.
             continue;
         }
-        let registered = registration.as_ref().and_then(|r| r.as_ref().ok());
+        let pose = frame.pose;
+        let g = frame.guidance.clone();
+        let verdict = judge.judge(tp);
+        let registered = frame
+            .registration
+            .as_ref()
+            .and_then(|r| r.as_ref().ok())
+            .zip(frame.heading_correction_deg);
         let mut row = FrameRow {
             frame: fi,
             t: tp.t,
@@ -963,99 +531,111 @@ pub fn evaluate(
             heading_deg: pose.heading_deg(),
             true_state: tg.state.name().into(),
             state: g.state.name().into(),
-            pano: built.pano,
-            highlight_source: built.anchors.highlight_source,
+            pano: frame.pano,
+            highlight_source: frame.anchors.first().and_then(|a| a.highlight_source),
             registration_offset_deg: registered.map(|r| r.1),
             registration_score: registered.map(|r| r.0.score),
             registration_sigma_deg: registered.map(|r| r.0.sigma_deg),
             registration_range_m: registered
                 .map(|r| r.0.median_range_m)
                 .filter(|m| m.is_finite()),
-            registration_refused: registration.and_then(|r| r.err()),
-            instruction: built.instruction.clone(),
-            layers: built.records.clone(),
+            registration_refused: frame
+                .registration
+                .as_ref()
+                .and_then(|r| r.as_ref().err())
+                .map(|e| e.to_string()),
+            instruction: frame.instruction.clone(),
+            layers: frame.records.first().cloned().unwrap_or_default(),
             judge: verdict,
             ..Default::default()
         };
 
         // The destination.
-        // The destination's truth is ray-cast only where it can be in view
-        // (elsewhere it covers nothing of the frame).
-        let seen = |d: usize| may_be_seen(&tcam, &world.world[d]);
-        if let (Some(d), true) = (dest, options.destination) {
-            if seen(d) {
-                let truth: Vec<bool> = (0..k.height)
-                .into_par_iter()
-                .flat_map_iter(|y| {
-                    let tcam = &tcam;
-                    let scene = &world.scene;
-                    (0..k.width).map(move |x| {
-                        let ray_cam = DVec3::new((x as f64 + 0.5 - k.cx) / k.fx, (y as f64 + 0.5 - k.cy) / k.fy, 1.0).normalize();
-                        let dir = tcam.world_from_camera * ray_cam;
-                        matches!(scene.label_along(tcam.centre_enu, dir, 300.0).0, TruthLabel::Building(b) if b == d)
-                    })
-                })
-                .collect();
-                let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
-                row.destination_coverage = cover;
-                use geo::{Distance, Euclidean};
-                let dist = Euclidean.distance(
-                    &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
-                    &map.buildings[d].footprint,
-                );
-                row.destination_eligible =
-                    cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
-                let highlight_only = Layers {
-                    arrow: false,
-                    contour: false,
-                    alarm: false,
-                    highlight: true,
-                    hud: false,
-                };
-                let mut masks = Vec::new();
-                for (radius, st) in [(25.0, &mut mask_state), (0.0, &mut osm_state)] {
-                    // The highlight has no hysteresis but the weak-position
-                    // one, which follows the reported accuracy.
-                    let b = build_frame(
-                        &mask_scene,
-                        map,
-                        route,
-                        &req(cam, g.clone(), highlight_only, radius, &pose),
-                        st,
-                        fonts,
-                    );
-                    masks.push(mask_of(&renderer.render(&b.draw.highlight_alone())?));
+        if let Some(d) = seen {
+            let truth = truth_mask(&world.scene, &tcam, d);
+            let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
+            row.destination_coverage = cover;
+            use geo::{Distance, Euclidean};
+            let dist = Euclidean.distance(
+                &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
+                &map.buildings[d].footprint,
+            );
+            row.destination_eligible =
+                cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
+            let mask = mask_of(
+                frame.highlight_images.first().and_then(|i| i.as_ref()),
+                npx,
+                fill_alpha,
+            );
+            if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
+                // Truth in green, the highlight in magenta, both white.
+                let mut img = image::RgbaImage::new(k.width, k.height);
+                for (i, px) in img.pixels_mut().enumerate() {
+                    *px = match (truth[i], mask[i]) {
+                        (true, true) => image::Rgba([255, 255, 255, 255]),
+                        (true, false) => image::Rgba([0, 200, 0, 255]),
+                        (false, true) => image::Rgba([255, 0, 255, 255]),
+                        _ => image::Rgba([40, 40, 40, 255]),
+                    };
                 }
-                if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
-                    // Truth in green, the highlight in magenta, both white.
-                    let mut img = image::RgbaImage::new(k.width, k.height);
-                    for (i, px) in img.pixels_mut().enumerate() {
-                        *px = match (truth[i], masks[0][i]) {
-                            (true, true) => image::Rgba([255, 255, 255, 255]),
-                            (true, false) => image::Rgba([0, 200, 0, 255]),
-                            (false, true) => image::Rgba([255, 0, 255, 255]),
-                            _ => image::Rgba([40, 40, 40, 255]),
-                        };
-                    }
-                    let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
+                let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
+            }
+            if row.destination_eligible {
+                let (o, p, i) = scores(&mask, &truth);
+                row.overlap = Some(o);
+                row.precision = Some(p);
+                row.iou = Some(i);
+                row.success = Some(o >= 0.8 && p >= 0.8);
+                if let Some(last) = drawn.last_mut() {
+                    last.1 = true;
                 }
-                if row.destination_eligible {
-                    let (o, p, i) = scores(&masks[0], &truth);
-                    row.overlap = Some(o);
-                    row.precision = Some(p);
-                    row.iou = Some(i);
-                    row.success = Some(o >= 0.8 && p >= 0.8);
-                    let (o, p, i) = scores(&masks[1], &truth);
-                    row.osm_only_overlap = Some(o);
-                    row.osm_only_precision = Some(p);
-                    row.osm_only_iou = Some(i);
-                    row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
-                }
+                truths.push((rows.len(), truth));
             }
         }
 
         judge_guidance(&mut row, &g, &world.scene, tp);
         rows.push(row);
+    }
+    drop(session);
+
+    // The OSM-only highlight: a session without panoramas, at the drawn
+    // poses (all of them: the highlight's weak-position hysteresis follows
+    // the stream).
+    if !truths.is_empty() {
+        let mut style = options.style.clone();
+        style.smoothing.enabled = false;
+        let baseline_config = SessionConfig {
+            layers: Layers {
+                arrow: false,
+                contour: false,
+                alarm: false,
+                highlight: true,
+                hud: false,
+            },
+            style,
+            ..config
+        };
+        let mut baseline = Session::on_renderer(map, route, &[], baseline_config, renderer);
+        // The measured drawn poses are the truths', in order.
+        let mut truths = truths.into_iter();
+        for (pose, measure) in &drawn {
+            baseline.config.render = *measure;
+            let frame = baseline.frame(pose)?;
+            let Some((ri, truth)) = measure.then(|| truths.next()).flatten() else {
+                continue;
+            };
+            let mask = mask_of(
+                frame.highlight_images.first().and_then(|i| i.as_ref()),
+                npx,
+                fill_alpha,
+            );
+            let (o, p, i) = scores(&mask, &truth);
+            let row = &mut rows[ri];
+            row.osm_only_overlap = Some(o);
+            row.osm_only_precision = Some(p);
+            row.osm_only_iou = Some(i);
+            row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+        }
     }
     let eligible: Vec<&FrameRow> = rows.iter().filter(|r| r.destination_eligible).collect();
     let mut ious: Vec<f64> = eligible.iter().filter_map(|r| r.iou).collect();
@@ -1139,6 +719,28 @@ pub fn evaluate(
         summary,
         frames: rows,
     })
+}
+
+/// The pixels of `cam`'s frame where the world's building `d` is the first
+/// thing a ray meets (to 300 m): the destination's truth.
+fn truth_mask(scene: &SynthScene, cam: &Camera, d: usize) -> Vec<bool> {
+    let k = cam.intrinsics;
+    (0..k.height)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            (0..k.width).map(move |x| {
+                let ray_cam = DVec3::new(
+                    (x as f64 + 0.5 - k.cx) / k.fx,
+                    (y as f64 + 0.5 - k.cy) / k.fy,
+                    1.0,
+                )
+                .normalize();
+                let dir = cam.world_from_camera * ray_cam;
+                matches!(scene.label_along(cam.centre_enu, dir, 300.0).0,
+                    TruthLabel::Building(b) if b == d)
+            })
+        })
+        .collect()
 }
 
 /// Fills a row's guidance measures: the frame's guidance `g`, its records
@@ -1366,83 +968,3 @@ pub fn table(r: &Report) -> String {
     out
 }
 
-/// The glasses' camera frame as `eval` simulates it, for `true_pose`.
-///
-/// The world ray-cast from the true pose through `k` (the display's field
-/// of view: the camera is taken as calibrated to the display, and no
-/// wider), and then what a panorama taken on another day did not see and a
-/// small camera adds, drawn from `seed`:
-///
-/// - up to three people in view, 4-25 m off, 0.5 m wide and 1.6-1.9 m
-///   tall, of any shade from dark to light;
-/// - an exposure gain of 0.75-1.25 and an offset of up to 0.06 of full
-///   scale;
-/// - pixel noise of 0.02 of full scale.
-pub fn simulate_camera_frame(
-    scene: &SynthScene,
-    true_pose: &Pose,
-    k: Intrinsics,
-    seed: u64,
-) -> image::RgbImage {
-    let camera = Camera::new(true_pose, k, Eye::Mono, 0.063);
-    let mut view = scene.render_view(&camera, 300.0);
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0ca3_e7af_7a3e);
-    let eye = camera.centre_enu;
-    let half_fov = 0.5 * k.horizontal_fov_deg();
-    let count = if half_fov.is_finite() && half_fov > 0.0 {
-        rng.random_range(0..=3)
-    } else {
-        0
-    };
-    let people: Vec<(DVec2, f64, f32)> = (0..count)
-        .map(|_| {
-            let bearing = true_pose.heading_deg() + rng.random_range(-half_fov..half_fov);
-            let dist: f64 = rng.random_range(4.0..25.0);
-            let at = DVec2::new(eye.x, eye.y) + crate::frame::dir_from_bearing(bearing) * dist;
-            (at, rng.random_range(1.6..1.9), rng.random_range(0.1..0.8))
-        })
-        .collect();
-    let gain: f32 = rng.random_range(0.75..1.25);
-    let offset: f32 = rng.random_range(-0.06..0.06);
-    let (w, h) = (k.width, k.height);
-    for y in 0..h {
-        for x in 0..w {
-            let i = (y * w + x) as usize;
-            let dir = camera.ray_enu(x as f64 + 0.5, y as f64 + 0.5);
-            let px = view.image.get_pixel_mut(x, y);
-            // The nearest person the ray meets, each a board facing the
-            // camera.
-            for (at, height, shade) in &people {
-                let n = (*at - DVec2::new(eye.x, eye.y)).normalize();
-                let along = n.dot(DVec2::new(dir.x, dir.y));
-                if along <= 1e-9 {
-                    continue;
-                }
-                let t = n.dot(*at - DVec2::new(eye.x, eye.y)) / along;
-                let hit = eye + dir * t;
-                let side = DVec2::new(-n.y, n.x).dot(DVec2::new(hit.x, hit.y) - *at);
-                if t < view.range_m[i] as f64
-                    && side.abs() <= 0.25
-                    && (0.0..=*height).contains(&hit.z)
-                {
-                    view.range_m[i] = t as f32;
-                    let v = (shade * 255.0) as u8;
-                    *px = image::Rgb([v, v, v]);
-                }
-            }
-            for c in px.0.iter_mut() {
-                let noise: f32 = rng.sample::<f32, _>(StandardNormal) * 0.02;
-                let v = gain * (*c as f32 / 255.0) + offset + noise;
-                *c = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-            }
-        }
-    }
-    view.image
-}
-
-/// The centre of the route's destination building, if any.
-pub fn destination_centre(map: &Map, route: &Route) -> Option<DVec2> {
-    let b = route.destination.as_ref()?.building?;
-    let c = map.buildings[b].footprint.centroid()?;
-    Some(DVec2::new(c.x(), c.y()))
-}

@@ -247,12 +247,12 @@ pub fn exit_along_m(isect: &crate::map::Intersection, arm: usize, o: &GuidanceOp
         .min(o.max_exit_m)
 }
 
-/// Keeps a pose sequence's progress along a route.
-#[derive(Debug, Clone)]
-pub struct Guide<'a> {
-    map: &'a Map,
-    route: &'a Route,
-    options: GuidanceOptions,
+/// What a [`Guide`] remembers between poses: its progress and the
+/// hysteresis of its states. Plain data, so a caller that cannot keep the
+/// guide (which borrows the map and route) can keep this and
+/// [`Guide::resume`] it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GuideMemory {
     progress_m: Option<f64>,
     state: Option<GuidanceState>,
     /// The turn the last state was about.
@@ -266,30 +266,55 @@ pub struct Guide<'a> {
     wrong_arm_poses: u32,
 }
 
+/// Keeps a pose sequence's progress along a route.
+#[derive(Debug, Clone)]
+pub struct Guide<'a> {
+    map: &'a Map,
+    route: &'a Route,
+    options: GuidanceOptions,
+    memory: GuideMemory,
+}
+
 impl<'a> Guide<'a> {
     /// A guide at the start of `route`.
     pub fn new(map: &'a Map, route: &'a Route, options: GuidanceOptions) -> Self {
+        Self::resume(map, route, options, GuideMemory::default())
+    }
+
+    /// A guide that goes on from `memory` (another guide's
+    /// [`Guide::memory`] on the same route).
+    pub fn resume(
+        map: &'a Map,
+        route: &'a Route,
+        options: GuidanceOptions,
+        memory: GuideMemory,
+    ) -> Self {
         Self {
             map,
             route,
             options,
-            progress_m: None,
-            state: None,
-            turn: None,
-            passed: 0,
-            wrong_arm: None,
-            wrong_arm_poses: 0,
+            memory,
         }
+    }
+
+    /// What the guide remembers, to [`Guide::resume`] it later.
+    pub fn memory(&self) -> GuideMemory {
+        self.memory
+    }
+
+    /// Its options.
+    pub fn options(&self) -> GuidanceOptions {
+        self.options
+    }
+
+    /// Takes new options, keeping the progress.
+    pub fn set_options(&mut self, options: GuidanceOptions) {
+        self.options = options;
     }
 
     /// Forgets the progress (a new walk).
     pub fn reset(&mut self) {
-        self.progress_m = None;
-        self.state = None;
-        self.turn = None;
-        self.passed = 0;
-        self.wrong_arm = None;
-        self.wrong_arm_poses = 0;
+        self.memory = GuideMemory::default();
     }
 
     /// Whether `pos_enu` stands in an arm of a junction the route passes
@@ -297,7 +322,7 @@ impl<'a> Guide<'a> {
     fn wrong_arm(&self, pos_enu: DVec2, route_dist_m: f64, along_m: f64) -> Option<(usize, usize)> {
         let o = &self.options;
         // The arm stayed in: until back at its exit, or on the route.
-        if let Some((pi, ai)) = self.wrong_arm {
+        if let Some((pi, ai)) = self.memory.wrong_arm {
             let isect = &self.map.intersections[self.route.passages[pi].intersection];
             let s = (pos_enu - isect.centre_enu).dot(isect.arms[ai].dir_enu());
             if s >= exit_along_m(isect, ai, o) && route_dist_m > o.wrong_arm_offset_m - 0.5 {
@@ -335,7 +360,7 @@ impl<'a> Guide<'a> {
         let len = route.length_m();
         // Progress: within the window, else anywhere.
         let global = route.project(pos_enu, f64::NEG_INFINITY, f64::INFINITY);
-        let (along, dist, nearest) = match self.progress_m {
+        let (along, dist, nearest) = match self.memory.progress_m {
             Some(p) => {
                 // Nearer the last progress plus a step wins ties: where the
                 // route doubles back, the leg ahead.
@@ -354,8 +379,8 @@ impl<'a> Guide<'a> {
             }
             None => global.unwrap_or((0.0, f64::INFINITY, route.point_at(0.0))),
         };
-        self.progress_m = Some(along);
-        let prev = self.state;
+        self.memory.progress_m = Some(along);
+        let prev = self.memory.state;
         let dest = route
             .destination
             .as_ref()
@@ -369,29 +394,29 @@ impl<'a> Guide<'a> {
             exit_along_m(isect, t.out_arm, &o) + o.turn_done_m
         };
         let exit_of = |t: &crate::route::Turn| t.distance_m + done_at(t);
-        while self.passed < route.turns.len() && exit_of(&route.turns[self.passed]) <= along {
-            self.passed += 1;
+        while self.memory.passed < route.turns.len() && exit_of(&route.turns[self.memory.passed]) <= along {
+            self.memory.passed += 1;
         }
-        while self.passed > 0 && along < route.turns[self.passed - 1].distance_m - WALKED_BACK_M {
-            self.passed -= 1;
+        while self.memory.passed > 0 && along < route.turns[self.memory.passed - 1].distance_m - WALKED_BACK_M {
+            self.memory.passed -= 1;
         }
-        let next = route.turns.iter().enumerate().nth(self.passed);
+        let next = route.turns.iter().enumerate().nth(self.memory.passed);
 
         let was = |s: GuidanceState| prev == Some(s);
         // A wrong arm from the third pose in a row in it (a noisy fix
         // alone does not send the wearer off), kept until back.
         let found = self.wrong_arm(pos_enu, dist, along);
-        self.wrong_arm_poses = if found.is_some() {
-            self.wrong_arm_poses.saturating_add(1)
+        self.memory.wrong_arm_poses = if found.is_some() {
+            self.memory.wrong_arm_poses.saturating_add(1)
         } else {
             0
         };
-        self.wrong_arm = if self.wrong_arm.is_some() || self.wrong_arm_poses >= WRONG_ARM_POSES {
+        self.memory.wrong_arm = if self.memory.wrong_arm.is_some() || self.memory.wrong_arm_poses >= WRONG_ARM_POSES {
             found
         } else {
             None
         };
-        let off = self.wrong_arm.is_some()
+        let off = self.memory.wrong_arm.is_some()
             || if was(GuidanceState::OffRoute) {
                 dist > o.rejoin_m
             } else {
@@ -419,7 +444,7 @@ impl<'a> Guide<'a> {
             });
             // The looser exit threshold only for the turn already
             // approached (a new turn is entered at the entry threshold).
-            let same_turn = self.turn == next.map(|n| n.0);
+            let same_turn = self.memory.turn == next.map(|n| n.0);
             let approach_limit = if was(GuidanceState::ApproachingTurn) && same_turn {
                 o.approach_exit_m
             } else {
@@ -427,7 +452,7 @@ impl<'a> Guide<'a> {
             };
             // Once at a turn, at it until it is done (or walked back from).
             let still_at = was(GuidanceState::AtTurn)
-                && self.turn == next.map(|n| n.0)
+                && self.memory.turn == next.map(|n| n.0)
                 && to_turn <= at_limit + WALKED_BACK_M;
             if still_at || to_turn <= at_limit {
                 GuidanceState::AtTurn
@@ -439,8 +464,8 @@ impl<'a> Guide<'a> {
         } else {
             GuidanceState::OnRoute
         };
-        self.state = Some(state);
-        self.turn = next.map(|n| n.0);
+        self.memory.state = Some(state);
+        self.memory.turn = next.map(|n| n.0);
 
         let next_turn = next.map(|(index, t)| {
             let isect = &self.map.intersections[t.intersection];
@@ -483,6 +508,7 @@ impl<'a> Guide<'a> {
             destination_distance_m,
             destination_relative_deg: bearing_diff_deg(heading_deg, bearing_deg(dest - pos_enu)),
             wrong_arm_at: self
+                .memory
                 .wrong_arm
                 .map(|(pi, _)| route.passages[pi].intersection),
         }

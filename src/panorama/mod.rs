@@ -2,7 +2,7 @@
 //!
 //! Takes an RGB equirectangular image, its location, camera height and
 //! heading, and a depth source (a Street View depth-map string, a 16-bit
-//! depth PNG, or the synthetic generator of [`synth`]); gives a
+//! depth PNG, or the simulator's ray-cast ones, [`crate::sim::synth`]); gives a
 //! [`Panorama`] whose rays and depths the point-cloud stage turns into
 //! points.
 //!
@@ -25,7 +25,6 @@
 pub mod depth;
 pub mod folder;
 pub mod gsv;
-pub mod synth;
 
 use glam::DVec3;
 use image::RgbImage;

@@ -155,6 +155,11 @@ impl PoseSmoother {
         }
     }
 
+    /// Its parameters.
+    pub fn options(&self) -> SmoothingOptions {
+        self.options
+    }
+
     /// Fresh One Euro filters of position and heading.
     fn one_euro_filters(o: &SmoothingOptions) -> (OneEuro, OneEuro) {
         (

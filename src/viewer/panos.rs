@@ -11,7 +11,7 @@ use std::sync::Arc;
 use crate::cloud::CloudOptions;
 use crate::map::Map;
 use crate::panorama::folder::{read_pano_folder, DepthChoice};
-use crate::panorama::synth::{SynthOptions, SynthScene};
+use crate::sim::synth::{SynthOptions, SynthScene};
 use crate::route::{stations_along, Route};
 use crate::segment::{SegmentOptions, Segmenter};
 use crate::session::{prepare_panorama, PreparedPano};

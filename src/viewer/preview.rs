@@ -1,24 +1,23 @@
-//! The first-person preview: the same overlay scene and wgpu renderer as
-//! `wayglass render`, driven by the designer's pose, into an egui texture.
+//! The first-person preview: the designer's pose through the same
+//! [`Session`] as `wayglass render`, into an egui texture.
 //!
 //! Takes the map, the route, the prepared panoramas, the style and a pose;
 //! gives an RGBA frame (kept for export) and its texture. A frame is only
-//! rendered again when something it depends on changed.
+//! rendered again when something it depends on changed. The session's
+//! parts (its overlay scene, guide, filter and hysteresis) are kept between
+//! frames and rebuilt when the route or the panoramas change; a pose
+//! placed by hand starts the session afresh (what a first pose shows),
+//! and playback feeds the poses through it as a stream.
 
-use glam::DVec2;
-
-use crate::camera::{Camera, DisplayProfile, Eye, Intrinsics, DEFAULT_IPD_M};
-use crate::guidance::{Guidance, Guide};
+use crate::camera::{DisplayProfile, Intrinsics};
+use crate::guidance::Guidance;
 use crate::map::Map;
-use crate::overlay::{
-    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
-};
-use crate::pose::smooth::{PoseSmoother, SmoothingOptions};
+use crate::overlay::{Background, Layers, Style};
 use crate::pose::Pose;
 use crate::render::text::Fonts;
 use crate::render::{AdapterPreference, Renderer};
 use crate::route::Route;
-use crate::session::PreparedPano;
+use crate::session::{PreparedPano, Session, SessionConfig, SessionParts};
 
 /// Largest distance from the pose to the panorama whose cloud is used (as
 /// the CLI's default).
@@ -63,11 +62,9 @@ pub struct Preview {
     renderer: Option<Renderer>,
     /// Why there is no renderer, if there is none.
     pub renderer_error: Option<String>,
-    scene: Option<OverlayScene>,
-    scene_for: Option<(u64, usize)>,
-    state: FrameState,
-    smoother: PoseSmoother,
-    smoothing: SmoothingOptions,
+    /// The session's parts, and the route revision and panorama count
+    /// they were made for.
+    parts: Option<(SessionParts, (u64, usize))>,
     system_fonts: bool,
     last_key: Option<FrameKey>,
     /// The last frame's texture.
@@ -95,11 +92,7 @@ impl Preview {
         Self {
             renderer,
             renderer_error,
-            scene: None,
-            scene_for: None,
-            state: FrameState::default(),
-            smoother: PoseSmoother::new(SmoothingOptions::default()),
-            smoothing: SmoothingOptions::default(),
+            parts: None,
             system_fonts: false,
             last_key: None,
             texture: None,
@@ -158,28 +151,6 @@ impl Preview {
             return false;
         }
         let t0 = std::time::Instant::now();
-        // The scene follows the route and the panoramas; the style is
-        // swapped in without a rebuild.
-        if self.scene_for != Some((route_revision, panos.len())) {
-            self.scene = Some(OverlayScene::new(
-                map,
-                route,
-                style.clone(),
-                panos
-                    .iter()
-                    .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
-                    .collect(),
-            ));
-            self.scene_for = Some((route_revision, panos.len()));
-            self.state = FrameState::default();
-            renderer.clear_caches();
-        }
-        let Some(scene) = self.scene.as_mut() else {
-            return false;
-        };
-        if scene.style != *style {
-            scene.set_style(style.clone());
-        }
         if self.system_fonts != style.hud.system_fonts {
             self.system_fonts = style.hud.system_fonts;
             renderer.fonts = if style.hud.system_fonts {
@@ -188,21 +159,9 @@ impl Preview {
                 Fonts::shipped()
             };
         }
-        if self.smoothing != style.smoothing {
-            self.smoothing = style.smoothing;
-            self.smoother = PoseSmoother::new(style.smoothing);
-        }
-        let pose = if smooth {
-            self.smoother.smooth(pose)
-        } else {
-            self.smoother.reset();
-            *pose
-        };
-        let ground = DVec2::new(pose.pos_enu.x, pose.pos_enu.y);
-        let guidance = Guide::new(map, route, style.guidance).update(ground, pose.heading_deg());
-        let req = FrameRequest {
-            camera: Camera::new(&pose, k, Eye::Mono, DEFAULT_IPD_M),
-            guidance: guidance.clone(),
+        let config = SessionConfig {
+            display: DisplayProfile::Custom(k),
+            stereo_ipd_m: None,
             background: if background_virtual {
                 Background::Virtual
             } else {
@@ -210,12 +169,28 @@ impl Preview {
             },
             layers: Layers::ALL,
             pano_radius_m: PANO_RADIUS_M,
-            accuracy_m: pose.accuracy_m,
-            heading_accuracy_deg: pose.heading_accuracy_deg,
+            style: style.clone(),
+            ..SessionConfig::default()
         };
-        let built = build_frame(scene, map, route, &req, &mut self.state, &renderer.fonts);
-        match renderer.render(&built.draw) {
-            Ok(image) => {
+        // The scene follows the route and the panoramas; the style is
+        // swapped in without a rebuild.
+        let made_for = (route_revision, panos.len());
+        let mut session = match self.parts.take() {
+            Some((parts, f)) if f == made_for => {
+                Session::resume(map, route, parts, config, renderer)
+            }
+            _ => Session::on_renderer(map, route, panos, config, renderer),
+        };
+        if !smooth || session.last_t().is_some_and(|t| pose.t < t) {
+            session.reset();
+        }
+        let result = session.frame(pose);
+        self.parts = Some((session.into_parts(), made_for));
+        match result {
+            Ok(frame) => {
+                let Some((_, image)) = frame.images.into_iter().next() else {
+                    return false;
+                };
                 let size = [image.width() as usize, image.height() as usize];
                 let colour = egui::ColorImage::from_rgba_unmultiplied(size, image.as_raw());
                 match &mut self.texture {
@@ -230,12 +205,12 @@ impl Preview {
                 }
                 self.last = Some(PreviewFrame {
                     image,
-                    guidance,
-                    layers_drawn: built.layers_drawn,
-                    instruction: built.instruction,
-                    pano: built.pano,
-                    weak_position: built.weak_position,
-                    pose,
+                    guidance: frame.guidance,
+                    layers_drawn: frame.layers_drawn,
+                    instruction: frame.instruction,
+                    pano: frame.pano,
+                    weak_position: frame.weak_position,
+                    pose: frame.pose,
                     render_ms: t0.elapsed().as_secs_f64() * 1e3,
                 });
                 self.error = None;

@@ -380,7 +380,7 @@ fn view_rejects_bad_input_before_opening_a_window() {
 #[test]
 fn render_registers_the_cameras_frames() {
     use wayglass::camera::{Camera, DisplayProfile, Eye};
-    use wayglass::panorama::synth::SynthScene;
+    use wayglass::sim::synth::SynthScene;
 
     let tmp = tempfile::tempdir().unwrap();
     let osm = sample();

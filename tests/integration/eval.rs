@@ -15,10 +15,9 @@
 //! and the fixes alone improve (a floor). The figures are in the README.
 
 use glam::DVec2;
-use wayglass::eval::{
-    destination_centre, evaluate, parse_motion, prepare, reported_poses, walk_poses, EvalOptions,
-    Motion, Noise,
-};
+use wayglass::eval::{evaluate, evaluate_with, prepare, EvalOptions};
+use wayglass::sim::localiser::{parse_motion, reported_poses, Motion, Noise};
+use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::frame::LatLon;
 use wayglass::frame::{bearing_diff_deg, rotate_cw_deg};
 use wayglass::pose::fuse::NO_FIX_SIGMA;
@@ -325,7 +324,7 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
         truth.push((Pose::from_angles(t, p, 1.6, 90.0, 0.0, 0.0), true));
     }
     let errors = |options: &EvalOptions| {
-        let rep = reported_poses(&truth[..20_000], options);
+        let rep = reported_poses(&truth[..20_000], &options.localiser());
         let dx: Vec<f64> = rep.iter().map(|p| p.pos_enu.x - 5.0).collect();
         let dh: Vec<f64> = rep
             .iter()
@@ -366,7 +365,7 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
         "{sh} {rh}"
     );
     // No noise: the true poses, claiming zero error, with no odometry.
-    let exact = reported_poses(&truth[..10], &EvalOptions::default());
+    let exact = reported_poses(&truth[..10], &EvalOptions::default().localiser());
     assert!(exact
         .iter()
         .zip(&truth)
@@ -380,7 +379,7 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
         motion: Some(parse_motion("0,0").unwrap().unwrap()),
         ..EvalOptions::default()
     };
-    let rep = reported_poses(&truth, &rigid);
+    let rep = reported_poses(&truth, &rigid.localiser());
     let o0 = rep[0].odometry.unwrap();
     let yaw = bearing_diff_deg(o0.heading_deg, 30.0);
     for (r, (t, _)) in rep.iter().zip(&truth) {
@@ -397,7 +396,7 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
         motion: Some(Motion::VIO),
         ..EvalOptions::default()
     };
-    let rep = reported_poses(&truth, &vio);
+    let rep = reported_poses(&truth, &vio.localiser());
     let o = |i: usize| rep[i].odometry.unwrap();
     let yaw0 = bearing_diff_deg(o(0).heading_deg, 30.0);
     let wandered = bearing_diff_deg(yaw0, bearing_diff_deg(o(19_999).heading_deg, 30.0));
@@ -420,7 +419,7 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
             motion,
             ..EvalOptions::default()
         };
-        let rep = reported_poses(&truth[..100], &sparse);
+        let rep = reported_poses(&truth[..100], &sparse.localiser());
         for (i, p) in rep.iter().enumerate() {
             let last = &rep[i - i % 10];
             if i % 10 == 0 {
@@ -445,8 +444,8 @@ fn the_localiser_noise_and_the_tracker_are_what_they_say() {
 fn the_world_differs_from_the_map_by_at_most_the_error() {
     use geo::{Area, Centroid};
     let map = map();
-    let e = wayglass::eval::WorldError::default();
-    let w = wayglass::eval::perturb_world(&map.buildings, &e, 7);
+    let e = wayglass::sim::world::WorldError::default();
+    let w = wayglass::sim::world::perturb_world(&map.buildings, &e, 7);
     let mut moved = 0;
     for (a, b) in map.buildings.iter().zip(&w) {
         let (ca, cb) = (
@@ -466,7 +465,7 @@ fn the_world_differs_from_the_map_by_at_most_the_error() {
     }
     assert!(moved > 400);
     // Seeded: the same world again.
-    let w2 = wayglass::eval::perturb_world(&map.buildings, &e, 7);
+    let w2 = wayglass::sim::world::perturb_world(&map.buildings, &e, 7);
     let same = |a: &[wayglass::map::Building], b: &[wayglass::map::Building]| {
         a.len() == b.len()
             && a.iter()
@@ -580,4 +579,73 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
         (None, Some(HighlightSource::AlignedExtrusion))
     );
     assert_eq!(source(0.0), (None, Some(HighlightSource::Extrusion)));
+}
+
+/// Eval measures the frames the glasses' loop draws: the frames it
+/// rendered (where it measured the destination) are byte for byte those a
+/// fresh `Session` with the same configuration draws for the same reported
+/// poses, rendering every frame (so skipping renders changes nothing that
+/// follows), and its rows' drawn poses and instructions are that
+/// session's.
+#[test]
+fn eval_draws_what_a_session_draws() {
+    use wayglass::camera::DisplayProfile;
+    use wayglass::overlay::{Background, Layers};
+    use wayglass::session::{Session, SessionConfig};
+    let map = map();
+    let r = route(
+        &map,
+        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
+        &Target::Name("Ateneum".into()),
+    )
+    .unwrap();
+    let options = EvalOptions {
+        noise: Noise {
+            sigma_m: 0.5,
+            sigma_deg: 2.0,
+        },
+        ..EvalOptions::default()
+    };
+    let world = prepare(&map, &r, &options).unwrap();
+    // The walk's last 160 poses: the approach and the looks at the
+    // destination.
+    let walk = walk_poses(&map, &r, destination_centre(&map, &r));
+    let poses = walk[walk.len().saturating_sub(160)..].to_vec();
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    let mut eval_frames = Vec::new();
+    let rep = evaluate_with(&map, &r, &world, &poses, &options, &mut renderer, |i, f| {
+        eval_frames.push((i, f.clone()))
+    })
+    .unwrap();
+    assert!(rep.summary.destination_eligible >= 10, "{:?}", rep.summary);
+
+    let k = options.intrinsics.scaled_to_width(options.eval_width);
+    let config = SessionConfig {
+        display: DisplayProfile::Custom(k),
+        background: Background::Transparent,
+        layers: Layers::ALL,
+        adapter: AdapterPreference::Cpu,
+        ..SessionConfig::default()
+    };
+    let mut session = Session::new(&map, &r, &world.panos, config).unwrap();
+    let reported = reported_poses(&poses, &options.localiser());
+    let mut rendered = 0;
+    for (i, f) in &eval_frames {
+        let mine = session.frame(&reported[*i]).unwrap();
+        assert_eq!(mine.pose, f.pose, "pose {i}");
+        assert_eq!(mine.instruction, f.instruction, "pose {i}");
+        assert_eq!(mine.records, f.records, "pose {i}");
+        if let (Some((_, a)), Some((_, b))) = (f.images.first(), mine.images.first()) {
+            assert!(a.as_raw() == b.as_raw(), "pose {i}: the images differ");
+            rendered += 1;
+        }
+    }
+    assert!(rendered >= 10, "{rendered} frames rendered by eval");
+    let drawn: Vec<_> = rep.frames.iter().map(|row| row.pos_enu).collect();
+    let expected: Vec<_> = eval_frames
+        .iter()
+        .filter(|(i, _)| poses[*i].1)
+        .map(|(_, f)| [f.pose.pos_enu.x, f.pose.pos_enu.y])
+        .collect();
+    assert_eq!(drawn, expected);
 }

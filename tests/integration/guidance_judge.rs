@@ -13,9 +13,9 @@
 use glam::DVec2;
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::judge::{Direction, Judge};
-use wayglass::eval::{
-    destination_centre, evaluate, prepare, walk_poses, EvalOptions, Motion, Noise, Report,
-};
+use wayglass::eval::{evaluate, prepare, EvalOptions, Report};
+use wayglass::sim::localiser::{Motion, Noise};
+use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::frame::LatLon;
 use wayglass::guidance::{GuidanceOptions, GuidanceState, Guide};
 use wayglass::map::osm::OsmBuilder;

@@ -10,8 +10,9 @@ use wayglass::cloud::{cloud_from_panorama, ply, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::map::osm::OsmBuilder;
 use wayglass::map::{Map, MapOptions, OsmId};
-use wayglass::panorama::folder::{read_pano_folder, write_synth_folder, DepthChoice, TruthClass};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::panorama::folder::{read_pano_folder, DepthChoice, TruthClass};
+use wayglass::sim::folder::write_synth_folder;
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 const ORIGIN: LatLon = LatLon::new(60.17, 24.94);
 
@@ -135,7 +136,7 @@ fn gsv_and_png_depths_agree_and_truth_names_the_building() {
     let centre = synth.truth[((h / 2) * w + w / 2) as usize];
     assert_eq!(
         synth.label_of(centre),
-        Some(wayglass::panorama::synth::TruthLabel::Building(0))
+        Some(wayglass::sim::synth::TruthLabel::Building(0))
     );
     let d = synth.depth_image.depth_m[((h / 2) * w + w / 2) as usize];
     assert!((d - 30.0).abs() < 0.1, "{d}");
@@ -143,7 +144,7 @@ fn gsv_and_png_depths_agree_and_truth_names_the_building() {
     let down = ((h - 1) * w + w / 2) as usize;
     assert_eq!(
         synth.label_of(synth.truth[down]),
-        Some(wayglass::panorama::synth::TruthLabel::Street)
+        Some(wayglass::sim::synth::TruthLabel::Street)
     );
     assert!((synth.depth_image.depth_m[down] - 2.5).abs() < 0.01);
     // Up: sky, no depth.

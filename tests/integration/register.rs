@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 
 use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
-use wayglass::panorama::synth::{SynthOptions, SynthScene};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::pose::register::{
     register_heading, PanoramaReference, RegisterError, RegisterOptions, RegistrarError,
 };
@@ -234,9 +234,9 @@ fn what_cannot_be_matched_is_refused() {
 fn the_simulated_camera_is_seeded() {
     let k = moverio_320();
     let truth = true_pose(0.0);
-    let a = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 5);
-    let b = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 5);
-    let c = wayglass::eval::simulate_camera_frame(&fixture().scene, &truth, k, 6);
+    let a = wayglass::sim::camera_frame::simulate_camera_frame(&fixture().scene, &truth, k, 5);
+    let b = wayglass::sim::camera_frame::simulate_camera_frame(&fixture().scene, &truth, k, 5);
+    let c = wayglass::sim::camera_frame::simulate_camera_frame(&fixture().scene, &truth, k, 6);
     assert_eq!(a, b);
     assert_ne!(a, c);
     // And it still registers: noise and people do not move the match.

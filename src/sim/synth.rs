@@ -20,13 +20,17 @@ use glam::{DVec2, DVec3};
 use image::RgbImage;
 use rayon::prelude::*;
 
-use super::depth::DepthGrid;
-use super::gsv::{plane_frame_from_enu, Plane, PlaneDepthMap};
-use super::{DepthMap, Panorama, PanoramaPose};
 use crate::camera::Camera;
+use crate::cloud::CloudOptions;
 use crate::frame::LocalFrame;
 use crate::map::ground::{GroundClass, GroundIndex};
 use crate::map::{Building, Map, OsmId};
+use crate::panorama::depth::DepthGrid;
+use crate::panorama::gsv::{plane_frame_from_enu, Plane, PlaneDepthMap};
+use crate::panorama::{DepthMap, Panorama, PanoramaPose};
+use crate::route::{stations_along, Route};
+use crate::segment::{SegmentOptions, Segmenter};
+use crate::session::{prepare_panorama, PrepareError, PreparedPano};
 
 /// Size of a wall-grid cell, metres.
 const CELL_M: f64 = 8.0;
@@ -697,13 +701,13 @@ impl SynthScene {
         // Per-column and per-row trigonometry.
         let cols: Vec<(f64, f64)> = (0..w)
             .map(|x| {
-                let az = super::azimuth_deg(x as f64 + 0.5, w as f64, heading_deg).to_radians();
+                let az = crate::panorama::azimuth_deg(x as f64 + 0.5, w as f64, heading_deg).to_radians();
                 az.sin_cos()
             })
             .collect();
         let rows: Vec<(f64, f64)> = (0..h)
             .map(|y| {
-                super::elevation_deg(y as f64 + 0.5, h as f64)
+                crate::panorama::elevation_deg(y as f64 + 0.5, h as f64)
                     .to_radians()
                     .sin_cos()
             })
@@ -769,7 +773,7 @@ impl SynthScene {
             .flat_map_iter(|y| {
                 let under = &under;
                 (0..dw).map(move |x| {
-                    let dir = super::dir_enu(x as f64 + 0.5, y as f64 + 0.5, dw, dh, heading_deg);
+                    let dir = crate::panorama::dir_enu(x as f64 + 0.5, y as f64 + 0.5, dw, dh, heading_deg);
                     self.cast(cam, dir, options.max_range_m, under)
                         .map(|h| h.surface)
                 })
@@ -872,4 +876,32 @@ impl SynthScene {
             dropped,
         )
     }
+}
+
+/// Synthetic panoramas every `every_m` along a route, facing along it.
+pub fn synth_along_route(
+    map: &Map,
+    scene: &SynthScene,
+    route: &Route,
+    every_m: f64,
+    options: &SynthOptions,
+) -> Vec<SynthPanorama> {
+    stations_along(&route.points_enu, every_m)
+        .into_iter()
+        .map(|(p, heading)| scene.render(&map.frame, p, heading, options))
+        .collect()
+}
+
+/// Prepares synthetic panoramas (segmented with the map's own buildings).
+pub fn prepare_synthetic(
+    map: &Map,
+    synth: &[SynthPanorama],
+    cloud: &CloudOptions,
+) -> Result<Vec<PreparedPano>, PrepareError> {
+    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())
+        .map_err(|e| PrepareError(e.to_string()))?;
+    synth
+        .iter()
+        .map(|s| prepare_panorama(&s.panorama, map, &segmenter, cloud))
+        .collect()
 }

@@ -1,0 +1,18 @@
+//! The simulator: everything that makes a world for testing the pipeline,
+//! apart from the pipeline.
+//!
+//! Takes the map and a route; gives a world that is not the map
+//! ([`world`]), synthetic panoramas ray-cast in it with their exact truth
+//! ([`synth`]), a wearer's walk ([`walk`]), the poses a localiser and the
+//! glasses' tracker would report for it ([`localiser`]) and the frames the
+//! glasses' camera would see ([`camera_frame`]). No module of the pipeline
+//! imports this one (a test reads the `use` lines): [`crate::eval`] and the
+//! tests drive the pipeline with what it makes, and `wayglass pano synth`
+//! writes its panoramas ([`folder`]).
+
+pub mod camera_frame;
+pub mod folder;
+pub mod localiser;
+pub mod synth;
+pub mod walk;
+pub mod world;

@@ -1,0 +1,185 @@
+//! Walks: the true poses of a wearer following a route, looking about,
+//! pausing, taking a wrong turn and coming back.
+//!
+//! Takes the map and a route; gives true poses at 10 Hz and which of them
+//! are measured.
+
+use geo::Centroid;
+use glam::DVec2;
+
+use crate::frame::{bearing_deg, bearing_diff_deg};
+use crate::map::Map;
+use crate::pose::Pose;
+use crate::route::Route;
+
+/// True poses for a walk at 10 Hz, as a localiser streams them: along the
+/// route at 1.4 m/s looking along it, and at every turn
+/// - a look-around 15 m before it (the head turning at 60 degrees per
+///   second to 60 degrees either side and back),
+/// - a pause of two seconds at its centre,
+/// - a wrong turn: 22 m into the arm of its intersection nearest straight
+///   on that the route does not take (where it has one), a half turn, and
+///   back,
+/// - a look-around 10 m after it;
+///
+/// on every stretch of 30 m or more between turns (and the start and the
+/// end), a glance back at its middle (the head to 170 degrees, one side
+/// then the other from stretch to stretch, and back); and over the last
+/// 60 m, a look at the destination held for two seconds every 15 m.
+/// Returns the poses and which of them are measured (one every 2 m walked,
+/// every metre of a wrong turn, every 10 degrees turned, every half second
+/// paused, every held look).
+pub fn walk_poses(
+    map: &Map,
+    route: &Route,
+    destination_centre: Option<DVec2>,
+) -> Vec<(Pose, bool)> {
+    const DT: f64 = 0.1;
+    const SPEED: f64 = 1.4;
+    const WRONG_TURN_M: f64 = 22.0;
+    let mut out = Vec::new();
+    let mut t = 0.0;
+    let mut s = 0.0;
+    let len = route.length_m();
+    let n = route.turns.len();
+    let (mut looked_before, mut paused, mut looked_after) =
+        (vec![false; n], vec![false; n], vec![false; n]);
+    // The middles of the stretches between turns, start and end.
+    let mut marks: Vec<f64> = std::iter::once(0.0)
+        .chain(route.turns.iter().map(|t| t.distance_m))
+        .chain(std::iter::once(len))
+        .collect();
+    marks.dedup();
+    let glances: Vec<f64> = marks
+        .windows(2)
+        .filter(|w| w[1] - w[0] >= 30.0)
+        .map(|w| 0.5 * (w[0] + w[1]))
+        .collect();
+    let mut glanced = vec![false; glances.len()];
+    let mut next_dest_look = len - 60.0;
+    let mut since = f64::INFINITY;
+    let pose = |t: f64, p: DVec2, h: f64, pitch: f64| Pose::from_angles(t, p, 1.6, h, pitch, 0.0);
+    // The head from `from` by `by` degrees in steps of `step`, measured
+    // every `every` steps.
+    let turn_head = |out: &mut Vec<(Pose, bool)>,
+                     t: &mut f64,
+                     p: DVec2,
+                     from: f64,
+                     by: f64,
+                     step: f64,
+                     every: usize| {
+        let k = (by.abs() / step).ceil().max(1.0) as usize;
+        for i in 1..=k {
+            let h = from + by * i as f64 / k as f64;
+            out.push((pose(*t, p, h, -3.0), i % every == 0));
+            *t += DT;
+        }
+    };
+    while s <= len {
+        let p = route.point_at(s);
+        let h = route.bearing_at(s);
+        let measure = since >= 2.0;
+        if measure {
+            since = 0.0;
+        }
+        out.push((pose(t, p, h, -3.0), measure));
+        t += DT;
+        for (k, turn) in route.turns.iter().enumerate() {
+            let d = turn.distance_m;
+            if !looked_before[k] && s >= d - 15.0 {
+                looked_before[k] = true;
+                // 0 -> -60 -> +60 -> 0 at 6 degrees per frame.
+                turn_head(&mut out, &mut t, p, h, -60.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h - 60.0, 120.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h + 60.0, -60.0, 6.0, 2);
+            }
+            if !paused[k] && s >= d {
+                paused[k] = true;
+                let h_in = route.bearing_at(d - 1.0);
+                for i in 0..20 {
+                    out.push((pose(t, p, h_in, -3.0), i % 5 == 4));
+                    t += DT;
+                }
+                // The wrong turn: the arm nearest straight on that the
+                // route does not take.
+                let isect = &map.intersections[turn.intersection];
+                let wrong = isect
+                    .arms
+                    .iter()
+                    .enumerate()
+                    .filter(|(ai, _)| Some(*ai) != turn.in_arm && *ai != turn.out_arm)
+                    .min_by(|a, b| {
+                        bearing_diff_deg(h_in, a.1.bearing_deg)
+                            .abs()
+                            .total_cmp(&bearing_diff_deg(h_in, b.1.bearing_deg).abs())
+                    })
+                    .map(|(_, a)| a.bearing_deg);
+                if let Some(b) = wrong {
+                    turn_head(&mut out, &mut t, p, h_in, bearing_diff_deg(h_in, b), 9.0, 2);
+                    let dir = crate::frame::dir_from_bearing(b);
+                    let steps = (WRONG_TURN_M / (SPEED * DT)).ceil() as usize;
+                    let every = (1.0 / (SPEED * DT)).round() as usize;
+                    for i in 1..=steps {
+                        let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
+                        out.push((pose(t, q, b, -3.0), i % every == 0));
+                        t += DT;
+                    }
+                    let end = p + dir * WRONG_TURN_M;
+                    turn_head(&mut out, &mut t, end, b, 180.0, 18.0, 2);
+                    for i in 1..=steps {
+                        let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
+                        out.push((pose(t, q, b + 180.0, -3.0), i % every == 0));
+                        t += DT;
+                    }
+                    let h_out = route.bearing_at(d + 1.0);
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        b + 180.0,
+                        bearing_diff_deg(b + 180.0, h_out),
+                        9.0,
+                        2,
+                    );
+                }
+            }
+            if !looked_after[k] && s >= d + 10.0 && d + 10.0 < len {
+                looked_after[k] = true;
+                turn_head(&mut out, &mut t, p, h, 60.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h + 60.0, -120.0, 6.0, 2);
+                turn_head(&mut out, &mut t, p, h - 60.0, 60.0, 6.0, 2);
+            }
+        }
+        for (gi, &g) in glances.iter().enumerate() {
+            if !glanced[gi] && s >= g {
+                glanced[gi] = true;
+                let by = if gi % 2 == 0 { 170.0 } else { -170.0 };
+                turn_head(&mut out, &mut t, p, h, by, 12.0, 2);
+                for i in 0..5 {
+                    out.push((pose(t, p, h + by, -3.0), i == 4));
+                    t += DT;
+                }
+                turn_head(&mut out, &mut t, p, h + by, -by, 12.0, 2);
+            }
+        }
+        if let Some(c) = destination_centre {
+            if s >= next_dest_look {
+                next_dest_look += 15.0;
+                for i in 0..20 {
+                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == 19));
+                    t += DT;
+                }
+            }
+        }
+        s += SPEED * DT;
+        since += SPEED * DT;
+    }
+    out
+}
+
+/// The centre of the route's destination building, if any.
+pub fn destination_centre(map: &Map, route: &Route) -> Option<DVec2> {
+    let b = route.destination.as_ref()?.building?;
+    let c = map.buildings[b].footprint.centroid()?;
+    Some(DVec2::new(c.x(), c.y()))
+}
