@@ -10,12 +10,12 @@ use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
 use wayglass::overlay::{build_frame, Background, FrameRequest, FrameState, Layers};
-use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::pose::Pose;
 use wayglass::render::AdapterPreference;
 use wayglass::route::router::{route, Target};
 use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::session::{prepare_panorama, Session, SessionConfig};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 fn bench(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

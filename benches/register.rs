@@ -1,4 +1,4 @@
-//! Registering a camera frame against a panorama (`pose::register`): one
+//! Registering a camera frame against a panorama (`register`): one
 //! Moverio frame at 320 pixels across against a 1024 x 512 synthetic
 //! panorama 3 m behind it, as `eval --register` does per measured frame;
 //! the heading alone (searching three sigmas of 2 degrees), and with the
@@ -10,10 +10,10 @@ use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::sim::synth::{SynthOptions, SynthScene};
-use wayglass::pose::register::{register_heading, PanoramaReference, RegisterOptions};
 use wayglass::pose::Pose;
+use wayglass::register::{register_heading, PanoramaReference, RegisterOptions};
 use wayglass::route::router::{route, Target};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 fn bench(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

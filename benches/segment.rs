@@ -7,8 +7,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use wayglass::cloud::{cloud_from_panorama, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::segment::{SegmentOptions, Segmenter};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 fn bench(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -2,42 +2,50 @@
 //!
 //! # The pipeline
 //!
-//! Data flows through the modules in this order; each module's doc says
-//! what it takes and what it gives.
+//! Data flows through the modules in this order, and each uses only those
+//! before it (a test reads the `use` lines); each module's doc says what
+//! it takes and what it gives.
 //!
 //! 1. [`frame`]: WGS84 <-> the local East-North-Up frame in metres that every
 //!    later stage works in.
-//! 2. [`map`]: an OpenStreetMap extract -> buildings (footprint, name,
+//! 2. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
+//!    COLMAP, NVM), smoothed, or fused with the glasses' own tracking where
+//!    the pose carries it, taking in measurements of it
+//!    ([`pose::registration`]); and the display's camera.
+//! 3. [`map`]: an OpenStreetMap extract -> buildings (footprint, name,
 //!    height), the walkable street graph, and consolidated intersections
 //!    with their paved-area polygons and arms.
-//! 3. [`panorama`]: a street-level panorama with its depth (Street View
-//!    depth maps, 16-bit depth images, or synthetic street view ray-cast
-//!    from the map with exact truth).
-//! 4. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).
-//! 5. [`segment`]: the footprints laid on the cloud's walls, then the cloud
+//! 4. [`panorama`]: a street-level panorama with its depth (Street View
+//!    depth maps or 16-bit depth images, from folders).
+//! 5. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).
+//! 6. [`segment`]: the footprints laid on the cloud's walls, then the cloud
 //!    labelled with the map's ground, intersection, street and building
 //!    polygons (and scored against truth).
-//! 6. [`route`] and [`guidance`]: a walking route on the street graph (or a
+//! 7. [`register`]: the glasses' camera frame matched against the nearest
+//!    panorama, measuring the pose's heading (and optionally position).
+//! 8. [`route`] and [`guidance`]: a walking route on the street graph (or a
 //!    given GPX/GeoJSON/OSRM one) with its turns, and per pose the
 //!    guidance state (IMAGO's states plus arrival; a turn done once past
 //!    its junction, a wrong arm off route) and the turn's gap.
-//! 7. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
-//!    COLMAP, NVM), smoothed, or fused with the glasses' own tracking where
-//!    the pose carries it, its heading (and optionally position) refined by
-//!    registering the glasses' camera frame against the nearest panorama
-//!    ([`pose::register`]), and the display's camera.
-//! 8. [`overlay`]: the turn arrow, contour, alarm arrow, destination
-//!    highlight and HUD of one frame, as draw data, with a record of what
-//!    each layer drew on screen ([`overlay::LayerRecords`]).
-//! 9. [`render`]: the headless wgpu renderer that draws it.
+//! 9. [`draw`]: the draw data one frame is made of (meshes, point sets,
+//!    screen shapes, text), between the overlay and the renderer.
+//! 10. [`overlay`]: the turn arrow, contour, alarm arrow, destination
+//!     highlight and HUD of one frame, as draw data, with a record of what
+//!     each layer drew on screen ([`overlay::LayerRecords`]).
+//! 11. [`render`]: the headless wgpu renderer that draws it.
+//! 12. [`session`]: the one place a pose becomes a frame. It keeps stages
+//!     7-11 warm for a stream of poses (the glasses' display pipeline,
+//!     `wayglass render` and `stream`, the viewer's preview and eval),
+//!     registering the camera frame given with a pose when there is one
+//!     ([`session::Session::frame_with_camera`]).
 //!
-//! [`session`] keeps stages 6-9 warm for a stream of poses (the glasses'
-//! display pipeline, `wayglass render` and `stream`), registering the
-//! camera frame given with a pose when there is one
-//! ([`session::Session::frame_with_camera`]); [`eval`] measures the
-//! overlays against ground truth, the guidance against a judge that sees
-//! only the true pose and the route ([`eval::judge`]); `viewer` (feature `viewer`) is the
-//! designers' egui app.
+//! After the pipeline, and never imported by it: [`sim`], the simulator
+//! (a world that is not the map, synthetic panoramas ray-cast in it, walks,
+//! localiser and tracker noise, the glasses' camera); [`eval`], which drives
+//! a [`session::Session`] with what `sim` makes and measures the frames it
+//! returns against the world's truth, and the guidance against a judge that
+//! sees only the true pose and the route ([`eval::judge`]); and `viewer`
+//! (feature `viewer`), the designers' egui app.
 //!
 //! # Conventions
 //!
@@ -50,19 +58,21 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-pub mod camera;
-pub mod cloud;
-pub mod eval;
 pub mod frame;
-pub mod guidance;
-pub mod map;
-pub mod overlay;
-pub mod panorama;
 pub mod pose;
-pub mod render;
-pub mod route;
+pub mod camera;
+pub mod map;
+pub mod panorama;
+pub mod cloud;
 pub mod segment;
+pub mod register;
+pub mod route;
+pub mod guidance;
+pub mod draw;
+pub mod overlay;
+pub mod render;
 pub mod session;
 pub mod sim;
+pub mod eval;
 #[cfg(feature = "viewer")]
 pub mod viewer;

@@ -24,11 +24,11 @@ use crate::overlay::{
     build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
 use crate::panorama::Panorama;
-use crate::pose::register::{
-    RegisterOptions, Registrar, RegistrarError, Registration, REGISTER_PANO_RADIUS_M,
-};
 use crate::pose::smooth::PoseSmoother;
 use crate::pose::Pose;
+use crate::register::{
+    RegisterOptions, Registrar, RegistrarError, Registration, REGISTER_PANO_RADIUS_M,
+};
 use crate::render::text::Fonts;
 use crate::render::{AdapterPreference, RenderError, Renderer};
 use crate::route::Route;

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::{evaluate, prepare, table, EvalOptions};
+use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::sim::localiser::{parse_motion, Noise};
 use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::sim::world::WorldError;
-use wayglass::render::{AdapterPreference, Renderer};
 
 use super::map_cmd::load_map;
 use super::render_cmd::{load_route, load_style, RouteSource};
@@ -120,12 +120,10 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         motion,
         seed: a.seed,
         world_seed: a.world_seed,
-        register: a
-            .register
-            .then(|| wayglass::pose::register::RegisterOptions {
-                position_search_m: a.register_position_step_m,
-                ..Default::default()
-            }),
+        register: a.register.then(|| wayglass::register::RegisterOptions {
+            position_search_m: a.register_position_step_m,
+            ..Default::default()
+        }),
         world_error,
         intrinsics: display.intrinsics(),
         style: load_style(a.style.as_deref())?,

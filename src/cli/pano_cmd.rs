@@ -7,9 +7,9 @@ use anyhow::{bail, Context, Result};
 use wayglass::cloud::{cloud_from_panorama, ply, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
+use wayglass::route::{given::line_from_geojson, stations_along};
 use wayglass::sim::folder::write_synth_folder;
 use wayglass::sim::synth::{SynthOptions, SynthScene};
-use wayglass::route::{given::line_from_geojson, stations_along};
 
 use super::map_cmd::load_map;
 use super::write_output;

@@ -35,19 +35,18 @@ use crate::frame::bearing_diff_deg;
 use crate::guidance::{GuidanceState, Guide};
 use crate::map::{Building, Map};
 use crate::overlay::{Background, Layers, Style};
-use crate::sim::localiser::{reported_poses, Localiser, Motion, Noise};
-use crate::sim::synth::{synth_along_route, SynthOptions, SynthScene, TruthLabel};
-use crate::sim::world::{perturb_world, WorldError};
-use crate::sim::camera_frame::simulate_camera_frame;
-use crate::pose::register::RegisterOptions;
 use crate::pose::Pose;
+use crate::register::RegisterOptions;
 use crate::render::Renderer;
 use crate::route::Route;
 use crate::segment::{SegmentOptions, Segmenter};
 use crate::session::{
-    prepare_panorama, Frame, FrameError, PanoramaCountError, PreparedPano, Session,
-    SessionConfig,
+    prepare_panorama, Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig,
 };
+use crate::sim::camera_frame::simulate_camera_frame;
+use crate::sim::localiser::{reported_poses, Localiser, Motion, Noise};
+use crate::sim::synth::{synth_along_route, SynthOptions, SynthScene, TruthLabel};
+use crate::sim::world::{perturb_world, WorldError};
 
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
@@ -480,8 +479,7 @@ pub fn evaluate_with(
     if let Some(ro) = options.register {
         // All references kept: the walk's look-arounds come back to a
         // panorama. Cannot fail: the panoramas are the prepared ones'.
-        session
-            .enable_registration(world.panoramas.clone(), ro)?;
+        session.enable_registration(world.panoramas.clone(), ro)?;
     }
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
         // The true eye.
@@ -490,9 +488,8 @@ pub fn evaluate_with(
         // only where it can be in view (elsewhere it covers nothing of the
         // frame); frames not measured are fed through the stream
         // (guidance, smoothing, hysteresis) without rendering.
-        let seen = dest.filter(|&d| {
-            *measured && options.destination && may_be_seen(&tcam, &world.world[d])
-        });
+        let seen = dest
+            .filter(|&d| *measured && options.destination && may_be_seen(&tcam, &world.world[d]));
         session.config.render = seen.is_some();
         let frame = match (options.register.is_some(), *measured) {
             // The glasses' camera sees the world from the true pose; the
@@ -967,4 +964,3 @@ pub fn table(r: &Report) -> String {
     }
     out
 }
-

@@ -394,10 +394,14 @@ impl<'a> Guide<'a> {
             exit_along_m(isect, t.out_arm, &o) + o.turn_done_m
         };
         let exit_of = |t: &crate::route::Turn| t.distance_m + done_at(t);
-        while self.memory.passed < route.turns.len() && exit_of(&route.turns[self.memory.passed]) <= along {
+        while self.memory.passed < route.turns.len()
+            && exit_of(&route.turns[self.memory.passed]) <= along
+        {
             self.memory.passed += 1;
         }
-        while self.memory.passed > 0 && along < route.turns[self.memory.passed - 1].distance_m - WALKED_BACK_M {
+        while self.memory.passed > 0
+            && along < route.turns[self.memory.passed - 1].distance_m - WALKED_BACK_M
+        {
             self.memory.passed -= 1;
         }
         let next = route.turns.iter().enumerate().nth(self.memory.passed);
@@ -411,11 +415,12 @@ impl<'a> Guide<'a> {
         } else {
             0
         };
-        self.memory.wrong_arm = if self.memory.wrong_arm.is_some() || self.memory.wrong_arm_poses >= WRONG_ARM_POSES {
-            found
-        } else {
-            None
-        };
+        self.memory.wrong_arm =
+            if self.memory.wrong_arm.is_some() || self.memory.wrong_arm_poses >= WRONG_ARM_POSES {
+                found
+            } else {
+                None
+            };
         let off = self.memory.wrong_arm.is_some()
             || if was(GuidanceState::OffRoute) {
                 dist > o.rejoin_m

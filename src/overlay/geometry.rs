@@ -4,11 +4,11 @@
 use geo::MultiPolygon;
 use glam::{DVec2, DVec3};
 
-use crate::render::MeshVertex;
+use crate::draw::MeshVertex;
 
 /// A colour as bytes.
 pub fn c8(c: [f32; 4]) -> [u8; 4] {
-    crate::render::rgba8(c)
+    crate::draw::rgba8(c)
 }
 
 /// Appends the vertical quad over the ground segment `a`-`b` from height

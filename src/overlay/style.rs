@@ -7,8 +7,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::draw::text::Weight;
 use crate::guidance::GuidanceOptions;
-use crate::render::text::Weight;
 
 /// A colour as straight RGBA, 0..1.
 pub type Rgba = [f32; 4];

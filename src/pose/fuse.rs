@@ -35,7 +35,7 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-use super::register::Registration;
+use super::registration::Registration;
 use super::{Odometry, Pose};
 use crate::frame::{bearing_diff_deg, rotate_cw_deg as rotate_cw};
 

@@ -6,9 +6,9 @@
 //! the camera-to-world rotation, with the accuracy the localiser claims
 //! and, where the glasses give it, their own tracking ([`Odometry`]).
 //! [`smooth`] filters the stream; [`fuse`] combines fixes with tracking;
-//! [`register`] measures the heading from the glasses' camera frame
-//! against a panorama, which the filters then take in
-//! ([`smooth::PoseSmoother::absorb`], [`fuse::Fusion::absorb`]).
+//! [`crate::register`] measures the heading from the glasses' camera frame
+//! against a panorama, a [`registration::Registration`] which the filters
+//! then take in ([`smooth::PoseSmoother::absorb`], [`fuse::Fusion::absorb`]).
 //!
 //! # The convention, written once
 //!
@@ -31,7 +31,7 @@
 
 pub mod adapters;
 pub mod fuse;
-pub mod register;
+pub mod registration;
 pub mod smooth;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};

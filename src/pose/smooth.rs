@@ -24,7 +24,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use super::fuse::{Fusion, FusionOptions};
-use super::register::Registration;
+use super::registration::Registration;
 use super::Pose;
 
 /// The filter's parameters (in the style file, `[smoothing]`).

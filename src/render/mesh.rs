@@ -2,18 +2,7 @@
 //! per vertex.
 
 use super::FrameResources;
-
-/// One vertex: keep in sync with `MeshIn` in `shaders/mesh.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct MeshVertex {
-    /// Position, ENU metres.
-    pub pos: [f32; 3],
-    /// Colour, straight RGBA.
-    pub colour: [u8; 4],
-}
-
-const _: () = assert!(std::mem::size_of::<MeshVertex>() == 16);
+pub use crate::draw::MeshVertex;
 
 /// How a mesh draw treats colour and depth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -2,20 +2,7 @@
 //! in pixels, drawn over everything.
 
 use super::FrameResources;
-
-/// One vertex: keep in sync with `V2` in `shaders/overlay2d.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct Vertex2d {
-    /// Position, pixels from the top-left corner.
-    pub pos_px: [f32; 2],
-    /// Texture coordinates, 0..1.
-    pub uv: [f32; 2],
-    /// Colour, straight RGBA.
-    pub colour: [u8; 4],
-}
-
-const _: () = assert!(std::mem::size_of::<Vertex2d>() == 20);
+pub use crate::draw::Vertex2d;
 
 /// The pipeline and its texture binding layout.
 pub struct Overlay2dPipeline {

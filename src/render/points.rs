@@ -3,24 +3,7 @@
 
 use super::silhouettes::SilhouettesPipeline;
 use super::FrameResources;
-
-/// One point: keep in sync with `PointIn` in `shaders/points.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct PointInstance {
-    /// Position, ENU metres.
-    pub pos: [f32; 3],
-    /// Half the side of the screen-facing square the point stands for,
-    /// metres.
-    pub half_size_m: f32,
-    /// Colour, straight RGBA.
-    pub colour: [u8; 4],
-    /// The building whose silhouette clips the splat, index + 1 (0: none;
-    /// see [`super::silhouettes`]).
-    pub building: u32,
-}
-
-const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
+pub use crate::draw::PointInstance;
 
 /// How a splat draw treats colour and depth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

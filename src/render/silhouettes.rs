@@ -13,19 +13,7 @@
 //! mapped, or taller) is kept whole: the cloud knows better there.
 
 use super::FrameResources;
-
-/// One vertex: keep in sync with `SilhouetteIn` in
-/// `shaders/silhouettes.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct SilhouetteVertex {
-    /// Position, ENU metres.
-    pub pos: [f32; 3],
-    /// The building's index in the map plus one (0: none).
-    pub building: u32,
-}
-
-const _: () = assert!(std::mem::size_of::<SilhouetteVertex>() == 16);
+pub use crate::draw::{SilhouetteMesh, SilhouetteVertex};
 
 /// The id target's format.
 pub const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
@@ -135,6 +123,3 @@ impl SilhouettesPipeline {
         pass.draw_indexed(0..count, 0, 0..1);
     }
 }
-
-/// Buildings' silhouettes as triangles.
-pub type SilhouetteMesh = super::TriangleMesh<SilhouetteVertex>;

@@ -701,7 +701,8 @@ impl SynthScene {
         // Per-column and per-row trigonometry.
         let cols: Vec<(f64, f64)> = (0..w)
             .map(|x| {
-                let az = crate::panorama::azimuth_deg(x as f64 + 0.5, w as f64, heading_deg).to_radians();
+                let az = crate::panorama::azimuth_deg(x as f64 + 0.5, w as f64, heading_deg)
+                    .to_radians();
                 az.sin_cos()
             })
             .collect();
@@ -773,7 +774,13 @@ impl SynthScene {
             .flat_map_iter(|y| {
                 let under = &under;
                 (0..dw).map(move |x| {
-                    let dir = crate::panorama::dir_enu(x as f64 + 0.5, y as f64 + 0.5, dw, dh, heading_deg);
+                    let dir = crate::panorama::dir_enu(
+                        x as f64 + 0.5,
+                        y as f64 + 0.5,
+                        dw,
+                        dh,
+                        heading_deg,
+                    );
                     self.cast(cam, dir, options.max_range_m, under)
                         .map(|h| h.surface)
                 })

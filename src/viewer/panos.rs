@@ -11,10 +11,10 @@ use std::sync::Arc;
 use crate::cloud::CloudOptions;
 use crate::map::Map;
 use crate::panorama::folder::{read_pano_folder, DepthChoice};
-use crate::sim::synth::{SynthOptions, SynthScene};
 use crate::route::{stations_along, Route};
 use crate::segment::{SegmentOptions, Segmenter};
 use crate::session::{prepare_panorama, PreparedPano};
+use crate::sim::synth::{SynthOptions, SynthScene};
 
 /// Spacing of the synthetic panoramas along the route (as the demo's).
 pub const SYNTH_EVERY_M: f64 = 12.0;

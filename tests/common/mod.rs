@@ -11,13 +11,13 @@ use glam::DVec2;
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::sim::synth::{SynthOptions, SynthScene};
 use wayglass::panorama::Panorama;
 use wayglass::pose::Pose;
 use wayglass::route::router::{route, Target};
 use wayglass::route::Route;
 use wayglass::session::PreparedPano;
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 pub struct World {
     pub map: Map,

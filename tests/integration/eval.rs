@@ -16,15 +16,15 @@
 
 use glam::DVec2;
 use wayglass::eval::{evaluate, evaluate_with, prepare, EvalOptions};
-use wayglass::sim::localiser::{parse_motion, reported_poses, Motion, Noise};
-use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::frame::LatLon;
 use wayglass::frame::{bearing_diff_deg, rotate_cw_deg};
 use wayglass::pose::fuse::NO_FIX_SIGMA;
-use wayglass::pose::register::RegisterOptions;
+use wayglass::register::RegisterOptions;
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
+use wayglass::sim::localiser::{parse_motion, reported_poses, Motion, Noise};
+use wayglass::sim::walk::{destination_centre, walk_poses};
 
 use crate::common::helsinki as map;
 

@@ -14,8 +14,6 @@ use glam::DVec2;
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::judge::{Direction, Judge};
 use wayglass::eval::{evaluate, prepare, EvalOptions, Report};
-use wayglass::sim::localiser::{Motion, Noise};
-use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::frame::LatLon;
 use wayglass::guidance::{GuidanceOptions, GuidanceState, Guide};
 use wayglass::map::osm::OsmBuilder;
@@ -25,6 +23,8 @@ use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
 use wayglass::route::Route;
+use wayglass::sim::localiser::{Motion, Noise};
+use wayglass::sim::walk::{destination_centre, walk_poses};
 
 use crate::common::{eixample, helsinki};
 

@@ -15,6 +15,7 @@ mod cli_route;
 mod cli_segment;
 mod eval;
 mod guidance_judge;
+mod layout;
 mod map_model;
 mod overlays;
 mod panorama_cloud;

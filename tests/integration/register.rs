@@ -1,5 +1,5 @@
 //! Registering the glasses' camera frame against a panorama
-//! (`pose::register`): in the Helsinki sample's synthetic street view, a
+//! (`register`): in the Helsinki sample's synthetic street view, a
 //! frame ray-cast from a known pose, reported with a known heading error,
 //! is turned back by that error; and what cannot be matched is refused.
 
@@ -7,13 +7,13 @@ use std::sync::OnceLock;
 
 use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
-use wayglass::sim::synth::{SynthOptions, SynthScene};
-use wayglass::pose::register::{
+use wayglass::pose::Pose;
+use wayglass::register::{
     register_heading, PanoramaReference, RegisterError, RegisterOptions, RegistrarError,
 };
-use wayglass::pose::Pose;
 use wayglass::render::AdapterPreference;
 use wayglass::session::{PanoramaCountError, Session, SessionConfig};
+use wayglass::sim::synth::{SynthOptions, SynthScene};
 
 use crate::common::{along, world};
 

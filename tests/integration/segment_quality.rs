@@ -14,11 +14,11 @@ use wayglass::frame::LatLon;
 use wayglass::map::buildings::overlap_groups;
 use wayglass::map::Map;
 use wayglass::panorama::folder::TruthImage;
-use wayglass::sim::folder::truth_classes;
-use wayglass::sim::synth::{SynthOptions, SynthPanorama, SynthScene};
 use wayglass::panorama::{DepthGrid, DepthMap, Panorama};
 use wayglass::segment::eval::{predicted_classes, score, truth_of_points, TruthScores};
 use wayglass::segment::{segment, segment_with_buildings, SegmentOptions};
+use wayglass::sim::folder::truth_classes;
+use wayglass::sim::synth::{SynthOptions, SynthPanorama, SynthScene};
 
 const PLACES: [(LatLon, f64); 3] = [
     (LatLon::new(60.17046, 24.94276), 180.0), // Kaivokatu x Keskuskatu

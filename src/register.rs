@@ -39,19 +39,19 @@
 //! weighs the measured offset against the pose's own heading by their
 //! variances: a rough localiser's heading is all but replaced, a fused
 //! one's corrected in part. A stream's filter takes it in instead
-//! ([`super::smooth::PoseSmoother::absorb`]), so that the frames after it
+//! ([`crate::pose::smooth::PoseSmoother::absorb`]), so that the frames after it
 //! start from it too. A match at the very end of the span searched says
 //! the pose's heading may be off by more than it claims: it is searched
 //! once more, [`RegisterOptions::edge_retry_factor`] times wider.
 
-use glam::{DQuat, DVec3};
+use glam::DVec3;
 use image::RgbImage;
 
-use super::Pose;
 use crate::camera::Intrinsics;
 use crate::cloud::{camera_centre, cloud_from_panorama, CloudOptions};
 use crate::frame::{bearing_deg, bearing_diff_deg, LocalFrame};
 use crate::panorama::Panorama;
+use crate::pose::Pose;
 use rayon::prelude::*;
 
 /// How far the reference keeps the panorama's points, metres: beyond it
@@ -182,91 +182,7 @@ impl Default for RegisterOptions {
     }
 }
 
-/// A heading correction found by matching a frame against a panorama.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Registration {
-    /// Add this to the pose's heading, degrees (clockwise positive).
-    pub heading_offset_deg: f64,
-    /// The match's correlation, in `[-1, 1]`.
-    pub score: f64,
-    /// The fraction of the frame's cells compared at the match.
-    pub overlap: f64,
-    /// Half the span searched, degrees.
-    pub search_deg: f64,
-    /// The measured offset's sigma, degrees: the matching's own error and
-    /// the parallax of the pose's position error.
-    pub sigma_deg: f64,
-    /// The pose's own heading sigma, degrees (claimed, or assumed).
-    pub prior_sigma_deg: f64,
-    /// With the position searched: where the match puts the eye, less
-    /// where the pose does (ENU metres, x east, y north); else zero.
-    pub position_offset_enu: [f64; 2],
-    /// The measured position's sigma, metres (0 when not searched).
-    pub position_sigma_m: f64,
-    /// The pose's own position sigma, metres (claimed, or assumed).
-    pub prior_accuracy_m: f64,
-    /// The median range of what the frame compared with the panorama at
-    /// the match, metres (infinite when all of it was sky): a metre of
-    /// position error turns the match by a radian over this.
-    pub median_range_m: f64,
-}
-
-impl Registration {
-    /// The correction to apply: the measured offset weighed against the
-    /// pose's own heading by their variances (a Kalman update of heading
-    /// alone), degrees.
-    pub fn fused_offset_deg(&self) -> f64 {
-        let (p, r) = (self.prior_sigma_deg.powi(2), self.sigma_deg.powi(2));
-        if p + r <= 0.0 {
-            return self.heading_offset_deg;
-        }
-        self.heading_offset_deg * p / (p + r)
-    }
-
-    /// The sigma of the fused heading, degrees.
-    pub fn fused_sigma_deg(&self) -> f64 {
-        let (p, r) = (self.prior_sigma_deg.powi(2), self.sigma_deg.powi(2));
-        if p + r <= 0.0 {
-            return 0.0;
-        }
-        (p * r / (p + r)).sqrt()
-    }
-
-    /// The position correction to apply, weighed as the heading's (ENU
-    /// metres), and the fused position's sigma; zero and the prior's when
-    /// the position was not searched.
-    pub fn fused_position(&self) -> ([f64; 2], f64) {
-        let (p, r) = (self.prior_accuracy_m.powi(2), self.position_sigma_m.powi(2));
-        if self.position_sigma_m <= 0.0 || p + r <= 0.0 {
-            return ([0.0, 0.0], self.prior_accuracy_m);
-        }
-        let w = p / (p + r);
-        (
-            [
-                self.position_offset_enu[0] * w,
-                self.position_offset_enu[1] * w,
-            ],
-            (p * r / (p + r)).sqrt(),
-        )
-    }
-
-    /// `pose` turned about the vertical by [`Self::fused_offset_deg`],
-    /// claiming [`Self::fused_sigma_deg`] of heading, and moved by
-    /// [`Self::fused_position`] when the position was searched.
-    pub fn apply(&self, pose: &Pose) -> Pose {
-        let turn = DQuat::from_rotation_z(-self.fused_offset_deg().to_radians());
-        let mut out = *pose;
-        out.world_from_camera = (turn * pose.world_from_camera).normalize();
-        out.heading_accuracy_deg = Some(self.fused_sigma_deg());
-        if self.position_sigma_m > 0.0 {
-            let (d, sigma) = self.fused_position();
-            out.pos_enu.x += d[0];
-            out.pos_enu.y += d[1];
-            out.accuracy_m = Some(sigma);
-        }
-        out
-    }
-}
+pub use crate::pose::registration::Registration;
 
 /// One panorama pixel in the map's frame.
 #[derive(Debug, Clone, Copy)]
@@ -586,7 +502,7 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
 /// `reference`. A correction is applied with [`Registration::apply`]:
 ///
 /// ```
-/// use wayglass::pose::register::Registration;
+/// use wayglass::register::Registration;
 /// use wayglass::pose::Pose;
 /// # use glam::DVec2;
 /// let pose = Pose::from_angles(0.0, DVec2::ZERO, 1.6, 10.0, 5.0, 0.0);
@@ -954,7 +870,7 @@ pub enum RegistrarError {
     #[error(transparent)]
     Register(#[from] RegisterError),
     /// The match was made, but the pose filter set it aside: it lies
-    /// beyond the filter's gate ([`super::smooth::PoseSmoother::absorb`]).
+    /// beyond the filter's gate ([`crate::pose::smooth::PoseSmoother::absorb`]).
     #[error("set aside by the filter (beyond its gate)")]
     SetAside,
 }

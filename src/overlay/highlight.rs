@@ -1,0 +1,202 @@
+//! The destination highlight: the building's visible surfaces filled once
+//! (its panorama points where there are enough, else its extrusion where
+//! the panoramas placed it), with a crisp outline, and its name in the
+//! legend.
+//!
+//! Takes the frame's context; gives the highlight's points and meshes, the
+//! outline, the legend and their records.
+
+use glam::{DVec2, DVec3};
+
+use super::geometry::{self, c8};
+use super::{
+    project_in, push_text, screen_bbox, shown_name, spoken_distance, view_wedge, FrameContext,
+    FrameOut, HighlightRecord, HighlightSource, MIN_DESTINATION_POINTS,
+};
+use crate::camera::Projection;
+use crate::draw::{quad, Mesh};
+
+/// Draws the destination's highlight and legend.
+pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
+    let FrameContext {
+        scene,
+        map,
+        req,
+        style,
+        cam,
+        fonts,
+        w,
+        h,
+        ground_pos,
+        pano,
+        use_panoramas,
+        ..
+    } = *f;
+    let weak = f.confidence.weak();
+    let ground_z = |p: DVec2| f.ground_z(p);
+    let FrameOut {
+        draw,
+        drawn,
+        anchors,
+        records,
+    } = out;
+    // The destination highlight: its visible surfaces filled once, with a
+    // crisp outline, and its name in the legend.
+    if req.layers.highlight && !weak {
+        if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
+            let b = &map.buildings[d];
+            use geo::{Distance, Euclidean};
+            let dist =
+                Euclidean.distance(&geo::Point::new(ground_pos.x, ground_pos.y), &b.footprint);
+            let zs = [
+                b.min_height_m,
+                0.5 * (b.min_height_m + b.height_m),
+                b.height_m,
+            ];
+            // A corner in view, or (standing close to a long wall, with
+            // every corner out of view) the footprint inside the view's
+            // horizontal wedge.
+            // Where the panoramas put it (where the highlight stands), else
+            // as mapped.
+            let footprint = scene
+                .destination_placed
+                .as_ref()
+                .filter(|_| use_panoramas)
+                .unwrap_or(&b.footprint);
+            let in_view = dist <= style.highlight.max_distance_m
+                && (footprint
+                    .0
+                    .iter()
+                    .flat_map(|p| p.exterior().0.iter())
+                    .any(|c| {
+                        zs.iter()
+                            .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
+                    })
+                    || view_wedge(cam, style.highlight.max_distance_m)
+                        .is_some_and(|w| geo::Intersects::intersects(&w, footprint)));
+            if in_view {
+                // The panorama's own points of the destination are its true
+                // surfaces: where it has enough of them, they are the
+                // highlight; else the OSM extrusion, hidden by what stands
+                // in front of it.
+                // Where the building is as the panoramas aligned it: the
+                // panorama that pins it best, else this pose's; none where
+                // the request uses no panorama.
+                let aligned = scene
+                    .destination_aligned_best
+                    .as_ref()
+                    .filter(|_| use_panoramas)
+                    .or(pano.and_then(|l| l.destination_aligned.as_ref()));
+                match pano.filter(|l| l.destination.points.len() >= MIN_DESTINATION_POINTS) {
+                    Some(l) => {
+                        // Its points, and the walls they miss: the aligned
+                        // extrusion where there is one, else the patch of
+                        // the walls this panorama saw too sparsely.
+                        draw.highlight_points.push(l.destination.clone());
+                        anchors.highlight_source = Some(HighlightSource::Cloud);
+                        if let Some(m) = aligned {
+                            draw.highlight_meshes.push(m.clone());
+                            anchors.highlight_source =
+                                Some(HighlightSource::CloudAndAlignedExtrusion);
+                        } else if let Some(patch) = &l.destination_patch {
+                            draw.highlight_meshes.push(patch.clone());
+                            anchors.highlight_source = Some(HighlightSource::CloudAndPatch);
+                        }
+                    }
+                    None => {
+                        draw.highlight_meshes.push(aligned.unwrap_or(mesh).clone());
+                        anchors.highlight_source = Some(match aligned {
+                            Some(_) => HighlightSource::AlignedExtrusion,
+                            None => HighlightSource::Extrusion,
+                        });
+                    }
+                }
+                // Outline: the footprint's (where the highlight stands) top
+                // and bottom edges and its corners.
+                let mut segs = Vec::new();
+                for poly in &footprint.0 {
+                    for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+                        let lines: Vec<(DVec2, DVec2)> = ring
+                            .lines()
+                            .map(|l| {
+                                (
+                                    DVec2::new(l.start.x, l.start.y),
+                                    DVec2::new(l.end.x, l.end.y),
+                                )
+                            })
+                            .filter(|(a, c)| (*c - *a).length() > 0.05)
+                            .collect();
+                        for (k, &(a, c)) in lines.iter().enumerate() {
+                            for z in [b.min_height_m.max(ground_z(a)), b.height_m] {
+                                segs.push((a.extend(z), c.extend(z)));
+                            }
+                            // A corner only where the outline turns.
+                            let (pa, _) = lines[(k + lines.len() - 1) % lines.len()];
+                            let turn = (a - pa)
+                                .normalize_or_zero()
+                                .dot((c - a).normalize_or_zero());
+                            if turn < 20f64.to_radians().cos() {
+                                segs.push((
+                                    a.extend(b.min_height_m.max(ground_z(a))),
+                                    a.extend(b.height_m),
+                                ));
+                            }
+                        }
+                    }
+                }
+                let (mut v, mut i) = (Vec::new(), Vec::new());
+                geometry::screen_lines(
+                    cam,
+                    &segs,
+                    2.5,
+                    0.15,
+                    c8(style.highlight.outline),
+                    &mut v,
+                    &mut i,
+                );
+                draw.overlay_meshes.push(Mesh::new(v, i));
+                drawn.push("highlight");
+                if let Some(source) = anchors.highlight_source {
+                    records.highlight = Some(HighlightRecord {
+                        source,
+                        bbox_px: screen_bbox(
+                            cam,
+                            segs.iter().flat_map(|(a, c)| [*a, *c]).flat_map(|p| {
+                                [
+                                    p,
+                                    DVec3::new(p.x, p.y, b.min_height_m),
+                                    DVec3::new(p.x, p.y, b.height_m),
+                                ]
+                            }),
+                        ),
+                        pixels: None,
+                    });
+                }
+                use geo::Centroid;
+                if let Some(cen) = footprint.centroid() {
+                    if let Projection::InFront { u, v, .. } =
+                        cam.project(DVec3::new(cen.x(), cen.y(), zs[1]))
+                    {
+                        anchors.highlight_centre_px = Some([u, v]);
+                    }
+                }
+                // The legend: a swatch in its colour, the name, the distance.
+                let size_px = 0.8 * style.hud.size_fraction * h;
+                let x0 = 0.03 * w;
+                let y0 = 0.04 * h;
+                let sw = style.highlight.colour;
+                draw.shapes.extend_from_slice(&quad(
+                    [x0, y0],
+                    [x0 + size_px, y0 + size_px],
+                    [0.0, 0.0],
+                    [0.0, 0.0],
+                    c8([sw[0], sw[1], sw[2], 1.0]),
+                ));
+                let name = shown_name(b, style).unwrap_or("Destination");
+                let text = format!("{name}  {}", spoken_distance(dist));
+                let origin_px = [x0 + 1.4 * size_px, y0 + 0.85 * size_px];
+                records.label = Some(push_text(draw, fonts, text, origin_px, size_px, style));
+            }
+        }
+    }
+}

@@ -1,0 +1,667 @@
+//! The overlay scene: what the overlays draw on, analysed once per map,
+//! route and panoramas (not per frame).
+//!
+//! Takes the map, the route, the style and the panoramas' labelled clouds;
+//! gives an [`OverlayScene`]: each panorama's points split for drawing
+//! ([`PanoLayer`]: the virtual view's, the occluders, the destination's),
+//! the buildings extruded (as mapped, and where the panoramas placed
+//! them), their silhouettes, the destination's highlight meshes (its seen
+//! tops, the patches of its sparse walls, its aligned extrusion) and the
+//! intersections' contours.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use glam::{DVec2, DVec3};
+
+use super::geometry::{self, c8, extrude};
+use super::seen;
+use super::Style;
+use crate::draw::{Mesh, MeshVertex, PointInstance, PointSet, SilhouetteMesh, SilhouetteVertex};
+use crate::map::Map;
+use crate::route::Route;
+use crate::segment::{Label, Segmentation};
+
+static NEXT_KEY: AtomicU64 = AtomicU64::new(1);
+
+fn new_key() -> u64 {
+    NEXT_KEY.fetch_add(1, Ordering::Relaxed)
+}
+
+/// A panorama's labelled cloud, ready to draw.
+#[derive(Debug, Clone)]
+pub struct PanoLayer {
+    /// Its camera centre (ENU metres).
+    pub centre_enu: DVec3,
+    /// The segmentation.
+    pub segmentation: Arc<Segmentation>,
+    /// The points above the ground with their colours (the virtual view).
+    pub all: PointSet,
+    /// The ground's points with their colours (the virtual view; drawn
+    /// without depth so that their splats do not stand over the arrow).
+    pub ground: PointSet,
+    /// Points that hide overlays: buildings but the destination, and
+    /// other things above ground (not the ground the arrow lies on).
+    pub occluders: PointSet,
+    /// The destination building's own points, in the highlight's colour.
+    pub destination: PointSet,
+    /// The destination's walls this panorama saw too sparsely (out of
+    /// range, or few points for their size), extruded: they complete the
+    /// highlight where the cloud has holes. Only where no panorama aligned
+    /// the destination: else its aligned extrusion completes it.
+    pub destination_patch: Option<Mesh>,
+    /// The destination's extrusion from its footprint as this panorama's
+    /// segmentation moved it onto the walls (when it did): the highlight
+    /// where the panorama has too few of its points.
+    pub destination_aligned: Option<Mesh>,
+}
+
+/// Fewest points of the destination a panorama needs for them to be the
+/// highlight (else the OSM extrusion is).
+pub const MIN_DESTINATION_POINTS: usize = 150;
+
+/// What the overlays draw on: built once per map, route and panoramas.
+pub struct OverlayScene {
+    /// The style.
+    pub style: Style,
+    /// Panoramas with their labelled clouds.
+    pub panos: Vec<PanoLayer>,
+    /// The destination building (index in the map).
+    pub destination: Option<usize>,
+    pub(super) buildings_virtual: Mesh,
+    pub(super) buildings_occluders: Mesh,
+    /// The occluders with each building where the panoramas put it (see
+    /// `destination_aligned_best`).
+    pub(super) buildings_occluders_aligned: Mesh,
+    /// The buildings some panorama aligned, where it put them, and those
+    /// some panorama confirmed where they are mapped, as silhouettes that
+    /// clip their splats (`render::silhouettes`).
+    pub(super) silhouettes: SilhouetteMesh,
+    pub(super) destination_mesh: Option<Mesh>,
+    /// The destination extruded from its footprint as aligned by the
+    /// panorama whose wall points pin its shift best
+    /// (`Alignment::shift_precision`), over all panoramas: where the pose's
+    /// own panorama saw too little of it (far off, or from the side), the
+    /// building is still where the best view of it put it.
+    pub(super) destination_aligned_best: Option<Mesh>,
+    /// The destination's footprint as that alignment placed it: where the
+    /// highlight's outline is drawn and where the frame is asked whether it
+    /// sees the building.
+    pub(super) destination_placed: Option<geo::MultiPolygon<f64>>,
+    /// The outline of each intersection's segmented points, per panorama:
+    /// `(panorama, intersection) -> ring (ENU xy)`.
+    pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
+}
+
+impl std::fmt::Debug for OverlayScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OverlayScene")
+            .field("panos", &self.panos.len())
+            .field("destination", &self.destination)
+            .finish()
+    }
+}
+
+/// Half the side of the square a cloud point stands for: half its range
+/// times the angle between samples, 4% over so that neighbours meet without
+/// seams. Seen from its panorama the squares tile the surface, and at a
+/// silhouette they reach past the last sample by about as much as the
+/// surface does on average (a disc wide enough to leave no holes reached
+/// 0.7 of the spacing past it: it ate the edge of whatever was behind).
+fn splat_half_size(range_m: f64, samples_per_turn: f64) -> f32 {
+    (SPLAT_OVERLAP * 0.5 * range_m * std::f64::consts::TAU / samples_per_turn.max(1.0)).max(0.02)
+        as f32
+}
+
+/// How far neighbouring splats overlap (see [`splat_half_size`]).
+const SPLAT_OVERLAP: f64 = 1.04;
+
+impl OverlayScene {
+    /// Prepares a scene. `panos` are the panoramas' camera centres with
+    /// their segmentations and the number of samples their clouds have
+    /// around a full turn (the panorama width over the sampling step).
+    pub fn new(
+        map: &Map,
+        route: &Route,
+        style: Style,
+        panos: Vec<(DVec3, Arc<Segmentation>, f64)>,
+    ) -> Self {
+        let destination = route.destination.as_ref().and_then(|d| d.building);
+        let mut layers = Vec::with_capacity(panos.len());
+        let mut contours = std::collections::HashMap::new();
+        // Per building: its top as the panorama with the most of its
+        // points saw it, and that number of points.
+        let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
+            std::collections::HashMap::new();
+        // A building whose footprint overlaps another's (a part, a complex
+        // with buildings mapped inside) may carry the other's points: its
+        // top is only lowered, never raised, by what the points show.
+        let groups = crate::map::buildings::overlap_groups(&map.buildings);
+        let mut group_size = vec![0usize; groups.len()];
+        for &g in &groups {
+            group_size[g] += 1;
+        }
+        let alone = |b: usize| group_size[groups[b]] == 1;
+        // Where the panoramas put each building: the alignment whose
+        // points pin its shift down best in the weakest direction, over all
+        // panoramas (a panorama that sees two walls beats one that sees a
+        // single wall with more points: along that wall the shift is free;
+        // and one whose points fit the moved outline closely beats one with
+        // more points that fit it loosely).
+        // A building's misregistration is the map's, not one view's, so the
+        // best view of it places it for every pose.
+        let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
+            std::collections::HashMap::new();
+        for a in panos.iter().flat_map(|p| p.1.alignments.iter()) {
+            let e = best.entry(a.building).or_insert(*a);
+            if (a.shift_precision(), a.points) > (e.shift_precision(), e.points) {
+                *e = *a;
+            }
+        }
+        // Each building's silhouette id (index + 1; 0: none): those some
+        // panorama aligned, and those some panorama's walls confirm where
+        // they are mapped, whose outline is as good as an aligned one.
+        let mut silhouette_id = vec![0u32; map.buildings.len()];
+        for b in best
+            .keys()
+            .copied()
+            .chain(panos.iter().flat_map(|p| p.1.confirmed.iter().copied()))
+        {
+            if let Some(id) = silhouette_id.get_mut(b) {
+                *id = b as u32 + 1;
+            }
+        }
+        for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
+            let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
+                std::collections::HashMap::new();
+            for i in 0..seg.cloud.len() {
+                if seg.label(i) == Label::Intersection && seg.cloud.instances[i] >= 0 {
+                    let p = seg.cloud.positions[i];
+                    by_isect
+                        .entry(seg.cloud.instances[i] as usize)
+                        .or_default()
+                        .push(DVec2::new(p[0] as f64, p[1] as f64));
+                }
+            }
+            for (k, pts) in by_isect {
+                let ring = geometry::region_outline(&pts, 0.75);
+                if ring.len() >= 3 {
+                    contours.insert((pi, k), ring);
+                }
+            }
+            let c = &seg.cloud;
+            let mut all = Vec::with_capacity(c.len());
+            let mut ground = Vec::new();
+            let mut occ = Vec::new();
+            let mut dest = Vec::new();
+            let mut by_building: std::collections::HashMap<usize, Vec<[f32; 3]>> =
+                std::collections::HashMap::new();
+            for i in 0..c.len() {
+                let p = c.positions[i];
+                if !p.iter().all(|v| v.is_finite()) {
+                    continue;
+                }
+                let rgb = c.colors.get(i).copied().unwrap_or([200, 200, 200]);
+                let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
+                let inst = PointInstance {
+                    pos: p,
+                    half_size_m: splat_half_size(range, samples),
+                    colour: [rgb[0], rgb[1], rgb[2], 255],
+                    building: 0,
+                };
+                let label = seg.label(i);
+                if label.is_ground() {
+                    ground.push(inst);
+                } else {
+                    all.push(inst);
+                }
+                if label == Label::Building && c.instances[i] >= 0 {
+                    by_building
+                        .entry(c.instances[i] as usize)
+                        .or_default()
+                        .push(p);
+                }
+                let is_dest = label == Label::Building
+                    && destination.is_some_and(|d| c.instances[i] == d as i32);
+                // A building's occluding or highlighted splats are clipped
+                // at its silhouette where a panorama aligned it (see
+                // `render::silhouettes`).
+                let clipped = PointInstance {
+                    building: match (label, usize::try_from(c.instances[i])) {
+                        (Label::Building, Ok(b)) => silhouette_id.get(b).copied().unwrap_or(0),
+                        _ => 0,
+                    },
+                    ..inst
+                };
+                if is_dest {
+                    // Drawn in the highlight's colour, not its own.
+                    dest.push(PointInstance {
+                        colour: c8(style.highlight.colour),
+                        ..clipped
+                    });
+                } else if matches!(label, Label::Building | Label::Other) {
+                    occ.push(clipped);
+                }
+            }
+            let set = |v: Vec<PointInstance>| PointSet {
+                key: new_key(),
+                points: Arc::new(v),
+            };
+            let seen = seen::RangeGrid::new(&c.positions, centre, samples);
+            // The patch is the fallback where no panorama aligned the
+            // destination (`build_frame` draws the aligned extrusion
+            // whenever one did).
+            let destination_patch = destination.filter(|d| !best.contains_key(d)).and_then(|d| {
+                sparse_walls(
+                    map,
+                    d,
+                    &PatchView {
+                        centre,
+                        samples,
+                        points: &dest,
+                        seen: &seen,
+                        alignment: seg.alignment_of(d),
+                    },
+                    style.highlight.colour,
+                )
+                .map(|(v, i)| Mesh {
+                    key: Some(new_key()),
+                    vertices: Arc::new(v),
+                    indices: Arc::new(i),
+                })
+            });
+            // Each building's top as this panorama saw it, with how many
+            // of its points it had.
+            let mut destination_top_m = None;
+            for (bi, pts) in &by_building {
+                let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre, alone(*bi));
+                if Some(*bi) == destination {
+                    destination_top_m = top;
+                }
+                let e = tops.entry(*bi).or_insert((0, None));
+                if pts.len() > e.0 {
+                    *e = (pts.len(), top);
+                }
+            }
+            let destination_aligned = destination.and_then(|d| {
+                let a = seg.alignment_of(d)?;
+                let b = as_seen(&map.buildings[d], destination_top_m);
+                Some(highlight_extrusion(
+                    &b,
+                    &a.apply_footprint(&b.footprint),
+                    style.highlight.colour,
+                ))
+            });
+            layers.push(PanoLayer {
+                centre_enu: centre,
+                segmentation: seg,
+                all: set(all),
+                ground: set(ground),
+                occluders: set(occ),
+                destination: set(dest),
+                destination_patch,
+                destination_aligned,
+            });
+        }
+        // Extruded buildings: as mapped, and as aligned.
+        let (mut vv, mut vi) = (Vec::new(), Vec::new());
+        let (mut ov, mut oi, mut av, mut ai) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut sv, mut si) = (Vec::new(), Vec::new());
+        let grey = [0.78, 0.76, 0.72, 1.0];
+        for (i, b) in map.buildings.iter().enumerate() {
+            let aligned = best.get(&i).map(|a| a.apply_footprint(&b.footprint));
+            let placed = aligned.as_ref().unwrap_or(&b.footprint);
+            // Its top as the panorama with the most of its points saw it.
+            let top = tops.get(&i).and_then(|t| t.1).unwrap_or(b.height_m);
+            extrude(placed, b.min_height_m, top, grey, true, &mut vv, &mut vi);
+            // Where the panoramas put it, once: an occluder (but the
+            // destination) and, where it has one, its silhouette, which
+            // clips its splats.
+            let (mut pv, mut pi) = (Vec::new(), Vec::new());
+            extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
+            if silhouette_id[i] != 0 {
+                let base = sv.len() as u32;
+                si.extend(pi.iter().map(|k| k + base));
+                sv.extend(pv.iter().map(|v| SilhouetteVertex {
+                    pos: v.pos,
+                    building: silhouette_id[i],
+                }));
+            }
+            if Some(i) != destination {
+                extrude(
+                    &b.footprint,
+                    b.min_height_m,
+                    b.height_m,
+                    grey,
+                    false,
+                    &mut ov,
+                    &mut oi,
+                );
+                let base = av.len() as u32;
+                ai.extend(pi.iter().map(|k| k + base));
+                av.extend(pv);
+            }
+        }
+        let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| Mesh {
+            key: Some(new_key()),
+            vertices: Arc::new(v),
+            indices: Arc::new(i),
+        };
+        let destination_mesh = destination.map(|d| {
+            let b = &map.buildings[d];
+            highlight_extrusion(b, &b.footprint, style.highlight.colour)
+        });
+        let destination_placed = destination
+            .and_then(|d| Some(best.get(&d)?.apply_footprint(&map.buildings[d].footprint)));
+        let destination_aligned_best =
+            destination.zip(destination_placed.as_ref()).map(|(d, f)| {
+                let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
+                highlight_extrusion(&b, f, style.highlight.colour)
+            });
+        Self {
+            style,
+            panos: layers,
+            destination,
+            buildings_virtual: keyed(vv, vi),
+            buildings_occluders: keyed(ov, oi),
+            buildings_occluders_aligned: keyed(av, ai),
+            silhouettes: SilhouetteMesh {
+                key: Some(new_key()),
+                vertices: Arc::new(sv),
+                indices: Arc::new(si),
+            },
+            destination_mesh,
+            destination_aligned_best,
+            destination_placed,
+            contours,
+        }
+    }
+
+    /// Changes the style without rebuilding the scene: the destination's
+    /// points and meshes, which carry the highlight colour, are recoloured.
+    pub fn set_style(&mut self, style: Style) {
+        let colour = c8(style.highlight.colour);
+        if style.highlight.colour != self.style.highlight.colour {
+            let recolour_mesh = |m: &mut Mesh| {
+                let v: Vec<MeshVertex> = m
+                    .vertices
+                    .iter()
+                    .map(|v| MeshVertex { colour, ..*v })
+                    .collect();
+                m.vertices = Arc::new(v);
+                m.key = Some(new_key());
+            };
+            for l in &mut self.panos {
+                let pts: Vec<PointInstance> = l
+                    .destination
+                    .points
+                    .iter()
+                    .map(|p| PointInstance { colour, ..*p })
+                    .collect();
+                l.destination = PointSet {
+                    key: new_key(),
+                    points: Arc::new(pts),
+                };
+                if let Some(m) = &mut l.destination_patch {
+                    recolour_mesh(m);
+                }
+                if let Some(m) = &mut l.destination_aligned {
+                    recolour_mesh(m);
+                }
+            }
+            if let Some(m) = &mut self.destination_mesh {
+                recolour_mesh(m);
+            }
+            if let Some(m) = &mut self.destination_aligned_best {
+                recolour_mesh(m);
+            }
+        }
+        self.style = style;
+    }
+
+    /// The panorama nearest a ground position within `radius_m`.
+    pub fn pano_near(&self, p: DVec2, radius_m: f64) -> Option<usize> {
+        self.panos
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (i, (DVec2::new(l.centre_enu.x, l.centre_enu.y) - p).length()))
+            .filter(|(_, d)| *d <= radius_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(i, _)| i)
+    }
+}
+
+/// Building `b` extruded from `footprint` (its own, or as aligned) in the
+/// highlight's colour.
+fn highlight_extrusion(
+    b: &crate::map::Building,
+    footprint: &geo::MultiPolygon<f64>,
+    colour: [f32; 4],
+) -> Mesh {
+    let (mut v, mut i) = (Vec::new(), Vec::new());
+    extrude(
+        footprint,
+        b.min_height_m,
+        b.height_m,
+        colour,
+        false,
+        &mut v,
+        &mut i,
+    );
+    Mesh {
+        key: Some(new_key()),
+        vertices: Arc::new(v),
+        indices: Arc::new(i),
+    }
+}
+
+/// The top of building `b` (ENU z, metres) as a panorama at `centre` saw
+/// it through the building's `points`: their top where it stands above the
+/// mapped height (the points are the wall; only if `may_rise`), or below it
+/// where the panorama saw past the mapped wall above most of the topmost
+/// points (sky, or something further); `None` where the points say nothing
+/// else than the map (too few, or the top hidden behind something nearer).
+///
+/// The cloud has one point per cell of `seen`, so the wall's top lies up
+/// to a cell above the points'; a top lower than mapped counts from two
+/// cells at the top point's range (plus [`TOP_SLACK_M`]) below the map
+/// on, where a probe two cells above the points' top (clear of their cell
+/// and its neighbours, which [`seen::RangeGrid::sight`] looks at) still
+/// lies under the mapped top. A fixed half metre kept a podium 0.44 m
+/// lower than mapped at its mapped height, and the band it hid of what
+/// stands far behind went missing from the highlight; at 512 cells a turn
+/// such a top now counts from within 15.9 m of the panorama.
+pub(super) fn seen_top_m(
+    b: &crate::map::Building,
+    points: &[[f32; 3]],
+    seen: &seen::RangeGrid,
+    centre: DVec3,
+    may_rise: bool,
+) -> Option<f64> {
+    if points.len() < MIN_DESTINATION_POINTS {
+        return None;
+    }
+    let mut by_z: Vec<&[f32; 3]> = points.iter().collect();
+    by_z.sort_by(|a, b| a[2].total_cmp(&b[2]));
+    // The top but for one point in 200 (stray labels).
+    let top_point = by_z[by_z.len() - 1 - by_z.len() / 200];
+    let top = top_point[2] as f64;
+    if top > b.height_m + TOP_MARGIN_M {
+        return may_rise.then_some(top);
+    }
+    let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top) - centre;
+    let cos_el = (to_top.truncate().length() / to_top.length().max(1e-6)).max(0.1);
+    let cell_m = to_top.length() * seen.step_rad() / cos_el;
+    if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) || top <= b.min_height_m {
+        return None;
+    }
+    // Two cells above each of the topmost points, within the cloud's range.
+    let probe_z = top + 2.0 * cell_m;
+    let mut looked = 0;
+    let mut through = 0;
+    for p in points.iter().filter(|p| p[2] as f64 > top - 1.0) {
+        let q = DVec3::new(p[0] as f64, p[1] as f64, probe_z);
+        if (q - centre).length() > 0.9 * PATCH_MAX_RANGE_M {
+            continue;
+        }
+        looked += 1;
+        through += matches!(
+            seen.sight(q, PATCH_SIGHT_MARGIN_M),
+            seen::Sight::Through | seen::Sight::Nothing
+        ) as usize;
+    }
+    (looked >= 5 && 2 * through > looked).then_some(top)
+}
+
+/// How far the points' top must stand above the mapped height to replace
+/// it, metres (nothing checks a rise: the margin keeps a stray label from
+/// raising a building).
+const TOP_MARGIN_M: f64 = 0.5;
+
+/// How much lower than the map, metres, beyond the two cells, a top
+/// must be to count as lower: a depth map's range error at a wall's top.
+const TOP_SLACK_M: f64 = 0.05;
+
+/// Building `b` with its top as seen, if a panorama saw one.
+fn as_seen(b: &crate::map::Building, top_m: Option<f64>) -> crate::map::Building {
+    let mut b = b.clone();
+    if let Some(t) = top_m {
+        b.height_m = t;
+    }
+    b
+}
+
+/// Longest piece of wall [`sparse_walls`] judges on its own, metres.
+const PATCH_PIECE_M: f64 = 2.0;
+
+/// Beyond this range, metres, a panorama's cloud (at the default 100 m
+/// `max_range`) has no points: walls further away are always patched.
+const PATCH_MAX_RANGE_M: f64 = 100.0;
+
+/// How far behind a patch cell the panorama's nearest surface must be for
+/// the cell to count as seen through, metres (the segmentation's building
+/// tolerance plus a little: a wall the map has slightly off is still
+/// there).
+const PATCH_SIGHT_MARGIN_M: f64 = 2.0;
+
+/// The walls of a building that a panorama at `centre` saw too sparsely,
+/// in pieces of at most [`PATCH_PIECE_M`]:
+/// facing it, and either beyond [`PATCH_MAX_RANGE_M`], seen at more than 45 degrees
+/// from square on, or with fewer than a quarter of the points their
+/// angular size would give at `samples` per turn; less the parts where
+/// `seen` says the panorama saw past the wall. Extruded, they fill the
+/// highlight where the cloud has holes.
+/// What [`sparse_walls`] knows of one panorama.
+struct PatchView<'a> {
+    centre: DVec3,
+    samples: f64,
+    /// The destination's points in its cloud.
+    points: &'a [PointInstance],
+    seen: &'a seen::RangeGrid,
+    /// How the segmentation moved the destination's footprint onto the
+    /// cloud, if it did: the patch stands where the walls are.
+    alignment: Option<&'a crate::segment::align::Alignment>,
+}
+
+fn sparse_walls(
+    map: &Map,
+    building: usize,
+    view: &PatchView<'_>,
+    colour: [f32; 4],
+) -> Option<(Vec<MeshVertex>, Vec<u32>)> {
+    let max_range_m = PATCH_MAX_RANGE_M;
+    let (centre, samples, points, seen) = (view.centre, view.samples, view.points, view.seen);
+    let b = &map.buildings[building];
+    let footprint = match view.alignment {
+        Some(a) => a.apply_footprint(&b.footprint),
+        None => b.footprint.clone(),
+    };
+    let step = std::f64::consts::TAU / samples.max(1.0);
+    let c2 = DVec2::new(centre.x, centre.y);
+    // A party wall (another building just outside it) is nobody's facade.
+    let shared = |p: DVec2| {
+        use geo::Contains;
+        map.index.buildings_near(p, 1.0).into_iter().any(|o| {
+            o != building
+                && map.buildings[o]
+                    .footprint
+                    .contains(&geo::Point::new(p.x, p.y))
+        })
+    };
+    let (mut v, mut i) = (Vec::new(), Vec::new());
+    for poly in &footprint.0 {
+        for l in std::iter::once(poly.exterior())
+            .chain(poly.interiors())
+            .flat_map(|r| r.lines())
+        {
+            let (a, e) = (
+                DVec2::new(l.start.x, l.start.y),
+                DVec2::new(l.end.x, l.end.y),
+            );
+            let d = e - a;
+            let len = d.length();
+            if len < 0.5 {
+                continue;
+            }
+            let n = DVec2::new(d.y, -d.x) / len;
+            let u = d / len;
+            // The wall in pieces of at most PATCH_PIECE_M: a hole where
+            // something stood between the panorama and part of a wall is
+            // patched without patching the whole wall.
+            let pieces = (len / PATCH_PIECE_M).ceil().max(1.0) as usize;
+            let mut have = vec![0usize; pieces];
+            for p in points {
+                let q = DVec2::new(p.pos[0] as f64, p.pos[1] as f64) - a;
+                let along = q.dot(u);
+                if q.dot(n).abs() < 2.0 && (0.0..=len).contains(&along) {
+                    have[((along / len * pieces as f64) as usize).min(pieces - 1)] += 1;
+                }
+            }
+            for (k, &have) in have.iter().enumerate() {
+                let pa = a + d * (k as f64 / pieces as f64);
+                let pe = a + d * ((k + 1) as f64 / pieces as f64);
+                let mid = 0.5 * (pa + pe);
+                let to_cam = c2 - mid;
+                let r = to_cam.length().max(1.0);
+                if n.dot(to_cam) <= 0.0 || shared(mid + n * 0.7) {
+                    continue; // facing away, or against a neighbour
+                }
+                let cos = n.dot(to_cam) / r;
+                let cols = (len / pieces as f64) * cos / r / step;
+                let up =
+                    ((b.height_m - centre.z) / r).atan() - ((b.min_height_m - centre.z) / r).atan();
+                let rows = up / step;
+                let expected = (cols * rows).max(0.0);
+                // Seen this obliquely, the points stand further apart along
+                // the wall than their squares reach (`splat_half_size`
+                // overlaps them 1.04 times as the panorama saw them): from a
+                // pose that faces the wall better, the cloud is striped.
+                if !(r > max_range_m || (have as f64) < 0.25 * expected || cos < 0.7) {
+                    continue;
+                }
+                // In cells of at most PATCH_PIECE_M * 1.5 high, each kept
+                // unless the panorama saw past it (free space, or nothing
+                // that way within its range): a wall the map has and the
+                // world has not is not patched in.
+                let span = b.height_m - b.min_height_m;
+                let levels = (span / (1.5 * PATCH_PIECE_M)).ceil().max(1.0) as usize;
+                let col = c8(colour);
+                for lv in 0..levels {
+                    let z0 = b.min_height_m + span * lv as f64 / levels as f64;
+                    let z1 = b.min_height_m + span * (lv + 1) as f64 / levels as f64;
+                    let probe = DVec3::new(mid.x, mid.y, 0.5 * (z0 + z1));
+                    let free = match seen.sight(probe, PATCH_SIGHT_MARGIN_M) {
+                        seen::Sight::Through => true,
+                        seen::Sight::Nothing => r <= max_range_m,
+                        seen::Sight::Surface | seen::Sight::Hidden => false,
+                    };
+                    if free {
+                        continue;
+                    }
+                    geometry::push_wall_quad(pa, pe, z0, z1, col, &mut v, &mut i);
+                }
+            }
+        }
+    }
+    (!i.is_empty()).then_some((v, i))
+}
