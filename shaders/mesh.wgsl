@@ -2,15 +2,8 @@
 // (occluders, the virtual view's fallback, the destination highlight), the
 // turn arrow lying on the ground, the intersection contour.
 
-// Keep in sync with FrameUniform in src/render/mod.rs.
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    focal_px: f32,
-    point_scale: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
+// `Frame` and its binding (group 0): `frame.wgsl`, joined before this at
+// load (`render::shader_module`).
 
 // Keep in sync with MeshVertex in src/render/mesh.rs.
 struct MeshIn {

@@ -1,15 +1,8 @@
 // Screen-space triangles in pixels, textured: the alarm arrow, panels, the
 // HUD's and legend's text (a coverage atlas), a background image.
 
-// Keep in sync with FrameUniform in src/render/mod.rs.
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    focal_px: f32,
-    point_scale: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
+// `Frame` and its binding (group 0): `frame.wgsl`, joined before this at
+// load (`render::shader_module`).
 @group(1) @binding(0) var tex: texture_2d<f32>;
 @group(1) @binding(1) var samp: sampler;
 

@@ -6,15 +6,8 @@
 // (`silhouettes.wgsl`) is clipped to it: the splats' overhang at a corner
 // is the depth map's cell, the silhouette's the alignment's centimetres.
 
-// Keep in sync with FrameUniform in src/render/mod.rs.
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    focal_px: f32,
-    point_scale: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
+// `Frame` and its binding (group 0): `frame.wgsl`, joined before this at
+// load (`render::shader_module`).
 // The building seen at each pixel, index + 1 (0: none).
 @group(1) @binding(0) var silhouette_ids: texture_2d<u32>;
 

@@ -6,15 +6,8 @@
 // up to half a cell, where the map's aligned outline ends within
 // centimetres.
 
-// Keep in sync with FrameUniform in src/render/mod.rs.
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    viewport_px: vec2<f32>,
-    focal_px: f32,
-    point_scale: f32,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
+// `Frame` and its binding (group 0): `frame.wgsl`, joined before this at
+// load (`render::shader_module`).
 
 // Keep in sync with SilhouetteVertex in src/render/silhouettes.rs.
 struct SilhouetteIn {

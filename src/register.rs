@@ -31,8 +31,12 @@
 //! weak, compares too little of the frame, or has a rival peak nearly as
 //! good (a repeating facade).
 //!
-//! Position is taken as given: its error shows as parallax, which the
-//! shift absorbs for what is far and cannot for what is near. So a
+//! By default the position is taken as given: its error shows as
+//! parallax, which the shift absorbs for what is far and cannot for what
+//! is near. With [`RegisterOptions::position_search_m`] the eye's position
+//! is searched too, on a grid around the pose's, and the match's position
+//! offset weighed against the pose's own accuracy like the heading
+//! ([`Registration::fused_position`]). So a
 //! registration's sigma is the matching's own (about 0.03 degrees with the
 //! position exact) and [`RegisterOptions::parallax_deg_per_m`] per metre
 //! of the pose's claimed position accuracy, and [`Registration::apply`]
@@ -68,8 +72,16 @@ const MAX_SPLAT_CELLS: i64 = 6;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RegisterError {
     /// The panorama cannot be turned into points.
-    #[error("cannot use the panorama as a reference: {0}")]
-    Reference(String),
+    #[error("cannot use the panorama as a reference")]
+    Reference(#[from] crate::cloud::CloudError),
+    /// The panorama's image is too small to be a reference.
+    #[error("cannot use the panorama as a reference: its image is {width} x {height}")]
+    ReferenceTooSmall {
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+    },
     /// The frame's size is not the intrinsics'.
     #[error("the camera frame is {width} x {height}, its intrinsics say {k_width} x {k_height}")]
     FrameSize {
@@ -221,14 +233,15 @@ impl PanoramaReference {
                 step: Some(1),
                 max_range_m: REFERENCE_RANGE_M,
             },
-        )
-        .map_err(|e| RegisterError::Reference(e.to_string()))?;
+        )?;
+
         let centre = camera_centre(pano, frame);
         let (w, h) = (pano.image.width(), pano.image.height());
         if w < 2 || h < 2 {
-            return Err(RegisterError::Reference(format!(
-                "the panorama image is {w} x {h}"
-            )));
+            return Err(RegisterError::ReferenceTooSmall {
+                width: w,
+                height: h,
+            });
         }
         let pixel_rad = std::f64::consts::TAU / w as f64;
         let points = cloud

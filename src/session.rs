@@ -106,12 +106,9 @@ pub fn prepare_panorama(
     segmenter: &Segmenter<'_>,
     options: &CloudOptions,
 ) -> Result<PreparedPano, PrepareError> {
-    let cloud =
-        cloud_from_panorama(pano, &map.frame, options).map_err(|e| PrepareError(e.to_string()))?;
+    let cloud = cloud_from_panorama(pano, &map.frame, options)?;
     let centre = camera_centre(pano, &map.frame);
-    let seg = segmenter
-        .segment(&cloud, Some(centre))
-        .map_err(|e| PrepareError(e.to_string()))?;
+    let seg = segmenter.segment(&cloud, Some(centre))?;
     let (w, _) = (pano.image.width(), pano.image.height());
     let (dw, _) = pano.depth.size();
     let step = options.step.unwrap_or((w / dw.max(1)).max(1));
@@ -124,8 +121,14 @@ pub fn prepare_panorama(
 
 /// A panorama that could not be prepared.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("cannot use the panorama: {0}")]
-pub struct PrepareError(pub String);
+pub enum PrepareError {
+    /// Its cloud cannot be built.
+    #[error("cannot use the panorama")]
+    Cloud(#[from] crate::cloud::CloudError),
+    /// Its cloud cannot be segmented (or the segmenter made).
+    #[error("cannot segment the panorama's cloud")]
+    Segment(#[from] crate::segment::SegmentError),
+}
 
 /// Why a pose gave no frame.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -625,5 +628,65 @@ impl<'a> Session<'a> {
             heading_correction_deg,
             highlight_images,
         })
+    }
+}
+
+/// One row of `frames.jsonl` (what `wayglass render`, `stream` and `demo`
+/// write per frame, and what a program linking wayglass writes the same
+/// way): `frame` (`index`), `t`, `state`, `layers_drawn`, `instruction`,
+/// `weak_position`, `pano`, the reported pose (`lat`, `lon`,
+/// `heading_deg`), the pose drawn (`drawn`: `lat`, `lon`, `heading_deg`,
+/// `accuracy_m`, `heading_accuracy_deg`), `progress_m`,
+/// `next_turn_distance_m`, `mouth_relative_deg`, `gap_relative_deg` and
+/// `layers` (each eye's [`crate::overlay::LayerRecords`]). The commands add
+/// `registration` ([`registration_row`]) and `files`.
+pub fn frame_row(
+    index: usize,
+    reported: &Pose,
+    f: &Frame,
+    frame: &crate::frame::LocalFrame,
+) -> serde_json::Value {
+    let ll = frame.to_latlon(reported.pos_enu());
+    let drawn = frame.to_latlon(f.pose.pos_enu());
+    serde_json::json!({
+        "frame": index,
+        "t": reported.t,
+        "state": f.guidance.state.name(),
+        "layers_drawn": f.layers_drawn,
+        "instruction": f.instruction,
+        "weak_position": f.weak_position,
+        "pano": f.pano,
+        "lat": ll.lat,
+        "lon": ll.lon,
+        "heading_deg": reported.heading_deg(),
+        "drawn": {
+            "lat": drawn.lat,
+            "lon": drawn.lon,
+            "heading_deg": f.pose.heading_deg(),
+            "accuracy_m": f.pose.accuracy_m,
+            "heading_accuracy_deg": f.pose.heading_accuracy_deg,
+        },
+        "progress_m": f.guidance.progress_m,
+        "next_turn_distance_m": f.guidance.next_turn.as_ref().map(|t| t.distance_m),
+        "mouth_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.mouth_relative_deg),
+        "gap_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.gap_relative_deg),
+        // Per eye (one for a mono frame; left, right in stereo).
+        "layers": f.records,
+    })
+}
+
+/// A frame's `registration` in `frames.jsonl`: null without a camera
+/// frame; the match (`heading_offset_deg`, `score`, `sigma_deg`,
+/// `position_offset_enu`); or `{"refused": why}`.
+pub fn registration_row(f: &Frame) -> serde_json::Value {
+    match &f.registration {
+        None => serde_json::Value::Null,
+        Some(Ok(r)) => serde_json::json!({
+            "heading_offset_deg": r.heading_offset_deg,
+            "score": r.score,
+            "sigma_deg": r.sigma_deg,
+            "position_offset_enu": r.position_offset_enu,
+        }),
+        Some(Err(e)) => serde_json::json!({ "refused": e.to_string() }),
     }
 }

@@ -189,7 +189,7 @@ pub fn cloud(
     )?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut bytes = Vec::new();
-    ply::write_ply(&cloud, &mut bytes)?;
+    ply::write_ply(&cloud, None, &mut bytes)?;
     write_output(out, &bytes)?;
     eprintln!(
         "wrote {} points to {} ({ms:.0} ms)",

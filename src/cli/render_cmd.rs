@@ -20,7 +20,9 @@ use wayglass::render::AdapterPreference;
 use wayglass::route::io::read_route_file;
 use wayglass::route::Route;
 use wayglass::segment::{SegmentOptions, Segmenter};
-use wayglass::session::{prepare_panorama, Frame, PreparedPano, Session, SessionConfig};
+use wayglass::session::{
+    frame_row, prepare_panorama, registration_row, Frame, PreparedPano, Session, SessionConfig,
+};
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
 
@@ -167,19 +169,6 @@ fn load_panos(
 }
 
 /// What the camera frame given with a pose did, for `frames.jsonl`.
-fn registration_json(f: &Frame) -> serde_json::Value {
-    match &f.registration {
-        None => serde_json::Value::Null,
-        Some(Ok(r)) => serde_json::json!({
-            "heading_offset_deg": r.heading_offset_deg,
-            "score": r.score,
-            "sigma_deg": r.sigma_deg,
-            "position_offset_enu": r.position_offset_enu,
-        }),
-        Some(Err(e)) => serde_json::json!({ "refused": e.to_string() }),
-    }
-}
-
 fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -195,36 +184,6 @@ fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<V
     };
     read_poses(&text, PoseFormat::of_path(path), &map.frame, t.as_ref())
         .with_context(|| path.display().to_string())
-}
-
-fn frame_line(index: usize, pose: &Pose, f: &Frame, map: &Map) -> serde_json::Value {
-    let ll = map.frame.to_latlon(pose.pos_enu());
-    let drawn = map.frame.to_latlon(f.pose.pos_enu());
-    serde_json::json!({
-        "frame": index,
-        "t": pose.t,
-        "state": f.guidance.state.name(),
-        "layers_drawn": f.layers_drawn,
-        "instruction": f.instruction,
-        "weak_position": f.weak_position,
-        "pano": f.pano,
-        "lat": ll.lat,
-        "lon": ll.lon,
-        "heading_deg": pose.heading_deg(),
-        "drawn": {
-            "lat": drawn.lat,
-            "lon": drawn.lon,
-            "heading_deg": f.pose.heading_deg(),
-            "accuracy_m": f.pose.accuracy_m,
-            "heading_accuracy_deg": f.pose.heading_accuracy_deg,
-        },
-        "progress_m": f.guidance.progress_m,
-        "next_turn_distance_m": f.guidance.next_turn.as_ref().map(|t| t.distance_m),
-        "mouth_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.mouth_relative_deg),
-        "gap_relative_deg": f.guidance.next_turn.as_ref().map(|t| t.gap_relative_deg),
-        // Per eye (one for a mono frame; left, right in stereo).
-        "layers": f.records,
-    })
 }
 
 fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {
@@ -358,13 +317,13 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
         };
         match result {
             Ok(f) => {
-                let mut v = frame_line(index, pose, &f, &map);
+                let mut v = frame_row(index, pose, &f, &map.frame);
                 v["registration"] = match &camera_frame {
                     Some(Err(e)) => {
                         bar.suspend(|| eprintln!("wayglass: warning: {e}; drawn without it"));
                         serde_json::json!({ "refused": e })
                     }
-                    _ => registration_json(&f),
+                    _ => registration_row(&f),
                 };
                 v["files"] = serde_json::json!(save_frame(&a.out, index, &f)?);
                 lines.push_str(&format!("{v}\n"));
@@ -574,7 +533,7 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
         let pick = |i: usize| i % 6 == 0;
         for (i, pose) in poses.iter().enumerate() {
             let f = session.frame(pose)?;
-            let mut v = frame_line(i, pose, &f, &map);
+            let mut v = frame_row(i, pose, &f, &map.frame);
             v["files"] = serde_json::json!(save_frame(&dir, i, &f)?);
             lines.push_str(&format!("{v}\n"));
             let interesting =

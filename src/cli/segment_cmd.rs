@@ -30,7 +30,7 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
     let (map, _) = load_map(&a.osm)?;
     let bytes =
         std::fs::read(&a.cloud).with_context(|| format!("cannot read {}", a.cloud.display()))?;
-    let mut cloud = ply::read_ply(&bytes).with_context(|| a.cloud.display().to_string())?;
+    let (mut cloud, _) = ply::read_ply(&bytes).with_context(|| a.cloud.display().to_string())?;
     if cloud.origin.is_none() {
         // Without a stated origin, the cloud's frame is the panorama's map
         // frame if it names one, else the map's.
@@ -87,13 +87,13 @@ pub fn run(a: &SegmentArgs) -> Result<()> {
     }
     if a.color_by_label {
         for i in 0..seg.cloud.len() {
-            seg.cloud.colors[i] = Label::from_u8(seg.cloud.labels[i])
+            seg.cloud.colors[i] = Label::from_u8(seg.labels.labels[i])
                 .unwrap_or(Label::Other)
                 .colour();
         }
     }
     let mut out = Vec::new();
-    ply::write_ply(&seg.cloud, &mut out)?;
+    ply::write_ply(&seg.cloud, Some(&seg.labels), &mut out)?;
     write_output(&a.out, &out)?;
     write_output(&a.report, serde_json::to_string_pretty(&rep)?.as_bytes())?;
     eprintln!(

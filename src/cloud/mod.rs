@@ -30,11 +30,29 @@ pub struct PointCloud {
     pub colors: Vec<[u8; 3]>,
     /// The source image pixel `[x, y]` of each point (empty if unknown).
     pub pixels: Vec<[u16; 2]>,
-    /// A label per point (see [`crate::segment`]), if labelled.
+}
+
+/// A label per point of a cloud, in its order: what segmentation gives
+/// (`crate::segment::Segmentation::labels`) and a labelled PLY carries.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointLabels {
+    /// The label of each point (`crate::segment::Label` as a byte).
     pub labels: Vec<u8>,
-    /// An instance per point (building or intersection index, -1 for none),
-    /// if labelled.
+    /// The instance of each point (building or intersection index, -1 for
+    /// none).
     pub instances: Vec<i32>,
+}
+
+impl PointLabels {
+    /// Number of points labelled.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether no point is labelled.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
 }
 
 impl PointCloud {
@@ -171,8 +189,6 @@ pub fn cloud_from_panorama(
         positions: Vec::with_capacity(n),
         colors: Vec::with_capacity(n),
         pixels: Vec::with_capacity(n),
-        labels: Vec::new(),
-        instances: Vec::new(),
     };
     for (p, c, x) in rows {
         cloud.positions.extend(p);

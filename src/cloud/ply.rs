@@ -20,7 +20,7 @@ use ply_rs_bw::ply::{
     ScalarType,
 };
 
-use super::PointCloud;
+use super::{PointCloud, PointLabels};
 use crate::frame::LatLon;
 
 /// Most points a file may hold.
@@ -99,11 +99,17 @@ impl PropertyAccess for Vertex {
     }
 }
 
-/// Encodes a cloud as binary little-endian PLY.
-pub fn write_ply(cloud: &PointCloud, out: &mut impl Write) -> std::io::Result<()> {
+/// Encodes a cloud as binary little-endian PLY, with its points' labels
+/// when given (and one per point).
+pub fn write_ply(
+    cloud: &PointCloud,
+    labels: Option<&PointLabels>,
+    out: &mut impl Write,
+) -> std::io::Result<()> {
     let n = cloud.len();
     let with_pixels = cloud.pixels.len() == n && n > 0;
-    let labelled = cloud.labels.len() == n && cloud.instances.len() == n && n > 0;
+    let labels = labels.filter(|l| l.labels.len() == n && l.instances.len() == n && n > 0);
+    let labelled = labels.is_some();
     let mut header = String::from("ply\nformat binary_little_endian 1.0\n");
     header.push_str("comment written by wayglass; positions in ENU metres (x east, y north, z up) around the origin\n");
     if let Some(o) = cloud.origin {
@@ -134,9 +140,9 @@ pub fn write_ply(cloud: &PointCloud, out: &mut impl Write) -> std::io::Result<()
             buf.extend_from_slice(&cloud.pixels[i][0].to_le_bytes());
             buf.extend_from_slice(&cloud.pixels[i][1].to_le_bytes());
         }
-        if labelled {
-            buf.push(cloud.labels[i]);
-            buf.extend_from_slice(&cloud.instances[i].to_le_bytes());
+        if let Some(l) = labels {
+            buf.push(l.labels[i]);
+            buf.extend_from_slice(&l.instances[i].to_le_bytes());
         }
         if buf.len() >= stride * 65536 {
             out.write_all(&buf)?;
@@ -157,8 +163,8 @@ fn scalar_bytes(t: &ScalarType) -> usize {
 }
 
 /// Decodes a PLY point cloud (the `vertex` element; other elements are
-/// skipped).
-pub fn read_ply(bytes: &[u8]) -> Result<PointCloud, PlyError> {
+/// skipped), with its points' labels when it has `label` and `instance`.
+pub fn read_ply(bytes: &[u8]) -> Result<(PointCloud, Option<PointLabels>), PlyError> {
     let mut reader = Reader::new(std::io::Cursor::new(bytes));
     let parser = Parser::<Vertex>::new();
     let header = parser
@@ -264,11 +270,11 @@ pub fn read_ply(bytes: &[u8]) -> Result<PointCloud, PlyError> {
     if has_pixels {
         cloud.pixels = vertices.iter().map(|v| v.pixel).collect();
     }
-    if has_labels {
-        cloud.labels = vertices.iter().map(|v| v.label).collect();
-        cloud.instances = vertices.iter().map(|v| v.instance).collect();
-    }
-    Ok(cloud)
+    let labels = has_labels.then(|| PointLabels {
+        labels: vertices.iter().map(|v| v.label).collect(),
+        instances: vertices.iter().map(|v| v.instance).collect(),
+    });
+    Ok((cloud, labels))
 }
 
 #[cfg(test)]
@@ -281,28 +287,44 @@ mod tests {
             positions: vec![[1.0, 2.0, 3.0], [-4.5, 0.25, 1e-3], [100.0, -200.0, 12.5]],
             colors: vec![[255, 0, 0], [0, 255, 0], [1, 2, 3]],
             pixels: vec![[0, 0], [1000, 500], [3327, 1663]],
+        }
+    }
+
+    fn sample_labels() -> PointLabels {
+        PointLabels {
             labels: vec![1, 4, 0],
             instances: vec![-1, 17, -1],
         }
     }
 
-    fn bytes(c: &PointCloud) -> Vec<u8> {
+    fn bytes_with(c: &PointCloud, labels: Option<&PointLabels>) -> Vec<u8> {
         let mut v = Vec::new();
-        write_ply(c, &mut v).unwrap();
+        write_ply(c, labels, &mut v).unwrap();
         v
+    }
+
+    fn bytes(c: &PointCloud) -> Vec<u8> {
+        bytes_with(c, Some(&sample_labels()))
     }
 
     #[test]
     fn binary_round_trip() {
         let c = sample();
-        assert_eq!(read_ply(&bytes(&c)).unwrap(), c);
+        assert_eq!(read_ply(&bytes(&c)).unwrap(), (c, Some(sample_labels())));
         let plain = PointCloud {
-            labels: vec![],
-            instances: vec![],
             pixels: vec![],
             ..sample()
         };
-        assert_eq!(read_ply(&bytes(&plain)).unwrap(), plain);
+        assert_eq!(read_ply(&bytes_with(&plain, None)).unwrap(), (plain, None));
+        // Labels for another number of points are not written.
+        let short = PointLabels {
+            labels: vec![1],
+            instances: vec![2],
+        };
+        assert_eq!(
+            read_ply(&bytes_with(&sample(), Some(&short))).unwrap().1,
+            None
+        );
     }
 
     #[test]
@@ -312,16 +334,16 @@ mod tests {
             property uchar red\nproperty uchar green\nproperty uchar blue\n\
             element face 1\nproperty list uchar int vertex_indices\nend_header\n\
             1 2 3 0.5 10 20 30\n4 5 6 0.5 40 50 60\n2 0 1\n";
-        let c = read_ply(ascii.as_bytes()).unwrap();
+        let (c, labels) = read_ply(ascii.as_bytes()).unwrap();
         assert_eq!(c.positions, vec![[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]);
         assert_eq!(c.colors[1], [40, 50, 60]);
         assert_eq!(c.origin, Some(LatLon::new(60.0, 25.0)));
-        assert!(c.labels.is_empty());
+        assert!(labels.is_none());
         let mut be = b"ply\nformat binary_big_endian 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n".to_vec();
         for v in [1.5f32, -2.0, 0.0] {
             be.extend_from_slice(&v.to_be_bytes());
         }
-        let c = read_ply(&be).unwrap();
+        let (c, _) = read_ply(&be).unwrap();
         assert_eq!(c.positions, vec![[1.5, -2.0, 0.0]]);
         assert_eq!(c.colors, vec![[255, 255, 255]]);
     }

@@ -354,8 +354,7 @@ pub fn prepare(
             ..SynthOptions::default()
         },
     );
-    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())
-        .map_err(|e| crate::session::PrepareError(e.to_string()))?;
+    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
     let panos = synth
         .iter()
         .map(|s| prepare_panorama(&s.panorama, map, &segmenter, &CloudOptions::default()))

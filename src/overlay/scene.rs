@@ -175,10 +175,10 @@ impl OverlayScene {
             let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
                 std::collections::HashMap::new();
             for i in 0..seg.cloud.len() {
-                if seg.label(i) == Label::Intersection && seg.cloud.instances[i] >= 0 {
+                if seg.label(i) == Label::Intersection && seg.labels.instances[i] >= 0 {
                     let p = seg.cloud.positions[i];
                     by_isect
-                        .entry(seg.cloud.instances[i] as usize)
+                        .entry(seg.labels.instances[i] as usize)
                         .or_default()
                         .push(DVec2::new(p[0] as f64, p[1] as f64));
                 }
@@ -215,19 +215,19 @@ impl OverlayScene {
                 } else {
                     all.push(inst);
                 }
-                if label == Label::Building && c.instances[i] >= 0 {
+                if label == Label::Building && seg.labels.instances[i] >= 0 {
                     by_building
-                        .entry(c.instances[i] as usize)
+                        .entry(seg.labels.instances[i] as usize)
                         .or_default()
                         .push(p);
                 }
                 let is_dest = label == Label::Building
-                    && destination.is_some_and(|d| c.instances[i] == d as i32);
+                    && destination.is_some_and(|d| seg.labels.instances[i] == d as i32);
                 // A building's occluding or highlighted splats are clipped
                 // at its silhouette where a panorama aligned it (see
                 // `render::silhouettes`).
                 let clipped = PointInstance {
-                    building: match (label, usize::try_from(c.instances[i])) {
+                    building: match (label, usize::try_from(seg.labels.instances[i])) {
                         (Label::Building, Ok(b)) => silhouette_id.get(b).copied().unwrap_or(0),
                         _ => 0,
                     },

@@ -55,12 +55,21 @@ pub struct PlaneDepthMap {
 /// What is wrong with a depth-map string.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GsvError {
+    /// Empty text.
+    #[error("the depth map is not base64: the text is empty")]
+    Empty,
+    /// Longer than any depth map the decoder takes.
+    #[error("the depth map is not base64: {0} characters is more than a depth map of at most {MAX_BYTES} bytes")]
+    TooLong(usize),
     /// Not base64.
-    #[error("the depth map is not base64: {0}")]
-    Base64(String),
+    #[error("the depth map is not base64")]
+    Base64(#[from] base64::DecodeError),
     /// A zlib stream that does not inflate.
     #[error("the depth map's zlib stream is corrupt or truncated: {0}")]
-    Zlib(String),
+    Zlib(std::io::ErrorKind),
+    /// A zlib stream that inflates past the limit.
+    #[error("the depth map's zlib stream inflates to more than {MAX_BYTES} bytes")]
+    ZlibTooLarge,
     /// The header or the data is inconsistent.
     #[error("bad depth map: {0}")]
     Layout(String),
@@ -128,21 +137,16 @@ fn base64_bytes(text: &str) -> Result<Vec<u8>, GsvError> {
         })
         .collect();
     if cleaned.is_empty() {
-        return Err(GsvError::Base64("the text is empty".into()));
+        return Err(GsvError::Empty);
     }
     if cleaned.len() / 4 * 3 > 2 * MAX_BYTES {
-        return Err(GsvError::Base64(format!(
-            "{} characters is more than a depth map of at most {MAX_BYTES} bytes",
-            cleaned.len()
-        )));
+        return Err(GsvError::TooLong(cleaned.len()));
     }
     let engine = GeneralPurpose::new(
         &base64::alphabet::STANDARD,
         GeneralPurposeConfig::new().with_decode_padding_mode(DecodePaddingMode::RequireNone),
     );
-    engine
-        .decode(cleaned.as_bytes())
-        .map_err(|e| GsvError::Base64(e.to_string()))
+    Ok(engine.decode(cleaned.as_bytes())?)
 }
 
 /// Inflates a zlib stream with a size limit.
@@ -151,11 +155,9 @@ fn inflate(bytes: &[u8]) -> Result<Vec<u8>, GsvError> {
     flate2::read::ZlibDecoder::new(bytes)
         .take(MAX_BYTES as u64 + 1)
         .read_to_end(&mut out)
-        .map_err(|e| GsvError::Zlib(e.to_string()))?;
+        .map_err(|e| GsvError::Zlib(e.kind()))?;
     if out.len() > MAX_BYTES {
-        return Err(GsvError::Zlib(format!(
-            "inflates to more than {MAX_BYTES} bytes"
-        )));
+        return Err(GsvError::ZlibTooLarge);
     }
     Ok(out)
 }

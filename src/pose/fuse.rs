@@ -173,7 +173,7 @@ impl Fusion {
         pose_of(&state, fix)
     }
 
-    /// Takes in a registration of the camera frame ([`super::register`])
+    /// Takes in a registration of the camera frame ([`crate::register`])
     /// made from `pose`, the pose [`Fusion::fuse`] gave last: a measurement
     /// of the yaw offset (the registered heading less the tracker's) and,
     /// if the position was searched, of the position, each with the sigma

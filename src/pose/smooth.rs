@@ -230,7 +230,7 @@ impl PoseSmoother {
         out
     }
 
-    /// Takes in a registration of the camera frame ([`super::register`])
+    /// Takes in a registration of the camera frame ([`crate::register`])
     /// made from `pose`, the pose [`PoseSmoother::smooth`] gave last, and
     /// returns that frame's pose corrected. The filter's state moves with
     /// it, so the frames after this one start from the registered pose

@@ -34,10 +34,8 @@ impl MeshPipeline {
         frame: &FrameResources,
         depth_format: wgpu::TextureFormat,
     ) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("mesh.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/mesh.wgsl").into()),
-        });
+        let module =
+            super::shader_module(device, "mesh.wgsl", include_str!("../../shaders/mesh.wgsl"));
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("mesh"),
             bind_group_layouts: &[Some(&frame.layout)],

@@ -176,7 +176,8 @@ impl RenderContext {
     }
 }
 
-/// The per-frame uniform: keep in sync with `Frame` in every shader.
+/// The per-frame uniform: keep in sync with `Frame` in
+/// `shaders/frame.wgsl` (a test checks naga's layout of it against this).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct FrameUniform {
@@ -191,6 +192,24 @@ pub struct FrameUniform {
 }
 
 const _: () = assert!(std::mem::size_of::<FrameUniform>() == 80);
+
+/// `shaders/frame.wgsl`: the [`FrameUniform`] and its binding, joined
+/// before every pipeline's shader.
+pub const FRAME_WGSL: &str = include_str!("../../shaders/frame.wgsl");
+
+/// A pipeline's shader (`body`, one of `shaders/`) with [`FRAME_WGSL`]
+/// joined before it.
+pub fn shader_source(body: &str) -> String {
+    format!("{FRAME_WGSL}\n{body}")
+}
+
+/// Compiles a pipeline's shader ([`shader_source`]).
+pub fn shader_module(device: &wgpu::Device, label: &str, body: &str) -> wgpu::ShaderModule {
+    device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(shader_source(body).into()),
+    })
+}
 
 /// The frame uniform's buffer, layout and bind group.
 pub struct FrameResources {

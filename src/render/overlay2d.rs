@@ -19,10 +19,11 @@ impl Overlay2dPipeline {
         frame: &FrameResources,
         depth_format: wgpu::TextureFormat,
     ) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("overlay2d.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/overlay2d.wgsl").into()),
-        });
+        let module = super::shader_module(
+            device,
+            "overlay2d.wgsl",
+            include_str!("../../shaders/overlay2d.wgsl"),
+        );
         let texture_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("overlay2d texture"),
             entries: &[

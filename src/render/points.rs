@@ -36,10 +36,11 @@ impl PointsPipeline {
         silhouettes: &SilhouettesPipeline,
         depth_format: wgpu::TextureFormat,
     ) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("points.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/points.wgsl").into()),
-        });
+        let module = super::shader_module(
+            device,
+            "points.wgsl",
+            include_str!("../../shaders/points.wgsl"),
+        );
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("points"),
             bind_group_layouts: &[Some(&frame.layout), Some(&silhouettes.ids_layout)],

@@ -30,10 +30,11 @@ pub struct SilhouettesPipeline {
 impl SilhouettesPipeline {
     /// Creates the pipeline.
     pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("silhouettes.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/silhouettes.wgsl").into()),
-        });
+        let module = super::shader_module(
+            device,
+            "silhouettes.wgsl",
+            include_str!("../../shaders/silhouettes.wgsl"),
+        );
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("silhouettes"),
             bind_group_layouts: &[Some(&frame.layout)],

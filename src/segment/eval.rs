@@ -107,10 +107,12 @@ pub fn predicted_classes(seg: &Segmentation, map: &Map) -> Vec<PointClass> {
             Label::Other => PointClass::Other,
             Label::Ground => PointClass::Ground,
             Label::Street => PointClass::Street,
-            Label::Intersection => PointClass::Intersection(seg.cloud.instances[i].max(0) as usize),
+            Label::Intersection => {
+                PointClass::Intersection(seg.labels.instances[i].max(0) as usize)
+            }
             Label::Building => map
                 .buildings
-                .get(seg.cloud.instances[i].max(0) as usize)
+                .get(seg.labels.instances[i].max(0) as usize)
                 .map_or(PointClass::Other, |b| PointClass::Building(b.osm_id)),
         })
         .collect()

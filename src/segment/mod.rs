@@ -42,7 +42,7 @@ use geo::{BoundingRect, Contains};
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
-use crate::cloud::PointCloud;
+use crate::cloud::{PointCloud, PointLabels};
 use crate::map::ground::{seg_dist, GroundClass};
 use crate::map::{Building, Map};
 
@@ -194,9 +194,10 @@ pub struct StageTimes {
 /// A labelled cloud.
 #[derive(Debug, Clone)]
 pub struct Segmentation {
-    /// The cloud (without the points outlier removal dropped), with its
-    /// `labels` and `instances` filled.
+    /// The cloud (without the points outlier removal dropped).
     pub cloud: PointCloud,
+    /// Its points' labels and instances, in its order.
+    pub labels: PointLabels,
     /// The estimated ground.
     pub ground: GroundPlane,
     /// Points outlier removal dropped (0 when off).
@@ -216,7 +217,7 @@ pub struct Segmentation {
 impl Segmentation {
     /// The label of point `i`.
     pub fn label(&self, i: usize) -> Label {
-        Label::from_u8(self.cloud.labels[i]).unwrap_or(Label::Other)
+        Label::from_u8(self.labels.labels[i]).unwrap_or(Label::Other)
     }
 
     /// How building `b`'s footprint was moved onto this cloud, if it was.
@@ -455,13 +456,16 @@ impl<'a> Segmenter<'a> {
                 }
             })
             .collect();
-        let mut out = work.into_owned();
-        out.labels = labelled.iter().map(|l| l.0).collect();
-        out.instances = labelled.iter().map(|l| l.1).collect();
+        let out = work.into_owned();
+        let labels = PointLabels {
+            labels: labelled.iter().map(|l| l.0).collect(),
+            instances: labelled.iter().map(|l| l.1).collect(),
+        };
         times.label_ms = t3.elapsed().as_secs_f64() * 1e3;
         let non_finite = out.len() - n_finite;
         Ok(Segmentation {
             cloud: out,
+            labels,
             ground,
             outliers_removed,
             non_finite,

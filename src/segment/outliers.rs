@@ -142,12 +142,6 @@ pub fn remove_outliers(
         if let Some(p) = cloud.pixels.get(i) {
             out.pixels.push(*p);
         }
-        if let Some(l) = cloud.labels.get(i) {
-            out.labels.push(*l);
-        }
-        if let Some(l) = cloud.instances.get(i) {
-            out.instances.push(*l);
-        }
     }
     let removed = n - out.len();
     (out, removed)

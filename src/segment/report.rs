@@ -79,7 +79,7 @@ pub fn report(seg: &Segmentation, map: &Map, outliers_enabled: bool) -> SegmentR
         let label = seg.label(i);
         *counts.entry(label).or_default() += 1;
         let p = seg.cloud.positions[i];
-        let inst = seg.cloud.instances[i];
+        let inst = seg.labels.instances[i];
         match label {
             Label::Building if inst >= 0 => {
                 let z = p[2] as f64 - seg.ground.z_at(p[0] as f64, p[1] as f64);

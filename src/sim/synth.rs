@@ -905,8 +905,7 @@ pub fn prepare_synthetic(
     synth: &[SynthPanorama],
     cloud: &CloudOptions,
 ) -> Result<Vec<PreparedPano>, PrepareError> {
-    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())
-        .map_err(|e| PrepareError(e.to_string()))?;
+    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
     synth
         .iter()
         .map(|s| prepare_panorama(&s.panorama, map, &segmenter, cloud))

@@ -89,7 +89,7 @@ fn synth_writes_a_folder_the_cloud_command_reads() {
     assert!(meta["map_origin"].is_array());
     let (code, err, out) = cloud(&dir, &[]);
     assert_eq!(code, 0, "{err}");
-    let c = wayglass::cloud::ply::read_ply(&std::fs::read(out).unwrap()).unwrap();
+    let (c, _) = wayglass::cloud::ply::read_ply(&std::fs::read(out).unwrap()).unwrap();
     assert!(c.len() > 5000);
     let (code, err, _) = cloud(&dir, &["--depth", "png", "--step", "1"]);
     assert_eq!(code, 0, "{err}");

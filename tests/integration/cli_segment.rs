@@ -43,7 +43,7 @@ fn segment(cloud: &Path, extra: &[&str], dir: &Path) -> (i32, String, PathBuf) {
 
 fn write_cloud(path: &Path, cloud: &PointCloud) {
     let mut bytes = Vec::new();
-    ply::write_ply(cloud, &mut bytes).unwrap();
+    ply::write_ply(cloud, None, &mut bytes).unwrap();
     std::fs::write(path, bytes).unwrap();
 }
 
@@ -101,11 +101,13 @@ fn segments_a_synthetic_cloud_and_scores_it() {
     assert!(t["intersection"]["recall"].is_number() && t["ground"]["precision"].is_number());
     assert!(t["per_building"][0]["osm_id"].is_string());
     // The labelled PLY carries labels and the label colours.
-    let lab = ply::read_ply(&std::fs::read(tmp.path().join("labelled.ply")).unwrap()).unwrap();
-    assert_eq!(lab.labels.len(), lab.len());
-    let i = lab.labels.iter().position(|&l| l == 4).unwrap();
+    let (lab, labels) =
+        ply::read_ply(&std::fs::read(tmp.path().join("labelled.ply")).unwrap()).unwrap();
+    let labels = labels.expect("labels");
+    assert_eq!(labels.len(), lab.len());
+    let i = labels.labels.iter().position(|&l| l == 4).unwrap();
     assert_eq!(lab.colors[i], wayglass::segment::Label::Building.colour());
-    assert!(lab.instances[i] >= 0);
+    assert!(labels.instances[i] >= 0);
     // With outlier removal the report says what it did.
     let (c, e, report) = segment(
         &cloud,
@@ -187,7 +189,7 @@ fn bad_clouds() {
     let (c, e, _) = segment(&f, &[], tmp.path());
     assert_bad(c, &e, "vertex property z");
     let mut bytes = Vec::new();
-    ply::write_ply(&mixed, &mut bytes).unwrap();
+    ply::write_ply(&mixed, None, &mut bytes).unwrap();
     let lying = String::from_utf8_lossy(&bytes).replacen(
         "element vertex 2000",
         "element vertex 9000000",

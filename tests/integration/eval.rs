@@ -607,10 +607,10 @@ fn eval_draws_what_a_session_draws() {
         ..EvalOptions::default()
     };
     let world = prepare(&map, &r, &options).unwrap();
-    // The walk's last 160 poses: the approach and the looks at the
+    // The walk's last 600 poses: the approach and the looks at the
     // destination.
     let walk = walk_poses(&map, &r, destination_centre(&map, &r));
-    let poses = walk[walk.len().saturating_sub(160)..].to_vec();
+    let poses = walk[walk.len().saturating_sub(600)..].to_vec();
     let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
     let mut eval_frames = Vec::new();
     let rep = evaluate_with(&map, &r, &world, &poses, &options, &mut renderer, |i, f| {

@@ -240,8 +240,9 @@ fn ply_written_by_the_cloud_reads_back() {
     let synth = scene.render(&map.frame, DVec2::ZERO, 0.0, &small());
     let cloud = cloud_from_panorama(&synth.panorama, &map.frame, &CloudOptions::default()).unwrap();
     let mut bytes = Vec::new();
-    ply::write_ply(&cloud, &mut bytes).unwrap();
-    let back = ply::read_ply(&bytes).unwrap();
+    ply::write_ply(&cloud, None, &mut bytes).unwrap();
+    let (back, labels) = ply::read_ply(&bytes).unwrap();
+    assert_eq!(labels, None);
     assert_eq!(back, cloud);
     assert_eq!(back.origin, Some(map.frame.origin()));
     let _ = OsmId::Way(0);

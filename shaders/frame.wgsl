@@ -1,0 +1,12 @@
+// The per-frame uniform every pipeline takes at group 0, joined before each
+// pipeline's shader when it is loaded (`render::shader_module`). Keep in
+// sync with FrameUniform in src/render/mod.rs: a test checks the layout
+// naga gives this struct against the Rust struct's size and offsets.
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    viewport_px: vec2<f32>,
+    focal_px: f32,
+    point_scale: f32,
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
