@@ -14,23 +14,57 @@ use super::map_cmd::load_map;
 use super::render_cmd::{load_route, load_style, RouteSource};
 use super::write_output;
 
+#[derive(clap::Args)]
 pub struct EvalArgs {
+    /// The OSM extract (.osm.pbf).
+    #[arg(long)]
     pub osm: PathBuf,
+    #[command(flatten)]
     pub route: RouteSource,
+    /// True poses (JSON Lines or CSV); default: a walk along the route.
+    #[arg(long)]
     pub poses: Option<PathBuf>,
+    /// Walk the route (the default when no --poses).
+    #[arg(long)]
     pub walk: bool,
+    /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
+    #[arg(long, default_value = "none")]
     pub noise: String,
+    /// How long the localiser's errors last, seconds: 0 (independent from fix to fix) or a Gauss-Markov time constant.
+    #[arg(long, default_value_t = 0.0)]
     pub noise_correlation_s: f64,
+    /// Seconds between the localiser's fixes: 0 (one every frame) or more (frames between get none; the tracker carries them, or the display holds the last fix).
+    #[arg(long, default_value_t = 0.0)]
     pub fix_interval_s: f64,
+    /// The glasses' own tracking, simulated and fused with the localiser's fixes: none, vio (1% of the distance, 0.05 deg/sqrt(s)) or DEG_PER_SQRT_S,M_PER_SQRT_M.
+    #[arg(long, default_value = "none")]
     pub motion: String,
+    /// Seed of the noise and of the world.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the world alone (default: --seed), to tell the world's part from the noise's.
+    #[arg(long)]
     pub world_seed: Option<u64>,
+    /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn heading.
+    #[arg(long)]
     pub register: bool,
+    /// With --register, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+    #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
+    /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
+    #[arg(long, default_value = "default")]
     pub world_error: String,
+    /// Display profile (its field of view; frames are evaluated 320 pixels wide).
+    #[arg(long, default_value = "moverio-bt300")]
     pub display: String,
+    /// Style file (TOML or JSON).
+    #[arg(long)]
     pub style: Option<PathBuf>,
+    /// Adapter preference: gpu or cpu.
+    #[arg(long, default_value = "gpu")]
     pub adapter: String,
+    /// The report JSON to write.
+    #[arg(long)]
     pub out: PathBuf,
 }
 

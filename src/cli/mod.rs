@@ -46,35 +46,7 @@ enum Command {
     Pano(PanoCommand),
     /// A walking route: computed from --from to a destination, or a given
     /// route (GPX, GeoJSON, OSRM) matched onto the street graph.
-    Route {
-        /// The OSM extract (.osm.pbf).
-        #[arg(long)]
-        osm: PathBuf,
-        /// Start, LAT,LON.
-        #[arg(long)]
-        from: Option<wayglass::frame::LatLon>,
-        /// Destination building by name (case- and accent-insensitive).
-        #[arg(long)]
-        to: Option<String>,
-        /// Destination building by OSM id (w123, r456).
-        #[arg(long)]
-        to_id: Option<String>,
-        /// Destination position, LAT,LON.
-        #[arg(long)]
-        to_point: Option<wayglass::frame::LatLon>,
-        /// A given route: GPX track or route.
-        #[arg(long)]
-        gpx: Option<PathBuf>,
-        /// A given route: GeoJSON LineString.
-        #[arg(long)]
-        geojson: Option<PathBuf>,
-        /// A given route: an OSRM route response.
-        #[arg(long)]
-        osrm: Option<PathBuf>,
-        /// The route GeoJSON to write.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Route(route_cmd::RouteArgs),
     /// Guidance per pose: one JSON line per pose line.
     Guide {
         /// The OSM extract (.osm.pbf).
@@ -88,116 +60,13 @@ enum Command {
         poses: Option<PathBuf>,
     },
     /// Render one overlay frame per pose (PNG files and frames.jsonl).
-    Render {
-        /// The OSM extract (.osm.pbf).
-        #[arg(long)]
-        osm: PathBuf,
-        #[command(flatten)]
-        route: RouteCli,
-        /// Poses: JSON Lines, CSV, COLMAP images.txt or NVM (by file name).
-        #[arg(long)]
-        poses: PathBuf,
-        /// The model-to-map similarity (JSON) for COLMAP and NVM poses.
-        #[arg(long)]
-        model_transform: Option<PathBuf>,
-        /// Panorama folders (or folders of pano_* folders).
-        #[arg(long = "pano")]
-        panos: Vec<PathBuf>,
-        /// The glasses' camera frames: DIR/camera_NNNNNN.png for pose NNNNNN (numbered from 0 in the file), the camera calibrated to the display (its field of view at the image's size). Each is registered against the nearest --pano panorama, and the pose filter takes the heading it measures in. A pose without one is drawn as it is.
-        #[arg(long)]
-        camera: Option<PathBuf>,
-        /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-        #[arg(long, default_value_t = 0.0)]
-        register_position_step_m: f64,
-        #[command(flatten)]
-        frame: FrameCli,
-        /// The folder to write.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Render(render_cmd::RenderArgs),
     /// Stream frames for JSON Lines poses on stdin: raw RGBA (or PNG) on stdout, one per pose line.
-    Stream {
-        /// The OSM extract (.osm.pbf).
-        #[arg(long)]
-        osm: PathBuf,
-        #[command(flatten)]
-        route: RouteCli,
-        /// Panorama folders (or folders of pano_* folders).
-        #[arg(long = "pano")]
-        panos: Vec<PathBuf>,
-        /// Register the glasses' camera frames: a pose line may name its frame, "camera": "PATH" (PNG or JPEG; the camera calibrated to the display, its field of view at the image's size), registered against the nearest --pano panorama; the pose filter takes the heading it measures in.
-        #[arg(long)]
-        camera: bool,
-        /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-        #[arg(long, default_value_t = 0.0)]
-        register_position_step_m: f64,
-        #[command(flatten)]
-        frame: FrameCli,
-        /// PNG frames instead of raw RGBA.
-        #[arg(long)]
-        png: bool,
-    },
+    Stream(render_cmd::StreamArgs),
     /// Measure the overlays against ground truth under localiser noise.
-    Eval {
-        /// The OSM extract (.osm.pbf).
-        #[arg(long)]
-        osm: PathBuf,
-        #[command(flatten)]
-        route: RouteCli,
-        /// True poses (JSON Lines or CSV); default: a walk along the route.
-        #[arg(long)]
-        poses: Option<PathBuf>,
-        /// Walk the route (the default when no --poses).
-        #[arg(long)]
-        walk: bool,
-        /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
-        #[arg(long, default_value = "none")]
-        noise: String,
-        /// How long the localiser's errors last, seconds: 0 (independent from fix to fix) or a Gauss-Markov time constant.
-        #[arg(long, default_value_t = 0.0)]
-        noise_correlation_s: f64,
-        /// Seconds between the localiser's fixes: 0 (one every frame) or more (frames between get none; the tracker carries them, or the display holds the last fix).
-        #[arg(long, default_value_t = 0.0)]
-        fix_interval_s: f64,
-        /// The glasses' own tracking, simulated and fused with the localiser's fixes: none, vio (1% of the distance, 0.05 deg/sqrt(s)) or DEG_PER_SQRT_S,M_PER_SQRT_M.
-        #[arg(long, default_value = "none")]
-        motion: String,
-        /// Seed of the noise and of the world.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Seed of the world alone (default: --seed), to tell the world's part from the noise's.
-        #[arg(long)]
-        world_seed: Option<u64>,
-        /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn heading.
-        #[arg(long)]
-        register: bool,
-        /// With --register, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-        #[arg(long, default_value_t = 0.0)]
-        register_position_step_m: f64,
-        /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
-        #[arg(long, default_value = "default")]
-        world_error: String,
-        /// Display profile (its field of view; frames are evaluated 320 pixels wide).
-        #[arg(long, default_value = "moverio-bt300")]
-        display: String,
-        /// Style file (TOML or JSON).
-        #[arg(long)]
-        style: Option<PathBuf>,
-        /// Adapter preference: gpu or cpu.
-        #[arg(long, default_value = "gpu")]
-        adapter: String,
-        /// The report JSON to write.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Eval(eval_cmd::EvalArgs),
     /// The demo: central Helsinki from the railway station to Ateneum, offline.
-    Demo {
-        /// The folder to write.
-        #[arg(long, default_value = "out/demo")]
-        out: PathBuf,
-        #[command(flatten)]
-        frame: FrameCli,
-    },
+    Demo(render_cmd::DemoArgs),
     /// The designers' viewer: the map, a route, a timeline along it and the first-person preview, with a live style editor.
     #[cfg(feature = "viewer")]
     View(ViewCli),
@@ -224,64 +93,6 @@ enum Command {
     },
 }
 
-#[derive(clap::Args)]
-struct FrameCli {
-    /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
-    #[arg(long, default_value = "moverio-bt300")]
-    display: String,
-    /// One frame per eye, this interpupillary distance apart (metres; 0.063 if no value).
-    #[arg(long, num_args = 0..=1, default_missing_value = "0.063")]
-    stereo: Option<f64>,
-    /// Background: transparent (see-through), black (additive), virtual or image:PATH.
-    #[arg(long, default_value = "transparent")]
-    background: String,
-    /// Layers to draw, comma-separated: arrow, contour, alarm, highlight, hud (or all).
-    #[arg(long, default_value = "all")]
-    layers: String,
-    /// Style file (TOML or JSON).
-    #[arg(long)]
-    style: Option<PathBuf>,
-    /// Adapter preference: gpu (a GPU if any, else the CPU's) or cpu.
-    #[arg(long, default_value = "gpu")]
-    adapter: String,
-}
-
-impl FrameCli {
-    fn get(&self) -> render_cmd::FrameArgs {
-        render_cmd::FrameArgs {
-            display: self.display.clone(),
-            stereo: self.stereo,
-            background: self.background.clone(),
-            layers: self.layers.clone(),
-            style: self.style.clone(),
-            adapter: self.adapter.clone(),
-        }
-    }
-}
-
-#[derive(clap::Args)]
-struct RouteCli {
-    /// The route (GeoJSON as `wayglass route` writes it, GPX or OSRM).
-    #[arg(long, conflicts_with_all = ["from", "to"])]
-    route: Option<PathBuf>,
-    /// Start of a computed route, LAT,LON.
-    #[arg(long)]
-    from: Option<wayglass::frame::LatLon>,
-    /// Destination building of a computed route.
-    #[arg(long)]
-    to: Option<String>,
-}
-
-impl RouteCli {
-    fn get(&self) -> render_cmd::RouteSource {
-        render_cmd::RouteSource {
-            route: self.route.clone(),
-            from: self.from,
-            to: self.to.clone(),
-        }
-    }
-}
-
 #[cfg(feature = "viewer")]
 #[derive(clap::Args)]
 struct ViewCli {
@@ -289,7 +100,7 @@ struct ViewCli {
     #[arg(long)]
     osm: Option<PathBuf>,
     #[command(flatten)]
-    route: RouteCli,
+    route: render_cmd::RouteSource,
     /// Panorama folders to load (or folders of pano_* folders).
     #[arg(long = "pano")]
     panos: Vec<PathBuf>,
@@ -481,109 +292,14 @@ pub fn run() -> i32 {
             &synth.get(),
             &out,
         ),
-        Command::Route {
-            osm,
-            from,
-            to,
-            to_id,
-            to_point,
-            gpx,
-            geojson,
-            osrm,
-            out,
-        } => route_cmd::run_route(&route_cmd::RouteArgs {
-            osm,
-            from,
-            to,
-            to_id,
-            to_point,
-            gpx,
-            geojson,
-            osrm,
-            out,
-        }),
+        Command::Route(a) => route_cmd::run_route(&a),
         Command::Guide { osm, route, poses } => {
             route_cmd::run_guide(&osm, &route, poses.as_deref())
         }
-        Command::Render {
-            osm,
-            route,
-            poses,
-            model_transform,
-            panos,
-            camera,
-            register_position_step_m,
-            frame,
-            out,
-        } => render_cmd::run_render(&render_cmd::RenderArgs {
-            osm,
-            route: route.get(),
-            poses,
-            model_transform,
-            panos,
-            camera,
-            register_position_step_m,
-            frame: frame.get(),
-            out,
-        }),
-        Command::Stream {
-            osm,
-            route,
-            panos,
-            camera,
-            register_position_step_m,
-            frame,
-            png,
-        } => render_cmd::run_stream(&render_cmd::StreamArgs {
-            osm,
-            route: route.get(),
-            panos,
-            camera,
-            register_position_step_m,
-            frame: frame.get(),
-            png,
-        }),
-        Command::Eval {
-            osm,
-            route,
-            poses,
-            walk,
-            noise,
-            noise_correlation_s,
-            fix_interval_s,
-            motion,
-            seed,
-            world_seed,
-            register,
-            register_position_step_m,
-            world_error,
-            display,
-            style,
-            adapter,
-            out,
-        } => eval_cmd::run(&eval_cmd::EvalArgs {
-            osm,
-            route: route.get(),
-            poses,
-            walk,
-            noise,
-            noise_correlation_s,
-            fix_interval_s,
-            motion,
-            seed,
-            world_seed,
-            register,
-            register_position_step_m,
-            world_error,
-            display,
-            style,
-            adapter,
-            out,
-        }),
-        Command::Demo { out, frame } => render_cmd::run_demo(&render_cmd::DemoArgs {
-            out,
-            frame: frame.get(),
-        }),
+        Command::Render(a) => render_cmd::run_render(&a),
+        Command::Stream(a) => render_cmd::run_stream(&a),
+        Command::Eval(a) => eval_cmd::run(&a),
+        Command::Demo(a) => render_cmd::run_demo(&a),
         #[cfg(feature = "viewer")]
         Command::View(v) => view_cmd::run(&view_cmd::ViewArgs {
             osm: v.osm,

@@ -31,19 +31,39 @@ use super::route_cmd::make_route;
 use super::{write_output, Internal};
 
 /// The options `render`, `stream` and `demo` share.
+#[derive(clap::Args)]
 pub struct FrameArgs {
+    /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
+    #[arg(long, default_value = "moverio-bt300")]
     pub display: String,
+    /// One frame per eye, this interpupillary distance apart (metres; 0.063 if no value).
+    #[arg(long, num_args = 0..=1, default_missing_value = "0.063")]
     pub stereo: Option<f64>,
+    /// Background: transparent (see-through), black (additive), virtual or image:PATH.
+    #[arg(long, default_value = "transparent")]
     pub background: String,
+    /// Layers to draw, comma-separated: arrow, contour, alarm, highlight, hud (or all).
+    #[arg(long, default_value = "all")]
     pub layers: String,
+    /// Style file (TOML or JSON).
+    #[arg(long)]
     pub style: Option<PathBuf>,
+    /// Adapter preference: gpu (a GPU if any, else the CPU's) or cpu.
+    #[arg(long, default_value = "gpu")]
     pub adapter: String,
 }
 
 /// Where a route comes from.
+#[derive(clap::Args)]
 pub struct RouteSource {
+    /// The route (GeoJSON as `wayglass route` writes it, GPX or OSRM).
+    #[arg(long, conflicts_with_all = ["from", "to"])]
     pub route: Option<PathBuf>,
-    pub from: Option<LatLon>,
+    /// Start of a computed route, LAT,LON.
+    #[arg(long)]
+    pub from: Option<wayglass::frame::LatLon>,
+    /// Destination building of a computed route.
+    #[arg(long)]
     pub to: Option<String>,
 }
 
@@ -201,15 +221,32 @@ fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {
     Ok(names)
 }
 
+#[derive(clap::Args)]
 pub struct RenderArgs {
+    /// The OSM extract (.osm.pbf).
+    #[arg(long)]
     pub osm: PathBuf,
+    #[command(flatten)]
     pub route: RouteSource,
+    /// Poses: JSON Lines, CSV, COLMAP images.txt or NVM (by file name).
+    #[arg(long)]
     pub poses: PathBuf,
+    /// The model-to-map similarity (JSON) for COLMAP and NVM poses.
+    #[arg(long)]
     pub model_transform: Option<PathBuf>,
+    /// Panorama folders (or folders of pano_* folders).
+    #[arg(long = "pano")]
     pub panos: Vec<PathBuf>,
+    /// The glasses' camera frames: DIR/camera_NNNNNN.png for pose NNNNNN (numbered from 0 in the file), the camera calibrated to the display (its field of view at the image's size). Each is registered against the nearest --pano panorama, and the pose filter takes the heading it measures in. A pose without one is drawn as it is.
+    #[arg(long)]
     pub camera: Option<PathBuf>,
+    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+    #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
+    #[command(flatten)]
     pub frame: FrameArgs,
+    /// The folder to write.
+    #[arg(long)]
     pub out: PathBuf,
 }
 
@@ -353,13 +390,26 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
+#[derive(clap::Args)]
 pub struct StreamArgs {
+    /// The OSM extract (.osm.pbf).
+    #[arg(long)]
     pub osm: PathBuf,
+    #[command(flatten)]
     pub route: RouteSource,
+    /// Panorama folders (or folders of pano_* folders).
+    #[arg(long = "pano")]
     pub panos: Vec<PathBuf>,
+    /// Register the glasses' camera frames: a pose line may name its frame, "camera": "PATH" (PNG or JPEG; the camera calibrated to the display, its field of view at the image's size), registered against the nearest --pano panorama; the pose filter takes the heading it measures in.
+    #[arg(long)]
     pub camera: bool,
+    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+    #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
+    #[command(flatten)]
     pub frame: FrameArgs,
+    /// PNG frames instead of raw RGBA.
+    #[arg(long)]
     pub png: bool,
 }
 
@@ -469,8 +519,12 @@ pub fn demo_poses(route: &Route) -> Vec<Pose> {
     poses
 }
 
+#[derive(clap::Args)]
 pub struct DemoArgs {
+    /// The folder to write.
+    #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    #[command(flatten)]
     pub frame: FrameArgs,
 }
 

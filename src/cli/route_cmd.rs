@@ -15,15 +15,34 @@ use wayglass::route::Route;
 use super::map_cmd::load_map;
 use super::write_output;
 
+#[derive(clap::Args)]
 pub struct RouteArgs {
+    /// The OSM extract (.osm.pbf).
+    #[arg(long)]
     pub osm: PathBuf,
-    pub from: Option<LatLon>,
+    /// Start, LAT,LON.
+    #[arg(long)]
+    pub from: Option<wayglass::frame::LatLon>,
+    /// Destination building by name (case- and accent-insensitive).
+    #[arg(long)]
     pub to: Option<String>,
+    /// Destination building by OSM id (w123, r456).
+    #[arg(long)]
     pub to_id: Option<String>,
-    pub to_point: Option<LatLon>,
+    /// Destination position, LAT,LON.
+    #[arg(long)]
+    pub to_point: Option<wayglass::frame::LatLon>,
+    /// A given route: GPX track or route.
+    #[arg(long)]
     pub gpx: Option<PathBuf>,
+    /// A given route: GeoJSON LineString.
+    #[arg(long)]
     pub geojson: Option<PathBuf>,
+    /// A given route: an OSRM route response.
+    #[arg(long)]
     pub osrm: Option<PathBuf>,
+    /// The route GeoJSON to write.
+    #[arg(long)]
     pub out: PathBuf,
 }
 
