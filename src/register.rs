@@ -48,7 +48,7 @@
 //! the pose's heading may be off by more than it claims: it is searched
 //! once more, [`RegisterOptions::edge_retry_factor`] times wider.
 
-use glam::DVec3;
+use glam::{DQuat, DVec3};
 use image::RgbImage;
 
 use crate::camera::Intrinsics;
@@ -511,6 +511,183 @@ fn bilinear(img: &[f32], w: usize, h: usize, u: f64, v: f64) -> Option<f32> {
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
+/// A rival to the peak at `best`: a usable local maximum of the scores
+/// (by shift) at least `rival_apart_deg` from it, not at the span's edge,
+/// within `rival_margin` of its score.
+fn rival(scores: &[(f64, f64)], best: usize, o: &RegisterOptions, cell: f64) -> Option<usize> {
+    let usable = |i: usize| scores[i].1 >= o.min_overlap;
+    let score = scores[best].0;
+    let apart = (o.rival_apart_deg / cell).ceil() as usize;
+    (0..scores.len()).find(|&i| {
+        if !usable(i) || i.abs_diff(best) <= apart {
+            return false;
+        }
+        let left = i == 0 || scores[i - 1].0 <= scores[i].0;
+        let right = i + 1 == scores.len() || scores[i + 1].0 <= scores[i].0;
+        let edge = i == 0 || i + 1 == scores.len();
+        left && right && !edge && scores[i].0 > score - o.rival_margin
+    })
+}
+
+/// How far what the frame compares lies: the median, over the frame's
+/// cells (`obs`, `cols` x `rows`) that a point covers at shift `best`, of
+/// the inverse range (the parallax a metre of position error makes,
+/// radians); 0 when none does.
+fn median_inverse_range(
+    obs: &[f32],
+    ranges: &[f32],
+    (cols, pred_cols, rows): (usize, usize, usize),
+    best: usize,
+) -> f64 {
+    let mut inverse: Vec<f64> = (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| (r, c)))
+        .filter(|&(r, c)| !obs[r * cols + c].is_nan())
+        .map(|(r, c)| ranges[r * pred_cols + c + best])
+        .filter(|t| t.is_finite() && *t > 0.0)
+        .map(|t| 1.0 / t as f64)
+        .collect();
+    if inverse.is_empty() {
+        0.0
+    } else {
+        let mid = inverse.len() / 2;
+        *inverse.select_nth_unstable_by(mid, f64::total_cmp).1
+    }
+}
+
+/// Checks the options and the intrinsics before anything is sized by them.
+fn check_options(o: &RegisterOptions, k: &Intrinsics) -> Result<(), RegisterError> {
+    if !(o.cell_deg.is_finite() && o.cell_deg >= 0.005 && o.cell_deg <= 5.0) {
+        return Err(RegisterError::BadOption("cell_deg"));
+    }
+    if !(o.min_search_deg >= 0.0
+        && o.max_search_deg >= o.min_search_deg
+        && o.max_search_deg <= 45.0)
+    {
+        return Err(RegisterError::BadOption("search span"));
+    }
+    if !(o.search_sigmas.is_finite()
+        && o.search_sigmas >= 0.0
+        && o.unclaimed_heading_accuracy_deg.is_finite()
+        && o.min_score.is_finite()
+        && (0.0..=1.0).contains(&o.min_overlap)
+        && o.rival_margin.is_finite()
+        && o.rival_apart_deg.is_finite()
+        && o.match_sigma_deg.is_finite()
+        && o.match_sigma_deg >= 0.0
+        && o.parallax_deg_per_m.is_finite()
+        && o.parallax_deg_per_m >= 0.0
+        && o.unclaimed_accuracy_m.is_finite()
+        && o.position_search_m.is_finite()
+        && (0.0..=5.0).contains(&o.position_search_m)
+        && o.position_match_sigma_m.is_finite()
+        && o.position_match_sigma_m > 0.0
+        && o.edge_retry_factor.is_finite()
+        && (1.0..=10.0).contains(&o.edge_retry_factor))
+    {
+        return Err(RegisterError::BadOption("score thresholds"));
+    }
+    let k_ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
+        && k.fx > 0.0
+        && k.fy > 0.0
+        && k.width > 1
+        && k.height > 1;
+    if !k_ok {
+        return Err(RegisterError::BadInput("intrinsics"));
+    }
+    Ok(())
+}
+
+/// The frame's extent in azimuth (from `heading`) and elevation, degrees,
+/// from its border seen through `k` and `world_from_camera`: `(az_min,
+/// az_max, el_min, el_max)`.
+fn frame_extent_deg(
+    k: &Intrinsics,
+    world_from_camera: &DQuat,
+    heading: f64,
+) -> (f64, f64, f64, f64) {
+    let (mut az_min, mut az_max, mut el_min, mut el_max) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    let mut edge = |u: f64, v: f64| {
+        let ray = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        let (az, el) = az_el_deg(*world_from_camera * ray, heading);
+        az_min = az_min.min(az);
+        az_max = az_max.max(az);
+        el_min = el_min.min(el);
+        el_max = el_max.max(el);
+    };
+    let steps = 16;
+    for i in 0..=steps {
+        let f = i as f64 / steps as f64;
+        let (wf, hf) = (k.width as f64, k.height as f64);
+        edge(f * wf, 0.0);
+        edge(f * wf, hf);
+        edge(0.0, f * hf);
+        edge(wf, f * hf);
+    }
+    (az_min, az_max, el_min, el_max)
+}
+
+/// Scores and ranges at every shift, for an eye and an optional window of
+/// shifts.
+type ShiftScores = (Vec<(f64, f64)>, Vec<f32>);
+
+/// A pattern search over the ground position from `eye` (whose scores and
+/// ranges are given): the 8 neighbours at the step, then at half and a
+/// quarter of it, around the best so far (by its best usable score).
+/// Gives the best eye with its scores and ranges.
+fn search_position(
+    o: &RegisterOptions,
+    heading: f64,
+    cell: f64,
+    mut eye: DVec3,
+    mut scores: Vec<(f64, f64)>,
+    mut ranges: Vec<f32>,
+    scores_at: impl Fn(DVec3, Option<(i64, i64)>) -> ShiftScores,
+) -> (DVec3, Vec<(f64, f64)>, Vec<f32>) {
+    let peak = |sc: &[(f64, f64)]| {
+        sc.iter()
+            .filter(|s| s.1 >= o.min_overlap)
+            .map(|s| s.0)
+            .fold(-2.0, f64::max)
+    };
+    let mut best_peak = peak(&scores);
+    let f2 = crate::frame::dir_from_bearing(heading);
+    let (fwd, right) = (DVec3::new(f2.x, f2.y, 0.0), DVec3::new(f2.y, -f2.x, 0.0));
+    for step in [
+        o.position_search_m,
+        0.5 * o.position_search_m,
+        0.25 * o.position_search_m,
+    ] {
+        let centre = eye;
+        // Moving the eye by a step turns what is seen by less than a
+        // degree beyond 30 m: the shifts near the best so far.
+        let at_best = (0..scores.len())
+            .max_by(|a, b| scores[*a].0.total_cmp(&scores[*b].0))
+            .unwrap_or(0) as i64;
+        let reach = (1.0 / cell).ceil() as i64;
+        let window = Some((at_best - reach, at_best + reach));
+        for (dl, df) in [
+            (-1.0, -1.0),
+            (0.0, -1.0),
+            (1.0, -1.0),
+            (-1.0, 0.0),
+            (1.0, 0.0),
+            (-1.0, 1.0),
+            (0.0, 1.0),
+            (1.0, 1.0),
+        ] {
+            let at = centre + (right * dl + fwd * df) * step;
+            let (sc, rg) = scores_at(at, window);
+            let p = peak(&sc);
+            if p > best_peak {
+                best_peak = p;
+                eye = at;
+                (scores, ranges) = (sc, rg);
+            }
+        }
+    }
+    (eye, scores, ranges)
+}
+
 /// Finds the heading correction of `pose` that lines `frame` up with
 /// `reference`. A correction is applied with [`Registration::apply`]:
 ///
@@ -557,44 +734,7 @@ pub fn register_heading(
         });
     }
     let o = options;
-    if !(o.cell_deg.is_finite() && o.cell_deg >= 0.005 && o.cell_deg <= 5.0) {
-        return Err(RegisterError::BadOption("cell_deg"));
-    }
-    if !(o.min_search_deg >= 0.0
-        && o.max_search_deg >= o.min_search_deg
-        && o.max_search_deg <= 45.0)
-    {
-        return Err(RegisterError::BadOption("search span"));
-    }
-    if !(o.search_sigmas.is_finite()
-        && o.search_sigmas >= 0.0
-        && o.unclaimed_heading_accuracy_deg.is_finite()
-        && o.min_score.is_finite()
-        && (0.0..=1.0).contains(&o.min_overlap)
-        && o.rival_margin.is_finite()
-        && o.rival_apart_deg.is_finite()
-        && o.match_sigma_deg.is_finite()
-        && o.match_sigma_deg >= 0.0
-        && o.parallax_deg_per_m.is_finite()
-        && o.parallax_deg_per_m >= 0.0
-        && o.unclaimed_accuracy_m.is_finite()
-        && o.position_search_m.is_finite()
-        && (0.0..=5.0).contains(&o.position_search_m)
-        && o.position_match_sigma_m.is_finite()
-        && o.position_match_sigma_m > 0.0
-        && o.edge_retry_factor.is_finite()
-        && (1.0..=10.0).contains(&o.edge_retry_factor))
-    {
-        return Err(RegisterError::BadOption("score thresholds"));
-    }
-    let k_ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
-        && k.fx > 0.0
-        && k.fy > 0.0
-        && k.width > 1
-        && k.height > 1;
-    if !k_ok {
-        return Err(RegisterError::BadInput("intrinsics"));
-    }
+    check_options(o, k)?;
     let heading = pose.heading_deg();
     if !(pose.pos_enu.is_finite() && heading.is_finite() && pose.world_from_camera.is_finite()) {
         return Err(RegisterError::BadInput("pose"));
@@ -605,24 +745,7 @@ pub fn register_heading(
     let world_from_camera = pose.world_from_camera;
 
     // The frame's extent in azimuth and elevation, from its border.
-    let (mut az_min, mut az_max, mut el_min, mut el_max) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    let mut edge = |u: f64, v: f64| {
-        let ray = DVec3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-        let (az, el) = az_el_deg(world_from_camera * ray, heading);
-        az_min = az_min.min(az);
-        az_max = az_max.max(az);
-        el_min = el_min.min(el);
-        el_max = el_max.max(el);
-    };
-    let steps = 16;
-    for i in 0..=steps {
-        let f = i as f64 / steps as f64;
-        let (wf, hf) = (k.width as f64, k.height as f64);
-        edge(f * wf, 0.0);
-        edge(f * wf, hf);
-        edge(0.0, f * hf);
-        edge(wf, f * hf);
-    }
+    let (az_min, az_max, el_min, el_max) = frame_extent_deg(k, &world_from_camera, heading);
     if az_max - az_min > 170.0 {
         return Err(RegisterError::BadInput("field of view (over 170 degrees)"));
     }
@@ -721,51 +844,7 @@ pub fn register_heading(
     let mut eye = pose.pos_enu;
     let (mut scores, mut ranges) = scores_at(eye, None);
     if o.position_search_m > 0.0 {
-        // A pattern search over the ground position: the 8 neighbours at
-        // the step, then at half and a quarter of it, around the best so
-        // far (by its best usable score).
-        let peak = |sc: &[(f64, f64)]| {
-            sc.iter()
-                .filter(|s| s.1 >= o.min_overlap)
-                .map(|s| s.0)
-                .fold(-2.0, f64::max)
-        };
-        let mut best_peak = peak(&scores);
-        let f2 = crate::frame::dir_from_bearing(heading);
-        let (fwd, right) = (DVec3::new(f2.x, f2.y, 0.0), DVec3::new(f2.y, -f2.x, 0.0));
-        for step in [
-            o.position_search_m,
-            0.5 * o.position_search_m,
-            0.25 * o.position_search_m,
-        ] {
-            let centre = eye;
-            // Moving the eye by a step turns what is seen by less than a
-            // degree beyond 30 m: the shifts near the best so far.
-            let at_best = (0..scores.len())
-                .max_by(|a, b| scores[*a].0.total_cmp(&scores[*b].0))
-                .unwrap_or(0) as i64;
-            let reach = (1.0 / cell).ceil() as i64;
-            let window = Some((at_best - reach, at_best + reach));
-            for (dl, df) in [
-                (-1.0, -1.0),
-                (0.0, -1.0),
-                (1.0, -1.0),
-                (-1.0, 0.0),
-                (1.0, 0.0),
-                (-1.0, 1.0),
-                (0.0, 1.0),
-                (1.0, 1.0),
-            ] {
-                let at = centre + (right * dl + fwd * df) * step;
-                let (sc, rg) = scores_at(at, window);
-                let p = peak(&sc);
-                if p > best_peak {
-                    best_peak = p;
-                    eye = at;
-                    (scores, ranges) = (sc, rg);
-                }
-            }
-        }
+        (eye, scores, ranges) = search_position(o, heading, cell, eye, scores, ranges, scores_at);
         if eye != pose.pos_enu {
             // The whole span again, for the peak's checks.
             (scores, ranges) = scores_at(eye, None);
@@ -810,39 +889,15 @@ pub fn register_heading(
         return Err(RegisterError::AtSearchEdge(search_deg));
     }
     // A rival: a local maximum far enough from the best.
-    let apart = (o.rival_apart_deg / cell).ceil() as usize;
-    for i in 0..scores.len() {
-        if !usable(i) || i.abs_diff(best) <= apart {
-            continue;
-        }
-        let left = i == 0 || scores[i - 1].0 <= scores[i].0;
-        let right = i + 1 == scores.len() || scores[i + 1].0 <= scores[i].0;
-        let edge = i == 0 || i + 1 == scores.len();
-        if left && right && !edge && scores[i].0 > score - o.rival_margin {
-            return Err(RegisterError::Ambiguous {
-                best_deg,
-                best: score,
-                rival_deg: offset_of(i as f64),
-                rival: scores[i].0,
-            });
-        }
+    if let Some(i) = rival(&scores, best, o, cell) {
+        return Err(RegisterError::Ambiguous {
+            best_deg,
+            best: score,
+            rival_deg: offset_of(i as f64),
+            rival: scores[i].0,
+        });
     }
-    // How far what the frame compares lies: the median, over the frame's
-    // cells that a point covers at the match, of the inverse range (the
-    // parallax a metre of position error makes, radians).
-    let mut inverse: Vec<f64> = (0..rows)
-        .flat_map(|r| (0..cols).map(move |c| (r, c)))
-        .filter(|&(r, c)| !obs[r * cols + c].is_nan())
-        .map(|(r, c)| ranges[r * pred_cols + c + best])
-        .filter(|t| t.is_finite() && *t > 0.0)
-        .map(|t| 1.0 / t as f64)
-        .collect();
-    let inverse_range_per_m = if inverse.is_empty() {
-        0.0
-    } else {
-        let mid = inverse.len() / 2;
-        *inverse.select_nth_unstable_by(mid, f64::total_cmp).1
-    };
+    let inverse_range_per_m = median_inverse_range(&obs, &ranges, (cols, pred_cols, rows), best);
     let accuracy_m = pose
         .accuracy_m
         .filter(|a| a.is_finite() && *a >= 0.0)

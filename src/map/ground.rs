@@ -11,6 +11,7 @@
 use geo::Contains;
 use glam::DVec2;
 
+use super::grid::CellGrid;
 use super::Map;
 
 /// The class of a ground position.
@@ -31,9 +32,7 @@ const BOUNDARY: u32 = 1 << 31;
 /// A region's ground classes.
 #[derive(Debug, Clone)]
 pub struct GroundIndex {
-    min: DVec2,
-    cell_m: f64,
-    dims: (i64, i64),
+    grid: CellGrid,
     /// Per cell: 0 plain, 1 street, 2 + k intersection k; or
     /// `BOUNDARY | i` with `i` an index into `candidates`.
     cells: Vec<u32>,
@@ -63,12 +62,9 @@ impl GroundIndex {
     /// `cell_m`; positions outside the region are classified exactly by
     /// brute force.
     pub fn new(map: &Map, min: DVec2, max: DVec2, cell_m: f64) -> Self {
-        let cell_m = cell_m.max(0.05);
-        let dims = (
-            (((max.x - min.x) / cell_m).ceil() as i64).clamp(1, 20_000),
-            (((max.y - min.y) / cell_m).ceil() as i64).clamp(1, 20_000),
-        );
-        let n = (dims.0 * dims.1) as usize;
+        let grid = CellGrid::covering(min, max, cell_m.max(0.05), 20_000);
+        let (cell_m, dims) = (grid.cell_m, grid.dims);
+        let n = grid.len();
         let mut cells = vec![0u32; n];
         // Cells wholly inside some street capsule.
         let mut street_full = vec![false; n];
@@ -76,15 +72,8 @@ impl GroundIndex {
         const STREET: u32 = 1 << 31;
         let mut boundary: Vec<(u32, u32)> = Vec::new();
         let half_diag = cell_m * std::f64::consts::FRAC_1_SQRT_2;
-        let centre = |cx: i64, cy: i64| min + (DVec2::new(cx as f64, cy as f64) + 0.5) * cell_m;
-        let cell_range = |lo: DVec2, hi: DVec2| {
-            (
-                (((lo.x - min.x) / cell_m).floor() as i64).max(0),
-                (((lo.y - min.y) / cell_m).floor() as i64).max(0),
-                (((hi.x - min.x) / cell_m).floor() as i64).min(dims.0 - 1),
-                (((hi.y - min.y) / cell_m).floor() as i64).min(dims.1 - 1),
-            )
-        };
+        let centre = |cx: i64, cy: i64| grid.centre(cx, cy);
+        let cell_range = |lo: DVec2, hi: DVec2| grid.cell_range(lo, hi);
         // Streets: cells whose centre is inside a capsule, and the cells the
         // capsule's outline crosses.
         let segments: Vec<(DVec2, DVec2, f64)> = map
@@ -208,9 +197,7 @@ impl GroundIndex {
             candidates.push((polys, streets));
         }
         Self {
-            min,
-            cell_m,
-            dims,
+            grid,
             cells,
             candidates,
             polygons,
@@ -220,12 +207,10 @@ impl GroundIndex {
 
     /// The ground class of a position.
     pub fn classify(&self, p: DVec2) -> GroundClass {
-        let cx = ((p.x - self.min.x) / self.cell_m).floor() as i64;
-        let cy = ((p.y - self.min.y) / self.cell_m).floor() as i64;
-        if cx < 0 || cy < 0 || cx >= self.dims.0 || cy >= self.dims.1 {
+        let Some((cx, cy)) = self.grid.cell_of(p) else {
             return self.classify_exact(p, None);
-        }
-        let c = self.cells[(cy * self.dims.0 + cx) as usize];
+        };
+        let c = self.cells[self.grid.index(cx, cy)];
         match c {
             0 => GroundClass::Plain,
             1 => GroundClass::Street,

@@ -8,6 +8,7 @@
 
 pub mod buildings;
 pub mod export;
+pub mod grid;
 pub mod ground;
 pub mod intersections;
 pub mod lookup;

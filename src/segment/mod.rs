@@ -43,6 +43,7 @@ use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
 use crate::cloud::{PointCloud, PointLabels};
+use crate::map::grid::CellGrid;
 use crate::map::ground::{seg_dist, GroundClass};
 use crate::map::{Building, Map};
 
@@ -623,9 +624,7 @@ const ON_OUTLINE_M: f64 = 0.02;
 
 /// Footprint edges per raster cell over a region.
 struct BuildingIndex {
-    min: DVec2,
-    cell_m: f64,
-    dims: (i64, i64),
+    grid: CellGrid,
     /// 0: nothing near; `DEEP | b`: deep inside building b; else
     /// `1 + start` into `lists` (length in `lens`).
     cells: Vec<u32>,
@@ -637,27 +636,17 @@ struct BuildingIndex {
 
 impl BuildingIndex {
     fn new(buildings: &[Building], min: DVec2, max: DVec2, tolerance_m: f64) -> Self {
-        let cell_m = 1.0;
-        let dims = (
-            (((max.x - min.x) / cell_m).ceil() as i64).clamp(1, 10_000),
-            (((max.y - min.y) / cell_m).ceil() as i64).clamp(1, 10_000),
-        );
-        let n = (dims.0 * dims.1) as usize;
+        let grid = CellGrid::covering(min, max, 1.0, 10_000);
+        let (cell_m, dims) = (grid.cell_m, grid.dims);
+        let n = grid.len();
         let half_diag = cell_m * std::f64::consts::FRAC_1_SQRT_2;
         let reach = tolerance_m + half_diag;
         let mut edges = Vec::new();
         // (cell, edge) pairs, sorted into per-cell lists below.
         let mut near: Vec<(u32, u32)> = Vec::new();
         let mut cells = vec![0u32; n];
-        let centre = |cx: i64, cy: i64| min + (DVec2::new(cx as f64, cy as f64) + 0.5) * cell_m;
-        let cell_range = |lo: DVec2, hi: DVec2| {
-            (
-                (((lo.x - min.x) / cell_m).floor() as i64).max(0),
-                (((lo.y - min.y) / cell_m).floor() as i64).max(0),
-                (((hi.x - min.x) / cell_m).floor() as i64).min(dims.0 - 1),
-                (((hi.y - min.y) / cell_m).floor() as i64).min(dims.1 - 1),
-            )
-        };
+        let centre = |cx: i64, cy: i64| grid.centre(cx, cy);
+        let cell_range = |lo: DVec2, hi: DVec2| grid.cell_range(lo, hi);
         let mut deep_candidates: Vec<usize> = Vec::new();
         for (bi, b) in buildings.iter().enumerate() {
             let Some(r) = b.footprint.bounding_rect() else {
@@ -767,9 +756,7 @@ impl BuildingIndex {
             }
         }
         Self {
-            min,
-            cell_m,
-            dims,
+            grid,
             cells,
             lens,
             lists,
@@ -791,12 +778,8 @@ impl BuildingIndex {
             z_rel >= bd.min_height_m - o.height_slack_m
                 && z_rel <= bd.height_m * (1.0 + o.height_slack_fraction) + o.height_slack_m
         };
-        let cx = ((p.x - self.min.x) / self.cell_m).floor() as i64;
-        let cy = ((p.y - self.min.y) / self.cell_m).floor() as i64;
-        if cx < 0 || cy < 0 || cx >= self.dims.0 || cy >= self.dims.1 {
-            return None;
-        }
-        let i = (cy * self.dims.0 + cx) as usize;
+        let (cx, cy) = self.grid.cell_of(p)?;
+        let i = self.grid.index(cx, cy);
         let c = self.cells[i];
         if c == 0 {
             return None;

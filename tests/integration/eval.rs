@@ -475,12 +475,7 @@ fn the_world_differs_from_the_map_by_at_most_the_error() {
     assert!(same(&w, &w2));
     // The world's seed set apart from the noise's: an evaluation with
     // noise seed 1 and world seed 7 takes its panoramas in world 7.
-    let r = route(
-        &map,
-        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
-        &Target::Name("Ateneum".into()),
-    )
-    .unwrap();
+    let r = station_to_ateneum(&map);
     let apart = EvalOptions {
         seed: 1,
         world_seed: Some(7),
@@ -510,12 +505,7 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
     use wayglass::pose::Pose;
 
     let map = map();
-    let r = route(
-        &map,
-        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
-        &Target::Name("Ateneum".into()),
-    )
-    .unwrap();
+    let r = station_to_ateneum(&map);
     let world = prepare(&map, &r, &EvalOptions::default()).unwrap();
     let d = r.destination.as_ref().unwrap().building.unwrap();
     let best = world
@@ -593,12 +583,7 @@ fn eval_draws_what_a_session_draws() {
     use wayglass::overlay::{Background, Layers};
     use wayglass::session::{Session, SessionConfig};
     let map = map();
-    let r = route(
-        &map,
-        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
-        &Target::Name("Ateneum".into()),
-    )
-    .unwrap();
+    let r = station_to_ateneum(&map);
     let options = EvalOptions {
         noise: Noise {
             sigma_m: 0.5,
@@ -648,4 +633,14 @@ fn eval_draws_what_a_session_draws() {
         .map(|(_, f)| [f.pose.pos_enu.x, f.pose.pos_enu.y])
         .collect();
     assert_eq!(drawn, expected);
+}
+
+/// The demo's route: the railway station to Ateneum.
+fn station_to_ateneum(map: &wayglass::map::Map) -> wayglass::route::Route {
+    route(
+        map,
+        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
+        &Target::Name("Ateneum".into()),
+    )
+    .unwrap()
 }

@@ -1,0 +1,83 @@
+//! A uniform grid of square cells over a region of the ENU plane: the
+//! raster the ground and building indexes keep their per-cell lists in.
+//!
+//! Takes a region and a cell size; gives cell coordinates of positions,
+//! the cells a box covers, cell centres and row-major cell indices.
+
+use glam::DVec2;
+
+/// Square cells of `cell_m` from `min`, `dims` of them across and up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellGrid {
+    /// The south-west corner of cell (0, 0), ENU metres.
+    pub min: DVec2,
+    /// The side of a cell, metres.
+    pub cell_m: f64,
+    /// Cells across (east) and up (north).
+    pub dims: (i64, i64),
+}
+
+impl CellGrid {
+    /// The cells covering `min..max`, at most `max_side` each way (and at
+    /// least one).
+    ///
+    /// ```
+    /// # use glam::DVec2;
+    /// # use wayglass::map::grid::CellGrid;
+    /// let g = CellGrid::covering(DVec2::ZERO, DVec2::new(10.5, 3.0), 2.0, 100);
+    /// assert_eq!(g.dims, (6, 2));
+    /// assert_eq!(g.cell_of(DVec2::new(4.1, 1.0)), Some((2, 0)));
+    /// assert_eq!(g.cell_of(DVec2::new(-0.1, 1.0)), None);
+    /// assert_eq!(g.centre(2, 0), DVec2::new(5.0, 1.0));
+    /// assert_eq!(g.cell_range(DVec2::new(-5.0, 1.0), DVec2::new(3.0, 9.0)), (0, 0, 1, 1));
+    /// ```
+    pub fn covering(min: DVec2, max: DVec2, cell_m: f64, max_side: i64) -> Self {
+        let side =
+            |lo: f64, hi: f64| (((hi - lo) / cell_m).ceil() as i64).clamp(1, max_side.max(1));
+        Self {
+            min,
+            cell_m,
+            dims: (side(min.x, max.x), side(min.y, max.y)),
+        }
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        (self.dims.0 * self.dims.1) as usize
+    }
+
+    /// Whether the grid has no cells (never, for one made by
+    /// [`CellGrid::covering`]).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The centre of cell `(cx, cy)`.
+    pub fn centre(&self, cx: i64, cy: i64) -> DVec2 {
+        self.min + (DVec2::new(cx as f64, cy as f64) + 0.5) * self.cell_m
+    }
+
+    /// The cells `(x0, y0, x1, y1)` (inclusive) the box `lo..hi` touches,
+    /// clamped to the grid (empty when `x1 < x0` or `y1 < y0`).
+    pub fn cell_range(&self, lo: DVec2, hi: DVec2) -> (i64, i64, i64, i64) {
+        let (min, c) = (self.min, self.cell_m);
+        (
+            (((lo.x - min.x) / c).floor() as i64).max(0),
+            (((lo.y - min.y) / c).floor() as i64).max(0),
+            (((hi.x - min.x) / c).floor() as i64).min(self.dims.0 - 1),
+            (((hi.y - min.y) / c).floor() as i64).min(self.dims.1 - 1),
+        )
+    }
+
+    /// The cell holding `p`, if it lies in the grid.
+    pub fn cell_of(&self, p: DVec2) -> Option<(i64, i64)> {
+        let cx = ((p.x - self.min.x) / self.cell_m).floor() as i64;
+        let cy = ((p.y - self.min.y) / self.cell_m).floor() as i64;
+        (cx >= 0 && cy >= 0 && cx < self.dims.0 && cy < self.dims.1).then_some((cx, cy))
+    }
+
+    /// The row-major index of cell `(cx, cy)`.
+    pub fn index(&self, cx: i64, cy: i64) -> usize {
+        (cy * self.dims.0 + cx) as usize
+    }
+}
