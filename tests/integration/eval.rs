@@ -644,3 +644,118 @@ fn station_to_ateneum(map: &wayglass::map::Map) -> wayglass::route::Route {
     )
     .unwrap()
 }
+
+/// Eval's frames are `wayglass render`'s: the world's panoramas written as
+/// folders, the reported poses as a JSON Lines file, and the display as a
+/// custom profile at eval's size, the command draws byte for byte the
+/// frames eval rendered (those whose destination it measured).
+#[test]
+fn eval_draws_what_wayglass_render_draws() {
+    use std::fmt::Write as _;
+    use wayglass::pose::Pose;
+    use wayglass::sim::folder::write_synth_folder;
+    use wayglass::sim::synth::{synth_along_route, SynthOptions};
+    let map = map();
+    let r = station_to_ateneum(&map);
+    // No noise: the poses reported are the true ones, each claiming zero
+    // error. Made from angles (rounded to a micro-degree) so that the pose
+    // file states them exactly.
+    let options = EvalOptions::default();
+    let world = prepare(&map, &r, &options).unwrap();
+    let walk = walk_poses(&map, &r, destination_centre(&map, &r));
+    let round = |d: f64| (d * 1e6).round() / 1e6;
+    let poses: Vec<(Pose, bool)> = walk[walk.len().saturating_sub(400)..]
+        .iter()
+        .map(|(p, m)| {
+            let q = Pose::from_angles(
+                p.t,
+                p.pos_enu(),
+                p.pos_enu.z,
+                round(p.heading_deg()),
+                round(p.pitch_deg()),
+                0.0,
+            );
+            (q, *m)
+        })
+        .collect();
+    let mut eval_images = Vec::new();
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    evaluate_with(&map, &r, &world, &poses, &options, &mut renderer, |i, f| {
+        if let Some((_, img)) = f.images.first() {
+            eval_images.push((i, img.clone()));
+        }
+    })
+    .unwrap();
+    assert!(
+        eval_images.len() >= 10,
+        "{} frames rendered",
+        eval_images.len()
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    // The same panoramas, as folders.
+    let synth = synth_along_route(
+        &map,
+        &world.scene,
+        &r,
+        options.pano_every_m,
+        &SynthOptions {
+            size: (1024, 512),
+            ..SynthOptions::default()
+        },
+    );
+    assert_eq!(synth.len(), world.panoramas.len());
+    let panos = dir.path().join("panos");
+    for (i, s) in synth.iter().enumerate() {
+        write_synth_folder(
+            &panos.join(format!("pano_{i:03}")),
+            s,
+            &world.scene,
+            &map.frame,
+        )
+        .unwrap();
+    }
+    let mut lines = String::new();
+    for (p, _) in &poses {
+        let (h, pitch) = (round(p.heading_deg()), round(p.pitch_deg()));
+        let line = serde_json::json!({
+            "t": p.t, "e": p.pos_enu.x, "n": p.pos_enu.y, "height": p.pos_enu.z,
+            "heading": h, "pitch": pitch, "accuracy_m": 0.0, "heading_accuracy_deg": 0.0,
+        });
+        writeln!(lines, "{line}").unwrap();
+    }
+    let pose_file = dir.path().join("poses.jsonl");
+    std::fs::write(&pose_file, lines).unwrap();
+    let k = options.intrinsics.scaled_to_width(options.eval_width);
+    let display = format!(
+        "custom:{},{},{},{},{},{}",
+        k.width, k.height, k.fx, k.fy, k.cx, k.cy
+    );
+    let out = dir.path().join("frames");
+    let osm = crate::common::helsinki_path();
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args(["render", "--osm"])
+        .arg(&osm)
+        .args(["--from", "60.17100,24.94210", "--to", "Ateneum", "--poses"])
+        .arg(&pose_file)
+        .arg("--pano")
+        .arg(&panos)
+        .args(["--display", &display, "--adapter", "cpu", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    for (i, img) in &eval_images {
+        let path = out.join(format!("frame_{i:06}.png"));
+        let theirs = image::open(&path).unwrap().to_rgba8();
+        assert!(
+            theirs.as_raw() == img.as_raw(),
+            "pose {i}: eval's frame is not render's {}",
+            path.display()
+        );
+    }
+}
