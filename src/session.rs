@@ -4,8 +4,10 @@
 //! display configuration; gives a [`Session`] that turns each pose into a
 //! rendered [`Frame`] (one image per eye), with the guidance and the layers
 //! that drew. The map, the labelled clouds and the GPU resources stay loaded
-//! between poses: this is what the glasses' display pipeline links against
-//! and what `wayglass render` and `wayglass stream` run. Given the
+//! between poses: this is what the glasses' display pipeline links against,
+//! and the one place a pose becomes a frame: `wayglass render`, `stream`
+//! and `demo`, the viewer's preview ([`Session::resume`]) and `eval` all
+//! drive it. [`frame_row`] is the `frames.jsonl` row of a frame. Given the
 //! panoramas behind the prepared ones ([`Session::enable_registration`]),
 //! it also takes the glasses' camera frame with a pose
 //! ([`Session::frame_with_camera`]) and draws with the heading the frame
