@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::{evaluate, prepare, table, EvalOptions};
 use wayglass::render::{AdapterPreference, Renderer};
-use wayglass::sim::localiser::{parse_motion, Noise};
+use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
 use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::sim::world::WorldError;
 
@@ -39,6 +39,9 @@ pub struct EvalArgs {
     /// The glasses' own tracking, simulated and fused with the localiser's fixes: none, vio (1% of the distance, 0.05 deg/sqrt(s)) or DEG_PER_SQRT_S,M_PER_SQRT_M.
     #[arg(long, default_value = "none")]
     pub motion: String,
+    /// How the localiser's errors depart from the Gaussian the filter assumes: gaussian (they do not) or realistic (Student-t tails with 3 degrees of freedom, a heading bias of 4 degrees drifting over 60 s, accuracies claimed at half the true sigma, 5% of fixes missing, 1 degree of pitch and roll noise).
+    #[arg(long, default_value = "gaussian")]
+    pub noise_model: String,
     /// Seed of the noise and of the world.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -71,6 +74,7 @@ pub struct EvalArgs {
 pub fn run(a: &EvalArgs) -> Result<()> {
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
     let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
+    let faults = parse_faults(&a.noise_model).map_err(anyhow::Error::msg)?;
     for (flag, seconds) in [
         ("--fix-interval-s", a.fix_interval_s),
         ("--noise-correlation-s", a.noise_correlation_s),
@@ -152,6 +156,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         noise_correlation_s: a.noise_correlation_s,
         fix_interval_s: a.fix_interval_s,
         motion,
+        faults,
         seed: a.seed,
         world_seed: a.world_seed,
         register: a.register.then(|| wayglass::register::RegisterOptions {

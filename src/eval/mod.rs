@@ -44,7 +44,7 @@ use crate::session::{
     prepare_panorama, Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig,
 };
 use crate::sim::camera_frame::simulate_camera_frame;
-use crate::sim::localiser::{reported_poses, Localiser, Motion, Noise};
+use crate::sim::localiser::{reported_poses, Faults, Localiser, Motion, Noise};
 use crate::sim::synth::{synth_along_route, SynthOptions, SynthScene, TruthLabel};
 use crate::sim::world::{perturb_world, WorldError};
 
@@ -63,6 +63,9 @@ pub struct EvalOptions {
     /// The glasses' own tracking, fused with the localiser's fixes; `None`:
     /// the fixes alone, smoothed.
     pub motion: Option<Motion>,
+    /// How the localiser's errors depart from the Gaussian the filter
+    /// assumes ([`Faults`]); `None`: they do not.
+    pub faults: Option<Faults>,
     /// Seed of the noise and the world.
     pub seed: u64,
     /// Seed of the world alone; `None`: `seed`. Evaluating one world under
@@ -98,6 +101,7 @@ impl EvalOptions {
             fix_interval_s: self.fix_interval_s,
             motion: self.motion,
             seed: self.seed,
+            faults: self.faults,
         }
     }
 
@@ -117,6 +121,7 @@ impl Default for EvalOptions {
             noise_correlation_s: 0.0,
             fix_interval_s: 0.0,
             motion: None,
+            faults: None,
             seed: 1,
             world_seed: None,
             world_error: Some(WorldError::default()),
@@ -290,6 +295,8 @@ pub struct Report {
     pub fix_interval_s: f64,
     /// The glasses' tracking, when simulated and fused.
     pub motion: Option<Motion>,
+    /// The localiser's faults, when simulated.
+    pub faults: Option<Faults>,
     /// The seed.
     pub seed: u64,
     /// The world's seed (`seed` unless set apart).
@@ -706,6 +713,7 @@ pub fn evaluate_with(
         noise_correlation_s: options.noise_correlation_s,
         fix_interval_s: options.fix_interval_s,
         motion: options.motion,
+        faults: options.faults,
         seed: options.seed,
         world_seed: options.world_seed(),
         world_error: options.world_error,
@@ -880,6 +888,17 @@ pub fn table(r: &Report) -> String {
         r.resolution[1],
         r.panoramas
     ));
+    if let Some(f) = r.faults {
+        out.push_str(&format!(
+            "localiser faults: Student-t tails ({}), heading bias {} deg over {} s, accuracy claimed x{}, {:.0}% of fixes missing, attitude noise {} deg\n",
+            f.student_t_dof.map_or("none".into(), |d| format!("{d} dof")),
+            f.heading_bias_deg,
+            f.heading_bias_s,
+            f.claimed_factor,
+            100.0 * f.dropout,
+            f.attitude_deg
+        ));
+    }
     out.push_str(&format!(
         "{:<34} {:>10} {:>10}\n",
         "measure", "pipeline", "OSM only"

@@ -30,6 +30,71 @@ pub struct Localiser {
     pub motion: Option<Motion>,
     /// Seed of the noise.
     pub seed: u64,
+    /// How the errors depart from the Gaussian the filter assumes; `None`:
+    /// they do not.
+    pub faults: Option<Faults>,
+}
+
+/// A localiser's errors as the filter does not model them: heavy tails, a
+/// slowly varying heading bias, a wrong claimed accuracy, missing fixes,
+/// and the glasses' attitude noisy. Drawn from a stream of their own, so
+/// that without them the reported poses are those of the Gaussian model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Faults {
+    /// Degrees of freedom of a Student-t for each error component (scaled
+    /// so that its standard deviation is the noise's sigma); `None`:
+    /// Gaussian.
+    pub student_t_dof: Option<f64>,
+    /// Sigma of a heading bias that varies slowly (a first-order
+    /// Gauss-Markov process), degrees: a magnetometer's hard-iron and
+    /// nearby-steel error.
+    pub heading_bias_deg: f64,
+    /// The bias's time constant, seconds.
+    pub heading_bias_s: f64,
+    /// The accuracy a fix claims, as a factor of its true sigma (below 1:
+    /// over-confident).
+    pub claimed_factor: f64,
+    /// The chance that a fix due is missing (the frame gets none, as
+    /// between fixes).
+    pub dropout: f64,
+    /// Sigma of the glasses' pitch and roll error, degrees (every frame).
+    pub attitude_deg: f64,
+}
+
+impl Faults {
+    /// The `realistic` preset, each value with where it comes from:
+    /// - Student-t with 3 degrees of freedom: GNSS and visual localisers'
+    ///   errors have outliers far beyond a Gaussian's (multipath, wrong
+    ///   place recognition); 3 is the heaviest tail with a finite variance
+    ///   that stays well behaved.
+    /// - a heading bias of 4 degrees sigma over 60 s: the issue's "a
+    ///   magnetometer's several degrees", drifting as the wearer passes
+    ///   steel and traffic.
+    /// - claiming half the true sigma: localisers' stated accuracies are
+    ///   commonly optimistic by about that much.
+    /// - 5% of fixes missing.
+    /// - 1 degree of pitch and roll noise: a phone-grade IMU's attitude.
+    pub fn realistic() -> Self {
+        Self {
+            student_t_dof: Some(3.0),
+            heading_bias_deg: 4.0,
+            heading_bias_s: 60.0,
+            claimed_factor: 0.5,
+            dropout: 0.05,
+            attitude_deg: 1.0,
+        }
+    }
+}
+
+/// `gaussian` (no faults) or `realistic` ([`Faults::realistic`]).
+pub fn parse_faults(s: &str) -> Result<Option<Faults>, String> {
+    match s {
+        "gaussian" => Ok(None),
+        "realistic" => Ok(Some(Faults::realistic())),
+        _ => Err(format!(
+            "unknown noise model {s:?}: use gaussian or realistic"
+        )),
+    }
 }
 
 /// Localiser noise: Gaussian, per axis, metres and degrees.
@@ -170,22 +235,51 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &Localiser) -> Vec<P
         None => Vec::new(),
     };
     let mut last_error: Option<(f64, DVec2, f64)> = None;
+    // The faults' own stream, their bias, and the Student-t's scale (its
+    // variance is dof / (dof - 2)).
+    let mut fault_rng = ChaCha8Rng::seed_from_u64(options.seed ^ 0x0fa0_17ed_5eed);
+    let mut bias: Option<(f64, f64)> = None;
+    let tails = options
+        .faults
+        .and_then(|f| f.student_t_dof)
+        .filter(|d| *d > 2.0)
+        .and_then(|d| {
+            rand_distr::StudentT::new(d)
+                .ok()
+                .map(|t| (t, ((d - 2.0) / d).sqrt()))
+        });
+    let attitude = |rng: &mut ChaCha8Rng, pitch: f64| -> (f64, f64) {
+        match options.faults.filter(|f| f.attitude_deg > 0.0) {
+            Some(f) => {
+                let (a, b): (f64, f64) = (rng.sample(StandardNormal), rng.sample(StandardNormal));
+                (
+                    (pitch + a * f.attitude_deg).clamp(-89.0, 89.0),
+                    b * f.attitude_deg,
+                )
+            }
+            None => (pitch, 0.0),
+        }
+    };
     let mut last_fix: Option<Pose> = None;
     let mut out = Vec::with_capacity(true_poses.len());
     for (fi, (tp, _)) in true_poses.iter().enumerate() {
-        let due = options.fix_interval_s <= 0.0
+        let mut due = options.fix_interval_s <= 0.0
             || last_fix.is_none_or(|f| tp.t - f.t >= options.fix_interval_s - 1e-9);
+        if let (Some(f), true) = (options.faults, due && last_fix.is_some()) {
+            due = fault_rng.random::<f64>() >= f.dropout;
+        }
         if let (false, Some(last)) = (due, last_fix) {
             // No fix this frame: the localiser's last one, at the wearer's
             // current pitch (the glasses' own attitude). With tracking it
             // says it brings nothing new; without, the display holds it.
+            let (pitch, roll) = attitude(&mut fault_rng, tp.pitch_deg());
             let mut p = Pose::from_angles(
                 tp.t,
                 last.pos_enu(),
                 tp.pos_enu.z,
                 last.heading_deg(),
-                tp.pitch_deg(),
-                0.0,
+                pitch,
+                roll,
             );
             p.odometry = odometry.get(fi).copied();
             (p.accuracy_m, p.heading_accuracy_deg) = match p.odometry {
@@ -199,7 +293,12 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &Localiser) -> Vec<P
             continue;
         }
         let mut reported = if noisy_on {
-            let z = |rng: &mut ChaCha8Rng| -> f64 { rng.sample(StandardNormal) };
+            let z = |rng: &mut ChaCha8Rng| -> f64 {
+                match &tails {
+                    Some((t, scale)) => rng.sample(t) * scale,
+                    None => rng.sample(StandardNormal),
+                }
+            };
             let mut d = DVec2::new(z(&mut rng), z(&mut rng)) * n.sigma_m;
             let mut h = z(&mut rng) * n.sigma_deg;
             // Correlated noise: a first-order Gauss-Markov process of the
@@ -212,16 +311,34 @@ pub fn reported_poses(true_poses: &[(Pose, bool)], options: &Localiser) -> Vec<P
                 h = h0 * rho + h * fresh;
             }
             last_error = Some((tp.t, d, h));
+            // The heading bias: a Gauss-Markov process of its own.
+            let mut claimed = 1.0;
+            if let Some(f) = options.faults {
+                claimed = f.claimed_factor;
+                if f.heading_bias_deg > 0.0 {
+                    let fresh: f64 = fault_rng.sample(StandardNormal);
+                    let b = match bias {
+                        Some((t0, b0)) if f.heading_bias_s > 0.0 => {
+                            let rho = (-(tp.t - t0).max(0.0) / f.heading_bias_s).exp();
+                            b0 * rho + fresh * f.heading_bias_deg * (1.0 - rho * rho).sqrt()
+                        }
+                        _ => fresh * f.heading_bias_deg,
+                    };
+                    bias = Some((tp.t, b));
+                    h += b;
+                }
+            }
+            let (pitch, roll) = attitude(&mut fault_rng, tp.pitch_deg());
             let mut p = Pose::from_angles(
                 tp.t,
                 tp.pos_enu() + d,
                 tp.pos_enu.z,
                 tp.heading_deg() + h,
-                tp.pitch_deg(),
-                0.0,
+                pitch,
+                roll,
             );
-            p.accuracy_m = Some(n.sigma_m);
-            p.heading_accuracy_deg = Some(n.sigma_deg);
+            p.accuracy_m = Some(n.sigma_m * claimed);
+            p.heading_accuracy_deg = Some(n.sigma_deg * claimed);
             p
         } else {
             // A perfect localiser, and it says so.

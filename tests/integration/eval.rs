@@ -759,3 +759,88 @@ fn eval_draws_what_wayglass_render_draws() {
         );
     }
 }
+
+/// The `realistic` noise model is what it says, and none of it is the
+/// Gaussian the filter assumes: standing still 2000 s at 10 Hz under
+/// IMAGO's sigmas, the position's error has heavy tails, the heading's a
+/// slowly varying bias, the claimed accuracies are half the true sigmas,
+/// one fix in twenty is missing, and pitch and roll are noisy.
+#[test]
+fn the_realistic_noise_model_departs_from_the_filters() {
+    use wayglass::pose::Pose;
+    use wayglass::sim::localiser::{parse_faults, Faults};
+    let truth: Vec<(Pose, bool)> = (0..20_000)
+        .map(|i| {
+            let p = Pose::from_angles(i as f64 * 0.1, DVec2::new(5.0, 7.0), 1.6, 30.0, 4.0, 0.0);
+            (p, true)
+        })
+        .collect();
+    assert_eq!(parse_faults("gaussian"), Ok(None));
+    assert!(parse_faults("wild")
+        .unwrap_err()
+        .contains("gaussian or realistic"));
+    let f = parse_faults("realistic").unwrap().unwrap();
+    assert_eq!(f, Faults::realistic());
+    let options = EvalOptions {
+        noise: "imago".parse().unwrap(),
+        faults: Some(f),
+        ..EvalOptions::default()
+    };
+    let rep = reported_poses(&truth, &options.localiser());
+    // Claimed at half the true sigma (0.5 m, 2 degrees).
+    assert!(rep.iter().all(|p| p.accuracy_m == Some(0.25)));
+    assert!(rep.iter().all(|p| p.heading_accuracy_deg == Some(1.0)));
+    // A missing fix repeats the last one's position: 5% of frames (20000
+    // draws: within 0.6 points, four sigmas).
+    let repeats = rep
+        .windows(2)
+        .filter(|w| w[0].pos_enu == w[1].pos_enu)
+        .count();
+    let rate = repeats as f64 / (rep.len() - 1) as f64;
+    assert!((rate - 0.05).abs() < 0.006, "{rate}");
+    // The position's error: sigma 0.5 m, heavy tails (a Gaussian's
+    // kurtosis is 3, a Student-t with 3 degrees of freedom has none).
+    let fixes: Vec<&Pose> = rep
+        .windows(2)
+        .filter(|w| w[0].pos_enu != w[1].pos_enu)
+        .map(|w| &w[1])
+        .collect();
+    let dx: Vec<f64> = fixes.iter().map(|p| p.pos_enu.x - 5.0).collect();
+    let (mx, sx, rx) = stats(&dx);
+    let kurtosis = dx.iter().map(|v| ((v - mx) / sx).powi(4)).sum::<f64>() / dx.len() as f64;
+    assert!((sx - 0.5).abs() < 0.1 && rx.abs() < 0.05, "{mx} {sx} {rx}");
+    assert!(kurtosis > 5.0, "kurtosis {kurtosis}");
+    // The heading's error: the white 2 degrees and a bias of 4 degrees
+    // over 60 s, so strongly correlated from frame to frame (white noise
+    // alone: 0) and larger than it claims.
+    let dh: Vec<f64> = fixes
+        .iter()
+        .map(|p| bearing_diff_deg(30.0, p.heading_deg()))
+        .collect();
+    let (_, sh, rh) = stats(&dh);
+    assert!(sh > 3.0 && sh < 6.5, "heading sigma {sh}");
+    assert!(rh > 0.6, "heading lag-1 correlation {rh}");
+    // Pitch and roll: 1 degree about the truth's.
+    let dp: Vec<f64> = rep.iter().map(|p| p.pitch_deg() - 4.0).collect();
+    let (_, sp, _) = stats(&dp);
+    // Roll: how far the camera's right axis dips (its sign aside).
+    let roll = |p: &Pose| {
+        (-(p.world_from_camera * glam::DVec3::X).z)
+            .asin()
+            .to_degrees()
+    };
+    let (_, sr, _) = stats(&rep.iter().map(roll).collect::<Vec<_>>());
+    assert!(
+        (sp - 1.0).abs() < 0.05 && (sr - 1.0).abs() < 0.05,
+        "{sp} {sr}"
+    );
+    // Without faults the attitude is the truth's.
+    let plain = EvalOptions {
+        faults: None,
+        ..options
+    };
+    let rep = reported_poses(&truth[..100], &plain.localiser());
+    assert!(rep
+        .iter()
+        .all(|p| (p.pitch_deg() - 4.0).abs() < 1e-9 && roll(p).abs() < 1e-9));
+}
