@@ -14,6 +14,13 @@ const ORDER: &[&str] = &[
     "guidance", "draw", "overlay", "render", "session", "sim", "eval", "viewer",
 ];
 
+/// The identifier `s` starts with.
+fn leading_ident(s: &str) -> String {
+    s.chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .collect()
+}
+
 /// Every `crate::<module>` a file names outside comments.
 fn crate_paths(text: &str) -> Vec<String> {
     let mut out = Vec::new();
@@ -22,10 +29,7 @@ fn crate_paths(text: &str) -> Vec<String> {
         let mut rest = code;
         while let Some(i) = rest.find("crate::") {
             let after = &rest[i + "crate::".len()..];
-            let name: String = after
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                .collect();
+            let name = leading_ident(after);
             if !name.is_empty() {
                 out.push(name);
             }
@@ -38,11 +42,7 @@ fn crate_paths(text: &str) -> Vec<String> {
         let after = &rest[i + "use crate::{".len()..];
         let end = after.find("};").unwrap_or(after.len());
         for part in after[..end].split(',') {
-            let name: String = part
-                .trim()
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                .collect();
+            let name = leading_ident(part.trim());
             if !name.is_empty() {
                 out.push(name);
             }
