@@ -253,13 +253,6 @@ pub struct SessionParts {
     registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
 }
 
-impl SessionParts {
-    /// The overlay scene.
-    pub fn scene(&self) -> &OverlayScene {
-        &self.scene
-    }
-}
-
 /// The pipeline, warm, for a sequence of poses.
 pub struct Session<'a> {
     map: &'a Map,

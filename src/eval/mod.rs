@@ -39,13 +39,12 @@ use crate::pose::Pose;
 use crate::register::RegisterOptions;
 use crate::render::Renderer;
 use crate::route::Route;
-use crate::segment::{SegmentOptions, Segmenter};
-use crate::session::{
-    prepare_panorama, Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig,
-};
+use crate::session::{Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig};
 use crate::sim::camera_frame::simulate_camera_frame;
 use crate::sim::localiser::{reported_poses, Faults, Localiser, Motion, Noise};
-use crate::sim::synth::{synth_along_route, SynthOptions, SynthScene, TruthLabel};
+use crate::sim::synth::{
+    prepare_synthetic, synth_along_route, SynthOptions, SynthScene, TruthLabel,
+};
 use crate::sim::world::{perturb_world, WorldError};
 
 /// Options of an evaluation.
@@ -93,6 +92,14 @@ pub struct EvalOptions {
 }
 
 impl EvalOptions {
+    /// How the world's panoramas are taken (1024 x 512 images).
+    pub fn synth_options(&self) -> SynthOptions {
+        SynthOptions {
+            size: (1024, 512),
+            ..SynthOptions::default()
+        }
+    }
+
     /// The localiser these options simulate.
     pub fn localiser(&self) -> Localiser {
         Localiser {
@@ -356,16 +363,9 @@ pub fn prepare(
         &scene,
         route,
         options.pano_every_m,
-        &SynthOptions {
-            size: (1024, 512),
-            ..SynthOptions::default()
-        },
+        &options.synth_options(),
     );
-    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
-    let panos = synth
-        .iter()
-        .map(|s| prepare_panorama(&s.panorama, map, &segmenter, &CloudOptions::default()))
-        .collect::<Result<Vec<_>, _>>()?;
+    let panos = prepare_synthetic(map, &synth, &CloudOptions::default())?;
     Ok(EvalWorld {
         world,
         scene,

@@ -302,11 +302,6 @@ impl<'a> Guide<'a> {
         self.memory
     }
 
-    /// Its options.
-    pub fn options(&self) -> GuidanceOptions {
-        self.options
-    }
-
     /// Takes new options, keeping the progress.
     pub fn set_options(&mut self, options: GuidanceOptions) {
         self.options = options;

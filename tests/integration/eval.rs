@@ -654,7 +654,7 @@ fn eval_draws_what_wayglass_render_draws() {
     use std::fmt::Write as _;
     use wayglass::pose::Pose;
     use wayglass::sim::folder::write_synth_folder;
-    use wayglass::sim::synth::{synth_along_route, SynthOptions};
+    use wayglass::sim::synth::synth_along_route;
     let map = map();
     let r = station_to_ateneum(&map);
     // No noise: the poses reported are the true ones, each claiming zero
@@ -699,10 +699,7 @@ fn eval_draws_what_wayglass_render_draws() {
         &world.scene,
         &r,
         options.pano_every_m,
-        &SynthOptions {
-            size: (1024, 512),
-            ..SynthOptions::default()
-        },
+        &options.synth_options(),
     );
     assert_eq!(synth.len(), world.panoramas.len());
     let panos = dir.path().join("panos");
