@@ -25,7 +25,7 @@ use crate::map::Map;
 use crate::overlay::{
     build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
 };
-use crate::panorama::Panorama;
+use crate::panorama::{Panorama, PanoramaPose};
 use crate::pose::smooth::PoseSmoother;
 use crate::pose::Pose;
 use crate::register::{
@@ -99,9 +99,20 @@ pub struct PreparedPano {
     pub segmentation: Arc<Segmentation>,
     /// Cloud samples per full turn.
     pub samples_per_turn: f64,
+    /// The pose its cloud was built from: the panorama's own, or that pose
+    /// corrected by [`refine_panorama_poses`].
+    pub pose: PanoramaPose,
+    /// The panorama's pose error its buildings showed, when the cloud was
+    /// rebuilt without it ([`refine_panorama_poses`]).
+    pub pose_correction: Option<crate::segment::align::CommonMotion>,
 }
 
-/// Builds and segments a panorama's cloud.
+/// Smallest motion of a panorama's buildings (its shift, or its turn's
+/// reach at 20 m) worth rebuilding its cloud for, metres.
+pub const POSE_FIX_MIN_M: f64 = 0.5;
+
+/// Builds and segments a panorama's cloud, from the pose its metadata
+/// gives.
 pub fn prepare_panorama(
     pano: &Panorama,
     map: &Map,
@@ -118,7 +129,84 @@ pub fn prepare_panorama(
         centre_enu: centre,
         segmentation: Arc::new(seg),
         samples_per_turn: w as f64 / step as f64,
+        pose: pano.pose,
+        pose_correction: None,
     })
+}
+
+/// Corrects the panoramas' poses by the buildings they saw, together.
+/// Street View's metadata is off by a metre and a degree or so, and a
+/// cloud built from it is off by as much. Each building moves the same on
+/// every cloud that sees it when it is off its footprint, while a
+/// panorama off its pose moves every building it sees
+/// ([`crate::segment::align::panorama_motions`]); a panorama whose
+/// buildings moved by [`POSE_FIX_MIN_M`] or more has its pose corrected and
+/// its cloud rebuilt and segmented again. `panos` are the panoramas
+/// `prepared` was made from, in its order.
+pub fn refine_panorama_poses(
+    prepared: &mut [PreparedPano],
+    panos: &[&Panorama],
+    map: &Map,
+    segmenter: &Segmenter<'_>,
+    options: &CloudOptions,
+) -> Result<(), PrepareError> {
+    use crate::segment::align::{panorama_motions, PanoObservation};
+    let centroid = |b: usize| {
+        map.buildings
+            .get(b)
+            .and_then(|b| geo::Centroid::centroid(&b.footprint))
+            .map(|c| DVec2::new(c.x(), c.y()))
+    };
+    let mut obs = Vec::new();
+    for (p, pp) in prepared.iter().enumerate() {
+        let seg = &pp.segmentation;
+        for a in &seg.alignments {
+            obs.push(PanoObservation {
+                pano: p,
+                building: a.building,
+                pivot_enu: DVec2::from(a.pivot_enu),
+                shift_enu: DVec2::from(a.shift_enu),
+            });
+        }
+        for &b in &seg.confirmed {
+            if let Some(c) = centroid(b) {
+                obs.push(PanoObservation {
+                    pano: p,
+                    building: b,
+                    pivot_enu: c,
+                    shift_enu: DVec2::ZERO,
+                });
+            }
+        }
+    }
+    let centres: Vec<DVec2> = prepared
+        .iter()
+        .map(|p| DVec2::new(p.centre_enu.x, p.centre_enu.y))
+        .collect();
+    let motions = panorama_motions(&obs, &centres);
+    for ((pp, pano), m) in prepared.iter_mut().zip(panos).zip(motions) {
+        let Some(m) = m else { continue };
+        let reach = DVec2::from(m.shift_enu)
+            .length()
+            .max(m.rotate_deg.to_radians().abs() * 20.0);
+        if reach < POSE_FIX_MIN_M {
+            continue;
+        }
+        // The cloud is the world moved by M (turned about the recorded
+        // centre c, then shifted by t); the true centre is M^-1(c) = c -
+        // R(-theta) t, and the true heading the recorded one turned back.
+        let c = map.frame.to_enu(pano.pose.pos);
+        let (s, co) = (-m.rotate_deg.to_radians()).sin_cos();
+        let t = DVec2::from(m.shift_enu);
+        let back = DVec2::new(co * t.x - s * t.y, s * t.x + co * t.y);
+        let mut moved = (*pano).clone();
+        moved.pose.pos = map.frame.to_latlon(c - back);
+        moved.pose.heading_deg = (pano.pose.heading_deg + m.rotate_deg).rem_euclid(360.0);
+        let mut fixed = prepare_panorama(&moved, map, segmenter, options)?;
+        fixed.pose_correction = Some(m);
+        *pp = fixed;
+    }
+    Ok(())
 }
 
 /// A panorama that could not be prepared.
@@ -251,6 +339,7 @@ pub struct SessionParts {
     last_t: Option<f64>,
     smoother: PoseSmoother,
     registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
+    pano_poses: Vec<PanoramaPose>,
 }
 
 /// The pipeline, warm, for a sequence of poses.
@@ -267,6 +356,8 @@ pub struct Session<'a> {
     /// The panoramas behind the prepared ones (same order) and the
     /// registrar, once [`Session::enable_registration`] was called.
     registration: Option<(Vec<Arc<Panorama>>, Registrar)>,
+    /// The poses the prepared panoramas' clouds were built from.
+    pano_poses: Vec<PanoramaPose>,
     /// The configuration (change the style with [`Session::set_style`]).
     pub config: SessionConfig,
 }
@@ -341,6 +432,7 @@ impl<'a> Session<'a> {
             states: [FrameState::default(); 3],
             last_t: None,
             registration: None,
+            pano_poses: panos.iter().map(|p| p.pose).collect(),
         };
         Self::assemble(map, route, parts, config, renderer)
     }
@@ -363,6 +455,7 @@ impl<'a> Session<'a> {
             last_t: parts.last_t,
             smoother: parts.smoother,
             registration: parts.registration,
+            pano_poses: parts.pano_poses,
             config: config.clone(),
         };
         session.set_style(config.style);
@@ -392,6 +485,7 @@ impl<'a> Session<'a> {
             last_t: self.last_t,
             smoother: self.smoother,
             registration: self.registration,
+            pano_poses: self.pano_poses,
         }
     }
 
@@ -431,6 +525,20 @@ impl<'a> Session<'a> {
                 prepared,
             });
         }
+        // Registered against the poses the clouds were built from.
+        let panoramas = panoramas
+            .into_iter()
+            .zip(&self.pano_poses)
+            .map(|(p, pose)| {
+                if p.pose == *pose {
+                    p
+                } else {
+                    let mut moved = (*p).clone();
+                    moved.pose = *pose;
+                    Arc::new(moved)
+                }
+            })
+            .collect();
         self.registration = Some((
             panoramas,
             Registrar::new(options, self.config.registration_references.max(1)),

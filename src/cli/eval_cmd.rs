@@ -7,6 +7,7 @@ use wayglass::camera::DisplayProfile;
 use wayglass::eval::{evaluate, prepare, table, EvalOptions};
 use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
+use wayglass::sim::realistic::Realism;
 use wayglass::sim::walk::{destination_centre, walk_poses};
 use wayglass::sim::world::WorldError;
 
@@ -57,6 +58,18 @@ pub struct EvalArgs {
     /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
     #[arg(long, default_value = "default")]
     pub world_error: String,
+    /// The world: ideal (the map moved rigidly by --world-error, exact panoramas on the walking line) or realistic (detailed outlines, missing and unmapped buildings, set-back tops, a graded terrain with kerbs, streets off the map's, trees, poles, signs, parked cars and people, Street View's panoramas and depth maps, the glasses' own camera; see the README's "The realistic world").
+    #[arg(long, default_value = "ideal")]
+    pub world: String,
+    /// With --world realistic: groups of the world's differences to switch off, comma-separated (geometry, terrain, streets, clutter, panoramas, camera), to measure what each costs.
+    #[arg(long, value_delimiter = ',')]
+    pub without: Vec<String>,
+    /// Run the matrix instead of one evaluation: the four Helsinki routes x worlds (ideal, realistic) x world seeds 1 and 2 x noise (imago, imago with the realistic noise model, 1 Hz fixes and a tracker drifting twice as fast as the filter assumes) x sensors (fixes only, + tracking, + camera); prints one table and writes the JSON report to --out. Needs only --osm and --out.
+    #[arg(long)]
+    pub matrix: bool,
+    /// With --matrix: only the rows whose route, world, noise or sensors contain one of these words (comma-separated), to run part of it.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
     /// Display profile (its field of view; frames are evaluated 320 pixels wide).
     #[arg(long, default_value = "moverio-bt300")]
     pub display: String,
@@ -72,6 +85,13 @@ pub struct EvalArgs {
 }
 
 pub fn run(a: &EvalArgs) -> Result<()> {
+    if a.matrix {
+        return super::matrix_cmd::run(a);
+    }
+    if !a.only.is_empty() {
+        bail!("--only needs --matrix");
+    }
+    let realism = parse_world(&a.world, &a.without)?;
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
     let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
     let faults = parse_faults(&a.noise_model).map_err(anyhow::Error::msg)?;
@@ -164,6 +184,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             ..Default::default()
         }),
         world_error,
+        realism,
         intrinsics: display.intrinsics(),
         style: load_style(a.style.as_deref())?,
         ..EvalOptions::default()
@@ -180,4 +201,24 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+/// `--world` and `--without`: the realistic world's knobs, or none.
+pub fn parse_world(world: &str, without: &[String]) -> Result<Option<Realism>> {
+    match world {
+        "ideal" => {
+            if !without.is_empty() {
+                bail!("--without needs --world realistic");
+            }
+            Ok(None)
+        }
+        "realistic" => {
+            let mut r = Realism::default();
+            for g in without {
+                r = r.without(g.trim()).map_err(anyhow::Error::msg)?;
+            }
+            Ok(Some(r))
+        }
+        s => bail!("unknown world {s:?}: use ideal or realistic"),
+    }
 }

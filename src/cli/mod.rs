@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use clap::{Parser, Subcommand};
 
 mod eval_cmd;
+mod matrix_cmd;
 mod map_cmd;
 mod pano_cmd;
 mod render_cmd;

@@ -21,7 +21,8 @@ use wayglass::route::io::read_route_file;
 use wayglass::route::Route;
 use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::session::{
-    frame_row, prepare_panorama, registration_row, Frame, PreparedPano, Session, SessionConfig,
+    frame_row, prepare_panorama, refine_panorama_poses, registration_row, Frame, PreparedPano,
+    Session, SessionConfig,
 };
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
@@ -167,6 +168,7 @@ fn load_panos(
     }
     let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
     let mut out = Vec::with_capacity(dirs.len());
+    let mut all = Vec::with_capacity(dirs.len());
     for d in dirs {
         let loaded = read_pano_folder(&d, DepthChoice::Auto)?;
         if let Some([lat, lon]) = loaded.meta.map_origin {
@@ -181,9 +183,14 @@ fn load_panos(
         let p = prepare_panorama(&loaded.panorama, map, &segmenter, &CloudOptions::default())
             .with_context(|| d.display().to_string())?;
         out.push(p);
-        if keep {
-            kept.push(Arc::new(loaded.panorama));
-        }
+        all.push(Arc::new(loaded.panorama));
+    }
+    // Their poses, corrected together by the buildings they saw.
+    let refs: Vec<&wayglass::panorama::Panorama> = all.iter().map(|p| p.as_ref()).collect();
+    refine_panorama_poses(&mut out, &refs, map, &segmenter, &CloudOptions::default())
+        .context("cannot refine the panoramas' poses")?;
+    if keep {
+        kept = all;
     }
     Ok((out, kept))
 }

@@ -1,10 +1,13 @@
 //! Overlay quality measured against ground truth, under localiser noise.
 //!
 //! Takes the map, a route and true poses; gives a [`Report`] of how right
-//! the overlays are. The world is not the map: a "world" is made by
+//! the overlays are ([`matrix`]: many of them, over routes, worlds, noise
+//! and sensors). The world is not the map: the ideal world is made by
 //! perturbing every building of the map ([`WorldError`]: shifted, turned,
 //! taller or lower; buildings whose footprints overlap move together, as
-//! one structure). Synthetic panoramas are taken in that world along the
+//! one structure); the realistic one ([`EvalOptions::realism`],
+//! [`crate::sim::realistic`]) differs from it as real cities differ from
+//! OSM, and its panoramas and camera are Street View's and the glasses'. Synthetic panoramas are taken in that world along the
 //! route; the pipeline under test segments their clouds with the
 //! unperturbed map, smooths the noisy poses the localiser would report
 //! (with [`EvalOptions::register`], registers the glasses' camera frame,
@@ -28,6 +31,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 pub mod judge;
+pub mod matrix;
 
 use crate::camera::{Camera, DisplayProfile, Eye, Intrinsics, DEFAULT_IPD_M};
 use crate::cloud::CloudOptions;
@@ -42,10 +46,12 @@ use crate::route::Route;
 use crate::session::{Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig};
 use crate::sim::camera_frame::simulate_camera_frame;
 use crate::sim::localiser::{reported_poses, Faults, Localiser, Motion, Noise};
+use crate::sim::realistic::{glasses_camera_frame, realistic_world, street_view_stations, Realism};
+use crate::sim::synth::Station;
 use crate::sim::synth::{
     prepare_synthetic, synth_along_route, SynthOptions, SynthScene, TruthLabel,
 };
-use crate::sim::world::{perturb_world, WorldError};
+use crate::sim::world::{World, WorldError};
 
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
@@ -71,8 +77,14 @@ pub struct EvalOptions {
     /// several noise seeds (or one noise under several worlds) tells what
     /// a figure owes to each.
     pub world_seed: Option<u64>,
-    /// The world's error; `None`: the world is the map.
+    /// The world's error; `None`: the world is the map. In the realistic
+    /// world its geometry's own rigid part replaces it.
     pub world_error: Option<WorldError>,
+    /// The realistic world ([`Realism`]: detailed outlines, terrain,
+    /// streets, clutter, Street View's panoramas, the glasses' own
+    /// camera); `None`: the ideal one (the map moved rigidly by
+    /// `world_error`, panoramas exact and on the walking line).
+    pub realism: Option<Realism>,
     /// The display (its field of view; evaluated at `eval_width` pixels).
     pub intrinsics: Intrinsics,
     /// Width the frames are evaluated at.
@@ -132,6 +144,7 @@ impl Default for EvalOptions {
             seed: 1,
             world_seed: None,
             world_error: Some(WorldError::default()),
+            realism: None,
             intrinsics: crate::camera::DisplayProfile::MoverioBt300.intrinsics(),
             eval_width: 320,
             style: Style::default(),
@@ -310,6 +323,14 @@ pub struct Report {
     pub world_seed: u64,
     /// The world's error.
     pub world_error: Option<WorldError>,
+    /// The realistic world's knobs, when it is the realistic one.
+    pub realism: Option<Realism>,
+    /// The panoramas' depth maps against real ones': the mean number of
+    /// planes used and the mean fraction of sky.
+    pub depth_planes_and_sky: Option<(f64, f64)>,
+    /// The panoramas' pose errors, as taken and as the pipeline corrected
+    /// them.
+    pub pano_pose_errors: Option<PanoPoseErrors>,
     /// The evaluated resolution.
     pub resolution: [u32; 2],
     /// Panoramas along the route.
@@ -336,8 +357,8 @@ fn rate(n: usize, d: usize) -> Option<f64> {
 
 /// The prepared world of an evaluation.
 pub struct EvalWorld {
-    /// The world's buildings.
-    pub world: Vec<Building>,
+    /// The world.
+    pub world: World,
     /// Its ray-caster.
     pub scene: SynthScene,
     /// The panoramas taken in it, segmented with the map.
@@ -345,26 +366,56 @@ pub struct EvalWorld {
     /// The same panoramas as taken (their images and depth), for
     /// registering camera frames against.
     pub panoramas: Vec<std::sync::Arc<crate::panorama::Panorama>>,
+    /// Where each was truly taken, and where its metadata says.
+    pub stations: Vec<Station>,
 }
 
-/// Makes the world and its panoramas along the route.
+/// Makes the world and its panoramas along the route: the ideal world
+/// with panoramas every `pano_every_m` on the walking line, or the
+/// realistic one with Street View's stations.
 pub fn prepare(
     map: &Map,
     route: &Route,
     options: &EvalOptions,
 ) -> Result<EvalWorld, crate::session::PrepareError> {
-    let world = match &options.world_error {
-        Some(e) => perturb_world(&map.buildings, e, options.world_seed()),
-        None => map.buildings.clone(),
+    let seed = options.world_seed();
+    let (world, synth_options) = match &options.realism {
+        None => (
+            World::ideal(map, options.world_error.as_ref(), seed),
+            options.synth_options(),
+        ),
+        Some(r) => {
+            let dest = route.destination.as_ref().and_then(|d| d.building);
+            let size = options.synth_options().size;
+            (
+                realistic_world(map, route, r, dest, seed),
+                r.panoramas
+                    .map_or(options.synth_options(), |k| k.synth_options(size, seed)),
+            )
+        }
     };
-    let scene = SynthScene::new(&world, map);
-    let synth = synth_along_route(
-        map,
-        &scene,
-        route,
-        options.pano_every_m,
-        &options.synth_options(),
-    );
+    let scene = world.scene();
+    let stations: Vec<Station> = match options.realism.and_then(|r| r.panoramas) {
+        None => crate::route::stations_along(&route.points_enu, options.pano_every_m)
+            .into_iter()
+            .map(|(p, heading)| Station {
+                pos_enu: p,
+                camera_z_m: scene.ground_height_at(p) + synth_options.camera_height_m,
+                heading_deg: heading,
+                recorded_pos_enu: p,
+                recorded_heading_deg: heading,
+            })
+            .collect(),
+        Some(k) => street_view_stations(&scene, route, &k, synth_options.camera_height_m, seed),
+    };
+    let synth: Vec<_> = if options.realism.is_none() {
+        synth_along_route(map, &scene, route, options.pano_every_m, &synth_options)
+    } else {
+        stations
+            .iter()
+            .map(|s| scene.render_station(&map.frame, s, &synth_options))
+            .collect()
+    };
     let panos = prepare_synthetic(map, &synth, &CloudOptions::default())?;
     Ok(EvalWorld {
         world,
@@ -374,6 +425,76 @@ pub fn prepare(
             .into_iter()
             .map(|s| std::sync::Arc::new(s.panorama))
             .collect(),
+        stations,
+    })
+}
+
+/// The panoramas' pose errors against where they were truly taken: RMS of
+/// the position (metres) and the heading (degrees), as their metadata has
+/// it and as the pipeline corrected it, and how many it corrected.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PanoPoseErrors {
+    /// RMS position error of the metadata, metres.
+    pub recorded_m: f64,
+    /// RMS position error after the pipeline's correction, metres.
+    pub corrected_m: f64,
+    /// RMS heading error of the metadata, degrees.
+    pub recorded_deg: f64,
+    /// RMS heading error after the correction, degrees.
+    pub corrected_deg: f64,
+    /// Panoramas corrected.
+    pub corrected: usize,
+}
+
+fn pano_pose_errors(map: &Map, world: &EvalWorld) -> Option<PanoPoseErrors> {
+    let n = world.stations.len().min(world.panos.len());
+    if n == 0 {
+        return None;
+    }
+    let rms = |v: Vec<f64>| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    let st = &world.stations[..n];
+    let pp = &world.panos[..n];
+    Some(PanoPoseErrors {
+        recorded_m: rms(st
+            .iter()
+            .map(|s| (s.recorded_pos_enu - s.pos_enu).length())
+            .collect()),
+        corrected_m: rms(st
+            .iter()
+            .zip(pp)
+            .map(|(s, p)| (map.frame.to_enu(p.pose.pos) - s.pos_enu).length())
+            .collect()),
+        recorded_deg: rms(st
+            .iter()
+            .map(|s| bearing_diff_deg(s.heading_deg, s.recorded_heading_deg))
+            .collect()),
+        corrected_deg: rms(st
+            .iter()
+            .zip(pp)
+            .map(|(s, p)| bearing_diff_deg(s.heading_deg, p.pose.heading_deg))
+            .collect()),
+        corrected: pp.iter().filter(|p| p.pose_correction.is_some()).count(),
+    })
+}
+
+/// The mean planes used and sky fraction of the panoramas' depth maps.
+fn depth_fidelity(world: &EvalWorld) -> Option<(f64, f64)> {
+    let v: Vec<(usize, f64)> = world
+        .panoramas
+        .iter()
+        .filter_map(|p| match &p.depth {
+            crate::panorama::DepthMap::Planes(m) => {
+                Some(crate::sim::realistic::depth_map_fidelity(m))
+            }
+            _ => None,
+        })
+        .collect();
+    let n = v.len() as f64;
+    (!v.is_empty()).then(|| {
+        (
+            v.iter().map(|x| x.0 as f64).sum::<f64>() / n,
+            v.iter().map(|x| x.1).sum::<f64>() / n,
+        )
     })
 }
 
@@ -487,15 +608,24 @@ pub fn evaluate_with(
         // panorama. Cannot fail: the panoramas are the prepared ones'.
         session.enable_registration(world.panoramas.clone(), ro)?;
     }
+    let camera_knobs = options.realism.and_then(|r| r.camera);
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
-        // The true eye.
-        let tcam = Camera::new(tp, k, Eye::Mono, DEFAULT_IPD_M);
+        // The true eye: the pose's height is above the ground under it.
+        let ground_z = world
+            .scene
+            .ground_height_at(glam::DVec2::new(tp.pos_enu.x, tp.pos_enu.y));
+        let mut eye = *tp;
+        eye.pos_enu.z += ground_z;
+        let tcam = Camera::new(&eye, k, Eye::Mono, DEFAULT_IPD_M);
         // The destination's truth is ray-cast, and the frame rendered,
         // only where it can be in view (elsewhere it covers nothing of the
         // frame); frames not measured are fed through the stream
         // (guidance, smoothing, hysteresis) without rendering.
-        let seen = dest
-            .filter(|&d| *measured && options.destination && may_be_seen(&tcam, &world.world[d]));
+        let seen = dest.filter(|&d| {
+            *measured
+                && options.destination
+                && world.world.parts_of(d).any(|b| may_be_seen(&tcam, b))
+        });
         session.config.render = seen.is_some();
         let frame = match (options.register.is_some(), *measured) {
             // The glasses' camera sees the world from the true pose; the
@@ -505,10 +635,30 @@ pub fn evaluate_with(
             // are registered (about one a second while walking, every
             // other frame of a head turn), as a camera with a
             // registration budget of that rate would.
-            (true, true) => {
-                let image = simulate_camera_frame(&world.scene, tp, k, options.seed ^ fi as u64);
-                session.frame_with_camera(reported, &image, &k)?
-            }
+            (true, true) => match &camera_knobs {
+                None => {
+                    let image =
+                        simulate_camera_frame(&world.scene, &eye, k, options.seed ^ fi as u64);
+                    session.frame_with_camera(reported, &image, &k)?
+                }
+                Some(ck) => {
+                    let yaw_rate = fi
+                        .checked_sub(1)
+                        .map(|p| &true_poses[p].0)
+                        .filter(|p| tp.t > p.t)
+                        .map_or(0.0, |p| {
+                            bearing_diff_deg(p.heading_deg(), tp.heading_deg()) / (tp.t - p.t)
+                        });
+                    let (image, kc) = glasses_camera_frame(
+                        &world.scene,
+                        tp,
+                        yaw_rate,
+                        ck,
+                        options.seed ^ fi as u64,
+                    );
+                    session.frame_with_camera(reported, &image, &kc)?
+                }
+            },
             _ => session.frame(reported)?,
         };
         on_frame(fi, &frame);
@@ -596,7 +746,7 @@ pub fn evaluate_with(
             }
         }
 
-        judge_guidance(&mut row, &g, &world.scene, tp);
+        judge_guidance(&mut row, &g, &world.scene, &eye, ground_z);
         rows.push(row);
     }
     drop(session);
@@ -717,6 +867,9 @@ pub fn evaluate_with(
         seed: options.seed,
         world_seed: options.world_seed(),
         world_error: options.world_error,
+        realism: options.realism,
+        depth_planes_and_sky: depth_fidelity(world),
+        pano_pose_errors: pano_pose_errors(map, world),
         resolution: [k.width, k.height],
         panoramas: world.panos.len(),
         register: options.register,
@@ -725,8 +878,9 @@ pub fn evaluate_with(
     })
 }
 
-/// The pixels of `cam`'s frame where the world's building `d` is the first
-/// thing a ray meets (to 300 m): the destination's truth.
+/// The pixels of `cam`'s frame where a part of the world standing for map
+/// building `d` is the first thing a ray meets (to 300 m): the
+/// destination's truth.
 fn truth_mask(scene: &SynthScene, cam: &Camera, d: usize) -> Vec<bool> {
     let k = cam.intrinsics;
     (0..k.height)
@@ -741,7 +895,7 @@ fn truth_mask(scene: &SynthScene, cam: &Camera, d: usize) -> Vec<bool> {
                 .normalize();
                 let dir = cam.world_from_camera * ray_cam;
                 matches!(scene.label_along(cam.centre_enu, dir, 300.0).0,
-                    TruthLabel::Building(b) if b == d)
+                    TruthLabel::Building(b) if scene.stands_for(b) == Some(d))
             })
         })
         .collect()
@@ -750,12 +904,15 @@ fn truth_mask(scene: &SynthScene, cam: &Camera, d: usize) -> Vec<bool> {
 /// Fills a row's guidance measures: the frame's guidance `g`, its records
 /// (`row.layers`) and instruction against the judge's verdict
 /// (`row.judge`); the world `scene` says whether the arrow's head is in
-/// sight of the true eye (`tp`).
+/// sight of the true eye (`tp`, on the world's ground; the arrow drawn on
+/// the ground the pipeline takes as level with the walker's, `ground_z`
+/// in the world).
 fn judge_guidance(
     row: &mut FrameRow,
     g: &crate::guidance::Guidance,
     scene: &SynthScene,
     tp: &Pose,
+    ground_z: f64,
 ) {
     use crate::overlay::AlarmSide;
     let v = row.judge;
@@ -819,7 +976,7 @@ fn judge_guidance(
     if n.in_view_by_deg >= 3.0 {
         let visible = row.layers.arrow.as_ref().is_some_and(|a| {
             a.tip_px.is_some() && {
-                let tip = DVec3::from_array(a.tip_enu);
+                let tip = DVec3::from_array(a.tip_enu) + DVec3::Z * ground_z;
                 let to = tip - tp.pos_enu;
                 let range = to.length();
                 range > 0.0
@@ -888,6 +1045,24 @@ pub fn table(r: &Report) -> String {
         r.resolution[1],
         r.panoramas
     ));
+    if let Some(w) = &r.realism {
+        out.push_str(&format!("realistic world: {}\n", w.groups_on().join(", ")));
+    }
+    if let Some((planes, sky)) = r.depth_planes_and_sky {
+        out.push_str(&format!(
+            "panoramas' depth maps: {planes:.0} planes, {:.0}% sky on average\n",
+            100.0 * sky
+        ));
+    }
+    if let Some(e) = r
+        .pano_pose_errors
+        .filter(|e| e.recorded_m > 0.0 || e.corrected > 0)
+    {
+        out.push_str(&format!(
+            "panoramas' pose error (RMS): {:.2} m / {:.2} deg as recorded, {:.2} m / {:.2} deg as corrected ({} of {} corrected)\n",
+            e.recorded_m, e.recorded_deg, e.corrected_m, e.corrected_deg, e.corrected, r.panoramas
+        ));
+    }
     if let Some(f) = r.faults {
         out.push_str(&format!(
             "localiser faults: Student-t tails ({}), heading bias {} deg over {} s, accuracy claimed x{}, {:.0}% of fixes missing, attitude noise {} deg\n",

@@ -553,10 +553,19 @@ pub fn build_frame(
     state: &mut FrameState,
     fonts: &Fonts,
 ) -> BuiltFrame {
-    let cam = &req.camera;
     let g = &req.guidance;
-    let ground_pos = DVec2::new(cam.centre_enu.x, cam.centre_enu.y);
+    let ground_pos = DVec2::new(req.camera.centre_enu.x, req.camera.centre_enu.y);
     let pano_index = scene.pano_near(ground_pos, req.pano_radius_m);
+    // The pose's height is above the ground under it: on a slope, the
+    // panorama's ground plane is not at 0 there.
+    let mut lifted = req.camera;
+    if let Some(p) = pano_index {
+        lifted.centre_enu.z += scene.panos[p]
+            .segmentation
+            .ground
+            .z_at(ground_pos.x, ground_pos.y);
+    }
+    let cam = &lifted;
     let f = FrameContext {
         scene,
         map,

@@ -588,3 +588,169 @@ mod tests {
         assert!((130.0..=160.0).contains(&w), "{w}");
     }
 }
+
+/// A panorama's own pose error, as the buildings aligned on its cloud show
+/// it: the motion common to them all, a turn about the panorama's centre
+/// and a shift ([`panorama_motions`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CommonMotion {
+    /// The shift, ENU metres: the cloud lies this far from where the map
+    /// puts its buildings.
+    pub shift_enu: [f64; 2],
+    /// The turn about the panorama's centre, degrees counter-clockwise
+    /// seen from above.
+    pub rotate_deg: f64,
+    /// The buildings it was fitted to (aligned and confirmed).
+    pub buildings: usize,
+    /// Robust RMS of the buildings' own motions about it, metres.
+    pub residual_m: f64,
+}
+
+/// One building's alignment on one panorama's cloud, for
+/// [`panorama_motions`]: where its footprint's pivot is and how far the
+/// cloud moved it (0 for a building the cloud confirms as mapped).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PanoObservation {
+    /// The panorama's index.
+    pub pano: usize,
+    /// The building's index.
+    pub building: usize,
+    /// The footprint's pivot (ENU metres).
+    pub pivot_enu: DVec2,
+    /// The shift that laid the footprint on the cloud (ENU metres).
+    pub shift_enu: DVec2,
+}
+
+/// Spread of a building's own offset from its footprint (the map's
+/// tracing), metres: the prior that keeps the solution where the map is on
+/// average.
+const OWN_OFFSET_SIGMA_M: f64 = 1.0;
+/// Prior spread of a panorama's position error, metres.
+const PANO_SHIFT_SIGMA_M: f64 = 1.5;
+/// Prior spread of a panorama's heading error, degrees.
+const PANO_TURN_SIGMA_DEG: f64 = 2.0;
+/// Spread of an alignment's shift about the model, metres (the Huber
+/// threshold is twice it).
+const SHIFT_SIGMA_M: f64 = 0.3;
+
+/// The panoramas' own pose errors, from how their clouds moved the
+/// buildings they saw. A building that is off its footprint moves the same
+/// on every panorama that sees it; a panorama placed or turned wrongly
+/// moves every building it sees, by a shift plus a turn about its centre.
+/// Each observed shift is modelled as `t_p + theta_p x (pivot - c_p) +
+/// o_b` (panorama `p` at `centres[p]`, building `b`), and the model is
+/// solved by alternating Huber-weighted least squares with priors on each
+/// unknown (a building's own offset of 1 m, a panorama's shift of 1.5 m
+/// and turn of 2 degrees: where the panoramas see no building in common,
+/// the map's buildings are right on average). Gives, per panorama seen in
+/// `obs`, its motion.
+///
+/// ```
+/// # use glam::DVec2;
+/// # use wayglass::segment::align::{panorama_motions, PanoObservation};
+/// // Two panoramas see the same four buildings; the second is placed
+/// // 1.2 m east of where it was taken, and the first building is 1 m off
+/// // its footprint to the north.
+/// let pivots = [(20.0, 0.0), (0.0, 25.0), (-30.0, 5.0), (5.0, -20.0)];
+/// let mut obs = Vec::new();
+/// for pano in 0..2 {
+///     for (b, &(x, y)) in pivots.iter().enumerate() {
+///         let own = if b == 0 { DVec2::new(0.0, 1.0) } else { DVec2::ZERO };
+///         let err = if pano == 1 { DVec2::new(1.2, 0.0) } else { DVec2::ZERO };
+///         obs.push(PanoObservation {
+///             pano,
+///             building: b,
+///             pivot_enu: DVec2::new(x, y),
+///             shift_enu: own + err,
+///         });
+///     }
+/// }
+/// let m = panorama_motions(&obs, &[DVec2::ZERO, DVec2::new(10.0, 0.0)]);
+/// let second = m[1].unwrap();
+/// assert!((second.shift_enu[0] - 1.2).abs() < 0.2, "{second:?}");
+/// assert!(m[0].unwrap().shift_enu[0].abs() < 0.2);
+/// ```
+pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Option<CommonMotion>> {
+    let np = centres.len();
+    let nb = obs.iter().map(|o| o.building + 1).max().unwrap_or(0);
+    let obs: Vec<&PanoObservation> = obs
+        .iter()
+        .filter(|o| o.pano < np && o.pivot_enu.is_finite() && o.shift_enu.is_finite())
+        .collect();
+    let mut motion = vec![[0.0f64; 3]; np];
+    let mut own = vec![DVec2::ZERO; nb];
+    let mut weight = vec![1.0f64; obs.len()];
+    let model = |m: &[f64; 3], o: &PanoObservation| {
+        let d = o.pivot_enu - centres[o.pano];
+        DVec2::new(m[0] - m[2] * d.y, m[1] + m[2] * d.x)
+    };
+    let ws = 1.0 / (SHIFT_SIGMA_M * SHIFT_SIGMA_M);
+    for _ in 0..40 {
+        // Each panorama's motion, the buildings' offsets held.
+        let mut s = vec![[[0.0f64; 3]; 3]; np];
+        let mut r = vec![[0.0f64; 3]; np];
+        for (o, w) in obs.iter().zip(&weight) {
+            let d = o.pivot_enu - centres[o.pano];
+            let target = o.shift_enu - own[o.building];
+            for (row, rhs) in [([1.0, 0.0, -d.y], target.x), ([0.0, 1.0, d.x], target.y)] {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        s[o.pano][i][j] += ws * w * row[i] * row[j];
+                    }
+                    r[o.pano][i] += ws * w * row[i] * rhs;
+                }
+            }
+        }
+        for p in 0..np {
+            let prior = [
+                PANO_SHIFT_SIGMA_M.powi(-2),
+                PANO_SHIFT_SIGMA_M.powi(-2),
+                PANO_TURN_SIGMA_DEG.to_radians().powi(-2),
+            ];
+            for (i, v) in prior.iter().enumerate() {
+                s[p][i][i] += v;
+            }
+            if let Some(x) = crate::segment::solve3(s[p], r[p]) {
+                motion[p] = x;
+            }
+        }
+        // Each building's offset, the panoramas' motions held.
+        let mut sum = vec![DVec2::ZERO; nb];
+        let mut n = vec![0.0f64; nb];
+        for (o, w) in obs.iter().zip(&weight) {
+            sum[o.building] += (o.shift_enu - model(&motion[o.pano], o)) * ws * *w;
+            n[o.building] += ws * *w;
+        }
+        for b in 0..nb {
+            own[b] = sum[b] / (n[b] + OWN_OFFSET_SIGMA_M.powi(-2));
+        }
+        for (o, w) in obs.iter().zip(weight.iter_mut()) {
+            let e = (o.shift_enu - model(&motion[o.pano], o) - own[o.building]).length();
+            *w = if e <= 2.0 * SHIFT_SIGMA_M {
+                1.0
+            } else {
+                2.0 * SHIFT_SIGMA_M / e
+            };
+        }
+    }
+    (0..np)
+        .map(|p| {
+            let mine: Vec<f64> = obs
+                .iter()
+                .filter(|o| o.pano == p)
+                .map(|o| (o.shift_enu - model(&motion[p], o) - own[o.building]).length())
+                .collect();
+            if mine.is_empty() {
+                return None;
+            }
+            let mut sorted = mine.clone();
+            sorted.sort_by(|a, b| a.total_cmp(b));
+            Some(CommonMotion {
+                shift_enu: [motion[p][0], motion[p][1]],
+                rotate_deg: motion[p][2].to_degrees(),
+                buildings: mine.len(),
+                residual_m: 1.4826 * sorted[sorted.len() / 2],
+            })
+        })
+        .collect()
+}

@@ -25,6 +25,9 @@ pub fn truth_classes(synth: &SynthPanorama, scene: &SynthScene) -> BTreeMap<u16,
                 TruthLabel::Street => TruthClass::Street,
                 TruthLabel::Intersection(i) => TruthClass::Intersection(*i),
                 TruthLabel::Building(b) => TruthClass::Building(scene.building_id(*b)?),
+                // The folder format has no class for clutter; `pano synth`
+                // renders the map's own world, which has none.
+                TruthLabel::Clutter(_) => return None,
             };
             Some((*v, class))
         })

@@ -74,3 +74,65 @@ pub fn perturb_world(buildings: &[Building], error: &WorldError, seed: u64) -> V
         })
         .collect()
 }
+
+/// A world to walk in: its buildings (heights above the map's origin),
+/// which map building each stands for, the ground's classes, its terrain
+/// and its clutter.
+#[derive(Debug, Clone)]
+pub struct World {
+    /// The world's buildings and building parts.
+    pub buildings: Vec<Building>,
+    /// Per building: the map building it stands for (none: one the map
+    /// lacks).
+    pub stands_for: Vec<Option<usize>>,
+    /// Where the world's streets and junctions are (the map's own, or
+    /// moved).
+    pub ground: crate::map::ground::GroundIndex,
+    /// The ground's shape; `None`: flat at 0.
+    pub terrain: Option<super::synth::Terrain>,
+    /// Trees, poles, signs, cars and people.
+    pub clutter: Vec<super::clutter::ClutterPart>,
+}
+
+impl World {
+    /// The ideal world: the map's buildings, moved rigidly by `error`
+    /// (none: the map itself), on the map's flat ground, with no clutter.
+    pub fn ideal(map: &crate::map::Map, error: Option<&WorldError>, seed: u64) -> Self {
+        let buildings = match error {
+            Some(e) => perturb_world(&map.buildings, e, seed),
+            None => map.buildings.clone(),
+        };
+        Self {
+            stands_for: (0..buildings.len()).map(Some).collect(),
+            buildings,
+            ground: map.ground_index().clone(),
+            terrain: None,
+            clutter: Vec::new(),
+        }
+    }
+
+    /// Its ray-caster.
+    pub fn scene(&self) -> super::synth::SynthScene {
+        super::synth::SynthScene::with_extras(
+            &self.buildings,
+            self.stands_for.clone(),
+            self.ground.clone(),
+            self.terrain,
+            self.clutter.clone(),
+        )
+    }
+
+    /// The world's buildings that stand for map building `map_index`.
+    pub fn parts_of(&self, map_index: usize) -> impl Iterator<Item = &Building> + '_ {
+        self.buildings
+            .iter()
+            .zip(&self.stands_for)
+            .filter(move |(_, s)| **s == Some(map_index))
+            .map(|(b, _)| b)
+    }
+
+    /// The ground's height at `p` (0 on flat ground).
+    pub fn ground_height_at(&self, p: DVec2) -> f64 {
+        self.terrain.map_or(0.0, |t| t.height_at(p))
+    }
+}

@@ -271,6 +271,10 @@ fn noise_presets_and_bad_arguments() {
             "--register-position-step-m=0.4",
             "--register-position-step-m needs --register",
         ),
+        ("--world=dreamland", "unknown world \"dreamland\""),
+        ("--without=clutter", "--without needs --world realistic"),
+        ("--only=Ateneum", "--only needs --matrix"),
+        ("--matrix", "--matrix sets the routes"),
     ] {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
             .args([
@@ -482,10 +486,16 @@ fn the_world_differs_from_the_map_by_at_most_the_error() {
         ..EvalOptions::default()
     };
     assert_eq!(apart.world_seed(), 7);
-    assert!(same(&prepare(&map, &r, &apart).unwrap().world, &w));
+    assert!(same(
+        &prepare(&map, &r, &apart).unwrap().world.buildings,
+        &w
+    ));
     let seed_1 = EvalOptions::default();
     assert_eq!(seed_1.world_seed(), 1);
-    assert!(!same(&prepare(&map, &r, &seed_1).unwrap().world, &w));
+    assert!(!same(
+        &prepare(&map, &r, &seed_1).unwrap().world.buildings,
+        &w
+    ));
 }
 
 /// The panoramas place a misregistered destination for every pose: the
@@ -518,7 +528,7 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
         let c = f.centroid().unwrap();
         glam::DVec2::new(c.x(), c.y())
     };
-    let truth = centre(&world.world[d].footprint);
+    let truth = centre(&world.world.buildings[d].footprint);
     let before = (centre(&map.buildings[d].footprint) - truth).length();
     let after = (centre(&best.apply_footprint(&map.buildings[d].footprint)) - truth).length();
     eprintln!("Ateneum: {before:.2} m off as mapped, {after:.2} m as aligned");

@@ -19,6 +19,7 @@ mod layout;
 mod map_model;
 mod overlays;
 mod panorama_cloud;
+mod realistic;
 mod register;
 mod render;
 mod route_guidance;
