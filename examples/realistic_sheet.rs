@@ -1,5 +1,5 @@
 //! A contact sheet of the realistic world: for frames around the route's
-//! first turn and at arrival, the panorama the frame used (the part facing
+//! first turn, facing the destination on the approach, and at arrival, the panorama the frame used (the part facing
 //! the walker), the glasses' camera frame, and the overlay drawn on what
 //! the walker sees.
 //!
@@ -61,8 +61,20 @@ fn main() -> Result<()> {
             (DVec2::new(p.x, p.y) - turn).length() < 25.0
         })
         .collect();
-    let mut wanted: Vec<usize> = near_turn.iter().step_by(12).copied().take(6).collect();
-    wanted.extend((poses.len().saturating_sub(60)..poses.len()).step_by(15));
+    let mut wanted: Vec<usize> = near_turn.iter().step_by(12).copied().take(4).collect();
+    // The approach: facing the destination from 15-80 m; then arrival.
+    let dest = destination_centre(&map, &r).unwrap_or(turn);
+    let facing: Vec<usize> = (0..poses.len())
+        .filter(|&i| {
+            let p = &poses[i].0;
+            let to = dest - DVec2::new(p.pos_enu.x, p.pos_enu.y);
+            let bearing = to.x.atan2(to.y).to_degrees();
+            (15.0..80.0).contains(&to.length())
+                && wayglass::frame::bearing_diff_deg(bearing, p.heading_deg()).abs() < 10.0
+        })
+        .collect();
+    wanted.extend(facing.iter().step_by((facing.len() / 4).max(1)).take(4));
+    wanted.extend((poses.len().saturating_sub(40)..poses.len()).step_by(39));
 
     let k = DisplayProfile::MoverioBt300
         .intrinsics()

@@ -604,6 +604,11 @@ pub struct CommonMotion {
     pub buildings: usize,
     /// Robust RMS of the buildings' own motions about it, metres.
     pub residual_m: f64,
+    /// The share of its buildings' shifts (their sum of squares) that the
+    /// motion explains: near 1 when they all moved together, as a
+    /// panorama off its pose moves them; near 0 when each moved its own
+    /// way, as buildings off their footprints do.
+    pub explained: f64,
 }
 
 /// One building's alignment on one panorama's cloud, for
@@ -745,11 +750,21 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
             }
             let mut sorted = mine.clone();
             sorted.sort_by(|a, b| a.total_cmp(b));
+            let (raw, left) = obs
+                .iter()
+                .filter(|o| o.pano == p)
+                .fold((0.0, 0.0), |(r, l), o| {
+                    (
+                        r + o.shift_enu.length_squared(),
+                        l + (o.shift_enu - model(&motion[p], o)).length_squared(),
+                    )
+                });
             Some(CommonMotion {
                 shift_enu: [motion[p][0], motion[p][1]],
                 rotate_deg: motion[p][2].to_degrees(),
                 buildings: mine.len(),
                 residual_m: 1.4826 * sorted[sorted.len() / 2],
+                explained: if raw > 0.0 { 1.0 - left / raw } else { 0.0 },
             })
         })
         .collect()

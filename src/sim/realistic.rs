@@ -369,7 +369,7 @@ impl CameraKnobs {
             direct: 0.5,
             facade_hue_deg: self.facade_hue_deg,
             facade_fraction: self.facade_fraction,
-            palette_seed: seed ^ 0xca3e_7a,
+            palette_seed: seed ^ 0x00ca_3e7a,
             texture: self.texture,
             gain: [1.0; 3],
             ground_tint: [0.85, 0.86, 0.9],
@@ -649,8 +649,8 @@ pub fn realistic_world(
             let mut ring: Vec<Coord<f64>> =
                 corners.iter().map(|p| Coord { x: p.x, y: p.y }).collect();
             ring.push(ring[0]);
-            let mut poly = Polygon::new(LineString::new(ring), vec![]);
-            geo::Orient::orient(&mut poly, geo::orient::Direction::Default);
+            let poly = Polygon::new(LineString::new(ring), vec![]);
+            let poly = geo::Orient::orient(&poly, geo::orient::Direction::Default);
             buildings.push(Building {
                 osm_id: OsmId::Way(-1 - added as i64),
                 name: None,
@@ -914,7 +914,7 @@ pub fn street_view_stations(
     camera_height_m: f64,
     seed: u64,
 ) -> Vec<Station> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5717_e3_71e3);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0057_17e3_71e3);
     let mut side = 1.0;
     let mut last_heading: Option<f64> = None;
     let mut offset = rng.random_range(1.0..k.max_offset_m.max(1.01));

@@ -651,10 +651,16 @@ impl SynthScene {
         if horiz < 1e-9 {
             // Straight up or down.
             if dir.z < 0.0 {
-                let z = self.ground_height_at(DVec2::new(origin.x, origin.y));
+                let o2 = DVec2::new(origin.x, origin.y);
+                let (z, surface) = match &self.terrain {
+                    Some(t) if t.kerb_m > 0.0 && self.is_carriageway(o2) => {
+                        (t.height_at(o2) - t.kerb_m, Surface::LowGround)
+                    }
+                    _ => (self.ground_height_at(o2), Surface::Ground),
+                };
                 return Some(Hit {
                     t: origin.z - z,
-                    surface: Surface::Ground,
+                    surface,
                     point: DVec3::new(origin.x, origin.y, z),
                 });
             }

@@ -107,12 +107,18 @@ fn the_realistic_world_differs_from_the_map() {
                 wayglass::map::ground::GroundClass::Plain
             )
         });
-    if let Some(p) = street {
-        let top = t.height_at(p) + 5.0;
-        let (label, range) = scene.label_along(DVec3::new(p.x, p.y, top), -DVec3::Z, 20.0);
-        if matches!(label, TruthLabel::Street | TruthLabel::Intersection(_)) {
-            assert!((range - (5.0 + t.kerb_m)).abs() < 1e-6, "{range}");
-        }
+    let p = street.expect("a street near the route's start");
+    let top = t.height_at(p) + 5.0;
+    // Straight down, and a little aslant.
+    for dir in [-DVec3::Z, DVec3::new(0.01, 0.0, -1.0).normalize()] {
+        let (label, range) = scene.label_along(DVec3::new(p.x, p.y, top), dir, 20.0);
+        assert!(
+            matches!(label, TruthLabel::Street | TruthLabel::Intersection(_)),
+            "{label:?}"
+        );
+        // 5 m above the pavement's plane, the kerb lower; aslant, the
+        // grade tilts it by at most 0.01 x 3% of 5 m.
+        assert!((range * -dir.z - (5.0 + t.kerb_m)).abs() < 2e-3, "{range}");
     }
 }
 
