@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::{evaluate, prepare, table, EvalOptions};
-use wayglass::render::{AdapterPreference, Renderer};
+use wayglass::render::Renderer;
 use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
 use wayglass::sim::realistic::Realism;
 use wayglass::sim::walk::{destination_centre, walk_poses};
@@ -138,11 +138,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         bail!("--register-position-step-m needs --register");
     }
     let display: DisplayProfile = a.display.parse()?;
-    let adapter = match a.adapter.as_str() {
-        "gpu" => AdapterPreference::Gpu,
-        "cpu" => AdapterPreference::Cpu,
-        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
-    };
+    let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let (map, _) = load_map(&a.osm)?;
     let route = load_route(&map, &a.route)?;
     let poses = match (&a.poses, a.walk) {

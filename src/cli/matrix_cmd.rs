@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Result};
 use wayglass::eval::matrix::{matrix_table, Matrix};
-use wayglass::render::{AdapterPreference, Renderer};
+use wayglass::render::Renderer;
 
 use super::eval_cmd::EvalArgs;
 use super::map_cmd::load_map;
@@ -16,11 +16,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     {
         bail!("--matrix sets the routes, poses, worlds, noise and sensors itself: give only --osm, --out, --only and --adapter");
     }
-    let adapter = match a.adapter.as_str() {
-        "gpu" => AdapterPreference::Gpu,
-        "cpu" => AdapterPreference::Cpu,
-        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
-    };
+    let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let (map, _) = load_map(&a.osm)?;
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
     let only: Vec<String> = a.only.iter().map(|s| s.to_lowercase()).collect();

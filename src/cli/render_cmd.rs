@@ -68,6 +68,15 @@ pub struct RouteSource {
     pub to: Option<String>,
 }
 
+/// `--adapter`: gpu or cpu.
+pub fn parse_adapter(s: &str) -> Result<AdapterPreference> {
+    match s {
+        "gpu" => Ok(AdapterPreference::Gpu),
+        "cpu" => Ok(AdapterPreference::Cpu),
+        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
+    }
+}
+
 pub fn load_style(path: Option<&Path>) -> Result<Style> {
     match path {
         Some(p) => {
@@ -102,11 +111,7 @@ pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
             bail!("--stereo {ipd} m is not an interpupillary distance (0 to 0.2 m)");
         }
     }
-    let adapter = match a.adapter.as_str() {
-        "gpu" => AdapterPreference::Gpu,
-        "cpu" => AdapterPreference::Cpu,
-        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
-    };
+    let adapter = parse_adapter(&a.adapter)?;
     Ok(SessionConfig {
         display,
         stereo_ipd_m: a.stereo,

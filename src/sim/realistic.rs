@@ -783,18 +783,8 @@ fn place_clutter(
                     if blocked(c) {
                         continue;
                     }
-                    let z0 = height_at(c, false);
-                    out.push(ClutterPart {
-                        kind: ClutterKind::Pole,
-                        shape: Shape::Cylinder {
-                            centre: c,
-                            radius_m: 0.1,
-                            z0,
-                            z1: z0 + rng.random_range(6.0..8.0),
-                        },
-                        colour: [0.26, 0.27, 0.28],
-                        days: days::BOTH,
-                    });
+                    let tall = rng.random_range(6.0..8.0);
+                    out.push(pole(c, 0.1, height_at(c, false), tall, [0.26, 0.27, 0.28]));
                 }
             }
             if !footway && 2.0 * hw >= 7.0 {
@@ -872,17 +862,7 @@ fn place_clutter(
                 continue;
             }
             let z0 = height_at(c, false);
-            out.push(ClutterPart {
-                kind: ClutterKind::Pole,
-                shape: Shape::Cylinder {
-                    centre: c,
-                    radius_m: 0.05,
-                    z0,
-                    z1: z0 + 2.8,
-                },
-                colour: [0.5, 0.5, 0.52],
-                days: days::BOTH,
-            });
+            out.push(pole(c, 0.05, z0, 2.8, [0.5, 0.5, 0.52]));
             let face = DVec2::new(a.cos(), a.sin());
             let colour =
                 [[0.1, 0.25, 0.7], [0.75, 0.1, 0.1], [0.9, 0.9, 0.9]][rng.random_range(0..3)];
@@ -901,6 +881,21 @@ fn place_clutter(
         }
     }
     out
+}
+
+/// A pole standing at `c` on the ground at `z0`, there on both days.
+fn pole(c: DVec2, radius_m: f64, z0: f64, height_m: f64, colour: [f32; 3]) -> ClutterPart {
+    ClutterPart {
+        kind: ClutterKind::Pole,
+        shape: Shape::Cylinder {
+            centre: c,
+            radius_m,
+            z0,
+            z1: z0 + height_m,
+        },
+        colour,
+        days: days::BOTH,
+    }
 }
 
 /// Where Street View's car took the panoramas along a route: every

@@ -439,37 +439,25 @@ impl SynthScene {
                 }
             }
         }
-        let mut cell_start = Vec::with_capacity(per_cell.len() + 1);
-        let mut cell_walls = Vec::new();
-        for c in &per_cell {
-            cell_start.push(cell_walls.len() as u32);
-            cell_walls.extend_from_slice(c);
-        }
-        cell_start.push(cell_walls.len() as u32);
+        let (cell_start, cell_walls) = csr(&per_cell);
         let mut per_cell: Vec<Vec<u32>> = vec![Vec::new(); (dims.0 * dims.1) as usize];
         for (ci, c) in clutter.iter().enumerate() {
+            // Every cell its footprint's bounding box meets.
             let (a, b) = c.shape.bounds();
-            let (x0, y0) = (
-                ((a.x - grid_min.x) / CELL_M) as i64,
-                ((a.y - grid_min.y) / CELL_M) as i64,
-            );
-            let (x1, y1) = (
-                ((b.x - grid_min.x) / CELL_M) as i64,
-                ((b.y - grid_min.y) / CELL_M) as i64,
-            );
+            let cell = |p: DVec2| {
+                (
+                    ((p.x - grid_min.x) / CELL_M) as i64,
+                    ((p.y - grid_min.y) / CELL_M) as i64,
+                )
+            };
+            let ((x0, y0), (x1, y1)) = (cell(a), cell(b));
             for cy in y0.max(0)..=y1.min(dims.1 - 1) {
                 for cx in x0.max(0)..=x1.min(dims.0 - 1) {
                     per_cell[(cy * dims.0 + cx) as usize].push(ci as u32);
                 }
             }
         }
-        let mut cell_clutter_start = Vec::with_capacity(per_cell.len() + 1);
-        let mut cell_clutter = Vec::new();
-        for c in &per_cell {
-            cell_clutter_start.push(cell_clutter.len() as u32);
-            cell_clutter.extend_from_slice(c);
-        }
-        cell_clutter_start.push(cell_clutter.len() as u32);
+        let (cell_clutter_start, cell_clutter) = csr(&per_cell);
 
         Self {
             buildings: scene_buildings,
@@ -866,6 +854,19 @@ impl SynthScene {
     fn is_carriageway(&self, p: DVec2) -> bool {
         !matches!(self.ground.classify(p), GroundClass::Plain)
     }
+}
+
+/// Per-cell lists as compressed rows: each cell's start in one flat list,
+/// and the list.
+fn csr(per_cell: &[Vec<u32>]) -> (Vec<u32>, Vec<u32>) {
+    let mut start = Vec::with_capacity(per_cell.len() + 1);
+    let mut flat = Vec::new();
+    for c in per_cell {
+        start.push(flat.len() as u32);
+        flat.extend_from_slice(c);
+    }
+    start.push(flat.len() as u32);
+    (start, flat)
 }
 
 fn segment_meets_cell(a: DVec2, b: DVec2, grid_min: DVec2, cx: i64, cy: i64) -> bool {
