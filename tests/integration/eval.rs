@@ -656,7 +656,7 @@ fn eval_draws_what_a_session_draws() {
 }
 
 /// The demo's route: the railway station to Ateneum.
-fn station_to_ateneum(map: &wayglass::map::Map) -> wayglass::route::Route {
+pub(crate) fn station_to_ateneum(map: &wayglass::map::Map) -> wayglass::route::Route {
     route(
         map,
         map.frame.to_enu(LatLon::new(60.17100, 24.94210)),

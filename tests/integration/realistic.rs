@@ -6,25 +6,15 @@
 use glam::{DVec2, DVec3};
 use wayglass::eval::matrix::{Matrix, NoisePreset, Sensors};
 use wayglass::eval::{evaluate, prepare, EvalOptions};
-use wayglass::frame::LatLon;
 use wayglass::render::text::Fonts;
 use wayglass::render::{AdapterPreference, Renderer};
-use wayglass::route::router::{route, Target};
 use wayglass::sim::clutter::ClutterKind;
 use wayglass::sim::realistic::{depth_map_fidelity, realistic_world, PanoramaKnobs, Realism};
 use wayglass::sim::synth::{Station, TruthLabel};
 use wayglass::sim::walk::{destination_centre, walk_poses};
 
 use crate::common::helsinki as map;
-
-fn ateneum(map: &wayglass::map::Map) -> wayglass::route::Route {
-    route(
-        map,
-        map.frame.to_enu(LatLon::new(60.17100, 24.94210)),
-        &Target::Name("Ateneum".into()),
-    )
-    .unwrap()
-}
+use crate::eval::station_to_ateneum as ateneum;
 
 #[test]
 fn the_realistic_world_differs_from_the_map() {
