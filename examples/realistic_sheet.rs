@@ -97,8 +97,9 @@ fn main() -> Result<()> {
     for (i, ((tp, _), rep)) in poses.iter().zip(&reported).enumerate() {
         let want = wanted.contains(&i);
         session.config.render = want;
+        let eye = world.scene.on_ground(tp);
         let (frame, cam_img) = if want {
-            let (img, kc) = glasses_camera_frame(&world.scene, tp, 0.0, &camera, i as u64);
+            let (img, kc) = glasses_camera_frame(&world.scene, &eye, 0.0, &camera, i as u64);
             (session.frame_with_camera(rep, &img, &kc)?, Some(img))
         } else {
             (session.frame(rep)?, None)
@@ -108,10 +109,6 @@ fn main() -> Result<()> {
         };
         // What the walker sees: the world from the true eye, the walk's
         // light.
-        let mut eye = *tp;
-        eye.pos_enu.z += world
-            .scene
-            .ground_height_at(DVec2::new(tp.pos_enu.x, tp.pos_enu.y));
         let view = world.scene.render_view_with(
             &Camera::new(&eye, k, Eye::Mono, DEFAULT_IPD_M),
             300.0,

@@ -7,8 +7,9 @@
 //! taller or lower; buildings whose footprints overlap move together, as
 //! one structure); the realistic one ([`EvalOptions::realism`],
 //! [`crate::sim::realistic`]) differs from it as real cities differ from
-//! OSM, and its panoramas and camera are Street View's and the glasses'. Synthetic panoramas are taken in that world along the
-//! route; the pipeline under test segments their clouds with the
+//! OSM, and its panoramas and camera are Street View's and the glasses'.
+//! Synthetic panoramas are taken in that world along the route; the
+//! pipeline under test segments their clouds with the
 //! unperturbed map, smooths the noisy poses the localiser would report
 //! (with [`EvalOptions::register`], registers the glasses' camera frame,
 //! simulated by [`simulate_camera_frame`], against the nearest panorama),
@@ -47,10 +48,7 @@ use crate::session::{Frame, FrameError, PanoramaCountError, PreparedPano, Sessio
 use crate::sim::camera_frame::simulate_camera_frame;
 use crate::sim::localiser::{reported_poses, Faults, Localiser, Motion, Noise};
 use crate::sim::realistic::{glasses_camera_frame, realistic_world, street_view_stations, Realism};
-use crate::sim::synth::Station;
-use crate::sim::synth::{
-    prepare_synthetic, synth_along_route, SynthOptions, SynthScene, TruthLabel,
-};
+use crate::sim::synth::{prepare_synthetic, Station, SynthOptions, SynthScene, TruthLabel};
 use crate::sim::world::{World, WorldError};
 
 /// Options of an evaluation.
@@ -408,14 +406,10 @@ pub fn prepare(
             .collect(),
         Some(k) => street_view_stations(&scene, route, &k, synth_options.camera_height_m, seed),
     };
-    let synth: Vec<_> = if options.realism.is_none() {
-        synth_along_route(map, &scene, route, options.pano_every_m, &synth_options)
-    } else {
-        stations
-            .iter()
-            .map(|s| scene.render_station(&map.frame, s, &synth_options))
-            .collect()
-    };
+    let synth: Vec<_> = stations
+        .iter()
+        .map(|s| scene.render_station(&map.frame, s, &synth_options))
+        .collect();
     let panos = prepare_synthetic(map, &synth, &CloudOptions::default())?;
     Ok(EvalWorld {
         world,
@@ -611,11 +605,10 @@ pub fn evaluate_with(
     let camera_knobs = options.realism.and_then(|r| r.camera);
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
         // The true eye: the pose's height is above the ground under it.
+        let eye = world.scene.on_ground(tp);
         let ground_z = world
             .scene
             .ground_height_at(glam::DVec2::new(tp.pos_enu.x, tp.pos_enu.y));
-        let mut eye = *tp;
-        eye.pos_enu.z += ground_z;
         let tcam = Camera::new(&eye, k, Eye::Mono, DEFAULT_IPD_M);
         // The destination's truth is ray-cast, and the frame rendered,
         // only where it can be in view (elsewhere it covers nothing of the
@@ -651,7 +644,7 @@ pub fn evaluate_with(
                         });
                     let (image, kc) = glasses_camera_frame(
                         &world.scene,
-                        tp,
+                        &eye,
                         yaw_rate,
                         ck,
                         options.seed ^ fi as u64,

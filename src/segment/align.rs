@@ -604,11 +604,6 @@ pub struct CommonMotion {
     pub buildings: usize,
     /// Robust RMS of the buildings' own motions about it, metres.
     pub residual_m: f64,
-    /// The share of its buildings' shifts (their sum of squares) that the
-    /// motion explains: near 1 when they all moved together, as a
-    /// panorama off its pose moves them; near 0 when each moved its own
-    /// way, as buildings off their footprints do.
-    pub explained: f64,
 }
 
 /// One building's alignment on one panorama's cloud, for
@@ -690,6 +685,11 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
         DVec2::new(m[0] - m[2] * d.y, m[1] + m[2] * d.x)
     };
     let ws = 1.0 / (SHIFT_SIGMA_M * SHIFT_SIGMA_M);
+    let prior = [
+        PANO_SHIFT_SIGMA_M.powi(-2),
+        PANO_SHIFT_SIGMA_M.powi(-2),
+        PANO_TURN_SIGMA_DEG.to_radians().powi(-2),
+    ];
     for _ in 0..40 {
         // Each panorama's motion, the buildings' offsets held.
         let mut s = vec![[[0.0f64; 3]; 3]; np];
@@ -707,11 +707,6 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
             }
         }
         for p in 0..np {
-            let prior = [
-                PANO_SHIFT_SIGMA_M.powi(-2),
-                PANO_SHIFT_SIGMA_M.powi(-2),
-                PANO_TURN_SIGMA_DEG.to_radians().powi(-2),
-            ];
             for (i, v) in prior.iter().enumerate() {
                 s[p][i][i] += v;
             }
@@ -748,23 +743,13 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
             if mine.is_empty() {
                 return None;
             }
-            let mut sorted = mine.clone();
+            let mut sorted = mine;
             sorted.sort_by(|a, b| a.total_cmp(b));
-            let (raw, left) = obs
-                .iter()
-                .filter(|o| o.pano == p)
-                .fold((0.0, 0.0), |(r, l), o| {
-                    (
-                        r + o.shift_enu.length_squared(),
-                        l + (o.shift_enu - model(&motion[p], o)).length_squared(),
-                    )
-                });
             Some(CommonMotion {
                 shift_enu: [motion[p][0], motion[p][1]],
                 rotate_deg: motion[p][2].to_degrees(),
-                buildings: mine.len(),
+                buildings: sorted.len(),
                 residual_m: 1.4826 * sorted[sorted.len() / 2],
-                explained: if raw > 0.0 { 1.0 - left / raw } else { 0.0 },
             })
         })
         .collect()

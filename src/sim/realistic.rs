@@ -610,11 +610,8 @@ pub fn realistic_world(
                     .then_some((a, b, 0.5 * s.width_m, s.is_footway))
             })
             .collect();
-    let height_at = |p: DVec2, carriageway: bool| -> f64 {
-        terrain.map_or(0.0, |t| {
-            t.height_at(p) - if carriageway { t.kerb_m } else { 0.0 }
-        })
-    };
+    let height_at =
+        |p: DVec2, carriageway: bool| terrain.map_or(0.0, |t| t.surface_at(p, carriageway));
     let plain = |p: DVec2| matches!(ground.classify(p), GroundClass::Plain);
     if let Some(k) = geometry {
         let mut rng = stream(4);
@@ -931,12 +928,9 @@ pub fn street_view_stations(
             continue;
         }
         let on_street = !matches!(scene_ground_class(scene, pos), GroundClass::Plain);
-        let z = scene.ground_height_at(pos)
-            - if on_street {
-                scene.terrain().map_or(0.0, |t| t.kerb_m)
-            } else {
-                0.0
-            };
+        let z = scene
+            .terrain()
+            .map_or(0.0, |t| t.surface_at(pos, on_street));
         out.push(Station {
             pos_enu: pos,
             camera_z_m: z + camera_height_m,
@@ -964,8 +958,8 @@ fn scene_ground_class(scene: &SynthScene, p: DVec2) -> GroundClass {
     }
 }
 
-/// The glasses' camera's frame at `true_pose` (its height above the
-/// ground there; lifted onto the terrain here) in the walk's day: its own
+/// The glasses' camera's frame from the true `eye`, placed in the world
+/// ([`SynthScene::on_ground`]), in the walk's day: its own
 /// intrinsics and lens, the walk's light and facade colours, the walk's
 /// parked cars and people, an exposure and white balance of its own,
 /// blurred along the head's yaw (`yaw_rate_deg_s`), and noisy. Gives the
@@ -973,16 +967,13 @@ fn scene_ground_class(scene: &SynthScene, p: DVec2) -> GroundClass {
 /// pinhole's, the distortion being the lens's own).
 pub fn glasses_camera_frame(
     scene: &SynthScene,
-    true_pose: &Pose,
+    eye: &Pose,
     yaw_rate_deg_s: f64,
     k: &CameraKnobs,
     seed: u64,
 ) -> (image::RgbImage, Intrinsics) {
     let intr = k.intrinsics();
-    let mut lifted = *true_pose;
-    lifted.pos_enu.z +=
-        scene.ground_height_at(DVec2::new(true_pose.pos_enu.x, true_pose.pos_enu.y));
-    let camera = Camera::new(&lifted, intr, Eye::Mono, DEFAULT_IPD_M);
+    let camera = Camera::new(eye, intr, Eye::Mono, DEFAULT_IPD_M);
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x91a5_5e5c_a3e7);
     let mut shading = k.shading(0);
     let gain = rng.random_range((1.0 / k.exposure)..k.exposure);

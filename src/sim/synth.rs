@@ -190,6 +190,12 @@ impl Terrain {
     pub fn height_at(&self, p: DVec2) -> f64 {
         self.grade[0] * p.x + self.grade[1] * p.y
     }
+
+    /// The ground's height at `p`: the pavement's, or a kerb lower on the
+    /// carriageway.
+    pub fn surface_at(&self, p: DVec2, carriageway: bool) -> f64 {
+        self.height_at(p) - if carriageway { self.kerb_m } else { 0.0 }
+    }
 }
 
 /// Where a panorama was taken, and where its metadata says it was.
@@ -492,6 +498,14 @@ impl SynthScene {
         self.terrain.map_or(0.0, |t| t.height_at(p))
     }
 
+    /// A pose whose height is above the ground under it (as poses carry
+    /// it) placed in this world: lifted by the ground's height there.
+    pub fn on_ground(&self, pose: &crate::pose::Pose) -> crate::pose::Pose {
+        let mut lifted = *pose;
+        lifted.pos_enu.z += self.ground_height_at(DVec2::new(pose.pos_enu.x, pose.pos_enu.y));
+        lifted
+    }
+
     /// What a ray from `origin` along the unit `dir` hits first within
     /// `max_range_m`, and how far: the truth of one pixel of any camera,
     /// on the walk's day (its clutter).
@@ -642,7 +656,7 @@ impl SynthScene {
                 let o2 = DVec2::new(origin.x, origin.y);
                 let (z, surface) = match &self.terrain {
                     Some(t) if t.kerb_m > 0.0 && self.is_carriageway(o2) => {
-                        (t.height_at(o2) - t.kerb_m, Surface::LowGround)
+                        (t.surface_at(o2, true), Surface::LowGround)
                     }
                     _ => (self.ground_height_at(o2), Surface::Ground),
                 };
@@ -816,9 +830,7 @@ impl SynthScene {
             );
             h.point.z = match &self.terrain {
                 None => 0.0,
-                Some(t) => {
-                    t.height_at(DVec2::new(h.point.x, h.point.y)) - if low { t.kerb_m } else { 0.0 }
-                }
+                Some(t) => t.surface_at(DVec2::new(h.point.x, h.point.y), low),
             };
             return Some(h);
         }
