@@ -100,6 +100,7 @@ fn bench(c: &mut Criterion) {
                 pano_radius_m: 25.0,
                 accuracy_m: None,
                 heading_accuracy_deg: None,
+                eye_offset_m: 0.0,
             };
             build_frame(&session.scene, &map, &r, &req, &mut state, &fonts)
         })

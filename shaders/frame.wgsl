@@ -7,6 +7,10 @@ struct Frame {
     viewport_px: vec2<f32>,
     focal_px: f32,
     point_scale: f32,
+    // The destination highlight's fill alpha is multiplied by this (its
+    // bound on how much of the street it may hide).
+    // (The struct rounds up to 96 bytes, its mat4x4's alignment.)
+    highlight_alpha: f32,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;

@@ -66,3 +66,18 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }
+
+// The destination highlight's colour pass: clipped as above, its fill
+// alpha bounded by the frame's `highlight_alpha`.
+@fragment
+fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
+    if in.building != 0u {
+        let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
+        let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
+        if centre == in.building && here != in.building {
+            discard;
+        }
+    }
+    let a = in.colour.a * frame.highlight_alpha;
+    return vec4<f32>(in.colour.rgb * a, a);
+}

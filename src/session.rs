@@ -57,6 +57,11 @@ pub struct SessionConfig {
     /// [`crate::overlay::HighlightRecord::pixels`]): one more render of
     /// the highlight alone per frame that draws it.
     pub count_highlight_pixels: bool,
+    /// Count the pixels the turn arrow covers after occlusion (its
+    /// [`crate::overlay::ArrowRecord::pixels`]): one more render of the
+    /// arrow alone per frame that draws it. Also on with
+    /// `count_highlight_pixels`.
+    pub count_arrow_pixels: bool,
     /// Keep that render of the highlight alone in the frame
     /// ([`Frame::highlight_images`]), for measuring it.
     pub keep_highlight_images: bool,
@@ -83,6 +88,7 @@ impl Default for SessionConfig {
             adapter: AdapterPreference::Gpu,
             style: Style::default(),
             count_highlight_pixels: false,
+            count_arrow_pixels: false,
             keep_highlight_images: false,
             render: true,
             registration_references: STREAM_REFERENCES_KEPT,
@@ -675,6 +681,7 @@ impl<'a> Session<'a> {
                 pano_radius_m: self.config.pano_radius_m,
                 accuracy_m: pose.accuracy_m,
                 heading_accuracy_deg: pose.heading_accuracy_deg,
+                eye_offset_m: eye.offset_m(ipd),
             };
             let state = &mut self.states[eye as usize];
             let built = build_frame(
@@ -700,6 +707,13 @@ impl<'a> Session<'a> {
                         h.pixels = Some(alone.pixels().filter(|p| p[3] > 0).count() as u64);
                     }
                     highlight_image = c.keep_highlight_images.then_some(alone);
+                }
+                if let (true, Some(a)) = (
+                    c.count_highlight_pixels || c.count_arrow_pixels,
+                    record.arrow.as_mut(),
+                ) {
+                    let alone = renderer.render(&built.draw.arrow_alone())?;
+                    a.pixels = Some(alone.pixels().filter(|p| p[3] > 0).count() as u64);
                 }
             }
             highlight_images.push(highlight_image);

@@ -219,6 +219,18 @@ pub enum Eye {
     Right,
 }
 
+impl Eye {
+    /// The eye's offset from the head's centre along the camera's x axis
+    /// (right), metres, for an interpupillary distance `ipd_m`.
+    pub fn offset_m(self, ipd_m: f64) -> f64 {
+        match self {
+            Eye::Mono => 0.0,
+            Eye::Left => -0.5 * ipd_m,
+            Eye::Right => 0.5 * ipd_m,
+        }
+    }
+}
+
 /// Default interpupillary distance, metres.
 pub const DEFAULT_IPD_M: f64 = 0.063;
 
@@ -253,11 +265,7 @@ pub struct Camera {
 impl Camera {
     /// The camera of a pose for one eye.
     pub fn new(pose: &Pose, intrinsics: Intrinsics, eye: Eye, ipd_m: f64) -> Self {
-        let offset = match eye {
-            Eye::Mono => 0.0,
-            Eye::Left => -0.5 * ipd_m,
-            Eye::Right => 0.5 * ipd_m,
-        };
+        let offset = eye.offset_m(ipd_m);
         Self {
             centre_enu: pose.pos_enu + pose.world_from_camera * DVec3::new(offset, 0.0, 0.0),
             world_from_camera: pose.world_from_camera,

@@ -126,8 +126,9 @@ struct ViewCli {
     /// Head turn from the route's direction, degrees (positive right).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     turn: f64,
-    /// The preview's background: see-through or virtual.
-    #[arg(long, default_value = "see-through", value_parser = ["see-through", "virtual"])]
+    /// The preview's background: virtual (the designer's stand-in for the
+    /// camera) or see-through.
+    #[arg(long, default_value = "virtual", value_parser = ["see-through", "virtual"])]
     background: String,
     /// Save a screenshot of the window here once the panoramas are in, then quit.
     #[arg(long)]

@@ -218,14 +218,19 @@ fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<V
         .with_context(|| path.display().to_string())
 }
 
+/// A frame's file name: `frame_NNNNNN.png`, `_left` and `_right` in stereo.
+fn frame_file_name(index: usize, eye: wayglass::camera::Eye) -> String {
+    match eye {
+        wayglass::camera::Eye::Mono => format!("frame_{index:06}.png"),
+        wayglass::camera::Eye::Left => format!("frame_{index:06}_left.png"),
+        wayglass::camera::Eye::Right => format!("frame_{index:06}_right.png"),
+    }
+}
+
 fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {
     let mut names = Vec::new();
     for (eye, img) in &f.images {
-        let name = match eye {
-            wayglass::camera::Eye::Mono => format!("frame_{index:06}.png"),
-            wayglass::camera::Eye::Left => format!("frame_{index:06}_left.png"),
-            wayglass::camera::Eye::Right => format!("frame_{index:06}_right.png"),
-        };
+        let name = frame_file_name(index, *eye);
         img.save(dir.join(&name))
             .map_err(|e| Internal(format!("cannot write {}: {e}", dir.join(&name).display())))?;
         names.push(name);
@@ -593,20 +598,42 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
             eprintln!("demo: rendering on {}", session.adapter());
         }
         let dir = a.out.join(mode);
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| Internal(format!("cannot create {}: {e}", dir.display())))?;
+        for d in [dir.clone(), a.out.join("see-through-preview")] {
+            std::fs::create_dir_all(&d)
+                .map_err(|e| Internal(format!("cannot create {}: {e}", d.display())))?;
+        }
         let mut lines = String::new();
         let pick = |i: usize| i % 6 == 0;
         for (i, pose) in poses.iter().enumerate() {
             let f = session.frame(pose)?;
             let mut v = frame_row(i, pose, &f, &map.frame);
             v["files"] = serde_json::json!(save_frame(&dir, i, &f)?);
+            if mode == "see-through" {
+                // Beside them, each composited on grey: what a person can
+                // look at.
+                let preview = a.out.join("see-through-preview");
+                for (eye, img) in &f.images {
+                    let name = frame_file_name(i, *eye);
+                    preview_on_grey(img)
+                        .save(preview.join(&name))
+                        .map_err(|e| {
+                            Internal(format!(
+                                "cannot write {}: {e}",
+                                preview.join(&name).display()
+                            ))
+                        })?;
+                }
+            }
             lines.push_str(&format!("{v}\n"));
             let interesting =
                 f.layers_drawn.contains(&"alarm") || f.layers_drawn.contains(&"highlight");
             if pick(i) || (interesting && i % 3 == 0) {
                 sheet_tiles.push((
-                    format!("{mode} #{i} {}", f.guidance.state.name()),
+                    format!(
+                        "#{i} {mode} · {}\n{}",
+                        f.guidance.state.name(),
+                        f.instruction.as_deref().unwrap_or("")
+                    ),
                     f.images[0].1.clone(),
                 ));
             }
@@ -627,8 +654,21 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
+/// The neutral grey see-through frames are shown on (previews, the
+/// contact sheet).
+pub const PREVIEW_GREY: image::Rgba<u8> = image::Rgba([72, 76, 82, 255]);
+
+/// A see-through frame as a person can look at it: composited over
+/// [`PREVIEW_GREY`] (opened alone, white text on nothing is unreadable).
+pub fn preview_on_grey(img: &image::RgbaImage) -> image::RgbaImage {
+    let mut under = image::RgbaImage::from_pixel(img.width(), img.height(), PREVIEW_GREY);
+    image::imageops::overlay(&mut under, img, 0, 0);
+    under
+}
+
 /// Tiles on a neutral grey (so that see-through frames show), in rows of
-/// `cols`, each `tile_w` wide.
+/// `cols`, each `tile_w` wide, each with its caption's lines (split at
+/// `\n`) under it in a dark band.
 pub fn contact_sheet(
     tiles: &[(String, image::RgbaImage)],
     cols: usize,
@@ -637,24 +677,51 @@ pub fn contact_sheet(
     let Some((_, first)) = tiles.first() else {
         return image::RgbaImage::new(1, 1);
     };
-    let tile_h = (tile_w as f64 * first.height() as f64 / first.width() as f64).round() as u32;
+    let cols = cols.max(1);
+    let tile_h =
+        (tile_w as f64 * first.height() as f64 / first.width().max(1) as f64).round() as u32;
+    let lines = tiles
+        .iter()
+        .map(|(c, _)| c.lines().count())
+        .max()
+        .unwrap_or(0) as u32;
+    let line_h = 15u32;
+    let band = lines * line_h + if lines > 0 { 6 } else { 0 };
+    let cell_h = tile_h + band;
     let rows = tiles.len().div_ceil(cols);
     let mut sheet = image::RgbaImage::from_pixel(
         cols as u32 * tile_w,
-        rows as u32 * tile_h,
-        image::Rgba([72, 76, 82, 255]),
+        rows as u32 * cell_h,
+        image::Rgba([28, 30, 34, 255]),
     );
-    for (k, (_, img)) in tiles.iter().enumerate() {
+    let fonts = wayglass::render::text::Fonts::shipped();
+    for (k, (caption, img)) in tiles.iter().enumerate() {
         let small =
             image::imageops::resize(img, tile_w, tile_h, image::imageops::FilterType::Triangle);
         let (x, y) = (
             (k % cols) as i64 * tile_w as i64,
-            (k / cols) as i64 * tile_h as i64,
+            (k / cols) as i64 * cell_h as i64,
         );
-        let mut under =
-            image::RgbaImage::from_pixel(tile_w, tile_h, image::Rgba([72, 76, 82, 255]));
-        image::imageops::overlay(&mut under, &small, 0, 0);
-        image::imageops::replace(&mut sheet, &under, x, y);
+        image::imageops::replace(&mut sheet, &preview_on_grey(&small), x, y);
+        let items: Vec<wayglass::render::text::TextItem> = caption
+            .lines()
+            .enumerate()
+            .map(|(i, l)| wayglass::render::text::TextItem {
+                text: l.to_string(),
+                origin_px: [
+                    x as f32 + 5.0,
+                    (y as u32 + tile_h + 3 + (i as u32 + 1) * line_h - 3) as f32,
+                ],
+                size_px: 12.0,
+                colour: [0.92, 0.93, 0.95, 1.0],
+                weight: if i == 0 {
+                    wayglass::render::text::Weight::Bold
+                } else {
+                    wayglass::render::text::Weight::Regular
+                },
+            })
+            .collect();
+        wayglass::render::text::paint(&mut sheet, &fonts, &items);
     }
     sheet
 }

@@ -163,7 +163,13 @@ pub struct FrameDraw {
     pub highlight_points: Vec<PointSet>,
     /// See `highlight_points`.
     pub highlight_meshes: Vec<Mesh>,
-    /// Blended, depth-tested meshes (arrow, contour).
+    /// The highlight's fill alpha is multiplied by this, 0..1 (its bound
+    /// on how much of the street it hides).
+    pub highlight_alpha: f32,
+    /// Blended meshes, depth tested and written (solid overlays: the
+    /// raised turn arrow), drawn before `overlay_meshes`.
+    pub solid_meshes: Vec<Mesh>,
+    /// Blended, depth-tested meshes (the ground arrow, the contour).
     pub overlay_meshes: Vec<Mesh>,
     /// Screen-space triangles (pixels), untextured.
     pub shapes: Vec<Vertex2d>,
@@ -189,6 +195,8 @@ impl FrameDraw {
             occluder_meshes_behind: Vec::new(),
             highlight_points: Vec::new(),
             highlight_meshes: Vec::new(),
+            highlight_alpha: 1.0,
+            solid_meshes: Vec::new(),
             overlay_meshes: Vec::new(),
             shapes: Vec::new(),
             texts: Vec::new(),
@@ -212,6 +220,21 @@ impl FrameDraw {
         d.occluder_meshes_behind = self.occluder_meshes_behind.clone();
         d.highlight_points = self.highlight_points.clone();
         d.highlight_meshes = self.highlight_meshes.clone();
+        d.highlight_alpha = self.highlight_alpha;
+        d
+    }
+}
+
+impl FrameDraw {
+    /// The same frame with the solid overlays (the turn arrow) alone in
+    /// colour: everything that hides them kept as depth (the highlighted
+    /// building too), cleared transparent. Its non-transparent pixels are
+    /// the arrow's after occlusion.
+    pub fn arrow_alone(&self) -> FrameDraw {
+        let mut d = self.highlight_alone();
+        d.occluder_points.append(&mut d.highlight_points);
+        d.occluder_meshes.append(&mut d.highlight_meshes);
+        d.solid_meshes = self.solid_meshes.clone();
         d
     }
 }

@@ -32,6 +32,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 pub mod judge;
+pub mod legibility;
 pub mod matrix;
 
 use crate::camera::{Camera, DisplayProfile, Eye, Intrinsics, DEFAULT_IPD_M};
@@ -227,6 +228,26 @@ pub struct FrameRow {
     /// With the gap in view by 3 degrees or more: the arrow's head is on
     /// screen and nothing of the world stands between the true eye and it.
     pub arrow_head_visible: Option<bool>,
+    /// With the gap in view by 3 degrees or more and the arrow drawn: its
+    /// length on screen, pixels.
+    pub arrow_length_px: Option<f64>,
+    /// The same frames, rendered: the pixels the arrow covers after
+    /// occlusion (the renderer's count).
+    pub arrow_pixels: Option<u64>,
+    /// The same frames: the arrow's whole head is in the frame.
+    pub arrow_head_in_frame: Option<bool>,
+    /// Rendered frames: the instruction's contrast against its plate over
+    /// a white world ([`legibility::plate_contrast`]).
+    pub hud_contrast: Option<f64>,
+    /// The same for the destination's label.
+    pub label_contrast: Option<f64>,
+    /// The same for the alarm's name.
+    pub alarm_label_contrast: Option<f64>,
+    /// Rendered frames with the highlight: the fraction of the frame it
+    /// covers and its largest alpha, from the highlight-alone render.
+    pub highlight_cover: Option<f64>,
+    /// See `highlight_cover`.
+    pub highlight_max_alpha: Option<f64>,
     /// Truly 16 m or more off the route (a wrong turn): the drawn state is
     /// `off_route`.
     pub off_route_detected: Option<bool>,
@@ -292,6 +313,39 @@ pub struct Summary {
     pub arrow_head_frames: usize,
     /// Of those, the arrow's head on screen and unoccluded.
     pub arrow_head_visible_rate: Option<f64>,
+    /// Judged frames with the gap in view by 3 degrees or more and the
+    /// arrow drawn.
+    pub arrow_frames: usize,
+    /// Of those, the median and smallest length of the arrow on screen,
+    /// pixels of the evaluated frame (`resolution`).
+    pub arrow_length_px_median: Option<f64>,
+    /// See `arrow_length_px_median`.
+    pub arrow_length_px_min: Option<f64>,
+    /// Of those, the median pixels it covers after occlusion.
+    pub arrow_pixels_median: Option<f64>,
+    /// Of those, its whole head in the frame.
+    pub arrow_head_in_frame_rate: Option<f64>,
+    /// Rendered frames whose text was measured.
+    pub contrast_frames: usize,
+    /// The smallest contrast of the instruction against its plate over a
+    /// white world, over those frames (target 4.5 or more).
+    pub hud_contrast_min: Option<f64>,
+    /// The same for the destination's label.
+    pub label_contrast_min: Option<f64>,
+    /// The same for the alarm's name.
+    pub alarm_label_contrast_min: Option<f64>,
+    /// The largest fraction of the frame the highlight covered.
+    pub highlight_cover_max: Option<f64>,
+    /// The highlight's largest alpha in the frame it covered most.
+    pub highlight_alpha_at_cover_max: Option<f64>,
+    /// The largest share of the street's view the highlight took: cover x
+    /// largest alpha, over frames (the style's bounds: 0.3 x 0.45 = 0.135
+    /// while its box covers less than the whole frame, 0.15 at the
+    /// `min_alpha` floor).
+    pub highlight_opacity_max: Option<f64>,
+    /// The layers' depths in stereo (a second pass over the drawn poses,
+    /// both eyes at the default IPD, not rendered): medians over frames.
+    pub stereo: Option<StereoSummary>,
     /// Frames truly 16 m or more off the route.
     pub off_route_frames: usize,
     /// Of those, drawn as off route.
@@ -300,6 +354,26 @@ pub struct Summary {
     pub heading_rms_error_deg: Option<f64>,
     /// With a camera: the fraction of frames registration corrected.
     pub registration_rate: Option<f64>,
+}
+
+/// The layers' stereo depths over an evaluation: each from its disparity
+/// between the eyes ([`legibility::stereo_depths`]), medians over the
+/// frames that drew it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct StereoSummary {
+    /// Frames.
+    pub frames: usize,
+    /// The arrow: the median of |its disparity's depth - its true depth|
+    /// over its true depth (0: true disparity).
+    pub arrow_depth_error_rel_median: Option<f64>,
+    /// The arrow's median true depth, metres.
+    pub arrow_true_depth_m_median: Option<f64>,
+    /// The HUD's depth, metres (the style's `hud.vergence_m`).
+    pub hud_depth_m_median: Option<f64>,
+    /// The alarm's.
+    pub alarm_depth_m_median: Option<f64>,
+    /// The destination label's.
+    pub label_depth_m_median: Option<f64>,
 }
 
 /// An evaluation's report.
@@ -522,6 +596,102 @@ fn scores(h: &[bool], t: &[bool]) -> (f64, f64, f64) {
 /// highlight rendered alone in a fill of alpha `fill_alpha` (the resolve
 /// averages its samples: a pixel covered by a fraction c has alpha about
 /// 255 c `fill_alpha`; half a step of slack for the rounding).
+/// The highlight's fill alpha as the frame drew it (scaled down where it
+/// covers much of the frame), else the style's.
+fn drawn_fill_alpha(frame: &Frame, style_alpha: f32) -> f32 {
+    frame
+        .records
+        .first()
+        .and_then(|r| r.highlight.as_ref())
+        .map_or(style_alpha, |h| h.fill_alpha)
+}
+
+/// A row's legibility measures from its rendered frame: the arrow's
+/// length, pixels and head (on frames where the judge put the gap in
+/// view), the text's contrast against its plate, the highlight's cover and
+/// alpha.
+fn measure_legibility(row: &mut FrameRow, frame: &Frame) {
+    let rec = &row.layers;
+    if row.arrow_head_visible.is_some() {
+        if let Some(a) = &rec.arrow {
+            row.arrow_length_px = a.length_px;
+            row.arrow_pixels = a.pixels;
+            row.arrow_head_in_frame = Some(a.head_in_frame);
+        }
+    }
+    let Some((_, img)) = frame.images.first() else {
+        return;
+    };
+    row.hud_contrast = rec
+        .hud
+        .as_ref()
+        .and_then(|t| legibility::plate_contrast(img, t));
+    row.label_contrast = rec
+        .label
+        .as_ref()
+        .and_then(|t| legibility::plate_contrast(img, t));
+    row.alarm_label_contrast = rec
+        .alarm
+        .as_ref()
+        .and_then(|a| legibility::plate_contrast(img, &a.label));
+    if let Some(Some(h)) = frame.highlight_images.first() {
+        let (c, a) = legibility::highlight_cover_and_alpha(h);
+        if c > 0.0 {
+            row.highlight_cover = Some(c);
+            row.highlight_max_alpha = Some(a);
+        }
+    }
+}
+
+/// The stereo pass: the drawn poses again through a session with both
+/// eyes (not rendered), each frame's layers' depths from their disparity.
+fn stereo_pass(
+    map: &Map,
+    route: &Route,
+    world: &EvalWorld,
+    drawn: &[(Pose, bool)],
+    config: &SessionConfig,
+    renderer: &mut Renderer,
+) -> Result<Option<StereoSummary>, EvalError> {
+    let mut style = config.style.clone();
+    style.smoothing.enabled = false;
+    let stereo_config = SessionConfig {
+        stereo_ipd_m: Some(DEFAULT_IPD_M),
+        render: false,
+        keep_highlight_images: false,
+        style,
+        ..config.clone()
+    };
+    let k = config.display.intrinsics();
+    let mut s = Session::on_renderer(map, route, &world.panos, stereo_config, renderer);
+    let mut depths = Vec::new();
+    for (pose, _) in drawn {
+        let f = s.frame(pose)?;
+        if let [l, r] = &f.records[..] {
+            let cam = Camera::new(&f.pose, k, Eye::Left, DEFAULT_IPD_M);
+            depths.push(legibility::stereo_depths(l, r, &cam, DEFAULT_IPD_M));
+        }
+    }
+    if depths.is_empty() {
+        return Ok(None);
+    }
+    let of = |f: &dyn Fn(&legibility::StereoDepths) -> Option<f64>| {
+        let mut v: Vec<f64> = depths.iter().filter_map(f).collect();
+        median(&mut v)
+    };
+    Ok(Some(StereoSummary {
+        frames: depths.len(),
+        arrow_depth_error_rel_median: of(&|d| {
+            let (a, t) = (d.arrow_m?, d.arrow_true_m?);
+            Some((a - t).abs() / t)
+        }),
+        arrow_true_depth_m_median: of(&|d| d.arrow_true_m),
+        hud_depth_m_median: of(&|d| d.hud_m),
+        alarm_depth_m_median: of(&|d| d.alarm_m),
+        label_depth_m_median: of(&|d| d.label_m),
+    }))
+}
+
 fn mask_of(img: Option<&image::RgbaImage>, npx: usize, fill_alpha: f32) -> Vec<bool> {
     let half = 127.5 * f64::from(fill_alpha.clamp(0.0, 1.0));
     match img {
@@ -584,6 +754,7 @@ pub fn evaluate_with(
         layers: Layers::ALL,
         style: options.style.clone(),
         keep_highlight_images: true,
+        count_arrow_pixels: true,
         registration_references: world.panoramas.len(),
         ..SessionConfig::default()
     };
@@ -619,7 +790,11 @@ pub fn evaluate_with(
                 && options.destination
                 && world.world.parts_of(d).any(|b| may_be_seen(&tcam, b))
         });
-        session.config.render = seen.is_some();
+        // The judge sees the true pose alone; where the gap is in view the
+        // frame is rendered too, for the arrow's pixels.
+        let verdict = judge.judge(tp);
+        let gap_in_view = verdict.next.is_some_and(|n| n.in_view_by_deg >= 3.0);
+        session.config.render = seen.is_some() || (*measured && gap_in_view);
         let frame = match (options.register.is_some(), *measured) {
             // The glasses' camera sees the world from the true pose; the
             // session matches it from the drawn pose against the panorama
@@ -662,7 +837,6 @@ pub fn evaluate_with(
         }
         let pose = frame.pose;
         let g = frame.guidance.clone();
-        let verdict = judge.judge(tp);
         let registered = frame
             .registration
             .as_ref()
@@ -711,7 +885,7 @@ pub fn evaluate_with(
             let mask = mask_of(
                 frame.highlight_images.first().and_then(|i| i.as_ref()),
                 npx,
-                fill_alpha,
+                drawn_fill_alpha(&frame, fill_alpha),
             );
             if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
                 // Truth in green, the highlight in magenta, both white.
@@ -740,6 +914,7 @@ pub fn evaluate_with(
         }
 
         judge_guidance(&mut row, &g, &world.scene, &eye, ground_z);
+        measure_legibility(&mut row, &frame);
         rows.push(row);
     }
     drop(session);
@@ -759,7 +934,7 @@ pub fn evaluate_with(
                 hud: false,
             },
             style,
-            ..config
+            ..config.clone()
         };
         let mut baseline = Session::on_renderer(map, route, &[], baseline_config, renderer);
         // The measured drawn poses are the truths', in order.
@@ -773,7 +948,7 @@ pub fn evaluate_with(
             let mask = mask_of(
                 frame.highlight_images.first().and_then(|i| i.as_ref()),
                 npx,
-                fill_alpha,
+                drawn_fill_alpha(&frame, fill_alpha),
             );
             let (o, p, i) = scores(&mask, &truth);
             let row = &mut rows[ri];
@@ -783,6 +958,7 @@ pub fn evaluate_with(
             row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
         }
     }
+    let stereo = stereo_pass(map, route, world, &drawn, &config, renderer)?;
     let eligible: Vec<&FrameRow> = rows.iter().filter(|r| r.destination_eligible).collect();
     let mut ious: Vec<f64> = eligible.iter().filter_map(|r| r.iou).collect();
     let mut osm_ious: Vec<f64> = eligible.iter().filter_map(|r| r.osm_only_iou).collect();
@@ -803,6 +979,13 @@ pub fn evaluate_with(
     let (gap_out_of_view_frames, missed_alarm_rate) = measure(|r| r.missed_alarm);
     let (arrow_head_frames, arrow_head_visible_rate) = measure(|r| r.arrow_head_visible);
     let (off_route_frames, off_route_detected_rate) = measure(|r| r.off_route_detected);
+    let (arrow_frames, arrow_head_in_frame_rate) = measure(|r| r.arrow_head_in_frame);
+    let mut lengths: Vec<f64> = rows.iter().filter_map(|r| r.arrow_length_px).collect();
+    let mut arrow_px: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.arrow_pixels.map(|p| p as f64))
+        .collect();
+    let min_of = |f: fn(&FrameRow) -> Option<f64>| rows.iter().filter_map(f).reduce(f64::min);
     let summary = Summary {
         frames: rows.len(),
         destination_eligible: eligible.len(),
@@ -833,6 +1016,33 @@ pub fn evaluate_with(
         missed_alarm_rate,
         arrow_head_frames,
         arrow_head_visible_rate,
+        arrow_frames,
+        arrow_length_px_median: median(&mut lengths),
+        arrow_length_px_min: lengths.iter().copied().reduce(f64::min),
+        arrow_pixels_median: median(&mut arrow_px),
+        arrow_head_in_frame_rate,
+        contrast_frames: rows
+            .iter()
+            .filter(|r| r.hud_contrast.is_some() || r.label_contrast.is_some())
+            .count(),
+        hud_contrast_min: min_of(|r| r.hud_contrast),
+        label_contrast_min: min_of(|r| r.label_contrast),
+        alarm_label_contrast_min: min_of(|r| r.alarm_label_contrast),
+        highlight_cover_max: rows
+            .iter()
+            .filter_map(|r| r.highlight_cover)
+            .reduce(f64::max),
+        highlight_alpha_at_cover_max: rows
+            .iter()
+            .filter_map(|r| r.highlight_cover.zip(r.highlight_max_alpha))
+            .reduce(|a, b| if b.0 > a.0 { b } else { a })
+            .map(|(_, a)| a),
+        highlight_opacity_max: rows
+            .iter()
+            .filter_map(|r| r.highlight_cover.zip(r.highlight_max_alpha))
+            .map(|(c, a)| c * a)
+            .reduce(f64::max),
+        stereo,
         off_route_frames,
         off_route_detected_rate,
         heading_rms_error_deg: mean(
@@ -1146,6 +1356,73 @@ pub fn table(r: &Report) -> String {
             "{:<34} {:>10}\n",
             "frames registered",
             pct(s.registration_rate)
+        ));
+    }
+    out.push_str("legibility (rendered frames)                        value   frames\n");
+    let rows: [(&str, String, usize); 10] = [
+        (
+            "arrow length on screen, median px",
+            num(s.arrow_length_px_median),
+            s.arrow_frames,
+        ),
+        (
+            "arrow length on screen, least px",
+            num(s.arrow_length_px_min),
+            s.arrow_frames,
+        ),
+        (
+            "arrow pixels after occlusion, median",
+            num(s.arrow_pixels_median),
+            s.arrow_frames,
+        ),
+        (
+            "arrow head wholly in frame",
+            pct(s.arrow_head_in_frame_rate),
+            s.arrow_frames,
+        ),
+        (
+            "HUD contrast on white, least",
+            num(s.hud_contrast_min),
+            s.contrast_frames,
+        ),
+        (
+            "label contrast on white, least",
+            num(s.label_contrast_min),
+            s.contrast_frames,
+        ),
+        (
+            "alarm name contrast on white, least",
+            num(s.alarm_label_contrast_min),
+            s.contrast_frames,
+        ),
+        (
+            "highlight cover of frame, most",
+            pct(s.highlight_cover_max),
+            s.destination_eligible,
+        ),
+        (
+            "highlight alpha at that cover",
+            num(s.highlight_alpha_at_cover_max),
+            s.destination_eligible,
+        ),
+        (
+            "highlight cover x alpha, most",
+            num(s.highlight_opacity_max),
+            s.destination_eligible,
+        ),
+    ];
+    for (name, v, n) in rows {
+        out.push_str(&format!("{name:<40} {v:>10} {n:>8}\n"));
+    }
+    if let Some(st) = &s.stereo {
+        out.push_str(&format!(
+            "stereo depth from disparity (m): arrow at true depth {} (error {}), HUD {}, alarm {}, label {} ({} frames)\n",
+            num(st.arrow_true_depth_m_median),
+            pct(st.arrow_depth_error_rel_median),
+            num(st.hud_depth_m_median),
+            num(st.alarm_depth_m_median),
+            num(st.label_depth_m_median),
+            st.frames
         ));
     }
     out

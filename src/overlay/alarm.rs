@@ -1,5 +1,5 @@
-//! The alarm: while the point to look at (the next turn's gap, or off
-//! route the way back) is out of view, a chevron at the frame's edge on
+//! The alarm: while the point to look at (the next turn's gap, off route
+//! the way back, on arrival the destination's nearest wall) is out of view, a chevron at the frame's edge on
 //! the side to turn the head to (up or down at the top or bottom edge's
 //! middle), or from 150 degrees round the turn-around cue at the bottom
 //! centre; never with the turn arrow.
@@ -12,8 +12,8 @@ use glam::{DVec2, DVec3};
 
 use super::geometry::c8;
 use super::{
-    camera_angles_deg, push_text, shapes_bbox, AlarmRecord, AlarmSide, FrameContext, FrameOut,
-    FrameState, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
+    camera_angles_deg, push_plated_text, shapes_bbox, AlarmRecord, AlarmSide, FrameContext,
+    FrameOut, FrameState, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
 };
 use crate::draw::Vertex2d;
 use crate::guidance::GuidanceState;
@@ -54,7 +54,8 @@ pub(super) fn decide(f: &FrameContext, state: &mut FrameState) -> AlarmDecision 
             let p = ground_pos + crate::frame::dir_from_bearing(b.bearing_deg) * b.distance_m;
             (p, b.relative_deg)
         }),
-        GuidanceState::Arrived => None,
+        // Arrived: the building, while it is out of view.
+        GuidanceState::Arrived => super::destination_look_at(f),
         _ => g
             .next_turn
             .as_ref()
@@ -195,6 +196,12 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
         let text = match (side, g.state) {
             (AlarmSide::Behind, _) => "Turn around".to_string(),
             (_, GuidanceState::OffRoute) => "Route".to_string(),
+            (_, GuidanceState::Arrived) => f
+                .scene
+                .destination
+                .and_then(|d| super::shown_name(&f.map.buildings[d], style))
+                .unwrap_or("Destination")
+                .to_string(),
             _ => g
                 .next_turn
                 .as_ref()
@@ -210,10 +217,10 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
             bbox_px[3] + 1.1 * size_px
         };
         let origin_px = [
-            (cx - 0.5 * tw).clamp(4.0, (w - tw - 4.0).max(4.0)),
-            y.clamp(size_px, h - 4.0),
+            (cx - 0.5 * tw).min(w - tw - 4.0).max(4.0),
+            y.min(h - 4.0).max(size_px),
         ];
-        let label = push_text(draw, fonts, text, origin_px, size_px, style);
+        let label = push_plated_text(draw, fonts, text, origin_px, size_px, style);
         anchors.alarm_px = Some([cx, cy]);
         anchors.alarm_side = Some(side);
         records.alarm = Some(AlarmRecord {

@@ -1,5 +1,8 @@
-//! The turn arrow: lying on the ground from before the turn, round its
-//! corner, into the outgoing arm, its head at the turn's gap.
+//! The turn arrow, in the style's kind: raised (a solid arrow standing in
+//! the turn's gap, raised off the ground and tilted back, facing the way
+//! the walker comes and pointing as a sign does; its on-screen length kept
+//! within the style's bounds) or lying on the ground from before the turn,
+//! round its corner, into the outgoing arm, its head at the turn's gap.
 //!
 //! Takes the frame's context (its turn); gives the arrow's mesh, its
 //! record and anchors.
@@ -7,9 +10,12 @@
 use glam::{DVec2, DVec3};
 
 use super::geometry::{self, arrow_shape, c8, ribbon};
+use super::style::ArrowKind;
 use super::{project_in, screen_bbox, ArrowRecord, FrameContext, FrameOut};
-use crate::camera::Projection;
+use crate::camera::{Camera, Projection};
 use crate::draw::{Mesh, MeshVertex};
+use crate::guidance::NextTurn;
+use crate::route::Turn;
 
 /// Draws the turn arrow (not with the alarm, `alarm_drawn`, nor on a weak
 /// pose).
@@ -33,6 +39,12 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
     } = out;
     // The turn arrow, lying on the ground from inside the intersection into
     // the outgoing arm, its head at the turn's gap.
+    if req.layers.arrow && !weak && !alarm_drawn && style.arrow.kind == ArrowKind::Raised {
+        if let Some((t, turn)) = turn {
+            raised(f, t, turn, out);
+        }
+        return;
+    }
     if req.layers.arrow && !weak && !alarm_drawn {
         if let Some((t, turn)) = turn {
             let out = &map.intersections[turn.intersection].arms[turn.out_arm];
@@ -103,18 +115,256 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
                         tip_enu: head[1].to_array(),
                         tip_px,
                         direction_px,
+                        head_in_frame: head.iter().all(|p| project_in(cam, *p).is_some()),
+                        length_px: None,
                         bbox_px: screen_bbox(
                             cam,
                             v.iter().map(|m| DVec3::from(m.pos.map(f64::from))),
                         ),
+                        pixels: None,
                     });
                 }
                 anchors.arrow_tip_px = tip_px;
                 anchors.arrow_tip_enu = Some([head[1].x, head[1].y]);
                 anchors.arrow_bearing_deg =
                     Some(crate::frame::bearing_deg((head[1] - base).truncate()));
-                draw.overlay_meshes.push(Mesh::new(v, i));
+                draw.solid_meshes.push(Mesh::new(v, i));
             }
         }
     }
+}
+
+/// The raised arrow's outline in its own plane (x along the arrow, tip at
+/// `+length / 2`; y across), counter-clockwise: the shaft's tail, the head's
+/// barbs, the tip. Shaft 0.34, head 0.72 wide and 0.46 long, of the length.
+pub(super) fn raised_outline(length: f64) -> [DVec2; 7] {
+    let (sw, hw, hl) = (0.17 * length, 0.36 * length, 0.46 * length);
+    let (x0, xh, x1) = (-0.5 * length, 0.5 * length - hl, 0.5 * length);
+    [
+        DVec2::new(x0, -sw),
+        DVec2::new(xh, -sw),
+        DVec2::new(xh, -hw),
+        DVec2::new(x1, 0.0),
+        DVec2::new(xh, hw),
+        DVec2::new(xh, sw),
+        DVec2::new(x0, sw),
+    ]
+}
+
+/// The polygon `p` (counter-clockwise) grown by `by` on every side: each
+/// vertex where its two edges' outward offsets meet (mitred), so that the
+/// rim between the two is as wide everywhere.
+pub(super) fn grow_polygon(p: &[DVec2], by: f64) -> Vec<DVec2> {
+    let n = p.len();
+    (0..n)
+        .map(|i| {
+            let (a, b, c) = (p[(i + n - 1) % n], p[i], p[(i + 1) % n]);
+            let outward = |d: DVec2| DVec2::new(d.y, -d.x).normalize_or_zero();
+            let (n1, n2) = (outward(b - a), outward(c - b));
+            let m = (n1 + n2).normalize_or_zero();
+            let cos = m.dot(n1).max(0.25);
+            b + m * (by / cos)
+        })
+        .collect()
+}
+
+/// The raised arrow: standing in the gap at `arrow.raise_m` over the
+/// ground, its face towards where the walker stands (turned by their
+/// position, never by their head: it does not swim as they look about),
+/// leaning back by `arrow.tilt_deg`, pointing where the route
+/// leaves as seen on that face. Its length is `arrow.length_m`, grown or
+/// shrunk about its centre so that it spans `arrow.min_size_fraction` to
+/// `arrow.max_size_fraction` of the frame's width from where the walker
+/// stands. A solid with a face, darker sides by the face's tilt, and an
+/// even rim round the face.
+fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
+    let FrameContext {
+        route, style, cam, ..
+    } = *f;
+    let a = &style.arrow;
+    let gap = DVec2::new(t.gap_enu[0], t.gap_enu[1]);
+    // It faces the walker: the way from where they stand to the gap (not
+    // the way they look, so it does not swim with the head), or along the
+    // route into the turn when they stand in the gap itself.
+    let d = turn.distance_m;
+    let along_route = (route.point_at(d) - route.point_at(d - 6.0))
+        .try_normalize()
+        .unwrap_or_else(|| crate::frame::dir_from_bearing(route.bearing_at(d)));
+    let into = Some(gap - f.head_ground)
+        .filter(|v| v.length() >= 1.0)
+        .and_then(DVec2::try_normalize)
+        .unwrap_or(along_route);
+    let out_dir = (gap - route.point_at(t.gap_along_m - 2.0))
+        .try_normalize()
+        .unwrap_or(into);
+    let centre = gap.extend(f.ground_z(gap) + a.raise_m);
+    let Some(frame) = RaisedFrame::new(into, out_dir, a.tilt_deg) else {
+        return;
+    };
+    let length = raised_length_m(cam, centre, a);
+    let outline = raised_outline(length);
+    let rim = grow_polygon(&outline, 0.06 * length);
+    let thick = 0.14 * length;
+    let at =
+        |p: DVec2, back: f64| centre + frame.along * p.x + frame.across * p.y - frame.normal * back;
+    let (mut v, mut i) = (Vec::new(), Vec::new());
+    let push = |pts: &[DVec3], colour: [u8; 4], v: &mut Vec<MeshVertex>, i: &mut Vec<u32>| {
+        let base = v.len() as u32;
+        v.extend(pts.iter().map(|p| MeshVertex {
+            pos: [p.x as f32, p.y as f32, p.z as f32],
+            colour,
+        }));
+        for k in 1..pts.len() as u32 - 1 {
+            i.extend_from_slice(&[base, base + k, base + k + 1]);
+        }
+    };
+    let fill = c8(a.colour);
+    // Front to back, so that the face (written first) hides what is behind
+    // it: the face (shaft, head), the rim about it, the sides, the back.
+    let face = |o: &[DVec2], back: f64| o.iter().map(|p| at(*p, back)).collect::<Vec<_>>();
+    let front = face(&outline, 0.0);
+    push(
+        &[front[0], front[1], front[5], front[6]],
+        fill,
+        &mut v,
+        &mut i,
+    );
+    push(&[front[2], front[3], front[4]], fill, &mut v, &mut i);
+    let outline_c = c8(a.outline);
+    let grown = face(&rim, 0.0);
+    for k in 0..7 {
+        let n = (k + 1) % 7;
+        push(
+            &[front[k], grown[k], grown[n], front[n]],
+            outline_c,
+            &mut v,
+            &mut i,
+        );
+    }
+    let back = face(&outline, thick);
+    for k in 0..7 {
+        let n = (k + 1) % 7;
+        // Lit from above: a side facing up is brighter.
+        let side_normal = (front[n] - front[k])
+            .cross(frame.normal)
+            .normalize_or_zero();
+        let lit = a.shade + (1.0 - a.shade) * 0.6 * side_normal.z.abs() as f32;
+        let c = [
+            a.colour[0] * lit,
+            a.colour[1] * lit,
+            a.colour[2] * lit,
+            a.colour[3],
+        ];
+        push(
+            &[front[k], back[k], back[n], front[n]],
+            c8(c),
+            &mut v,
+            &mut i,
+        );
+    }
+    let dark = [
+        a.colour[0] * a.shade,
+        a.colour[1] * a.shade,
+        a.colour[2] * a.shade,
+        a.colour[3],
+    ];
+    push(
+        &[back[0], back[1], back[5], back[6]],
+        c8(dark),
+        &mut v,
+        &mut i,
+    );
+    push(&[back[2], back[3], back[4]], c8(dark), &mut v, &mut i);
+
+    let (tip, head_base) = (front[3], 0.5 * (front[2] + front[4]));
+    let tip_px = project_in(cam, tip).map(|(u, v)| [u, v]);
+    let FrameOut {
+        draw,
+        drawn,
+        anchors,
+        records,
+    } = out;
+    if front.iter().any(|p| project_in(cam, *p).is_some()) {
+        drawn.push("arrow");
+        let direction_px = match (cam.project(head_base), cam.project(tip)) {
+            (
+                Projection::InFront { u: u0, v: v0, .. },
+                Projection::InFront { u: u1, v: v1, .. },
+            ) => DVec2::new(u1 - u0, v1 - v0)
+                .try_normalize()
+                .map(|d| [d.x, d.y]),
+            _ => None,
+        };
+        let tail = 0.5 * (front[0] + front[6]);
+        let length_px = match (cam.project(tail), cam.project(tip)) {
+            (
+                Projection::InFront { u: u0, v: v0, .. },
+                Projection::InFront { u: u1, v: v1, .. },
+            ) => Some((u1 - u0).hypot(v1 - v0)),
+            _ => None,
+        };
+        records.arrow = Some(ArrowRecord {
+            tip_enu: tip.to_array(),
+            tip_px,
+            direction_px,
+            head_in_frame: [front[2], front[3], front[4]]
+                .iter()
+                .all(|p| project_in(cam, *p).is_some()),
+            length_px,
+            bbox_px: screen_bbox(cam, v.iter().map(|m| DVec3::from(m.pos.map(f64::from)))),
+            pixels: None,
+        });
+    }
+    anchors.arrow_tip_px = tip_px;
+    anchors.arrow_tip_enu = Some([tip.x, tip.y]);
+    anchors.arrow_bearing_deg = Some(crate::frame::bearing_deg(out_dir));
+    draw.solid_meshes.push(Mesh::new(v, i));
+}
+
+/// The raised arrow's axes in the world: its face's `normal` (towards the
+/// walker, leaning back), the way it points on that face (`along`) and
+/// `across` it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RaisedFrame {
+    pub(super) normal: DVec3,
+    pub(super) along: DVec3,
+    pub(super) across: DVec3,
+}
+
+impl RaisedFrame {
+    /// For a walker coming along `into` (ENU xy) to a turn leaving along
+    /// `out_dir`, the face leaning back `tilt_deg` from upright. The arrow
+    /// points along `out_dir` as seen on the face: right or left for a turn,
+    /// up (away) for straight on; up too for a turn back, whose direction
+    /// the face cannot show.
+    pub(super) fn new(into: DVec2, out_dir: DVec2, tilt_deg: f64) -> Option<Self> {
+        let into = into.try_normalize()?;
+        let tilt = tilt_deg.to_radians();
+        let normal = (-into.extend(0.0) * tilt.cos() + DVec3::Z * tilt.sin()).normalize();
+        let o = out_dir.try_normalize()?.extend(0.0);
+        let up_face = (DVec3::Z - normal * normal.z).try_normalize()?;
+        let on_face = o - normal * o.dot(normal);
+        // A turn back (against the way in) shows as straight up the face.
+        let along = match on_face.try_normalize() {
+            Some(a) if o.dot(into.extend(0.0)) > -0.9 => a,
+            _ => up_face,
+        };
+        Some(Self {
+            normal,
+            along,
+            across: normal.cross(along),
+        })
+    }
+}
+
+/// The raised arrow's length, metres: `length_m`, or what spans the
+/// style's smallest or largest fraction of the frame's width at the
+/// arrow's distance from the eye.
+pub(super) fn raised_length_m(cam: &Camera, centre: DVec3, a: &super::style::ArrowStyle) -> f64 {
+    let k = cam.intrinsics;
+    let range = (centre - cam.centre_enu).length().max(0.5);
+    let px = a.length_m * k.fx / range;
+    let w = k.width as f64;
+    // (max then min: never a panic, whatever the style says.)
+    px.max(a.min_size_fraction * w).min(a.max_size_fraction * w) * range / k.fx
 }

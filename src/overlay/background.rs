@@ -1,6 +1,7 @@
 //! The background layer: what is under the overlay (nothing on see-through
 //! glasses, black, a camera picture, or the virtual view: the panorama's
-//! cloud and the extruded buildings on a ground plane under a sky).
+//! cloud, muted, and the extruded buildings on one smooth ground plane
+//! under a sky; the style's `virtual_view`).
 //!
 //! Takes the frame's context; gives the clear colour, the background image
 //! or the virtual view's meshes and points.
@@ -11,17 +12,14 @@ use super::geometry::c8;
 use super::{Background, FrameContext, FrameOut};
 use crate::draw::{Mesh, MeshVertex};
 
-/// Sky colour of the virtual view.
-const SKY: [f32; 4] = [0.62, 0.75, 0.92, 1.0];
-
 /// Draws the background the request asks for.
 pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     let FrameContext {
         scene,
         req,
         cam,
-        ground_pos,
         pano,
+        style,
         ..
     } = *f;
     let ground_z = |p: DVec2| f.ground_z(p);
@@ -35,18 +33,22 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             draw.background_image = Some(img.clone());
         }
         Background::Virtual => {
-            draw.clear = SKY;
+            let vs = &style.virtual_view;
+            draw.clear = vs.sky;
             if let Some(l) = pano {
-                draw.flat_points.push(l.ground.clone());
                 draw.colour_points.push(l.all.clone());
             }
             draw.colour_meshes.push(scene.buildings_virtual.clone());
-            let z = ground_z(ground_pos) as f32 - 0.02;
-            let col = c8([0.55, 0.54, 0.5, 1.0]);
-            let (x, y) = (cam.centre_enu.x as f32, cam.centre_enu.y as f32);
-            let v = |dx: f32, dy: f32| MeshVertex {
-                pos: [x + dx, y + dy, z],
-                colour: col,
+            // The ground: the panorama's ground plane (it slopes with it),
+            // 2 cm under it so that what stands on it wins.
+            let col = c8(vs.ground);
+            let c = DVec2::new(cam.centre_enu.x, cam.centre_enu.y);
+            let v = |dx: f64, dy: f64| {
+                let p = c + DVec2::new(dx, dy);
+                MeshVertex {
+                    pos: [p.x as f32, p.y as f32, (ground_z(p) - 0.02) as f32],
+                    colour: col,
+                }
             };
             draw.colour_under.push(Mesh::new(
                 vec![

@@ -1,20 +1,33 @@
 //! The destination highlight: the building's visible surfaces filled once
 //! (its panorama points where there are enough, else its extrusion where
-//! the panoramas placed it), with a crisp outline, and its name in the
-//! legend.
+//! the panoramas placed it), with a crisp outline, its fill's alpha scaled
+//! down where it would cover much of the frame (the street stays visible
+//! through it), and its label, the name and the distance the HUD gives,
+//! on a plate at the top of its visible part.
 //!
 //! Takes the frame's context; gives the highlight's points and meshes, the
-//! outline, the legend and their records.
+//! outline, the label and their records.
 
 use glam::{DVec2, DVec3};
 
 use super::geometry::{self, c8};
 use super::{
-    project_in, push_text, screen_bbox, shown_name, spoken_distance, view_wedge, FrameContext,
-    FrameOut, HighlightRecord, HighlightSource, MIN_DESTINATION_POINTS,
+    project_in, push_plated_text, segments_bbox, shown_name, spoken_distance, text_record,
+    view_wedge, FrameContext, FrameOut, HighlightRecord, HighlightSource, MIN_DESTINATION_POINTS,
 };
 use crate::camera::Projection;
-use crate::draw::{quad, Mesh};
+use crate::draw::Mesh;
+
+/// The multiplier of the highlight's fill alpha for a highlight whose box
+/// covers `cover` of the frame (0..1): 1 up to `max_cover`, then
+/// `max_cover / cover`, but never below what keeps `min_alpha` of a fill
+/// of `alpha`.
+pub fn highlight_alpha_scale(cover: f32, max_cover: f32, alpha: f32, min_alpha: f32) -> f32 {
+    if !(cover > max_cover) || alpha <= 0.0 {
+        return 1.0;
+    }
+    (max_cover / cover).max(min_alpha / alpha).min(1.0)
+}
 
 /// Draws the destination's highlight and legend.
 pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
@@ -93,6 +106,10 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         // extrusion where there is one, else the patch of
                         // the walls this panorama saw too sparsely.
                         draw.highlight_points.push(l.destination.clone());
+                        // Its skirt closes the steps at the bottom.
+                        if let Some(m) = &scene.destination_skirt {
+                            draw.highlight_meshes.push(m.clone());
+                        }
                         anchors.highlight_source = Some(HighlightSource::Cloud);
                         if let Some(m) = aligned {
                             draw.highlight_meshes.push(m.clone());
@@ -156,19 +173,20 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 );
                 draw.overlay_meshes.push(Mesh::new(v, i));
                 drawn.push("highlight");
+                let bbox_px = segments_bbox(cam, &segs);
+                // The fill's alpha, bounded by how much of the frame the
+                // highlight's box covers.
+                let hs = &style.highlight;
+                let cover = bbox_px.map_or(0.0, |[x0, y0, x1, y1]| {
+                    ((x1 - x0) * (y1 - y0) / (w as f64 * h as f64).max(1.0)) as f32
+                });
+                draw.highlight_alpha =
+                    highlight_alpha_scale(cover, hs.max_cover_fraction, hs.colour[3], hs.min_alpha);
                 if let Some(source) = anchors.highlight_source {
                     records.highlight = Some(HighlightRecord {
                         source,
-                        bbox_px: screen_bbox(
-                            cam,
-                            segs.iter().flat_map(|(a, c)| [*a, *c]).flat_map(|p| {
-                                [
-                                    p,
-                                    DVec3::new(p.x, p.y, b.min_height_m),
-                                    DVec3::new(p.x, p.y, b.height_m),
-                                ]
-                            }),
-                        ),
+                        bbox_px,
+                        fill_alpha: hs.colour[3] * draw.highlight_alpha,
                         pixels: None,
                     });
                 }
@@ -180,22 +198,22 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         anchors.highlight_centre_px = Some([u, v]);
                     }
                 }
-                // The legend: a swatch in its colour, the name, the distance.
+                // The label: the name and the distance the HUD speaks of
+                // (the route's, rounded the same way), centred over the
+                // top of the building's visible part, inside the frame.
                 let size_px = 0.8 * style.hud.size_fraction * h;
-                let x0 = 0.03 * w;
-                let y0 = 0.04 * h;
-                let sw = style.highlight.colour;
-                draw.shapes.extend_from_slice(&quad(
-                    [x0, y0],
-                    [x0 + size_px, y0 + size_px],
-                    [0.0, 0.0],
-                    [0.0, 0.0],
-                    c8([sw[0], sw[1], sw[2], 1.0]),
-                ));
                 let name = shown_name(b, style).unwrap_or("Destination");
-                let text = format!("{name}  {}", spoken_distance(dist));
-                let origin_px = [x0 + 1.4 * size_px, y0 + 0.85 * size_px];
-                records.label = Some(push_text(draw, fonts, text, origin_px, size_px, style));
+                let text = format!("{name}  {}", spoken_distance(req.guidance.remaining_m));
+                let tw = text_record(fonts, &text, [0.0, 0.0], size_px, style).bbox_px[2];
+                let pad = 0.5 * size_px;
+                // (Laid out from the head's view, so that both eyes agree.)
+                let head_box = segments_bbox(&f.head_cam, &segs);
+                let (cx, top) = head_box.map_or((0.5 * w, 0.0), |[x0, y0, x1, _]| {
+                    (0.5 * (x0 + x1) as f32, y0 as f32)
+                });
+                let x = (cx - 0.5 * tw).min(w - tw - pad).max(pad);
+                let y = (top - pad).min(h - pad).max(1.3 * size_px);
+                records.label = Some(push_plated_text(draw, fonts, text, [x, y], size_px, style));
             }
         }
     }

@@ -1,13 +1,32 @@
-//! The HUD: the instruction line at the bottom, and the weak-position
-//! marker when the pose is too uncertain for world-anchored overlays.
+//! The HUD: the instruction line on its plate, at the bottom or, where
+//! that would cover the turn arrow, the alarm or the destination's label,
+//! at the top; on arrival it says where the building is. And the
+//! weak-position marker when the pose is too uncertain for world-anchored
+//! overlays.
 //!
-//! Takes the frame's context; gives the text, its backing and the marker,
-//! and the instruction's record.
+//! Takes the frame's context and what the other layers drew; gives the
+//! text, its plate and the marker, and the instruction's record.
 
 use super::geometry::c8;
-use super::{instruction, push_text, FrameContext, FrameOut};
+use super::{
+    destination_look_at, instruction, overlap_px2, plate_box, push_plated_text, text_record,
+    FrameContext, FrameOut,
+};
 use crate::draw::text::TextItem;
-use crate::draw::{quad, Vertex2d};
+use crate::draw::Vertex2d;
+use crate::guidance::GuidanceState;
+
+/// Where the arrived walker finds the building, for the HUD: "ahead"
+/// within 25 degrees of the heading, "behind you" from 150, else "on your
+/// left" or "on your right".
+pub fn arrival_side_words(relative_deg: f64) -> &'static str {
+    match relative_deg {
+        r if r.abs() <= 25.0 => "ahead",
+        r if r.abs() >= 150.0 => "behind you",
+        r if r > 0.0 => "on your right",
+        _ => "on your left",
+    }
+}
 
 /// Draws the HUD; gives the instruction it drew.
 pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
@@ -15,6 +34,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         route,
         req,
         style,
+        cam,
         fonts,
         w,
         h,
@@ -38,21 +58,70 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
     // The instruction line, and the weak-position marker.
     let mut instruction_text = None;
     if req.layers.hud {
-        let size_px = style.hud.size_fraction * h;
-        let text = instruction(g, route);
+        let mut text = instruction(g, route);
+        if g.state == GuidanceState::Arrived {
+            if let Some((_, rel)) = destination_look_at(f) {
+                text = format!("{text}, {}", arrival_side_words(rel));
+            }
+        }
+        // As large as the style says, but never wider than the frame.
+        let mut size_px = style.hud.size_fraction * h;
+        let tw = fonts.measure(&text, size_px, style.hud.weight);
+        if tw > 0.92 * w && tw > 0.0 {
+            size_px *= 0.92 * w / tw;
+        }
         let tw = fonts.measure(&text, size_px, style.hud.weight);
         let x = 0.5 * (w - tw);
-        let y = h - 0.06 * h;
-        if style.hud.backing[3] > 0.0 {
-            draw.shapes.extend_from_slice(&quad(
-                [x - 0.4 * size_px, y - 1.1 * size_px],
-                [x + tw + 0.4 * size_px, y + 0.4 * size_px],
-                [0.0, 0.0],
-                [0.0, 0.0],
-                c8(style.hud.backing),
-            ));
-        }
-        records.hud = Some(push_text(draw, fonts, text.clone(), [x, y], size_px, style));
+        // At the bottom, else at the top: whichever covers less of the
+        // arrow, the alarm (and its name) and the destination's label.
+        let taken: Vec<[f32; 4]> = [
+            records
+                .arrow
+                .as_ref()
+                .and_then(|a| a.bbox_px)
+                .map(|b| b.map(|v| v as f32)),
+            records.alarm.as_ref().map(|a| a.bbox_px),
+            records
+                .alarm
+                .as_ref()
+                .map(|a| a.label.plate_px.unwrap_or(a.label.bbox_px)),
+            records
+                .label
+                .as_ref()
+                .map(|l| l.plate_px.unwrap_or(l.bbox_px)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        // In stereo the other layers' boxes differ between the eyes by
+        // their disparity: grown by what an arrow 3 m off gives, so that
+        // both eyes choose alike.
+        let slack = (cam.intrinsics.fx * 2.0 * req.eye_offset_m.abs() / 3.0) as f32;
+        let taken: Vec<[f32; 4]> = taken
+            .into_iter()
+            .map(|[x0, y0, x1, y1]| [x0 - slack, y0, x1 + slack, y1])
+            .collect();
+        let covered = |y: f32| {
+            let b = plate_box(
+                &text_record(fonts, &text, [x, y], size_px, style).bbox_px,
+                size_px,
+            );
+            taken.iter().map(|t| overlap_px2(&b, t)).sum::<f32>()
+        };
+        let (bottom, top) = (h - 0.06 * h, 0.06 * h + 0.8 * size_px);
+        let y = if covered(bottom) > 0.0 && covered(top) < covered(bottom) {
+            top
+        } else {
+            bottom
+        };
+        records.hud = Some(push_plated_text(
+            draw,
+            fonts,
+            text.clone(),
+            [x, y],
+            size_px,
+            style,
+        ));
         if weak {
             // A hollow ring (the fix is somewhere in there) and the spread.
             let (cx, cy, r) = (w - 0.06 * w, 0.09 * h, 0.04 * h);

@@ -151,6 +151,10 @@ pub struct FrameRequest {
     pub accuracy_m: Option<f64>,
     /// The pose's claimed heading accuracy, degrees.
     pub heading_accuracy_deg: Option<f64>,
+    /// The camera's offset from the head's centre along its x axis, metres
+    /// ([`crate::camera::Eye::offset_m`]; 0 for mono): in stereo the
+    /// screen-anchored layers get the disparity of `hud.vergence_m`.
+    pub eye_offset_m: f64,
 }
 
 /// A built frame.
@@ -202,9 +206,17 @@ pub struct ArrowRecord {
     /// The way the head points on screen (a unit vector), when both its
     /// base and tip are in front of the eye.
     pub direction_px: Option<[f64; 2]>,
+    /// Whether the whole head (its tip and both barbs) lands in the frame.
+    pub head_in_frame: bool,
+    /// The raised arrow's length on screen, tail to tip, pixels (when both
+    /// are in front of the eye).
+    pub length_px: Option<f64>,
     /// The bounding box of its vertices in front of the eye, when any
     /// land in the frame (occlusion not accounted).
     pub bbox_px: Option<[f64; 4]>,
+    /// The pixels it covers after occlusion, when counted (the renderer's
+    /// arrow alone: see `Session`'s `count_highlight_pixels`).
+    pub pixels: Option<u64>,
 }
 
 /// The alarm as drawn.
@@ -235,6 +247,9 @@ pub struct HighlightRecord {
     /// The bounding box of its geometry in front of the eye, when any
     /// lands in the frame (occlusion not accounted).
     pub bbox_px: Option<[f64; 4]>,
+    /// Its fill's alpha as drawn (the style's, scaled down where its box
+    /// covers much of the frame).
+    pub fill_alpha: f32,
     /// The pixels it covers after occlusion, when counted (the renderer's
     /// highlight alone: see `Session`'s `count_highlight_pixels`).
     pub pixels: Option<u64>,
@@ -249,6 +264,8 @@ pub struct TextRecord {
     pub origin_px: [f32; 2],
     /// Its box (advance width by size, ascent to descent).
     pub bbox_px: [f32; 4],
+    /// The backing plate's box, when it has one.
+    pub plate_px: Option<[f32; 4]>,
 }
 
 /// Grows `bbox` (`[x0, y0, x1, y1]`, or none yet) by the frame-clipped
@@ -267,6 +284,24 @@ fn screen_bbox(cam: &Camera, points: impl IntoIterator<Item = DVec3>) -> Option<
         }
     }
     b.filter(|[x0, y0, x1, y1]| x1 > x0 || y1 > y0)
+}
+
+/// The frame-clipped screen box of world segments, each first cut at a
+/// plane 5 cm in front of the eye (a wall beside the walker, its far
+/// corners behind them, still spans the frame).
+fn segments_bbox(cam: &Camera, segs: &[(DVec3, DVec3)]) -> Option<[f64; 4]> {
+    const NEAR_M: f64 = 0.05;
+    let clipped = segs.iter().filter_map(|&(a, b)| {
+        let (za, zb) = (cam.to_camera(a).z, cam.to_camera(b).z);
+        let cut = |p: DVec3, q: DVec3, zp: f64, zq: f64| p + (q - p) * ((NEAR_M - zp) / (zq - zp));
+        match (za >= NEAR_M, zb >= NEAR_M) {
+            (true, true) => Some((a, b)),
+            (true, false) => Some((a, cut(a, b, za, zb))),
+            (false, true) => Some((cut(b, a, zb, za), b)),
+            (false, false) => None,
+        }
+    });
+    screen_bbox(cam, clipped.flat_map(|(a, b)| [a, b]))
 }
 
 /// The box of the screen-space triangles' vertices.
@@ -472,6 +507,13 @@ struct FrameContext<'a> {
     h: f32,
     /// The pose on the ground (ENU xy).
     ground_pos: DVec2,
+    /// The head's centre on the ground (ENU xy): the pose between the eyes,
+    /// the same for both (what world-anchored layers turn to face).
+    head_ground: DVec2,
+    /// The camera at the head's centre (the eye's in mono): the one view
+    /// the screen-anchored layers are laid out from, so that both eyes lay
+    /// them out alike before their vergence shift.
+    head_cam: Camera,
     /// The panorama whose cloud the frame uses.
     pano_index: Option<usize>,
     pano: Option<&'a PanoLayer>,
@@ -566,6 +608,10 @@ pub fn build_frame(
             .z_at(ground_pos.x, ground_pos.y);
     }
     let cam = &lifted;
+    let head = req.camera.centre_enu
+        - req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
+    let mut head_cam = lifted;
+    head_cam.centre_enu -= req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
     let f = FrameContext {
         scene,
         map,
@@ -577,6 +623,8 @@ pub fn build_frame(
         w: cam.intrinsics.width as f32,
         h: cam.intrinsics.height as f32,
         ground_pos,
+        head_ground: head.truncate(),
+        head_cam,
         pano_index,
         pano: pano_index.map(|i| &scene.panos[i]),
         use_panoramas: req.pano_radius_m > 0.0,
@@ -606,6 +654,13 @@ pub fn build_frame(
     alarm::draw(&f, &alarm, state, &mut out);
     highlight::draw(&f, &mut out);
     let instruction = hud::draw(&f, &mut out);
+    // In stereo, the screen-anchored layers (everything drawn in pixels)
+    // get the disparity of a point `hud.vergence_m` ahead: in the left eye
+    // (offset left) it lies right of the centre, in the right eye left.
+    let dx = (-cam.intrinsics.fx * req.eye_offset_m / scene.style.hud.vergence_m) as f32;
+    if dx != 0.0 && dx.is_finite() {
+        shift_screen_layers(&mut out, dx);
+    }
     BuiltFrame {
         layers_drawn: Layers::NAMES
             .iter()
@@ -621,9 +676,74 @@ pub fn build_frame(
     }
 }
 
-/// Draws a line of text in the HUD's colour and weight at `origin_px`
-/// (its baseline's left end), and gives its record.
-fn push_text(
+/// Moves every screen-anchored layer (shapes, text and their records) by
+/// `dx` pixels.
+fn shift_screen_layers(out: &mut FrameOut, dx: f32) {
+    for v in &mut out.draw.shapes {
+        v.pos_px[0] += dx;
+    }
+    for t in &mut out.draw.texts {
+        t.origin_px[0] += dx;
+    }
+    let shift_box = |b: &mut [f32; 4]| {
+        b[0] += dx;
+        b[2] += dx;
+    };
+    let shift_text = |t: &mut TextRecord| {
+        t.origin_px[0] += dx;
+        shift_box(&mut t.bbox_px);
+        if let Some(p) = &mut t.plate_px {
+            shift_box(p);
+        }
+    };
+    let r = &mut out.records;
+    if let Some(a) = &mut r.alarm {
+        a.centre_px[0] += dx;
+        shift_box(&mut a.bbox_px);
+        shift_text(&mut a.label);
+    }
+    if let Some(a) = &mut out.anchors.alarm_px {
+        a[0] += dx;
+    }
+    r.label.as_mut().map(shift_text);
+    r.hud.as_mut().map(shift_text);
+}
+
+/// Where the destination is from the head: the nearest point of its
+/// footprint (where the panoramas placed it, when the request uses them)
+/// and that point's bearing relative to the camera's heading, degrees
+/// (positive right).
+fn destination_look_at(f: &FrameContext) -> Option<(DVec2, f64)> {
+    use geo::{Closest, ClosestPoint};
+    let b = &f.map.buildings[f.scene.destination?];
+    let footprint = f
+        .scene
+        .destination_placed
+        .as_ref()
+        .filter(|_| f.use_panoramas)
+        .unwrap_or(&b.footprint);
+    let here = geo::Point::new(f.head_ground.x, f.head_ground.y);
+    let p = match footprint.closest_point(&here) {
+        Closest::Intersection(p) | Closest::SinglePoint(p) => DVec2::new(p.x(), p.y()),
+        Closest::Indeterminate => return None,
+    };
+    let forward = (f.cam.world_from_camera * DVec3::Z).truncate();
+    let to = p - f.head_ground;
+    let rel = if to.length() < 0.5 {
+        0.0
+    } else {
+        crate::frame::bearing_diff_deg(
+            crate::frame::bearing_deg(forward),
+            crate::frame::bearing_deg(to),
+        )
+    };
+    Some((p, rel))
+}
+
+/// Draws a line of text on the style's backing plate (`hud.backing`: the
+/// text's box grown by half its size across and a third down and
+/// up), and gives its record with the plate's box.
+fn push_plated_text(
     draw: &mut FrameDraw,
     fonts: &Fonts,
     text: String,
@@ -631,7 +751,18 @@ fn push_text(
     size_px: f32,
     style: &Style,
 ) -> TextRecord {
-    let record = text_record(fonts, &text, origin_px, size_px, style);
+    let mut record = text_record(fonts, &text, origin_px, size_px, style);
+    if style.hud.backing[3] > 0.0 {
+        let b = plate_box(&record.bbox_px, size_px);
+        draw.shapes.extend_from_slice(&crate::draw::quad(
+            [b[0], b[1]],
+            [b[2], b[3]],
+            [0.0, 0.0],
+            [0.0, 0.0],
+            geometry::c8(style.hud.backing),
+        ));
+        record.plate_px = Some(b);
+    }
     draw.texts.push(TextItem {
         text,
         origin_px,
@@ -640,6 +771,19 @@ fn push_text(
         weight: style.hud.weight,
     });
     record
+}
+
+/// The backing plate about a text box of `size_px` text.
+fn plate_box(b: &[f32; 4], size_px: f32) -> [f32; 4] {
+    let (px, py) = (0.5 * size_px, 0.35 * size_px);
+    [b[0] - px, b[1] - py, b[2] + px, b[3] + py]
+}
+
+/// How much two boxes overlap, square pixels.
+fn overlap_px2(a: &[f32; 4], b: &[f32; 4]) -> f32 {
+    let w = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let h = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    w * h
 }
 
 /// The record of a line of text drawn at `origin_px` (its baseline's left
@@ -661,6 +805,7 @@ fn text_record(
             origin_px[0] + tw,
             origin_px[1] + 0.25 * size_px,
         ],
+        plate_px: None,
     }
 }
 

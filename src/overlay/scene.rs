@@ -88,6 +88,10 @@ pub struct OverlayScene {
     /// highlight's outline is drawn and where the frame is asked whether it
     /// sees the building.
     pub(super) destination_placed: Option<geo::MultiPolygon<f64>>,
+    /// The destination's walls from its base to [`SKIRT_M`] up, where the
+    /// panoramas placed it (else as mapped): drawn with its points, it
+    /// closes the steps a cloud's lowest rows leave above the ground.
+    pub(super) destination_skirt: Option<Mesh>,
     /// The outline of each intersection's segmented points, per panorama:
     /// `(panorama, intersection) -> ring (ENU xy)`.
     pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
@@ -111,6 +115,19 @@ impl std::fmt::Debug for OverlayScene {
 fn splat_half_size(range_m: f64, samples_per_turn: f64) -> f32 {
     (SPLAT_OVERLAP * 0.5 * range_m * std::f64::consts::TAU / samples_per_turn.max(1.0)).max(0.02)
         as f32
+}
+
+/// A colour with `saturation` (0..1) of its distance from its grey (Rec.
+/// 709 luma) kept: the virtual view's muted facades.
+pub fn muted(rgb: [u8; 3], saturation: f32) -> [u8; 4] {
+    let [r, g, b] = rgb.map(f32::from);
+    let y = 0.2126 * r + 0.7152 * g + 0.0722 * b;
+    let m = |c: f32| {
+        (y + saturation.clamp(0.0, 1.0) * (c - y))
+            .round()
+            .clamp(0.0, 255.0) as u8
+    };
+    [m(r), m(g), m(b), 255]
 }
 
 /// How far neighbouring splats overlap (see [`splat_half_size`]).
@@ -213,7 +230,10 @@ impl OverlayScene {
                 if label.is_ground() {
                     ground.push(inst);
                 } else {
-                    all.push(inst);
+                    all.push(PointInstance {
+                        colour: muted(rgb, style.virtual_view.saturation),
+                        ..inst
+                    });
                 }
                 if label == Label::Building && seg.labels.instances[i] >= 0 {
                     by_building
@@ -358,10 +378,21 @@ impl OverlayScene {
                 let b = as_seen(&map.buildings[d], tops.get(&d).and_then(|t| t.1));
                 highlight_extrusion(&b, f, style.highlight.colour)
             });
+        let destination_skirt = destination.map(|d| {
+            let b = &map.buildings[d];
+            let mut low = b.clone();
+            low.height_m = (b.min_height_m + SKIRT_M).min(b.height_m);
+            highlight_extrusion(
+                &low,
+                destination_placed.as_ref().unwrap_or(&b.footprint),
+                style.highlight.colour,
+            )
+        });
         Self {
             style,
             panos: layers,
             destination,
+            destination_skirt,
             buildings_virtual: keyed(vv, vi),
             buildings_occluders: keyed(ov, oi),
             buildings_occluders_aligned: keyed(av, ai),
@@ -413,6 +444,9 @@ impl OverlayScene {
                 recolour_mesh(m);
             }
             if let Some(m) = &mut self.destination_aligned_best {
+                recolour_mesh(m);
+            }
+            if let Some(m) = &mut self.destination_skirt {
                 recolour_mesh(m);
             }
         }
@@ -530,6 +564,10 @@ fn as_seen(b: &crate::map::Building, top_m: Option<f64>) -> crate::map::Building
     }
     b
 }
+
+/// How high the destination's skirt reaches above its base, metres (a
+/// cloud's lowest rows go missing by a cell or two, 0.3 m each at 25 m).
+pub const SKIRT_M: f64 = 2.5;
 
 /// Longest piece of wall [`sparse_walls`] judges on its own, metres.
 const PATCH_PIECE_M: f64 = 2.0;

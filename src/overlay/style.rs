@@ -13,21 +13,55 @@ use crate::guidance::GuidanceOptions;
 /// A colour as straight RGBA, 0..1.
 pub type Rgba = [f32; 4];
 
+/// How the turn arrow is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArrowKind {
+    /// A solid arrow standing in the outgoing arm's gap, raised off the
+    /// ground and tilted back, facing the way the walker comes to the turn
+    /// and pointing as a sign does (right, left, up for straight on): it
+    /// reads within a 20-degree view from 5 to 40 m.
+    #[default]
+    Raised,
+    /// A ribbon lying on the ground from before the turn into the arm
+    /// (reads on a wide view, seen from above).
+    Ground,
+}
+
 /// The turn arrow.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ArrowStyle {
-    /// Fill colour.
+    /// Which arrow.
+    pub kind: ArrowKind,
+    /// Fill colour (the raised arrow's front face; its sides are darker).
     pub colour: Rgba,
     /// Outline colour.
     pub outline: Rgba,
-    /// Shaft width as a fraction of the outgoing street's width ...
+    /// The raised arrow: its centre's height above the ground, metres.
+    pub raise_m: f64,
+    /// The raised arrow: its length, tail to tip, metres, before the
+    /// on-screen limits below.
+    pub length_m: f64,
+    /// The raised arrow: how far its face leans back from upright,
+    /// degrees (0: upright, 90: lying flat).
+    pub tilt_deg: f64,
+    /// The raised arrow: its length on screen is kept at least this
+    /// fraction of the frame's width (it grows in the world when far) ...
+    pub min_size_fraction: f64,
+    /// ... and at most this one (it shrinks when near).
+    pub max_size_fraction: f64,
+    /// The raised arrow: brightness of its sides against its face, 0..1.
+    pub shade: f32,
+    /// The ground ribbon: shaft width as a fraction of the outgoing
+    /// street's width ...
     pub width_fraction: f64,
     /// ... clamped to this range, metres.
     pub min_width_m: f64,
     /// See `min_width_m`.
     pub max_width_m: f64,
-    /// Height above the ground estimate, metres (never z-fights).
+    /// The ground ribbon: height above the ground estimate, metres (never
+    /// z-fights).
     pub lift_m: f64,
     /// Draw a small "straight on" chevron on straight stretches.
     pub straight_chevron: bool,
@@ -36,8 +70,15 @@ pub struct ArrowStyle {
 impl Default for ArrowStyle {
     fn default() -> Self {
         Self {
+            kind: ArrowKind::Raised,
             colour: [0.0, 0.9, 1.0, 0.85],
             outline: [1.0, 1.0, 1.0, 0.95],
+            raise_m: 1.1,
+            length_m: 1.6,
+            tilt_deg: 25.0,
+            min_size_fraction: 0.12,
+            max_size_fraction: 0.3,
+            shade: 0.55,
             width_fraction: 0.3,
             min_width_m: 1.2,
             max_width_m: 3.5,
@@ -103,6 +144,12 @@ pub struct HighlightStyle {
     pub outline: Rgba,
     /// Shown within this distance of the destination, metres.
     pub max_distance_m: f64,
+    /// The street must stay visible through it: where the highlight's box
+    /// covers more than this fraction of the frame, its fill's alpha is
+    /// scaled down by that ratio ...
+    pub max_cover_fraction: f32,
+    /// ... but not below this alpha.
+    pub min_alpha: f32,
 }
 
 impl Default for HighlightStyle {
@@ -111,6 +158,8 @@ impl Default for HighlightStyle {
             colour: [1.0, 0.2, 0.85, 0.45],
             outline: [1.0, 0.55, 0.95, 1.0],
             max_distance_m: 150.0,
+            max_cover_fraction: 0.3,
+            min_alpha: 0.15,
         }
     }
 }
@@ -125,9 +174,14 @@ pub struct HudStyle {
     pub size_fraction: f32,
     /// Weight.
     pub weight: Weight,
-    /// A faint backing behind the text (for previews; keep alpha 0 on
-    /// see-through displays).
+    /// The plate behind every line of text (the instruction, the label,
+    /// the alarm's name): dark and mostly opaque, so that white text keeps
+    /// a contrast of 4.5:1 or more over the brightest background.
     pub backing: Rgba,
+    /// In stereo, the distance the screen-anchored layers (the HUD, the
+    /// alarm, the label) are drawn at in both eyes, metres: their
+    /// disparity is that of a point this far ahead.
+    pub vergence_m: f64,
     /// Use the system's fonts too (after the shipped ones). Off: frames are
     /// the same on every machine.
     pub system_fonts: bool,
@@ -142,9 +196,35 @@ impl Default for HudStyle {
             colour: [1.0, 1.0, 1.0, 1.0],
             size_fraction: 0.055,
             weight: Weight::Bold,
-            backing: [0.0, 0.0, 0.0, 0.0],
+            backing: [0.03, 0.04, 0.06, 0.72],
+            vergence_m: 2.5,
             system_fonts: false,
             name_language: None,
+        }
+    }
+}
+
+/// The virtual view (a designer's stand-in for the camera): muted and
+/// neutral, so that nothing in it is taken for an overlay.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VirtualViewStyle {
+    /// How much of the panoramas' colour saturation is kept, 0..1 (0:
+    /// grey): a facade never shows a hue near the highlight's.
+    pub saturation: f32,
+    /// The ground, one smooth plane (the ground's points are not drawn:
+    /// their splats band at a grazing view).
+    pub ground: Rgba,
+    /// The sky.
+    pub sky: Rgba,
+}
+
+impl Default for VirtualViewStyle {
+    fn default() -> Self {
+        Self {
+            saturation: 0.2,
+            ground: [0.5, 0.5, 0.49, 1.0],
+            sky: [0.7, 0.78, 0.88, 1.0],
         }
     }
 }
@@ -195,6 +275,8 @@ pub struct Style {
     pub guidance: GuidanceOptions,
     /// Hiding overlays when the pose is uncertain.
     pub confidence: ConfidenceStyle,
+    /// The virtual view.
+    pub virtual_view: VirtualViewStyle,
     /// Smoothing of the pose stream.
     pub smoothing: crate::pose::smooth::SmoothingOptions,
 }
@@ -240,6 +322,8 @@ impl Style {
             ("hud.colour", self.hud.colour),
             ("hud.backing", self.hud.backing),
             ("confidence.marker", self.confidence.marker),
+            ("virtual_view.ground", self.virtual_view.ground),
+            ("virtual_view.sky", self.virtual_view.sky),
         ];
         for (name, c) in colours {
             if c.iter().any(|v| !(0.0..=1.0).contains(v)) {
@@ -256,6 +340,15 @@ impl Style {
             ("alarm.size_fraction", self.alarm.size_fraction as f64),
             ("hud.size_fraction", self.hud.size_fraction as f64),
             ("highlight.max_distance_m", self.highlight.max_distance_m),
+            ("arrow.raise_m", self.arrow.raise_m),
+            ("arrow.length_m", self.arrow.length_m),
+            ("arrow.min_size_fraction", self.arrow.min_size_fraction),
+            ("arrow.max_size_fraction", self.arrow.max_size_fraction),
+            (
+                "highlight.max_cover_fraction",
+                self.highlight.max_cover_fraction as f64,
+            ),
+            ("hud.vergence_m", self.hud.vergence_m),
             ("alarm.within_m", self.alarm.within_m),
             (
                 "smoothing.position_min_cutoff_hz",
@@ -319,6 +412,28 @@ impl Style {
         if !(c.show_below_m <= c.hide_above_m && c.show_below_deg <= c.hide_above_deg) {
             return Err(StyleError::Range(
                 "confidence: a show_below threshold exceeds its hide_above".into(),
+            ));
+        }
+        if !(0.0..=90.0).contains(&self.arrow.tilt_deg) {
+            return Err(StyleError::Range(format!(
+                "arrow.tilt_deg {} is outside 0..=90",
+                self.arrow.tilt_deg
+            )));
+        }
+        for (name, v) in [
+            ("arrow.shade", self.arrow.shade),
+            ("highlight.min_alpha", self.highlight.min_alpha),
+            ("virtual_view.saturation", self.virtual_view.saturation),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(StyleError::Range(format!("{name} {v} is outside 0..=1")));
+            }
+        }
+        if self.arrow.min_size_fraction > self.arrow.max_size_fraction
+            || self.arrow.max_size_fraction > 1.0
+        {
+            return Err(StyleError::Range(
+                "arrow: min_size_fraction must not exceed max_size_fraction, nor that 1".into(),
             ));
         }
         if self.arrow.min_width_m > self.arrow.max_width_m {

@@ -20,11 +20,14 @@ pub enum MeshMode {
     /// Depth only, pushed 0.5% back like `Opaque` (fallback occluders that
     /// a cloud's points win ties against).
     DepthBehind,
+    /// Blended, depth tested and written (solid overlays: the raised turn
+    /// arrow, whose near faces hide its far ones).
+    Solid,
 }
 
 /// The pipelines of the modes.
 pub struct MeshPipeline {
-    pipelines: [wgpu::RenderPipeline; 5],
+    pipelines: [wgpu::RenderPipeline; 6],
 }
 
 impl MeshPipeline {
@@ -68,6 +71,12 @@ impl MeshPipeline {
                     blend,
                     wgpu::ColorWrites::ALL,
                 ),
+                MeshMode::Solid => (
+                    true,
+                    wgpu::CompareFunction::GreaterEqual,
+                    blend,
+                    wgpu::ColorWrites::ALL,
+                ),
                 MeshMode::Overlay => (
                     false,
                     wgpu::CompareFunction::GreaterEqual,
@@ -93,6 +102,11 @@ impl MeshPipeline {
                     stencil_once: mode == MeshMode::EqualBlend,
                     blend,
                     write_mask: mask,
+                    fs_entry: if mode == MeshMode::EqualBlend {
+                        "fs_highlight"
+                    } else {
+                        "fs_main"
+                    },
                 },
             )
         };
@@ -103,6 +117,7 @@ impl MeshPipeline {
                 make(MeshMode::EqualBlend),
                 make(MeshMode::Overlay),
                 make(MeshMode::DepthBehind),
+                make(MeshMode::Solid),
             ],
         }
     }

@@ -189,9 +189,13 @@ pub struct FrameUniform {
     pub focal_px: f32,
     /// Multiplier of splat radii.
     pub point_scale: f32,
+    /// Multiplier of the destination highlight's fill alpha.
+    pub highlight_alpha: f32,
+    /// Padding to the uniform's 16-byte alignment.
+    pub _pad: [f32; 3],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 80);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 96);
 
 /// `shaders/frame.wgsl`: the [`FrameUniform`] and its binding, joined
 /// before every pipeline's shader.
@@ -490,11 +494,13 @@ pub struct PassState {
     pub stencil_once: bool,
     /// Its colour blending.
     pub blend: Option<wgpu::BlendState>,
+    /// Its fragment entry point.
+    pub fs_entry: &'static str,
     /// Which colour channels it writes.
     pub write_mask: wgpu::ColorWrites,
 }
 
-/// A pipeline of the renderer's shape: `vs_entry` and `fs_main` of
+/// A pipeline of the renderer's shape: `vs_entry` and `pass.fs_entry` of
 /// `module`, the given vertex buffers, the frame's depth-stencil target and
 /// the multisampled colour target.
 #[allow(clippy::too_many_arguments)]
@@ -531,7 +537,7 @@ pub fn overlay_pipeline(
         },
         fragment: Some(wgpu::FragmentState {
             module,
-            entry_point: Some("fs_main"),
+            entry_point: Some(pass.fs_entry),
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format: Targets::COLOUR_FORMAT,
@@ -690,6 +696,8 @@ impl Renderer {
             viewport_px: [w as f32, h as f32],
             focal_px: k.fx as f32,
             point_scale: draw.point_scale,
+            highlight_alpha: draw.highlight_alpha.clamp(0.0, 1.0),
+            _pad: [0.0; 3],
         };
         self.ctx
             .queue
@@ -714,6 +722,7 @@ impl Renderer {
         let occluder_meshes = mesh_refs(&draw.occluder_meshes);
         let behind_meshes = mesh_refs(&draw.occluder_meshes_behind);
         let highlight_meshes = mesh_refs(&draw.highlight_meshes);
+        let solid_meshes = mesh_refs(&draw.solid_meshes);
         let overlay_meshes = mesh_refs(&draw.overlay_meshes);
         let silhouette_refs = Self::triangle_refs(
             device,
@@ -892,6 +901,7 @@ impl Renderer {
             draw_meshes(&mut pass, &highlight_meshes, MeshMode::DepthOnly);
             draw_points(&mut pass, &draw.highlight_points, PointMode::EqualBlend);
             draw_meshes(&mut pass, &highlight_meshes, MeshMode::EqualBlend);
+            draw_meshes(&mut pass, &solid_meshes, MeshMode::Solid);
             draw_meshes(&mut pass, &overlay_meshes, MeshMode::Overlay);
             if let Some(buf) = &shapes_buf {
                 self.overlay

@@ -70,6 +70,7 @@ impl Overlay2dPipeline {
                 stencil_once: false,
                 blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                 write_mask: wgpu::ColorWrites::ALL,
+                fs_entry: "fs_main",
             },
         );
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {

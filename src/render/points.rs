@@ -94,6 +94,11 @@ impl PointsPipeline {
                     stencil_once: mode == PointMode::EqualBlend,
                     blend,
                     write_mask: mask,
+                    fs_entry: if mode == PointMode::EqualBlend {
+                        "fs_highlight"
+                    } else {
+                        "fs_main"
+                    },
                 },
             )
         };

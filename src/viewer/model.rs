@@ -118,7 +118,7 @@ impl Model {
             noise: PoseNoise::default(),
             noise_tick: 0,
             display: DisplayProfile::MoverioBt300,
-            background: PreviewBackground::SeeThrough,
+            background: PreviewBackground::Virtual,
             clock_s: 0.0,
         }
     }

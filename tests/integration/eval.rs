@@ -579,6 +579,7 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
             pano_radius_m,
             accuracy_m: Some(0.0),
             heading_accuracy_deg: Some(0.0),
+            eye_offset_m: 0.0,
         };
         let built = build_frame(&scene, &map, &r, &req, &mut FrameState::default(), &fonts);
         (built.pano, built.anchors.highlight_source)

@@ -58,6 +58,7 @@ fn frame(poses: &[Pose], display: DisplayProfile) -> Built {
             pano_radius_m: 25.0,
             accuracy_m: p.accuracy_m,
             heading_accuracy_deg: p.heading_accuracy_deg,
+            eye_offset_m: 0.0,
         };
         let b = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
         last = Some(Built {

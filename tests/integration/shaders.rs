@@ -74,6 +74,10 @@ fn the_frame_uniform_is_laid_out_as_the_rust_struct() {
             "point_scale",
             std::mem::offset_of!(FrameUniform, point_scale),
         ),
+        (
+            "highlight_alpha",
+            std::mem::offset_of!(FrameUniform, highlight_alpha),
+        ),
     ];
     let wgsl: Vec<(String, usize)> = members
         .iter()

@@ -111,6 +111,7 @@ fn render_case(
             pano_radius_m: 25.0,
             accuracy_m: p.accuracy_m,
             heading_accuracy_deg: p.heading_accuracy_deg,
+            eye_offset_m: c.eye.offset_m(0.063),
         };
         let built = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
         if i + 1 == c.poses.len() {
