@@ -54,8 +54,14 @@ pub(super) fn decide(f: &FrameContext, state: &mut FrameState) -> AlarmDecision 
             let p = ground_pos + crate::frame::dir_from_bearing(b.bearing_deg) * b.distance_m;
             (p, b.relative_deg)
         }),
-        // Arrived: the building, while it is out of view.
-        GuidanceState::Arrived => super::destination_look_at(f),
+        // Arrived: the building, while the highlight cannot show it.
+        GuidanceState::Arrived => {
+            if req.layers.highlight && super::highlight::destination_in_view(f) {
+                None
+            } else {
+                super::destination_look_at(f)
+            }
+        }
         _ => g
             .next_turn
             .as_ref()

@@ -201,7 +201,7 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
     let Some(frame) = RaisedFrame::new(into, out_dir, a.tilt_deg) else {
         return;
     };
-    let length = raised_length_m(cam, centre, a);
+    let length = raised_length_m(cam, centre, frame.along, a);
     let outline = raised_outline(length);
     let rim = grow_polygon(&outline, 0.06 * length);
     let thick = 0.14 * length;
@@ -332,23 +332,24 @@ pub(super) struct RaisedFrame {
 }
 
 impl RaisedFrame {
-    /// For a walker coming along `into` (ENU xy) to a turn leaving along
+    /// For a walker looking along `into` (ENU xy) at a turn leaving along
     /// `out_dir`, the face leaning back `tilt_deg` from upright. The arrow
-    /// points along `out_dir` as seen on the face: right or left for a turn,
-    /// up (away) for straight on; up too for a turn back, whose direction
-    /// the face cannot show.
+    /// points as a road sign does: `out_dir`'s part across the way the
+    /// walker looks is left or right on the face, its part away from them
+    /// up the face (right or left for a turn, up for straight on, up and
+    /// right for a bear right); a part back towards them is not shown (a
+    /// sign's arrow never points down), and a turn straight back points up.
     pub(super) fn new(into: DVec2, out_dir: DVec2, tilt_deg: f64) -> Option<Self> {
         let into = into.try_normalize()?;
         let tilt = tilt_deg.to_radians();
         let normal = (-into.extend(0.0) * tilt.cos() + DVec3::Z * tilt.sin()).normalize();
-        let o = out_dir.try_normalize()?.extend(0.0);
+        let o = out_dir.try_normalize()?;
         let up_face = (DVec3::Z - normal * normal.z).try_normalize()?;
-        let on_face = o - normal * o.dot(normal);
-        // A turn back (against the way in) shows as straight up the face.
-        let along = match on_face.try_normalize() {
-            Some(a) if o.dot(into.extend(0.0)) > -0.9 => a,
-            _ => up_face,
-        };
+        let right = DVec2::new(into.y, -into.x);
+        let (across, away) = (o.dot(right), o.dot(into).max(0.0));
+        let along = (right.extend(0.0) * across + up_face * away)
+            .try_normalize()
+            .unwrap_or(up_face);
         Some(Self {
             normal,
             along,
@@ -357,14 +358,129 @@ impl RaisedFrame {
     }
 }
 
-/// The raised arrow's length, metres: `length_m`, or what spans the
-/// style's smallest or largest fraction of the frame's width at the
-/// arrow's distance from the eye.
-pub(super) fn raised_length_m(cam: &Camera, centre: DVec3, a: &super::style::ArrowStyle) -> f64 {
+/// The raised arrow's length, metres: `length_m`, scaled about its
+/// `centre` so that its extent on screen along its own axis (`along`) is
+/// between the style's smallest and largest fraction of the frame (of its
+/// width across, of its height up and down: a fraction of a frame's own
+/// side, whichever way the arrow points). Where tail or tip is behind the
+/// eye, by its range and the width.
+pub(super) fn raised_length_m(
+    cam: &Camera,
+    centre: DVec3,
+    along: DVec3,
+    a: &super::style::ArrowStyle,
+) -> f64 {
     let k = cam.intrinsics;
-    let range = (centre - cam.centre_enu).length().max(0.5);
-    let px = a.length_m * k.fx / range;
-    let w = k.width as f64;
+    let (w, h) = (k.width as f64, k.height as f64);
+    let half = 0.5 * a.length_m * along;
+    let extent = match (cam.project(centre - half), cam.project(centre + half)) {
+        (Projection::InFront { u: u0, v: v0, .. }, Projection::InFront { u: u1, v: v1, .. }) => {
+            ((u1 - u0).abs() / w.max(1.0)).max((v1 - v0).abs() / h.max(1.0))
+        }
+        _ => {
+            let range = (centre - cam.centre_enu).length().max(0.5);
+            a.length_m * k.fx / range / w.max(1.0)
+        }
+    };
+    if !(extent > 1e-9) {
+        return a.length_m;
+    }
     // (max then min: never a panic, whatever the style says.)
-    px.max(a.min_size_fraction * w).min(a.max_size_fraction * w) * range / k.fx
+    let want = extent.max(a.min_size_fraction).min(a.max_size_fraction);
+    a.length_m * want / extent
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+
+    fn close(a: DVec3, b: DVec3) -> bool {
+        (a - b).length() < 1e-9
+    }
+
+    #[test]
+    fn the_face_turns_to_the_walker_and_points_as_a_sign() {
+        // Looking north at the gap, the face leans back 25 degrees: its
+        // normal is south and up (-cos 25, sin 25).
+        let north = DVec2::new(0.0, 1.0);
+        let f = RaisedFrame::new(north, DVec2::new(1.0, 0.0), 25.0).unwrap();
+        let t = 25f64.to_radians();
+        assert!(close(f.normal, DVec3::new(0.0, -t.cos(), t.sin())));
+        // A right turn (east) points right: east, level.
+        assert!(close(f.along, DVec3::X));
+        // A left turn points left.
+        let l = RaisedFrame::new(north, DVec2::new(-1.0, 0.0), 25.0).unwrap();
+        assert!(close(l.along, -DVec3::X));
+        // Straight on points up the face: up and away (sin 25 north, cos 25
+        // up).
+        let s = RaisedFrame::new(north, north, 25.0).unwrap();
+        assert!(close(s.along, DVec3::new(0.0, t.sin(), t.cos())));
+        // A bear right: right and up the face, equally.
+        let b = RaisedFrame::new(north, DVec2::new(1.0, 1.0), 25.0).unwrap();
+        let want = (DVec3::X + DVec3::new(0.0, t.sin(), t.cos())).normalize();
+        assert!(close(b.along, want), "{:?}", b.along);
+        // A turn back towards the walker (south-east) shows only its right:
+        // never pointing down.
+        let back = RaisedFrame::new(north, DVec2::new(1.0, -1.0), 25.0).unwrap();
+        assert!(close(back.along, DVec3::X));
+        // Straight back: up.
+        let u = RaisedFrame::new(north, -north, 25.0).unwrap();
+        assert!(close(u.along, s.along));
+        // Every axis on the face, perpendicular to its normal.
+        for f in [f, l, s, b, back, u] {
+            assert!(f.along.dot(f.normal).abs() < 1e-12);
+            assert!(f.across.dot(f.normal).abs() < 1e-12);
+            assert!((f.across.length() - 1.0).abs() < 1e-12);
+        }
+        assert!(RaisedFrame::new(DVec2::ZERO, north, 25.0).is_none());
+    }
+
+    #[test]
+    fn the_rim_is_as_wide_everywhere() {
+        let o = raised_outline(2.0);
+        let g = grow_polygon(&o, 0.1);
+        // Each grown edge lies on its edge's line moved out by 0.1.
+        for i in 0..7 {
+            let (a, b) = (o[i], o[(i + 1) % 7]);
+            let n = DVec2::new((b - a).y, -(b - a).x).normalize();
+            for p in [g[i], g[(i + 1) % 7]] {
+                assert!(((p - a).dot(n) - 0.1).abs() < 1e-9, "edge {i}: {p:?}");
+            }
+        }
+        // The tip is 2 / 2 = 1 m out, the tail 1 m back.
+        assert!((o[3].x - 1.0).abs() < 1e-12 && (o[0].x + 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_arrow_keeps_a_readable_size() {
+        // A camera at the origin looking north, fx 1000 over 1000 x 500.
+        let cam = Camera {
+            centre_enu: DVec3::ZERO,
+            world_from_camera: crate::pose::world_from_camera(0.0, 0.0, 0.0),
+            intrinsics: Intrinsics {
+                width: 1000,
+                height: 500,
+                fx: 1000.0,
+                fy: 1000.0,
+                cx: 500.0,
+                cy: 250.0,
+            },
+        };
+        let a = super::super::style::ArrowStyle::default();
+        // Across the view at 20 m: 1.6 m spans 80 px, 8% of the width, under
+        // the 12% floor: grown to 2.4 m.
+        let far = raised_length_m(&cam, DVec3::new(0.0, 20.0, 0.0), DVec3::X, &a);
+        assert!((far - 2.4).abs() < 1e-9, "{far}");
+        // At 8 m it spans 20%: as it is.
+        let mid = raised_length_m(&cam, DVec3::new(0.0, 8.0, 0.0), DVec3::X, &a);
+        assert!((mid - 1.6).abs() < 1e-9, "{mid}");
+        // At 4 m 40%, over the 30% ceiling: 1.2 m.
+        let near = raised_length_m(&cam, DVec3::new(0.0, 4.0, 0.0), DVec3::X, &a);
+        assert!((near - 1.2).abs() < 1e-9, "{near}");
+        // Pointing up, the height is the side: at 8 m, 200 px of 500 is
+        // 40%: 1.2 m.
+        let up = raised_length_m(&cam, DVec3::new(0.0, 8.0, 0.0), DVec3::Z, &a);
+        assert!((up - 1.2).abs() < 1e-9, "{up}");
+    }
 }

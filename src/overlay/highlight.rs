@@ -18,6 +18,45 @@ use super::{
 use crate::camera::Projection;
 use crate::draw::Mesh;
 
+/// Whether the destination can be in the frame's view: within the style's
+/// `max_distance_m` and a corner of its footprint (where the panoramas
+/// placed it, else as mapped), at its base, middle or top, in the frame, or
+/// (standing close to a long wall, every corner out of view) the footprint
+/// inside the view's horizontal wedge.
+pub(super) fn destination_in_view(f: &FrameContext) -> bool {
+    let Some(d) = f.scene.destination else {
+        return false;
+    };
+    let b = &f.map.buildings[d];
+    use geo::{Distance, Euclidean};
+    let dist = Euclidean.distance(
+        &geo::Point::new(f.ground_pos.x, f.ground_pos.y),
+        &b.footprint,
+    );
+    let zs = [
+        b.min_height_m,
+        0.5 * (b.min_height_m + b.height_m),
+        b.height_m,
+    ];
+    let footprint = f
+        .scene
+        .destination_placed
+        .as_ref()
+        .filter(|_| f.use_panoramas)
+        .unwrap_or(&b.footprint);
+    let max_m = f.style.highlight.max_distance_m;
+    dist <= max_m
+        && (footprint
+            .0
+            .iter()
+            .flat_map(|p| p.exterior().0.iter())
+            .any(|c| {
+                zs.iter()
+                    .any(|&z| project_in(f.cam, DVec3::new(c.x, c.y, z)).is_some())
+            })
+            || view_wedge(f.cam, max_m).is_some_and(|w| geo::Intersects::intersects(&w, footprint)))
+}
+
 /// The multiplier of the highlight's fill alpha for a highlight whose box
 /// covers `cover` of the frame (0..1): 1 up to `max_cover`, then
 /// `max_cover / cover`, but never below what keeps `min_alpha` of a fill
@@ -40,7 +79,6 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
         fonts,
         w,
         h,
-        ground_pos,
         pano,
         use_panoramas,
         ..
@@ -58,17 +96,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     if req.layers.highlight && !weak {
         if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
             let b = &map.buildings[d];
-            use geo::{Distance, Euclidean};
-            let dist =
-                Euclidean.distance(&geo::Point::new(ground_pos.x, ground_pos.y), &b.footprint);
             let zs = [
                 b.min_height_m,
                 0.5 * (b.min_height_m + b.height_m),
                 b.height_m,
             ];
-            // A corner in view, or (standing close to a long wall, with
-            // every corner out of view) the footprint inside the view's
-            // horizontal wedge.
             // Where the panoramas put it (where the highlight stands), else
             // as mapped.
             let footprint = scene
@@ -76,17 +108,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 .as_ref()
                 .filter(|_| use_panoramas)
                 .unwrap_or(&b.footprint);
-            let in_view = dist <= style.highlight.max_distance_m
-                && (footprint
-                    .0
-                    .iter()
-                    .flat_map(|p| p.exterior().0.iter())
-                    .any(|c| {
-                        zs.iter()
-                            .any(|&z| project_in(cam, DVec3::new(c.x, c.y, z)).is_some())
-                    })
-                    || view_wedge(cam, style.highlight.max_distance_m)
-                        .is_some_and(|w| geo::Intersects::intersects(&w, footprint)));
+            let in_view = destination_in_view(f);
             if in_view {
                 // The panorama's own points of the destination are its true
                 // surfaces: where it has enough of them, they are the
@@ -203,7 +225,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 // top of the building's visible part, inside the frame.
                 let size_px = 0.8 * style.hud.size_fraction * h;
                 let name = shown_name(b, style).unwrap_or("Destination");
-                let text = format!("{name}  {}", spoken_distance(req.guidance.remaining_m));
+                let text = match req.guidance.state {
+                    // There: the name alone (no "0 m").
+                    crate::guidance::GuidanceState::Arrived => name.to_string(),
+                    _ => format!("{name}  {}", spoken_distance(req.guidance.remaining_m)),
+                };
                 let tw = text_record(fonts, &text, [0.0, 0.0], size_px, style).bbox_px[2];
                 let pad = 0.5 * size_px;
                 // (Laid out from the head's view, so that both eyes agree.)
@@ -216,5 +242,25 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 records.label = Some(push_plated_text(draw, fonts, text, [x, y], size_px, style));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::highlight_alpha_scale;
+
+    #[test]
+    fn the_fill_fades_as_it_covers_more() {
+        // Under the 30% bound: as styled.
+        assert_eq!(highlight_alpha_scale(0.2, 0.3, 0.45, 0.15), 1.0);
+        // At 60%: half, so cover x alpha stays 0.3 x 0.45.
+        let s = highlight_alpha_scale(0.6, 0.3, 0.45, 0.15);
+        assert!((s - 0.5).abs() < 1e-6 && (0.6 * 0.45 * s - 0.135).abs() < 1e-6);
+        // The whole frame: 0.3, floored at 0.15 / 0.45 = 1/3.
+        let s = highlight_alpha_scale(1.0, 0.3, 0.45, 0.15);
+        assert!((s * 0.45 - 0.15).abs() < 1e-6, "{s}");
+        // Nothing to scale, NaN cover: as styled, never a panic.
+        assert_eq!(highlight_alpha_scale(0.9, 0.3, 0.0, 0.15), 1.0);
+        assert_eq!(highlight_alpha_scale(f32::NAN, 0.3, 0.45, 0.15), 1.0);
     }
 }

@@ -164,3 +164,18 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
     }
     instruction_text
 }
+
+#[cfg(test)]
+mod tests {
+    use super::arrival_side_words;
+
+    #[test]
+    fn arrival_says_where_the_building_is() {
+        assert_eq!(arrival_side_words(10.0), "ahead");
+        assert_eq!(arrival_side_words(-25.0), "ahead");
+        assert_eq!(arrival_side_words(60.0), "on your right");
+        assert_eq!(arrival_side_words(-100.0), "on your left");
+        assert_eq!(arrival_side_words(170.0), "behind you");
+        assert_eq!(arrival_side_words(-150.0), "behind you");
+    }
+}

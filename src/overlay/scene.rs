@@ -703,3 +703,21 @@ fn sparse_walls(
     }
     (!i.is_empty()).then_some((v, i))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::muted;
+
+    #[test]
+    fn muted_colours_keep_their_grey() {
+        // A grey stays itself; magenta at 20% saturation sits 20% of the
+        // way from its luma (0.2126 + 0.0722) x 255 = 72.6 to itself.
+        assert_eq!(muted([120, 120, 120], 0.2), [120, 120, 120, 255]);
+        let m = muted([255, 0, 255], 0.2);
+        let y: f32 = 0.2848 * 255.0;
+        assert_eq!(m[0], (y + 0.2 * (255.0 - y)).round() as u8);
+        assert_eq!(m[1], (0.8 * y).round() as u8);
+        assert_eq!(muted([255, 0, 255], 0.0), [73, 73, 73, 255]);
+        assert_eq!(muted([10, 200, 30], 1.0), [10, 200, 30, 255]);
+    }
+}

@@ -6,7 +6,7 @@ use glam::DVec2;
 use wayglass::camera::{Camera, Eye, Intrinsics};
 use wayglass::guidance::{GuidanceState, Guide};
 use wayglass::overlay::{
-    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
+    build_frame, Background, FrameRequest, FrameState, LayerRecords, Layers, OverlayScene, Style,
 };
 use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
@@ -91,11 +91,21 @@ fn look_at(from: DVec2, at: DVec2, pitch: f64, t: f64) -> Pose {
     )
 }
 
+/// The phone profile (65 degrees across) at a quarter of its 1920 x 1080.
+fn phone_quarter() -> Intrinsics {
+    wide(480, 270, 65.0)
+}
+
 fn render_case(
     renderer: &mut Renderer,
     scene: &OverlayScene,
     c: &Case,
-) -> (image::RgbaImage, GuidanceState, Vec<&'static str>) {
+) -> (
+    image::RgbaImage,
+    GuidanceState,
+    Vec<&'static str>,
+    LayerRecords,
+) {
     let w = world();
     let mut guide = Guide::new(&w.map, &w.route, scene.style.guidance);
     let mut state = FrameState::default();
@@ -119,6 +129,7 @@ fn render_case(
                 renderer.render(&built.draw).unwrap(),
                 g.state,
                 built.layers_drawn,
+                built.records,
             ));
         }
     }
@@ -328,6 +339,72 @@ fn cases() -> Vec<Case> {
             &[],
         ),
     ];
+    v.extend([
+        // Rounding the first corner, facing the gap: the arrow says
+        // "straight on into it" (pointing up its face).
+        case(
+            "straight_into_gap",
+            walk_to(t1 + 2.0, to_mouth(t1 + 2.0, 0), -4.0),
+            m,
+            tr.clone(),
+            Some(AtTurn),
+            &["arrow", "hud"],
+            &["alarm"],
+        ),
+        case(
+            "destination_far",
+            vec![look_at(r.point_at(end - 110.0), centre, 2.0, 0.0)],
+            m,
+            tr.clone(),
+            None,
+            &["highlight"],
+            &[],
+        ),
+        case(
+            "destination_near",
+            vec![look_at(r.point_at(end - 12.0), centre, 6.0, 0.0)],
+            m,
+            tr.clone(),
+            None,
+            &["highlight"],
+            &[],
+        ),
+        // Arrived, looking straight away from the building's centre: the
+        // alarm points to it.
+        case(
+            "arrived_looking_away",
+            {
+                let mut p = walk_to(end, 0.0, 0.0);
+                let last = p.pop().unwrap();
+                let at = last.pos_enu();
+                p.push(look_at(at, at + (at - centre), 0.0, last.t));
+                p
+            },
+            m,
+            tr.clone(),
+            Some(Arrived),
+            &["alarm", "hud"],
+            &["arrow"],
+        ),
+    ]);
+    // The same looks on the phone's wide view.
+    let phone: Vec<Case> = v
+        .iter()
+        .filter(|c| c.k == m)
+        .map(|c| Case {
+            name: Box::leak(format!("phone_{}", c.name).into_boxed_str()),
+            poses: c.poses.clone(),
+            k: phone_quarter(),
+            background: c.background.clone(),
+            eye: c.eye,
+            expect_state: c.expect_state,
+            // What is in view differs on a wider view: the state is checked,
+            // the layers are not.
+            expect_layers: &[],
+            forbid_layers: &[],
+        })
+        .collect();
+    v.extend(phone);
     for (name, eye) in [("stereo_left", Eye::Left), ("stereo_right", Eye::Right)] {
         let mut c = case(
             name,
@@ -342,6 +419,46 @@ fn cases() -> Vec<Case> {
         v.push(c);
     }
     v
+}
+
+/// What is wrong with a frame's layout: the instruction's plate over the
+/// arrow, the alarm or the label; a label or plate outside the frame; the
+/// raised arrow's head cut by the frame's edge when its tip is well in.
+fn layout_faults(r: &LayerRecords, k: Intrinsics) -> Vec<String> {
+    let (w, h) = (k.width as f32, k.height as f32);
+    let overlap = |a: &[f32; 4], b: &[f32; 4]| {
+        (a[2].min(b[2]) - a[0].max(b[0])).max(0.0) * (a[3].min(b[3]) - a[1].max(b[1])).max(0.0)
+    };
+    let inside = |b: &[f32; 4]| b[0] >= -0.5 && b[1] >= -0.5 && b[2] <= w + 0.5 && b[3] <= h + 0.5;
+    let mut faults = Vec::new();
+    if let Some(hud) = &r.hud {
+        let plate = hud.plate_px.unwrap_or(hud.bbox_px);
+        if !inside(&plate) {
+            faults.push(format!("the HUD's plate {plate:?} leaves the frame"));
+        }
+        let others = [
+            r.arrow
+                .as_ref()
+                .and_then(|a| a.bbox_px)
+                .map(|b| ("arrow", b.map(|v| v as f32))),
+            r.alarm.as_ref().map(|a| ("alarm", a.bbox_px)),
+            r.label
+                .as_ref()
+                .map(|l| ("label", l.plate_px.unwrap_or(l.bbox_px))),
+        ];
+        for (what, b) in others.into_iter().flatten() {
+            let o = overlap(&plate, &b);
+            if o > 0.0 {
+                faults.push(format!("the HUD covers the {what} ({o:.0} px2)"));
+            }
+        }
+    }
+    if let Some(l) = &r.label {
+        if !inside(&l.plate_px.unwrap_or(l.bbox_px)) {
+            faults.push(format!("the label {:?} leaves the frame", l.bbox_px));
+        }
+    }
+    faults
 }
 
 #[test]
@@ -362,8 +479,13 @@ fn canonical_frames_match_their_snapshots() {
     eprintln!("snapshots on {}", renderer.context().describe());
     let mut failures = Vec::new();
     let mut images = std::collections::HashMap::new();
+    let mut records = std::collections::HashMap::new();
     for c in cases() {
-        let (img, state, layers) = render_case(&mut renderer, &scene, &c);
+        let (img, state, layers, rec) = render_case(&mut renderer, &scene, &c);
+        for f in layout_faults(&rec, c.k) {
+            failures.push(format!("{}: {f}", c.name));
+        }
+        records.insert(c.name, rec);
         if let Some(s) = c.expect_state {
             if s != state {
                 failures.push(format!("{}: state {state:?}, expected {s:?}", c.name));
@@ -391,6 +513,24 @@ fn canonical_frames_match_their_snapshots() {
     // The stereo pair differs (63 mm apart), but not by much.
     let (l, r) = (&images["stereo_left"], &images["stereo_right"]);
     assert_ne!(l, r);
+    // The HUD is at the style's vergence in both eyes: a point 2.5 m ahead
+    // seen 63 mm apart lands fx * 0.063 / 2.5 pixels apart (45.5 px at
+    // the half Moverio's fx of 1804 px); the arrow, about 20 m off, has its
+    // own, smaller disparity.
+    let (rl, rr) = (&records["stereo_left"], &records["stereo_right"]);
+    let hud_disparity =
+        rl.hud.as_ref().unwrap().origin_px[0] - rr.hud.as_ref().unwrap().origin_px[0];
+    let want = (moverio_half().fx * 0.063 / 2.5) as f32;
+    assert!(
+        (hud_disparity - want).abs() < 0.01,
+        "{hud_disparity} vs {want}"
+    );
+    let (al, ar) = (rl.arrow.as_ref().unwrap(), rr.arrow.as_ref().unwrap());
+    let arrow_disparity = al.tip_px.unwrap()[0] - ar.tip_px.unwrap()[0];
+    assert!(
+        arrow_disparity > 0.5 && arrow_disparity < 0.5 * want as f64,
+        "{arrow_disparity}"
+    );
     // The destination: highlighted pixels (magenta, half transparent) fill
     // much of the frame when it is in full view, none when it is hidden.
     let magenta = |img: &image::RgbaImage| {
@@ -407,7 +547,7 @@ fn canonical_frames_match_their_snapshots() {
         .into_iter()
         .find(|c| c.name == "virtual_at_turn_wide")
         .unwrap();
-    let (again, _, _) = render_case(&mut renderer, &scene, &c);
+    let (again, _, _, _) = render_case(&mut renderer, &scene, &c);
     assert!(
         again == images["virtual_at_turn_wide"],
         "the same inputs gave other bytes"
