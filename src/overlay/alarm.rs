@@ -143,7 +143,7 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
         let hud_h = 1.3 * style.hud.size_fraction * h;
         let col = c8(style.alarm.colour);
         let rim = c8([1.0, 1.0, 1.0, style.alarm.colour[3]]);
-        let margin = 0.5 * size + 0.02 * w;
+        let margin = 0.5 * size + 0.02 * w + f.stereo_margin_px;
         let (cx, cy) = match side {
             AlarmSide::Left => (margin, 0.45 * h),
             AlarmSide::Right => (w - margin, 0.45 * h),
@@ -223,7 +223,9 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
             bbox_px[3] + 1.1 * size_px
         };
         let origin_px = [
-            (cx - 0.5 * tw).min(w - tw - 4.0).max(4.0),
+            (cx - 0.5 * tw)
+                .min(w - tw - 4.0 - f.stereo_margin_px)
+                .max(4.0 + f.stereo_margin_px),
             y.min(h - 4.0).max(size_px),
         ];
         let label = push_plated_text(draw, fonts, text, origin_px, size_px, style);

@@ -237,7 +237,8 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 let (cx, top) = head_box.map_or((0.5 * w, 0.0), |[x0, y0, x1, _]| {
                     (0.5 * (x0 + x1) as f32, y0 as f32)
                 });
-                let x = (cx - 0.5 * tw).min(w - tw - pad).max(pad);
+                let side = pad + f.stereo_margin_px;
+                let x = (cx - 0.5 * tw).min(w - tw - side).max(side);
                 let y = (top - pad).min(h - pad).max(1.3 * size_px);
                 records.label = Some(push_plated_text(draw, fonts, text, [x, y], size_px, style));
             }

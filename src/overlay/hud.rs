@@ -67,8 +67,9 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         // As large as the style says, but never wider than the frame.
         let mut size_px = style.hud.size_fraction * h;
         let tw = fonts.measure(&text, size_px, style.hud.weight);
-        if tw > 0.92 * w && tw > 0.0 {
-            size_px *= 0.92 * w / tw;
+        let room = 0.92 * w - 2.0 * f.stereo_margin_px;
+        if tw > room && tw > 0.0 && room > 0.0 {
+            size_px *= room / tw;
         }
         let tw = fonts.measure(&text, size_px, style.hud.weight);
         let x = 0.5 * (w - tw);
@@ -124,7 +125,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         ));
         if weak {
             // A hollow ring (the fix is somewhere in there) and the spread.
-            let (cx, cy, r) = (w - 0.06 * w, 0.09 * h, 0.04 * h);
+            let (cx, cy, r) = (w - 0.06 * w - f.stereo_margin_px, 0.09 * h, 0.04 * h);
             let col = c8(c.marker);
             for k in 0..32 {
                 let a0 = k as f32 / 32.0 * std::f32::consts::TAU;

@@ -510,6 +510,10 @@ struct FrameContext<'a> {
     /// The head's centre on the ground (ENU xy): the pose between the eyes,
     /// the same for both (what world-anchored layers turn to face).
     head_ground: DVec2,
+    /// In stereo, how far the screen layers will be shifted for the eye's
+    /// vergence, pixels (0 in mono): they are laid out this far inside the
+    /// frame's sides, so that the shift keeps them in it in both eyes.
+    stereo_margin_px: f32,
     /// The camera at the head's centre (the eye's in mono): the one view
     /// the screen-anchored layers are laid out from, so that both eyes lay
     /// them out alike before their vergence shift.
@@ -625,6 +629,7 @@ pub fn build_frame(
         ground_pos,
         head_ground: head.truncate(),
         head_cam,
+        stereo_margin_px: vergence_shift_px(req, &scene.style).abs(),
         pano_index,
         pano: pano_index.map(|i| &scene.panos[i]),
         use_panoramas: req.pano_radius_m > 0.0,
@@ -657,8 +662,8 @@ pub fn build_frame(
     // In stereo, the screen-anchored layers (everything drawn in pixels)
     // get the disparity of a point `hud.vergence_m` ahead: in the left eye
     // (offset left) it lies right of the centre, in the right eye left.
-    let dx = (-cam.intrinsics.fx * req.eye_offset_m / scene.style.hud.vergence_m) as f32;
-    if dx != 0.0 && dx.is_finite() {
+    let dx = vergence_shift_px(req, &scene.style);
+    if dx != 0.0 {
         shift_screen_layers(&mut out, dx);
     }
     BuiltFrame {
@@ -673,6 +678,17 @@ pub fn build_frame(
         weak_position: f.confidence.weak(),
         anchors: out.anchors,
         records: out.records,
+    }
+}
+
+/// The shift of the screen-anchored layers in the request's eye, pixels:
+/// the disparity of a point `hud.vergence_m` straight ahead (0 in mono).
+fn vergence_shift_px(req: &FrameRequest, style: &Style) -> f32 {
+    let dx = (-req.camera.intrinsics.fx * req.eye_offset_m / style.hud.vergence_m) as f32;
+    if dx.is_finite() {
+        dx
+    } else {
+        0.0
     }
 }
 

@@ -93,8 +93,41 @@ pub fn style_editor(ui: &mut Ui, style: &mut Style) -> bool {
         .default_open(true)
         .show(ui, |ui| {
             let a = &mut style.arrow;
+            use crate::overlay::style::ArrowKind;
+            egui::ComboBox::from_label("arrow kind")
+                .selected_text(match a.kind {
+                    ArrowKind::Raised => "raised",
+                    ArrowKind::Ground => "ground",
+                })
+                .show_ui(ui, |ui| {
+                    ch |= ui
+                        .selectable_value(&mut a.kind, ArrowKind::Raised, "raised")
+                        .changed();
+                    ch |= ui
+                        .selectable_value(&mut a.kind, ArrowKind::Ground, "ground")
+                        .changed();
+                });
             ch |= colour_row(ui, "arrow colour", &mut a.colour);
             ch |= colour_row(ui, "arrow outline", &mut a.outline);
+            ch |= slider(ui, &mut a.raise_m, 0.1..=3.0, "raised: height m");
+            ch |= slider(ui, &mut a.length_m, 0.3..=5.0, "raised: length m");
+            ch |= slider(ui, &mut a.tilt_deg, 0.0..=90.0, "raised: tilt deg");
+            ch |= slider(
+                ui,
+                &mut a.min_size_fraction,
+                0.02..=0.5,
+                "raised: min / frame",
+            );
+            ch |= slider(
+                ui,
+                &mut a.max_size_fraction,
+                0.02..=1.0,
+                "raised: max / frame",
+            );
+            ch |= slider32(ui, &mut a.shade, 0.0..=1.0, "raised: side shade");
+            if a.min_size_fraction > a.max_size_fraction {
+                a.max_size_fraction = a.min_size_fraction;
+            }
             ch |= slider(ui, &mut a.width_fraction, 0.05..=1.0, "width / arm width");
             ch |= slider(ui, &mut a.min_width_m, 0.2..=5.0, "min width m");
             ch |= slider(ui, &mut a.max_width_m, 0.2..=8.0, "max width m");
@@ -124,12 +157,20 @@ pub fn style_editor(ui: &mut Ui, style: &mut Style) -> bool {
             ch |= colour_row(ui, "highlight colour", &mut h.colour);
             ch |= colour_row(ui, "highlight outline", &mut h.outline);
             ch |= slider(ui, &mut h.max_distance_m, 10.0..=500.0, "max distance m");
+            ch |= slider32(
+                ui,
+                &mut h.max_cover_fraction,
+                0.05..=1.0,
+                "max cover / frame",
+            );
+            ch |= slider32(ui, &mut h.min_alpha, 0.0..=1.0, "min alpha");
         });
     egui::CollapsingHeader::new("Text (HUD)").show(ui, |ui| {
         let h = &mut style.hud;
         ch |= colour_row(ui, "text colour", &mut h.colour);
         ch |= colour_row(ui, "text backing", &mut h.backing);
         ch |= slider32(ui, &mut h.size_fraction, 0.02..=0.15, "size / frame height");
+        ch |= slider(ui, &mut h.vergence_m, 0.5..=20.0, "stereo vergence m");
         egui::ComboBox::from_label("weight")
             .selected_text(match h.weight {
                 Weight::Regular => "regular",
@@ -159,6 +200,12 @@ pub fn style_editor(ui: &mut Ui, style: &mut Style) -> bool {
                 ch = true;
             }
         });
+    });
+    egui::CollapsingHeader::new("Virtual view").show(ui, |ui| {
+        let v = &mut style.virtual_view;
+        ch |= slider32(ui, &mut v.saturation, 0.0..=1.0, "facade saturation");
+        ch |= colour_row(ui, "ground", &mut v.ground);
+        ch |= colour_row(ui, "sky", &mut v.sky);
     });
     egui::CollapsingHeader::new("Confidence").show(ui, |ui| {
         let c = &mut style.confidence;

@@ -631,12 +631,17 @@ fn eval_draws_what_a_session_draws() {
         background: Background::Transparent,
         layers: Layers::ALL,
         adapter: AdapterPreference::Cpu,
+        // Eval counts the arrow's pixels.
+        count_arrow_pixels: true,
         ..SessionConfig::default()
     };
     let mut session = Session::new(&map, &r, &world.panos, config).unwrap();
     let reported = reported_poses(&poses, &options.localiser());
     let mut rendered = 0;
     for (i, f) in &eval_frames {
+        // Rendered where eval rendered (the arrow's pixels are counted
+        // only there).
+        session.config.render = !f.images.is_empty();
         let mine = session.frame(&reported[*i]).unwrap();
         assert_eq!(mine.pose, f.pose, "pose {i}");
         assert_eq!(mine.instruction, f.instruction, "pose {i}");

@@ -303,6 +303,7 @@ fn layer_records_agree_with_the_pixels() {
     let config = SessionConfig {
         adapter: AdapterPreference::Cpu,
         count_highlight_pixels: true,
+        keep_highlight_images: true,
         ..SessionConfig::default()
     };
     let mut session = Session::new(&w.map, r, &w.panos, config).unwrap();
@@ -404,12 +405,30 @@ fn layer_records_agree_with_the_pixels() {
             checked.2 += 1;
         }
         if let Some(h) = &rec.highlight {
-            let counted = h.pixels.unwrap() as f64;
+            // The text's plates (the label sits on the building) hide the
+            // fill under them: both counts leave them out.
+            let plates: Vec<[f64; 4]> = [rec.label.as_ref(), rec.hud.as_ref()]
+                .into_iter()
+                .flatten()
+                .filter_map(|t| t.plate_px.map(|b| b.map(f64::from)))
+                .collect();
+            let open = |x: u32, y: u32| !plates.iter().any(|b| inside(x, y, *b, 1.0));
+            let alone = f.highlight_images[0].as_ref().unwrap();
+            assert_eq!(
+                h.pixels,
+                Some(alone.pixels().filter(|p| p[3] > 0).count() as u64)
+            );
+            let counted = alone
+                .enumerate_pixels()
+                .filter(|(x, y, p)| p[3] > 0 && open(*x, *y))
+                .count() as f64;
             let fill = img
-                .pixels()
-                .filter(|p| {
+                .enumerate_pixels()
+                .filter(|(x, y, p)| {
                     let a = p[3] as f32 / 255.0;
-                    (a - style.highlight.colour[3]).abs() < 0.03 && near(p, style.highlight.colour)
+                    open(*x, *y)
+                        && (a - h.fill_alpha).abs() < 0.03
+                        && near(p, style.highlight.colour)
                 })
                 .count() as f64;
             // The outline (2.5 px) covers the fill along its edges.

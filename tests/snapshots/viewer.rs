@@ -166,6 +166,8 @@ fn changing_a_style_colour_changes_the_preview() {
     // Past the second turn, Ateneum ahead on the right.
     a.model.scrub_to(150.0);
     a.model.head_yaw_deg = 35.0;
+    // See-through: the highlight's own colour, not blended with a view.
+    a.model.background = wayglass::viewer::model::PreviewBackground::SeeThrough;
     let mut h = harness(a);
     h.run_steps(2);
     let before = preview_image(&h);
