@@ -382,7 +382,7 @@ pub(super) fn raised_length_m(
             a.length_m * k.fx / range / w.max(1.0)
         }
     };
-    if !(extent > 1e-9) {
+    if extent.is_nan() || extent <= 1e-9 {
         return a.length_m;
     }
     // (max then min: never a panic, whatever the style says.)

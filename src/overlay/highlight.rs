@@ -62,7 +62,7 @@ pub(super) fn destination_in_view(f: &FrameContext) -> bool {
 /// `max_cover / cover`, but never below what keeps `min_alpha` of a fill
 /// of `alpha`.
 pub fn highlight_alpha_scale(cover: f32, max_cover: f32, alpha: f32, min_alpha: f32) -> f32 {
-    if !(cover > max_cover) || alpha <= 0.0 {
+    if cover.is_nan() || cover <= max_cover || alpha <= 0.0 {
         return 1.0;
     }
     (max_cover / cover).max(min_alpha / alpha).min(1.0)
