@@ -33,17 +33,8 @@ pub(super) fn destination_in_view(f: &FrameContext) -> bool {
         &geo::Point::new(f.ground_pos.x, f.ground_pos.y),
         &b.footprint,
     );
-    let zs = [
-        b.min_height_m,
-        0.5 * (b.min_height_m + b.height_m),
-        b.height_m,
-    ];
-    let footprint = f
-        .scene
-        .destination_placed
-        .as_ref()
-        .filter(|_| f.use_panoramas)
-        .unwrap_or(&b.footprint);
+    let zs = base_middle_top(b);
+    let footprint = f.destination_footprint(b);
     let max_m = f.style.highlight.max_distance_m;
     dist <= max_m
         && (footprint
@@ -55,6 +46,15 @@ pub(super) fn destination_in_view(f: &FrameContext) -> bool {
                     .any(|&z| project_in(f.cam, DVec3::new(c.x, c.y, z)).is_some())
             })
             || view_wedge(f.cam, max_m).is_some_and(|w| geo::Intersects::intersects(&w, footprint)))
+}
+
+/// A building's base, middle and top heights, metres.
+fn base_middle_top(b: &crate::map::Building) -> [f64; 3] {
+    [
+        b.min_height_m,
+        0.5 * (b.min_height_m + b.height_m),
+        b.height_m,
+    ]
 }
 
 /// The multiplier of the highlight's fill alpha for a highlight whose box
@@ -96,18 +96,10 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     if req.layers.highlight && !weak {
         if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
             let b = &map.buildings[d];
-            let zs = [
-                b.min_height_m,
-                0.5 * (b.min_height_m + b.height_m),
-                b.height_m,
-            ];
+            let zs = base_middle_top(b);
             // Where the panoramas put it (where the highlight stands), else
             // as mapped.
-            let footprint = scene
-                .destination_placed
-                .as_ref()
-                .filter(|_| use_panoramas)
-                .unwrap_or(&b.footprint);
+            let footprint = f.destination_footprint(b);
             let in_view = destination_in_view(f);
             if in_view {
                 // The panorama's own points of the destination are its true

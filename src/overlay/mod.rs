@@ -573,7 +573,17 @@ impl Confidence {
     }
 }
 
-impl FrameContext<'_> {
+impl<'a> FrameContext<'a> {
+    /// The destination's footprint where the panoramas placed it (when the
+    /// request uses them and one did), else as mapped.
+    fn destination_footprint(&self, b: &'a crate::map::Building) -> &'a geo::MultiPolygon<f64> {
+        self.scene
+            .destination_placed
+            .as_ref()
+            .filter(|_| self.use_panoramas)
+            .unwrap_or(&b.footprint)
+    }
+
     /// The ground's height at `p` (the panorama's ground plane, else 0).
     fn ground_z(&self, p: DVec2) -> f64 {
         self.pano
@@ -732,12 +742,7 @@ fn shift_screen_layers(out: &mut FrameOut, dx: f32) {
 fn destination_look_at(f: &FrameContext) -> Option<(DVec2, f64)> {
     use geo::{Closest, ClosestPoint};
     let b = &f.map.buildings[f.scene.destination?];
-    let footprint = f
-        .scene
-        .destination_placed
-        .as_ref()
-        .filter(|_| f.use_panoramas)
-        .unwrap_or(&b.footprint);
+    let footprint = f.destination_footprint(b);
     let here = geo::Point::new(f.head_ground.x, f.head_ground.y);
     let p = match footprint.closest_point(&here) {
         Closest::Intersection(p) | Closest::SinglePoint(p) => DVec2::new(p.x(), p.y()),
