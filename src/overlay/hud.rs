@@ -109,12 +109,40 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
             );
             taken.iter().map(|t| overlap_px2(&b, t)).sum::<f32>()
         };
+        // The bottom, the top, then just under or over each box taken:
+        // the first that covers nothing, else the one covering least.
         let (bottom, top) = (h - 0.06 * h, 0.06 * h + 0.8 * size_px);
-        let y = if covered(bottom) > 0.0 && covered(top) < covered(bottom) {
-            top
-        } else {
-            bottom
-        };
+        let (rise, drop) = (
+            0.8 * size_px + 0.35 * size_px,
+            0.25 * size_px + 0.35 * size_px,
+        );
+        let gap = 0.2 * size_px;
+        let mut candidates = vec![bottom, top];
+        for t in &taken {
+            candidates.push(t[3] + gap + rise);
+            candidates.push(t[1] - gap - drop);
+        }
+        let fits = |y: &f32| *y - rise >= 0.0 && *y + drop <= h;
+        let y = candidates
+            .iter()
+            .copied()
+            .filter(fits)
+            .find(|&y| covered(y) == 0.0)
+            .unwrap_or_else(|| {
+                candidates
+                    .iter()
+                    .copied()
+                    .filter(fits)
+                    .fold((bottom, covered(bottom)), |best, y| {
+                        let c = covered(y);
+                        if c < best.1 {
+                            (y, c)
+                        } else {
+                            best
+                        }
+                    })
+                    .0
+            });
         records.hud = Some(push_plated_text(
             draw,
             fonts,
