@@ -35,8 +35,12 @@ pub struct PanoLayer {
     pub centre_enu: DVec3,
     /// The segmentation.
     pub segmentation: Arc<Segmentation>,
-    /// The points above the ground with their colours (the virtual view).
+    /// The points above the ground with their colours, muted by the
+    /// style's `virtual_view.saturation` (the virtual view).
     pub all: PointSet,
+    /// Those points' own colours, in the same order (to mute them again
+    /// when the style changes).
+    pub all_rgb: Arc<Vec<[u8; 3]>>,
     /// The ground's points with their colours (the virtual view; drawn
     /// without depth so that their splats do not stand over the arrow).
     pub ground: PointSet,
@@ -208,6 +212,7 @@ impl OverlayScene {
             }
             let c = &seg.cloud;
             let mut all = Vec::with_capacity(c.len());
+            let mut all_rgb = Vec::with_capacity(c.len());
             let mut ground = Vec::new();
             let mut occ = Vec::new();
             let mut dest = Vec::new();
@@ -234,6 +239,7 @@ impl OverlayScene {
                         colour: muted(rgb, style.virtual_view.saturation),
                         ..inst
                     });
+                    all_rgb.push(rgb);
                 }
                 if label == Label::Building && seg.labels.instances[i] >= 0 {
                     by_building
@@ -316,6 +322,7 @@ impl OverlayScene {
                 centre_enu: centre,
                 segmentation: seg,
                 all: set(all),
+                all_rgb: Arc::new(all_rgb),
                 ground: set(ground),
                 occluders: set(occ),
                 destination: set(dest),
@@ -409,8 +416,28 @@ impl OverlayScene {
     }
 
     /// Changes the style without rebuilding the scene: the destination's
-    /// points and meshes, which carry the highlight colour, are recoloured.
+    /// points and meshes, which carry the highlight colour, are recoloured,
+    /// and the virtual view's points muted again when its saturation
+    /// changes.
     pub fn set_style(&mut self, style: Style) {
+        if style.virtual_view.saturation != self.style.virtual_view.saturation {
+            for l in &mut self.panos {
+                let pts: Vec<PointInstance> = l
+                    .all
+                    .points
+                    .iter()
+                    .zip(l.all_rgb.iter())
+                    .map(|(p, rgb)| PointInstance {
+                        colour: muted(*rgb, style.virtual_view.saturation),
+                        ..*p
+                    })
+                    .collect();
+                l.all = PointSet {
+                    key: new_key(),
+                    points: Arc::new(pts),
+                };
+            }
+        }
         let colour = c8(style.highlight.colour);
         if style.highlight.colour != self.style.highlight.colour {
             let recolour_mesh = |m: &mut Mesh| {
