@@ -54,14 +54,21 @@ fn vs_main(@builtin(vertex_index) vi: u32, p: PointIn) -> VsOut {
     return out;
 }
 
+// Whether the splat's fragment lies outside the silhouette of the building
+// its centre lies in (clipped away).
+fn outside_its_silhouette(in: VsOut) -> bool {
+    if in.building == 0u {
+        return false;
+    }
+    let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
+    let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
+    return centre == in.building && here != in.building;
+}
+
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
-    if in.building != 0u {
-        let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
-        let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
-        if centre == in.building && here != in.building {
-            discard;
-        }
+    if outside_its_silhouette(in) {
+        discard;
     }
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
@@ -71,12 +78,8 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
 // alpha bounded by the frame's `highlight_alpha`.
 @fragment
 fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
-    if in.building != 0u {
-        let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
-        let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
-        if centre == in.building && here != in.building {
-            discard;
-        }
+    if outside_its_silhouette(in) {
+        discard;
     }
     let a = in.colour.a * frame.highlight_alpha;
     return vec4<f32>(in.colour.rgb * a, a);
