@@ -518,8 +518,14 @@ pub fn estimate_ground(
     let (lower, median, _) = zs.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
     let median = *median;
     let lowest = lower.iter().copied().fold(median, f64::min);
-    // Mode of the lower half, in 10 cm bins.
-    let bins = (((median - lowest) / 0.1).ceil() as usize + 1).min(100_000);
+    // Mode of the lower half, in 10 cm bins (at most 100 001: a span of
+    // 1e20 m, from a hostile cloud, must not wrap the count to nothing).
+    let span_bins = ((median - lowest) / 0.1).ceil();
+    let bins = if span_bins.is_finite() && span_bins >= 0.0 {
+        span_bins.min(100_000.0) as usize + 1
+    } else {
+        100_001
+    };
     let mut hist = vec![0usize; bins];
     for &z in lower.iter() {
         let b = (((z - lowest) / 0.1) as usize).min(bins - 1);
@@ -858,6 +864,36 @@ impl BuildingIndex {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cloud_with_points_1e20_m_down_is_an_error_not_a_panic() {
+        // Issue 23's minimal case: 5 points at z = -1e20, 7 at z = 0. The
+        // bin count once wrapped to 0 (`ceil() as usize + 1`).
+        let mut positions = vec![[0.0f32, 0.0, -1e20]; 5];
+        positions.extend((0..7).map(|i| [i as f32, 0.5 * i as f32, 0.0]));
+        let cloud = PointCloud {
+            origin: None,
+            colors: vec![[0; 3]; positions.len()],
+            positions,
+            pixels: Vec::new(),
+        };
+        assert!(matches!(
+            estimate_ground(&cloud, &SegmentOptions::default()),
+            Err(SegmentError::NoGround(_))
+        ));
+        // And a flat, level cloud still gives its plane (z = 0).
+        let flat: Vec<[f32; 3]> = (0..400)
+            .map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0])
+            .collect();
+        let cloud = PointCloud {
+            origin: None,
+            colors: vec![[0; 3]; flat.len()],
+            positions: flat,
+            pixels: Vec::new(),
+        };
+        let g = estimate_ground(&cloud, &SegmentOptions::default()).unwrap();
+        assert!(g.z_at(5.0, 5.0).abs() < 1e-6);
+    }
 
     #[test]
     fn solves_a_plane() {

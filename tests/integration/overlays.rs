@@ -444,3 +444,52 @@ fn layer_records_agree_with_the_pixels() {
         "{checked:?}"
     );
 }
+
+/// Issue 23's minimal cases for the layout's clamps (`min > max` once
+/// panicked): tiny custom displays, an alarm the frame's height, a HUD half
+/// of it, in stereo too. Every frame of a walk along the route, with
+/// look-arounds, builds.
+#[test]
+fn tiny_displays_and_huge_sizes_lay_out_without_a_panic() {
+    let w = world();
+    let fonts = Fonts::shipped();
+    let cases: [(&str, Option<&str>); 5] = [
+        ("custom:16,9,15,15,8,4.5", None),
+        ("custom:20,11,15,15,10,5.5", None),
+        ("custom:1,1,1,1,0,0", None),
+        ("moverio-bt300", Some("[alarm]\nsize_fraction = 1.0\n")),
+        (
+            "custom:64,36,60,60,32,18",
+            Some("[hud]\nsize_fraction = 0.5\n"),
+        ),
+    ];
+    for (display, style) in cases {
+        let display: DisplayProfile = display.parse().unwrap();
+        let style = style.map_or_else(Style::default, |s| Style::parse(s).unwrap());
+        let mut scene = OverlayScene::new(&w.map, &w.route, Style::default(), Vec::new());
+        scene.set_style(style.clone());
+        let mut guide = Guide::new(&w.map, &w.route, style.guidance);
+        let mut states = [FrameState::default(); 2];
+        let len = w.route.length_m();
+        for k in 0..(len / 4.0) as usize {
+            let s = 4.0 * k as f64;
+            for turn in [-120.0, 0.0, 120.0] {
+                let p = along(&w.route, s, turn, -4.0, s);
+                let g = guide.update(p.pos_enu(), p.heading_deg());
+                for (i, eye) in [Eye::Left, Eye::Right].into_iter().enumerate() {
+                    let req = FrameRequest {
+                        camera: Camera::new(&p, display.intrinsics(), eye, 0.063),
+                        guidance: g.clone(),
+                        background: Background::Transparent,
+                        layers: Layers::ALL,
+                        pano_radius_m: 25.0,
+                        accuracy_m: None,
+                        heading_accuracy_deg: None,
+                        eye_offset_m: eye.offset_m(0.063),
+                    };
+                    build_frame(&scene, &w.map, &w.route, &req, &mut states[i], &fonts);
+                }
+            }
+        }
+    }
+}
