@@ -1,6 +1,6 @@
 //! The turn arrow, in the style's kind: raised (a solid arrow standing in
-//! the turn's gap, raised off the ground and tilted back, facing the way
-//! the walker comes and pointing as a sign does; its on-screen length kept
+//! the turn's gap, raised off the ground and tilted back, facing where the
+//! walker stands and pointing as a sign does; its on-screen extent kept
 //! within the style's bounds) or lying on the ground from before the turn,
 //! round its corner, into the outgoing arm, its head at the turn's gap.
 //!
@@ -102,15 +102,9 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
                 let tip_px = project_in(cam, head[1]).map(|(u, v)| [u, v]);
                 if path.iter().any(|p| project_in(cam, *p).is_some()) {
                     drawn.push("arrow");
-                    let direction_px = match (cam.project(base), cam.project(head[1])) {
-                        (
-                            Projection::InFront { u: u0, v: v0, .. },
-                            Projection::InFront { u: u1, v: v1, .. },
-                        ) => DVec2::new(u1 - u0, v1 - v0)
-                            .try_normalize()
-                            .map(|d| [d.x, d.y]),
-                        _ => None,
-                    };
+                    let direction_px = screen_vector(cam, base, head[1])
+                        .and_then(DVec2::try_normalize)
+                        .map(|d| [d.x, d.y]);
                     records.arrow = Some(ArrowRecord {
                         tip_enu: head[1].to_array(),
                         tip_px,
@@ -132,6 +126,22 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
             }
         }
     }
+}
+
+/// The screen vector from `from`'s projection to `to`'s, pixels, when both
+/// are in front of the eye.
+fn screen_vector(cam: &Camera, from: DVec3, to: DVec3) -> Option<DVec2> {
+    match (cam.project(from), cam.project(to)) {
+        (Projection::InFront { u: u0, v: v0, .. }, Projection::InFront { u: u1, v: v1, .. }) => {
+            Some(DVec2::new(u1 - u0, v1 - v0))
+        }
+        _ => None,
+    }
+}
+
+/// A colour's red, green and blue times `k`, its alpha kept.
+fn shaded(c: [f32; 4], k: f32) -> [f32; 4] {
+    [c[0] * k, c[1] * k, c[2] * k, c[3]]
 }
 
 /// The raised arrow's outline in its own plane (x along the arrow, tip at
@@ -174,8 +184,8 @@ pub(super) fn grow_polygon(p: &[DVec2], by: f64) -> Vec<DVec2> {
 /// leaning back by `arrow.tilt_deg`, pointing where the route
 /// leaves as seen on that face. Its length is `arrow.length_m`, grown or
 /// shrunk about its centre so that it spans `arrow.min_size_fraction` to
-/// `arrow.max_size_fraction` of the frame's width from where the walker
-/// stands. A solid with a face, darker sides by the face's tilt, and an
+/// `arrow.max_size_fraction` of the frame along its own axis
+/// ([`raised_length_m`]). A solid with a face, darker sides by the face's tilt, and an
 /// even rim round the face.
 fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
     let FrameContext {
@@ -249,12 +259,7 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
             .cross(frame.normal)
             .normalize_or_zero();
         let lit = a.shade + (1.0 - a.shade) * 0.6 * side_normal.z.abs() as f32;
-        let c = [
-            a.colour[0] * lit,
-            a.colour[1] * lit,
-            a.colour[2] * lit,
-            a.colour[3],
-        ];
+        let c = shaded(a.colour, lit);
         push(
             &[front[k], back[k], back[n], front[n]],
             c8(c),
@@ -262,12 +267,7 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
             &mut i,
         );
     }
-    let dark = [
-        a.colour[0] * a.shade,
-        a.colour[1] * a.shade,
-        a.colour[2] * a.shade,
-        a.colour[3],
-    ];
+    let dark = shaded(a.colour, a.shade);
     push(
         &[back[0], back[1], back[5], back[6]],
         c8(dark),
@@ -286,23 +286,11 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
     } = out;
     if front.iter().any(|p| project_in(cam, *p).is_some()) {
         drawn.push("arrow");
-        let direction_px = match (cam.project(head_base), cam.project(tip)) {
-            (
-                Projection::InFront { u: u0, v: v0, .. },
-                Projection::InFront { u: u1, v: v1, .. },
-            ) => DVec2::new(u1 - u0, v1 - v0)
-                .try_normalize()
-                .map(|d| [d.x, d.y]),
-            _ => None,
-        };
+        let direction_px = screen_vector(cam, head_base, tip)
+            .and_then(DVec2::try_normalize)
+            .map(|d| [d.x, d.y]);
         let tail = 0.5 * (front[0] + front[6]);
-        let length_px = match (cam.project(tail), cam.project(tip)) {
-            (
-                Projection::InFront { u: u0, v: v0, .. },
-                Projection::InFront { u: u1, v: v1, .. },
-            ) => Some((u1 - u0).hypot(v1 - v0)),
-            _ => None,
-        };
+        let length_px = screen_vector(cam, tail, tip).map(DVec2::length);
         records.arrow = Some(ArrowRecord {
             tip_enu: tip.to_array(),
             tip_px,
@@ -373,11 +361,9 @@ pub(super) fn raised_length_m(
     let k = cam.intrinsics;
     let (w, h) = (k.width as f64, k.height as f64);
     let half = 0.5 * a.length_m * along;
-    let extent = match (cam.project(centre - half), cam.project(centre + half)) {
-        (Projection::InFront { u: u0, v: v0, .. }, Projection::InFront { u: u1, v: v1, .. }) => {
-            ((u1 - u0).abs() / w.max(1.0)).max((v1 - v0).abs() / h.max(1.0))
-        }
-        _ => {
+    let extent = match screen_vector(cam, centre - half, centre + half) {
+        Some(d) => (d.x.abs() / w.max(1.0)).max(d.y.abs() / h.max(1.0)),
+        None => {
             let range = (centre - cam.centre_enu).length().max(0.5);
             a.length_m * k.fx / range / w.max(1.0)
         }

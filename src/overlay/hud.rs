@@ -73,8 +73,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         }
         let tw = fonts.measure(&text, size_px, style.hud.weight);
         let x = 0.5 * (w - tw);
-        // At the bottom, else at the top: whichever covers less of the
-        // arrow, the alarm (and its name) and the destination's label.
+        // What the instruction must not cover: the arrow, the alarm (and
+        // its name) and the destination's label. In stereo the other
+        // layers' boxes differ between the eyes by their disparity: grown
+        // by what an arrow 3 m off gives, so that both eyes choose alike.
+        let slack = (cam.intrinsics.fx * 2.0 * req.eye_offset_m.abs() / 3.0) as f32;
         let taken: Vec<[f32; 4]> = [
             records
                 .arrow
@@ -93,15 +96,8 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         ]
         .into_iter()
         .flatten()
+        .map(|[x0, y0, x1, y1]| [x0 - slack, y0, x1 + slack, y1])
         .collect();
-        // In stereo the other layers' boxes differ between the eyes by
-        // their disparity: grown by what an arrow 3 m off gives, so that
-        // both eyes choose alike.
-        let slack = (cam.intrinsics.fx * 2.0 * req.eye_offset_m.abs() / 3.0) as f32;
-        let taken: Vec<[f32; 4]> = taken
-            .into_iter()
-            .map(|[x0, y0, x1, y1]| [x0 - slack, y0, x1 + slack, y1])
-            .collect();
         let covered = |y: f32| {
             let b = plate_box(
                 &text_record(fonts, &text, [x, y], size_px, style).bbox_px,
@@ -112,10 +108,12 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
         // The bottom, the top, then just under or over each box taken:
         // the first that covers nothing, else the one covering least.
         let (bottom, top) = (h - 0.06 * h, 0.06 * h + 0.8 * size_px);
-        let (rise, drop) = (
-            0.8 * size_px + 0.35 * size_px,
-            0.25 * size_px + 0.35 * size_px,
+        // The plate's reach above and below the baseline.
+        let reach = plate_box(
+            &text_record(fonts, &text, [x, 0.0], size_px, style).bbox_px,
+            size_px,
         );
+        let (rise, drop) = (-reach[1], reach[3]);
         let gap = 0.2 * size_px;
         let mut candidates = vec![bottom, top];
         for t in &taken {
@@ -123,26 +121,18 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
             candidates.push(t[1] - gap - drop);
         }
         let fits = |y: &f32| *y - rise >= 0.0 && *y + drop <= h;
-        let y = candidates
+        let fitting: Vec<f32> = candidates.into_iter().filter(fits).collect();
+        let y = fitting
             .iter()
             .copied()
-            .filter(fits)
             .find(|&y| covered(y) == 0.0)
-            .unwrap_or_else(|| {
-                candidates
-                    .iter()
-                    .copied()
-                    .filter(fits)
-                    .fold((bottom, covered(bottom)), |best, y| {
-                        let c = covered(y);
-                        if c < best.1 {
-                            (y, c)
-                        } else {
-                            best
-                        }
-                    })
-                    .0
-            });
+            .or_else(|| {
+                // (`min_by` keeps the first of equals: the bottom first.)
+                std::iter::once(bottom)
+                    .chain(fitting.iter().copied())
+                    .min_by(|a, b| covered(*a).total_cmp(&covered(*b)))
+            })
+            .unwrap_or(bottom);
         records.hud = Some(push_plated_text(
             draw,
             fonts,

@@ -622,10 +622,9 @@ pub fn build_frame(
             .z_at(ground_pos.x, ground_pos.y);
     }
     let cam = &lifted;
-    let head = req.camera.centre_enu
-        - req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
     let mut head_cam = lifted;
     head_cam.centre_enu -= req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
+    let vergence_dx = vergence_shift_px(req, &scene.style);
     let f = FrameContext {
         scene,
         map,
@@ -637,9 +636,9 @@ pub fn build_frame(
         w: cam.intrinsics.width as f32,
         h: cam.intrinsics.height as f32,
         ground_pos,
-        head_ground: head.truncate(),
+        head_ground: head_cam.centre_enu.truncate(),
         head_cam,
-        stereo_margin_px: vergence_shift_px(req, &scene.style).abs(),
+        stereo_margin_px: vergence_dx.abs(),
         pano_index,
         pano: pano_index.map(|i| &scene.panos[i]),
         use_panoramas: req.pano_radius_m > 0.0,
@@ -672,9 +671,8 @@ pub fn build_frame(
     // In stereo, the screen-anchored layers (everything drawn in pixels)
     // get the disparity of a point `hud.vergence_m` ahead: in the left eye
     // (offset left) it lies right of the centre, in the right eye left.
-    let dx = vergence_shift_px(req, &scene.style);
-    if dx != 0.0 {
-        shift_screen_layers(&mut out, dx);
+    if vergence_dx != 0.0 {
+        shift_screen_layers(&mut out, vergence_dx);
     }
     BuiltFrame {
         layers_drawn: Layers::NAMES
