@@ -143,6 +143,32 @@ impl LocalFrame {
         DVec2::new(dot(d, self.east), dot(d, self.north))
     }
 
+    /// Whether `ll` lies within `half_side_m` east-west and north-south of
+    /// the origin on this side of the earth: the box the tangent plane is
+    /// good for. Points behind the horizon, which [`LocalFrame::to_enu`]
+    /// would fold back towards the origin, are outside.
+    ///
+    /// ```
+    /// # use wayglass::frame::{LatLon, LocalFrame};
+    /// let f = LocalFrame::new(LatLon::new(60.17, 24.94));
+    /// assert!(f.is_near(LatLon::new(60.27, 24.94), 25_000.0));
+    /// assert!(!f.is_near(LatLon::new(60.47, 24.94), 25_000.0));
+    /// assert!(!f.is_near(LatLon::new(-60.17, -155.06), 25_000.0)); // the antipode
+    /// ```
+    pub fn is_near(&self, ll: LatLon, half_side_m: f64) -> bool {
+        let p = ecef_from_geodetic(ll);
+        let d = [
+            p[0] - self.origin_ecef[0],
+            p[1] - self.origin_ecef[1],
+            p[2] - self.origin_ecef[2],
+        ];
+        let (e, n, u) = (dot(d, self.east), dot(d, self.north), dot(d, self.up));
+        // On the ellipsoid within the box, the drop below the plane is under
+        // (2 * half_side)^2 / (2 R): a far point is farther below.
+        let max_drop_m = 4.0 * half_side_m * half_side_m / 6.3e6 + 1_000.0;
+        e.abs() <= half_side_m && n.abs() <= half_side_m && u.abs() <= max_drop_m
+    }
+
     /// The point on the ellipsoid whose east and north metres are `pos_enu`.
     pub fn to_latlon(&self, pos_enu: DVec2) -> LatLon {
         // P(u) = O + e E + n N + u U; find u with P(u) on the ellipsoid:

@@ -6,6 +6,9 @@
 //! before it (a test reads the `use` lines); each module's doc says what
 //! it takes and what it gives.
 //!
+//! 0. [`limits`]: the bounds on every input and the bounded readers at the
+//!    edges (file sizes, line lengths, image and frame sizes, map extent,
+//!    route and pose counts), in one place.
 //! 1. [`frame`]: WGS84 <-> the local East-North-Up frame in metres that every
 //!    later stage works in.
 //! 2. [`pose`] and [`camera`]: any localiser's pose (JSON Lines, CSV,
@@ -58,6 +61,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod limits;
 pub mod frame;
 pub mod pose;
 pub mod camera;

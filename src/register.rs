@@ -100,6 +100,14 @@ pub enum RegisterError {
     /// The options are out of range.
     #[error("registration option {0} is out of range")]
     BadOption(&'static str),
+    /// The panorama has more pixels than a reference is built from.
+    #[error("the panorama is {width} x {height}, more than the {MAX_REFERENCE_PIXELS} pixels a registration reference is made of")]
+    ReferenceTooLarge {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
     /// The grid the frame spans would be too large.
     #[error("the frame spans {0} grid cells, more than {MAX_GRID_CELLS}")]
     TooLarge(usize),
@@ -223,9 +231,21 @@ fn luma(c: [u8; 3]) -> f32 {
     (0.299 * c[0] as f32 + 0.587 * c[1] as f32 + 0.114 * c[2] as f32) / 255.0
 }
 
+/// Most pixels of a panorama a registration reference is made of (a
+/// 8192 x 4096 panorama; every pixel becomes a point).
+pub const MAX_REFERENCE_PIXELS: u64 = 8192 * 4096;
+
 impl PanoramaReference {
     /// Places every pixel of `pano` in `frame`'s ENU frame.
     pub fn new(pano: &Panorama, frame: &LocalFrame) -> Result<Self, RegisterError> {
+        // Checked before a point per pixel is made (about 30 bytes each).
+        let (w, h) = (pano.image.width(), pano.image.height());
+        if w as u64 * h as u64 > MAX_REFERENCE_PIXELS {
+            return Err(RegisterError::ReferenceTooLarge {
+                width: w,
+                height: h,
+            });
+        }
         let cloud = cloud_from_panorama(
             pano,
             frame,
@@ -236,7 +256,6 @@ impl PanoramaReference {
         )?;
 
         let centre = camera_centre(pano, frame);
-        let (w, h) = (pano.image.width(), pano.image.height());
         if w < 2 || h < 2 {
             return Err(RegisterError::ReferenceTooSmall {
                 width: w,

@@ -127,7 +127,7 @@ impl std::str::FromStr for DisplayProfile {
             "phone" => Ok(Self::Phone),
             _ => {
                 let Some(rest) = s.strip_prefix("custom:") else {
-                    return Err(DisplayError::Unknown(s.to_owned()));
+                    return Err(DisplayError::Unknown(crate::limits::echo(s)));
                 };
                 let v: Vec<f64> = rest
                     .split(',')
@@ -135,26 +135,36 @@ impl std::str::FromStr for DisplayProfile {
                     .collect::<Result<_, _>>()
                     .map_err(|_| {
                         DisplayError::BadCustom(
-                            s.to_owned(),
+                            crate::limits::echo(s),
                             "expected six numbers W,H,FX,FY,CX,CY".into(),
                         )
                     })?;
                 let [w, h, fx, fy, cx, cy] = v[..] else {
                     return Err(DisplayError::BadCustom(
-                        s.to_owned(),
+                        crate::limits::echo(s),
                         format!("{} numbers, not six", v.len()),
                     ));
                 };
+                let side = crate::limits::MAX_FRAME_SIDE as f64;
                 if !(w >= 1.0
                     && h >= 1.0
-                    && w <= 8192.0
-                    && h <= 8192.0
+                    && w <= side
+                    && h <= side
                     && w.fract() == 0.0
                     && h.fract() == 0.0)
                 {
                     return Err(DisplayError::BadCustom(
-                        s.to_owned(),
-                        "width and height must be whole numbers 1..=8192".into(),
+                        crate::limits::echo(s),
+                        format!("width and height must be whole numbers 1..={side} (limits::MAX_FRAME_SIDE)"),
+                    ));
+                }
+                let max_px = crate::limits::MAX_FRAME_PIXELS;
+                if w * h > max_px as f64 {
+                    return Err(DisplayError::BadCustom(
+                        crate::limits::echo(s),
+                        format!(
+                            "{w} x {h} is more than {max_px} pixels (limits::MAX_FRAME_PIXELS)"
+                        ),
                     ));
                 }
                 if !(fx.is_finite()
@@ -165,7 +175,7 @@ impl std::str::FromStr for DisplayProfile {
                     && cy.is_finite())
                 {
                     return Err(DisplayError::BadCustom(
-                        s.to_owned(),
+                        crate::limits::echo(s),
                         "focal lengths must be positive, all finite".into(),
                     ));
                 }

@@ -144,8 +144,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let poses = match (&a.poses, a.walk) {
         (Some(_), true) => bail!("give --poses FILE or --walk, not both"),
         (Some(p), false) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
+            let text = wayglass::limits::read_text(p, wayglass::limits::MAX_POSES_BYTES, "poses")?;
             let lines = wayglass::pose::adapters::read_poses(
                 &text,
                 wayglass::pose::adapters::PoseFormat::of_path(p),

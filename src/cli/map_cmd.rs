@@ -35,6 +35,7 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
             "street_graph_nodes": map.graph.nodes.len(),
             "street_graph_edges": map.graph.edges.len(),
             "junction_nodes": s.junction_nodes,
+            "nodes_outside": s.nodes_outside,
             "intersections": map.intersections.len(),
             "origin": [origin.lat, origin.lon],
             "load_ms": (load_ms * 10.0).round() / 10.0,
@@ -64,6 +65,13 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
             map.intersections.len(),
             s.junction_nodes
         );
+        if s.nodes_outside > 0 {
+            println!(
+                "  dropped:        {} nodes outside the {:.0} km square around the origin (limits::MAX_MAP_EXTENT_M)",
+                s.nodes_outside,
+                wayglass::limits::MAX_MAP_EXTENT_M / 1000.0
+            );
+        }
         println!("  origin:         {origin}");
         println!("  load time:      {load_ms:.1} ms");
     }

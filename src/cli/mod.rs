@@ -350,7 +350,7 @@ pub fn run() -> i32 {
     match result {
         Ok(()) => 0,
         Err(e) => {
-            eprintln!("wayglass: error: {e:#}");
+            eprintln!("wayglass: error: {}", error_line(&e));
             if e.downcast_ref::<Internal>().is_some() {
                 EXIT_FAILURE
             } else {
@@ -358,6 +358,24 @@ pub fn run() -> i32 {
             }
         }
     }
+}
+
+/// An error and its causes on one line, each cause once (a cause that an
+/// outer message already quotes is not repeated), values cut by
+/// [`wayglass::limits::clip_message`].
+pub fn error_line(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if s.is_empty() || out.contains(&s) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&s);
+    }
+    wayglass::limits::clip_message(&out)
 }
 
 /// Writes `bytes` to `path`, as an [`Internal`] error if that fails.

@@ -122,8 +122,8 @@ pub fn synth_route(
     }
     let points: Vec<LatLon> = match (line, along) {
         (Some(f), None) => {
-            let text = std::fs::read_to_string(f)
-                .with_context(|| format!("cannot read {}", f.display()))?;
+            let text =
+                wayglass::limits::read_text(f, wayglass::limits::MAX_ROUTE_BYTES, "a route")?;
             line_from_geojson(&text).with_context(|| format!("{}", f.display()))?
         }
         (None, Some(s)) => s

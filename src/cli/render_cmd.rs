@@ -1,6 +1,6 @@
 //! `wayglass render`, `wayglass stream` and `wayglass demo`.
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
@@ -80,8 +80,8 @@ pub fn parse_adapter(s: &str) -> Result<AdapterPreference> {
 pub fn load_style(path: Option<&Path>) -> Result<Style> {
     match path {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
+            let text =
+                wayglass::limits::read_text(p, wayglass::limits::MAX_STYLE_BYTES, "a style")?;
             Style::parse(&text).with_context(|| p.display().to_string())
         }
         None => Ok(Style::default()),
@@ -97,9 +97,9 @@ pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
         "virtual" => Background::Virtual,
         s => match s.strip_prefix("image:") {
             Some(path) => {
-                let img = image::open(path)
-                    .with_context(|| format!("cannot read the background image {path}"))?;
-                Background::Image(Arc::new(img.to_rgba8()))
+                let img = wayglass::limits::read_image(Path::new(path))
+                    .context("cannot use the background image")?;
+                Background::Image(Arc::new(img.into_rgba8()))
             }
             None => {
                 bail!("unknown background {s:?}: use transparent, black, virtual or image:PATH")
@@ -202,14 +202,14 @@ fn load_panos(
 
 /// What the camera frame given with a pose did, for `frames.jsonl`.
 fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = wayglass::limits::read_text(path, wayglass::limits::MAX_POSES_BYTES, "poses")?;
     let t = match transform {
         Some(p) => Some(
-            ModelTransform::from_json(
-                &std::fs::read_to_string(p)
-                    .with_context(|| format!("cannot read {}", p.display()))?,
-            )
+            ModelTransform::from_json(&wayglass::limits::read_text(
+                p,
+                wayglass::limits::MAX_TRANSFORM_BYTES,
+                "a model transform",
+            )?)
             .with_context(|| p.display().to_string())?,
         ),
         None => None,
@@ -298,9 +298,9 @@ fn read_camera_frame(
     path: &Path,
     display_k: &Intrinsics,
 ) -> std::result::Result<(Intrinsics, image::RgbImage), String> {
-    let img = image::open(path)
-        .map_err(|e| format!("cannot read {}: {e}", path.display()))?
-        .to_rgb8();
+    let img = wayglass::limits::read_image(path)
+        .map_err(|e| e.to_string())?
+        .into_rgb8();
     Ok((display_k.scaled_to_width(img.width()), img))
 }
 
@@ -453,11 +453,29 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     let blank = image::RgbaImage::new(w, h);
-    for (i, line) in stdin.lock().lines().enumerate() {
-        let line = line.context("cannot read stdin")?;
-        if line.trim().is_empty() {
-            continue;
-        }
+    let lines = wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES);
+    for (i, line) in lines.enumerate() {
+        // Blank lines are not pose lines: no frame. Every other line gives
+        // one frame per eye, a blank one when the line cannot be used.
+        let line = match line.context("cannot read stdin")? {
+            wayglass::limits::Line::Text(t) if t.trim().is_empty() => continue,
+            wayglass::limits::Line::Text(t) => t,
+            bad => {
+                let why = match bad {
+                    wayglass::limits::Line::TooLong { bytes } => format!(
+                        "the line is {bytes} bytes, more than {} (limits::MAX_LINE_BYTES)",
+                        wayglass::limits::MAX_LINE_BYTES
+                    ),
+                    _ => "the line is not UTF-8".to_string(),
+                };
+                eprintln!(
+                    "wayglass: warning: stdin:{}: {why}; sent a blank frame",
+                    i + 1
+                );
+                write_frames(&mut out, &vec![blank.clone(); eyes], a.png)?;
+                continue;
+            }
+        };
         // The camera frame the line names, with --camera: one that cannot
         // be read is a warning, and the pose is drawn without it.
         let camera_frame = a
@@ -491,19 +509,28 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
                 vec![blank.clone(); eyes]
             }
         };
-        for img in images {
-            if a.png {
-                let mut png = Vec::new();
-                img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                    .map_err(|e| Internal(e.to_string()))?;
-                out.write_all(&png).map_err(|e| Internal(e.to_string()))?;
-            } else {
-                out.write_all(img.as_raw())
-                    .map_err(|e| Internal(e.to_string()))?;
-            }
-        }
-        out.flush().map_err(|e| Internal(e.to_string()))?;
+        write_frames(&mut out, &images, a.png)?;
     }
+    Ok(())
+}
+
+/// Writes frames to the stream (raw RGBA or PNG) and flushes.
+fn write_frames(out: &mut impl Write, images: &[image::RgbaImage], png: bool) -> Result<()> {
+    for img in images {
+        if png {
+            let mut bytes = Vec::new();
+            img.write_to(
+                &mut std::io::Cursor::new(&mut bytes),
+                image::ImageFormat::Png,
+            )
+            .map_err(|e| Internal(e.to_string()))?;
+            out.write_all(&bytes).map_err(|e| Internal(e.to_string()))?;
+        } else {
+            out.write_all(img.as_raw())
+                .map_err(|e| Internal(e.to_string()))?;
+        }
+    }
+    out.flush().map_err(|e| Internal(e.to_string()))?;
     Ok(())
 }
 

@@ -89,8 +89,8 @@ pub fn run_route(a: &RouteArgs) -> Result<()> {
             if a.from.is_some() || a.to.is_some() || a.to_id.is_some() || a.to_point.is_some() {
                 bail!("a given route (--gpx, --geojson, --osrm) takes no --from or --to");
             }
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
+            let text =
+                wayglass::limits::read_text(path, wayglass::limits::MAX_ROUTE_BYTES, "a route")?;
             read_route(&text, *format, &map).with_context(|| path.display().to_string())?
         }
         _ => bail!("give one route file: --gpx, --geojson or --osrm"),
@@ -127,16 +127,25 @@ pub fn run_guide(osm: &Path, route_file: &Path, poses: Option<&Path>) -> Result<
     let r = read_route_file(route_file, &map)?;
     let mut guide = Guide::new(&map, &r, GuidanceOptions::default());
     let reader: Box<dyn BufRead> = match poses {
-        Some(p) if p != Path::new("-") => Box::new(std::io::BufReader::new(
-            std::fs::File::open(p).with_context(|| format!("cannot read {}", p.display()))?,
-        )),
+        Some(p) if p != Path::new("-") => {
+            Box::new(std::io::BufReader::new(wayglass::limits::open_file(p)?))
+        }
         _ => Box::new(std::io::BufReader::new(std::io::stdin())),
     };
     let name = poses.map_or("stdin".to_owned(), |p| p.display().to_string());
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
-    for (i, line) in reader.lines().enumerate() {
-        let line = line.with_context(|| format!("{name}: cannot read line {}", i + 1))?;
+    let lines = wayglass::limits::BoundedLines::new(reader, wayglass::limits::MAX_LINE_BYTES);
+    for (i, line) in lines.enumerate() {
+        let line = match line.with_context(|| format!("{name}: cannot read line {}", i + 1))? {
+            wayglass::limits::Line::Text(t) => t,
+            wayglass::limits::Line::TooLong { bytes } => bail!(
+                "{name}:{}: the line is {bytes} bytes, more than {} (limits::MAX_LINE_BYTES)",
+                i + 1,
+                wayglass::limits::MAX_LINE_BYTES
+            ),
+            wayglass::limits::Line::NotUtf8 => bail!("{name}:{}: the line is not UTF-8", i + 1),
+        };
         if line.trim().is_empty() {
             continue;
         }

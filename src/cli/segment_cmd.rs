@@ -29,7 +29,7 @@ pub struct SegmentArgs {
 pub fn run(a: &SegmentArgs) -> Result<()> {
     let (map, _) = load_map(&a.osm)?;
     let bytes =
-        std::fs::read(&a.cloud).with_context(|| format!("cannot read {}", a.cloud.display()))?;
+        wayglass::limits::read_file(&a.cloud, wayglass::limits::MAX_CLOUD_BYTES, "a point cloud")?;
     let (mut cloud, _) = ply::read_ply(&bytes).with_context(|| a.cloud.display().to_string())?;
     if cloud.origin.is_none() {
         // Without a stated origin, the cloud's frame is the panorama's map

@@ -24,7 +24,7 @@ use super::{PointCloud, PointLabels};
 use crate::frame::LatLon;
 
 /// Most points a file may hold.
-pub const MAX_POINTS: usize = 200_000_000;
+pub use crate::limits::MAX_CLOUD_POINTS as MAX_POINTS;
 
 /// What is wrong with a PLY file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -187,19 +187,28 @@ pub fn read_ply(bytes: &[u8]) -> Result<(PointCloud, Option<PointLabels>), PlyEr
         )));
     }
     let binary = header.encoding != Encoding::Ascii;
-    if binary {
-        // Before reading: the vertices alone must fit in the file.
-        let min_bytes: usize = vdef
-            .properties
-            .values()
-            .map(|p| match &p.data_type {
-                PropertyType::Scalar(t) => scalar_bytes(t),
-                PropertyType::List(t, _) => scalar_bytes(t),
-            })
-            .sum();
+    // Before reading, every element's declared count must fit in the file:
+    // in binary at its properties' least size, in ASCII at two bytes (a
+    // value and a line break) per element.
+    for element in header.elements.values() {
+        let min_bytes: usize = if binary {
+            element
+                .properties
+                .values()
+                .map(|p| match &p.data_type {
+                    PropertyType::Scalar(t) => scalar_bytes(t),
+                    PropertyType::List(t, _) => scalar_bytes(t),
+                })
+                .sum::<usize>()
+                .max(1)
+        } else {
+            2
+        };
+        let count = element.count;
         if count.saturating_mul(min_bytes) > bytes.len() {
             return Err(PlyError::Data(format!(
-                "the header declares {count} vertices of at least {min_bytes} bytes, but the file has {} bytes",
+                "the header declares {count} {} elements of at least {min_bytes} bytes, but the file has {} bytes",
+                crate::limits::echo(&element.name),
                 bytes.len()
             )));
         }

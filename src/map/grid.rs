@@ -18,8 +18,10 @@ pub struct CellGrid {
 }
 
 impl CellGrid {
-    /// The cells covering `min..max`, at most `max_side` each way (and at
-    /// least one).
+    /// The cells covering `min..max`: `cell_m` wide where that makes at
+    /// most `max_cells` cells, else the cells are doubled in size until it
+    /// does (and there is at least one). Memory is bounded by `max_cells`
+    /// whatever the region, however far apart its contents lie.
     ///
     /// ```
     /// # use glam::DVec2;
@@ -30,14 +32,42 @@ impl CellGrid {
     /// assert_eq!(g.cell_of(DVec2::new(-0.1, 1.0)), None);
     /// assert_eq!(g.centre(2, 0), DVec2::new(5.0, 1.0));
     /// assert_eq!(g.cell_range(DVec2::new(-5.0, 1.0), DVec2::new(3.0, 9.0)), (0, 0, 1, 1));
+    /// // A region too large for the budget gets coarser cells.
+    /// let wide = CellGrid::covering(DVec2::ZERO, DVec2::new(1000.0, 1000.0), 1.0, 10_000);
+    /// assert_eq!((wide.cell_m, wide.dims), (16.0, (63, 63)));
     /// ```
-    pub fn covering(min: DVec2, max: DVec2, cell_m: f64, max_side: i64) -> Self {
-        let side =
-            |lo: f64, hi: f64| (((hi - lo) / cell_m).ceil() as i64).clamp(1, max_side.max(1));
+    pub fn covering(min: DVec2, max: DVec2, cell_m: f64, max_cells: i64) -> Self {
+        let max_cells = max_cells.max(1);
+        let side = |lo: f64, hi: f64, c: f64| ((hi - lo) / c).ceil().max(1.0);
+        let mut cell_m = if cell_m.is_finite() && cell_m > 0.0 {
+            cell_m
+        } else {
+            1.0
+        };
+        for _ in 0..2100 {
+            if side(min.x, max.x, cell_m) * side(min.y, max.y, cell_m) <= max_cells as f64 {
+                break;
+            }
+            cell_m *= 2.0;
+        }
+        // A span past f64's range (or NaN) never fits: square sides then.
+        let root = (max_cells as f64).sqrt().floor().max(1.0);
+        let fit = |lo: f64, hi: f64| {
+            let s = side(lo, hi, cell_m);
+            if s.is_finite() && s <= max_cells as f64 {
+                s as i64
+            } else {
+                root as i64
+            }
+        };
+        let (mut w, mut h) = (fit(min.x, max.x), fit(min.y, max.y));
+        if w.saturating_mul(h) > max_cells {
+            (w, h) = (root as i64, root as i64);
+        }
         Self {
             min,
             cell_m,
-            dims: (side(min.x, max.x), side(min.y, max.y)),
+            dims: (w, h),
         }
     }
 

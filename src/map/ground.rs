@@ -28,6 +28,9 @@ pub enum GroundClass {
 }
 
 const BOUNDARY: u32 = 1 << 31;
+/// Most cells in the raster (64 MiB of classes): a region larger than
+/// that at the asked cell size gets coarser cells, which stay exact.
+const MAX_GRID_CELLS: i64 = 16 * 1024 * 1024;
 
 /// A region's ground classes.
 #[derive(Debug, Clone)]
@@ -62,7 +65,7 @@ impl GroundIndex {
     /// `cell_m`; positions outside the region are classified exactly by
     /// brute force.
     pub fn new(map: &Map, min: DVec2, max: DVec2, cell_m: f64) -> Self {
-        let grid = CellGrid::covering(min, max, cell_m.max(0.05), 20_000);
+        let grid = CellGrid::covering(min, max, cell_m.max(0.05), MAX_GRID_CELLS);
         let (cell_m, dims) = (grid.cell_m, grid.dims);
         let n = grid.len();
         let mut cells = vec![0u32; n];

@@ -149,6 +149,14 @@ impl MapIndex {
         buildings: &[Building],
         query: &str,
     ) -> Result<usize, LookupError> {
+        // No OSM name is longer than 255 characters: a longer query names
+        // nothing, and is not compared (nor quoted) whole.
+        if query.chars().count() > 255 {
+            return Err(LookupError::UnknownName {
+                query: crate::limits::echo(query),
+                candidates: Vec::new(),
+            });
+        }
         let q = fold_name(query);
         let label = |i: usize| -> (OsmId, String) {
             (

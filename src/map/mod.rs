@@ -76,6 +76,10 @@ pub struct MapStats {
     /// Junction nodes (three or more walkable neighbours) before
     /// consolidation.
     pub junction_nodes: usize,
+    /// Nodes dropped for lying outside the square of
+    /// [`crate::limits::MAX_MAP_EXTENT_M`] around the origin (buildings
+    /// with one are skipped as incomplete; streets keep their runs inside).
+    pub nodes_outside: usize,
 }
 
 /// The map model in a local ENU frame.
@@ -110,14 +114,46 @@ impl Map {
 
     /// Builds the map of some OSM data; `source_name` names it in errors.
     pub fn build(data: &OsmData, options: &MapOptions, source_name: &str) -> Result<Map, MapError> {
+        let half_side_m = 0.5 * crate::limits::MAX_MAP_EXTENT_M;
         let origin = match options.origin {
             Some(o) if !o.is_valid() => return Err(MapError::BadOrigin(o)),
             Some(o) => o,
-            None => data.centre().ok_or_else(|| MapError::Empty {
-                source_name: source_name.to_owned(),
-            })?,
+            None => {
+                let centre = data.centre().ok_or_else(|| MapError::Empty {
+                    source_name: source_name.to_owned(),
+                })?;
+                // A box wider than the limit (a stray node far away) says
+                // little about where the extract is: its median node does.
+                let wide = data
+                    .bbox
+                    .map(|(sw, ne)| {
+                        let f = LocalFrame::new(centre);
+                        !(f.is_near(sw, half_side_m) && f.is_near(ne, half_side_m))
+                    })
+                    .unwrap_or(false);
+                let f = LocalFrame::new(centre);
+                if wide || data.nodes.values().any(|&p| !f.is_near(p, half_side_m)) {
+                    data.median_node().unwrap_or(centre)
+                } else {
+                    centre
+                }
+            }
         };
         let frame = LocalFrame::new(origin);
+        // Nodes outside the square are dropped: the plane holds there and
+        // every grid sized from the map stays bounded.
+        let nodes_outside = data
+            .nodes
+            .values()
+            .filter(|&&p| !frame.is_near(p, half_side_m))
+            .count();
+        let clipped;
+        let data = if nodes_outside > 0 {
+            clipped = data.without_nodes(|p| frame.is_near(p, half_side_m));
+            &clipped
+        } else {
+            data
+        };
         let (buildings, building_stats) =
             buildings::assemble_buildings(data, &frame, &options.buildings);
         if buildings.is_empty() {
@@ -147,6 +183,7 @@ impl Map {
                 buildings: building_stats,
                 walkable_ways: streets.len(),
                 junction_nodes,
+                nodes_outside,
             },
             buildings,
             streets,
@@ -163,6 +200,22 @@ impl Map {
     pub fn ground_index(&self) -> &ground::GroundIndex {
         self.ground
             .get_or_init(|| ground::GroundIndex::for_map(self))
+    }
+
+    /// The box `(south-west, north-east)` of the street graph's nodes, ENU
+    /// metres (the origin alone for a map without nodes).
+    pub fn extent_enu(&self) -> (glam::DVec2, glam::DVec2) {
+        let mut lo = glam::DVec2::splat(f64::INFINITY);
+        let mut hi = glam::DVec2::splat(f64::NEG_INFINITY);
+        for n in &self.graph.nodes {
+            lo = lo.min(n.pos_enu);
+            hi = hi.max(n.pos_enu);
+        }
+        if lo.is_finite() {
+            (lo, hi)
+        } else {
+            (glam::DVec2::ZERO, glam::DVec2::ZERO)
+        }
     }
 
     /// The intersection a graph node belongs to.

@@ -111,6 +111,44 @@ pub struct OsmData {
 }
 
 impl OsmData {
+    /// The median latitude and longitude of the nodes: a centre that a few
+    /// stray far nodes do not move. `None` when there are no nodes.
+    pub fn median_node(&self) -> Option<LatLon> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut lats: Vec<f64> = self.nodes.values().map(|p| p.lat).collect();
+        let mut lons: Vec<f64> = self.nodes.values().map(|p| p.lon).collect();
+        let mid = lats.len() / 2;
+        let (_, lat, _) = lats.select_nth_unstable_by(mid, f64::total_cmp);
+        let (_, lon, _) = lons.select_nth_unstable_by(mid, f64::total_cmp);
+        Some(LatLon::new(*lat, *lon))
+    }
+
+    /// The data without the nodes `keep` refuses (and their tags); ways and
+    /// relations keep their lists, so readers see those nodes as missing.
+    pub fn without_nodes(&self, keep: impl Fn(LatLon) -> bool) -> OsmData {
+        let nodes: HashMap<i64, LatLon> = self
+            .nodes
+            .iter()
+            .filter(|(_, &p)| keep(p))
+            .map(|(&id, &p)| (id, p))
+            .collect();
+        let node_tags = self
+            .node_tags
+            .iter()
+            .filter(|(id, _)| nodes.contains_key(id))
+            .map(|(&id, t)| (id, t.clone()))
+            .collect();
+        OsmData {
+            nodes,
+            node_tags,
+            ways: self.ways.clone(),
+            relations: self.relations.clone(),
+            bbox: self.bbox,
+        }
+    }
+
     /// The centre of the extract: the header's bounding box if it has one,
     /// else the bounding box of the nodes. `None` when there are no nodes and
     /// no header box.

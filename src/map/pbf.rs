@@ -23,30 +23,12 @@ use crate::frame::LatLon;
 const MAX_BLOB_HEADER: usize = 64 * 1024;
 /// The PBF format's limit on a blob, compressed or not (32 MiB).
 const MAX_BLOB: usize = 32 * 1024 * 1024;
-/// The largest file this reader loads into memory.
-pub const MAX_FILE_BYTES: u64 = 2 * 1024 * 1024 * 1024;
-
 /// What went wrong reading a PBF file.
 #[derive(Debug, thiserror::Error)]
 pub enum PbfError {
-    /// The file could not be read.
-    #[error("cannot read {path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// The file is too large to load.
-    #[error("{path} is {bytes} bytes, more than the {max} this reader loads")]
-    TooLarge {
-        /// The file.
-        path: String,
-        /// Its size.
-        bytes: u64,
-        /// The limit.
-        max: u64,
-    },
+    /// The file could not be read, or is past its limit.
+    #[error(transparent)]
+    Read(#[from] crate::limits::ReadError),
     /// The bytes are not an OSM PBF file, or a damaged one.
     #[error("{path} is not a valid OSM PBF file: {reason} (at byte {offset})")]
     Invalid {
@@ -62,21 +44,7 @@ pub enum PbfError {
 /// Reads a PBF file from disk.
 pub fn read_pbf(path: &Path) -> Result<OsmData, PbfError> {
     let name = path.display().to_string();
-    let meta = std::fs::metadata(path).map_err(|source| PbfError::Io {
-        path: name.clone(),
-        source,
-    })?;
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(PbfError::TooLarge {
-            path: name,
-            bytes: meta.len(),
-            max: MAX_FILE_BYTES,
-        });
-    }
-    let bytes = std::fs::read(path).map_err(|source| PbfError::Io {
-        path: name.clone(),
-        source,
-    })?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_OSM_BYTES, "an OSM extract")?;
     parse_pbf(&bytes).map_err(|e| match e {
         PbfError::Invalid { offset, reason, .. } => PbfError::Invalid {
             path: name,
@@ -176,7 +144,8 @@ pub fn parse_pbf(bytes: &[u8]) -> Result<OsmData, PbfError> {
                 let raw = inflate_blob(blob_bytes, blob_start)?;
                 let block = PrimitiveBlock::parse_from_bytes(&raw)
                     .map_err(|e| invalid(blob_start, format!("bad primitive block: {e}")))?;
-                decode_block(&block, &mut data).map_err(|reason| invalid(blob_start, reason))?;
+                decode_block(&block, raw.len(), &mut data)
+                    .map_err(|reason| invalid(blob_start, reason))?;
                 blocks += 1;
             }
             // The format says unknown blob types are to be skipped.
@@ -229,23 +198,67 @@ fn inflate_blob(blob_bytes: &[u8], offset: usize) -> Result<Vec<u8>, PbfError> {
     ))
 }
 
-struct Strings<'a>(&'a [Vec<u8>]);
+/// OSM's limit on a tag's key or value and a member's role: 255
+/// characters, at most 4 bytes each.
+const MAX_STRING_BYTES: usize = 255 * 4;
 
-impl Strings<'_> {
-    fn get(&self, i: i64) -> Result<String, String> {
-        usize::try_from(i)
-            .ok()
-            .and_then(|i| self.0.get(i))
-            .map(|b| String::from_utf8_lossy(b).into_owned())
-            .ok_or_else(|| format!("string index {i} is outside the table of {}", self.0.len()))
+/// A block's string table, with a budget on what is copied out of it: a
+/// reference costs a byte or two in the blob but copies its whole string,
+/// so without one a 32 MiB blob could make gigabytes of strings.
+struct Strings<'a> {
+    table: &'a [Vec<u8>],
+    budget: std::cell::Cell<usize>,
+}
+
+impl<'a> Strings<'a> {
+    /// The table, allowed to copy out `budget` bytes in all.
+    fn new(table: &'a [Vec<u8>], budget: usize) -> Self {
+        Self {
+            table,
+            budget: std::cell::Cell::new(budget),
+        }
     }
 
+    fn get(&self, i: i64) -> Result<String, String> {
+        let b = usize::try_from(i)
+            .ok()
+            .and_then(|i| self.table.get(i))
+            .ok_or_else(|| {
+                format!(
+                    "string index {i} is outside the table of {}",
+                    self.table.len()
+                )
+            })?;
+        if b.len() > MAX_STRING_BYTES {
+            return Err(format!(
+                "string {i} is {} bytes, more than OSM's 255 characters",
+                b.len()
+            ));
+        }
+        let left = self.budget.get().checked_sub(b.len()).ok_or_else(|| {
+            "the block's tags copy more than 8 times its size out of its string table".to_string()
+        })?;
+        self.budget.set(left);
+        Ok(String::from_utf8_lossy(b).into_owned())
+    }
+
+    /// Tags from parallel key and value indices; a key given twice keeps
+    /// its last value, deduplicated before anything is copied.
     fn tags(&self, keys: &[u32], vals: &[u32]) -> Result<Tags, String> {
         if keys.len() != vals.len() {
             return Err(format!("{} tag keys but {} values", keys.len(), vals.len()));
         }
-        let mut pairs = Vec::with_capacity(keys.len());
-        for (&k, &v) in keys.iter().zip(vals) {
+        self.pairs(keys.iter().copied().zip(vals.iter().copied()))
+    }
+
+    fn pairs(&self, kv: impl Iterator<Item = (u32, u32)>) -> Result<Tags, String> {
+        let mut idx: Vec<(u32, u32)> = kv.collect();
+        // Last of each key wins: reverse, stable sort by key, keep firsts.
+        idx.reverse();
+        idx.sort_by_key(|&(k, _)| k);
+        idx.dedup_by_key(|&mut (k, _)| k);
+        let mut pairs = Vec::with_capacity(idx.len());
+        for (k, v) in idx {
             pairs.push((self.get(k as i64)?, self.get(v as i64)?));
         }
         Ok(Tags::from_pairs(pairs))
@@ -261,8 +274,15 @@ fn add(acc: i64, delta: i64) -> Result<i64, String> {
         .ok_or_else(|| "a delta-coded value overflows".to_string())
 }
 
-fn decode_block(block: &PrimitiveBlock, data: &mut OsmData) -> Result<(), String> {
-    let strings = Strings(block.stringtable.s.as_slice());
+fn decode_block(
+    block: &PrimitiveBlock,
+    raw_bytes: usize,
+    data: &mut OsmData,
+) -> Result<(), String> {
+    let strings = Strings::new(
+        block.stringtable.s.as_slice(),
+        raw_bytes.saturating_mul(8).saturating_add(1 << 20),
+    );
     let gran = block.granularity() as i64;
     if gran <= 0 {
         return Err(format!("granularity {gran} is not positive"));
@@ -304,7 +324,7 @@ fn decode_block(block: &PrimitiveBlock, data: &mut OsmData) -> Result<(), String
                 lon = add(lon, dense.lon[i])?;
                 data.nodes.insert(id, node_pos(id, lat, lon)?);
                 if has_tags {
-                    let mut pairs = Vec::new();
+                    let mut idx = Vec::new();
                     loop {
                         match kv.next() {
                             None | Some(0) => break,
@@ -312,12 +332,12 @@ fn decode_block(block: &PrimitiveBlock, data: &mut OsmData) -> Result<(), String
                                 let v = kv
                                     .next()
                                     .ok_or_else(|| format!("node {id}: a tag key without value"))?;
-                                pairs.push((strings.get(k as i64)?, strings.get(*v as i64)?));
+                                idx.push((k as u32, *v as u32));
                             }
                         }
                     }
-                    if !pairs.is_empty() {
-                        data.node_tags.insert(id, Tags::from_pairs(pairs));
+                    if !idx.is_empty() {
+                        data.node_tags.insert(id, strings.pairs(idx.into_iter())?);
                     }
                 }
             }
@@ -531,6 +551,36 @@ pub fn encode_pbf(data: &OsmData) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn string_table_copies_are_bounded_and_deduplicated_first() {
+        let table: Vec<Vec<u8>> = vec![
+            Vec::new(),
+            b"name".to_vec(),
+            vec![b'a'; 1000],
+            b"building".to_vec(),
+            b"yes".to_vec(),
+            vec![b'b'; 2000],
+        ];
+        // A key given 10,000 times with a 1000-byte value copies it once,
+        // and the last value wins.
+        let strings = Strings::new(&table, 5000);
+        let mut keys = vec![1u32; 10_000];
+        let mut vals = vec![2u32; 10_000];
+        keys.push(3);
+        vals.push(4);
+        vals[9_999] = 4;
+        let tags = strings.tags(&keys, &vals).unwrap();
+        assert_eq!(tags.get("name"), Some("yes"));
+        assert_eq!(tags.get("building"), Some("yes"));
+        // Distinct keys each naming the long value run out of budget.
+        let strings = Strings::new(&table, 1500);
+        let e = strings.tags(&[1, 3], &[2, 2]).unwrap_err();
+        assert!(e.contains("8 times its size"), "{e}");
+        // Past OSM's 255 characters.
+        let e = Strings::new(&table, 1 << 20).get(5).unwrap_err();
+        assert!(e.contains("more than OSM's 255 characters"), "{e}");
+    }
 
     use crate::map::osm::{Member, Tags};
 

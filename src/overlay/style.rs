@@ -296,9 +296,11 @@ impl Style {
     /// Parses a style from TOML or JSON (JSON if it starts with `{`).
     pub fn parse(text: &str) -> Result<Self, StyleError> {
         let s: Style = if text.trim_start().starts_with('{') {
-            serde_json::from_str(text).map_err(|e| StyleError::Parse(e.to_string()))?
+            serde_json::from_str(text)
+                .map_err(|e| StyleError::Parse(crate::limits::clip_message(&e.to_string())))?
         } else {
-            toml::from_str(text).map_err(|e| StyleError::Parse(e.to_string()))?
+            toml::from_str(text)
+                .map_err(|e| StyleError::Parse(crate::limits::clip_message(&e.to_string())))?
         };
         s.validate()?;
         Ok(s)
@@ -332,80 +334,315 @@ impl Style {
                 )));
             }
         }
-        let positive = [
-            ("arrow.width_fraction", self.arrow.width_fraction),
-            ("arrow.min_width_m", self.arrow.min_width_m),
-            ("arrow.max_width_m", self.arrow.max_width_m),
-            ("contour.width_m", self.contour.width_m),
-            ("alarm.size_fraction", self.alarm.size_fraction as f64),
-            ("hud.size_fraction", self.hud.size_fraction as f64),
-            ("highlight.max_distance_m", self.highlight.max_distance_m),
-            ("arrow.raise_m", self.arrow.raise_m),
-            ("arrow.length_m", self.arrow.length_m),
-            ("arrow.min_size_fraction", self.arrow.min_size_fraction),
-            ("arrow.max_size_fraction", self.arrow.max_size_fraction),
+        // Every number is finite and inside a range a display can use:
+        // (name, value, least, most, whether the least is allowed).
+        let g = &self.guidance;
+        let (sm, fu) = (&self.smoothing, &self.smoothing.fusion);
+        let ranges: [(&str, f64, f64, f64, bool); 50] = [
+            (
+                "arrow.width_fraction",
+                self.arrow.width_fraction,
+                0.0,
+                1.0,
+                false,
+            ),
+            (
+                "arrow.min_width_m",
+                self.arrow.min_width_m,
+                0.0,
+                50.0,
+                false,
+            ),
+            (
+                "arrow.max_width_m",
+                self.arrow.max_width_m,
+                0.0,
+                50.0,
+                false,
+            ),
+            ("arrow.lift_m", self.arrow.lift_m, 0.0, 10.0, true),
+            ("arrow.raise_m", self.arrow.raise_m, 0.0, 20.0, false),
+            ("arrow.length_m", self.arrow.length_m, 0.0, 50.0, false),
+            ("arrow.tilt_deg", self.arrow.tilt_deg, 0.0, 90.0, true),
+            (
+                "arrow.min_size_fraction",
+                self.arrow.min_size_fraction,
+                0.0,
+                1.0,
+                false,
+            ),
+            (
+                "arrow.max_size_fraction",
+                self.arrow.max_size_fraction,
+                0.0,
+                1.0,
+                false,
+            ),
+            ("arrow.shade", self.arrow.shade as f64, 0.0, 1.0, true),
+            ("contour.width_m", self.contour.width_m, 0.0, 10.0, false),
+            (
+                "alarm.size_fraction",
+                self.alarm.size_fraction as f64,
+                0.0,
+                0.5,
+                false,
+            ),
+            (
+                "alarm.hysteresis_deg",
+                self.alarm.hysteresis_deg,
+                0.0,
+                90.0,
+                true,
+            ),
+            ("alarm.within_m", self.alarm.within_m, 0.0, 10_000.0, false),
+            (
+                "highlight.max_distance_m",
+                self.highlight.max_distance_m,
+                0.0,
+                10_000.0,
+                false,
+            ),
             (
                 "highlight.max_cover_fraction",
                 self.highlight.max_cover_fraction as f64,
+                0.0,
+                1.0,
+                false,
             ),
-            ("hud.vergence_m", self.hud.vergence_m),
-            ("alarm.within_m", self.alarm.within_m),
+            (
+                "highlight.min_alpha",
+                self.highlight.min_alpha as f64,
+                0.0,
+                1.0,
+                true,
+            ),
+            (
+                "hud.size_fraction",
+                self.hud.size_fraction as f64,
+                0.0,
+                0.25,
+                false,
+            ),
+            ("hud.vergence_m", self.hud.vergence_m, 0.0, 1_000.0, false),
+            (
+                "virtual_view.saturation",
+                self.virtual_view.saturation as f64,
+                0.0,
+                1.0,
+                true,
+            ),
+            ("guidance.off_route_m", g.off_route_m, 0.0, 10_000.0, false),
+            ("guidance.rejoin_m", g.rejoin_m, 0.0, 10_000.0, true),
+            ("guidance.approach_m", g.approach_m, 0.0, 10_000.0, true),
+            (
+                "guidance.approach_exit_m",
+                g.approach_exit_m,
+                0.0,
+                10_000.0,
+                true,
+            ),
+            ("guidance.at_turn_m", g.at_turn_m, 0.0, 10_000.0, true),
+            (
+                "guidance.at_turn_exit_m",
+                g.at_turn_exit_m,
+                0.0,
+                10_000.0,
+                true,
+            ),
+            ("guidance.arrive_m", g.arrive_m, 0.0, 10_000.0, false),
+            (
+                "guidance.arrive_exit_m",
+                g.arrive_exit_m,
+                0.0,
+                10_000.0,
+                false,
+            ),
+            (
+                "guidance.window_back_m",
+                g.window_back_m,
+                0.0,
+                10_000.0,
+                true,
+            ),
+            (
+                "guidance.window_ahead_m",
+                g.window_ahead_m,
+                0.0,
+                10_000.0,
+                false,
+            ),
+            ("guidance.turn_done_m", g.turn_done_m, 0.0, 10_000.0, true),
+            (
+                "guidance.kerb_radius_m",
+                g.kerb_radius_m,
+                0.0,
+                1_000.0,
+                true,
+            ),
+            ("guidance.max_exit_m", g.max_exit_m, 0.0, 1_000.0, false),
+            ("guidance.wrong_arm_m", g.wrong_arm_m, 0.0, 10_000.0, true),
+            (
+                "guidance.wrong_arm_offset_m",
+                g.wrong_arm_offset_m,
+                0.0,
+                10_000.0,
+                true,
+            ),
+            ("guidance.gap_m", g.gap_m, 0.0, 10_000.0, true),
+            ("guidance.gap_lead_m", g.gap_lead_m, 0.0, 10_000.0, true),
+            (
+                "confidence.show_below_m",
+                self.confidence.show_below_m,
+                0.0,
+                1e6,
+                true,
+            ),
+            (
+                "confidence.hide_above_m",
+                self.confidence.hide_above_m,
+                0.0,
+                1e6,
+                true,
+            ),
+            (
+                "confidence.show_below_deg",
+                self.confidence.show_below_deg,
+                0.0,
+                360.0,
+                true,
+            ),
+            (
+                "confidence.hide_above_deg",
+                self.confidence.hide_above_deg,
+                0.0,
+                360.0,
+                true,
+            ),
             (
                 "smoothing.position_min_cutoff_hz",
-                self.smoothing.position_min_cutoff_hz,
+                sm.position_min_cutoff_hz,
+                0.0,
+                1_000.0,
+                false,
             ),
             (
                 "smoothing.heading_min_cutoff_hz",
-                self.smoothing.heading_min_cutoff_hz,
+                sm.heading_min_cutoff_hz,
+                0.0,
+                1_000.0,
+                false,
             ),
             (
                 "smoothing.derivative_cutoff_hz",
-                self.smoothing.derivative_cutoff_hz,
+                sm.derivative_cutoff_hz,
+                0.0,
+                1_000.0,
+                false,
             ),
+            ("smoothing.position_beta", sm.position_beta, 0.0, 1e6, true),
+            ("smoothing.heading_beta", sm.heading_beta, 0.0, 1e6, true),
             (
                 "smoothing.position_jitter_m",
-                self.smoothing.position_jitter_m,
+                sm.position_jitter_m,
+                0.0,
+                1e4,
+                false,
             ),
             (
                 "smoothing.heading_jitter_deg",
-                self.smoothing.heading_jitter_deg,
+                sm.heading_jitter_deg,
+                0.0,
+                360.0,
+                false,
             ),
-            (
-                "smoothing.fusion.unclaimed_accuracy_m",
-                self.smoothing.fusion.unclaimed_accuracy_m,
-            ),
-            (
-                "smoothing.fusion.unclaimed_heading_accuracy_deg",
-                self.smoothing.fusion.unclaimed_heading_accuracy_deg,
-            ),
-            (
-                "smoothing.fusion.gate_sigma",
-                self.smoothing.fusion.gate_sigma,
-            ),
-            (
-                "smoothing.fusion.max_speed_m_per_s",
-                self.smoothing.fusion.max_speed_m_per_s,
-            ),
-        ];
-        for (name, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(StyleError::Range(format!("{name} {v} is not positive")));
-            }
-        }
-        for (name, v) in [
-            ("smoothing.position_beta", self.smoothing.position_beta),
-            ("smoothing.heading_beta", self.smoothing.heading_beta),
             (
                 "smoothing.fusion.heading_drift_deg_per_sqrt_s",
-                self.smoothing.fusion.heading_drift_deg_per_sqrt_s,
+                fu.heading_drift_deg_per_sqrt_s,
+                0.0,
+                1e4,
+                true,
             ),
             (
                 "smoothing.fusion.position_drift_m_per_sqrt_m",
-                self.smoothing.fusion.position_drift_m_per_sqrt_m,
+                fu.position_drift_m_per_sqrt_m,
+                0.0,
+                1e4,
+                true,
+            ),
+        ];
+        let more: [(&str, f64, f64, f64, bool); 4] = [
+            (
+                "smoothing.fusion.unclaimed_accuracy_m",
+                fu.unclaimed_accuracy_m,
+                0.0,
+                1e6,
+                false,
+            ),
+            (
+                "smoothing.fusion.unclaimed_heading_accuracy_deg",
+                fu.unclaimed_heading_accuracy_deg,
+                0.0,
+                360.0,
+                false,
+            ),
+            (
+                "smoothing.fusion.gate_sigma",
+                fu.gate_sigma,
+                0.0,
+                1e3,
+                false,
+            ),
+            (
+                "smoothing.fusion.max_speed_m_per_s",
+                fu.max_speed_m_per_s,
+                0.0,
+                1e4,
+                false,
+            ),
+        ];
+        for (name, v, lo, hi, lo_ok) in ranges.into_iter().chain(more) {
+            let above = if lo_ok { v >= lo } else { v > lo };
+            if !(v.is_finite() && above && v <= hi) {
+                let kind = match (v.is_finite(), lo, lo_ok) {
+                    (false, ..) => "is not a finite number".to_string(),
+                    _ if v > hi => format!("is more than {hi}"),
+                    (_, l, true) if l == 0.0 => "is negative".to_string(),
+                    (_, l, false) if l == 0.0 => "is not positive".to_string(),
+                    _ => format!("is outside {lo}..={hi}"),
+                };
+                return Err(StyleError::Range(format!("{name} {v} {kind}")));
+            }
+        }
+        for (enter, exit, a, b) in [
+            (
+                "guidance.rejoin_m",
+                "guidance.off_route_m",
+                g.rejoin_m,
+                g.off_route_m,
+            ),
+            (
+                "guidance.approach_m",
+                "guidance.approach_exit_m",
+                g.approach_m,
+                g.approach_exit_m,
+            ),
+            (
+                "guidance.at_turn_m",
+                "guidance.at_turn_exit_m",
+                g.at_turn_m,
+                g.at_turn_exit_m,
+            ),
+            (
+                "guidance.arrive_m",
+                "guidance.arrive_exit_m",
+                g.arrive_m,
+                g.arrive_exit_m,
             ),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(StyleError::Range(format!("{name} {v} is negative")));
+            if a > b {
+                return Err(StyleError::Range(format!(
+                    "{enter} {a} exceeds {exit} {b}: the way out must be no nearer than the way in"
+                )));
             }
         }
         let c = &self.confidence;
@@ -413,21 +650,6 @@ impl Style {
             return Err(StyleError::Range(
                 "confidence: a show_below threshold exceeds its hide_above".into(),
             ));
-        }
-        if !(0.0..=90.0).contains(&self.arrow.tilt_deg) {
-            return Err(StyleError::Range(format!(
-                "arrow.tilt_deg {} is outside 0..=90",
-                self.arrow.tilt_deg
-            )));
-        }
-        for (name, v) in [
-            ("arrow.shade", self.arrow.shade),
-            ("highlight.min_alpha", self.highlight.min_alpha),
-            ("virtual_view.saturation", self.virtual_view.saturation),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(StyleError::Range(format!("{name} {v} is outside 0..=1")));
-            }
         }
         if self.arrow.min_size_fraction > self.arrow.max_size_fraction
             || self.arrow.max_size_fraction > 1.0

@@ -10,7 +10,7 @@ use glam::DVec3;
 use super::gsv::{PlaneDepthMap, PlaneFrame};
 
 /// Largest depth grid accepted from a file (pixels).
-pub const MAX_DEPTH_PIXELS: u64 = 16384 * 8192;
+pub const MAX_DEPTH_PIXELS: u64 = crate::limits::MAX_IMAGE_PIXELS;
 
 /// Depth per cell in metres, image-aligned; 0 or non-finite means none.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,17 +32,17 @@ pub enum DepthMap {
     Planes(PlaneDepthMap),
 }
 
-/// What is wrong with a depth image.
+/// What is wrong with a 16-bit image (a depth or truth image).
 #[derive(Debug, thiserror::Error)]
 pub enum DepthImageError {
     /// Not a PNG, or a damaged one.
-    #[error("the depth image is not a readable PNG: {0}")]
+    #[error("not a readable PNG: {0}")]
     Png(String),
     /// Not one 16-bit channel.
-    #[error("the depth image is {0}, not 16-bit grayscale (millimetres)")]
+    #[error("the image is {0}, not 16-bit grayscale")]
     Format(String),
     /// Too large.
-    #[error("the depth image is {0} x {1}, larger than this reader accepts")]
+    #[error("the image is {0} x {1}, more than limits::MAX_IMAGE_PIXELS")]
     TooLarge(u32, u32),
 }
 
@@ -83,7 +83,12 @@ impl DepthMap {
 
 /// Decodes a 16-bit grayscale PNG into `(width, height, samples)`.
 pub fn gray16_from_png(bytes: &[u8]) -> Result<(u32, u32, Vec<u16>), DepthImageError> {
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut decoder = png::Decoder::new_with_limits(
+        std::io::Cursor::new(bytes),
+        png::Limits {
+            bytes: crate::limits::MAX_IMAGE_ALLOC_BYTES as usize,
+        },
+    );
     decoder.set_transformations(png::Transformations::IDENTITY);
     let mut reader = decoder
         .read_info()

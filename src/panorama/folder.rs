@@ -25,7 +25,7 @@ use crate::frame::LatLon;
 use crate::map::OsmId;
 
 /// Largest image accepted (pixels), checked before decoding.
-pub const MAX_IMAGE_PIXELS: u64 = 16384 * 8192;
+pub use crate::limits::MAX_IMAGE_PIXELS;
 
 /// The contents of `pano.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -231,11 +231,36 @@ pub enum FolderError {
     NoDepth(PathBuf),
 }
 
-fn read(path: &Path) -> Result<Vec<u8>, FolderError> {
-    std::fs::read(path).map_err(|source| FolderError::Io {
+fn read(path: &Path, max_bytes: u64, what: &'static str) -> Result<Vec<u8>, FolderError> {
+    crate::limits::read_file(path, max_bytes, what).map_err(|e| FolderError::Io {
         path: path.to_owned(),
-        source,
+        source: match e {
+            crate::limits::ReadError::Io { source, .. } => source,
+            other => std::io::Error::other(other.to_string()),
+        },
     })
+}
+
+/// `dir` joined with a file name from `pano.json`, refused unless it is a
+/// plain name inside the folder (no root, no `..`): a panorama folder is
+/// data a user downloads, and must not read files elsewhere.
+pub fn file_in(dir: &Path, name: &str) -> Result<PathBuf, FolderError> {
+    use std::path::Component;
+    let rel = Path::new(name);
+    let plain = !name.is_empty()
+        && rel
+            .components()
+            .all(|c| matches!(c, Component::Normal(_) | Component::CurDir));
+    if !plain {
+        return Err(FolderError::Meta {
+            path: dir.join("pano.json"),
+            reason: format!(
+                "the file name {:?} leaves the panorama folder: only names inside it are read",
+                crate::limits::echo(name)
+            ),
+        });
+    }
+    Ok(dir.join(rel))
 }
 
 pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), FolderError> {
@@ -247,37 +272,25 @@ pub(crate) fn write(path: &Path, bytes: &[u8]) -> Result<(), FolderError> {
 
 /// Decodes an RGB image, checking its size before decoding.
 pub fn read_rgb_image(path: &Path) -> Result<image::RgbImage, FolderError> {
-    let bytes = read(path)?;
-    let img_err = |reason: String| FolderError::Image {
+    let bytes = read(path, crate::limits::MAX_IMAGE_BYTES, "an image")?;
+    let img = crate::limits::decode_image(&bytes).map_err(|reason| FolderError::Image {
         path: path.to_owned(),
         reason,
-    };
-    let reader = image::ImageReader::new(std::io::Cursor::new(&bytes))
-        .with_guessed_format()
-        .map_err(|e| img_err(e.to_string()))?;
-    let (w, h) = reader
-        .into_dimensions()
-        .map_err(|e| img_err(e.to_string()))?;
-    if w as u64 * h as u64 > MAX_IMAGE_PIXELS {
-        return Err(img_err(format!(
-            "{w} x {h} is larger than this reader accepts"
-        )));
-    }
-    let img = image::ImageReader::new(std::io::Cursor::new(&bytes))
-        .with_guessed_format()
-        .map_err(|e| img_err(e.to_string()))?
-        .decode()
-        .map_err(|e| img_err(e.to_string()))?;
-    Ok(img.to_rgb8())
+    })?;
+    Ok(img.into_rgb8())
 }
 
 /// Reads `pano.json` of a folder.
 pub fn read_meta(dir: &Path) -> Result<PanoMeta, FolderError> {
     let path = dir.join("pano.json");
-    let bytes = read(&path)?;
+    let bytes = read(
+        &path,
+        crate::limits::MAX_PANO_META_BYTES,
+        "panorama metadata",
+    )?;
     let meta: PanoMeta = serde_json::from_slice(&bytes).map_err(|e| FolderError::Meta {
         path: path.clone(),
-        reason: e.to_string(),
+        reason: crate::limits::clip_message(&e.to_string()),
     })?;
     Ok(meta)
 }
@@ -298,7 +311,7 @@ pub fn read_pano_folder(dir: &Path, choice: DepthChoice) -> Result<LoadedPano, F
             "pano.jpg".into()
         }
     });
-    let image = read_rgb_image(&dir.join(&image_name))?;
+    let image = read_rgb_image(&file_in(dir, &image_name)?)?;
     let gsv_name = meta
         .depth_gsv
         .clone()
@@ -307,25 +320,34 @@ pub fn read_pano_folder(dir: &Path, choice: DepthChoice) -> Result<LoadedPano, F
     let use_gsv = match choice {
         DepthChoice::Gsv => true,
         DepthChoice::Png => false,
-        DepthChoice::Auto => dir.join(&gsv_name).exists(),
+        DepthChoice::Auto => file_in(dir, &gsv_name)?.exists(),
     };
     let depth = if use_gsv {
-        let path = dir.join(&gsv_name);
+        let path = file_in(dir, &gsv_name)?;
         if !path.exists() {
             return Err(FolderError::NoDepth(dir.to_owned()));
         }
-        let text = String::from_utf8_lossy(&read(&path)?).into_owned();
+        let bytes = read(
+            &path,
+            crate::panorama::gsv::MAX_BYTES as u64 * 2 + 4096,
+            "a depth string",
+        )?;
+        let text = String::from_utf8_lossy(&bytes).into_owned();
         DepthMap::Planes(
             PlaneDepthMap::decode(&text).map_err(|source| FolderError::Gsv { path, source })?,
         )
     } else {
-        let path = dir.join(&png_name);
+        let path = file_in(dir, &png_name)?;
         if !path.exists() {
             return Err(FolderError::NoDepth(dir.to_owned()));
         }
         DepthMap::Grid(
-            depth_from_png(&read(&path)?)
-                .map_err(|source| FolderError::DepthImage { path, source })?,
+            depth_from_png(&read(
+                &path,
+                crate::limits::MAX_IMAGE_BYTES,
+                "a depth image",
+            )?)
+            .map_err(|source| FolderError::DepthImage { path, source })?,
         )
     };
     let pose = PanoramaPose {
@@ -338,7 +360,7 @@ pub fn read_pano_folder(dir: &Path, choice: DepthChoice) -> Result<LoadedPano, F
         source,
     })?;
     let truth = match &meta.truth {
-        Some(name) => Some(read_truth(&dir.join(name), &meta, dir)?),
+        Some(name) => Some(read_truth(&file_in(dir, name)?, &meta, dir)?),
         None => None,
     };
     Ok(LoadedPano {
@@ -350,11 +372,15 @@ pub fn read_pano_folder(dir: &Path, choice: DepthChoice) -> Result<LoadedPano, F
 }
 
 fn read_truth(path: &Path, meta: &PanoMeta, dir: &Path) -> Result<TruthImage, FolderError> {
-    let (width, height, values) =
-        gray16_from_png(&read(path)?).map_err(|source| FolderError::DepthImage {
-            path: path.to_owned(),
-            source,
-        })?;
+    let (width, height, values) = gray16_from_png(&read(
+        path,
+        crate::limits::MAX_IMAGE_BYTES,
+        "a truth image",
+    )?)
+    .map_err(|source| FolderError::DepthImage {
+        path: path.to_owned(),
+        source,
+    })?;
     let meta_err = |reason: String| FolderError::Meta {
         path: dir.join("pano.json"),
         reason,

@@ -64,13 +64,16 @@ pub enum AdapterError {
     /// The file holds no poses.
     #[error("no poses in the file")]
     Empty,
+    /// More lines than [`crate::limits::MAX_POSES`] poses.
+    #[error("the file has {0} lines, more than the {max} poses read at once (limits::MAX_POSES); split it, or stream it", max = crate::limits::MAX_POSES)]
+    TooMany(usize),
 }
 
 impl ModelTransform {
     /// Parses the transform's JSON.
     pub fn from_json(text: &str) -> Result<Self, AdapterError> {
-        let t: ModelTransform =
-            serde_json::from_str(text).map_err(|e| AdapterError::Transform(e.to_string()))?;
+        let t: ModelTransform = serde_json::from_str(text)
+            .map_err(|e| AdapterError::Transform(crate::limits::clip_message(&e.to_string())))?;
         if !(t.scale.is_finite() && t.scale > 0.0) {
             return Err(AdapterError::Transform(format!(
                 "scale {} is not positive",
@@ -495,6 +498,13 @@ pub fn read_poses(
     frame: &LocalFrame,
     transform: Option<&ModelTransform>,
 ) -> Result<Vec<PoseLine>, AdapterError> {
+    // COLMAP has two lines per image, NVM one per camera: counting lines
+    // bounds every format before a pose is made.
+    let lines = text.lines().count();
+    let per_pose = if format == PoseFormat::Colmap { 2 } else { 1 };
+    if lines > per_pose * crate::limits::MAX_POSES {
+        return Err(AdapterError::TooMany(lines));
+    }
     match format {
         PoseFormat::JsonLines => Ok(text
             .lines()

@@ -191,8 +191,8 @@ fn bad(field: &'static str, v: f64, why: &'static str) -> PoseError {
 
 /// Parses one JSON Lines pose.
 pub fn read_pose_line(line: &str, frame: &LocalFrame) -> Result<Pose, PoseError> {
-    let v: serde_json::Value =
-        serde_json::from_str(line).map_err(|e| PoseError::Json(e.to_string()))?;
+    let v: serde_json::Value = serde_json::from_str(line)
+        .map_err(|e| PoseError::Json(crate::limits::clip_message(&e.to_string())))?;
     if !v.is_object() {
         return Err(PoseError::Json("not an object".into()));
     }

@@ -13,6 +13,10 @@ use std::collections::HashMap;
 
 use ab_glyph::{Font, GlyphId, PxScale};
 
+/// The largest glyph rasterised, pixels a side (no atlas is larger); a
+/// larger one is left out before its bitmap is allocated.
+const MAX_GLYPH_PX: u32 = 4096;
+
 pub use crate::draw::text::{Fonts, TextItem, Weight};
 
 /// A glyph's quad: pixel rectangle and atlas rectangle (0..1).
@@ -76,7 +80,19 @@ impl TextRasteriser {
                 Some(o) => {
                     let b = o.px_bounds();
                     let (w, h) = (b.width().ceil() as u32, b.height().ceil() as u32);
-                    let mut coverage = vec![0u8; (w * h) as usize];
+                    if w > MAX_GLYPH_PX || h > MAX_GLYPH_PX {
+                        // Larger than any atlas: left out, as a glyph that
+                        // does not fit is.
+                        slot.insert(Bitmap {
+                            w: 0,
+                            h: 0,
+                            left: 0.0,
+                            top: 0.0,
+                            coverage: Vec::new(),
+                        });
+                        return self.cache.get(&key);
+                    }
+                    let mut coverage = vec![0u8; w as usize * h as usize];
                     o.draw(|x, y, c| {
                         if x < w && y < h {
                             coverage[(y * w + x) as usize] =

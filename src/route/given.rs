@@ -44,6 +44,30 @@ pub enum GivenRouteError {
     /// Fewer than two points.
     #[error("the line has {0} points; a route needs at least two")]
     TooShort(usize),
+    /// More points than [`crate::limits::MAX_ROUTE_VERTICES`].
+    #[error("the line has {0} points, more than the {max} a route may have (limits::MAX_ROUTE_VERTICES)", max = crate::limits::MAX_ROUTE_VERTICES)]
+    TooManyPoints(usize),
+    /// A point far outside the map.
+    #[error("point {index} ({point}) is {distance_m:.0} m outside the map's box (at most {max_m:.0} m, limits::MAX_ROUTE_OUTSIDE_MAP_M): a route for another map?")]
+    OutsideMap {
+        /// Its index.
+        index: usize,
+        /// Where it is.
+        point: LatLon,
+        /// How far outside the box of the map's streets (infinite when the
+        /// map's plane does not reach it).
+        distance_m: f64,
+        /// The limit.
+        max_m: f64,
+    },
+    /// The line is longer than [`crate::limits::MAX_ROUTE_LENGTH_M`].
+    #[error("the line is {length_m:.0} m long, more than the {max_m:.0} m a route may be (limits::MAX_ROUTE_LENGTH_M)")]
+    TooLong {
+        /// Its length, metres.
+        length_m: f64,
+        /// The limit.
+        max_m: f64,
+    },
     /// Not GPX.
     #[error("not GPX: {0}")]
     Gpx(String),
@@ -72,14 +96,22 @@ fn line_of(geom: &geojson::Geometry) -> Option<Vec<Vec<f64>>> {
 }
 
 fn check_coords(coords: Vec<Vec<f64>>) -> Result<Vec<LatLon>, GivenRouteError> {
+    if coords.len() > crate::limits::MAX_ROUTE_VERTICES {
+        return Err(GivenRouteError::TooManyPoints(coords.len()));
+    }
     let mut out = Vec::with_capacity(coords.len());
+    // An error quotes at most the first three numbers of a coordinate.
+    let bad = |index: usize, c: &[f64]| GivenRouteError::BadCoordinate {
+        index,
+        value: c.iter().take(3).copied().collect(),
+    };
     for (index, c) in coords.into_iter().enumerate() {
         let ll = match c.as_slice() {
             [lon, lat, ..] => LatLon::new(*lat, *lon),
-            _ => return Err(GivenRouteError::BadCoordinate { index, value: c }),
+            _ => return Err(bad(index, &c)),
         };
         if !ll.is_valid() {
-            return Err(GivenRouteError::BadCoordinate { index, value: c });
+            return Err(bad(index, &c));
         }
         out.push(ll);
     }
@@ -91,9 +123,9 @@ fn check_coords(coords: Vec<Vec<f64>>) -> Result<Vec<LatLon>, GivenRouteError> {
 
 /// The coordinates of the first LineString in a GeoJSON text.
 pub fn line_from_geojson(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
-    let gj: geojson::GeoJson = text
-        .parse()
-        .map_err(|e: geojson::Error| GivenRouteError::GeoJson(e.to_string()))?;
+    let gj: geojson::GeoJson = text.parse().map_err(|e: geojson::Error| {
+        GivenRouteError::GeoJson(crate::limits::clip_message(&e.to_string()))
+    })?;
     let coords = match &gj {
         geojson::GeoJson::Geometry(g) => line_of(g),
         geojson::GeoJson::Feature(f) => f.geometry.as_ref().and_then(line_of),
@@ -109,7 +141,8 @@ pub fn line_from_geojson(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
 /// The points of a GPX file: its tracks' segments in order, else its
 /// routes.
 pub fn line_from_gpx(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
-    let g = gpx::read(text.as_bytes()).map_err(|e| GivenRouteError::Gpx(e.to_string()))?;
+    let g = gpx::read(text.as_bytes())
+        .map_err(|e| GivenRouteError::Gpx(crate::limits::clip_message(&e.to_string())))?;
     let mut coords: Vec<Vec<f64>> = g
         .tracks
         .iter()
@@ -135,8 +168,8 @@ pub fn line_from_gpx(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
 /// GeoJSON (`geometries=geojson`) or as an encoded polyline (precision 5,
 /// the default; precision 6 when that is what the numbers say).
 pub fn line_from_osrm(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
-    let v: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| GivenRouteError::Osrm(e.to_string()))?;
+    let v: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| GivenRouteError::Osrm(crate::limits::clip_message(&e.to_string())))?;
     let code = v.get("code").and_then(|c| c.as_str()).unwrap_or("");
     if code != "Ok" {
         let msg = v.get("message").and_then(|m| m.as_str()).unwrap_or("");
@@ -187,7 +220,42 @@ pub fn match_line(
     line: &[LatLon],
     destination: Option<Destination>,
 ) -> Result<Route, RouteError> {
-    let pts: Vec<DVec2> = line.iter().map(|p| map.frame.to_enu(*p)).collect();
+    if line.len() > crate::limits::MAX_ROUTE_VERTICES {
+        return Err(GivenRouteError::TooManyPoints(line.len()).into());
+    }
+    // Every point near the map, before any is projected: the tangent plane
+    // folds far points back towards the origin.
+    let (lo, hi) = map.extent_enu();
+    let max_m = crate::limits::MAX_ROUTE_OUTSIDE_MAP_M;
+    let reach_m = 0.5 * crate::limits::MAX_MAP_EXTENT_M + max_m;
+    let mut pts: Vec<DVec2> = Vec::with_capacity(line.len());
+    for (index, p) in line.iter().enumerate() {
+        let outside_m = if map.frame.is_near(*p, reach_m) {
+            let q = map.frame.to_enu(*p);
+            (lo - q).max(q - hi).max(DVec2::ZERO).length()
+        } else {
+            f64::INFINITY
+        };
+        if outside_m > max_m {
+            return Err(GivenRouteError::OutsideMap {
+                index,
+                point: *p,
+                distance_m: outside_m,
+                max_m,
+            }
+            .into());
+        }
+        pts.push(map.frame.to_enu(*p));
+    }
+    let length_m: f64 = pts.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+    let max_length_m = crate::limits::MAX_ROUTE_LENGTH_M;
+    if length_m > max_length_m {
+        return Err(GivenRouteError::TooLong {
+            length_m,
+            max_m: max_length_m,
+        }
+        .into());
+    }
     // Samples every 10 m, and every vertex.
     let mut samples: Vec<DVec2> = Vec::new();
     for w in pts.windows(2) {

@@ -136,8 +136,8 @@ pub fn read_route(text: &str, format: RouteFormat, map: &Map) -> Result<Route, R
 
 /// Reads a route file (format from its name and content).
 pub fn read_route_file(path: &Path, map: &Map) -> Result<Route, RouteFileError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| RouteFileError::Io(path.display().to_string(), std::sync::Arc::new(e)))?;
+    let text = crate::limits::read_text(path, crate::limits::MAX_ROUTE_BYTES, "a route")
+        .map_err(|e| RouteFileError::Io(std::sync::Arc::new(e)))?;
     let format = RouteFormat::guess(path, &text);
     read_route(&text, format, map).map_err(|e| RouteFileError::Route(path.display().to_string(), e))
 }
@@ -146,8 +146,8 @@ pub fn read_route_file(path: &Path, map: &Map) -> Result<Route, RouteFileError> 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum RouteFileError {
     /// It cannot be read (the path, and why).
-    #[error("cannot read {0}")]
-    Io(String, #[source] std::sync::Arc<std::io::Error>),
+    #[error(transparent)]
+    Io(std::sync::Arc<crate::limits::ReadError>),
     /// It is not a usable route.
     #[error("{0}: {1}")]
     Route(String, RouteError),

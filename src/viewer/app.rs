@@ -666,8 +666,8 @@ impl ViewerApp {
 
     /// Reads a style file (TOML or JSON) into the editor.
     pub fn load_style(&mut self, path: &Path) -> Result<(), String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let text = crate::limits::read_text(path, crate::limits::MAX_STYLE_BYTES, "a style")
+            .map_err(|e| e.to_string())?;
         self.style = Style::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(())
     }

@@ -10,8 +10,8 @@ use std::path::Path;
 
 /// The modules in the order data flows (as `lib.rs` lists them).
 const ORDER: &[&str] = &[
-    "frame", "pose", "camera", "map", "panorama", "cloud", "segment", "register", "route",
-    "guidance", "draw", "overlay", "render", "session", "sim", "eval", "viewer",
+    "limits", "frame", "pose", "camera", "map", "panorama", "cloud", "segment", "register",
+    "route", "guidance", "draw", "overlay", "render", "session", "sim", "eval", "viewer",
 ];
 
 /// The identifier `s` starts with.

@@ -1,0 +1,418 @@
+//! Limits on what wayglass reads, in one place.
+//!
+//! Takes nothing from the pipeline; gives every reader its bounds and the
+//! bounded readers at the edges. Each limit is checked before the memory it
+//! guards is allocated, and each refusal is an error that names the limit
+//! (and, where a user can act on it, what to do). The README's "Limits"
+//! section lists the same figures; a test checks that it quotes them.
+//!
+//! - Files are read through [`read_file`] / [`read_text`], which refuse
+//!   devices (`/dev/zero`) and stop one byte past their limit, so a FIFO
+//!   or a growing file fails fast instead of growing without bound.
+//! - Line formats (JSON Lines poses on stdin or in a file) go through
+//!   [`BoundedLines`], which cuts a line at [`MAX_LINE_BYTES`] and reports
+//!   lines that are too long or not UTF-8 without ending the stream.
+//! - Values quoted in an error are cut by [`echo`] to [`ECHO_CHARS`].
+
+use std::io::{BufRead, Read};
+use std::path::Path;
+
+/// Largest OSM extract read (PBF), bytes: a metropolitan area's extract;
+/// a larger one should be cropped (`osmium extract --bbox`).
+pub const MAX_OSM_BYTES: u64 = 512 * 1024 * 1024;
+/// Widest map: the larger side of the box around an extract's nodes in use,
+/// metres. A wider extract is refused (crop it around the route); grids
+/// sized from the extent stay bounded by this.
+pub const MAX_MAP_EXTENT_M: f64 = 50_000.0;
+/// Largest style file (TOML or JSON), bytes.
+pub const MAX_STYLE_BYTES: u64 = 1024 * 1024;
+/// Largest panorama metadata (`pano.json`), bytes.
+pub const MAX_PANO_META_BYTES: u64 = 1024 * 1024;
+/// Largest model transform (JSON), bytes.
+pub const MAX_TRANSFORM_BYTES: u64 = 64 * 1024;
+/// Largest route file (GPX, GeoJSON, OSRM JSON), bytes.
+pub const MAX_ROUTE_BYTES: u64 = 64 * 1024 * 1024;
+/// Largest pose file (JSON Lines, CSV, COLMAP `images.txt`, NVM), bytes.
+pub const MAX_POSES_BYTES: u64 = 256 * 1024 * 1024;
+/// Largest point cloud file (PLY), bytes.
+pub const MAX_CLOUD_BYTES: u64 = 1024 * 1024 * 1024;
+/// Most points in a cloud read from PLY (a 16384 x 8192 panorama sampled
+/// every pixel is 134 M; a cloud of 32 M points is about 1 GB in memory).
+pub const MAX_CLOUD_POINTS: usize = 32 * 1024 * 1024;
+/// Largest image or depth image file (PNG, JPEG), bytes.
+pub const MAX_IMAGE_BYTES: u64 = 256 * 1024 * 1024;
+/// Most pixels in an image decoded (a 16384 x 8192 panorama), checked from
+/// the header before decoding.
+pub const MAX_IMAGE_PIXELS: u64 = 16384 * 8192;
+/// Most memory one image decode may allocate, bytes (`image::Limits`).
+pub const MAX_IMAGE_ALLOC_BYTES: u64 = 1024 * 1024 * 1024;
+/// Longest line in a line format (a JSON Lines pose), bytes.
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+/// Widest or tallest frame rendered, pixels.
+pub const MAX_FRAME_SIDE: u32 = 8192;
+/// Most pixels in a frame rendered (4096 x 4096; 4K UHD fits). With its
+/// depth and multisampled targets a frame costs about 20 bytes a pixel.
+pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
+/// Most vertices in a given route's line (GPX, GeoJSON, OSRM).
+pub const MAX_ROUTE_VERTICES: usize = 20_000;
+/// Longest route, metres (computed or given).
+pub const MAX_ROUTE_LENGTH_M: f64 = 50_000.0;
+/// How far outside the map's box a given route's points may lie, metres.
+pub const MAX_ROUTE_OUTSIDE_MAP_M: f64 = 1_000.0;
+/// Most poses read from one file or stream into memory.
+pub const MAX_POSES: usize = 1_000_000;
+/// Most characters of an offending value quoted in an error.
+pub const ECHO_CHARS: usize = 80;
+
+/// A read refused or failed at the edge.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file could not be opened or read.
+    #[error("cannot read {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is past the reader's limit.
+    #[error("{path} is more than {max} bytes, the limit for {what} (wayglass::limits)")]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// What it was read as.
+        what: &'static str,
+        /// The limit, bytes.
+        max: u64,
+    },
+    /// The file is not UTF-8 text.
+    #[error("{path} is not UTF-8 text (at byte {offset})")]
+    NotUtf8 {
+        /// The file.
+        path: String,
+        /// Where the first invalid byte is.
+        offset: usize,
+    },
+}
+
+/// Reads a whole file of at most `max_bytes`, reading no more than one byte
+/// past the limit whatever the file is (a FIFO, a growing file); devices
+/// (`/dev/zero`) are refused before reading.
+pub fn read_file(path: &Path, max_bytes: u64, what: &'static str) -> Result<Vec<u8>, ReadError> {
+    let name = echo(&path.display().to_string());
+    let io = |source| ReadError::Io {
+        path: name.clone(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if meta.is_dir() {
+        return Err(ReadError::Io {
+            path: name,
+            source: std::io::Error::other("it is a folder, not a file"),
+        });
+    }
+    if is_device(&meta) {
+        return Err(ReadError::Io {
+            path: name,
+            source: std::io::Error::other("it is a device, not a file"),
+        });
+    }
+    let too_large = || ReadError::TooLarge {
+        path: name.clone(),
+        what,
+        max: max_bytes,
+    };
+    if meta.len() > max_bytes {
+        return Err(too_large());
+    }
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut out = Vec::with_capacity(meta.len() as usize);
+    file.take(max_bytes.saturating_add(1))
+        .read_to_end(&mut out)
+        .map_err(io)?;
+    if out.len() as u64 > max_bytes {
+        return Err(too_large());
+    }
+    Ok(out)
+}
+
+/// Whether a file is a character or block device (`/dev/zero`,
+/// `/dev/urandom`, a disk): endless or huge, never a file to read whole.
+#[cfg(unix)]
+fn is_device(meta: &std::fs::Metadata) -> bool {
+    use std::os::unix::fs::FileTypeExt;
+    meta.file_type().is_char_device() || meta.file_type().is_block_device()
+}
+
+#[cfg(not(unix))]
+fn is_device(_meta: &std::fs::Metadata) -> bool {
+    false
+}
+
+/// Opens a file to read as a stream (with [`BoundedLines`]), refusing
+/// folders and devices as [`read_file`] does.
+pub fn open_file(path: &Path) -> Result<std::fs::File, ReadError> {
+    let name = echo(&path.display().to_string());
+    let io = |source| ReadError::Io {
+        path: name.clone(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    let why = if meta.is_dir() {
+        "it is a folder, not a file"
+    } else if is_device(&meta) {
+        "it is a device, not a file"
+    } else {
+        return std::fs::File::open(path).map_err(io);
+    };
+    Err(io(std::io::Error::other(why)))
+}
+
+/// [`read_file`] for UTF-8 text.
+pub fn read_text(path: &Path, max_bytes: u64, what: &'static str) -> Result<String, ReadError> {
+    let bytes = read_file(path, max_bytes, what)?;
+    String::from_utf8(bytes).map_err(|e| ReadError::NotUtf8 {
+        path: echo(&path.display().to_string()),
+        offset: e.utf8_error().valid_up_to(),
+    })
+}
+
+/// A value for an error message: at most [`ECHO_CHARS`] characters, then
+/// "..." and how many were left out.
+pub fn echo(value: &str) -> String {
+    match value.char_indices().nth(ECHO_CHARS) {
+        None => value.to_string(),
+        Some((cut, _)) => {
+            let rest = value[cut..].chars().count();
+            format!("{}... ({rest} more characters)", &value[..cut])
+        }
+    }
+}
+
+/// An error message for a person: each word longer than [`ECHO_CHARS`] is
+/// cut by [`echo`], and the whole to at most eight times that.
+///
+/// ```
+/// let m = wayglass::limits::clip_message(&format!("bad name {}", "x".repeat(10_000)));
+/// assert!(m.len() < 200 && m.starts_with("bad name xxx"), "{m}");
+/// ```
+pub fn clip_message(message: &str) -> String {
+    let mut out = String::new();
+    for (i, word) in message.split(' ').enumerate() {
+        if i > 0 {
+            out.push(' ');
+        }
+        out.push_str(&echo(word));
+    }
+    let cap = 8 * ECHO_CHARS;
+    match out.char_indices().nth(cap) {
+        None => out,
+        Some((cut, _)) => format!("{}... (cut)", &out[..cut]),
+    }
+}
+
+/// Decodes an image (PNG or JPEG, by its bytes), refusing before decoding
+/// one larger than [`MAX_IMAGE_PIXELS`] or whose decoding would allocate
+/// more than [`MAX_IMAGE_ALLOC_BYTES`].
+pub fn decode_image(bytes: &[u8]) -> Result<image::DynamicImage, String> {
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(|e| e.to_string())?;
+    if w as u64 * h as u64 > MAX_IMAGE_PIXELS {
+        return Err(format!(
+            "{w} x {h} is more than {MAX_IMAGE_PIXELS} pixels (limits::MAX_IMAGE_PIXELS)"
+        ));
+    }
+    let mut r = reader()?;
+    let mut limits = image::Limits::default();
+    limits.max_alloc = Some(MAX_IMAGE_ALLOC_BYTES);
+    r.limits(limits);
+    r.decode().map_err(|e| e.to_string())
+}
+
+/// Reads and decodes an image file within [`MAX_IMAGE_BYTES`] and
+/// [`decode_image`]'s limits.
+pub fn read_image(path: &Path) -> Result<image::DynamicImage, ReadError> {
+    let bytes = read_file(path, MAX_IMAGE_BYTES, "an image")?;
+    decode_image(&bytes).map_err(|reason| ReadError::Io {
+        path: echo(&path.display().to_string()),
+        source: std::io::Error::other(format!("not a readable image: {reason}")),
+    })
+}
+
+/// One line from [`BoundedLines`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Line {
+    /// A line of UTF-8 text, without its line ending.
+    Text(String),
+    /// A line longer than the limit; its bytes were skipped.
+    TooLong {
+        /// The line's length, bytes.
+        bytes: usize,
+    },
+    /// A line that is not UTF-8.
+    NotUtf8,
+}
+
+/// Lines of a reader, each at most `max_bytes`, never holding more than
+/// that in memory: a line past the limit, or one that is not UTF-8, is
+/// reported as such and the stream goes on with the next line.
+pub struct BoundedLines<R> {
+    reader: R,
+    max_bytes: usize,
+    done: bool,
+}
+
+impl<R: BufRead> BoundedLines<R> {
+    /// Lines of `reader`, each at most `max_bytes`.
+    pub fn new(reader: R, max_bytes: usize) -> Self {
+        Self {
+            reader,
+            max_bytes,
+            done: false,
+        }
+    }
+}
+
+impl<R: BufRead> Iterator for BoundedLines<R> {
+    type Item = std::io::Result<Line>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let mut buf = Vec::new();
+        let mut len = 0usize;
+        let mut ended = false;
+        loop {
+            let chunk = match self.reader.fill_buf() {
+                Ok(c) => c,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            };
+            if chunk.is_empty() {
+                self.done = true;
+                break;
+            }
+            let (take, newline) = match chunk.iter().position(|&b| b == b'\n') {
+                Some(i) => (i, true),
+                None => (chunk.len(), false),
+            };
+            if len + take <= self.max_bytes {
+                buf.extend_from_slice(&chunk[..take]);
+            }
+            len += take;
+            self.reader.consume(take + usize::from(newline));
+            if newline {
+                ended = true;
+                break;
+            }
+        }
+        if !ended && len == 0 {
+            return None;
+        }
+        if len > self.max_bytes {
+            return Some(Ok(Line::TooLong { bytes: len }));
+        }
+        if buf.last() == Some(&b'\r') {
+            buf.pop();
+        }
+        Some(Ok(match String::from_utf8(buf) {
+            Ok(s) => Line::Text(s),
+            Err(_) => Line::NotUtf8,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lines(input: &[u8], max: usize) -> Vec<Line> {
+        BoundedLines::new(std::io::BufReader::with_capacity(4, input), max)
+            .map(|l| l.unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn bounded_lines_split_cut_and_report() {
+        let got = lines(b"ab\r\n\ncdefgh\n\xff\xfe\nlast", 4);
+        assert_eq!(
+            got,
+            vec![
+                Line::Text("ab".into()),
+                Line::Text(String::new()),
+                Line::TooLong { bytes: 6 },
+                Line::NotUtf8,
+                Line::Text("last".into()),
+            ]
+        );
+        assert_eq!(lines(b"", 4), vec![]);
+        assert_eq!(lines(b"x\n", 4), vec![Line::Text("x".into())]);
+    }
+
+    #[test]
+    fn echo_cuts_long_values_at_a_char_boundary() {
+        assert_eq!(echo("short"), "short");
+        let long = "ä".repeat(100);
+        let e = echo(&long);
+        assert!(e.starts_with(&"ä".repeat(ECHO_CHARS)));
+        assert!(e.ends_with("... (20 more characters)"), "{e}");
+    }
+
+    #[test]
+    fn read_file_refuses_devices_and_stops_past_its_limit() {
+        for dev in ["/dev/zero", "/dev/urandom"] {
+            let err = read_file(Path::new(dev), 1000, "a test").unwrap_err();
+            assert!(err.to_string().contains("a device, not a file"), "{err}");
+            assert!(open_file(Path::new(dev)).is_err());
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("a.txt");
+        std::fs::write(&f, "hello").unwrap();
+        assert_eq!(read_text(&f, 5, "a test").unwrap(), "hello");
+        assert!(matches!(
+            read_text(&f, 4, "a test"),
+            Err(ReadError::TooLarge { .. })
+        ));
+        std::fs::write(&f, b"he\xffllo").unwrap();
+        assert!(matches!(
+            read_text(&f, 10, "a test"),
+            Err(ReadError::NotUtf8 { offset: 2, .. })
+        ));
+        assert!(matches!(
+            read_file(dir.path(), 10, "a test"),
+            Err(ReadError::Io { .. })
+        ));
+        // A FIFO that never ends: read to one byte past the limit.
+        let fifo = dir.path().join("fifo");
+        if std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .is_ok_and(|s| s.success())
+        {
+            let writer = {
+                let fifo = fifo.clone();
+                std::thread::spawn(move || {
+                    use std::io::Write;
+                    if let Ok(mut f) = std::fs::OpenOptions::new().write(true).open(&fifo) {
+                        // Stops when the reader closes its end.
+                        while f.write_all(&[b'x'; 4096]).is_ok() {}
+                    }
+                })
+            };
+            let err = read_file(&fifo, 10_000, "a test").unwrap_err();
+            assert!(
+                matches!(err, ReadError::TooLarge { max: 10_000, .. }),
+                "{err}"
+            );
+            writer.join().unwrap();
+        }
+    }
+}
