@@ -10,7 +10,7 @@ OSM=osm_samples/helsinki-center.osm.pbf
 S=fuzz/seeds
 rm -rf "$S" && mkdir -p "$S"/{pbf,gsv_depth,depth_png,image,ply,poses_jsonl,poses_csv,poses_colmap,poses_nvm,model_transform,gpx,geojson_route,osrm,style,pano_json}
 T=$(mktemp -d)
-cargo run --release --quiet --example fuzz_seeds -- "$S/pbf/tiny.osm.pbf"
+cargo run --release --quiet --example fuzz_seeds -- "$S/pbf"
 $W pano synth --osm $OSM --at 60.1712,24.9418 --size 64x32 --depth-size 32x16 --out "$T/p" >/dev/null 2>&1
 cp "$T/p/depth.gsv.txt" "$S/gsv_depth/"
 cp "$T/p/depth.png" "$T/p/truth.png" "$S/depth_png/"

@@ -358,6 +358,45 @@ mod tests {
     }
 
     #[test]
+    fn the_readme_quotes_the_limits() {
+        let readme = include_str!("../README.md");
+        let start = readme.find("## Limits").expect("a Limits section");
+        let section = &readme[start..start + readme[start..].find("## Fuzzing").unwrap()];
+        let mib = |b: u64| format!("{} MiB", b / (1024 * 1024));
+        for quoted in [
+            mib(MAX_OSM_BYTES),
+            format!("{} km square", MAX_MAP_EXTENT_M / 1000.0),
+            mib(MAX_STYLE_BYTES),
+            mib(MAX_PANO_META_BYTES),
+            format!("{} a file", mib(MAX_IMAGE_BYTES)),
+            "16384 x 8192 pixels".to_string(),
+            format!("{} GiB of decoding", MAX_IMAGE_ALLOC_BYTES >> 30),
+            format!("{} GiB, 33,554,432 points", MAX_CLOUD_BYTES >> 30),
+            format!("{} a file, 1,000,000 poses", mib(MAX_POSES_BYTES)),
+            format!("a line {} KiB", MAX_LINE_BYTES / 1024),
+            format!("{} KiB", MAX_TRANSFORM_BYTES / 1024),
+            format!(
+                "{}, 20,000 points, {} km long",
+                mib(MAX_ROUTE_BYTES),
+                MAX_ROUTE_LENGTH_M / 1000.0
+            ),
+            format!("within {} km", MAX_ROUTE_OUTSIDE_MAP_M / 1000.0),
+            format!("{MAX_FRAME_SIDE} a side, 4096 x 4096 pixels"),
+            format!("at most {ECHO_CHARS} characters"),
+        ] {
+            assert!(
+                section.contains(&quoted),
+                "the README's Limits lack {quoted:?}"
+            );
+        }
+        assert_eq!(MAX_CLOUD_POINTS, 33_554_432);
+        assert_eq!(MAX_POSES, 1_000_000);
+        assert_eq!(MAX_ROUTE_VERTICES, 20_000);
+        assert_eq!(MAX_FRAME_PIXELS, 4096 * 4096);
+        assert_eq!(MAX_IMAGE_PIXELS, 16384 * 8192);
+    }
+
+    #[test]
     fn echo_cuts_long_values_at_a_char_boundary() {
         assert_eq!(echo("short"), "short");
         let long = "ä".repeat(100);

@@ -134,7 +134,7 @@ struct ViewCli {
     #[arg(long)]
     screenshot: Option<PathBuf>,
     /// Window size, WIDTHxHEIGHT.
-    #[arg(long, default_value = "1600x900", value_parser = pano_cmd::parse_any_size)]
+    #[arg(long, default_value = "1600x900", value_parser = pano_cmd::parse_window_size)]
     size: (u32, u32),
 }
 

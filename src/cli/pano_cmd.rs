@@ -47,6 +47,20 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
+/// A window's size, WIDTHxHEIGHT, at most `limits::MAX_FRAME_SIDE` a side.
+#[cfg_attr(not(feature = "viewer"), allow(dead_code))]
+pub fn parse_window_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = parse_any_size(s)?;
+    let max = wayglass::limits::MAX_FRAME_SIDE;
+    if w == 0 || h == 0 || w > max || h > max {
+        return Err(format!(
+            "{} is not 1..={max} a side (limits::MAX_FRAME_SIDE)",
+            wayglass::limits::echo(s)
+        ));
+    }
+    Ok((w, h))
+}
+
 pub struct SynthArgs {
     pub size: (u32, u32),
     pub depth_size: (u32, u32),

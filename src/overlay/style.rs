@@ -606,8 +606,8 @@ impl Style {
                 let kind = match (v.is_finite(), lo, lo_ok) {
                     (false, ..) => "is not a finite number".to_string(),
                     _ if v > hi => format!("is more than {hi}"),
-                    (_, l, true) if l == 0.0 => "is negative".to_string(),
-                    (_, l, false) if l == 0.0 => "is not positive".to_string(),
+                    (_, 0.0, true) => "is negative".to_string(),
+                    (_, 0.0, false) => "is not positive".to_string(),
                     _ => format!("is outside {lo}..={hi}"),
                 };
                 return Err(StyleError::Range(format!("{name} {v} {kind}")));

@@ -60,7 +60,7 @@ pub enum RenderError {
         reason: String,
     },
     /// A frame's size is unusable.
-    #[error("frame size {0} x {1} is outside 1..=8192")]
+    #[error("frame size {0} x {1} is outside 1..=8192 a side or past 4096 x 4096 pixels (limits::MAX_FRAME_SIDE, MAX_FRAME_PIXELS)")]
     BadSize(u32, u32),
     /// The GPU reported an error.
     #[error("the GPU reported an error: {0}")]
@@ -678,7 +678,11 @@ impl Renderer {
     pub fn render(&mut self, draw: &FrameDraw) -> Result<image::RgbaImage, RenderError> {
         let k = draw.camera.intrinsics;
         let (w, h) = (k.width, k.height);
-        if !(1..=8192).contains(&w) || !(1..=8192).contains(&h) {
+        let side = 1..=crate::limits::MAX_FRAME_SIDE;
+        if !side.contains(&w)
+            || !side.contains(&h)
+            || w as u64 * h as u64 > crate::limits::MAX_FRAME_PIXELS
+        {
             return Err(RenderError::BadSize(w, h));
         }
         if self.targets.as_ref().is_none_or(|t| t.size != (w, h)) {
