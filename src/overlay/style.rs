@@ -334,281 +334,135 @@ impl Style {
                 )));
             }
         }
-        // Every number is finite and inside a range a display can use:
-        // (name, value, least, most, whether the least is allowed).
+        // Every number is finite and inside a range a display can use,
+        // from 0 (allowed or not) to a most.
         let g = &self.guidance;
         let (sm, fu) = (&self.smoothing, &self.smoothing.fusion);
-        let ranges: [(&str, f64, f64, f64, bool); 50] = [
-            (
-                "arrow.width_fraction",
-                self.arrow.width_fraction,
-                0.0,
-                1.0,
-                false,
-            ),
-            (
-                "arrow.min_width_m",
-                self.arrow.min_width_m,
-                0.0,
-                50.0,
-                false,
-            ),
-            (
-                "arrow.max_width_m",
-                self.arrow.max_width_m,
-                0.0,
-                50.0,
-                false,
-            ),
-            ("arrow.lift_m", self.arrow.lift_m, 0.0, 10.0, true),
-            ("arrow.raise_m", self.arrow.raise_m, 0.0, 20.0, false),
-            ("arrow.length_m", self.arrow.length_m, 0.0, 50.0, false),
-            ("arrow.tilt_deg", self.arrow.tilt_deg, 0.0, 90.0, true),
-            (
-                "arrow.min_size_fraction",
-                self.arrow.min_size_fraction,
-                0.0,
-                1.0,
-                false,
-            ),
-            (
-                "arrow.max_size_fraction",
-                self.arrow.max_size_fraction,
-                0.0,
-                1.0,
-                false,
-            ),
-            ("arrow.shade", self.arrow.shade as f64, 0.0, 1.0, true),
-            ("contour.width_m", self.contour.width_m, 0.0, 10.0, false),
-            (
-                "alarm.size_fraction",
-                self.alarm.size_fraction as f64,
-                0.0,
-                0.5,
-                false,
-            ),
-            (
-                "alarm.hysteresis_deg",
-                self.alarm.hysteresis_deg,
-                0.0,
-                90.0,
-                true,
-            ),
-            ("alarm.within_m", self.alarm.within_m, 0.0, 10_000.0, false),
-            (
+        let pos = |name: &'static str, v: f64, most: f64| (name, v, most, false);
+        let non_neg = |name: &'static str, v: f64, most: f64| (name, v, most, true);
+        let ranges = [
+            pos("arrow.width_fraction", self.arrow.width_fraction, 1.0),
+            pos("arrow.min_width_m", self.arrow.min_width_m, 50.0),
+            pos("arrow.max_width_m", self.arrow.max_width_m, 50.0),
+            non_neg("arrow.lift_m", self.arrow.lift_m, 10.0),
+            pos("arrow.raise_m", self.arrow.raise_m, 20.0),
+            pos("arrow.length_m", self.arrow.length_m, 50.0),
+            non_neg("arrow.tilt_deg", self.arrow.tilt_deg, 90.0),
+            pos("arrow.min_size_fraction", self.arrow.min_size_fraction, 1.0),
+            pos("arrow.max_size_fraction", self.arrow.max_size_fraction, 1.0),
+            non_neg("arrow.shade", self.arrow.shade as f64, 1.0),
+            pos("contour.width_m", self.contour.width_m, 10.0),
+            pos("alarm.size_fraction", self.alarm.size_fraction as f64, 0.5),
+            non_neg("alarm.hysteresis_deg", self.alarm.hysteresis_deg, 90.0),
+            pos("alarm.within_m", self.alarm.within_m, 10_000.0),
+            pos(
                 "highlight.max_distance_m",
                 self.highlight.max_distance_m,
-                0.0,
                 10_000.0,
-                false,
             ),
-            (
+            pos(
                 "highlight.max_cover_fraction",
                 self.highlight.max_cover_fraction as f64,
-                0.0,
                 1.0,
-                false,
             ),
-            (
-                "highlight.min_alpha",
-                self.highlight.min_alpha as f64,
-                0.0,
-                1.0,
-                true,
-            ),
-            (
-                "hud.size_fraction",
-                self.hud.size_fraction as f64,
-                0.0,
-                0.25,
-                false,
-            ),
-            ("hud.vergence_m", self.hud.vergence_m, 0.0, 1_000.0, false),
-            (
+            non_neg("highlight.min_alpha", self.highlight.min_alpha as f64, 1.0),
+            pos("hud.size_fraction", self.hud.size_fraction as f64, 0.25),
+            pos("hud.vergence_m", self.hud.vergence_m, 1_000.0),
+            non_neg(
                 "virtual_view.saturation",
                 self.virtual_view.saturation as f64,
-                0.0,
                 1.0,
-                true,
             ),
-            ("guidance.off_route_m", g.off_route_m, 0.0, 10_000.0, false),
-            ("guidance.rejoin_m", g.rejoin_m, 0.0, 10_000.0, true),
-            ("guidance.approach_m", g.approach_m, 0.0, 10_000.0, true),
-            (
-                "guidance.approach_exit_m",
-                g.approach_exit_m,
-                0.0,
-                10_000.0,
-                true,
-            ),
-            ("guidance.at_turn_m", g.at_turn_m, 0.0, 10_000.0, true),
-            (
-                "guidance.at_turn_exit_m",
-                g.at_turn_exit_m,
-                0.0,
-                10_000.0,
-                true,
-            ),
-            ("guidance.arrive_m", g.arrive_m, 0.0, 10_000.0, false),
-            (
-                "guidance.arrive_exit_m",
-                g.arrive_exit_m,
-                0.0,
-                10_000.0,
-                false,
-            ),
-            (
-                "guidance.window_back_m",
-                g.window_back_m,
-                0.0,
-                10_000.0,
-                true,
-            ),
-            (
-                "guidance.window_ahead_m",
-                g.window_ahead_m,
-                0.0,
-                10_000.0,
-                false,
-            ),
-            ("guidance.turn_done_m", g.turn_done_m, 0.0, 10_000.0, true),
-            (
-                "guidance.kerb_radius_m",
-                g.kerb_radius_m,
-                0.0,
-                1_000.0,
-                true,
-            ),
-            ("guidance.max_exit_m", g.max_exit_m, 0.0, 1_000.0, false),
-            ("guidance.wrong_arm_m", g.wrong_arm_m, 0.0, 10_000.0, true),
-            (
+            pos("guidance.off_route_m", g.off_route_m, 10_000.0),
+            non_neg("guidance.rejoin_m", g.rejoin_m, 10_000.0),
+            non_neg("guidance.approach_m", g.approach_m, 10_000.0),
+            non_neg("guidance.approach_exit_m", g.approach_exit_m, 10_000.0),
+            non_neg("guidance.at_turn_m", g.at_turn_m, 10_000.0),
+            non_neg("guidance.at_turn_exit_m", g.at_turn_exit_m, 10_000.0),
+            pos("guidance.arrive_m", g.arrive_m, 10_000.0),
+            pos("guidance.arrive_exit_m", g.arrive_exit_m, 10_000.0),
+            non_neg("guidance.window_back_m", g.window_back_m, 10_000.0),
+            pos("guidance.window_ahead_m", g.window_ahead_m, 10_000.0),
+            non_neg("guidance.turn_done_m", g.turn_done_m, 10_000.0),
+            non_neg("guidance.kerb_radius_m", g.kerb_radius_m, 1_000.0),
+            pos("guidance.max_exit_m", g.max_exit_m, 1_000.0),
+            non_neg("guidance.wrong_arm_m", g.wrong_arm_m, 10_000.0),
+            non_neg(
                 "guidance.wrong_arm_offset_m",
                 g.wrong_arm_offset_m,
-                0.0,
                 10_000.0,
-                true,
             ),
-            ("guidance.gap_m", g.gap_m, 0.0, 10_000.0, true),
-            ("guidance.gap_lead_m", g.gap_lead_m, 0.0, 10_000.0, true),
-            (
-                "confidence.show_below_m",
-                self.confidence.show_below_m,
-                0.0,
-                1e6,
-                true,
-            ),
-            (
-                "confidence.hide_above_m",
-                self.confidence.hide_above_m,
-                0.0,
-                1e6,
-                true,
-            ),
-            (
+            non_neg("guidance.gap_m", g.gap_m, 10_000.0),
+            non_neg("guidance.gap_lead_m", g.gap_lead_m, 10_000.0),
+            non_neg("confidence.show_below_m", self.confidence.show_below_m, 1e6),
+            non_neg("confidence.hide_above_m", self.confidence.hide_above_m, 1e6),
+            non_neg(
                 "confidence.show_below_deg",
                 self.confidence.show_below_deg,
-                0.0,
                 360.0,
-                true,
             ),
-            (
+            non_neg(
                 "confidence.hide_above_deg",
                 self.confidence.hide_above_deg,
-                0.0,
                 360.0,
-                true,
             ),
-            (
+            pos(
                 "smoothing.position_min_cutoff_hz",
                 sm.position_min_cutoff_hz,
-                0.0,
                 1_000.0,
-                false,
             ),
-            (
+            pos(
                 "smoothing.heading_min_cutoff_hz",
                 sm.heading_min_cutoff_hz,
-                0.0,
                 1_000.0,
-                false,
             ),
-            (
+            pos(
                 "smoothing.derivative_cutoff_hz",
                 sm.derivative_cutoff_hz,
-                0.0,
                 1_000.0,
-                false,
             ),
-            ("smoothing.position_beta", sm.position_beta, 0.0, 1e6, true),
-            ("smoothing.heading_beta", sm.heading_beta, 0.0, 1e6, true),
-            (
-                "smoothing.position_jitter_m",
-                sm.position_jitter_m,
-                0.0,
-                1e4,
-                false,
-            ),
-            (
-                "smoothing.heading_jitter_deg",
-                sm.heading_jitter_deg,
-                0.0,
-                360.0,
-                false,
-            ),
-            (
+            non_neg("smoothing.position_beta", sm.position_beta, 1e6),
+            non_neg("smoothing.heading_beta", sm.heading_beta, 1e6),
+            pos("smoothing.position_jitter_m", sm.position_jitter_m, 1e4),
+            pos("smoothing.heading_jitter_deg", sm.heading_jitter_deg, 360.0),
+            non_neg(
                 "smoothing.fusion.heading_drift_deg_per_sqrt_s",
                 fu.heading_drift_deg_per_sqrt_s,
-                0.0,
                 1e4,
-                true,
             ),
-            (
+            non_neg(
                 "smoothing.fusion.position_drift_m_per_sqrt_m",
                 fu.position_drift_m_per_sqrt_m,
-                0.0,
                 1e4,
-                true,
             ),
-        ];
-        let more: [(&str, f64, f64, f64, bool); 4] = [
-            (
+            pos(
                 "smoothing.fusion.unclaimed_accuracy_m",
                 fu.unclaimed_accuracy_m,
-                0.0,
                 1e6,
-                false,
             ),
-            (
+            pos(
                 "smoothing.fusion.unclaimed_heading_accuracy_deg",
                 fu.unclaimed_heading_accuracy_deg,
-                0.0,
                 360.0,
-                false,
             ),
-            (
-                "smoothing.fusion.gate_sigma",
-                fu.gate_sigma,
-                0.0,
-                1e3,
-                false,
-            ),
-            (
+            pos("smoothing.fusion.gate_sigma", fu.gate_sigma, 1e3),
+            pos(
                 "smoothing.fusion.max_speed_m_per_s",
                 fu.max_speed_m_per_s,
-                0.0,
                 1e4,
-                false,
             ),
         ];
-        for (name, v, lo, hi, lo_ok) in ranges.into_iter().chain(more) {
-            let above = if lo_ok { v >= lo } else { v > lo };
+        for (name, v, hi, zero_ok) in ranges {
+            let above = if zero_ok { v >= 0.0 } else { v > 0.0 };
             if !(v.is_finite() && above && v <= hi) {
-                let kind = match (v.is_finite(), lo, lo_ok) {
-                    (false, ..) => "is not a finite number".to_string(),
-                    _ if v > hi => format!("is more than {hi}"),
-                    (_, 0.0, true) => "is negative".to_string(),
-                    (_, 0.0, false) => "is not positive".to_string(),
-                    _ => format!("is outside {lo}..={hi}"),
+                let kind = if !v.is_finite() {
+                    "is not a finite number".to_string()
+                } else if v > hi {
+                    format!("is more than {hi}")
+                } else if zero_ok {
+                    "is negative".to_string()
+                } else {
+                    "is not positive".to_string()
                 };
                 return Err(StyleError::Range(format!("{name} {v} {kind}")));
             }

@@ -255,6 +255,29 @@ fn stream_gives_one_raw_frame_per_pose_line() {
     assert!(image::load_from_memory(&out).is_ok());
 }
 
+/// Issue 23: a blank line is no pose line (no frame); a line that is not
+/// UTF-8 or longer than the line limit is one, with a transparent frame and
+/// a warning, and the stream goes on past it.
+#[test]
+fn stream_lines_blank_not_utf8_and_too_long() {
+    let pose = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\n";
+    let mut input = pose.to_vec();
+    input.extend_from_slice(b"\n   \n");
+    input.extend_from_slice(b"\xff\xfe{\"t\": 1}\n");
+    input.extend_from_slice(&vec![b'x'; wayglass::limits::MAX_LINE_BYTES + 10]);
+    input.push(b'\n');
+    input.extend_from_slice(pose);
+    let (c, out, e) = stream(&[], &input);
+    assert_eq!(c, 0, "{e}");
+    let frame = 320 * 180 * 4;
+    assert_eq!(out.len(), 4 * frame, "four frames for four non-blank lines");
+    assert!(e.contains("stdin:4: the line is not UTF-8"), "{e}");
+    assert!(e.contains("stdin:5: the line is 65546 bytes"), "{e}");
+    // The bad lines' frames are transparent, the poses' are not.
+    assert!(out[frame..3 * frame].iter().all(|&b| b == 0));
+    assert!(out[..frame].iter().any(|&b| b != 0));
+}
+
 #[test]
 fn bad_render_input() {
     let tmp = tempfile::tempdir().unwrap();

@@ -4,7 +4,6 @@
 //! without bound; bad input exits 2 with an error that names what and where,
 //! once, with long values cut.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -227,22 +226,7 @@ fn far_nodes_are_dropped_and_the_map_stays_where_its_streets_are() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("crafted.osm.pbf");
     std::fs::write(&f, encode_pbf(&data)).unwrap();
-    let out = dir.path().join("p");
-    let (c, e) = wayglass(&[
-        "pano",
-        "synth",
-        "--osm",
-        f.to_str().unwrap(),
-        "--at",
-        "60.1712,24.9418",
-        "--size",
-        "64x32",
-        "--depth-size",
-        "32x16",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(c, 0, "{e}");
+    let out = synth_pano(f.to_str().unwrap(), &dir.path().join("p"));
     assert!(out.join("pano.json").exists());
 }
 
@@ -465,14 +449,18 @@ fn devices_and_huge_files_fail_fast_as_any_reader() {
     assert!(e.contains("the limit for panorama metadata"), "{e}");
 }
 
-/// A synthetic panorama folder to break (64 x 32).
+/// A synthetic panorama folder to break (64 x 32), from the sample.
 fn pano_folder(dir: &Path) -> PathBuf {
-    let p = dir.join("pano");
+    synth_pano(&sample(), &dir.join("pano"))
+}
+
+/// `pano synth` of a 64 x 32 panorama on `osm` into `out`.
+fn synth_pano(osm: &str, out: &Path) -> PathBuf {
     let (c, e) = wayglass(&[
         "pano",
         "synth",
         "--osm",
-        &sample(),
+        osm,
         "--at",
         "60.1712,24.9418",
         "--size",
@@ -480,10 +468,10 @@ fn pano_folder(dir: &Path) -> PathBuf {
         "--depth-size",
         "32x16",
         "--out",
-        p.to_str().unwrap(),
+        out.to_str().unwrap(),
     ]);
     assert_eq!(c, 0, "{e}");
-    p
+    out.to_owned()
 }
 
 fn set_meta(p: &Path, key: &str, value: serde_json::Value) {
@@ -616,52 +604,4 @@ fn ply_counts_past_the_file_are_refused_before_reading() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("more than"), "{e}");
-}
-
-#[test]
-fn stream_lines_blank_not_utf8_and_too_long() {
-    let osm = sample();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
-        .args([
-            "stream",
-            "--osm",
-            &osm,
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--display",
-            "custom:64,36,180,180,32,18",
-            "--adapter",
-            "cpu",
-        ])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pose = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\n";
-    let mut input = Vec::new();
-    input.extend_from_slice(pose);
-    input.extend_from_slice(b"\n   \n"); // blank: no frame
-    input.extend_from_slice(b"\xff\xfe{\"t\": 1}\n"); // not UTF-8: a blank frame
-    input.extend_from_slice(&vec![b'x'; wayglass::limits::MAX_LINE_BYTES + 10]);
-    input.push(b'\n'); // too long: a blank frame
-    input.extend_from_slice(pose);
-    let mut sin = child.stdin.take().unwrap();
-    sin.write_all(&input).unwrap();
-    drop(sin);
-    let out = child.wait_with_output().unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{e}");
-    assert_eq!(
-        out.stdout.len(),
-        4 * 64 * 36 * 4,
-        "four frames for four non-blank lines"
-    );
-    assert!(e.contains("stdin:4: the line is not UTF-8"), "{e}");
-    assert!(e.contains("stdin:5: the line is 65546 bytes"), "{e}");
-    // The bad lines' frames are transparent.
-    let frame = 64 * 36 * 4;
-    assert!(out.stdout[frame..3 * frame].iter().all(|&b| b == 0));
 }
