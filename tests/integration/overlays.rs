@@ -453,19 +453,28 @@ fn layer_records_agree_with_the_pixels() {
 fn tiny_displays_and_huge_sizes_lay_out_without_a_panic() {
     let w = world();
     let fonts = Fonts::shipped();
-    let cases: [(&str, Option<&str>); 5] = [
-        ("custom:16,9,15,15,8,4.5", None),
-        ("custom:20,11,15,15,10,5.5", None),
-        ("custom:1,1,1,1,0,0", None),
-        ("moverio-bt300", Some("[alarm]\nsize_fraction = 1.0\n")),
-        (
-            "custom:64,36,60,60,32,18",
-            Some("[hud]\nsize_fraction = 0.5\n"),
-        ),
+    // The sizes, set on the struct: the style file now refuses
+    // them, but a program that links the library may still build them, and
+    // the layout must hold.
+    let big_alarm = || {
+        let mut s = Style::default();
+        s.alarm.size_fraction = 1.0;
+        s
+    };
+    let big_hud = || {
+        let mut s = Style::default();
+        s.hud.size_fraction = 0.5;
+        s
+    };
+    let cases: [(&str, Style); 5] = [
+        ("custom:16,9,15,15,8,4.5", Style::default()),
+        ("custom:20,11,15,15,10,5.5", Style::default()),
+        ("custom:1,1,1,1,0,0", Style::default()),
+        ("moverio-bt300", big_alarm()),
+        ("custom:64,36,60,60,32,18", big_hud()),
     ];
     for (display, style) in cases {
         let display: DisplayProfile = display.parse().unwrap();
-        let style = style.map_or_else(Style::default, |s| Style::parse(s).unwrap());
         let mut scene = OverlayScene::new(&w.map, &w.route, Style::default(), Vec::new());
         scene.set_style(style.clone());
         let mut guide = Guide::new(&w.map, &w.route, style.guidance);
