@@ -189,7 +189,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
     let report = evaluate(&map, &route, &world, &poses, &options, &mut renderer)?;
     write_output(&a.out, serde_json::to_string_pretty(&report)?.as_bytes())?;
-    print!("{}", table(&report));
+    out!("{}", table(&report));
     eprintln!(
         "wrote {} ({:.1} s)",
         a.out.display(),

@@ -40,10 +40,10 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
             "origin": [origin.lat, origin.lon],
             "load_ms": (load_ms * 10.0).round() / 10.0,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        println!("{}", osm.display());
-        println!(
+        outln!("{}", osm.display());
+        outln!(
             "  buildings:      {} ({} from ways, {} from relations, {} skipped: {} incomplete, {} invalid)",
             map.buildings.len(),
             s.buildings.from_ways,
@@ -52,28 +52,28 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
             s.buildings.skipped_incomplete,
             s.buildings.skipped_invalid
         );
-        println!("  named:          {}", map.named_buildings());
-        println!("  footprint area: {:.0} m2", map.footprint_area_m2());
-        println!(
+        outln!("  named:          {}", map.named_buildings());
+        outln!("  footprint area: {:.0} m2", map.footprint_area_m2());
+        outln!(
             "  walkable ways:  {} ({} graph nodes, {} edges)",
             s.walkable_ways,
             map.graph.nodes.len(),
             map.graph.edges.len()
         );
-        println!(
+        outln!(
             "  intersections:  {} (from {} junction nodes)",
             map.intersections.len(),
             s.junction_nodes
         );
         if s.nodes_outside > 0 {
-            println!(
+            outln!(
                 "  dropped:        {} nodes outside the {:.0} km square around the origin (limits::MAX_MAP_EXTENT_M)",
                 s.nodes_outside,
                 wayglass::limits::MAX_MAP_EXTENT_M / 1000.0
             );
         }
-        println!("  origin:         {origin}");
-        println!("  load time:      {load_ms:.1} ms");
+        outln!("  origin:         {origin}");
+        outln!("  load time:      {load_ms:.1} ms");
     }
     Ok(())
 }

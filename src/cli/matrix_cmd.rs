@@ -48,7 +48,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         );
     }
     write_output(&a.out, serde_json::to_string_pretty(&rows)?.as_bytes())?;
-    print!("{}", matrix_table(&rows));
+    out!("{}", matrix_table(&rows));
     eprintln!(
         "wrote {} ({:.1} s)",
         a.out.display(),

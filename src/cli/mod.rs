@@ -5,6 +5,23 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+/// `println!` that returns the command's error instead of panicking when
+/// stdout cannot be written (a closed pipe).
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*).map_err($crate::cli::stdout_error)?;
+    }};
+}
+
+/// `print!` as [`outln!`] is `println!`.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        write!(std::io::stdout(), $($arg)*).map_err($crate::cli::stdout_error)?;
+    }};
+}
+
 mod eval_cmd;
 mod matrix_cmd;
 mod map_cmd;
@@ -20,6 +37,25 @@ pub const EXIT_BAD_INPUT: i32 = 2;
 /// Exit status for failures that are not the input's fault (an output that
 /// cannot be written).
 pub const EXIT_FAILURE: i32 = 1;
+
+/// Exit status when stdout was closed under us (`wayglass map info | head`):
+/// what a program killed by SIGPIPE gives, without a message.
+pub const EXIT_STDOUT_CLOSED: i32 = 141;
+
+/// Stdout was closed by its reader: the command ends quietly.
+#[derive(Debug, thiserror::Error)]
+#[error("stdout was closed")]
+pub struct StdoutClosed;
+
+/// A write to stdout's failure as the command's error: [`StdoutClosed`]
+/// for a closed pipe, else [`Internal`].
+pub fn stdout_error(e: std::io::Error) -> anyhow::Error {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        StdoutClosed.into()
+    } else {
+        Internal(format!("cannot write to stdout: {e}")).into()
+    }
+}
 
 /// An error that is not the input's fault: exits with [`EXIT_FAILURE`].
 #[derive(Debug, thiserror::Error)]
@@ -349,6 +385,7 @@ pub fn run() -> i32 {
     };
     match result {
         Ok(()) => 0,
+        Err(e) if e.downcast_ref::<StdoutClosed>().is_some() => EXIT_STDOUT_CLOSED,
         Err(e) => {
             eprintln!("wayglass: error: {}", error_line(&e));
             if e.downcast_ref::<Internal>().is_some() {

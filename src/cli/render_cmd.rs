@@ -524,13 +524,12 @@ fn write_frames(out: &mut impl Write, images: &[image::RgbaImage], png: bool) ->
                 image::ImageFormat::Png,
             )
             .map_err(|e| Internal(e.to_string()))?;
-            out.write_all(&bytes).map_err(|e| Internal(e.to_string()))?;
+            out.write_all(&bytes).map_err(super::stdout_error)?;
         } else {
-            out.write_all(img.as_raw())
-                .map_err(|e| Internal(e.to_string()))?;
+            out.write_all(img.as_raw()).map_err(super::stdout_error)?;
         }
     }
-    out.flush().map_err(|e| Internal(e.to_string()))?;
+    out.flush().map_err(super::stdout_error)?;
     Ok(())
 }
 

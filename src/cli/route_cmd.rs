@@ -157,8 +157,7 @@ pub fn run_guide(osm: &Path, route_file: &Path, poses: Option<&Path>) -> Result<
             o.insert("t".into(), serde_json::json!(pose.t));
             o.insert("line".into(), serde_json::json!(i + 1));
         }
-        writeln!(out, "{}", serde_json::to_string(&v)?)
-            .map_err(|e| super::Internal(e.to_string()))?;
+        writeln!(out, "{}", serde_json::to_string(&v)?).map_err(super::stdout_error)?;
     }
     Ok(())
 }

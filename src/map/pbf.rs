@@ -142,6 +142,18 @@ pub fn parse_pbf(bytes: &[u8]) -> Result<OsmData, PbfError> {
                     ));
                 }
                 let raw = inflate_blob(blob_bytes, blob_start)?;
+                // Counted before protobuf makes a struct of each: an empty
+                // way is 2 bytes in the blob and a hundred in memory.
+                let entries = count_block_entries(&raw)
+                    .ok_or_else(|| invalid(blob_start, "bad primitive block framing"))?;
+                if entries > MAX_BLOCK_ENTRIES {
+                    return Err(invalid(
+                        blob_start,
+                        format!(
+                            "the block holds {entries} strings and elements, more than {MAX_BLOCK_ENTRIES}"
+                        ),
+                    ));
+                }
                 let block = PrimitiveBlock::parse_from_bytes(&raw)
                     .map_err(|e| invalid(blob_start, format!("bad primitive block: {e}")))?;
                 decode_block(&block, raw.len(), &mut data)
@@ -196,6 +208,72 @@ fn inflate_blob(blob_bytes: &[u8], offset: usize) -> Result<Vec<u8>, PbfError> {
         offset,
         "the blob uses a compression this reader does not support (only raw and zlib)",
     ))
+}
+
+/// Most string-table entries plus nodes, ways and relations (as messages;
+/// dense nodes are packed arrays) in one block: writers put 8000 elements
+/// in a block, and a million keeps memory per block to about 200 MB.
+const MAX_BLOCK_ENTRIES: usize = 1_000_000;
+
+/// A protobuf varint at `*pos`, moving past it.
+fn varint(b: &[u8], pos: &mut usize) -> Option<u64> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let byte = *b.get(*pos)?;
+        *pos += 1;
+        v |= u64::from(byte & 0x7f) << shift;
+        if byte < 0x80 {
+            return Some(v);
+        }
+    }
+    None
+}
+
+/// Calls `f(field, bytes)` for each length-delimited field of the message
+/// `b` and skips the others; `None` where the framing is broken.
+fn for_each_message(b: &[u8], mut f: impl FnMut(u64, &[u8])) -> Option<()> {
+    let mut pos = 0;
+    while pos < b.len() {
+        let tag = varint(b, &mut pos)?;
+        match tag & 7 {
+            0 => {
+                varint(b, &mut pos)?;
+            }
+            1 => pos = pos.checked_add(8)?,
+            5 => pos = pos.checked_add(4)?,
+            2 => {
+                let len = usize::try_from(varint(b, &mut pos)?).ok()?;
+                let end = pos.checked_add(len)?;
+                f(tag >> 3, b.get(pos..end)?);
+                pos = end;
+            }
+            _ => return None,
+        }
+    }
+    (pos == b.len()).then_some(())
+}
+
+/// The string-table entries and element messages of a primitive block,
+/// counted from its bytes without decoding them.
+fn count_block_entries(raw: &[u8]) -> Option<usize> {
+    let mut n = 0usize;
+    let mut ok = true;
+    for_each_message(raw, |field, body| {
+        // 1: the string table (its field 1, the strings); 2: a group (its
+        // fields 1 nodes, 3 ways, 4 relations, 5 changesets).
+        let wanted: &[u64] = match field {
+            1 => &[1],
+            2 => &[1, 3, 4, 5],
+            _ => return,
+        };
+        ok &= for_each_message(body, |f, _| {
+            if wanted.contains(&f) {
+                n += 1;
+            }
+        })
+        .is_some();
+    })?;
+    ok.then_some(n)
 }
 
 /// OSM's limit on a tag's key or value and a member's role: 255
@@ -551,6 +629,32 @@ pub fn encode_pbf(data: &OsmData) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn element_messages_are_counted_before_they_are_decoded() {
+        // A block of one group holding 1.5 M empty ways: 3 MB that protobuf
+        // would make into 1.5 M structs.
+        let n = 1_500_000usize;
+        let mut group = Vec::new();
+        for _ in 0..n {
+            group.extend_from_slice(&[0x1a, 0x00]);
+        }
+        let mut block = vec![0x0a, 0x02, 0x0a, 0x00]; // a table of one string
+        block.push(0x12);
+        let mut len = group.len();
+        while len >= 0x80 {
+            block.push((len as u8 & 0x7f) | 0x80);
+            len >>= 7;
+        }
+        block.push(len as u8);
+        block.extend_from_slice(&group);
+        block.extend_from_slice(&[0x88, 0x01, 0x64]); // granularity 100
+        assert_eq!(count_block_entries(&block), Some(n + 1));
+        assert!(n + 1 > MAX_BLOCK_ENTRIES);
+        // Broken framing.
+        assert_eq!(count_block_entries(&[0x12, 0x05, 0x1a]), None);
+        assert_eq!(count_block_entries(&[0x0f]), None);
+    }
 
     #[test]
     fn string_table_copies_are_bounded_and_deduplicated_first() {

@@ -605,3 +605,21 @@ fn ply_counts_past_the_file_are_refused_before_reading() {
         .to_string();
     assert!(e.contains("more than"), "{e}");
 }
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    // `wayglass map info | head -0`: the reader is gone before the map is
+    // loaded and printed. It panicked in println!.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args(["map", "info", "--osm", &sample()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{e}");
+    assert!(e.is_empty(), "{e}");
+}
