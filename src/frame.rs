@@ -132,15 +132,22 @@ impl LocalFrame {
         self.origin
     }
 
-    /// East and north metres of a point on the ellipsoid.
-    pub fn to_enu(&self, ll: LatLon) -> DVec2 {
+    /// East, north and up metres of a point on the ellipsoid (up is its
+    /// drop below the tangent plane, negative).
+    fn enu3(&self, ll: LatLon) -> [f64; 3] {
         let p = ecef_from_geodetic(ll);
         let d = [
             p[0] - self.origin_ecef[0],
             p[1] - self.origin_ecef[1],
             p[2] - self.origin_ecef[2],
         ];
-        DVec2::new(dot(d, self.east), dot(d, self.north))
+        [dot(d, self.east), dot(d, self.north), dot(d, self.up)]
+    }
+
+    /// East and north metres of a point on the ellipsoid.
+    pub fn to_enu(&self, ll: LatLon) -> DVec2 {
+        let [e, n, _] = self.enu3(ll);
+        DVec2::new(e, n)
     }
 
     /// Whether `ll` lies within `half_side_m` east-west and north-south of
@@ -156,13 +163,7 @@ impl LocalFrame {
     /// assert!(!f.is_near(LatLon::new(-60.17, -155.06), 25_000.0)); // the antipode
     /// ```
     pub fn is_near(&self, ll: LatLon, half_side_m: f64) -> bool {
-        let p = ecef_from_geodetic(ll);
-        let d = [
-            p[0] - self.origin_ecef[0],
-            p[1] - self.origin_ecef[1],
-            p[2] - self.origin_ecef[2],
-        ];
-        let (e, n, u) = (dot(d, self.east), dot(d, self.north), dot(d, self.up));
+        let [e, n, u] = self.enu3(ll);
         // On the ellipsoid within the box, the drop below the plane is under
         // (2 * half_side)^2 / (2 R): a far point is farther below.
         let max_drop_m = 4.0 * half_side_m * half_side_m / 6.3e6 + 1_000.0;

@@ -20,9 +20,8 @@ use std::path::Path;
 /// Largest OSM extract read (PBF), bytes: a metropolitan area's extract;
 /// a larger one should be cropped (`osmium extract --bbox`).
 pub const MAX_OSM_BYTES: u64 = 512 * 1024 * 1024;
-/// Widest map: the larger side of the box around an extract's nodes in use,
-/// metres. A wider extract is refused (crop it around the route); grids
-/// sized from the extent stay bounded by this.
+/// Widest map: the side of the square around the origin whose nodes a map
+/// keeps, metres; nodes outside it are dropped (and counted).
 pub const MAX_MAP_EXTENT_M: f64 = 50_000.0;
 /// Largest style file (TOML or JSON), bytes.
 pub const MAX_STYLE_BYTES: u64 = 1024 * 1024;
@@ -55,11 +54,11 @@ pub const MAX_FRAME_SIDE: u32 = 8192;
 pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
 /// Most vertices in a given route's line (GPX, GeoJSON, OSRM).
 pub const MAX_ROUTE_VERTICES: usize = 20_000;
-/// Longest route, metres (computed or given).
+/// Longest given route, metres.
 pub const MAX_ROUTE_LENGTH_M: f64 = 50_000.0;
 /// How far outside the map's box a given route's points may lie, metres.
 pub const MAX_ROUTE_OUTSIDE_MAP_M: f64 = 1_000.0;
-/// Most poses read from one file or stream into memory.
+/// Most poses read from one file into memory.
 pub const MAX_POSES: usize = 1_000_000;
 /// Most characters of an offending value quoted in an error.
 pub const ECHO_CHARS: usize = 80;
@@ -99,34 +98,22 @@ pub enum ReadError {
 /// past the limit whatever the file is (a FIFO, a growing file); devices
 /// (`/dev/zero`) are refused before reading.
 pub fn read_file(path: &Path, max_bytes: u64, what: &'static str) -> Result<Vec<u8>, ReadError> {
-    let name = echo(&path.display().to_string());
+    let file = open_file(path)?;
+    let name = path_name(path);
     let io = |source| ReadError::Io {
         path: name.clone(),
         source,
     };
-    let meta = std::fs::metadata(path).map_err(io)?;
-    if meta.is_dir() {
-        return Err(ReadError::Io {
-            path: name,
-            source: std::io::Error::other("it is a folder, not a file"),
-        });
-    }
-    if is_device(&meta) {
-        return Err(ReadError::Io {
-            path: name,
-            source: std::io::Error::other("it is a device, not a file"),
-        });
-    }
+    let len = file.metadata().map_err(io)?.len();
     let too_large = || ReadError::TooLarge {
         path: name.clone(),
         what,
         max: max_bytes,
     };
-    if meta.len() > max_bytes {
+    if len > max_bytes {
         return Err(too_large());
     }
-    let file = std::fs::File::open(path).map_err(io)?;
-    let mut out = Vec::with_capacity(meta.len() as usize);
+    let mut out = Vec::with_capacity(len as usize);
     file.take(max_bytes.saturating_add(1))
         .read_to_end(&mut out)
         .map_err(io)?;
@@ -152,7 +139,7 @@ fn is_device(_meta: &std::fs::Metadata) -> bool {
 /// Opens a file to read as a stream (with [`BoundedLines`]), refusing
 /// folders and devices as [`read_file`] does.
 pub fn open_file(path: &Path) -> Result<std::fs::File, ReadError> {
-    let name = echo(&path.display().to_string());
+    let name = path_name(path);
     let io = |source| ReadError::Io {
         path: name.clone(),
         source,
@@ -172,9 +159,14 @@ pub fn open_file(path: &Path) -> Result<std::fs::File, ReadError> {
 pub fn read_text(path: &Path, max_bytes: u64, what: &'static str) -> Result<String, ReadError> {
     let bytes = read_file(path, max_bytes, what)?;
     String::from_utf8(bytes).map_err(|e| ReadError::NotUtf8 {
-        path: echo(&path.display().to_string()),
+        path: path_name(path),
         offset: e.utf8_error().valid_up_to(),
     })
+}
+
+/// A path as errors quote it, cut by [`echo`].
+fn path_name(path: &Path) -> String {
+    echo(&path.display().to_string())
 }
 
 /// A value for an error message: at most [`ECHO_CHARS`] characters, then
@@ -238,7 +230,7 @@ pub fn decode_image(bytes: &[u8]) -> Result<image::DynamicImage, String> {
 pub fn read_image(path: &Path) -> Result<image::DynamicImage, ReadError> {
     let bytes = read_file(path, MAX_IMAGE_BYTES, "an image")?;
     decode_image(&bytes).map_err(|reason| ReadError::Io {
-        path: echo(&path.display().to_string()),
+        path: path_name(path),
         source: std::io::Error::other(format!("not a readable image: {reason}")),
     })
 }
@@ -252,9 +244,25 @@ pub enum Line {
     TooLong {
         /// The line's length, bytes.
         bytes: usize,
+        /// The limit it is past, bytes.
+        max: usize,
     },
     /// A line that is not UTF-8.
     NotUtf8,
+}
+
+impl Line {
+    /// The line's text, or why it has none (for a warning or an error that
+    /// adds where).
+    pub fn into_text(self) -> Result<String, String> {
+        match self {
+            Line::Text(t) => Ok(t),
+            Line::TooLong { bytes, max } => Err(format!(
+                "the line is {bytes} bytes, more than {max} (limits::MAX_LINE_BYTES)"
+            )),
+            Line::NotUtf8 => Err("the line is not UTF-8".to_string()),
+        }
+    }
 }
 
 /// Lines of a reader, each at most `max_bytes`, never holding more than
@@ -318,7 +326,10 @@ impl<R: BufRead> Iterator for BoundedLines<R> {
             return None;
         }
         if len > self.max_bytes {
-            return Some(Ok(Line::TooLong { bytes: len }));
+            return Some(Ok(Line::TooLong {
+                bytes: len,
+                max: self.max_bytes,
+            }));
         }
         if buf.last() == Some(&b'\r') {
             buf.pop();
@@ -348,7 +359,7 @@ mod tests {
             vec![
                 Line::Text("ab".into()),
                 Line::Text(String::new()),
-                Line::TooLong { bytes: 6 },
+                Line::TooLong { bytes: 6, max: 4 },
                 Line::NotUtf8,
                 Line::Text("last".into()),
             ]

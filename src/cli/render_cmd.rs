@@ -457,17 +457,10 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
     for (i, line) in lines.enumerate() {
         // Blank lines are not pose lines: no frame. Every other line gives
         // one frame per eye, a blank one when the line cannot be used.
-        let line = match line.context("cannot read stdin")? {
-            wayglass::limits::Line::Text(t) if t.trim().is_empty() => continue,
-            wayglass::limits::Line::Text(t) => t,
-            bad => {
-                let why = match bad {
-                    wayglass::limits::Line::TooLong { bytes } => format!(
-                        "the line is {bytes} bytes, more than {} (limits::MAX_LINE_BYTES)",
-                        wayglass::limits::MAX_LINE_BYTES
-                    ),
-                    _ => "the line is not UTF-8".to_string(),
-                };
+        let line = match line.context("cannot read stdin")?.into_text() {
+            Ok(t) if t.trim().is_empty() => continue,
+            Ok(t) => t,
+            Err(why) => {
                 eprintln!(
                     "wayglass: warning: stdin:{}: {why}; sent a blank frame",
                     i + 1

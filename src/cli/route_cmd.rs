@@ -137,15 +137,10 @@ pub fn run_guide(osm: &Path, route_file: &Path, poses: Option<&Path>) -> Result<
     let mut out = stdout.lock();
     let lines = wayglass::limits::BoundedLines::new(reader, wayglass::limits::MAX_LINE_BYTES);
     for (i, line) in lines.enumerate() {
-        let line = match line.with_context(|| format!("{name}: cannot read line {}", i + 1))? {
-            wayglass::limits::Line::Text(t) => t,
-            wayglass::limits::Line::TooLong { bytes } => bail!(
-                "{name}:{}: the line is {bytes} bytes, more than {} (limits::MAX_LINE_BYTES)",
-                i + 1,
-                wayglass::limits::MAX_LINE_BYTES
-            ),
-            wayglass::limits::Line::NotUtf8 => bail!("{name}:{}: the line is not UTF-8", i + 1),
-        };
+        let line = line
+            .with_context(|| format!("{name}: cannot read line {}", i + 1))?
+            .into_text()
+            .map_err(|why| anyhow::anyhow!("{name}:{}: {why}", i + 1))?;
         if line.trim().is_empty() {
             continue;
         }

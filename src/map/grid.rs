@@ -6,6 +6,12 @@
 
 use glam::DVec2;
 
+/// Most cells the map's indexes give a grid (ground classes, footprint
+/// edges): 64 MiB of `u32` classes. A region larger than that at the asked
+/// cell size gets coarser cells ([`CellGrid::covering`]), which the indexes
+/// keep exact through their per-cell candidates.
+pub const MAX_CELLS: i64 = 16 * 1024 * 1024;
+
 /// Square cells of `cell_m` from `min`, `dims` of them across and up.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CellGrid {

@@ -11,7 +11,7 @@
 use geo::Contains;
 use glam::DVec2;
 
-use super::grid::CellGrid;
+use super::grid::{CellGrid, MAX_CELLS};
 use super::Map;
 
 /// The class of a ground position.
@@ -28,9 +28,6 @@ pub enum GroundClass {
 }
 
 const BOUNDARY: u32 = 1 << 31;
-/// Most cells in the raster (64 MiB of classes): a region larger than
-/// that at the asked cell size gets coarser cells, which stay exact.
-const MAX_GRID_CELLS: i64 = 16 * 1024 * 1024;
 
 /// A region's ground classes.
 #[derive(Debug, Clone)]
@@ -49,15 +46,7 @@ pub struct GroundIndex {
 impl GroundIndex {
     /// The index of the whole map.
     pub fn for_map(map: &Map) -> Self {
-        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-        for n in &map.graph.nodes {
-            lo = lo.min(n.pos_enu);
-            hi = hi.max(n.pos_enu);
-        }
-        if !lo.is_finite() {
-            lo = DVec2::ZERO;
-            hi = DVec2::ONE;
-        }
+        let (lo, hi) = map.extent_enu();
         Self::new(map, lo - DVec2::splat(40.0), hi + DVec2::splat(40.0), 1.0)
     }
 
@@ -65,7 +54,7 @@ impl GroundIndex {
     /// `cell_m`; positions outside the region are classified exactly by
     /// brute force.
     pub fn new(map: &Map, min: DVec2, max: DVec2, cell_m: f64) -> Self {
-        let grid = CellGrid::covering(min, max, cell_m.max(0.05), MAX_GRID_CELLS);
+        let grid = CellGrid::covering(min, max, cell_m.max(0.05), MAX_CELLS);
         let (cell_m, dims) = (grid.cell_m, grid.dims);
         let n = grid.len();
         let mut cells = vec![0u32; n];

@@ -115,38 +115,38 @@ impl Map {
     /// Builds the map of some OSM data; `source_name` names it in errors.
     pub fn build(data: &OsmData, options: &MapOptions, source_name: &str) -> Result<Map, MapError> {
         let half_side_m = 0.5 * crate::limits::MAX_MAP_EXTENT_M;
-        let origin = match options.origin {
+        // The origin, and whether every node is already known to be inside
+        // its square.
+        let (origin, all_near) = match options.origin {
             Some(o) if !o.is_valid() => return Err(MapError::BadOrigin(o)),
-            Some(o) => o,
+            Some(o) => (o, false),
             None => {
                 let centre = data.centre().ok_or_else(|| MapError::Empty {
                     source_name: source_name.to_owned(),
                 })?;
                 // A box wider than the limit (a stray node far away) says
                 // little about where the extract is: its median node does.
-                let wide = data
-                    .bbox
-                    .map(|(sw, ne)| {
-                        let f = LocalFrame::new(centre);
-                        !(f.is_near(sw, half_side_m) && f.is_near(ne, half_side_m))
-                    })
-                    .unwrap_or(false);
                 let f = LocalFrame::new(centre);
-                if wide || data.nodes.values().any(|&p| !f.is_near(p, half_side_m)) {
-                    data.median_node().unwrap_or(centre)
+                let near = |p: LatLon| f.is_near(p, half_side_m);
+                let wide = data.bbox.is_some_and(|(sw, ne)| !(near(sw) && near(ne)));
+                if wide || !data.nodes.values().all(|&p| near(p)) {
+                    (data.median_node().unwrap_or(centre), false)
                 } else {
-                    centre
+                    (centre, true)
                 }
             }
         };
         let frame = LocalFrame::new(origin);
         // Nodes outside the square are dropped: the plane holds there and
         // every grid sized from the map stays bounded.
-        let nodes_outside = data
-            .nodes
-            .values()
-            .filter(|&&p| !frame.is_near(p, half_side_m))
-            .count();
+        let nodes_outside = if all_near {
+            0
+        } else {
+            data.nodes
+                .values()
+                .filter(|&&p| !frame.is_near(p, half_side_m))
+                .count()
+        };
         let clipped;
         let data = if nodes_outside > 0 {
             clipped = data.without_nodes(|p| frame.is_near(p, half_side_m));

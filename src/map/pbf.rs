@@ -215,65 +215,43 @@ fn inflate_blob(blob_bytes: &[u8], offset: usize) -> Result<Vec<u8>, PbfError> {
 /// in a block, and a million keeps memory per block to about 200 MB.
 const MAX_BLOCK_ENTRIES: usize = 1_000_000;
 
-/// A protobuf varint at `*pos`, moving past it.
-fn varint(b: &[u8], pos: &mut usize) -> Option<u64> {
-    let mut v = 0u64;
-    for shift in (0..64).step_by(7) {
-        let byte = *b.get(*pos)?;
-        *pos += 1;
-        v |= u64::from(byte & 0x7f) << shift;
-        if byte < 0x80 {
-            return Some(v);
-        }
-    }
-    None
-}
-
-/// Calls `f(field, bytes)` for each length-delimited field of the message
-/// `b` and skips the others; `None` where the framing is broken.
-fn for_each_message(b: &[u8], mut f: impl FnMut(u64, &[u8])) -> Option<()> {
-    let mut pos = 0;
-    while pos < b.len() {
-        let tag = varint(b, &mut pos)?;
-        match tag & 7 {
-            0 => {
-                varint(b, &mut pos)?;
-            }
-            1 => pos = pos.checked_add(8)?,
-            5 => pos = pos.checked_add(4)?,
-            2 => {
-                let len = usize::try_from(varint(b, &mut pos)?).ok()?;
-                let end = pos.checked_add(len)?;
-                f(tag >> 3, b.get(pos..end)?);
-                pos = end;
-            }
-            _ => return None,
-        }
-    }
-    (pos == b.len()).then_some(())
-}
-
 /// The string-table entries and element messages of a primitive block,
-/// counted from its bytes without decoding them.
+/// counted from its bytes with protobuf's own reader, without decoding
+/// them; `None` where the framing is broken.
 fn count_block_entries(raw: &[u8]) -> Option<usize> {
+    use protobuf::rt::WireType;
+    use protobuf::CodedInputStream;
+    let mut is = CodedInputStream::from_bytes(raw);
     let mut n = 0usize;
-    let mut ok = true;
-    for_each_message(raw, |field, body| {
+    // Reads a tag as (field number, wire type).
+    let tag = |is: &mut CodedInputStream| -> Option<(u32, WireType)> {
+        let t = is.read_raw_varint32().ok()?;
+        Some((t >> 3, WireType::new(t & 7)?))
+    };
+    while !is.eof().ok()? {
+        let (field, wire) = tag(&mut is)?;
         // 1: the string table (its field 1, the strings); 2: a group (its
         // fields 1 nodes, 3 ways, 4 relations, 5 changesets).
-        let wanted: &[u64] = match field {
-            1 => &[1],
-            2 => &[1, 3, 4, 5],
-            _ => return,
+        let wanted: &[u32] = match (field, wire) {
+            (1, WireType::LengthDelimited) => &[1],
+            (2, WireType::LengthDelimited) => &[1, 3, 4, 5],
+            _ => {
+                is.skip_field(wire).ok()?;
+                continue;
+            }
         };
-        ok &= for_each_message(body, |f, _| {
+        let len = is.read_raw_varint64().ok()?;
+        let outer = is.push_limit(len).ok()?;
+        while !is.eof().ok()? {
+            let (f, w) = tag(&mut is)?;
             if wanted.contains(&f) {
                 n += 1;
             }
-        })
-        .is_some();
-    })?;
-    ok.then_some(n)
+            is.skip_field(w).ok()?;
+        }
+        is.pop_limit(outer);
+    }
+    Some(n)
 }
 
 /// OSM's limit on a tag's key or value and a member's role: 255

@@ -178,7 +178,10 @@ pub enum DepthChoice {
 /// What is wrong with a panorama folder.
 #[derive(Debug, thiserror::Error)]
 pub enum FolderError {
-    /// A file could not be read or written.
+    /// A file could not be read, or is past its limit.
+    #[error(transparent)]
+    Read(#[from] crate::limits::ReadError),
+    /// A file could not be written (or a folder read).
     #[error("{path}: {source}")]
     Io {
         /// The file.
@@ -232,13 +235,7 @@ pub enum FolderError {
 }
 
 fn read(path: &Path, max_bytes: u64, what: &'static str) -> Result<Vec<u8>, FolderError> {
-    crate::limits::read_file(path, max_bytes, what).map_err(|e| FolderError::Io {
-        path: path.to_owned(),
-        source: match e {
-            crate::limits::ReadError::Io { source, .. } => source,
-            other => std::io::Error::other(other.to_string()),
-        },
-    })
+    Ok(crate::limits::read_file(path, max_bytes, what)?)
 }
 
 /// `dir` joined with a file name from `pano.json`, refused unless it is a

@@ -173,9 +173,9 @@ pub fn line_from_osrm(text: &str) -> Result<Vec<LatLon>, GivenRouteError> {
     let code = v.get("code").and_then(|c| c.as_str()).unwrap_or("");
     if code != "Ok" {
         let msg = v.get("message").and_then(|m| m.as_str()).unwrap_or("");
-        return Err(GivenRouteError::Osrm(
-            format!("code {code:?} {msg}").trim().to_owned(),
-        ));
+        return Err(GivenRouteError::Osrm(crate::limits::clip_message(
+            format!("code {code:?} {msg}").trim(),
+        )));
     }
     let geometry = v
         .get("routes")
@@ -230,12 +230,10 @@ pub fn match_line(
     let reach_m = 0.5 * crate::limits::MAX_MAP_EXTENT_M + max_m;
     let mut pts: Vec<DVec2> = Vec::with_capacity(line.len());
     for (index, p) in line.iter().enumerate() {
-        let outside_m = if map.frame.is_near(*p, reach_m) {
-            let q = map.frame.to_enu(*p);
+        let q = map.frame.is_near(*p, reach_m).then(|| map.frame.to_enu(*p));
+        let outside_m = q.map_or(f64::INFINITY, |q| {
             (lo - q).max(q - hi).max(DVec2::ZERO).length()
-        } else {
-            f64::INFINITY
-        };
+        });
         if outside_m > max_m {
             return Err(GivenRouteError::OutsideMap {
                 index,
@@ -245,7 +243,7 @@ pub fn match_line(
             }
             .into());
         }
-        pts.push(map.frame.to_enu(*p));
+        pts.extend(q);
     }
     let length_m: f64 = pts.windows(2).map(|w| (w[1] - w[0]).length()).sum();
     let max_length_m = crate::limits::MAX_ROUTE_LENGTH_M;

@@ -642,7 +642,7 @@ struct BuildingIndex {
 
 impl BuildingIndex {
     fn new(buildings: &[Building], min: DVec2, max: DVec2, tolerance_m: f64) -> Self {
-        let grid = CellGrid::covering(min, max, 1.0, 16 * 1024 * 1024);
+        let grid = CellGrid::covering(min, max, 1.0, crate::map::grid::MAX_CELLS);
         let (cell_m, dims) = (grid.cell_m, grid.dims);
         let n = grid.len();
         let half_diag = cell_m * std::f64::consts::FRAC_1_SQRT_2;
