@@ -1,8 +1,12 @@
-//! Frame speed: 1280 x 720 (Moverio BT-300), all layers, a ~131 k-point
-//! cloud, on whatever adapter the machine has (llvmpipe here). Targets:
-//! frame p50 <= 16 ms and p99 <= 25 ms including read-back; CPU-side scene
+//! Frame speed through the library's loop (`Session::frame`): 1280 x 720
+//! (Moverio BT-300), all layers, a ~131 k-point cloud, see-through and the
+//! virtual view; the Vuzix M100 (428 x 240); on whatever adapter the
+//! machine has (llvmpipe here: one sample a pixel and FXAA on the CPU).
+//! Targets (issue 24): 1280 x 720 p50 <= 16 ms and p99 <= 25 ms including
+//! read-back, virtual view p50 <= 25 ms, M100 p50 <= 4 ms; CPU-side scene
 //! building <= 2 ms. Criterion gives the medians; p50 and p99 over 300
-//! frames are printed after.
+//! frames, and the stages of the last frame, are printed after.
+//! `bench/stream.py` measures the same end to end through `stream`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wayglass::camera::{Camera, DisplayProfile, Eye};
@@ -83,8 +87,27 @@ fn bench(c: &mut Criterion) {
         p
     };
     g.bench_function("frame_1280x720_all_layers", |b| {
-        b.iter(|| session.frame(&next()).unwrap())
+        b.iter(|| {
+            let f = session.frame(&next()).unwrap();
+            session.recycle(f);
+        })
     });
+    session.config.background = Background::Virtual;
+    g.bench_function("frame_1280x720_virtual_view", |b| {
+        b.iter(|| {
+            let f = session.frame(&next()).unwrap();
+            session.recycle(f);
+        })
+    });
+    session.config.background = Background::Transparent;
+    session.config.display = DisplayProfile::VuzixM100;
+    g.bench_function("frame_428x240_vuzix_m100", |b| {
+        b.iter(|| {
+            let f = session.frame(&next()).unwrap();
+            session.recycle(f);
+        })
+    });
+    session.config.display = DisplayProfile::MoverioBt300;
     // The CPU side alone: overlay draw data for one frame.
     let guidance = first.guidance.clone();
     let fonts = wayglass::render::text::Fonts::shipped();
@@ -106,14 +129,19 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+    let mut last = None;
     let mut times: Vec<f64> = (0..300)
         .map(|_| {
             let p = next();
             let t = std::time::Instant::now();
-            session.frame(&p).unwrap();
-            t.elapsed().as_secs_f64() * 1e3
+            let f = session.frame(&p).unwrap();
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            last = f.timings.first().cloned();
+            session.recycle(f);
+            ms
         })
         .collect();
+    eprintln!("stages of the last frame: {last:?}");
     times.sort_by(|a, b| a.total_cmp(b));
     eprintln!(
         "frame over 300: p50 {:.2} ms, p99 {:.2} ms",

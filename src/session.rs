@@ -75,6 +75,10 @@ pub struct SessionConfig {
     /// by and the last; a walk that comes back to panoramas (eval's
     /// look-arounds) may keep them all.
     pub registration_references: usize,
+    /// Time each pass of the renderer alone ([`Renderer::set_profiling`]):
+    /// [`FrameTimings::render`]'s `passes`. Slower; for finding where the
+    /// time goes.
+    pub profile_passes: bool,
 }
 
 impl Default for SessionConfig {
@@ -92,6 +96,7 @@ impl Default for SessionConfig {
             keep_highlight_images: false,
             render: true,
             registration_references: STREAM_REFERENCES_KEPT,
+            profile_passes: false,
         }
     }
 }
@@ -292,6 +297,18 @@ pub struct Frame {
     /// highlight rendered alone (behind the same occluders), when the
     /// frame drew it.
     pub highlight_images: Vec<Option<image::RgbaImage>>,
+    /// Where the frame's time went, per eye in the order of `images`.
+    pub timings: Vec<FrameTimings>,
+}
+
+/// Where one eye's frame's time went, milliseconds.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct FrameTimings {
+    /// Building the overlays' draw data on the CPU
+    /// ([`crate::overlay::build_frame`]).
+    pub scene_ms: f64,
+    /// The renderer's stages (zero without [`SessionConfig::render`]).
+    pub render: crate::render::RenderTimings,
 }
 
 /// The panoramas given to [`Session::enable_registration`] are not the
@@ -369,6 +386,9 @@ pub struct Session<'a> {
     pano_poses: Vec<PanoramaPose>,
     /// The configuration (change the style with [`Session::set_style`]).
     pub config: SessionConfig,
+    /// Images of frames given back ([`Session::recycle`]), rendered into
+    /// again instead of allocating.
+    spare_images: Vec<image::RgbaImage>,
 }
 
 impl<'a> Session<'a> {
@@ -466,6 +486,7 @@ impl<'a> Session<'a> {
             registration: parts.registration,
             pano_poses: parts.pano_poses,
             config: config.clone(),
+            spare_images: Vec::new(),
         };
         session.set_style(config.style);
         session
@@ -582,6 +603,17 @@ impl<'a> Session<'a> {
         self.frame_inner(pose, None)
     }
 
+    /// Gives a frame's images back to be rendered into by the next frames:
+    /// a loop that is done with each frame before the next (a stream)
+    /// allocates no images then.
+    pub fn recycle(&mut self, frame: Frame) {
+        for (_, img) in frame.images {
+            if self.spare_images.len() < 4 {
+                self.spare_images.push(img);
+            }
+        }
+    }
+
     /// The frame of the next pose, with the glasses' camera frame taken at
     /// it (`image`, through intrinsics `k`; the camera rigid with the
     /// display and calibrated to it, so that it shares the display's
@@ -671,7 +703,9 @@ impl<'a> Session<'a> {
         let mut anchors = Vec::new();
         let mut records = Vec::new();
         let mut highlight_images = Vec::new();
+        let mut timings = Vec::new();
         for &eye in eyes {
+            let scene_started = std::time::Instant::now();
             let camera = Camera::new(pose, intrinsics, eye, ipd);
             let req = FrameRequest {
                 camera,
@@ -692,11 +726,22 @@ impl<'a> Session<'a> {
                 state,
                 &self.renderer.get_ref().fonts,
             );
+            let mut timing = FrameTimings {
+                scene_ms: scene_started.elapsed().as_secs_f64() * 1e3,
+                ..Default::default()
+            };
             let renderer = self.renderer.get();
+            renderer.set_profiling(self.config.profile_passes);
             let mut record = built.records;
             let mut highlight_image = None;
             if self.config.render {
-                images.push((eye, renderer.render(&built.draw)?));
+                let mut img = self
+                    .spare_images
+                    .pop()
+                    .unwrap_or_else(|| image::RgbaImage::new(0, 0));
+                renderer.render_into(&built.draw, &mut img)?;
+                timing.render = renderer.last_timings().clone();
+                images.push((eye, img));
                 let c = &self.config;
                 if let (true, Some(h)) = (
                     c.count_highlight_pixels || c.keep_highlight_images,
@@ -717,6 +762,7 @@ impl<'a> Session<'a> {
                 }
             }
             highlight_images.push(highlight_image);
+            timings.push(timing);
             records.push(record);
             for l in built.layers_drawn {
                 if !layers.contains(&l) {
@@ -747,6 +793,7 @@ impl<'a> Session<'a> {
             registration,
             heading_correction_deg,
             highlight_images,
+            timings,
         })
     }
 }

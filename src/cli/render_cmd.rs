@@ -428,10 +428,24 @@ pub struct StreamArgs {
     /// PNG frames instead of raw RGBA.
     #[arg(long)]
     pub png: bool,
+    /// Write where each frame's time went to this file, one JSON line per frame: `frame`, `frame_ms` (pose line read to frame written), `pose_ms` (parsing the line), `write_ms`, and per eye `scene_ms`, `upload_ms`, `encode_ms`, `gpu_ms`, `readback_ms` (and `passes` with --profile-passes).
+    #[arg(long)]
+    pub profile: Option<PathBuf>,
+    /// With --profile, time each render pass alone (submitted and waited for one by one: slower frames, but each pass's cost).
+    #[arg(long, requires = "profile")]
+    pub profile_passes: bool,
 }
 
 pub fn run_stream(a: &StreamArgs) -> Result<()> {
-    let config = session_config(&a.frame)?;
+    let mut config = session_config(&a.frame)?;
+    config.profile_passes = a.profile_passes;
+    let mut profile = match &a.profile {
+        Some(path) => Some(std::io::BufWriter::new(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot write {}", path.display()))?,
+        )),
+        None => None,
+    };
     let register = camera_options(a.camera, a.register_position_step_m, &a.panos)?;
     let display_k = config.display.intrinsics();
     let (w, h) = (display_k.width, display_k.height);
@@ -455,6 +469,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
     let blank = image::RgbaImage::new(w, h);
     let lines = wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES);
     for (i, line) in lines.enumerate() {
+        let started = std::time::Instant::now();
         // Blank lines are not pose lines: no frame. Every other line gives
         // one frame per eye, a blank one when the line cannot be used.
         let line = match line.context("cannot read stdin")?.into_text() {
@@ -465,7 +480,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
                     "wayglass: warning: stdin:{}: {why}; sent a blank frame",
                     i + 1
                 );
-                write_frames(&mut out, &vec![blank.clone(); eyes], a.png)?;
+                write_frames(&mut out, &vec![&blank; eyes], a.png)?;
                 continue;
             }
         };
@@ -483,32 +498,57 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
                     None
                 }
             });
-        let images: Vec<image::RgbaImage> = match read_pose_line(&line, &map.frame)
+        let pose = read_pose_line(&line, &map.frame).map_err(|e| e.to_string());
+        let pose_ms = ms_since(started);
+        let frame = pose.and_then(|p| {
+            match &camera_frame {
+                Some((k, img)) => session.frame_with_camera(&p, img, k),
+                None => session.frame(&p),
+            }
             .map_err(|e| e.to_string())
-            .and_then(|p| {
-                match &camera_frame {
-                    Some((k, img)) => session.frame_with_camera(&p, img, k),
-                    None => session.frame(&p),
-                }
-                .map_err(|e| e.to_string())
-            }) {
-            Ok(f) => f.images.into_iter().map(|(_, img)| img).collect(),
+        });
+        let write_started = std::time::Instant::now();
+        let timings = match frame {
+            Ok(f) => {
+                let images: Vec<&image::RgbaImage> = f.images.iter().map(|(_, img)| img).collect();
+                write_frames(&mut out, &images, a.png)?;
+                let timings = f.timings.clone();
+                session.recycle(f);
+                timings
+            }
             Err(e) => {
                 // One frame per pose line, always: a transparent one.
                 eprintln!(
                     "wayglass: warning: stdin:{}: {e}; sent a blank frame",
                     i + 1
                 );
-                vec![blank.clone(); eyes]
+                write_frames(&mut out, &vec![&blank; eyes], a.png)?;
+                Vec::new()
             }
         };
-        write_frames(&mut out, &images, a.png)?;
+        if let Some(p) = profile.as_mut() {
+            let row = serde_json::json!({
+                "frame": i,
+                "frame_ms": ms_since(started),
+                "pose_ms": pose_ms,
+                "write_ms": ms_since(write_started),
+                "eyes": timings,
+            });
+            writeln!(p, "{row}").context("cannot write the profile")?;
+        }
+    }
+    if let Some(mut p) = profile {
+        p.flush().context("cannot write the profile")?;
     }
     Ok(())
 }
 
+fn ms_since(t: std::time::Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
 /// Writes frames to the stream (raw RGBA or PNG) and flushes.
-fn write_frames(out: &mut impl Write, images: &[image::RgbaImage], png: bool) -> Result<()> {
+fn write_frames(out: &mut impl Write, images: &[&image::RgbaImage], png: bool) -> Result<()> {
     for img in images {
         if png {
             let mut bytes = Vec::new();

@@ -6,7 +6,7 @@
 
 use glam::{DVec2, DVec3};
 
-use super::geometry::{c8, ribbon};
+use super::geometry::{c8, ribbon_widths};
 use super::{project_in, FrameContext, FrameOut};
 use crate::draw::Mesh;
 
@@ -45,10 +45,25 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 .iter()
                 .map(|p| DVec3::new(p.x, p.y, ground_z(*p) + 0.03))
                 .collect();
+            // Far off, a line on the ground foreshortens to under a pixel
+            // and breaks into dashes where a frame is drawn with one
+            // sample a pixel: the ribbon, cut every 2 m, is widened where
+            // needed to stay MIN_LINE_PX thick on the frame (a line on
+            // flat ground d metres off, seen from h metres up, is
+            // width * fy * h / d^2 pixels thick).
+            let fine = densify(&ring3, 2.0);
+            let fy = cam.intrinsics.fy.max(1.0);
+            let eye = cam.centre_enu;
+            let width = |i: usize| {
+                let p = fine[i];
+                let d2 = (p.truncate() - eye.truncate()).length_squared();
+                let h = (eye.z - p.z).max(0.1);
+                style.contour.width_m.max(MIN_LINE_PX * d2 / (fy * h))
+            };
             let (mut v, mut i) = (Vec::new(), Vec::new());
-            ribbon(
-                &ring3,
-                style.contour.width_m,
+            ribbon_widths(
+                &fine,
+                &width,
                 c8(style.contour.colour),
                 true,
                 &mut v,
@@ -64,6 +79,44 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 drawn.push("contour");
             }
             draw.overlay_meshes.push(Mesh::new(v, i));
+        }
+    }
+}
+
+/// The thinnest the contour's line is drawn on the frame, pixels.
+const MIN_LINE_PX: f64 = 1.5;
+
+/// A closed ring with points added so that no side is longer than
+/// `step_m`.
+fn densify(ring: &[DVec3], step_m: f64) -> Vec<DVec3> {
+    let mut out = Vec::with_capacity(ring.len() * 2);
+    for (k, &a) in ring.iter().enumerate() {
+        let b = ring[(k + 1) % ring.len()];
+        let n = ((b - a).length() / step_m).ceil().clamp(1.0, 500.0) as usize;
+        out.extend((0..n).map(|j| a.lerp(b, j as f64 / n as f64)));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn densify_keeps_the_corners_and_cuts_long_sides() {
+        let ring = [
+            DVec3::ZERO,
+            DVec3::new(5.0, 0.0, 0.0),
+            DVec3::new(5.0, 1.0, 0.0),
+        ];
+        let d = densify(&ring, 2.0);
+        // 5 m: 3 pieces; 1 m: 1; the closing side (5.1 m): 3.
+        assert_eq!(d.len(), 7);
+        assert_eq!(d[0], ring[0]);
+        assert_eq!(d[3], ring[1]);
+        assert_eq!(d[4], ring[2]);
+        for k in 0..d.len() {
+            assert!((d[(k + 1) % d.len()] - d[k]).length() <= 2.0 + 1e-9);
         }
     }
 }

@@ -119,11 +119,22 @@ pub fn ribbon(
     vertices: &mut Vec<MeshVertex>,
     indices: &mut Vec<u32>,
 ) {
+    ribbon_widths(points, &|_| width_m, colour, closed, vertices, indices);
+}
+
+/// [`ribbon`] with a width per point: `width_m(i)` at `points[i]`.
+pub fn ribbon_widths(
+    points: &[DVec3],
+    width_m: &dyn Fn(usize) -> f64,
+    colour: [u8; 4],
+    closed: bool,
+    vertices: &mut Vec<MeshVertex>,
+    indices: &mut Vec<u32>,
+) {
     let n = points.len();
     if n < 2 {
         return;
     }
-    let half = 0.5 * width_m;
     let dir = |i: usize, j: usize| {
         let d = points[j] - points[i];
         DVec2::new(d.x, d.y).try_normalize().unwrap_or(DVec2::X)
@@ -149,7 +160,7 @@ pub fn ribbon(
         let normal = DVec2::new(-t.y, t.x);
         // Mitre length, capped at sharp joints.
         let cos = normal.dot(DVec2::new(-d_out.y, d_out.x)).abs().max(0.35);
-        let off = normal * (half / cos);
+        let off = normal * (0.5 * width_m(i) / cos);
         for s in [1.0, -1.0] {
             vertices.push(MeshVertex {
                 pos: [

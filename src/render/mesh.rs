@@ -36,6 +36,7 @@ impl MeshPipeline {
         device: &wgpu::Device,
         frame: &FrameResources,
         depth_format: wgpu::TextureFormat,
+        samples: u32,
     ) -> Self {
         let module =
             super::shader_module(device, "mesh.wgsl", include_str!("../../shaders/mesh.wgsl"));
@@ -96,6 +97,7 @@ impl MeshPipeline {
                 },
                 &buffers,
                 depth_format,
+                samples,
                 super::PassState {
                     depth_write: write,
                     depth_compare: compare,

@@ -20,6 +20,8 @@
 //! the image read back has straight alpha (PNG's), transparent where
 //! nothing was drawn.
 
+pub mod bounds;
+pub mod fxaa;
 pub mod mesh;
 pub mod overlay2d;
 pub mod points;
@@ -91,6 +93,31 @@ pub struct RenderContext {
     pub adapter_info: wgpu::AdapterInfo,
     /// The depth-stencil format of the frames.
     pub depth_format: wgpu::TextureFormat,
+    /// Samples per pixel of the frames: 4 (multisampling) on a GPU, 1 on a
+    /// CPU rasteriser, which then smooths edges with [`fxaa`] instead
+    /// (`WAYGLASS_MSAA=1` or `4` overrides; see [`samples_for`]).
+    pub samples: u32,
+}
+
+/// Samples per pixel for an adapter of `device_type`, given the value of
+/// `WAYGLASS_MSAA` if set: `"1"` or `"4"` win, anything else is ignored;
+/// else 1 on a CPU rasteriser (llvmpipe, lavapipe: multisampling there
+/// quadruples every clear, depth test and resolve) and 4 elsewhere.
+///
+/// ```
+/// use wayglass::render::samples_for;
+/// assert_eq!(samples_for(wgpu::DeviceType::Cpu, None), 1);
+/// assert_eq!(samples_for(wgpu::DeviceType::DiscreteGpu, None), 4);
+/// assert_eq!(samples_for(wgpu::DeviceType::Cpu, Some("4")), 4);
+/// assert_eq!(samples_for(wgpu::DeviceType::IntegratedGpu, Some("x")), 4);
+/// ```
+pub fn samples_for(device_type: wgpu::DeviceType, env: Option<&str>) -> u32 {
+    match env.map(str::trim) {
+        Some("1") => 1,
+        Some("4") => 4,
+        _ if device_type == wgpu::DeviceType::Cpu => 1,
+        _ => 4,
+    }
 }
 
 impl RenderContext {
@@ -157,9 +184,14 @@ impl RenderContext {
             adapter: adapter_info.name.clone(),
             reason: e.to_string(),
         })?;
+        let samples = samples_for(
+            adapter_info.device_type,
+            std::env::var("WAYGLASS_MSAA").ok().as_deref(),
+        );
         Ok(Self {
             device,
             queue,
+            samples,
             adapter_info,
             depth_format: if float_depth {
                 wgpu::TextureFormat::Depth32FloatStencil8
@@ -173,6 +205,15 @@ impl RenderContext {
     pub fn describe(&self) -> String {
         let i = &self.adapter_info;
         format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
+    }
+
+    /// The anti-aliasing in use: "4x MSAA" or "FXAA".
+    pub fn anti_aliasing(&self) -> &'static str {
+        if self.samples > 1 {
+            "4x MSAA"
+        } else {
+            "FXAA"
+        }
     }
 }
 
@@ -260,10 +301,13 @@ impl FrameResources {
     }
 }
 
-/// The offscreen targets of one size.
+/// The offscreen targets of one size and sample count.
 pub struct Targets {
     size: (u32, u32),
-    colour_msaa: wgpu::TextureView,
+    samples: u32,
+    /// The multisampled target the frame pass draws into, resolved into
+    /// `resolve`; with one sample the pass draws into `resolve` itself.
+    colour_msaa: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
     /// The silhouettes' id image, its depth, and the splats' bind group
     /// reading it.
@@ -279,19 +323,18 @@ pub struct Targets {
 impl Targets {
     /// Colour format of the frames.
     pub const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
-    /// Depth format.
-    /// Samples per pixel. (Depth is a stencil format, float where the
-    /// adapter has one: the stencil lets a highlight blend each sample once
-    /// even where its surfaces meet at equal depth.)
-    pub const SAMPLES: u32 = 4;
+    // (Depth is a stencil format, float where the adapter has one: the
+    // stencil lets a highlight blend each sample once even where its
+    // surfaces meet at equal depth.)
 
     fn new(
-        device: &wgpu::Device,
+        ctx: &RenderContext,
         silhouettes: &silhouettes::SilhouettesPipeline,
-        depth_format: wgpu::TextureFormat,
         w: u32,
         h: u32,
     ) -> Self {
+        let device = &ctx.device;
+        let samples = ctx.samples;
         let tex = |label, format, samples, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -308,16 +351,19 @@ impl Targets {
                 view_formats: &[],
             })
         };
-        let colour = tex(
-            "colour",
-            Self::COLOUR_FORMAT,
-            Self::SAMPLES,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let colour_msaa = (samples > 1).then(|| {
+            tex(
+                "colour",
+                Self::COLOUR_FORMAT,
+                samples,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        });
         let depth = tex(
             "depth",
-            depth_format,
-            Self::SAMPLES,
+            ctx.depth_format,
+            samples,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
         let ids = tex(
@@ -351,7 +397,8 @@ impl Targets {
         });
         Self {
             size: (w, h),
-            colour_msaa: colour.create_view(&Default::default()),
+            samples,
+            colour_msaa,
             depth: depth.create_view(&Default::default()),
             ids,
             ids_depth,
@@ -403,6 +450,9 @@ pub struct Renderer {
     mesh_cache: HashMap<u64, GpuMesh>,
     silhouette_cache: HashMap<u64, GpuMesh>,
     white: wgpu::BindGroup,
+    text_atlas: Option<TextAtlas>,
+    profiling: bool,
+    timings: RenderTimings,
     /// Fonts for text.
     pub fonts: Fonts,
     rasteriser: TextRasteriser,
@@ -502,7 +552,7 @@ pub struct PassState {
 
 /// A pipeline of the renderer's shape: `vs_entry` and `pass.fs_entry` of
 /// `module`, the given vertex buffers, the frame's depth-stencil target and
-/// the multisampled colour target.
+/// its colour target, with `samples` per pixel.
 #[allow(clippy::too_many_arguments)]
 pub fn overlay_pipeline(
     device: &wgpu::Device,
@@ -512,6 +562,7 @@ pub fn overlay_pipeline(
     vs_entry: &str,
     buffers: &[Option<wgpu::VertexBufferLayout<'_>>],
     depth_format: wgpu::TextureFormat,
+    samples: u32,
     pass: PassState,
 ) -> wgpu::RenderPipeline {
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -532,7 +583,7 @@ pub fn overlay_pipeline(
             bias: Default::default(),
         }),
         multisample: wgpu::MultisampleState {
-            count: Targets::SAMPLES,
+            count: samples,
             ..Default::default()
         },
         fragment: Some(wgpu::FragmentState {
@@ -582,11 +633,11 @@ impl Renderer {
                 }
             }));
         let frame = FrameResources::new(&ctx.device);
-        let df = ctx.depth_format;
+        let (df, n) = (ctx.depth_format, ctx.samples);
         let silhouettes = silhouettes::SilhouettesPipeline::new(&ctx.device, &frame);
-        let points = points::PointsPipeline::new(&ctx.device, &frame, &silhouettes, df);
-        let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df);
-        let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df);
+        let points = points::PointsPipeline::new(&ctx.device, &frame, &silhouettes, df, n);
+        let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df, n);
+        let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df, n);
         let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
         let white_view = texture_from_image(&ctx, &white_img, "white");
         let white = overlay.bind(&ctx.device, &white_view);
@@ -603,6 +654,9 @@ impl Renderer {
             mesh_cache: HashMap::new(),
             silhouette_cache: HashMap::new(),
             white,
+            text_atlas: None,
+            profiling: false,
+            timings: RenderTimings::default(),
             fonts,
             rasteriser: TextRasteriser::new(),
         }
@@ -615,6 +669,7 @@ impl Renderer {
 
     /// Drops the cached GPU buffers (a new map, new panoramas).
     pub fn clear_caches(&mut self) {
+        self.text_atlas = None;
         self.point_cache.clear();
         self.mesh_cache.clear();
         self.silhouette_cache.clear();
@@ -674,8 +729,38 @@ impl Renderer {
             .collect()
     }
 
-    /// Renders a frame and reads it back (straight alpha).
+    /// Turns [`Renderer::render`]'s per-pass profiling on or off: with it
+    /// on, each pass (and each group of the frame pass: background, cloud,
+    /// occluders, highlight, overlays) is submitted and waited for alone,
+    /// its time in [`RenderTimings::passes`]. That costs the stores and
+    /// loads between passes and the lost overlap, so a profiled frame is
+    /// slower than a plain one; use it to see where the time goes.
+    pub fn set_profiling(&mut self, on: bool) {
+        self.profiling = on;
+    }
+
+    /// Where the last frame's time went.
+    pub fn last_timings(&self) -> &RenderTimings {
+        &self.timings
+    }
+
+    /// Renders a frame and reads it back (straight alpha) into a new image.
     pub fn render(&mut self, draw: &FrameDraw) -> Result<image::RgbaImage, RenderError> {
+        let mut img = image::RgbaImage::new(0, 0);
+        self.render_into(draw, &mut img)?;
+        Ok(img)
+    }
+
+    /// Renders a frame and reads it back (straight alpha) into `out`,
+    /// which is resized to the frame only when its size differs (a frame
+    /// loop passes the same image back each frame and allocates nothing).
+    pub fn render_into(
+        &mut self,
+        draw: &FrameDraw,
+        out: &mut image::RgbaImage,
+    ) -> Result<(), RenderError> {
+        let started = std::time::Instant::now();
+        let mut timings = RenderTimings::default();
         let k = draw.camera.intrinsics;
         let (w, h) = (k.width, k.height);
         let side = 1..=crate::limits::MAX_FRAME_SIDE;
@@ -685,14 +770,12 @@ impl Renderer {
         {
             return Err(RenderError::BadSize(w, h));
         }
-        if self.targets.as_ref().is_none_or(|t| t.size != (w, h)) {
-            self.targets = Some(Targets::new(
-                &self.ctx.device,
-                &self.silhouettes,
-                self.ctx.depth_format,
-                w,
-                h,
-            ));
+        if self
+            .targets
+            .as_ref()
+            .is_none_or(|t| t.size != (w, h) || t.samples != self.ctx.samples)
+        {
+            self.targets = Some(Targets::new(&self.ctx, &self.silhouettes, w, h));
         }
         let m = draw.camera.clip_from_world(NEAR_M).as_mat4();
         let uniform = FrameUniform {
@@ -744,47 +827,22 @@ impl Renderer {
                 wgpu::BufferUsages::VERTEX,
             )
         });
-        let (atlas, glyphs) = if draw.texts.is_empty() {
-            (None, Vec::new())
-        } else {
-            let (img, quads) = self
-                .rasteriser
-                .rasterise(&self.fonts, &draw.texts, ATLAS_SIZE);
-            // Upload only the rows in use.
-            let used = quads
-                .iter()
-                .map(|q| (q.max_uv[1] * ATLAS_SIZE as f32).ceil() as u32 + 1)
-                .max()
-                .unwrap_or(1)
-                .clamp(1, ATLAS_SIZE);
-            let scale = ATLAS_SIZE as f32 / used as f32;
-            let quads: Vec<text::GlyphQuad> = quads
-                .into_iter()
-                .map(|mut q| {
-                    q.min_uv[1] *= scale;
-                    q.max_uv[1] *= scale;
-                    q
-                })
-                .collect();
-            let img = image::imageops::crop_imm(&img, 0, 0, ATLAS_SIZE, used).to_image();
-            (Some(img), quads)
+        let text = self.text_draw(draw);
+        // Without a background, nothing outside the overlays' rectangles
+        // differs from the clear colour: the silhouettes, occluders and
+        // depth-tested overlays are scissored to theirs, the shapes and
+        // text to theirs (and each skipped without one).
+        let windowed = !bounds::background_covers(draw);
+        let rects =
+            bounds::overlay_rects(draw, text.as_ref().map_or(&[][..], |t| &t.vertices), w, h);
+        let full = fxaa::PixelRect::full(w, h);
+        let clip_to = |kind: Clip| match (windowed, kind) {
+            (false, _) | (true, Clip::Frame) => Some(full),
+            (true, Clip::Depth) => rects.depth,
+            (true, Clip::Screen) => rects.screen,
         };
-        let text_vertices: Vec<Vertex2d> = glyphs
-            .iter()
-            .flat_map(|g| quad(g.min_px, g.max_px, g.min_uv, g.max_uv, rgba8(g.colour)))
-            .collect();
-        let text_buf = (!text_vertices.is_empty()).then(|| {
-            buffer(
-                device,
-                "text",
-                bytemuck::cast_slice(&text_vertices),
-                wgpu::BufferUsages::VERTEX,
-            )
-        });
-        let text_bind = atlas.as_ref().map(|img| {
-            let view = texture_from_image(&self.ctx, img, "text atlas");
-            self.overlay.bind(&self.ctx.device, &view)
-        });
+        timings.overlay_px = if windowed { rects.area() } else { full.area() };
+
         let background = draw.background_image.as_ref().map(|img| {
             let view = texture_from_image(&self.ctx, img, "background");
             let bind = self.overlay.bind(&self.ctx.device, &view);
@@ -805,9 +863,81 @@ impl Renderer {
                 ),
             )
         });
+        timings.upload_ms = ms_since(started);
 
+        // The frame pass's draws, in order, in groups (a pass each when
+        // profiling).
+        let groups: [(&'static str, Clip, Vec<Step<'_>>); 6] = [
+            ("background", Clip::Frame, vec![Step::Background]),
+            (
+                "cloud",
+                Clip::Frame,
+                vec![
+                    Step::Meshes(&under_meshes, MeshMode::Opaque),
+                    Step::Points(&draw.flat_points, PointMode::Flat),
+                    Step::Points(&draw.colour_points, PointMode::Opaque),
+                    Step::Meshes(&colour_meshes, MeshMode::Opaque),
+                ],
+            ),
+            (
+                "occluders",
+                Clip::Depth,
+                vec![
+                    Step::Points(&draw.occluder_points, PointMode::DepthOnly),
+                    Step::Meshes(&occluder_meshes, MeshMode::DepthOnly),
+                    Step::Meshes(&behind_meshes, MeshMode::DepthBehind),
+                ],
+            ),
+            (
+                "highlight",
+                Clip::Depth,
+                vec![
+                    Step::Points(&draw.highlight_points, PointMode::DepthOnly),
+                    Step::Meshes(&highlight_meshes, MeshMode::DepthOnly),
+                    Step::Points(&draw.highlight_points, PointMode::EqualBlend),
+                    Step::Meshes(&highlight_meshes, MeshMode::EqualBlend),
+                ],
+            ),
+            (
+                "overlays",
+                Clip::Depth,
+                vec![
+                    Step::Meshes(&solid_meshes, MeshMode::Solid),
+                    Step::Meshes(&overlay_meshes, MeshMode::Overlay),
+                ],
+            ),
+            ("screen", Clip::Screen, vec![Step::Shapes, Step::Text]),
+        ];
+        let frame_draws = FrameDraws {
+            transient: &transient,
+            background: background.as_ref(),
+            shapes: shapes_buf.as_ref().map(|b| (b, draw.shapes.len() as u32)),
+            text: text
+                .as_ref()
+                .map(|t| (&t.bind, &t.buffer, t.vertices.len() as u32)),
+        };
         let targets = self.targets.as_ref().ok_or(RenderError::BadSize(w, h))?;
+        let profiling = self.profiling;
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        let mut pass_started = std::time::Instant::now();
+        // With profiling, ends the pass just recorded: submits and waits.
+        let mut end_pass =
+            |encoder: &mut wgpu::CommandEncoder, name: &'static str| -> Result<(), RenderError> {
+                if profiling {
+                    let done = std::mem::replace(
+                        encoder,
+                        self.ctx.device.create_command_encoder(&Default::default()),
+                    );
+                    self.ctx.queue.submit([done.finish()]);
+                    self.wait()?;
+                    timings.passes.push(PassTiming {
+                        name,
+                        ms: ms_since(pass_started),
+                    });
+                    pass_started = std::time::Instant::now();
+                }
+                Ok(())
+            };
         {
             // The silhouettes first, into their own id image (cleared to
             // "none" even when there are none, so that nothing is clipped).
@@ -835,39 +965,87 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &self.frame.bind_group, &[]);
-            for r in &silhouette_refs {
-                let g = gpu_mesh(&self.silhouette_cache, &transient, r);
-                self.silhouettes
-                    .draw(&mut pass, &g.vertices, &g.indices, g.count);
+            if let Some(rect) = clip_to(Clip::Depth) {
+                set_scissor(&mut pass, rect);
+                for r in &silhouette_refs {
+                    let g = gpu_mesh(&self.silhouette_cache, &transient, r);
+                    self.silhouettes
+                        .draw(&mut pass, &g.vertices, &g.indices, g.count);
+                }
             }
         }
-        {
+        end_pass(&mut encoder, "silhouettes")?;
+        // The frame pass: one, or one per group when profiling (each after
+        // the first loading what the one before stored).
+        let multisampled = targets.samples > 1;
+        // With one sample, anti-aliasing on the read-back frame, where
+        // something other than the clear colour may be.
+        let aa_rects = if multisampled {
+            Vec::new()
+        } else if windowed {
+            rects.list()
+        } else {
+            vec![full]
+        };
+        let runs: Vec<std::ops::Range<usize>> = if profiling {
+            (0..groups.len()).map(|i| i..i + 1).collect()
+        } else {
+            std::iter::once(0..groups.len()).collect()
+        };
+        let last_run = runs.len() - 1;
+        for (run, range) in runs.into_iter().enumerate() {
+            let (first, last) = (run == 0, run == last_run);
             let c = draw.clear;
+            let keep = if last && multisampled {
+                wgpu::StoreOp::Discard
+            } else {
+                wgpu::StoreOp::Store
+            };
+            let keep_depth = if last {
+                wgpu::StoreOp::Discard
+            } else {
+                wgpu::StoreOp::Store
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("frame"),
+                label: Some(groups[range.start].0),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &targets.colour_msaa,
+                    view: targets
+                        .colour_msaa
+                        .as_ref()
+                        .unwrap_or(&targets.resolve_view),
                     depth_slice: None,
-                    resolve_target: Some(&targets.resolve_view),
+                    resolve_target: (last && multisampled).then_some(&targets.resolve_view),
                     ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: (c[0] * c[3]) as f64,
-                            g: (c[1] * c[3]) as f64,
-                            b: (c[2] * c[3]) as f64,
-                            a: c[3] as f64,
-                        }),
-                        store: wgpu::StoreOp::Discard,
+                        load: if first {
+                            wgpu::LoadOp::Clear(wgpu::Color {
+                                r: (c[0] * c[3]) as f64,
+                                g: (c[1] * c[3]) as f64,
+                                b: (c[2] * c[3]) as f64,
+                                a: c[3] as f64,
+                            })
+                        } else {
+                            wgpu::LoadOp::Load
+                        },
+                        store: keep,
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &targets.depth,
                     depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
+                        load: if first {
+                            wgpu::LoadOp::Clear(0.0)
+                        } else {
+                            wgpu::LoadOp::Load
+                        },
+                        store: keep_depth,
                     }),
                     stencil_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0),
-                        store: wgpu::StoreOp::Discard,
+                        load: if first {
+                            wgpu::LoadOp::Clear(0)
+                        } else {
+                            wgpu::LoadOp::Load
+                        },
+                        store: keep_depth,
                     }),
                 }),
                 timestamp_writes: None,
@@ -875,46 +1053,18 @@ impl Renderer {
                 multiview_mask: None,
             });
             pass.set_bind_group(0, &self.frame.bind_group, &[]);
-            if let Some((bind, buf)) = &background {
-                self.overlay.draw(&mut pass, bind, buf, 6);
-            }
-            let mesh_of = |r: &(Option<u64>, usize)| gpu_mesh(&self.mesh_cache, &transient, r);
-            let draw_points =
-                |pass: &mut wgpu::RenderPass<'_>, sets: &[PointSet], mode: PointMode| {
-                    for s in sets {
-                        let g = &self.point_cache[&s.key];
-                        self.points
-                            .draw(pass, mode, &targets.ids_bind, &g.buffer, g.count);
-                    }
+            // (A pass runs even with nothing to draw: it clears the frame.)
+            for (_, clip, steps) in &groups[range.clone()] {
+                let Some(rect) = clip_to(*clip) else {
+                    continue;
                 };
-            let draw_meshes =
-                |pass: &mut wgpu::RenderPass<'_>, refs: &[(Option<u64>, usize)], mode: MeshMode| {
-                    for r in refs {
-                        let g = mesh_of(r);
-                        self.mesh.draw(pass, mode, &g.vertices, &g.indices, g.count);
-                    }
-                };
-            draw_meshes(&mut pass, &under_meshes, MeshMode::Opaque);
-            draw_points(&mut pass, &draw.flat_points, PointMode::Flat);
-            draw_points(&mut pass, &draw.colour_points, PointMode::Opaque);
-            draw_meshes(&mut pass, &colour_meshes, MeshMode::Opaque);
-            draw_points(&mut pass, &draw.occluder_points, PointMode::DepthOnly);
-            draw_meshes(&mut pass, &occluder_meshes, MeshMode::DepthOnly);
-            draw_meshes(&mut pass, &behind_meshes, MeshMode::DepthBehind);
-            draw_points(&mut pass, &draw.highlight_points, PointMode::DepthOnly);
-            draw_meshes(&mut pass, &highlight_meshes, MeshMode::DepthOnly);
-            draw_points(&mut pass, &draw.highlight_points, PointMode::EqualBlend);
-            draw_meshes(&mut pass, &highlight_meshes, MeshMode::EqualBlend);
-            draw_meshes(&mut pass, &solid_meshes, MeshMode::Solid);
-            draw_meshes(&mut pass, &overlay_meshes, MeshMode::Overlay);
-            if let Some(buf) = &shapes_buf {
-                self.overlay
-                    .draw(&mut pass, &self.white, buf, draw.shapes.len() as u32);
+                set_scissor(&mut pass, rect);
+                for step in steps {
+                    self.draw_step(&mut pass, targets, &frame_draws, step);
+                }
             }
-            if let (Some(buf), Some(bind)) = (&text_buf, &text_bind) {
-                self.overlay
-                    .draw(&mut pass, bind, buf, text_vertices.len() as u32);
-            }
+            drop(pass);
+            end_pass(&mut encoder, groups[range.start].0)?;
         }
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
@@ -937,50 +1087,279 @@ impl Renderer {
                 depth_or_array_layers: 1,
             },
         );
+        let submit_started = std::time::Instant::now();
+        timings.encode_ms = ms_since(started) - timings.upload_ms;
         self.ctx.queue.submit([encoder.finish()]);
         let slice = targets.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
+        self.wait()?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        timings.gpu_ms = ms_since(submit_started);
+        if profiling {
+            timings.passes.push(PassTiming {
+                name: "copy",
+                ms: timings.gpu_ms,
+            });
+        }
+        let convert_started = std::time::Instant::now();
+        if out.dimensions() != (w, h) {
+            *out = image::RgbaImage::new(w, h);
+        }
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            fxaa::resolve(&data, targets.padded_row as usize, w, h, &aa_rects, out);
+        }
+        targets.readback.unmap();
+        timings.readback_ms = ms_since(convert_started);
+        self.timings = timings;
+        match self.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// Waits for the queue's work.
+    fn wait(&self) -> Result<(), RenderError> {
         self.ctx
             .device
             .poll(wgpu::PollType::Wait {
                 submission_index: None,
                 timeout: None,
             })
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Readback(e.to_string()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let mut img = image::RgbaImage::new(w, h);
-        {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
-            let out: &mut [u8] = &mut img;
-            for y in 0..h as usize {
-                let src = &data[y * targets.padded_row as usize..][..w as usize * 4];
-                let dst = &mut out[y * w as usize * 4..][..w as usize * 4];
-                for (d, s) in dst.chunks_exact_mut(4).zip(src.chunks_exact(4)) {
-                    // Premultiplied to straight alpha.
-                    let a = s[3];
-                    if a == 0 {
-                        d.copy_from_slice(&[0, 0, 0, 0]);
-                    } else if a == 255 {
-                        d.copy_from_slice(s);
-                    } else {
-                        let un =
-                            |c: u8| ((c as u32 * 255 + a as u32 / 2) / a as u32).min(255) as u8;
-                        d.copy_from_slice(&[un(s[0]), un(s[1]), un(s[2]), a]);
-                    }
+            .map(|_| ())
+            .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+
+    /// This frame's text: its atlas's bind group, vertices and their
+    /// count. The atlas is rasterised and uploaded only when the frame's
+    /// texts differ from the last frame's in what they say (text, size,
+    /// weight): a HUD whose words stay reuses it, only its quads move.
+    fn text_draw(&mut self, draw: &FrameDraw) -> Option<TextDraw> {
+        if draw.texts.is_empty() {
+            return None;
+        }
+        let key: Vec<TextKey> = draw.texts.iter().map(TextKey::of).collect();
+        if self.text_atlas.as_ref().is_none_or(|a| a.key != key) {
+            let (img, quads) = self
+                .rasteriser
+                .rasterise(&self.fonts, &draw.texts, ATLAS_SIZE);
+            // Upload only the rows in use.
+            let used = quads
+                .iter()
+                .map(|q| (q.max_uv[1] * ATLAS_SIZE as f32).ceil() as u32 + 1)
+                .max()
+                .unwrap_or(1)
+                .clamp(1, ATLAS_SIZE);
+            let scale = ATLAS_SIZE as f32 / used as f32;
+            let quads: Vec<text::GlyphQuad> = quads
+                .into_iter()
+                .map(|mut q| {
+                    q.min_uv[1] *= scale;
+                    q.max_uv[1] *= scale;
+                    q
+                })
+                .collect();
+            let img = image::imageops::crop_imm(&img, 0, 0, ATLAS_SIZE, used).to_image();
+            let view = texture_from_image(&self.ctx, &img, "text atlas");
+            self.text_atlas = Some(TextAtlas {
+                key,
+                bind: self.overlay.bind(&self.ctx.device, &view),
+                quads,
+            });
+        }
+        let atlas = self.text_atlas.as_ref()?;
+        let vertices: Vec<Vertex2d> = atlas
+            .quads
+            .iter()
+            .filter_map(|g| {
+                // Placed where this frame's item is, snapped as the
+                // rasteriser snaps.
+                let t = draw.texts.get(g.item)?;
+                let o = t.origin_px;
+                let min = [
+                    (o[0] + g.offset_px[0]).round(),
+                    (o[1] + g.offset_px[1]).round(),
+                ];
+                let max = [
+                    min[0] + (g.max_px[0] - g.min_px[0]),
+                    min[1] + (g.max_px[1] - g.min_px[1]),
+                ];
+                Some(quad(min, max, g.min_uv, g.max_uv, rgba8(t.colour)))
+            })
+            .flatten()
+            .collect();
+        if vertices.is_empty() {
+            return None;
+        }
+        let buf = buffer(
+            &self.ctx.device,
+            "text",
+            bytemuck::cast_slice(&vertices),
+            wgpu::BufferUsages::VERTEX,
+        );
+        Some(TextDraw {
+            bind: atlas.bind.clone(),
+            buffer: buf,
+            vertices,
+        })
+    }
+
+    fn draw_step(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        targets: &Targets,
+        d: &FrameDraws<'_>,
+        step: &Step<'_>,
+    ) {
+        match step {
+            Step::Background => {
+                if let Some((bind, buf)) = d.background {
+                    self.overlay.draw(pass, bind, buf, 6);
+                }
+            }
+            Step::Points(sets, mode) => {
+                for s in *sets {
+                    let g = &self.point_cache[&s.key];
+                    self.points
+                        .draw(pass, *mode, &targets.ids_bind, &g.buffer, g.count);
+                }
+            }
+            Step::Meshes(refs, mode) => {
+                for r in *refs {
+                    let g = gpu_mesh(&self.mesh_cache, d.transient, r);
+                    self.mesh
+                        .draw(pass, *mode, &g.vertices, &g.indices, g.count);
+                }
+            }
+            Step::Shapes => {
+                if let Some((buf, n)) = d.shapes {
+                    self.overlay.draw(pass, &self.white, buf, n);
+                }
+            }
+            Step::Text => {
+                if let Some((bind, buf, n)) = d.text {
+                    self.overlay.draw(pass, bind, buf, n);
                 }
             }
         }
-        targets.readback.unmap();
-        match self.take_errors() {
-            Some(e) => Err(RenderError::Gpu(e)),
-            None => Ok(img),
+    }
+}
+
+/// Where a group of the frame pass may draw on a frame without a
+/// background ([`bounds::OverlayRects`]).
+#[derive(Debug, Clone, Copy)]
+enum Clip {
+    Frame,
+    Depth,
+    Screen,
+}
+
+/// One draw of the frame pass.
+enum Step<'d> {
+    Background,
+    Meshes(&'d [(Option<u64>, usize)], MeshMode),
+    Points(&'d [PointSet], PointMode),
+    Shapes,
+    Text,
+}
+
+/// This frame's GPU buffers the steps draw from.
+struct FrameDraws<'d> {
+    transient: &'d [GpuMesh],
+    background: Option<&'d (wgpu::BindGroup, wgpu::Buffer)>,
+    shapes: Option<(&'d wgpu::Buffer, u32)>,
+    text: Option<(&'d wgpu::BindGroup, &'d wgpu::Buffer, u32)>,
+}
+
+/// What a text item's glyphs depend on: not its place or colour.
+#[derive(Debug, Clone, PartialEq)]
+struct TextKey {
+    text: String,
+    size_px: u32,
+    weight: crate::draw::text::Weight,
+}
+
+impl TextKey {
+    fn of(t: &crate::draw::text::TextItem) -> Self {
+        Self {
+            text: t.text.clone(),
+            size_px: t.size_px.to_bits(),
+            weight: t.weight,
         }
     }
+}
+
+/// This frame's text: the atlas's bind group, the glyphs' vertices and
+/// their buffer.
+struct TextDraw {
+    bind: wgpu::BindGroup,
+    buffer: wgpu::Buffer,
+    vertices: Vec<Vertex2d>,
+}
+
+/// Scissors a pass to `r`.
+fn set_scissor(pass: &mut wgpu::RenderPass<'_>, r: fxaa::PixelRect) {
+    pass.set_scissor_rect(r.x0, r.y0, r.x1 - r.x0, r.y1 - r.y0);
+}
+
+/// The last frame's text atlas and its glyphs' quads (placed at the
+/// origins of the frame that made it; [`text::GlyphQuad::offset_px`]
+/// places them anew).
+struct TextAtlas {
+    key: Vec<TextKey>,
+    bind: wgpu::BindGroup,
+    quads: Vec<text::GlyphQuad>,
+}
+
+/// The time of one pass when profiling ([`Renderer::set_profiling`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct PassTiming {
+    /// The pass: `silhouettes`, `background`, `cloud`, `occluders`,
+    /// `highlight`, `overlays`, `fxaa`, `copy` (to the read-back buffer).
+    pub name: &'static str,
+    /// Milliseconds from its recording to the GPU's finishing it.
+    pub ms: f64,
+}
+
+/// Where a frame's time went in [`Renderer::render_into`], milliseconds of
+/// wall clock on the calling thread.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct RenderTimings {
+    /// Uploading this frame's buffers and textures: meshes and clouds
+    /// first seen (then cached), the frame's transient meshes and shapes,
+    /// the text atlas when the texts changed, a background image.
+    pub upload_ms: f64,
+    /// Recording the passes (with profiling: recording, submitting and
+    /// waiting for each).
+    pub encode_ms: f64,
+    /// Submitting, and waiting for the GPU to finish the passes and the
+    /// copy to the read-back buffer.
+    pub gpu_ms: f64,
+    /// Copying the mapped buffer into the image, from premultiplied to
+    /// straight alpha.
+    pub readback_ms: f64,
+    /// With profiling on: each pass alone, in order.
+    pub passes: Vec<PassTiming>,
+    /// Pixels the overlays may touch ([`bounds::overlay_rects`]): where a
+    /// frame without a background is drawn and anti-aliased (the frame's
+    /// with a background).
+    pub overlay_px: u64,
+}
+
+impl RenderTimings {
+    /// The whole render, milliseconds.
+    pub fn total_ms(&self) -> f64 {
+        self.upload_ms + self.encode_ms + self.gpu_ms + self.readback_ms
+    }
+}
+
+fn ms_since(t: std::time::Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
 }

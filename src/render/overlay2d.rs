@@ -18,6 +18,7 @@ impl Overlay2dPipeline {
         device: &wgpu::Device,
         frame: &FrameResources,
         depth_format: wgpu::TextureFormat,
+        samples: u32,
     ) -> Self {
         let module = super::shader_module(
             device,
@@ -64,6 +65,7 @@ impl Overlay2dPipeline {
             "vs_main",
             &buffers,
             depth_format,
+            samples,
             super::PassState {
                 depth_write: false,
                 depth_compare: wgpu::CompareFunction::Always,

@@ -35,6 +35,7 @@ impl PointsPipeline {
         frame: &FrameResources,
         silhouettes: &SilhouettesPipeline,
         depth_format: wgpu::TextureFormat,
+        samples: u32,
     ) -> Self {
         let module = super::shader_module(
             device,
@@ -88,6 +89,7 @@ impl PointsPipeline {
                 "vs_main",
                 &buffers,
                 depth_format,
+                samples,
                 super::PassState {
                     depth_write: write,
                     depth_compare: compare,

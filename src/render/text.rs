@@ -32,6 +32,11 @@ pub struct GlyphQuad {
     pub max_uv: [f32; 2],
     /// Colour, straight RGBA.
     pub colour: [f32; 4],
+    /// The text item it belongs to (its index in the items given).
+    pub item: usize,
+    /// Its top-left from the item's origin before snapping to whole
+    /// pixels: `min_px` is `(origin_px + offset_px).round()`.
+    pub offset_px: [f32; 2],
 }
 
 #[derive(Clone)]
@@ -135,7 +140,7 @@ impl TextRasteriser {
         // Shelf packing, one pixel of padding.
         let (mut sx, mut sy, mut shelf_h) = (1u32, 1u32, 0u32);
         let mut placed: HashMap<(usize, u16, u32, Weight), (u32, u32)> = HashMap::new();
-        for item in items {
+        for (index, item) in items.iter().enumerate() {
             let (glyphs, _) = fonts.layout(&item.text, item.size_px, item.weight);
             for (face, g, x) in glyphs {
                 let key = (face, g.0, (item.size_px * 16.0).round() as u32, item.weight);
@@ -188,6 +193,8 @@ impl TextRasteriser {
                     min_uv: [at.0 as f32 / s, at.1 as f32 / s],
                     max_uv: [(at.0 + bm.w) as f32 / s, (at.1 + bm.h) as f32 / s],
                     colour: item.colour,
+                    item: index,
+                    offset_px: [x + bm.left, bm.top],
                 });
             }
         }

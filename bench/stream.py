@@ -1,0 +1,223 @@
+#!/usr/bin/env python3
+"""Frame latency of `wayglass stream` driven as a display pipeline drives it
+(issue 24; not in CI).
+
+Helsinki, the demo's route (railway station to Ateneum) with synthetic
+panoramas from `pano synth-route --every 12`, N poses (default 240) walking
+it at 1.4 m/s looking along it (a little sway of the head), one pose line
+written and its frame read back from stdout before the next is written.
+The latency of a frame is from the pose line's write to its last byte read.
+The first `--warmup` frames (default 20) are dropped.
+
+    bench/stream.py [--poses 240] [--display moverio-bt300] [--layers all]
+                    [--background transparent] [--no-pano] [--runs 3]
+                    [--in-flight 1] [--peer]
+
+`--in-flight 2` keeps two pose lines ahead of the frame being read, as a
+display pipeline that renders one frame while it shows the one before.
+`--peer` times, in the same run, OpenCV's projectPoints plus a numpy
+z-buffer of the panorama's ~131 k-point cloud (step 4 of a 2816 x 1408
+panorama, 100 m) into a 1280 x 720 label mask: a Python peer doing the
+least a frame must do (needs opencv-python-headless and numpy).
+
+Prints per run p50/p90/p99 (ms), the first frame at each new panorama, and
+the stream process's peak resident memory (VmHWM); then the medians over
+the runs.
+"""
+import argparse, json, math, os, statistics, subprocess, sys, tempfile, threading, time
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--poses", type=int, default=240)
+ap.add_argument("--warmup", type=int, default=20)
+ap.add_argument("--display", default="moverio-bt300")
+ap.add_argument("--layers", default="all")
+ap.add_argument("--background", default="transparent")
+ap.add_argument("--no-pano", action="store_true", help="OSM only, no panoramas")
+ap.add_argument("--runs", type=int, default=3)
+ap.add_argument("--in-flight", type=int, default=1)
+ap.add_argument("--adapter", default="gpu")
+ap.add_argument("--peer", action="store_true")
+ap.add_argument("--bin", default="target/release/wayglass")
+ap.add_argument("--keep", help="keep the route and panoramas in this folder")
+a = ap.parse_args()
+root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+os.chdir(root)
+osm = "osm_samples/helsinki-center.osm.pbf"
+tmp = a.keep or tempfile.mkdtemp(prefix="wayglass-stream-bench-")
+os.makedirs(tmp, exist_ok=True)
+route = os.path.join(tmp, "route.geojson")
+panos = os.path.join(tmp, "panos")
+if not os.path.exists(route):
+    subprocess.run([a.bin, "route", "--osm", osm, "--from", "60.17100,24.94210", "--to", "Ateneum",
+                    "--out", route], check=True, stderr=subprocess.DEVNULL)
+if not a.no_pano and not os.path.exists(os.path.join(panos, "panos.json")):
+    subprocess.run([a.bin, "pano", "synth-route", "--osm", osm, "--line", route, "--every", "12",
+                    "--out", panos], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+line = json.load(open(route))["geometry"]["coordinates"]  # [lon, lat]
+
+# The walk: arc length along the route, metres in a local tangent plane.
+lat0 = line[0][1]
+mx = 111_320 * math.cos(math.radians(lat0))
+my = 111_320
+pts = [((lon - line[0][0]) * mx, (lat - lat0) * my) for lon, lat in line]
+seg = [math.dist(pts[i], pts[i + 1]) for i in range(len(pts) - 1)]
+length = sum(seg)
+
+
+def at(s):
+    for i, l in enumerate(seg):
+        if s <= l or i == len(seg) - 1:
+            f = min(1.0, s / l) if l > 0 else 0.0
+            x = pts[i][0] + f * (pts[i + 1][0] - pts[i][0])
+            y = pts[i][1] + f * (pts[i + 1][1] - pts[i][1])
+            bearing = math.degrees(math.atan2(pts[i + 1][0] - pts[i][0], pts[i + 1][1] - pts[i][1]))
+            return x, y, bearing % 360
+        s -= l
+
+
+def pose(i):
+    s = min(length, i * length / max(1, a.poses - 1))
+    x, y, b = at(s)
+    sway = 12 * math.sin(i / 9)
+    return json.dumps({"t": i * (length / max(1, a.poses - 1)) / 1.4,
+                       "lat": lat0 + y / my, "lon": line[0][0] + x / mx,
+                       "heading": (b + sway) % 360, "pitch": -3 + 2 * math.sin(i / 5),
+                       "roll": 0.0, "accuracy_m": 3.0}) + "\n"
+
+
+def size_of(display):
+    if display.startswith("custom:"):
+        w, h = display.split(":")[1].split(",")[:2]
+        return int(w), int(h)
+    return {"moverio-bt300": (1280, 720), "vuzix-m100": (428, 240), "phone": (1920, 1080)}[display]
+
+
+w, h = size_of(a.display)
+frame_bytes = w * h * 4
+
+
+def peak_mib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for l in f:
+            if l.startswith("VmHWM:"):
+                return int(l.split()[1]) / 1024
+    return float("nan")
+
+
+def run_once():
+    cmd = [a.bin, "stream", "--osm", osm, "--route", route, "--display", a.display,
+           "--layers", a.layers, "--background", a.background, "--adapter", a.adapter]
+    if not a.no_pano:
+        cmd += ["--pano", panos]
+    p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                         bufsize=0)
+    # A frame in one write, as a display pipeline's shared buffer would
+    # take it: the pipe made a frame big where the system lets it
+    # (F_SETPIPE_SZ; root may pass /proc/sys/fs/pipe-max-size).
+    try:
+        import fcntl
+        fcntl.fcntl(p.stdout.fileno(), 1031, max(frame_bytes, 65536))
+    except OSError:
+        pass
+    buf = bytearray(frame_bytes)
+    view = memoryview(buf)
+    lines = [pose(i).encode() for i in range(a.poses)]
+    sent = []
+    lat = []
+    peak = 0.0
+    written = 0
+    for i in range(min(a.in_flight, a.poses)):
+        sent.append(time.perf_counter())
+        p.stdin.write(lines[i])
+        written += 1
+    for i in range(a.poses):
+        got = 0
+        while got < frame_bytes:
+            n = p.stdout.readinto(view[got:])
+            if not n:
+                print(f"stream ended after {i} frames", file=sys.stderr)
+                sys.exit(1)
+            got += n
+        lat.append((time.perf_counter() - sent[i]) * 1e3)
+        if written < a.poses:
+            sent.append(time.perf_counter())
+            p.stdin.write(lines[written])
+            written += 1
+        if i % 20 == 0:
+            peak = max(peak, peak_mib(p.pid))
+    peak = max(peak, peak_mib(p.pid))
+    p.stdin.close()
+    p.wait()
+    return lat, peak
+
+
+def pct(v, q):
+    v = sorted(v)
+    return v[min(len(v) - 1, int(round(q * (len(v) - 1))))]
+
+
+def peer():
+    import numpy as np, cv2
+    cloud = os.path.join(tmp, "peer_cloud.ply")
+    pano = os.path.join(tmp, "peer_pano")
+    if not os.path.exists(cloud):
+        subprocess.run([a.bin, "pano", "synth", "--osm", osm, "--at", f"{line[3][1]},{line[3][0]}",
+                        "--size", "2816x1408", "--out", pano], check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.run([a.bin, "cloud", "--pano", pano, "--step", "4", "--max-range", "100",
+                        "--out", cloud], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    data = open(cloud, "rb").read()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode().splitlines()
+    n = next(int(l.split()[2]) for l in header if l.startswith("element vertex"))
+    types = {"float": "<f4", "double": "<f8", "uchar": "u1", "ushort": "<u2", "uint": "<u4", "int": "<i4"}
+    dt = np.dtype([(l.split()[2], types[l.split()[1]]) for l in header if l.startswith("property")])
+    v = np.frombuffer(data, dtype=dt, count=n, offset=end)
+    xyz = np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+    labels = (np.arange(n) % 250 + 1).astype(np.uint8)
+    k = np.array([[1000.0, 0, 640], [0, 1000.0, 360], [0, 0, 1]])
+    centre = xyz.mean(axis=0)
+    times = []
+    for i in range(60):
+        yaw = math.radians(i * 3)
+        # Camera looking along east-north at yaw, OpenCV axes (x right, y down, z forward).
+        fwd = np.array([math.sin(yaw), math.cos(yaw), 0.0])
+        right = np.array([math.cos(yaw), -math.sin(yaw), 0.0])
+        down = np.array([0.0, 0.0, -1.0])
+        r = np.stack([right, down, fwd])
+        rvec, _ = cv2.Rodrigues(r)
+        tvec = -r @ (centre + np.array([0, 0, 1.6]))
+        t0 = time.perf_counter()
+        cam = xyz @ r.T + tvec
+        front = cam[:, 2] > 0.05
+        px, _ = cv2.projectPoints(xyz[front], rvec, tvec, k, None)
+        px = px.reshape(-1, 2)
+        z = cam[front, 2]
+        u = px[:, 0].astype(np.int32)
+        vv = px[:, 1].astype(np.int32)
+        ok = (u >= 0) & (u < 1280) & (vv >= 0) & (vv < 720)
+        u, vv, z, lab = u[ok], vv[ok], z[ok], labels[front][ok]
+        order = np.argsort(-z)  # far first, near overwrites
+        mask = np.zeros((720, 1280), np.uint8)
+        mask[vv[order], u[order]] = lab[order]
+        times.append((time.perf_counter() - t0) * 1e3)
+    return n, statistics.median(times[5:])
+
+
+runs = []
+for r in range(a.runs):
+    lat, peak = run_once()
+    kept = lat[a.warmup:]
+    p50, p90, p99 = pct(kept, 0.5), pct(kept, 0.9), pct(kept, 0.99)
+    runs.append((p50, p90, p99, peak, max(lat[:a.warmup]) if a.warmup else float("nan")))
+    print(f"run {r + 1}: p50 {p50:.1f} ms  p90 {p90:.1f} ms  p99 {p99:.1f} ms  max {max(kept):.1f} ms  "
+          f"first {lat[0]:.0f} ms  peak RSS {peak:.0f} MiB", flush=True)
+med = [statistics.median(x[i] for x in runs) for i in range(4)]
+print(f"stream {a.display} layers={a.layers} background={a.background} "
+      f"{'no panoramas' if a.no_pano else 'with panoramas'} in-flight={a.in_flight}, "
+      f"{a.poses} poses, median of {a.runs} runs: p50 {med[0]:.1f} ms  p90 {med[1]:.1f} ms  "
+      f"p99 {med[2]:.1f} ms  peak RSS {med[3]:.0f} MiB")
+if a.peer:
+    n, ms = peer()
+    print(f"peer: OpenCV projectPoints + numpy z-buffer, {n} points into 1280 x 720: {ms:.1f} ms a frame; "
+          f"stream p50 / peer = {med[0] / ms:.2f}")
