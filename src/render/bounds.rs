@@ -258,13 +258,19 @@ mod tests {
     #[test]
     fn a_triangle_reaching_behind_is_clipped_not_dropped() {
         let mut d = draw_looking_north();
-        // An arrow on the ground from 5 m behind to 5 m ahead: its part in
-        // front reaches the bottom of the frame.
+        // A sliver on the ground from 5 m behind to 50 m ahead: its part
+        // in front runs from the bottom of the frame up to its tip, fy *
+        // 1.6 / 50 pixels below the horizon.
         d.overlay_meshes
-            .push(tri([-0.5, -5.0, 0.0], [0.5, -5.0, 0.0], [0.0, 5.0, 0.0]));
+            .push(tri([-0.5, -5.0, 0.0], [0.5, -5.0, 0.0], [0.0, 50.0, 0.0]));
         let r = depth_rect(&d).unwrap();
         assert_eq!(r.y1, 720, "{r:?}");
-        assert!(r.y0 > 360, "below the horizon: {r:?}");
+        let k = d.camera.intrinsics;
+        let tip = k.cy + k.fy * 1.6 / 50.0;
+        assert!(
+            (r.y0 as f64 - tip).abs() <= MARGIN_PX as f64 + 1.0,
+            "{r:?}, tip {tip}"
+        );
         // Wholly behind: nothing.
         let mut d = draw_looking_north();
         d.overlay_meshes
