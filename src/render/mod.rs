@@ -1063,6 +1063,9 @@ impl Renderer {
                     self.draw_step(&mut pass, targets, &frame_draws, step);
                 }
             }
+            // The whole frame again before the pass ends: GL resolves the
+            // multisampled target with a blit, which the scissor clips.
+            set_scissor(&mut pass, full);
             drop(pass);
             end_pass(&mut encoder, groups[range.start].0)?;
         }

@@ -13,8 +13,16 @@ use wayglass::render::{
     SilhouetteMesh, SilhouetteVertex,
 };
 
+/// The CPU adapter drawing with 4x MSAA, as a GPU does: these tests count
+/// samples' coverage at edges (the CPU adapter's own FXAA path is
+/// `render::fxaa`'s unit tests and the snapshots').
 fn renderer() -> Renderer {
-    Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).expect("a CPU adapter (Mesa llvmpipe)")
+    let mut ctx = wayglass::render::RenderContext::new(AdapterPreference::Cpu)
+        .expect("a CPU adapter (Mesa llvmpipe)");
+    ctx.samples = 4;
+    let r = Renderer::with_context(ctx, Fonts::shipped());
+    assert_eq!(r.take_errors(), None);
+    r
 }
 
 fn camera() -> Camera {
