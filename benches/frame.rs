@@ -86,27 +86,33 @@ fn bench(c: &mut Criterion) {
         p.t = i as f64;
         p
     };
-    g.bench_function("frame_1280x720_all_layers", |b| {
-        b.iter(|| {
-            let f = session.frame(&next()).unwrap();
-            session.recycle(f);
-        })
-    });
-    session.config.background = Background::Virtual;
-    g.bench_function("frame_1280x720_virtual_view", |b| {
-        b.iter(|| {
-            let f = session.frame(&next()).unwrap();
-            session.recycle(f);
-        })
-    });
+    for (name, background, display) in [
+        (
+            "frame_1280x720_all_layers",
+            Background::Transparent,
+            DisplayProfile::MoverioBt300,
+        ),
+        (
+            "frame_1280x720_virtual_view",
+            Background::Virtual,
+            DisplayProfile::MoverioBt300,
+        ),
+        (
+            "frame_428x240_vuzix_m100",
+            Background::Transparent,
+            DisplayProfile::VuzixM100,
+        ),
+    ] {
+        session.config.background = background;
+        session.config.display = display;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let f = session.frame(&next()).unwrap();
+                session.recycle(f);
+            })
+        });
+    }
     session.config.background = Background::Transparent;
-    session.config.display = DisplayProfile::VuzixM100;
-    g.bench_function("frame_428x240_vuzix_m100", |b| {
-        b.iter(|| {
-            let f = session.frame(&next()).unwrap();
-            session.recycle(f);
-        })
-    });
     session.config.display = DisplayProfile::MoverioBt300;
     // The CPU side alone: overlay draw data for one frame.
     let guidance = first.guidance.clone();

@@ -509,10 +509,10 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         });
         let write_started = std::time::Instant::now();
         let timings = match frame {
-            Ok(f) => {
+            Ok(mut f) => {
                 let images: Vec<&image::RgbaImage> = f.images.iter().map(|(_, img)| img).collect();
                 write_frames(&mut out, &images, a.png)?;
-                let timings = f.timings.clone();
+                let timings = std::mem::take(&mut f.timings);
                 session.recycle(f);
                 timings
             }

@@ -276,10 +276,6 @@ fn pixel(src: &[u8], stride: usize, w: usize, h: usize, x: usize, y: usize) -> [
         );
     }
     let m = n[4];
-    // One colour all round: nothing to smooth (nearly every pixel).
-    if n.iter().all(|c| *c == m) {
-        return m;
-    }
     // The 2 x 2 blocks' averages (FXAA's bilinear corner taps).
     let block = |a: usize, b: usize, c: usize, d: usize| {
         let s = |i: usize| to_f(n[i]);

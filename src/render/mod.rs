@@ -206,15 +206,6 @@ impl RenderContext {
         let i = &self.adapter_info;
         format!("{} ({:?}, {:?})", i.name, i.backend, i.device_type)
     }
-
-    /// The anti-aliasing in use: "4x MSAA" or "FXAA".
-    pub fn anti_aliasing(&self) -> &'static str {
-        if self.samples > 1 {
-            "4x MSAA"
-        } else {
-            "FXAA"
-        }
-    }
 }
 
 /// The per-frame uniform: keep in sync with `Frame` in
@@ -731,7 +722,7 @@ impl Renderer {
 
     /// Turns [`Renderer::render`]'s per-pass profiling on or off: with it
     /// on, each pass (and each group of the frame pass: background, cloud,
-    /// occluders, highlight, overlays) is submitted and waited for alone,
+    /// occluders, highlight, overlays, screen) is submitted and waited for alone,
     /// its time in [`RenderTimings::passes`]. That costs the stores and
     /// loads between passes and the lost overlap, so a profiled frame is
     /// slower than a plain one; use it to see where the time goes.
@@ -1148,8 +1139,12 @@ impl Renderer {
         if draw.texts.is_empty() {
             return None;
         }
-        let key: Vec<TextKey> = draw.texts.iter().map(TextKey::of).collect();
-        if self.text_atlas.as_ref().is_none_or(|a| a.key != key) {
+        let same_texts = |a: &TextAtlas| {
+            a.key.len() == draw.texts.len()
+                && a.key.iter().zip(&draw.texts).all(|(k, t)| k.matches(t))
+        };
+        if !self.text_atlas.as_ref().is_some_and(same_texts) {
+            let key: Vec<TextKey> = draw.texts.iter().map(TextKey::of).collect();
             let (img, quads) = self
                 .rasteriser
                 .rasterise(&self.fonts, &draw.texts, ATLAS_SIZE);
@@ -1296,6 +1291,11 @@ impl TextKey {
             size_px: t.size_px.to_bits(),
             weight: t.weight,
         }
+    }
+
+    /// Whether `t` has these glyphs (compared without a copy).
+    fn matches(&self, t: &crate::draw::text::TextItem) -> bool {
+        self.text == t.text && self.size_px == t.size_px.to_bits() && self.weight == t.weight
     }
 }
 
