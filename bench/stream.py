@@ -11,8 +11,14 @@ The first `--warmup` frames (default 20) are dropped.
 
     bench/stream.py [--poses 240] [--display moverio-bt300] [--layers all]
                     [--background transparent] [--no-pano] [--runs 3]
-                    [--in-flight 1] [--peer]
+                    [--in-flight 1] [--peer] [--all-panoramas] [--resident N]
+                    [--hz 60 --walk-speed 1.4]
 
+By default the walk covers the route in N frames, as fast as the stream
+draws them: about 1.4 m a frame, some 50 times a walker's pace, so a
+stream that prepares panoramas as it reaches them (the default; see
+`--all-panoramas`) does so all through the run. `--hz 60 --walk-speed 14`
+asks for 60 frames a second of a walk ten times a walker's pace.
 `--in-flight 2` keeps two pose lines ahead of the frame being read, as a
 display pipeline that renders one frame while it shows the one before.
 `--peer` times, in the same run, OpenCV's projectPoints plus a numpy
@@ -20,9 +26,10 @@ z-buffer of the panorama's ~131 k-point cloud (step 4 of a 2816 x 1408
 panorama, 100 m) into a 1280 x 720 label mask: a Python peer doing the
 least a frame must do (needs opencv-python-headless and numpy).
 
-Prints per run p50/p90/p99 (ms), the first frame at each new panorama, and
-the stream process's peak resident memory (VmHWM); then the medians over
-the runs.
+Prints per run p50/p90/p99 and the slowest frame (ms; with the feed, the
+frames at a panorama not seen before are among them: none waits for its
+panorama), the first frame (the stream's start included), and the stream
+process's peak resident memory (VmHWM); then the medians over the runs.
 """
 import argparse, json, math, os, statistics, subprocess, sys, tempfile, threading, time
 
@@ -37,6 +44,14 @@ ap.add_argument("--runs", type=int, default=3)
 ap.add_argument("--in-flight", type=int, default=1)
 ap.add_argument("--adapter", default="gpu")
 ap.add_argument("--peer", action="store_true")
+ap.add_argument("--hz", type=float,
+                help="pace the pose lines at this rate (a frame is asked for no sooner than 1/hz after the last), "
+                     "the poses --walk-speed / hz apart, from the route's start: a walk in real time")
+ap.add_argument("--walk-speed", type=float, default=1.4, help="with --hz, metres a second")
+ap.add_argument("--all-panoramas", action="store_true",
+                help="prepare every panorama before the first frame (else the stream's feed prepares them as the walk reaches them)")
+ap.add_argument("--resident", type=int, help="the feed's --resident")
+ap.add_argument("--profile", help="the stream's --profile file (of the last run), and its stderr beside it (.stderr)")
 ap.add_argument("--bin", default="target/release/wayglass")
 ap.add_argument("--keep", help="keep the route and panoramas in this folder")
 a = ap.parse_args()
@@ -75,11 +90,14 @@ def at(s):
         s -= l
 
 
+step_m = a.walk_speed / a.hz if a.hz else length / max(1, a.poses - 1)
+
+
 def pose(i):
-    s = min(length, i * length / max(1, a.poses - 1))
+    s = min(length, i * step_m)
     x, y, b = at(s)
     sway = 12 * math.sin(i / 9)
-    return json.dumps({"t": i * (length / max(1, a.poses - 1)) / 1.4,
+    return json.dumps({"t": i * step_m / a.walk_speed,
                        "lat": lat0 + y / my, "lon": line[0][0] + x / mx,
                        "heading": (b + sway) % 360, "pitch": -3 + 2 * math.sin(i / 5),
                        "roll": 0.0, "accuracy_m": 3.0}) + "\n"
@@ -109,8 +127,14 @@ def run_once():
            "--layers", a.layers, "--background", a.background, "--adapter", a.adapter]
     if not a.no_pano:
         cmd += ["--pano", panos]
-    p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                         bufsize=0)
+        if a.all_panoramas:
+            cmd += ["--all-panoramas"]
+        if a.resident:
+            cmd += ["--resident", str(a.resident)]
+    if a.profile:
+        cmd += ["--profile", a.profile]
+    err = open(a.profile + ".stderr", "w") if a.profile else subprocess.DEVNULL
+    p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, bufsize=0)
     # A frame in one write, as a display pipeline's shared buffer would
     # take it: the pipe made a frame big where the system lets it
     # (F_SETPIPE_SZ; root may pass /proc/sys/fs/pipe-max-size).
@@ -140,6 +164,10 @@ def run_once():
             got += n
         lat.append((time.perf_counter() - sent[i]) * 1e3)
         if written < a.poses:
+            if a.hz:
+                due = sent[-1] + 1.0 / a.hz
+                while time.perf_counter() < due:
+                    time.sleep(max(0.0, due - time.perf_counter()))
             sent.append(time.perf_counter())
             p.stdin.write(lines[written])
             written += 1

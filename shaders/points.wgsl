@@ -22,10 +22,9 @@ struct PointIn {
 struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) colour: vec4<f32>,
-    // The point's building (index + 1, 0: not clipped).
+    // The building whose silhouette clips the splat (index + 1), 0: not
+    // clipped (no building, or its centre is not inside its silhouette).
     @location(1) @interpolate(flat) building: u32,
-    // The pixel of the point's centre.
-    @location(2) @interpolate(flat) centre_px: vec2<i32>,
 };
 
 @vertex
@@ -48,21 +47,25 @@ fn vs_main(@builtin(vertex_index) vi: u32, p: PointIn) -> VsOut {
     var out: VsOut;
     out.clip = clip;
     out.colour = p.colour;
-    // A centre off the frame reads no silhouette: not clipped.
-    out.building = select(0u, p.building, inside);
-    out.centre_px = vec2<i32>(clamp(px, vec2<f32>(0.0), frame.viewport_px - 1.0));
+    // Clipped only where its centre lies inside its building's silhouette
+    // (a centre off the frame reads none): read once a splat, here.
+    var building = 0u;
+    if p.building != 0u && inside {
+        let centre_px = vec2<i32>(clamp(px, vec2<f32>(0.0), frame.viewport_px - 1.0));
+        if textureLoad(silhouette_ids, centre_px, 0).r == p.building {
+            building = p.building;
+        }
+    }
+    out.building = building;
     return out;
 }
 
-// Whether the splat's fragment lies outside the silhouette of the building
-// its centre lies in (clipped away).
+// Whether the splat's fragment lies outside the silhouette that clips it.
 fn outside_its_silhouette(in: VsOut) -> bool {
     if in.building == 0u {
         return false;
     }
-    let here = textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r;
-    let centre = textureLoad(silhouette_ids, in.centre_px, 0).r;
-    return centre == in.building && here != in.building;
+    return textureLoad(silhouette_ids, vec2<i32>(in.clip.xy), 0).r != in.building;
 }
 
 @fragment

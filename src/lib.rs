@@ -40,7 +40,9 @@
 //!     7-11 warm for a stream of poses (the glasses' display pipeline,
 //!     `wayglass render` and `stream`, the viewer's preview and eval),
 //!     registering the camera frame given with a pose when there is one
-//!     ([`session::Session::frame_with_camera`]).
+//!     ([`session::Session::frame_with_camera`]). Its panoramas are
+//!     prepared up front, or by [`session::feed`] on a worker thread as
+//!     the walk reaches them (a few held at a time).
 //!
 //! After the pipeline, and never imported by it: [`sim`], the simulator
 //! (a world that is not the map, synthetic panoramas ray-cast in it, walks,

@@ -434,6 +434,15 @@ pub struct StreamArgs {
     /// With --profile, time each render pass alone (submitted and waited for one by one: slower frames, but each pass's cost).
     #[arg(long, requires = "profile")]
     pub profile_passes: bool,
+    /// Prepare every --pano panorama before the first frame (as render does; --camera does so too). Without it, a worker thread prepares the panoramas as the walk reaches them, at most --resident at once, and frames never wait for one.
+    #[arg(long)]
+    pub all_panoramas: bool,
+    /// Most panoramas held prepared at once (without --all-panoramas): those near the walker, then those along the route ahead.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub resident: u32,
+    /// How far along the route ahead of the walker panoramas are prepared before they are needed, metres (without --all-panoramas).
+    #[arg(long, default_value_t = 40.0)]
+    pub prefetch_m: f64,
 }
 
 pub fn run_stream(a: &StreamArgs) -> Result<()> {
@@ -447,16 +456,80 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         None => None,
     };
     let register = camera_options(a.camera, a.register_position_step_m, &a.panos)?;
-    let display_k = config.display.intrinsics();
-    let (w, h) = (display_k.width, display_k.height);
-    let eyes = if config.stereo_ipd_m.is_some() { 2 } else { 1 };
     let (map, _) = load_map(&a.osm)?;
     let route = load_route(&map, &a.route)?;
+    if !(a.prefetch_m.is_finite() && a.prefetch_m >= 0.0) {
+        bail!("--prefetch-m {} is not a distance", a.prefetch_m);
+    }
+    let dirs = pano_dirs(&a.panos)?;
+    if register.is_none() && !a.all_panoramas && !dirs.is_empty() {
+        // Panoramas as the walk reaches them, off the frame loop.
+        let (source, warnings) = wayglass::session::feed::FolderSource::new(&map, dirs)?;
+        for w in warnings {
+            eprintln!("wayglass: warning: {w}");
+        }
+        let options = wayglass::session::feed::FeedOptions {
+            resident: a.resident as usize,
+            ahead_m: a.prefetch_m,
+            radius_m: config.pano_radius_m,
+        };
+        let renderer = Session::open_renderer(&config)?;
+        return std::thread::scope(|scope| {
+            let feed = wayglass::session::feed::PanoramaFeed::start(
+                scope,
+                &map,
+                &route,
+                &source,
+                config.style.clone(),
+                options,
+            );
+            let mut session = Session::with_feed(&map, &route, feed, config, renderer);
+            // The first panoramas (at the route's start) before the first
+            // frame, as a stream that starts with all its panoramas would.
+            session.wait_for_panoramas(std::time::Duration::from_secs(60));
+            let result = stream_frames(a, &map, &mut session, profile.as_mut());
+            if let Some(report) = session.feed_report() {
+                let mut ms: Vec<f64> = report.prepared_ms.iter().map(|p| p.1).collect();
+                ms.sort_by(f64::total_cmp);
+                let mut scene_ms = report.scenes_ms.clone();
+                scene_ms.sort_by(f64::total_cmp);
+                let median = |v: &[f64]| v.get(v.len() / 2).copied().unwrap_or(0.0);
+                eprintln!(
+                    "wayglass: {} panoramas prepared off the frame loop (median {:.0} ms), {} scenes assembled (median {:.0} ms)",
+                    ms.len(),
+                    median(&ms),
+                    scene_ms.len(),
+                    median(&scene_ms)
+                );
+                for (i, why) in report.failed {
+                    eprintln!("wayglass: warning: panorama {i} not used: {why}");
+                }
+            }
+            result
+        });
+    }
     let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
     let mut session = Session::new(&map, &route, &panos, config)?;
     if let Some(options) = register {
         session.enable_registration(panoramas, options)?;
     }
+    stream_frames(a, &map, &mut session, profile.as_mut())
+}
+
+/// `stream`'s loop: a frame per pose line on stdin, to stdout.
+fn stream_frames(
+    a: &StreamArgs,
+    map: &Map,
+    session: &mut Session<'_>,
+    mut profile: Option<&mut std::io::BufWriter<std::fs::File>>,
+) -> Result<()> {
+    let display_k = session.config.display.intrinsics();
+    let (w, h) = (display_k.width, display_k.height);
+    let eyes = if session.config.stereo_ipd_m.is_some() {
+        2
+    } else {
+        1
+    };
     eprintln!(
         "wayglass: streaming {w} x {h} {} frames ({} per pose) on {}",
         if a.png { "PNG" } else { "RGBA" },
@@ -537,7 +610,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             writeln!(p, "{row}").context("cannot write the profile")?;
         }
     }
-    if let Some(mut p) = profile {
+    if let Some(p) = profile {
         p.flush().context("cannot write the profile")?;
     }
     Ok(())

@@ -72,17 +72,162 @@ pub struct SilhouetteVertex {
 
 const _: () = assert!(std::mem::size_of::<SilhouetteVertex>() == 16);
 
+/// A vertex's position (ENU metres): what the renderer bounds a mesh by.
+pub trait VertexPosition {
+    /// The position.
+    fn pos_enu(&self) -> [f32; 3];
+}
+
+impl VertexPosition for MeshVertex {
+    fn pos_enu(&self) -> [f32; 3] {
+        self.pos
+    }
+}
+
+impl VertexPosition for SilhouetteVertex {
+    fn pos_enu(&self) -> [f32; 3] {
+        self.pos
+    }
+}
+
 /// Buildings' silhouettes as triangles.
 pub type SilhouetteMesh = TriangleMesh<SilhouetteVertex>;
 
 /// A set of point splats; `key` names it for the GPU cache (the same key
-/// must mean the same points).
+/// must mean the same points). Its points are cut into [`PointCluster`]s,
+/// runs of points that lie close together, which the renderer draws only
+/// where they can reach what a frame draws: make one with
+/// [`PointSet::spatial`] or [`PointSet::in_order`].
 #[derive(Debug, Clone)]
 pub struct PointSet {
     /// Cache key.
     pub key: u64,
     /// The points.
     pub points: Arc<Vec<PointInstance>>,
+    /// The points' runs, in order, covering them all.
+    pub clusters: Arc<Vec<PointCluster>>,
+}
+
+/// A run of a [`PointSet`]'s points with their bounds: what the renderer
+/// culls against the frame (a cluster whose box, grown by its largest
+/// splat, cannot reach the pixels a pass draws is not drawn).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointCluster {
+    /// The run's first point.
+    pub start: u32,
+    /// One past its last point.
+    pub end: u32,
+    /// The smallest corner of its points' box (ENU metres).
+    pub min_enu: [f32; 3],
+    /// The largest corner.
+    pub max_enu: [f32; 3],
+    /// Its points' largest `half_size_m`.
+    pub max_half_size_m: f32,
+}
+
+/// Most points in a [`PointCluster`]: a few hundred clusters a panorama,
+/// culled in tens of microseconds a frame.
+pub const CLUSTER_POINTS: usize = 256;
+
+/// Largest side of a [`PointCluster`]'s box, metres (a point that would
+/// make it longer starts the next; a point off the finite numbers is a
+/// cluster of its own).
+pub const CLUSTER_EXTENT_M: f32 = 4.0;
+
+/// The cells [`PointSet::spatial`] orders points by, metres.
+const CLUSTER_CELL_M: f32 = 1.0;
+
+impl PointSet {
+    /// A set whose points are reordered along a Morton curve over cells
+    /// of a metre, so that each cluster is a compact patch: for sets drawn
+    /// with depth writes, where the order does not change the picture.
+    pub fn spatial(key: u64, points: Vec<PointInstance>) -> Self {
+        let order = Self::spatial_order(&points);
+        Self::in_order(key, order.into_iter().map(|i| points[i]).collect())
+    }
+
+    /// The order [`PointSet::spatial`] puts `points` in (indices into
+    /// them), for reordering what goes with them alike.
+    pub fn spatial_order(points: &[PointInstance]) -> Vec<usize> {
+        let lo = points.iter().fold([f32::INFINITY; 3], |m, p| {
+            std::array::from_fn(|k| m[k].min(p.pos[k]))
+        });
+        let cell = |p: &PointInstance| -> u32 {
+            let c: [u32; 3] = std::array::from_fn(|k| {
+                // NaN and far-off points land in the last cell.
+                let v = ((p.pos[k] - lo[k]) / CLUSTER_CELL_M).floor();
+                if v.is_finite() {
+                    v.clamp(0.0, 1023.0) as u32
+                } else {
+                    1023
+                }
+            });
+            morton3(c)
+        };
+        let mut order: Vec<usize> = (0..points.len()).collect();
+        order.sort_by_cached_key(|&i| cell(&points[i]));
+        order
+    }
+
+    /// A set whose points keep their order (drawn in it: for sets without
+    /// depth writes, whose later splats cover earlier ones), cut into runs
+    /// of at most [`CLUSTER_POINTS`] whose box stays within
+    /// [`CLUSTER_EXTENT_M`] on each axis.
+    pub fn in_order(key: u64, points: Vec<PointInstance>) -> Self {
+        let mut clusters: Vec<PointCluster> = Vec::new();
+        for (i, p) in points.iter().enumerate() {
+            let fits = clusters.last().is_some_and(|c| {
+                (c.end - c.start) < CLUSTER_POINTS as u32
+                    && (0..3).all(|k| {
+                        c.max_enu[k].max(p.pos[k]) - c.min_enu[k].min(p.pos[k]) <= CLUSTER_EXTENT_M
+                    })
+            });
+            match clusters.last_mut() {
+                Some(c) if fits => {
+                    c.end += 1;
+                    for k in 0..3 {
+                        c.min_enu[k] = c.min_enu[k].min(p.pos[k]);
+                        c.max_enu[k] = c.max_enu[k].max(p.pos[k]);
+                    }
+                    c.max_half_size_m = c.max_half_size_m.max(p.half_size_m);
+                }
+                _ => clusters.push(PointCluster {
+                    start: i as u32,
+                    end: i as u32 + 1,
+                    min_enu: p.pos,
+                    max_enu: p.pos,
+                    max_half_size_m: p.half_size_m,
+                }),
+            }
+        }
+        Self {
+            key,
+            points: Arc::new(points),
+            clusters: Arc::new(clusters),
+        }
+    }
+
+    /// The same points, changed in place by `f` (recoloured: positions and
+    /// sizes kept, so the clusters stay), under a new `key`.
+    pub fn map_points(&self, key: u64, f: impl FnMut(&PointInstance) -> PointInstance) -> Self {
+        Self {
+            key,
+            points: Arc::new(self.points.iter().map(f).collect()),
+            clusters: self.clusters.clone(),
+        }
+    }
+}
+
+/// The Morton code of a cell (10 bits an axis).
+fn morton3(c: [u32; 3]) -> u32 {
+    fn spread(v: u32) -> u32 {
+        let mut x = v & 0x3ff;
+        x = (x | (x << 16)) & 0x0300_00ff;
+        x = (x | (x << 8)) & 0x0300_f00f;
+        x = (x | (x << 4)) & 0x030c_30c3;
+        (x | (x << 2)) & 0x0924_9249
+    }
+    spread(c[0]) | (spread(c[1]) << 1) | (spread(c[2]) << 2)
 }
 
 /// A triangle mesh of vertices `V`; with a `key` it is cached on the GPU
@@ -262,4 +407,100 @@ pub fn quad(
 /// A straight colour as bytes.
 pub fn rgba8(c: [f32; 4]) -> [u8; 4] {
     c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(x: f32, y: f32, z: f32, half: f32) -> PointInstance {
+        PointInstance {
+            pos: [x, y, z],
+            half_size_m: half,
+            colour: [1, 2, 3, 255],
+            building: 0,
+        }
+    }
+
+    #[test]
+    fn morton_interleaves_the_axes() {
+        assert_eq!(morton3([1, 0, 0]), 0b001);
+        assert_eq!(morton3([0, 1, 0]), 0b010);
+        assert_eq!(morton3([0, 0, 1]), 0b100);
+        assert_eq!(morton3([3, 0, 0]), 0b001_001);
+        assert_eq!(morton3([1023, 1023, 1023]), (1 << 30) - 1);
+    }
+
+    #[test]
+    fn clusters_cover_every_point_and_bound_them() {
+        // Two far-apart walls, interleaved in the input as a panorama's
+        // rows interleave what they see.
+        let pts: Vec<PointInstance> = (0..1000)
+            .map(|i| {
+                let t = (i / 2) as f32 * 0.05;
+                if i % 2 == 0 {
+                    point(t, 10.0, 1.0, 0.03)
+                } else {
+                    point(-t, -40.0, 2.0, 0.2)
+                }
+            })
+            .collect();
+        let s = PointSet::spatial(7, pts.clone());
+        assert_eq!(s.points.len(), 1000);
+        let mut a: Vec<[u32; 3]> = pts.iter().map(|p| p.pos.map(f32::to_bits)).collect();
+        let mut b: Vec<[u32; 3]> = s.points.iter().map(|p| p.pos.map(f32::to_bits)).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "the same points, reordered");
+        let mut next = 0;
+        for c in s.clusters.iter() {
+            assert_eq!(c.start, next);
+            assert!(c.end > c.start && (c.end - c.start) as usize <= CLUSTER_POINTS);
+            next = c.end;
+            for p in &s.points[c.start as usize..c.end as usize] {
+                for k in 0..3 {
+                    assert!(c.min_enu[k] <= p.pos[k] && p.pos[k] <= c.max_enu[k]);
+                }
+                assert!(p.half_size_m <= c.max_half_size_m);
+            }
+            // Ordered by cell, no cluster spans both walls (50 m apart).
+            assert!(c.max_enu[1] - c.min_enu[1] < 1.0, "{c:?}");
+        }
+        assert_eq!(next, 1000);
+        // In order, a run is cut where the next point is off its box.
+        let o = PointSet::in_order(8, pts[..6].to_vec());
+        assert_eq!(o.clusters.len(), 6);
+        // A row with points 1/32 m apart: 129 points span 4 m.
+        let row: Vec<PointInstance> = (0..600)
+            .map(|i| point(i as f32 * 0.03125, 0.0, 0.0, 0.1))
+            .collect();
+        let o = PointSet::in_order(9, row);
+        let ends: Vec<u32> = o.clusters.iter().map(|c| c.end).collect();
+        assert_eq!(ends, vec![129, 258, 387, 516, 600], "4 m a run");
+        let dense: Vec<PointInstance> = (0..600)
+            .map(|i| point(i as f32 * 1e-3, 0.0, 0.0, 0.1))
+            .collect();
+        let ends: Vec<u32> = PointSet::in_order(10, dense)
+            .clusters
+            .iter()
+            .map(|c| c.end)
+            .collect();
+        assert_eq!(ends, vec![256, 512, 600], "256 points a run");
+    }
+
+    #[test]
+    fn recolouring_keeps_the_clusters() {
+        let s = PointSet::spatial(
+            1,
+            (0..300).map(|i| point(i as f32, 0.0, 0.0, 0.1)).collect(),
+        );
+        let r = s.map_points(2, |p| PointInstance {
+            colour: [9, 9, 9, 255],
+            ..*p
+        });
+        assert_eq!(r.key, 2);
+        assert!(Arc::ptr_eq(&r.clusters, &s.clusters));
+        assert!(r.points.iter().all(|p| p.colour == [9, 9, 9, 255]));
+        assert!(PointSet::spatial(3, Vec::new()).clusters.is_empty());
+    }
 }

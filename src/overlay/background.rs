@@ -38,7 +38,8 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             if let Some(l) = pano {
                 draw.colour_points.push(l.all.clone());
             }
-            draw.colour_meshes.push(scene.buildings_virtual.clone());
+            draw.colour_meshes
+                .extend(scene.buildings_virtual.iter().cloned());
             // The ground: the panorama's ground plane (it slopes with it),
             // 2 cm under it so that what stands on it wins.
             let col = c8(vs.ground);

@@ -129,7 +129,12 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                             draw.highlight_meshes.push(m.clone());
                             anchors.highlight_source =
                                 Some(HighlightSource::CloudAndAlignedExtrusion);
-                        } else if let Some(patch) = &l.destination_patch {
+                        } else if let Some(patch) = l
+                            .destination_patch
+                            .as_ref()
+                            // Only where no panorama aligned it.
+                            .filter(|_| scene.destination_placed.is_none())
+                        {
                             draw.highlight_meshes.push(patch.clone());
                             anchors.highlight_source = Some(HighlightSource::CloudAndPatch);
                         }

@@ -30,7 +30,7 @@ pub mod scene;
 pub mod seen;
 pub mod style;
 
-pub use scene::{OverlayScene, PanoLayer, MIN_DESTINATION_POINTS};
+pub use scene::{alone_buildings, OverlayScene, PanoLayer, MIN_DESTINATION_POINTS};
 
 use std::sync::Arc;
 

@@ -27,10 +27,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     };
     match pano {
         Some(l) => {
-            draw.silhouettes.push(scene.silhouettes.clone());
+            draw.silhouettes.extend(scene.silhouettes.iter().cloned());
             draw.occluder_points.push(l.occluders.clone());
-            draw.occluder_meshes_behind.push(occluders.clone());
+            draw.occluder_meshes_behind
+                .extend(occluders.iter().cloned());
         }
-        None => draw.occluder_meshes.push(occluders.clone()),
+        None => draw.occluder_meshes.extend(occluders.iter().cloned()),
     }
 }

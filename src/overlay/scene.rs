@@ -51,13 +51,37 @@ pub struct PanoLayer {
     pub destination: PointSet,
     /// The destination's walls this panorama saw too sparsely (out of
     /// range, or few points for their size), extruded: they complete the
-    /// highlight where the cloud has holes. Only where no panorama aligned
-    /// the destination: else its aligned extrusion completes it.
+    /// highlight where the cloud has holes. Drawn only where no panorama
+    /// of the scene aligned the destination: else its aligned extrusion
+    /// completes it.
     pub destination_patch: Option<Mesh>,
     /// The destination's extrusion from its footprint as this panorama's
     /// segmentation moved it onto the walls (when it did): the highlight
     /// where the panorama has too few of its points.
     pub destination_aligned: Option<Mesh>,
+    /// The outline of each intersection's points in its cloud:
+    /// (intersection, ring in ENU xy), by intersection.
+    pub contours: Arc<Vec<(usize, Vec<DVec2>)>>,
+    /// Each building its cloud has points of: (building, points, its top
+    /// as those points show it), by building.
+    pub building_tops: Arc<Vec<(usize, usize, Option<f64>)>>,
+}
+
+/// The side of the squares the buildings' meshes are tiled by, metres.
+pub const TILE_M: f64 = 48.0;
+
+/// One tile's buildings: shaded (`v`), occluders as mapped (`o`) and as
+/// aligned (`a`), silhouettes (`s`); vertices and indices.
+#[derive(Default)]
+struct Tile {
+    vv: Vec<MeshVertex>,
+    vi: Vec<u32>,
+    ov: Vec<MeshVertex>,
+    oi: Vec<u32>,
+    av: Vec<MeshVertex>,
+    ai: Vec<u32>,
+    sv: Vec<SilhouetteVertex>,
+    si: Vec<u32>,
 }
 
 /// Fewest points of the destination a panorama needs for them to be the
@@ -65,6 +89,7 @@ pub struct PanoLayer {
 pub const MIN_DESTINATION_POINTS: usize = 150;
 
 /// What the overlays draw on: built once per map, route and panoramas.
+#[derive(Clone)]
 pub struct OverlayScene {
     /// The style.
     pub style: Style,
@@ -72,15 +97,20 @@ pub struct OverlayScene {
     pub panos: Vec<PanoLayer>,
     /// The destination building (index in the map).
     pub destination: Option<usize>,
-    pub(super) buildings_virtual: Mesh,
-    pub(super) buildings_occluders: Mesh,
+    /// The buildings extruded, shaded (the virtual view), in tiles of
+    /// [`TILE_M`] (the renderer draws only the tiles a frame can see).
+    pub(super) buildings_virtual: Vec<Mesh>,
+    /// The buildings but the destination as mapped (occluders), in tiles.
+    pub(super) buildings_occluders: Vec<Mesh>,
     /// The occluders with each building where the panoramas put it (see
-    /// `destination_aligned_best`).
-    pub(super) buildings_occluders_aligned: Mesh,
+    /// `destination_aligned_best`), in tiles.
+    pub(super) buildings_occluders_aligned: Vec<Mesh>,
     /// The buildings some panorama aligned, where it put them, and those
     /// some panorama confirmed where they are mapped, as silhouettes that
-    /// clip their splats (`render::silhouettes`).
-    pub(super) silhouettes: SilhouetteMesh,
+    /// clip their splats (`render::silhouettes`), in tiles.
+    pub(super) silhouettes: Vec<SilhouetteMesh>,
+    /// The tiles those lists are made of, with what each was made from.
+    tiles: std::collections::BTreeMap<(i64, i64), TileMeshes>,
     pub(super) destination_mesh: Option<Mesh>,
     /// The destination extruded from its footprint as aligned by the
     /// panorama whose wall points pin its shift best
@@ -137,6 +167,252 @@ pub fn muted(rgb: [u8; 3], saturation: f32) -> [u8; 4] {
 /// How far neighbouring splats overlap (see [`splat_half_size`]).
 const SPLAT_OVERLAP: f64 = 1.04;
 
+/// Which buildings stand alone (their footprint overlaps no other's): a
+/// building that overlaps another's (a part, a complex with buildings
+/// mapped inside) may carry the other's points, so its top is only
+/// lowered, never raised, by what the points show. Map-wide: made once
+/// and handed to each [`PanoLayer::build`].
+pub fn alone_buildings(map: &Map) -> Vec<bool> {
+    let groups = crate::map::buildings::overlap_groups(&map.buildings);
+    let mut group_size = vec![0usize; groups.len()];
+    for &g in &groups {
+        group_size[g] += 1;
+    }
+    groups.iter().map(|&g| group_size[g] == 1).collect()
+}
+
+impl PanoLayer {
+    /// A panorama's layer: its camera centre, its labelled cloud and the
+    /// number of samples its cloud has round a full turn (the panorama's
+    /// width over the sampling step). It depends on this panorama alone
+    /// (and the map, the route's destination and the style), so a scene
+    /// assembled from a changing set of panoramas
+    /// ([`OverlayScene::assemble`]) keeps the layers it already has.
+    /// `alone`: [`alone_buildings`].
+    pub fn build(
+        map: &Map,
+        route: &Route,
+        style: &Style,
+        pano: (DVec3, Arc<Segmentation>, f64),
+        alone: &[bool],
+    ) -> Self {
+        let (centre, seg, samples) = pano;
+        let destination = route.destination.as_ref().and_then(|d| d.building);
+        let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
+            std::collections::HashMap::new();
+        for i in 0..seg.cloud.len() {
+            if seg.label(i) == Label::Intersection && seg.labels.instances[i] >= 0 {
+                let p = seg.cloud.positions[i];
+                by_isect
+                    .entry(seg.labels.instances[i] as usize)
+                    .or_default()
+                    .push(DVec2::new(p[0] as f64, p[1] as f64));
+            }
+        }
+        let mut contours: Vec<(usize, Vec<DVec2>)> = by_isect
+            .into_iter()
+            .map(|(k, pts)| (k, geometry::region_outline(&pts, 0.75)))
+            .filter(|(_, ring)| ring.len() >= 3)
+            .collect();
+        contours.sort_by_key(|c| c.0);
+        let c = &seg.cloud;
+        let mut all = Vec::with_capacity(c.len());
+        let mut all_rgb = Vec::with_capacity(c.len());
+        let mut ground = Vec::new();
+        let mut occ = Vec::new();
+        let mut dest = Vec::new();
+        let mut by_building: std::collections::HashMap<usize, Vec<[f32; 3]>> =
+            std::collections::HashMap::new();
+        for i in 0..c.len() {
+            let p = c.positions[i];
+            if !p.iter().all(|v| v.is_finite()) {
+                continue;
+            }
+            let rgb = c.colors.get(i).copied().unwrap_or([200, 200, 200]);
+            let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
+            let inst = PointInstance {
+                pos: p,
+                half_size_m: splat_half_size(range, samples),
+                colour: [rgb[0], rgb[1], rgb[2], 255],
+                building: 0,
+            };
+            let label = seg.label(i);
+            if label.is_ground() {
+                ground.push(inst);
+            } else {
+                all.push(PointInstance {
+                    colour: muted(rgb, style.virtual_view.saturation),
+                    ..inst
+                });
+                all_rgb.push(rgb);
+            }
+            if label == Label::Building && seg.labels.instances[i] >= 0 {
+                by_building
+                    .entry(seg.labels.instances[i] as usize)
+                    .or_default()
+                    .push(p);
+            }
+            let is_dest = label == Label::Building
+                && destination.is_some_and(|d| seg.labels.instances[i] == d as i32);
+            // A building's occluding or highlighted splats carry its id
+            // (index + 1): they are clipped at its silhouette where the
+            // frame draws one (`render::silhouettes`; a splat whose centre
+            // does not read its own building's id is not clipped).
+            let clipped = PointInstance {
+                building: match (label, u32::try_from(seg.labels.instances[i])) {
+                    (Label::Building, Ok(b)) if (b as usize) < map.buildings.len() => b + 1,
+                    _ => 0,
+                },
+                ..inst
+            };
+            if is_dest {
+                // Drawn in the highlight's colour, not its own.
+                dest.push(PointInstance {
+                    colour: c8(style.highlight.colour),
+                    ..clipped
+                });
+            } else if matches!(label, Label::Building | Label::Other) {
+                occ.push(clipped);
+            }
+        }
+        // The virtual view's points with their own colours, alike
+        // reordered for culling.
+        let order = PointSet::spatial_order(&all);
+        let all_rgb: Vec<[u8; 3]> = order.iter().map(|&i| all_rgb[i]).collect();
+        let all = PointSet::in_order(new_key(), order.iter().map(|&i| all[i]).collect());
+        let seen = seen::RangeGrid::new(&c.positions, centre, samples);
+        // The patch: the fallback where no panorama aligned the destination
+        // (`build_frame` draws the aligned extrusion whenever one did).
+        let destination_patch = destination.and_then(|d| {
+            sparse_walls(
+                map,
+                d,
+                &PatchView {
+                    centre,
+                    samples,
+                    points: &dest,
+                    seen: &seen,
+                    alignment: seg.alignment_of(d),
+                },
+                style.highlight.colour,
+            )
+            .map(|(v, i)| Mesh {
+                key: Some(new_key()),
+                vertices: Arc::new(v),
+                indices: Arc::new(i),
+            })
+        });
+        // Each building's top as this panorama saw it, with how many of
+        // its points it had.
+        let mut destination_top_m = None;
+        let mut tops: Vec<(usize, usize, Option<f64>)> = by_building
+            .iter()
+            .map(|(&bi, pts)| {
+                let top = seen_top_m(
+                    &map.buildings[bi],
+                    pts,
+                    &seen,
+                    centre,
+                    alone.get(bi).copied().unwrap_or(true),
+                );
+                if Some(bi) == destination {
+                    destination_top_m = top;
+                }
+                (bi, pts.len(), top)
+            })
+            .collect();
+        tops.sort_by_key(|t| t.0);
+        let destination_aligned = destination.and_then(|d| {
+            let a = seg.alignment_of(d)?;
+            let b = as_seen(&map.buildings[d], destination_top_m);
+            Some(highlight_extrusion(
+                &b,
+                &a.apply_footprint(&b.footprint),
+                style.highlight.colour,
+            ))
+        });
+        PanoLayer {
+            centre_enu: centre,
+            segmentation: seg,
+            all,
+            all_rgb: Arc::new(all_rgb),
+            // The ground's splats write no depth: their order is kept
+            // (nearer rows last, drawn over the farther).
+            ground: PointSet::in_order(new_key(), ground),
+            occluders: PointSet::spatial(new_key(), occ),
+            destination: PointSet::spatial(new_key(), dest),
+            destination_patch,
+            destination_aligned,
+            contours: Arc::new(contours),
+            building_tops: Arc::new(tops),
+        }
+    }
+}
+
+impl PanoLayer {
+    /// Takes a new style in, from `old`: the destination's points and
+    /// meshes recoloured when the highlight's colour changed, the virtual
+    /// view's points muted again when its saturation did (no rebuild).
+    pub fn restyle(&mut self, old: &Style, new: &Style) {
+        if new.virtual_view.saturation != old.virtual_view.saturation {
+            let rgb = &self.all_rgb;
+            let mut i = 0;
+            self.all = self.all.map_points(new_key(), |p| {
+                let c = rgb.get(i).copied().unwrap_or([200; 3]);
+                i += 1;
+                PointInstance {
+                    colour: muted(c, new.virtual_view.saturation),
+                    ..*p
+                }
+            });
+        }
+        if new.highlight.colour != old.highlight.colour {
+            let colour = c8(new.highlight.colour);
+            self.destination = self
+                .destination
+                .map_points(new_key(), |p| PointInstance { colour, ..*p });
+            for m in [&mut self.destination_patch, &mut self.destination_aligned]
+                .into_iter()
+                .flatten()
+            {
+                recolour_mesh(m, colour);
+            }
+        }
+    }
+}
+
+/// A mesh in one colour, under a new key.
+fn recolour_mesh(m: &mut Mesh, colour: [u8; 4]) {
+    let v: Vec<MeshVertex> = m
+        .vertices
+        .iter()
+        .map(|v| MeshVertex { colour, ..*v })
+        .collect();
+    m.vertices = Arc::new(v);
+    m.key = Some(new_key());
+}
+
+/// What a tile's meshes were made from: per building, its index, the
+/// alignment that placed it, its top and whether it has a silhouette.
+type TileSignature = Vec<(
+    usize,
+    Option<crate::segment::align::Alignment>,
+    Option<f64>,
+    bool,
+)>;
+
+/// A tile's meshes, kept with what they were made from
+/// ([`OverlayScene::assemble`] reuses them, with their GPU keys, while
+/// that stays).
+#[derive(Clone)]
+struct TileMeshes {
+    signature: TileSignature,
+    shaded: Option<Mesh>,
+    mapped: Option<Mesh>,
+    placed: Option<Mesh>,
+    silhouettes: Option<SilhouetteMesh>,
+}
+
 impl OverlayScene {
     /// Prepares a scene. `panos` are the panoramas' camera centres with
     /// their segmentations and the number of samples their clouds have
@@ -147,22 +423,43 @@ impl OverlayScene {
         style: Style,
         panos: Vec<(DVec3, Arc<Segmentation>, f64)>,
     ) -> Self {
+        let alone = alone_buildings(map);
+        let layers = panos
+            .into_iter()
+            .map(|p| PanoLayer::build(map, route, &style, p, &alone))
+            .collect();
+        Self::assemble(map, route, style, layers, None)
+    }
+
+    /// A scene from panoramas' layers ([`PanoLayer::build`], made with
+    /// `style`): what depends on them all (where each building stands and
+    /// how tall, the silhouettes, the destination's meshes) made anew,
+    /// keeping `previous`'s building tiles where what they were made from
+    /// did not change (so the renderer keeps their buffers).
+    pub fn assemble(
+        map: &Map,
+        route: &Route,
+        style: Style,
+        layers: Vec<PanoLayer>,
+        previous: Option<&OverlayScene>,
+    ) -> Self {
         let destination = route.destination.as_ref().and_then(|d| d.building);
-        let mut layers = Vec::with_capacity(panos.len());
-        let mut contours = std::collections::HashMap::new();
         // Per building: its top as the panorama with the most of its
         // points saw it, and that number of points.
         let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
             std::collections::HashMap::new();
-        // A building whose footprint overlaps another's (a part, a complex
-        // with buildings mapped inside) may carry the other's points: its
-        // top is only lowered, never raised, by what the points show.
-        let groups = crate::map::buildings::overlap_groups(&map.buildings);
-        let mut group_size = vec![0usize; groups.len()];
-        for &g in &groups {
-            group_size[g] += 1;
+        for &(b, n, top) in layers.iter().flat_map(|l| l.building_tops.iter()) {
+            let e = tops.entry(b).or_insert((0, None));
+            if n > e.0 {
+                *e = (n, top);
+            }
         }
-        let alone = |b: usize| group_size[groups[b]] == 1;
+        let mut contours = std::collections::HashMap::new();
+        for (pi, l) in layers.iter().enumerate() {
+            for (k, ring) in l.contours.iter() {
+                contours.insert((pi, *k), ring.clone());
+            }
+        }
         // Where the panoramas put each building: the alignment whose
         // points pin its shift down best in the weakest direction, over all
         // panoramas (a panorama that sees two walls beats one that sees a
@@ -173,207 +470,137 @@ impl OverlayScene {
         // best view of it places it for every pose.
         let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
             std::collections::HashMap::new();
-        for a in panos.iter().flat_map(|p| p.1.alignments.iter()) {
+        for a in layers.iter().flat_map(|l| l.segmentation.alignments.iter()) {
             let e = best.entry(a.building).or_insert(*a);
             if (a.shift_precision(), a.points) > (e.shift_precision(), e.points) {
                 *e = *a;
             }
         }
-        // Each building's silhouette id (index + 1; 0: none): those some
-        // panorama aligned, and those some panorama's walls confirm where
-        // they are mapped, whose outline is as good as an aligned one.
-        let mut silhouette_id = vec![0u32; map.buildings.len()];
-        for b in best
-            .keys()
-            .copied()
-            .chain(panos.iter().flat_map(|p| p.1.confirmed.iter().copied()))
-        {
-            if let Some(id) = silhouette_id.get_mut(b) {
-                *id = b as u32 + 1;
+        // The buildings with a silhouette: those some panorama aligned,
+        // and those some panorama's walls confirm where they are mapped,
+        // whose outline is as good as an aligned one.
+        let mut has_silhouette = vec![false; map.buildings.len()];
+        for b in best.keys().copied().chain(
+            layers
+                .iter()
+                .flat_map(|l| l.segmentation.confirmed.iter().copied()),
+        ) {
+            if let Some(s) = has_silhouette.get_mut(b) {
+                *s = true;
             }
         }
-        for (pi, (centre, seg, samples)) in panos.into_iter().enumerate() {
-            let mut by_isect: std::collections::HashMap<usize, Vec<DVec2>> =
-                std::collections::HashMap::new();
-            for i in 0..seg.cloud.len() {
-                if seg.label(i) == Label::Intersection && seg.labels.instances[i] >= 0 {
-                    let p = seg.cloud.positions[i];
-                    by_isect
-                        .entry(seg.labels.instances[i] as usize)
-                        .or_default()
-                        .push(DVec2::new(p[0] as f64, p[1] as f64));
+        // Extruded buildings: as mapped, and as aligned, in tiles by where
+        // their footprints lie.
+        let mut cells: std::collections::BTreeMap<(i64, i64), Vec<usize>> = Default::default();
+        for (i, b) in map.buildings.iter().enumerate() {
+            use geo::BoundingRect;
+            let at = b.footprint.bounding_rect().map_or((0, 0), |r| {
+                let c = r.center();
+                ((c.x / TILE_M).floor() as i64, (c.y / TILE_M).floor() as i64)
+            });
+            cells.entry(at).or_default().push(i);
+        }
+        let grey = [0.78, 0.76, 0.72, 1.0];
+        let mut tiles = std::collections::BTreeMap::new();
+        for (at, members) in cells {
+            let signature: TileSignature = members
+                .iter()
+                .map(|&i| {
+                    (
+                        i,
+                        best.get(&i).copied(),
+                        tops.get(&i).and_then(|t| t.1),
+                        has_silhouette[i],
+                    )
+                })
+                .collect();
+            if let Some(kept) = previous
+                .and_then(|p| p.tiles.get(&at))
+                .filter(|t| t.signature == signature)
+            {
+                tiles.insert(at, kept.clone());
+                continue;
+            }
+            let mut t = Tile::default();
+            for &(i, aligned, top, silhouette) in &signature {
+                let b = &map.buildings[i];
+                let aligned = aligned.map(|a| a.apply_footprint(&b.footprint));
+                let placed = aligned.as_ref().unwrap_or(&b.footprint);
+                // Its top as the panorama with the most of its points saw
+                // it.
+                let top = top.unwrap_or(b.height_m);
+                extrude(
+                    placed,
+                    b.min_height_m,
+                    top,
+                    grey,
+                    true,
+                    &mut t.vv,
+                    &mut t.vi,
+                );
+                // Where the panoramas put it, once: an occluder (but the
+                // destination) and, where it has one, its silhouette, which
+                // clips its splats.
+                let (mut pv, mut pi) = (Vec::new(), Vec::new());
+                extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
+                if silhouette {
+                    let base = t.sv.len() as u32;
+                    t.si.extend(pi.iter().map(|k| k + base));
+                    t.sv.extend(pv.iter().map(|v| SilhouetteVertex {
+                        pos: v.pos,
+                        building: i as u32 + 1,
+                    }));
+                }
+                if Some(i) != destination {
+                    extrude(
+                        &b.footprint,
+                        b.min_height_m,
+                        b.height_m,
+                        grey,
+                        false,
+                        &mut t.ov,
+                        &mut t.oi,
+                    );
+                    let base = t.av.len() as u32;
+                    t.ai.extend(pi.iter().map(|k| k + base));
+                    t.av.extend(pv);
                 }
             }
-            for (k, pts) in by_isect {
-                let ring = geometry::region_outline(&pts, 0.75);
-                if ring.len() >= 3 {
-                    contours.insert((pi, k), ring);
-                }
-            }
-            let c = &seg.cloud;
-            let mut all = Vec::with_capacity(c.len());
-            let mut all_rgb = Vec::with_capacity(c.len());
-            let mut ground = Vec::new();
-            let mut occ = Vec::new();
-            let mut dest = Vec::new();
-            let mut by_building: std::collections::HashMap<usize, Vec<[f32; 3]>> =
-                std::collections::HashMap::new();
-            for i in 0..c.len() {
-                let p = c.positions[i];
-                if !p.iter().all(|v| v.is_finite()) {
-                    continue;
-                }
-                let rgb = c.colors.get(i).copied().unwrap_or([200, 200, 200]);
-                let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
-                let inst = PointInstance {
-                    pos: p,
-                    half_size_m: splat_half_size(range, samples),
-                    colour: [rgb[0], rgb[1], rgb[2], 255],
-                    building: 0,
-                };
-                let label = seg.label(i);
-                if label.is_ground() {
-                    ground.push(inst);
-                } else {
-                    all.push(PointInstance {
-                        colour: muted(rgb, style.virtual_view.saturation),
-                        ..inst
-                    });
-                    all_rgb.push(rgb);
-                }
-                if label == Label::Building && seg.labels.instances[i] >= 0 {
-                    by_building
-                        .entry(seg.labels.instances[i] as usize)
-                        .or_default()
-                        .push(p);
-                }
-                let is_dest = label == Label::Building
-                    && destination.is_some_and(|d| seg.labels.instances[i] == d as i32);
-                // A building's occluding or highlighted splats are clipped
-                // at its silhouette where a panorama aligned it (see
-                // `render::silhouettes`).
-                let clipped = PointInstance {
-                    building: match (label, usize::try_from(seg.labels.instances[i])) {
-                        (Label::Building, Ok(b)) => silhouette_id.get(b).copied().unwrap_or(0),
-                        _ => 0,
-                    },
-                    ..inst
-                };
-                if is_dest {
-                    // Drawn in the highlight's colour, not its own.
-                    dest.push(PointInstance {
-                        colour: c8(style.highlight.colour),
-                        ..clipped
-                    });
-                } else if matches!(label, Label::Building | Label::Other) {
-                    occ.push(clipped);
-                }
-            }
-            let set = |v: Vec<PointInstance>| PointSet {
-                key: new_key(),
-                points: Arc::new(v),
-            };
-            let seen = seen::RangeGrid::new(&c.positions, centre, samples);
-            // The patch is the fallback where no panorama aligned the
-            // destination (`build_frame` draws the aligned extrusion
-            // whenever one did).
-            let destination_patch = destination.filter(|d| !best.contains_key(d)).and_then(|d| {
-                sparse_walls(
-                    map,
-                    d,
-                    &PatchView {
-                        centre,
-                        samples,
-                        points: &dest,
-                        seen: &seen,
-                        alignment: seg.alignment_of(d),
-                    },
-                    style.highlight.colour,
-                )
-                .map(|(v, i)| Mesh {
+            let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| {
+                (!i.is_empty()).then(|| Mesh {
                     key: Some(new_key()),
                     vertices: Arc::new(v),
                     indices: Arc::new(i),
                 })
-            });
-            // Each building's top as this panorama saw it, with how many
-            // of its points it had.
-            let mut destination_top_m = None;
-            for (bi, pts) in &by_building {
-                let top = seen_top_m(&map.buildings[*bi], pts, &seen, centre, alone(*bi));
-                if Some(*bi) == destination {
-                    destination_top_m = top;
-                }
-                let e = tops.entry(*bi).or_insert((0, None));
-                if pts.len() > e.0 {
-                    *e = (pts.len(), top);
-                }
-            }
-            let destination_aligned = destination.and_then(|d| {
-                let a = seg.alignment_of(d)?;
-                let b = as_seen(&map.buildings[d], destination_top_m);
-                Some(highlight_extrusion(
-                    &b,
-                    &a.apply_footprint(&b.footprint),
-                    style.highlight.colour,
-                ))
-            });
-            layers.push(PanoLayer {
-                centre_enu: centre,
-                segmentation: seg,
-                all: set(all),
-                all_rgb: Arc::new(all_rgb),
-                ground: set(ground),
-                occluders: set(occ),
-                destination: set(dest),
-                destination_patch,
-                destination_aligned,
-            });
+            };
+            // The mapped occluders do not depend on the panoramas.
+            let mapped = previous
+                .and_then(|p| p.tiles.get(&at))
+                .map(|t| t.mapped.clone())
+                .unwrap_or_else(|| keyed(t.ov, t.oi));
+            tiles.insert(
+                at,
+                TileMeshes {
+                    signature,
+                    shaded: keyed(t.vv, t.vi),
+                    mapped,
+                    placed: keyed(t.av, t.ai),
+                    silhouettes: (!t.si.is_empty()).then(|| SilhouetteMesh {
+                        key: Some(new_key()),
+                        vertices: Arc::new(t.sv),
+                        indices: Arc::new(t.si),
+                    }),
+                },
+            );
         }
-        // Extruded buildings: as mapped, and as aligned.
-        let (mut vv, mut vi) = (Vec::new(), Vec::new());
-        let (mut ov, mut oi, mut av, mut ai) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let (mut sv, mut si) = (Vec::new(), Vec::new());
-        let grey = [0.78, 0.76, 0.72, 1.0];
-        for (i, b) in map.buildings.iter().enumerate() {
-            let aligned = best.get(&i).map(|a| a.apply_footprint(&b.footprint));
-            let placed = aligned.as_ref().unwrap_or(&b.footprint);
-            // Its top as the panorama with the most of its points saw it.
-            let top = tops.get(&i).and_then(|t| t.1).unwrap_or(b.height_m);
-            extrude(placed, b.min_height_m, top, grey, true, &mut vv, &mut vi);
-            // Where the panoramas put it, once: an occluder (but the
-            // destination) and, where it has one, its silhouette, which
-            // clips its splats.
-            let (mut pv, mut pi) = (Vec::new(), Vec::new());
-            extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
-            if silhouette_id[i] != 0 {
-                let base = sv.len() as u32;
-                si.extend(pi.iter().map(|k| k + base));
-                sv.extend(pv.iter().map(|v| SilhouetteVertex {
-                    pos: v.pos,
-                    building: silhouette_id[i],
-                }));
-            }
-            if Some(i) != destination {
-                extrude(
-                    &b.footprint,
-                    b.min_height_m,
-                    b.height_m,
-                    grey,
-                    false,
-                    &mut ov,
-                    &mut oi,
-                );
-                let base = av.len() as u32;
-                ai.extend(pi.iter().map(|k| k + base));
-                av.extend(pv);
-            }
-        }
-        let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| Mesh {
-            key: Some(new_key()),
-            vertices: Arc::new(v),
-            indices: Arc::new(i),
-        };
+        let list = |f: fn(&TileMeshes) -> Option<Mesh>| tiles.values().filter_map(f).collect();
+        let buildings_virtual = list(|t| t.shaded.clone());
+        let buildings_occluders = list(|t| t.mapped.clone());
+        let buildings_occluders_aligned = list(|t| t.placed.clone());
+        let silhouettes = tiles
+            .values()
+            .filter_map(|t| t.silhouettes.clone())
+            .collect();
         let destination_mesh = destination.map(|d| {
             let b = &map.buildings[d];
             highlight_extrusion(b, &b.footprint, style.highlight.colour)
@@ -400,14 +627,11 @@ impl OverlayScene {
             panos: layers,
             destination,
             destination_skirt,
-            buildings_virtual: keyed(vv, vi),
-            buildings_occluders: keyed(ov, oi),
-            buildings_occluders_aligned: keyed(av, ai),
-            silhouettes: SilhouetteMesh {
-                key: Some(new_key()),
-                vertices: Arc::new(sv),
-                indices: Arc::new(si),
-            },
+            buildings_virtual,
+            buildings_occluders,
+            buildings_occluders_aligned,
+            silhouettes,
+            tiles,
             destination_mesh,
             destination_aligned_best,
             destination_placed,
@@ -420,61 +644,20 @@ impl OverlayScene {
     /// and the virtual view's points muted again when its saturation
     /// changes.
     pub fn set_style(&mut self, style: Style) {
-        if style.virtual_view.saturation != self.style.virtual_view.saturation {
-            for l in &mut self.panos {
-                let pts: Vec<PointInstance> = l
-                    .all
-                    .points
-                    .iter()
-                    .zip(l.all_rgb.iter())
-                    .map(|(p, rgb)| PointInstance {
-                        colour: muted(*rgb, style.virtual_view.saturation),
-                        ..*p
-                    })
-                    .collect();
-                l.all = PointSet {
-                    key: new_key(),
-                    points: Arc::new(pts),
-                };
-            }
+        for l in &mut self.panos {
+            l.restyle(&self.style, &style);
         }
-        let colour = c8(style.highlight.colour);
         if style.highlight.colour != self.style.highlight.colour {
-            let recolour_mesh = |m: &mut Mesh| {
-                let v: Vec<MeshVertex> = m
-                    .vertices
-                    .iter()
-                    .map(|v| MeshVertex { colour, ..*v })
-                    .collect();
-                m.vertices = Arc::new(v);
-                m.key = Some(new_key());
-            };
-            for l in &mut self.panos {
-                let pts: Vec<PointInstance> = l
-                    .destination
-                    .points
-                    .iter()
-                    .map(|p| PointInstance { colour, ..*p })
-                    .collect();
-                l.destination = PointSet {
-                    key: new_key(),
-                    points: Arc::new(pts),
-                };
-                if let Some(m) = &mut l.destination_patch {
-                    recolour_mesh(m);
-                }
-                if let Some(m) = &mut l.destination_aligned {
-                    recolour_mesh(m);
-                }
-            }
-            if let Some(m) = &mut self.destination_mesh {
-                recolour_mesh(m);
-            }
-            if let Some(m) = &mut self.destination_aligned_best {
-                recolour_mesh(m);
-            }
-            if let Some(m) = &mut self.destination_skirt {
-                recolour_mesh(m);
+            let colour = c8(style.highlight.colour);
+            for m in [
+                &mut self.destination_mesh,
+                &mut self.destination_aligned_best,
+                &mut self.destination_skirt,
+            ]
+            .into_iter()
+            .flatten()
+            {
+                recolour_mesh(m, colour);
             }
         }
         self.style = style;

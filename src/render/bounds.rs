@@ -16,7 +16,7 @@
 
 use super::fxaa::PixelRect;
 use super::NEAR_M;
-use crate::draw::{FrameDraw, Mesh, PointSet, Vertex2d};
+use crate::draw::{FrameDraw, Mesh, PointCluster, PointSet, Vertex2d};
 use glam::{Mat4, Vec2, Vec3, Vec4};
 
 /// Pixels added round the bound (rasterisation rounding, FXAA's taps).
@@ -44,6 +44,14 @@ impl Bound {
         }
     }
 
+    /// Whether it meets `rect`.
+    fn meets(&self, rect: PixelRect) -> bool {
+        self.max.x >= rect.x0 as f32
+            && self.min.x <= rect.x1 as f32
+            && self.max.y >= rect.y0 as f32
+            && self.min.y <= rect.y1 as f32
+    }
+
     fn rect(&self, w: u32, h: u32) -> Option<PixelRect> {
         if !(self.min.x <= self.max.x && self.min.y <= self.max.y) {
             return None;
@@ -62,8 +70,10 @@ impl Bound {
     }
 }
 
-/// The frame's projection: clip from world, and the viewport.
-struct Projection {
+/// The frame's projection: clip from world, and the viewport; what the
+/// renderer culls with ([`Projection::box_reaches`],
+/// [`Projection::point_runs`]).
+pub(crate) struct Projection {
     clip_from_world: Mat4,
     size: Vec2,
     focal_px: f32,
@@ -112,9 +122,91 @@ impl Projection {
         }
     }
 
-    /// Adds splats as the points shader sizes them (`shaders/points.wgsl`).
+    /// The pixels a cluster's splats can reach: its box grown by its
+    /// largest splat (a splat of half-size h at depth d spans h f / d
+    /// pixels about its centre, as the box's corners h further out do),
+    /// clipped at the near plane, plus the shader's least half-size of
+    /// half a pixel. `None` when all of it is behind the near plane.
+    fn cluster(&self, c: &PointCluster) -> Option<Bound> {
+        let grow = c.max_half_size_m * self.point_scale;
+        self.box_bound(Vec3::from(c.min_enu) - grow, Vec3::from(c.max_enu) + grow)
+    }
+
+    /// The pixels a box (smallest and largest corner, ENU metres) can
+    /// reach: its corners in front of the near plane and its edges' crossings
+    /// of it, projected, plus a pixel.
+    fn box_bound(&self, lo: Vec3, hi: Vec3) -> Option<Bound> {
+        if !(lo.is_finite() && hi.is_finite()) {
+            return None;
+        }
+        let corner = |i: usize| {
+            let p = Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            );
+            self.clip_from_world * p.extend(1.0)
+        };
+        let clip: [Vec4; 8] = std::array::from_fn(corner);
+        let near = NEAR_M as f32;
+        let mut b = Bound::empty();
+        for (i, &p) in clip.iter().enumerate() {
+            if p.w >= near {
+                b.add(self.pixel(p), 1.0);
+            }
+            // The box's edges from this corner (to the corners one bit
+            // up) where they cross the near plane.
+            for bit in [1, 2, 4] {
+                if i & bit == 0 {
+                    let q = clip[i | bit];
+                    if (p.w >= near) != (q.w >= near) {
+                        let t = (near - p.w) / (q.w - p.w);
+                        b.add(self.pixel(p + (q - p) * t), 1.0);
+                    }
+                }
+            }
+        }
+        (b.min.x <= b.max.x).then_some(b)
+    }
+
+    /// Whether triangles within a box (smallest and largest corner, ENU
+    /// metres) can reach `rect`.
+    pub(crate) fn box_reaches(&self, bounds_enu: ([f32; 3], [f32; 3]), rect: PixelRect) -> bool {
+        self.box_bound(Vec3::from(bounds_enu.0), Vec3::from(bounds_enu.1))
+            .is_some_and(|b| b.meets(rect))
+    }
+
+    /// The runs of `set`'s points whose splats can reach `rect`: its
+    /// clusters that can, neighbours joined.
+    pub(crate) fn runs(&self, set: &PointSet, rect: PixelRect) -> Vec<std::ops::Range<u32>> {
+        let mut runs: Vec<std::ops::Range<u32>> = Vec::new();
+        for c in set.clusters.iter() {
+            if !self.cluster(c).is_some_and(|b| b.meets(rect)) {
+                continue;
+            }
+            match runs.last_mut() {
+                Some(r) if r.end == c.start => r.end = c.end,
+                _ => runs.push(c.start..c.end),
+            }
+        }
+        runs
+    }
+
+    /// Adds splats as the points shader sizes them (`shaders/points.wgsl`),
+    /// of the clusters that reach the frame.
     fn points(&self, b: &mut Bound, set: &PointSet) {
-        for p in set.points.iter() {
+        let frame = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: self.size.x as u32,
+            y1: self.size.y as u32,
+        };
+        let runs = self.runs(set, frame);
+        for p in runs.into_iter().flat_map(|r| {
+            set.points
+                .get(r.start as usize..r.end as usize)
+                .unwrap_or(&[])
+        }) {
             let clip = self.clip_from_world * Vec3::from(p.pos).extend(1.0);
             if clip.w <= 0.0 {
                 continue;
@@ -165,16 +257,37 @@ impl OverlayRects {
     }
 }
 
+impl Projection {
+    /// `draw`'s camera on a `w` x `h` frame.
+    pub(crate) fn of(draw: &FrameDraw, w: u32, h: u32) -> Self {
+        Self {
+            clip_from_world: draw.camera.clip_from_world(NEAR_M).as_mat4(),
+            size: Vec2::new(w as f32, h as f32),
+            focal_px: draw.camera.intrinsics.fx as f32,
+            point_scale: draw.point_scale,
+        }
+    }
+}
+
+/// The runs of each of `sets`' points (index ranges into its points)
+/// whose splats can reach `rect` on `draw`'s `w` x `h` frame: its
+/// [`PointCluster`]s that can, neighbours joined. The renderer draws only
+/// these; the cull is conservative (see [`Projection::cluster`]).
+pub fn point_runs(
+    draw: &FrameDraw,
+    sets: &[PointSet],
+    rect: PixelRect,
+    w: u32,
+    h: u32,
+) -> Vec<Vec<std::ops::Range<u32>>> {
+    let p = Projection::of(draw, w, h);
+    sets.iter().map(|s| p.runs(s, rect)).collect()
+}
+
 /// The rectangles the overlays of `draw` and `text` (its screen-space
 /// vertices) may touch ([`OverlayRects`]).
 pub fn overlay_rects(draw: &FrameDraw, text: &[Vertex2d], w: u32, h: u32) -> OverlayRects {
-    let k = draw.camera.intrinsics;
-    let p = Projection {
-        clip_from_world: draw.camera.clip_from_world(NEAR_M).as_mat4(),
-        size: Vec2::new(w as f32, h as f32),
-        focal_px: k.fx as f32,
-        point_scale: draw.point_scale,
-    };
+    let p = Projection::of(draw, w, h);
     let mut b = Bound::empty();
     for m in draw
         .highlight_meshes
@@ -298,5 +411,81 @@ mod tests {
         };
         assert_eq!(r.screen, Some(want));
         assert_eq!(r.area(), want.area());
+    }
+    fn splat(x: f32, y: f32, z: f32, half: f32) -> crate::draw::PointInstance {
+        crate::draw::PointInstance {
+            pos: [x, y, z],
+            half_size_m: half,
+            colour: [255; 4],
+            building: 0,
+        }
+    }
+
+    /// A wall of points `across_m` wide, `y_m` north of the camera,
+    /// centred `x_m` east of it.
+    fn wall(x_m: f32, y_m: f32, across_m: f32) -> Vec<crate::draw::PointInstance> {
+        (0..400)
+            .map(|i| splat(x_m + across_m * (i as f32 / 399.0 - 0.5), y_m, 1.6, 0.05))
+            .collect()
+    }
+
+    #[test]
+    fn clusters_are_culled_outside_the_view_and_the_rect() {
+        let d = draw_looking_north();
+        let k = d.camera.intrinsics;
+        let full = PixelRect::full(1280, 720);
+        // Ahead, behind, and 10 m ahead but 30 m to the east (a half
+        // field of view of atan(640 / fx) is about 12 degrees).
+        let ahead = PointSet::spatial(1, wall(0.0, 10.0, 2.0));
+        let behind = PointSet::spatial(2, wall(0.0, -10.0, 2.0));
+        let aside = PointSet::spatial(3, wall(30.0, 10.0, 2.0));
+        let runs = point_runs(&d, &[ahead.clone(), behind, aside], full, 1280, 720);
+        assert_eq!(runs[0], vec![0..400], "all of the wall ahead");
+        assert!(runs[1].is_empty() && runs[2].is_empty(), "{runs:?}");
+        // The wall ahead spans cx +- fx / 10 (+- the splats): a rect left of
+        // it misses it, one over its left end takes only the runs there.
+        let left = PixelRect {
+            x0: 0,
+            y0: 0,
+            x1: (k.cx - k.fx / 10.0 - k.fx * 0.05 / 10.0 - 4.0) as u32,
+            y1: 720,
+        };
+        assert!(point_runs(&d, std::slice::from_ref(&ahead), left, 1280, 720)[0].is_empty());
+        let over_left_end = PixelRect {
+            x1: (k.cx - k.fx / 20.0) as u32,
+            ..left
+        };
+        let some = &point_runs(&d, &[ahead], over_left_end, 1280, 720)[0];
+        let drawn: u32 = some.iter().map(|r| r.end - r.start).sum();
+        assert!(drawn > 0 && drawn < 400, "{some:?}");
+    }
+
+    #[test]
+    fn a_cluster_round_the_camera_is_kept() {
+        // A ring of points 1.5 m round the camera at eye height: its box
+        // holds the camera (corners behind the near plane), and its front
+        // is seen (the ring at the feet would be below the view: the
+        // display's vertical field of view is about 13 degrees).
+        let d = draw_looking_north();
+        let ring: Vec<_> = (0..200)
+            .map(|i| {
+                let a = i as f32 / 200.0 * std::f32::consts::TAU;
+                splat(1.5 * a.sin(), 1.5 * a.cos(), 1.6, 0.02)
+            })
+            .collect();
+        let set = PointSet::in_order(1, ring);
+        assert_eq!(set.clusters.len(), 1);
+        let runs = point_runs(&d, &[set], PixelRect::full(1280, 720), 1280, 720);
+        assert_eq!(runs[0], vec![0..200]);
+        // At the feet, it is below the view.
+        let feet: Vec<_> = (0..200)
+            .map(|i| {
+                let a = i as f32 / 200.0 * std::f32::consts::TAU;
+                splat(1.5 * a.sin(), 1.5 * a.cos(), 0.0, 0.02)
+            })
+            .collect();
+        let set = PointSet::in_order(2, feet);
+        let runs = point_runs(&d, &[set], PixelRect::full(1280, 720), 1280, 720);
+        assert!(runs[0].is_empty(), "{runs:?}");
     }
 }

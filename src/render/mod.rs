@@ -41,6 +41,10 @@ use text::{Fonts, TextRasteriser};
 
 /// Near plane, metres.
 pub const NEAR_M: f64 = 0.05;
+
+/// Frames a cached GPU buffer (a panorama's cloud, a tile of buildings)
+/// stays after it was last drawn.
+pub const CACHE_KEEP_FRAMES: u64 = 120;
 /// Size of the per-frame text atlas, pixels.
 const ATLAS_SIZE: u32 = 1024;
 
@@ -406,6 +410,8 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// The box of its vertices (ENU metres): smallest and largest corner.
+    bounds_enu: ([f32; 3], [f32; 3]),
 }
 
 /// Where [`Renderer::triangle_refs`] put a list: in `cache` under its key,
@@ -440,6 +446,12 @@ pub struct Renderer {
     point_cache: HashMap<u64, GpuPoints>,
     mesh_cache: HashMap<u64, GpuMesh>,
     silhouette_cache: HashMap<u64, GpuMesh>,
+    /// The frame each cached key was last drawn in: a buffer not drawn for
+    /// [`CACHE_KEEP_FRAMES`] is dropped (a stream that walks past its
+    /// panoramas keeps its memory flat).
+    last_drawn: HashMap<u64, u64>,
+    /// Frames rendered.
+    frames: u64,
     white: wgpu::BindGroup,
     text_atlas: Option<TextAtlas>,
     profiling: bool,
@@ -644,6 +656,8 @@ impl Renderer {
             point_cache: HashMap::new(),
             mesh_cache: HashMap::new(),
             silhouette_cache: HashMap::new(),
+            last_drawn: HashMap::new(),
+            frames: 0,
             white,
             text_atlas: None,
             profiling: false,
@@ -658,12 +672,19 @@ impl Renderer {
         &self.ctx
     }
 
+    /// How many static GPU buffers are cached (point sets, meshes and
+    /// silhouettes, by key): what a long stream's memory follows.
+    pub fn cached_buffers(&self) -> usize {
+        self.point_cache.len() + self.mesh_cache.len() + self.silhouette_cache.len()
+    }
+
     /// Drops the cached GPU buffers (a new map, new panoramas).
     pub fn clear_caches(&mut self) {
         self.text_atlas = None;
         self.point_cache.clear();
         self.mesh_cache.clear();
         self.silhouette_cache.clear();
+        self.last_drawn.clear();
     }
 
     fn points_buffer<'a>(&'a mut self, set: &PointSet) -> &'a GpuPoints {
@@ -681,10 +702,48 @@ impl Renderer {
             })
     }
 
+    /// Marks the keyed buffers `draw` uses as drawn in this frame, and
+    /// every [`CACHE_KEEP_FRAMES`] / 4 frames drops the cached ones not
+    /// drawn in the last [`CACHE_KEEP_FRAMES`].
+    fn stamp_and_evict(&mut self, draw: &FrameDraw) {
+        let now = self.frames;
+        let points = draw
+            .colour_points
+            .iter()
+            .chain(&draw.flat_points)
+            .chain(&draw.occluder_points)
+            .chain(&draw.highlight_points)
+            .map(|s| s.key);
+        let meshes = [
+            &draw.colour_under,
+            &draw.colour_meshes,
+            &draw.occluder_meshes,
+            &draw.occluder_meshes_behind,
+            &draw.highlight_meshes,
+            &draw.solid_meshes,
+            &draw.overlay_meshes,
+        ]
+        .into_iter()
+        .flatten()
+        .filter_map(|m| m.key);
+        let silhouettes = draw.silhouettes.iter().filter_map(|m| m.key);
+        for key in points.chain(meshes).chain(silhouettes) {
+            self.last_drawn.insert(key, now);
+        }
+        if now % (CACHE_KEEP_FRAMES / 4) == 0 {
+            let since = now.saturating_sub(CACHE_KEEP_FRAMES);
+            let last = &mut self.last_drawn;
+            last.retain(|_, f| *f >= since);
+            self.point_cache.retain(|k, _| last.contains_key(k));
+            self.mesh_cache.retain(|k, _| last.contains_key(k));
+            self.silhouette_cache.retain(|k, _| last.contains_key(k));
+        }
+    }
+
     /// Uploads each non-empty list of triangles: a keyed one into `cache`
     /// (once), an unkeyed one into `transient` (this frame); gives where
     /// each is, for [`gpu_mesh`].
-    fn triangle_refs<V: bytemuck::Pod>(
+    fn triangle_refs<V: bytemuck::Pod + crate::draw::VertexPosition>(
         device: &wgpu::Device,
         list: &[TriangleMesh<V>],
         cache: &mut HashMap<u64, GpuMesh>,
@@ -704,6 +763,16 @@ impl Renderer {
                 wgpu::BufferUsages::INDEX,
             ),
             count: m.indices.len() as u32,
+            bounds_enu: m.vertices.iter().fold(
+                ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
+                |(lo, hi), v| {
+                    let p = v.pos_enu();
+                    (
+                        std::array::from_fn(|k| lo[k].min(p[k])),
+                        std::array::from_fn(|k| hi[k].max(p[k])),
+                    )
+                },
+            ),
         };
         list.iter()
             .filter(|m| !m.is_empty())
@@ -781,7 +850,10 @@ impl Renderer {
             .queue
             .write_buffer(&self.frame.buffer, 0, bytemuck::bytes_of(&uniform));
 
-        // Static buffers into the caches, per-frame ones uploaded now.
+        // Static buffers into the caches, per-frame ones uploaded now;
+        // those not drawn for a while dropped.
+        self.frames += 1;
+        self.stamp_and_evict(draw);
         for set in draw
             .colour_points
             .iter()
@@ -833,6 +905,49 @@ impl Renderer {
             (true, Clip::Screen) => rects.screen,
         };
         timings.overlay_px = if windowed { rects.area() } else { full.area() };
+        // Of each point set, the runs of points that can reach where its
+        // group draws (the frame, or the depth-tested overlays' rectangle).
+        let view = bounds::Projection::of(draw, w, h);
+        let runs_in = |sets: &[PointSet], kind: Clip| match clip_to(kind) {
+            Some(rect) => sets.iter().map(|s| view.runs(s, rect)).collect(),
+            None => vec![Vec::new(); sets.len()],
+        };
+        // Of each list of meshes, those whose box can reach where its
+        // group draws.
+        let seen = |refs: Vec<(Option<u64>, usize)>,
+                    cache: &HashMap<u64, GpuMesh>,
+                    kind: Clip|
+         -> Vec<(Option<u64>, usize)> {
+            let Some(rect) = clip_to(kind) else {
+                return Vec::new();
+            };
+            refs.into_iter()
+                .filter(|r| view.box_reaches(gpu_mesh(cache, &transient, r).bounds_enu, rect))
+                .collect()
+        };
+        let meshes = &self.mesh_cache;
+        let under_meshes = seen(under_meshes, meshes, Clip::Frame);
+        let colour_meshes = seen(colour_meshes, meshes, Clip::Frame);
+        let occluder_meshes = seen(occluder_meshes, meshes, Clip::Depth);
+        let behind_meshes = seen(behind_meshes, meshes, Clip::Depth);
+        let highlight_meshes = seen(highlight_meshes, meshes, Clip::Depth);
+        let solid_meshes = seen(solid_meshes, meshes, Clip::Depth);
+        let overlay_meshes = seen(overlay_meshes, meshes, Clip::Depth);
+        let silhouette_refs = seen(silhouette_refs, &self.silhouette_cache, Clip::Depth);
+        let flat_runs = runs_in(&draw.flat_points, Clip::Frame);
+        let colour_runs = runs_in(&draw.colour_points, Clip::Frame);
+        let occluder_runs = runs_in(&draw.occluder_points, Clip::Depth);
+        let highlight_runs = runs_in(&draw.highlight_points, Clip::Depth);
+        timings.points_drawn = [&flat_runs, &colour_runs, &occluder_runs, &highlight_runs]
+            .iter()
+            .flat_map(|l| l.iter().flatten())
+            .map(|r| u64::from(r.end - r.start))
+            .sum();
+        // Only the occluders' and highlight's splats read the silhouettes.
+        let clipped_splats = occluder_runs
+            .iter()
+            .chain(&highlight_runs)
+            .any(|r| !r.is_empty());
 
         let background = draw.background_image.as_ref().map(|img| {
             let view = texture_from_image(&self.ctx, img, "background");
@@ -865,8 +980,8 @@ impl Renderer {
                 Clip::Frame,
                 vec![
                     Step::Meshes(&under_meshes, MeshMode::Opaque),
-                    Step::Points(&draw.flat_points, PointMode::Flat),
-                    Step::Points(&draw.colour_points, PointMode::Opaque),
+                    Step::Points(&draw.flat_points, &flat_runs, PointMode::Flat),
+                    Step::Points(&draw.colour_points, &colour_runs, PointMode::Opaque),
                     Step::Meshes(&colour_meshes, MeshMode::Opaque),
                 ],
             ),
@@ -874,7 +989,7 @@ impl Renderer {
                 "occluders",
                 Clip::Depth,
                 vec![
-                    Step::Points(&draw.occluder_points, PointMode::DepthOnly),
+                    Step::Points(&draw.occluder_points, &occluder_runs, PointMode::DepthOnly),
                     Step::Meshes(&occluder_meshes, MeshMode::DepthOnly),
                     Step::Meshes(&behind_meshes, MeshMode::DepthBehind),
                 ],
@@ -883,9 +998,17 @@ impl Renderer {
                 "highlight",
                 Clip::Depth,
                 vec![
-                    Step::Points(&draw.highlight_points, PointMode::DepthOnly),
+                    Step::Points(
+                        &draw.highlight_points,
+                        &highlight_runs,
+                        PointMode::DepthOnly,
+                    ),
                     Step::Meshes(&highlight_meshes, MeshMode::DepthOnly),
-                    Step::Points(&draw.highlight_points, PointMode::EqualBlend),
+                    Step::Points(
+                        &draw.highlight_points,
+                        &highlight_runs,
+                        PointMode::EqualBlend,
+                    ),
                     Step::Meshes(&highlight_meshes, MeshMode::EqualBlend),
                 ],
             ),
@@ -929,9 +1052,10 @@ impl Renderer {
                 }
                 Ok(())
             };
-        {
-            // The silhouettes first, into their own id image (cleared to
-            // "none" even when there are none, so that nothing is clipped).
+        // The silhouettes first, into their own id image (cleared to
+        // "none" even when there are none, so that nothing is clipped);
+        // skipped when no splat that reads them is drawn.
+        if clipped_splats {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("silhouettes"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -1222,11 +1346,11 @@ impl Renderer {
                     self.overlay.draw(pass, bind, buf, 6);
                 }
             }
-            Step::Points(sets, mode) => {
-                for s in *sets {
+            Step::Points(sets, runs, mode) => {
+                for (s, runs) in sets.iter().zip(*runs) {
                     let g = &self.point_cache[&s.key];
                     self.points
-                        .draw(pass, *mode, &targets.ids_bind, &g.buffer, g.count);
+                        .draw(pass, *mode, &targets.ids_bind, &g.buffer, g.count, runs);
                 }
             }
             Step::Meshes(refs, mode) => {
@@ -1263,7 +1387,8 @@ enum Clip {
 enum Step<'d> {
     Background,
     Meshes(&'d [(Option<u64>, usize)], MeshMode),
-    Points(&'d [PointSet], PointMode),
+    /// Sets, each with the runs of its points to draw.
+    Points(&'d [PointSet], &'d [Vec<std::ops::Range<u32>>], PointMode),
     Shapes,
     Text,
 }
@@ -1354,6 +1479,10 @@ pub struct RenderTimings {
     /// frame without a background is drawn and anti-aliased (the frame's
     /// with a background).
     pub overlay_px: u64,
+    /// Splats drawn: the points of the clusters that could reach where
+    /// their pass draws (`bounds::point_runs`), over all passes but the
+    /// highlight's second.
+    pub points_drawn: u64,
 }
 
 impl RenderTimings {

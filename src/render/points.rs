@@ -112,8 +112,9 @@ impl PointsPipeline {
         }
     }
 
-    /// Draws `count` instances from `buffer`, clipped by the silhouettes'
-    /// id image bound in `ids` ([`SilhouettesPipeline::bind`]).
+    /// Draws the instances of `runs` (ranges within `0..count`) from
+    /// `buffer`, clipped by the silhouettes' id image bound in `ids`
+    /// ([`SilhouettesPipeline::bind`]).
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
@@ -121,8 +122,14 @@ impl PointsPipeline {
         ids: &wgpu::BindGroup,
         buffer: &wgpu::Buffer,
         count: u32,
+        runs: &[std::ops::Range<u32>],
     ) {
-        if count == 0 {
+        let runs = runs
+            .iter()
+            .map(|r| r.start.min(count)..r.end.min(count))
+            .filter(|r| !r.is_empty());
+        let mut runs = runs.peekable();
+        if runs.peek().is_none() {
             return;
         }
         pass.set_pipeline(match mode {
@@ -133,6 +140,8 @@ impl PointsPipeline {
         });
         pass.set_bind_group(1, ids, &[]);
         pass.set_vertex_buffer(0, buffer.slice(..));
-        pass.draw(0..6, 0..count);
+        for r in runs {
+            pass.draw(0..6, r);
+        }
     }
 }

@@ -122,10 +122,10 @@ fn renders_frames_and_skips_bad_poses_with_warnings() {
     .contains(&states[0]));
 }
 
-#[test]
-fn stereo_virtual_with_panoramas_and_csv_poses() {
-    let tmp = tempfile::tempdir().unwrap();
-    let panos = tmp.path().join("panos");
+/// Small synthetic panoramas every 20 m along the demo route's start, in
+/// `dir/panos`.
+fn small_panos(dir: &Path) -> PathBuf {
+    let panos = dir.join("panos");
     let osm = sample();
     let (c, _, e) = run(
         &[
@@ -148,6 +148,13 @@ fn stereo_virtual_with_panoramas_and_csv_poses() {
         &[],
     );
     assert_eq!(c, 0, "{e}");
+    panos
+}
+
+#[test]
+fn stereo_virtual_with_panoramas_and_csv_poses() {
+    let tmp = tempfile::tempdir().unwrap();
+    let panos = small_panos(tmp.path());
     let poses = poses_file(
         tmp.path(),
         "t,lat,lon,heading,pitch\n0,60.17085,24.94235,120,-3\n1,60.17075,24.94260,140,-3\n",
@@ -544,4 +551,29 @@ fn render_registers_the_cameras_frames() {
         ],
         "out of range",
     );
+}
+
+/// Issue 24: `stream --pano` prepares its panoramas off the frame loop
+/// (the feed) and says how many; `--all-panoramas` prepares them first, as
+/// before; a `--resident` of 0 or a negative `--prefetch-m` is refused.
+#[test]
+fn stream_feeds_its_panoramas_or_prepares_them_all() {
+    let tmp = tempfile::tempdir().unwrap();
+    let panos = small_panos(tmp.path());
+    let p = panos.to_str().unwrap();
+    let input = b"{\"t\": 0, \"lat\": 60.17085, \"lon\": 24.94235, \"heading\": 120}\n{\"t\": 1, \"lat\": 60.17075, \"lon\": 24.94260, \"heading\": 140}\n";
+    let (c, fed, e) = stream(&["--pano", p, "--resident", "2"], input);
+    assert_eq!(c, 0, "{e}");
+    assert_eq!(fed.len(), 2 * 320 * 180 * 4);
+    assert!(e.contains("panoramas prepared off the frame loop"), "{e}");
+    let (c, all, e) = stream(&["--pano", p, "--all-panoramas"], input);
+    assert_eq!(c, 0, "{e}");
+    assert_eq!(all.len(), fed.len());
+    assert!(!e.contains("off the frame loop"), "{e}");
+    for bad in [&["--resident", "0"][..], &["--prefetch-m", "-5"][..]] {
+        let mut args = vec!["--pano", p];
+        args.extend_from_slice(bad);
+        let (c, _, e) = stream(&args, input);
+        assert_eq!(c, 2, "{bad:?}: {e}");
+    }
 }

@@ -14,6 +14,7 @@ mod cli_render;
 mod cli_route;
 mod cli_segment;
 mod eval;
+mod feed;
 mod fuzz_corpus;
 mod guidance_judge;
 mod hostile;

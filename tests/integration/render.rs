@@ -156,10 +156,7 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
             })
         })
         .collect();
-    d.occluder_points.push(PointSet {
-        key: 1,
-        points: Arc::new(pts),
-    });
+    d.occluder_points.push(PointSet::spatial(1, pts));
     let img = r.render(&d).unwrap();
     let c = px(&img, 190, 150);
     assert_eq!(c[3], 128, "{c:?}: one layer of 50% alpha");
@@ -174,15 +171,15 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
 fn a_splat_is_a_square_of_its_size() {
     let mut r = renderer();
     let mut d = FrameDraw::new(camera());
-    d.colour_points.push(PointSet {
-        key: 7,
-        points: Arc::new(vec![PointInstance {
+    d.colour_points.push(PointSet::spatial(
+        7,
+        vec![PointInstance {
             pos: [0.0, 10.0, 1.6],
             half_size_m: 0.1,
             colour: [0, 255, 0, 255],
             building: 0,
-        }]),
-    });
+        }],
+    ));
     let img = r.render(&d).unwrap();
     let lit: Vec<(u32, u32)> = img
         .enumerate_pixels()
@@ -240,10 +237,8 @@ fn splats_are_clipped_at_their_buildings_silhouette() {
     let frame = |with_silhouettes: bool| {
         let mut d = FrameDraw::new(camera());
         d.highlight_meshes.push(wall(12.0, 3.0, [255, 0, 255, 255]));
-        d.occluder_points.push(PointSet {
-            key: 11,
-            points: Arc::new(points.clone()),
-        });
+        d.occluder_points
+            .push(PointSet::spatial(11, points.clone()));
         if with_silhouettes {
             d.silhouettes.push(silhouette.clone());
         }
@@ -327,4 +322,41 @@ fn bad_sizes_are_errors() {
     let mut cam = camera();
     cam.intrinsics.width = 0;
     assert!(r.render(&FrameDraw::new(cam)).is_err());
+}
+
+/// Issue 24: a cached buffer not drawn for `CACHE_KEEP_FRAMES` frames is
+/// dropped (a stream walking past its panoramas keeps its memory flat);
+/// one drawn on every frame stays.
+#[test]
+fn buffers_not_drawn_for_a_while_are_dropped() {
+    use wayglass::render::CACHE_KEEP_FRAMES;
+    let mut r = renderer();
+    let splats = |key: u64| {
+        PointSet::spatial(
+            key,
+            vec![PointInstance {
+                pos: [0.0, 10.0, 1.6],
+                half_size_m: 0.1,
+                colour: [0, 255, 0, 255],
+                building: 0,
+            }],
+        )
+    };
+    let mut d = FrameDraw::new(camera());
+    d.colour_points.push(splats(901));
+    d.colour_points.push(splats(902));
+    r.render(&d).unwrap();
+    assert_eq!(r.cached_buffers(), 2);
+    // Then only 902, for longer than the keep.
+    let mut d = FrameDraw::new(camera());
+    d.colour_points.push(splats(902));
+    for _ in 0..CACHE_KEEP_FRAMES + CACHE_KEEP_FRAMES / 4 + 1 {
+        r.render(&d).unwrap();
+    }
+    assert_eq!(r.cached_buffers(), 1, "901 dropped, 902 kept");
+    // Drawn again, it is uploaded again.
+    d.colour_points.push(splats(901));
+    let img = r.render(&d).unwrap();
+    assert_eq!(r.cached_buffers(), 2);
+    assert_eq!(img.get_pixel(200, 150)[1], 255);
 }

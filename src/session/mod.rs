@@ -13,6 +13,8 @@
 //! ([`Session::frame_with_camera`]) and draws with the heading the frame
 //! measured.
 
+pub mod feed;
+
 use std::sync::Arc;
 
 use glam::{DVec2, DVec3};
@@ -164,6 +166,20 @@ pub fn refine_panorama_poses(
     segmenter: &Segmenter<'_>,
     options: &CloudOptions,
 ) -> Result<(), PrepareError> {
+    let panos: Vec<Option<&Panorama>> = panos.iter().map(|p| Some(*p)).collect();
+    refine_poses_of(prepared, &panos, map, segmenter, options)
+}
+
+/// [`refine_panorama_poses`] where only the panoramas given (`Some`) may
+/// be corrected; the others (`None`) count as they are (the feed corrects
+/// each panorama as it arrives, with those it holds).
+pub fn refine_poses_of(
+    prepared: &mut [PreparedPano],
+    panos: &[Option<&Panorama>],
+    map: &Map,
+    segmenter: &Segmenter<'_>,
+    options: &CloudOptions,
+) -> Result<(), PrepareError> {
     use crate::segment::align::{panorama_motions, PanoObservation};
     let centroid = |b: usize| {
         map.buildings
@@ -199,7 +215,9 @@ pub fn refine_panorama_poses(
         .collect();
     let motions = panorama_motions(&obs, &centres);
     for ((pp, pano), m) in prepared.iter_mut().zip(panos).zip(motions) {
-        let Some(m) = m else { continue };
+        let (Some(m), Some(pano)) = (m, pano) else {
+            continue;
+        };
         let reach = DVec2::from(m.shift_enu)
             .length()
             .max(m.rotate_deg.to_radians().abs() * 20.0);
@@ -389,6 +407,9 @@ pub struct Session<'a> {
     /// Images of frames given back ([`Session::recycle`]), rendered into
     /// again instead of allocating.
     spare_images: Vec<image::RgbaImage>,
+    /// The feed the panoramas come from ([`Session::with_feed`]), and the
+    /// source's index of each of the scene's panoramas.
+    feed: Option<(feed::PanoramaFeed, Vec<usize>)>,
 }
 
 impl<'a> Session<'a> {
@@ -399,13 +420,19 @@ impl<'a> Session<'a> {
         panos: &[PreparedPano],
         config: SessionConfig,
     ) -> Result<Self, RenderError> {
+        let renderer = Self::open_renderer(&config)?;
+        Ok(Self::with_renderer(map, route, panos, config, renderer))
+    }
+
+    /// The renderer [`Session::new`] opens for `config`: its adapter, and
+    /// the fonts its style asks for.
+    pub fn open_renderer(config: &SessionConfig) -> Result<Renderer, RenderError> {
         let fonts = if config.style.hud.system_fonts {
             Fonts::with_system()
         } else {
             Fonts::shipped()
         };
-        let renderer = Renderer::new(config.adapter, fonts)?;
-        Ok(Self::with_renderer(map, route, panos, config, renderer))
+        Renderer::new(config.adapter, fonts)
     }
 
     /// A session on an existing renderer.
@@ -423,6 +450,57 @@ impl<'a> Session<'a> {
             config,
             RendererSlot::Owned(Box::new(renderer)),
         )
+    }
+
+    /// A session whose panoramas come from `feed` as the walk reaches them
+    /// (see [`feed`]): each frame takes in the newest scene the feed made
+    /// and tells it where the walker is; [`Frame::pano`] is the source's
+    /// index. It starts with none: [`Session::wait_for_panoramas`] waits
+    /// for the first. Registration ([`Session::enable_registration`]) needs
+    /// the panoramas prepared up front, as [`Session::new`] takes them.
+    pub fn with_feed(
+        map: &'a Map,
+        route: &'a Route,
+        feed: feed::PanoramaFeed,
+        config: SessionConfig,
+        renderer: Renderer,
+    ) -> Self {
+        let mut s = Self::with_renderer(map, route, &[], config, renderer);
+        s.feed = Some((feed, Vec::new()));
+        s
+    }
+
+    /// With a feed, waits up to `timeout` for its first scene and takes it
+    /// in; whether one came (always `true` without a feed).
+    pub fn wait_for_panoramas(&mut self, timeout: std::time::Duration) -> bool {
+        let Some((f, _)) = &self.feed else {
+            return true;
+        };
+        match f.wait_scene(timeout) {
+            Some(scene) => {
+                self.take_scene(scene);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// What the feed has done so far, with one.
+    pub fn feed_report(&self) -> Option<feed::FeedReport> {
+        self.feed.as_ref().map(|(f, _)| f.report())
+    }
+
+    fn take_scene(&mut self, s: feed::FeedScene) {
+        self.scene = s.scene;
+        self.pano_poses = s.poses;
+        if let Some((_, sites)) = &mut self.feed {
+            *sites = s.sites;
+        }
+        // The feed made it with the style it was last given.
+        let style = self.config.style.clone();
+        if self.scene.style != style {
+            self.scene.set_style(style);
+        }
     }
 
     /// A session drawing with a renderer lent for its lifetime (one
@@ -487,6 +565,7 @@ impl<'a> Session<'a> {
             pano_poses: parts.pano_poses,
             config: config.clone(),
             spare_images: Vec::new(),
+            feed: None,
         };
         session.set_style(config.style);
         session
@@ -526,6 +605,9 @@ impl<'a> Session<'a> {
     pub fn set_style(&mut self, style: Style) {
         if self.scene.style != style {
             self.scene.set_style(style.clone());
+            if let Some((f, _)) = &self.feed {
+                f.set_style(style.clone());
+            }
         }
         self.guide.set_options(style.guidance);
         if self.smoother.options() != style.smoothing {
@@ -667,6 +749,11 @@ impl<'a> Session<'a> {
             });
         }
         self.last_t = Some(pose.t);
+        if let Some((f, _)) = &self.feed {
+            if let Some(scene) = f.try_scene() {
+                self.take_scene(scene);
+            }
+        }
         let mut smoothed = self.smoother.smooth(pose);
         let mut heading_correction_deg = None;
         let registration = camera_frame.map(|(image, k)| -> Result<Registration, RegistrarError> {
@@ -689,6 +776,9 @@ impl<'a> Session<'a> {
         let pose = &smoothed;
         let ground = DVec2::new(pose.pos_enu.x, pose.pos_enu.y);
         let guidance = self.guide.update(ground, pose.heading_deg());
+        if let Some((f, _)) = &self.feed {
+            f.tell(ground);
+        }
         let eyes: &[Eye] = match self.config.stereo_ipd_m {
             Some(_) => &[Eye::Left, Eye::Right],
             None => &[Eye::Mono],
@@ -769,7 +859,10 @@ impl<'a> Session<'a> {
                     layers.push(l);
                 }
             }
-            pano = built.pano;
+            pano = match &self.feed {
+                Some((_, sites)) => built.pano.and_then(|i| sites.get(i).copied()),
+                None => built.pano,
+            };
             instruction = built.instruction;
             weak |= built.weak_position;
             anchors.push(built.anchors);
