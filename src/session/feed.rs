@@ -223,7 +223,13 @@ impl Worker<'_> {
                 .find(|i| !held.contains_key(i) && !failed.contains(i));
             if let Some(i) = missing {
                 let started = Instant::now();
-                match self.prepare(i, &held, &segmenter, &alone) {
+                // A panorama that trips a bug is reported as not used,
+                // and the stream goes on without it.
+                let prepared = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    self.prepare(i, &held, &segmenter, &alone)
+                }))
+                .unwrap_or_else(|_| Err("preparing it failed (a bug: please report it)".into()));
+                match prepared {
                     Ok(h) => {
                         held.insert(i, h);
                         changed = true;
@@ -351,6 +357,11 @@ pub fn wanted_sites(
             let near = (site - at_enu).length();
             if near <= options.radius_m {
                 return Some(((0, near), i));
+            }
+            // Within the radius of the route at most `ahead_m` on from a
+            // walker within the radius of it: no farther than this.
+            if near > options.ahead_m + 2.0 * options.radius_m {
+                return None;
             }
             let s0 = along?;
             let (s, off, _) = route.project(site, s0, s0 + options.ahead_m)?;
