@@ -176,14 +176,8 @@ fn load_panos(
     let mut all = Vec::with_capacity(dirs.len());
     for d in dirs {
         let loaded = read_pano_folder(&d, DepthChoice::Auto)?;
-        if let Some([lat, lon]) = loaded.meta.map_origin {
-            let o = map.frame.origin();
-            if (lat - o.lat).abs() > 1e-9 || (lon - o.lon).abs() > 1e-9 {
-                eprintln!(
-                    "wayglass: warning: {} was made for a map with origin {lat},{lon}; placing it by its own lat/lon",
-                    d.display()
-                );
-            }
+        if let Some(w) = loaded.meta.other_origin_warning(&d, map.frame.origin()) {
+            eprintln!("wayglass: warning: {w}");
         }
         let p = prepare_panorama(&loaded.panorama, map, &segmenter, &CloudOptions::default())
             .with_context(|| d.display().to_string())?;

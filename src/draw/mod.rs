@@ -323,6 +323,15 @@ pub struct FrameDraw {
 }
 
 impl FrameDraw {
+    /// Every point set the frame draws, in any pass.
+    pub fn point_sets(&self) -> impl Iterator<Item = &PointSet> {
+        self.colour_points
+            .iter()
+            .chain(&self.flat_points)
+            .chain(&self.occluder_points)
+            .chain(&self.highlight_points)
+    }
+
     /// An empty frame for a camera, cleared transparent.
     pub fn new(camera: Camera) -> Self {
         Self {

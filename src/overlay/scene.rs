@@ -347,9 +347,7 @@ impl PanoLayer {
             building_tops: Arc::new(tops),
         }
     }
-}
 
-impl PanoLayer {
     /// Takes a new style in, from `old`: the destination's points and
     /// meshes recoloured when the highlight's colour changed, the virtual
     /// view's points muted again when its saturation did (no rebuild).

@@ -76,6 +76,21 @@ pub struct PanoMeta {
     pub generator: Option<String>,
 }
 
+impl PanoMeta {
+    /// A warning when the folder `dir` was made for a map whose origin is
+    /// not `origin` (its truth's intersection ids are then another map's;
+    /// the panorama is still placed by its own latitude and longitude).
+    pub fn other_origin_warning(&self, dir: &Path, origin: LatLon) -> Option<String> {
+        let [lat, lon] = self.map_origin?;
+        ((lat - origin.lat).abs() > 1e-9 || (lon - origin.lon).abs() > 1e-9).then(|| {
+            format!(
+                "{} was made for a map with origin {lat},{lon}; placing it by its own lat/lon",
+                dir.display()
+            )
+        })
+    }
+}
+
 fn default_camera_height() -> f64 {
     2.5
 }

@@ -72,7 +72,7 @@ impl Bound {
 
 /// The frame's projection: clip from world, and the viewport; what the
 /// renderer culls with ([`Projection::box_reaches`],
-/// [`Projection::point_runs`]).
+/// [`Projection::runs`]).
 pub(crate) struct Projection {
     clip_from_world: Mat4,
     size: Vec2,
@@ -176,8 +176,10 @@ impl Projection {
             .is_some_and(|b| b.meets(rect))
     }
 
-    /// The runs of `set`'s points whose splats can reach `rect`: its
-    /// clusters that can, neighbours joined.
+    /// The runs of `set`'s points (index ranges into them) whose splats
+    /// can reach `rect`: its [`PointCluster`]s that can, neighbours joined.
+    /// The renderer draws only these; the cull is conservative (see
+    /// [`Projection::cluster`]).
     pub(crate) fn runs(&self, set: &PointSet, rect: PixelRect) -> Vec<std::ops::Range<u32>> {
         let mut runs: Vec<std::ops::Range<u32>> = Vec::new();
         for c in set.clusters.iter() {
@@ -267,21 +269,6 @@ impl Projection {
             point_scale: draw.point_scale,
         }
     }
-}
-
-/// The runs of each of `sets`' points (index ranges into its points)
-/// whose splats can reach `rect` on `draw`'s `w` x `h` frame: its
-/// [`PointCluster`]s that can, neighbours joined. The renderer draws only
-/// these; the cull is conservative (see [`Projection::cluster`]).
-pub fn point_runs(
-    draw: &FrameDraw,
-    sets: &[PointSet],
-    rect: PixelRect,
-    w: u32,
-    h: u32,
-) -> Vec<Vec<std::ops::Range<u32>>> {
-    let p = Projection::of(draw, w, h);
-    sets.iter().map(|s| p.runs(s, rect)).collect()
 }
 
 /// The rectangles the overlays of `draw` and `text` (its screen-space
@@ -439,9 +426,14 @@ mod tests {
         let ahead = PointSet::spatial(1, wall(0.0, 10.0, 2.0));
         let behind = PointSet::spatial(2, wall(0.0, -10.0, 2.0));
         let aside = PointSet::spatial(3, wall(30.0, 10.0, 2.0));
-        let runs = point_runs(&d, &[ahead.clone(), behind, aside], full, 1280, 720);
-        assert_eq!(runs[0], vec![0..400], "all of the wall ahead");
-        assert!(runs[1].is_empty() && runs[2].is_empty(), "{runs:?}");
+        let view = Projection::of(&d, 1280, 720);
+        assert_eq!(
+            view.runs(&ahead, full),
+            vec![0..400],
+            "all of the wall ahead"
+        );
+        assert!(view.runs(&behind, full).is_empty());
+        assert!(view.runs(&aside, full).is_empty());
         // The wall ahead spans cx +- fx / 10 (+- the splats): a rect left of
         // it misses it, one over its left end takes only the runs there.
         let left = PixelRect {
@@ -450,12 +442,12 @@ mod tests {
             x1: (k.cx - k.fx / 10.0 - k.fx * 0.05 / 10.0 - 4.0) as u32,
             y1: 720,
         };
-        assert!(point_runs(&d, std::slice::from_ref(&ahead), left, 1280, 720)[0].is_empty());
+        assert!(view.runs(&ahead, left).is_empty());
         let over_left_end = PixelRect {
             x1: (k.cx - k.fx / 20.0) as u32,
             ..left
         };
-        let some = &point_runs(&d, &[ahead], over_left_end, 1280, 720)[0];
+        let some = view.runs(&ahead, over_left_end);
         let drawn: u32 = some.iter().map(|r| r.end - r.start).sum();
         assert!(drawn > 0 && drawn < 400, "{some:?}");
     }
@@ -467,25 +459,22 @@ mod tests {
         // is seen (the ring at the feet would be below the view: the
         // display's vertical field of view is about 13 degrees).
         let d = draw_looking_north();
-        let ring: Vec<_> = (0..200)
-            .map(|i| {
-                let a = i as f32 / 200.0 * std::f32::consts::TAU;
-                splat(1.5 * a.sin(), 1.5 * a.cos(), 1.6, 0.02)
-            })
-            .collect();
-        let set = PointSet::in_order(1, ring);
-        assert_eq!(set.clusters.len(), 1);
-        let runs = point_runs(&d, &[set], PixelRect::full(1280, 720), 1280, 720);
-        assert_eq!(runs[0], vec![0..200]);
+        let view = Projection::of(&d, 1280, 720);
+        let ring = |key: u64, z: f32| {
+            let points = (0..200)
+                .map(|i| {
+                    let a = i as f32 / 200.0 * std::f32::consts::TAU;
+                    splat(1.5 * a.sin(), 1.5 * a.cos(), z, 0.02)
+                })
+                .collect();
+            PointSet::in_order(key, points)
+        };
+        let eye = ring(1, 1.6);
+        assert_eq!(eye.clusters.len(), 1);
+        let full = PixelRect::full(1280, 720);
+        assert_eq!(view.runs(&eye, full), vec![0..200]);
         // At the feet, it is below the view.
-        let feet: Vec<_> = (0..200)
-            .map(|i| {
-                let a = i as f32 / 200.0 * std::f32::consts::TAU;
-                splat(1.5 * a.sin(), 1.5 * a.cos(), 0.0, 0.02)
-            })
-            .collect();
-        let set = PointSet::in_order(2, feet);
-        let runs = point_runs(&d, &[set], PixelRect::full(1280, 720), 1280, 720);
-        assert!(runs[0].is_empty(), "{runs:?}");
+        let feet = view.runs(&ring(2, 0.0), full);
+        assert!(feet.is_empty(), "{feet:?}");
     }
 }

@@ -707,13 +707,7 @@ impl Renderer {
     /// drawn in the last [`CACHE_KEEP_FRAMES`].
     fn stamp_and_evict(&mut self, draw: &FrameDraw) {
         let now = self.frames;
-        let points = draw
-            .colour_points
-            .iter()
-            .chain(&draw.flat_points)
-            .chain(&draw.occluder_points)
-            .chain(&draw.highlight_points)
-            .map(|s| s.key);
+        let points = draw.point_sets().map(|s| s.key);
         let meshes = [
             &draw.colour_under,
             &draw.colour_meshes,
@@ -854,13 +848,7 @@ impl Renderer {
         // those not drawn for a while dropped.
         self.frames += 1;
         self.stamp_and_evict(draw);
-        for set in draw
-            .colour_points
-            .iter()
-            .chain(&draw.flat_points)
-            .chain(&draw.occluder_points)
-            .chain(&draw.highlight_points)
-        {
+        for set in draw.point_sets() {
             self.points_buffer(set);
         }
         let device = &self.ctx.device;
@@ -1480,7 +1468,7 @@ pub struct RenderTimings {
     /// with a background).
     pub overlay_px: u64,
     /// Splats drawn: the points of the clusters that could reach where
-    /// their pass draws (`bounds::point_runs`), over all passes but the
+    /// their pass draws (`bounds::Projection::runs`), over all passes but the
     /// highlight's second.
     pub points_drawn: u64,
 }

@@ -406,17 +406,9 @@ impl FolderSource {
     ) -> Result<(Self, Vec<String>), crate::panorama::folder::FolderError> {
         let mut sites = Vec::with_capacity(dirs.len());
         let mut warnings = Vec::new();
-        let o = map.frame.origin();
         for d in &dirs {
             let meta = crate::panorama::folder::read_meta(d)?;
-            if let Some([lat, lon]) = meta.map_origin {
-                if (lat - o.lat).abs() > 1e-9 || (lon - o.lon).abs() > 1e-9 {
-                    warnings.push(format!(
-                        "{} was made for a map with origin {lat},{lon}; placing it by its own lat/lon",
-                        d.display()
-                    ));
-                }
-            }
+            warnings.extend(meta.other_origin_warning(d, map.frame.origin()));
             sites.push(map.frame.to_enu(crate::frame::LatLon {
                 lat: meta.lat,
                 lon: meta.lon,

@@ -11,7 +11,6 @@ use wayglass::camera::{DisplayProfile, Intrinsics};
 use wayglass::overlay::{Background, Layers};
 use wayglass::panorama::Panorama;
 use wayglass::render::AdapterPreference;
-use wayglass::route::Route;
 use wayglass::session::feed::{wanted_sites, FeedOptions, PanoramaFeed, PanoramaSource};
 use wayglass::session::{Session, SessionConfig};
 
@@ -70,10 +69,6 @@ impl PanoramaSource for Sites {
     }
 }
 
-fn along_route(route: &Route, s: f64) -> DVec2 {
-    route.point_at(s)
-}
-
 #[test]
 fn wanted_are_those_near_then_those_ahead_in_walking_order() {
     let w = world();
@@ -81,7 +76,7 @@ fn wanted_are_those_near_then_those_ahead_in_walking_order() {
     // On the route at 10, 30, 55, 80 and 200 m, and 300 m east of its
     // start (on no street the walk takes).
     let at = [10.0, 30.0, 55.0, 80.0, 200.0];
-    let mut sites: Vec<DVec2> = at.iter().map(|&s| along_route(r, s)).collect();
+    let mut sites: Vec<DVec2> = at.iter().map(|&s| r.point_at(s)).collect();
     sites.push(r.point_at(0.0) + DVec2::new(300.0, 0.0));
     let source = Sites(sites.clone());
     let options = FeedOptions {
