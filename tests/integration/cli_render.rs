@@ -576,4 +576,21 @@ fn stream_feeds_its_panoramas_or_prepares_them_all() {
         let (c, _, e) = stream(&args, input);
         assert_eq!(c, 2, "{bad:?}: {e}");
     }
+    // A panorama whose image is broken is left out with a warning naming
+    // it, and the stream goes on; a broken pano.json is bad input.
+    let first = std::fs::read_dir(&panos)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|d| d.join("pano.json").exists())
+        .min()
+        .unwrap();
+    std::fs::write(first.join("pano.png"), b"\x89PNG broken").unwrap();
+    let (c, out, e) = stream(&["--pano", p], input);
+    assert_eq!(c, 0, "{e}");
+    assert_eq!(out.len(), fed.len());
+    assert!(e.contains("not used") && e.contains("pano.png"), "{e}");
+    std::fs::write(first.join("pano.json"), b"{\"lat\": ").unwrap();
+    let (c, _, e) = stream(&["--pano", p], input);
+    assert_eq!(c, 2, "{e}");
+    assert!(e.contains("pano.json"), "{e}");
 }
