@@ -26,7 +26,7 @@ z-buffer of the panorama's ~131 k-point cloud (step 4 of a 2816 x 1408
 panorama, 100 m) into a 1280 x 720 label mask: a Python peer doing the
 least a frame must do (needs opencv-python-headless and numpy).
 
-Prints per run p50/p90/p99 and the slowest frame (ms; with the feed, the
+Prints per run p50/p90/p99 (latency) and the slowest frame (ms; with the feed, the
 frames at a panorama not seen before are among them: none waits for its
 panorama), the first frame (the stream's start included), and the stream
 process's peak resident memory (VmHWM); then the medians over the runs.
@@ -148,6 +148,7 @@ def run_once():
     lines = [pose(i).encode() for i in range(a.poses)]
     sent = []
     lat = []
+    got_at = []
     peak = 0.0
     written = 0
     for i in range(min(a.in_flight, a.poses)):
@@ -162,7 +163,8 @@ def run_once():
                 print(f"stream ended after {i} frames", file=sys.stderr)
                 sys.exit(1)
             got += n
-        lat.append((time.perf_counter() - sent[i]) * 1e3)
+        got_at.append(time.perf_counter())
+        lat.append((got_at[-1] - sent[i]) * 1e3)
         if written < a.poses:
             if a.hz:
                 due = sent[-1] + 1.0 / a.hz
@@ -176,7 +178,8 @@ def run_once():
     peak = max(peak, peak_mib(p.pid))
     p.stdin.close()
     p.wait()
-    return lat, peak
+    gaps = [(b - t) * 1e3 for t, b in zip(got_at, got_at[1:])]
+    return lat, gaps, peak
 
 
 def pct(v, q):
@@ -234,17 +237,19 @@ def peer():
 
 runs = []
 for r in range(a.runs):
-    lat, peak = run_once()
+    lat, gaps, peak = run_once()
     kept = lat[a.warmup:]
+    kept_gaps = gaps[a.warmup:]
     p50, p90, p99 = pct(kept, 0.5), pct(kept, 0.9), pct(kept, 0.99)
-    runs.append((p50, p90, p99, peak, max(lat[:a.warmup]) if a.warmup else float("nan")))
+    g50, g99 = pct(kept_gaps, 0.5), pct(kept_gaps, 0.99)
+    runs.append((p50, p90, p99, peak, g50, g99))
     print(f"run {r + 1}: p50 {p50:.1f} ms  p90 {p90:.1f} ms  p99 {p99:.1f} ms  max {max(kept):.1f} ms  "
-          f"first {lat[0]:.0f} ms  peak RSS {peak:.0f} MiB", flush=True)
-med = [statistics.median(x[i] for x in runs) for i in range(4)]
+          f"first {lat[0]:.0f} ms  interval p50 {g50:.1f} ms  p99 {g99:.1f} ms  peak RSS {peak:.0f} MiB", flush=True)
+med = [statistics.median(x[i] for x in runs) for i in range(6)]
 print(f"stream {a.display} layers={a.layers} background={a.background} "
       f"{'no panoramas' if a.no_pano else 'with panoramas'} in-flight={a.in_flight}, "
       f"{a.poses} poses, median of {a.runs} runs: p50 {med[0]:.1f} ms  p90 {med[1]:.1f} ms  "
-      f"p99 {med[2]:.1f} ms  peak RSS {med[3]:.0f} MiB")
+      f"p99 {med[2]:.1f} ms  interval p50 {med[4]:.1f} ms  p99 {med[5]:.1f} ms  peak RSS {med[3]:.0f} MiB")
 if a.peer:
     n, ms = peer()
     print(f"peer: OpenCV projectPoints + numpy z-buffer, {n} points into 1280 x 720: {ms:.1f} ms a frame; "

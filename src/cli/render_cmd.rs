@@ -422,7 +422,7 @@ pub struct StreamArgs {
     /// PNG frames instead of raw RGBA.
     #[arg(long)]
     pub png: bool,
-    /// Write where each frame's time went to this file, one JSON line per frame: `frame`, `frame_ms` (pose line read to frame written), `pose_ms` (parsing the line), `write_ms`, and per eye `scene_ms`, `upload_ms`, `encode_ms`, `gpu_ms`, `readback_ms` (and `passes` with --profile-passes).
+    /// Write where each frame's time went to this file, one JSON line per frame: `frame`, `frame_ms` (pose line read to frame handed to the writer thread, which writes it to stdout while the next is drawn), `pose_ms` (parsing the line), `write_ms` (waiting for the writer to take it: the frame before still being written), and per eye `scene_ms`, `upload_ms`, `encode_ms`, `gpu_ms`, `readback_ms` (and `passes` with --profile-passes).
     #[arg(long)]
     pub profile: Option<PathBuf>,
     /// With --profile, time each render pass alone (submitted and waited for one by one: slower frames, but each pass's cost).
@@ -515,7 +515,7 @@ fn stream_frames(
     a: &StreamArgs,
     map: &Map,
     session: &mut Session<'_>,
-    mut profile: Option<&mut std::io::BufWriter<std::fs::File>>,
+    profile: Option<&mut std::io::BufWriter<std::fs::File>>,
 ) -> Result<()> {
     let display_k = session.config.display.intrinsics();
     let (w, h) = (display_k.width, display_k.height);
@@ -530,13 +530,56 @@ fn stream_frames(
         eyes,
         session.adapter()
     );
-    let stdin = std::io::stdin();
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
+    // Two frames in flight: a writer thread writes one frame to stdout
+    // while this thread draws the next (when the next pose line is there:
+    // a display pipeline that sends poses ahead), and hands the written
+    // images back to be drawn into again.
+    let png = a.png;
+    std::thread::scope(|scope| -> Result<()> {
+        let (to_writer, frames) = std::sync::mpsc::sync_channel::<Vec<image::RgbaImage>>(0);
+        let (give_back, written) = std::sync::mpsc::channel::<Vec<image::RgbaImage>>();
+        let writer = scope.spawn(move || -> Result<()> {
+            let stdout = std::io::stdout();
+            let mut out = std::io::BufWriter::new(stdout.lock());
+            for images in frames {
+                let refs: Vec<&image::RgbaImage> = images.iter().collect();
+                write_frames(&mut out, &refs, png)?;
+                let _ = give_back.send(images);
+            }
+            Ok(())
+        });
+        let drawn = draw_stream(a, map, session, profile, &to_writer, &written, (w, h, eyes));
+        // The writer ends when its channel closes; a write error ended it
+        // sooner (and so the frames' hand-off), and is the one to report.
+        drop(to_writer);
+        let wrote = writer
+            .join()
+            .map_err(|_| Internal("the stream's writer thread panicked".into()))?;
+        wrote.and(drawn)
+    })
+}
+
+/// `stream`'s frame loop: a frame per pose line, handed to the writer
+/// (`to_writer`), whose written images come back on `written`. Stops
+/// early, with `Ok`, when the writer has stopped (its error is the one to
+/// report).
+fn draw_stream(
+    a: &StreamArgs,
+    map: &Map,
+    session: &mut Session<'_>,
+    mut profile: Option<&mut std::io::BufWriter<std::fs::File>>,
+    to_writer: &std::sync::mpsc::SyncSender<Vec<image::RgbaImage>>,
+    written: &std::sync::mpsc::Receiver<Vec<image::RgbaImage>>,
+    (w, h, eyes): (u32, u32, usize),
+) -> Result<()> {
+    let display_k = session.config.display.intrinsics();
     let blank = image::RgbaImage::new(w, h);
+    let blanks = || vec![blank.clone(); eyes];
+    let stdin = std::io::stdin();
     let lines = wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES);
     for (i, line) in lines.enumerate() {
         let started = std::time::Instant::now();
+        session.recycle_images(written.try_iter().flatten());
         // Blank lines are not pose lines: no frame. Every other line gives
         // one frame per eye, a blank one when the line cannot be used.
         let line = match line.context("cannot read stdin")?.into_text() {
@@ -547,7 +590,9 @@ fn stream_frames(
                     "wayglass: warning: stdin:{}: {why}; sent a blank frame",
                     i + 1
                 );
-                write_frames(&mut out, &vec![&blank; eyes], a.png)?;
+                if to_writer.send(blanks()).is_err() {
+                    return Ok(());
+                }
                 continue;
             }
         };
@@ -574,14 +619,11 @@ fn stream_frames(
             }
             .map_err(|e| e.to_string())
         });
-        let write_started = std::time::Instant::now();
-        let timings = match frame {
+        let handed_started = std::time::Instant::now();
+        let (images, timings) = match frame {
             Ok(mut f) => {
-                let images: Vec<&image::RgbaImage> = f.images.iter().map(|(_, img)| img).collect();
-                write_frames(&mut out, &images, a.png)?;
-                let timings = std::mem::take(&mut f.timings);
-                session.recycle(f);
-                timings
+                let images = f.images.drain(..).map(|(_, img)| img).collect();
+                (images, std::mem::take(&mut f.timings))
             }
             Err(e) => {
                 // One frame per pose line, always: a transparent one.
@@ -589,16 +631,18 @@ fn stream_frames(
                     "wayglass: warning: stdin:{}: {e}; sent a blank frame",
                     i + 1
                 );
-                write_frames(&mut out, &vec![&blank; eyes], a.png)?;
-                Vec::new()
+                (blanks(), Vec::new())
             }
         };
+        if to_writer.send(images).is_err() {
+            return Ok(());
+        }
         if let Some(p) = profile.as_mut() {
             let row = serde_json::json!({
                 "frame": i,
                 "frame_ms": ms_since(started),
                 "pose_ms": pose_ms,
-                "write_ms": ms_since(write_started),
+                "write_ms": ms_since(handed_started),
                 "eyes": timings,
             });
             writeln!(p, "{row}").context("cannot write the profile")?;

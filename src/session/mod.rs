@@ -689,7 +689,15 @@ impl<'a> Session<'a> {
     /// a loop that is done with each frame before the next (a stream)
     /// allocates no images then.
     pub fn recycle(&mut self, frame: Frame) {
-        for (_, img) in frame.images {
+        self.recycle_images(frame.images.into_iter().map(|(_, img)| img));
+    }
+
+    /// Gives images back to be rendered into by the next frames, as
+    /// [`Session::recycle`] does, for a loop that has taken a frame's
+    /// images apart (a stream whose writer thread hands them back once
+    /// written). At most 4 are kept: two frames in flight in stereo.
+    pub fn recycle_images(&mut self, images: impl IntoIterator<Item = image::RgbaImage>) {
+        for img in images {
             if self.spare_images.len() < 4 {
                 self.spare_images.push(img);
             }

@@ -262,6 +262,107 @@ fn stream_gives_one_raw_frame_per_pose_line() {
     assert!(image::load_from_memory(&out).is_ok());
 }
 
+/// Issue 24: a display pipeline sends poses ahead, so the stream draws one
+/// frame while its writer writes the one before. The frames must still
+/// come one per line, in order: the same bytes as a lock-step reader gets
+/// (one line written, its frame read, then the next line), and the frames
+/// differ from each other (the head turns). A reader that closes stdout
+/// mid-stream ends it quietly with the SIGPIPE status, not a hang or a
+/// panic.
+#[test]
+fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
+    let pose = |t: u32, lon: f64, heading: u32| {
+        format!("{{\"t\": {t}, \"lat\": 60.17085, \"lon\": {lon}, \"heading\": {heading}}}\n")
+    };
+    let lines: Vec<String> = (0..6)
+        .map(|i| pose(i, 24.94235 + 0.00002 * f64::from(i), 90 + 25 * i))
+        .collect();
+    let frame = 320 * 180 * 4;
+    let (c, ahead, e) = stream(&[], lines.concat().as_bytes());
+    assert_eq!(c, 0, "{e}");
+    assert_eq!(ahead.len(), 6 * frame);
+    let osm = sample();
+    let spawn = || {
+        Command::new(env!("CARGO_BIN_EXE_wayglass"))
+            .args([
+                "stream",
+                "--osm",
+                &osm,
+                "--from",
+                "60.17100,24.94210",
+                "--to",
+                "Ateneum",
+                "--display",
+                DISPLAY,
+                "--adapter",
+                "cpu",
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut child = spawn();
+    let mut sin = child.stdin.take().unwrap();
+    let mut sout = child.stdout.take().unwrap();
+    let mut lockstep = vec![0u8; 6 * frame];
+    for (line, got) in lines.iter().zip(lockstep.chunks_mut(frame)) {
+        sin.write_all(line.as_bytes()).unwrap();
+        sin.flush().unwrap();
+        std::io::Read::read_exact(&mut sout, got).unwrap();
+    }
+    drop(sin);
+    assert!(child.wait().unwrap().success());
+    for i in 0..6 {
+        let range = i * frame..(i + 1) * frame;
+        assert!(ahead[range.clone()] == lockstep[range], "frame {i} differs");
+    }
+    assert_ne!(&ahead[..frame], &ahead[3 * frame..4 * frame]);
+
+    // Stdout closed after one frame, with many poses still to come.
+    let osm = sample();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args([
+            "stream",
+            "--osm",
+            &osm,
+            "--from",
+            "60.17100,24.94210",
+            "--to",
+            "Ateneum",
+            "--display",
+            DISPLAY,
+            "--adapter",
+            "cpu",
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut sin = child.stdin.take().unwrap();
+    let writer = std::thread::spawn(move || {
+        for i in 0..400 {
+            if sin
+                .write_all(pose(i, 24.94235, 90 + i % 90).as_bytes())
+                .is_err()
+            {
+                break;
+            }
+        }
+    });
+    let mut sout = child.stdout.take().unwrap();
+    let mut first = vec![0u8; frame];
+    std::io::Read::read_exact(&mut sout, &mut first).unwrap();
+    drop(sout);
+    let out = child.wait_with_output().unwrap();
+    writer.join().unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{e}");
+    assert!(!e.contains("panicked") && !e.contains("error"), "{e}");
+}
+
 /// Issue 23: a blank line is no pose line (no frame); a line that is not
 /// UTF-8 or longer than the line limit is one, with a transparent frame and
 /// a warning, and the stream goes on past it.
