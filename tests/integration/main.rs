@@ -18,6 +18,7 @@ mod feed;
 mod fuzz_corpus;
 mod guidance_judge;
 mod hostile;
+mod junctions;
 mod layout;
 mod map_model;
 mod overlays;
