@@ -321,26 +321,7 @@ fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
     assert_ne!(&ahead[..frame], &ahead[3 * frame..4 * frame]);
 
     // Stdout closed after one frame, with many poses still to come.
-    let osm = sample();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
-        .args([
-            "stream",
-            "--osm",
-            &osm,
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--display",
-            DISPLAY,
-            "--adapter",
-            "cpu",
-        ])
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn();
     let mut sin = child.stdin.take().unwrap();
     let writer = std::thread::spawn(move || {
         for i in 0..400 {
