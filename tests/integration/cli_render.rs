@@ -231,21 +231,23 @@ fn poses_with_the_glasses_tracking_are_fused() {
 
 /// `wayglass stream` on the demo route at `DISPLAY` on the CPU adapter,
 /// with `extra` options and `stdin`.
+/// `stream`'s arguments after `--osm`: the demo route, small frames, the
+/// CPU adapter.
+const STREAM_ROUTE: [&str; 8] = [
+    "--from",
+    "60.17100,24.94210",
+    "--to",
+    "Ateneum",
+    "--display",
+    DISPLAY,
+    "--adapter",
+    "cpu",
+];
+
 fn stream(extra: &[&str], stdin: &[u8]) -> (i32, Vec<u8>, String) {
     let osm = sample();
-    let mut args = vec![
-        "stream",
-        "--osm",
-        &osm,
-        "--from",
-        "60.17100,24.94210",
-        "--to",
-        "Ateneum",
-        "--display",
-        DISPLAY,
-        "--adapter",
-        "cpu",
-    ];
+    let mut args = vec!["stream", "--osm", &osm];
+    args.extend_from_slice(&STREAM_ROUTE);
     args.extend_from_slice(extra);
     run(&args, Some(stdin), &[])
 }
@@ -284,19 +286,8 @@ fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
     let osm = sample();
     let spawn = || {
         Command::new(env!("CARGO_BIN_EXE_wayglass"))
-            .args([
-                "stream",
-                "--osm",
-                &osm,
-                "--from",
-                "60.17100,24.94210",
-                "--to",
-                "Ateneum",
-                "--display",
-                DISPLAY,
-                "--adapter",
-                "cpu",
-            ])
+            .args(["stream", "--osm", &osm])
+            .args(STREAM_ROUTE)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
