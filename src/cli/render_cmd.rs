@@ -548,7 +548,7 @@ fn stream_frames(
             }
             Ok(())
         });
-        let drawn = draw_stream(a, map, session, profile, &to_writer, &written, (w, h, eyes));
+        let drawn = draw_stream(a, map, session, profile, &to_writer, &written, eyes);
         // The writer ends when its channel closes; a write error ended it
         // sooner (and so the frames' hand-off), and is the one to report.
         drop(to_writer);
@@ -570,10 +570,10 @@ fn draw_stream(
     mut profile: Option<&mut std::io::BufWriter<std::fs::File>>,
     to_writer: &std::sync::mpsc::SyncSender<Vec<image::RgbaImage>>,
     written: &std::sync::mpsc::Receiver<Vec<image::RgbaImage>>,
-    (w, h, eyes): (u32, u32, usize),
+    eyes: usize,
 ) -> Result<()> {
     let display_k = session.config.display.intrinsics();
-    let blank = image::RgbaImage::new(w, h);
+    let blank = image::RgbaImage::new(display_k.width, display_k.height);
     let blanks = || vec![blank.clone(); eyes];
     let stdin = std::io::stdin();
     let lines = wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES);

@@ -75,25 +75,36 @@ fn polygon_from(rings: &serde_json::Value, frame: &LocalFrame) -> Option<Polygon
     Some(Polygon::new(outer, holes))
 }
 
+/// The union of polygons, taken one at a time (which is how their
+/// self-intersecting outlines are repaired; geo's `unary_union` resolves
+/// them otherwise, by 1-16% of a case's area).
+fn union_each<'a>(polygons: impl IntoIterator<Item = &'a Polygon<f64>>) -> MultiPolygon<f64> {
+    polygons
+        .into_iter()
+        .fold(MultiPolygon::new(vec![]), |acc, p| {
+            acc.union(&MultiPolygon::new(vec![p.clone()]))
+        })
+}
+
 fn load_case(dir: &Path) -> Case {
     let name = dir.file_name().unwrap().to_string_lossy().into_owned();
     let data = pbf::read_pbf(&dir.join("input.osm.pbf")).unwrap();
     let frame = LocalFrame::new(data.centre().unwrap());
+    // The streets and junctions as `Map::build` makes them (which would
+    // refuse these extracts: they hold no buildings).
     let (walkable, graph) = streets::build_streets(&data, &frame);
     let found = find_intersections(&walkable, &graph, &IntersectionOptions::default());
-    let ours = found.iter().fold(MultiPolygon::new(vec![]), |acc, i| {
-        acc.union(&MultiPolygon::new(vec![i.polygon.clone()]))
-    });
+    let ours = union_each(found.iter().map(|i| &i.polygon));
     let text = std::fs::read_to_string(dir.join("intersections.geojson")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let mut theirs = MultiPolygon::new(vec![]);
+    let mut theirs = Vec::new();
     let mut self_intersecting = 0;
     let our_nodes: std::collections::HashSet<i64> = found
         .iter()
         .flat_map(|i| i.osm_node_ids.iter().copied())
         .collect();
     let mut their_nodes = std::collections::HashSet::new();
-    let mut theirs_matched = MultiPolygon::new(vec![]);
+    let mut theirs_matched = Vec::new();
     for f in json["features"].as_array().unwrap() {
         if f["properties"]["intersection_kind"] != "Intersection" {
             continue;
@@ -103,8 +114,6 @@ fn load_case(dir: &Path) -> Case {
         if f["properties"]["self_intersecting"] == true {
             self_intersecting += 1;
         }
-        // A union repairs a self-intersecting outline (the boolean ops
-        // resolve its crossings by their fill rule).
         let ids: Vec<i64> = f["properties"]["osm_node_ids"]
             .as_array()
             .unwrap()
@@ -112,21 +121,24 @@ fn load_case(dir: &Path) -> Case {
             .filter_map(|v| v.as_i64())
             .collect();
         if ids.iter().any(|n| our_nodes.contains(n)) {
-            theirs_matched = theirs_matched.union(&MultiPolygon::new(vec![p.clone()]));
+            theirs_matched.push(p.clone());
         }
         their_nodes.extend(ids);
-        theirs = theirs.union(&MultiPolygon::new(vec![p]));
+        theirs.push(p);
     }
+    // The union repairs a self-intersecting outline (each boolean op
+    // resolves its crossings by its fill rule).
+    let (theirs, theirs_matched) = (union_each(&theirs), union_each(&theirs_matched));
     let lines = walkable
         .iter()
         .map(|s| s.nodes.iter().map(|&n| graph.pos(n)).collect())
         .collect();
-    let ours_matched = found
-        .iter()
-        .filter(|i| i.osm_node_ids.iter().any(|n| their_nodes.contains(n)))
-        .fold(MultiPolygon::new(vec![]), |acc, i| {
-            acc.union(&MultiPolygon::new(vec![i.polygon.clone()]))
-        });
+    let ours_matched = union_each(
+        found
+            .iter()
+            .filter(|i| i.osm_node_ids.iter().any(|n| their_nodes.contains(n)))
+            .map(|i| &i.polygon),
+    );
     Case {
         name,
         theirs,
@@ -252,7 +264,9 @@ fn junction_polygons_against_osm2streets() {
     let worst = ious.iter().copied().fold(f64::INFINITY, f64::min);
     let (iou, cov, prec) = (median(ious), median(covered), median(precision));
     table += &format!(
-        "median IoU {iou:.2}, covered {cov:.2}, precision {prec:.2}; worst IoU {worst:.2}\n"
+        "median IoU {iou:.2}, covered {cov:.2}, precision {prec:.2}; worst IoU {worst:.2}; \
+         at the junctions both have, median IoU {:.2}\n",
+        median(matched)
     );
     std::fs::write(out.join("scores.txt"), &table).unwrap();
     eprintln!("{table}");
