@@ -19,9 +19,9 @@
 //!
 //! A turn is *done* once the progress along the route is past the
 //! junction's exit on the outgoing street plus [`GuidanceOptions::turn_done_m`]
-//! (the exit, [`exit_along_m`]: the outgoing arm's mouth, or where the kerbs
-//! of the widest street it crosses end, half that street's width plus
-//! [`GuidanceOptions::kerb_radius_m`], whichever is nearer the centre);
+//! (the exit, [`exit_along_m`]: where the kerbs of the widest street it
+//! crosses end, half that street's width plus
+//! [`GuidanceOptions::kerb_radius_m`], else the outgoing arm's mouth);
 //! guidance then moves to the next turn or the destination, whatever the
 //! head does, and a done turn comes back only if the wearer walks back 10 m
 //! before its junction. A wearer who walks into an arm of a junction the
@@ -228,11 +228,11 @@ const WALKED_BACK_M: f64 = 10.0;
 const WRONG_ARM_POSES: u32 = 3;
 
 /// How far from an intersection's centre its exit lies along arm `arm`:
-/// the mouth, half the widest street it crosses (an arm 45 to 135
-/// degrees from it) plus the kerb radius, or [`GuidanceOptions::max_exit_m`],
-/// whichever is nearest. The junction
-/// polygons reach far along some arms; the crossing street's kerb is where
-/// a walker has crossed the junction.
+/// half the widest street it crosses (an arm 45 to 135 degrees from it,
+/// its sidewalks included) plus the kerb radius, else (nothing crosses it)
+/// the arm's mouth; at most [`GuidanceOptions::max_exit_m`]. The junction's
+/// polygon is its carriageway, cut back at the kerb corners; a walker has
+/// crossed the junction at the crossing street's outer kerb.
 pub fn exit_along_m(isect: &crate::map::Intersection, arm: usize, o: &GuidanceOptions) -> f64 {
     let own = isect.arms[arm].bearing_deg;
     let widest = isect
@@ -241,10 +241,12 @@ pub fn exit_along_m(isect: &crate::map::Intersection, arm: usize, o: &GuidanceOp
         .filter(|a| (45.0..=135.0).contains(&bearing_diff_deg(own, a.bearing_deg).abs()))
         .map(|a| 0.5 * a.width_m)
         .fold(0.0, f64::max);
-    isect.arms[arm]
-        .trim_m
-        .min(widest + o.kerb_radius_m)
-        .min(o.max_exit_m)
+    let exit = if widest > 0.0 {
+        widest + o.kerb_radius_m
+    } else {
+        isect.arms[arm].trim_m
+    };
+    exit.min(o.max_exit_m)
 }
 
 /// What a [`Guide`] remembers between poses: its progress and the

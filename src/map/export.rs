@@ -114,9 +114,7 @@ pub fn map_to_geojson(map: &Map) -> FeatureCollection {
             .collect();
         let centre = frame.to_latlon(i.centre_enu);
         features.push(feature(
-            GeometryValue::Polygon {
-                coordinates: polygon(frame, &i.polygon),
-            },
+            multipolygon_geometry(frame, &i.polygon),
             json!({
                 "kind": "intersection",
                 "id": i.id,

@@ -38,7 +38,7 @@ pub struct GroundIndex {
     cells: Vec<u32>,
     /// Per boundary cell: intersections and street edges to test.
     candidates: Vec<(Vec<u32>, Vec<u32>)>,
-    polygons: Vec<geo::Polygon<f64>>,
+    polygons: Vec<geo::MultiPolygon<f64>>,
     /// Street edges: end points and half width.
     segments: Vec<(DVec2, DVec2, f64)>,
 }
@@ -100,18 +100,22 @@ impl GroundIndex {
         }
         // Intersections: scanline fill at cell centres, and the cells the
         // outline passes within half a diagonal of.
-        let polygons: Vec<geo::Polygon<f64>> = map
+        let polygons: Vec<geo::MultiPolygon<f64>> = map
             .intersections
             .iter()
             .map(|i| i.polygon.clone())
             .collect();
         let mut xs = Vec::new();
         for (k, poly) in polygons.iter().enumerate() {
-            let rings: Vec<&geo::LineString<f64>> = std::iter::once(poly.exterior())
-                .chain(poly.interiors())
+            // Every ring of every part: the parts do not overlap, so the
+            // scanline's even-odd crossings fill each part.
+            let rings: Vec<&geo::LineString<f64>> = poly
+                .0
+                .iter()
+                .flat_map(|p| std::iter::once(p.exterior()).chain(p.interiors()))
                 .collect();
             let (mut plo, mut phi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-            for c in poly.exterior().0.iter() {
+            for c in poly.0.iter().flat_map(|p| p.exterior().0.iter()) {
                 plo = plo.min(DVec2::new(c.x, c.y));
                 phi = phi.max(DVec2::new(c.x, c.y));
             }

@@ -34,14 +34,20 @@
 //!    arms and is dropped, which removes most of the false junctions that
 //!    separately mapped sidewalks create.
 //!
-//! The polygon is the union of one strip per arm (its width, from the centre
-//! out to where the strip stops overlapping its neighbours plus a kerb
-//! radius) and the convex hull of the cluster's nodes: its outline follows
-//! the kerb lines rather than being a circle.
+//! The polygon is the paved junction area, made as osm2streets makes it
+//! (measured against its polygons in `tests/integration/junctions.rs`): at
+//! each junction node of the cluster, every way's carriageway
+//! ([`Street::carriageway_m`]) is cut back to where its kerb line crosses
+//! its neighbours' plus [`IntersectionOptions::kerb_radius_m`], and the
+//! outline runs round the cut ends through those corners
+//! (`node_piece`); the cluster's polygon is the union of its nodes'
+//! pieces, in several parts where they do not touch (the carriageways
+//! between a dual carriageway's crossings are road, not junction). Each
+//! arm's mouth is where its ways are cut back.
 
 use std::collections::HashMap;
 
-use geo::{BooleanOps, ConvexHull, Coord, LineString, MultiPoint, MultiPolygon, Polygon};
+use geo::{BooleanOps, Coord, LineString, MultiPolygon, Polygon};
 use glam::DVec2;
 
 use super::streets::{Street, StreetGraph};
@@ -72,11 +78,9 @@ pub struct IntersectionOptions {
     pub arm_merge_angle_deg: f64,
     /// ... and at most this far apart side by side are one arm.
     pub arm_merge_offset_m: f64,
-    /// Extra length of an arm strip beyond where it stops overlapping its
-    /// neighbours (the radius of a kerb corner).
+    /// How much farther each way is cut back than the corner where its
+    /// kerb meets its neighbour's: the paved corner's rounding.
     pub kerb_radius_m: f64,
-    /// Longest arm strip.
-    pub max_trim_m: f64,
     /// Fewest arms an intersection has.
     pub min_arms: usize,
 }
@@ -93,8 +97,7 @@ impl Default for IntersectionOptions {
             arm_sample_m: 15.0,
             arm_merge_angle_deg: 25.0,
             arm_merge_offset_m: 20.0,
-            kerb_radius_m: 3.0,
-            max_trim_m: 30.0,
+            kerb_radius_m: 0.5,
             min_arms: 3,
         }
     }
@@ -150,8 +153,12 @@ pub struct Intersection {
     pub nodes: Vec<u32>,
     /// Its centre (ENU metres).
     pub centre_enu: DVec2,
-    /// The paved junction area (ENU metres).
-    pub polygon: Polygon<f64>,
+    /// The paved junction area (ENU metres): at each junction node the
+    /// ways' carriageways cut back to where their kerbs meet, joined by
+    /// the carriageways between nodes where roads meet; one part for each
+    /// set of nodes whose pavement touches (a dual carriageway's two
+    /// crossings far apart are two parts).
+    pub polygon: MultiPolygon<f64>,
     /// Its arms, by bearing ascending.
     pub arms: Vec<Arm>,
 }
@@ -298,19 +305,6 @@ fn follow(
     }
 }
 
-fn rect(centre: DVec2, dir: DVec2, from: f64, to: f64, half_width: f64) -> Polygon<f64> {
-    let left = DVec2::new(-dir.y, dir.x);
-    let pts = [
-        centre + dir * from - left * half_width,
-        centre + dir * to - left * half_width,
-        centre + dir * to + left * half_width,
-        centre + dir * from + left * half_width,
-    ];
-    let mut coords: Vec<Coord<f64>> = pts.iter().map(|p| Coord { x: p.x, y: p.y }).collect();
-    coords.push(coords[0]);
-    Polygon::new(LineString::new(coords), vec![])
-}
-
 /// The width of the widest street at a node.
 fn widest_at(streets: &[Street], graph: &StreetGraph, n: u32) -> f64 {
     graph.adjacency[n as usize]
@@ -319,14 +313,17 @@ fn widest_at(streets: &[Street], graph: &StreetGraph, n: u32) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The first distance `t >= t_min` at which the ray `origin + t dir` crosses
-/// the polygon's outline.
-fn ray_exit(poly: &Polygon<f64>, origin: DVec2, dir: DVec2, t_min: f64) -> Option<f64> {
+/// The first distance `t >= 0` at which the ray `origin + t dir` crosses
+/// the outline of one of the polygon's parts (0 for an origin on it).
+fn ray_exit(poly: &MultiPolygon<f64>, origin: DVec2, dir: DVec2) -> Option<f64> {
     let mut best: Option<f64> = None;
-    for line in poly.exterior().lines() {
+    let rings = poly
+        .0
+        .iter()
+        .flat_map(|p| std::iter::once(p.exterior()).chain(p.interiors()));
+    for line in rings.flat_map(|r| r.lines()) {
         let a = DVec2::new(line.start.x, line.start.y);
-        let b = DVec2::new(line.end.x, line.end.y);
-        let e = b - a;
+        let e = DVec2::new(line.end.x, line.end.y) - a;
         let denom = dir.perp_dot(e);
         if denom.abs() < 1e-12 {
             continue;
@@ -334,11 +331,181 @@ fn ray_exit(poly: &Polygon<f64>, origin: DVec2, dir: DVec2, t_min: f64) -> Optio
         let w = a - origin;
         let t = w.perp_dot(e) / denom;
         let u = w.perp_dot(dir) / denom;
-        if (-1e-9..=1.0 + 1e-9).contains(&u) && t >= t_min - 1e-6 && best.is_none_or(|x| t < x) {
-            best = Some(t);
+        if (-1e-9..=1.0 + 1e-9).contains(&u) && t >= -1e-6 && best.is_none_or(|x| t < x) {
+            best = Some(t.max(0.0));
         }
     }
     best
+}
+
+/// The point of the polygon's outlines nearest `p`.
+fn nearest_on_outline(poly: &MultiPolygon<f64>, p: DVec2) -> Option<DVec2> {
+    poly.0
+        .iter()
+        .flat_map(|part| std::iter::once(part.exterior()).chain(part.interiors()))
+        .flat_map(|r| r.lines())
+        .map(|l| {
+            let (a, b) = (
+                DVec2::new(l.start.x, l.start.y),
+                DVec2::new(l.end.x, l.end.y),
+            );
+            let e = b - a;
+            let t = if e.length_squared() > 0.0 {
+                ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            a + e * t
+        })
+        .min_by(|x, y| {
+            (*x - p)
+                .length_squared()
+                .total_cmp(&(*y - p).length_squared())
+        })
+}
+
+/// A way leaving a junction node: the neighbour it goes to, its street,
+/// its direction (to where it is `sample_m` along, or its next junction)
+/// and half its width.
+struct Spoke {
+    to: u32,
+    dir: DVec2,
+    half_width: f64,
+}
+
+/// The ways leaving node `n`, one per neighbour (the widest),
+/// counter-clockwise from east.
+fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> Vec<Spoke> {
+    let origin = graph.pos(n);
+    let mut out: Vec<Spoke> = Vec::new();
+    for &e in &graph.adjacency[n as usize] {
+        let edge = graph.edges[e as usize];
+        let street = &streets[edge.street as usize];
+        let v = edge.other(n);
+        if v == n {
+            continue;
+        }
+        // Along the way through nodes of degree two, for the direction.
+        let (mut prev, mut cur) = (n, v);
+        let mut end = graph.pos(v);
+        let mut walked = (end - origin).length();
+        for _ in 0..50 {
+            if walked >= sample_m || graph.neighbours(cur).len() != 2 {
+                break;
+            }
+            let Some(next) = graph.neighbours(cur).into_iter().find(|&m| m != prev) else {
+                break;
+            };
+            let seg = (graph.pos(next) - graph.pos(cur)).length();
+            if walked + seg > sample_m && seg > 0.0 {
+                end = graph
+                    .pos(cur)
+                    .lerp(graph.pos(next), (sample_m - walked) / seg);
+                break;
+            }
+            walked += seg;
+            end = graph.pos(next);
+            (prev, cur) = (cur, next);
+        }
+        let Some(dir) = (end - origin).try_normalize() else {
+            continue;
+        };
+        let half_width = 0.5 * street.carriageway_m;
+        match out.iter_mut().find(|s| s.to == v) {
+            Some(s) if s.half_width < half_width => s.half_width = half_width,
+            Some(_) => {}
+            None => out.push(Spoke {
+                to: v,
+                dir,
+                half_width,
+            }),
+        }
+    }
+    out.sort_by(|a, b| a.dir.y.atan2(a.dir.x).total_cmp(&b.dir.y.atan2(b.dir.x)));
+    out
+}
+
+/// The paved area at one junction node (at `pos`) of the ways in `spokes`
+/// (counter-clockwise), and how far each way is cut back from the node.
+///
+/// Between each way and the next counter-clockwise, the first's left kerb
+/// line meets the second's right kerb line at a corner; each way is cut
+/// back to the farther of its two corners (measured along it) plus the
+/// kerb radius, at least 1 m and at most 2.5 times the two ways' half
+/// widths together (ways nearly parallel meet far out). Ways more than 170
+/// degrees apart have no corner between them: the kerb runs straight on,
+/// and round the node where they are more than 180 degrees apart.
+/// The outline runs round the cut ends through the corners.
+fn node_piece(
+    pos: DVec2,
+    spokes: &[Spoke],
+    options: &IntersectionOptions,
+) -> Option<(MultiPolygon<f64>, Vec<f64>)> {
+    let k = spokes.len();
+    if k < 2 {
+        return None;
+    }
+    let cross = |a: DVec2, b: DVec2| a.perp_dot(b);
+    let mut trims = vec![0.0f64; k];
+    let mut corners: Vec<Option<DVec2>> = vec![None; k];
+    let mut reflex = vec![false; k];
+    for i in 0..k {
+        let j = (i + 1) % k;
+        let (a, b) = (&spokes[i], &spokes[j]);
+        let gap =
+            (b.dir.y.atan2(b.dir.x) - a.dir.y.atan2(a.dir.x)).rem_euclid(std::f64::consts::TAU);
+        let gap = if k == 1 || gap == 0.0 {
+            std::f64::consts::TAU
+        } else {
+            gap
+        };
+        if gap > 170f64.to_radians() {
+            // No corner: the kerbs run on past the node, round it where
+            // the gap is wider than a straight line.
+            reflex[i] = gap > std::f64::consts::PI;
+            continue;
+        }
+        let (la, lb) = (a.dir.perp(), b.dir.perp());
+        // a.dir t + la wa = b.dir s - lb wb.
+        let r = -lb * b.half_width - la * a.half_width;
+        let det = cross(a.dir, -b.dir);
+        if det.abs() < 1e-9 {
+            continue;
+        }
+        let t = cross(r, -b.dir) / det;
+        let s = cross(a.dir, r) / det;
+        let cap = 2.5 * (a.half_width + b.half_width);
+        trims[i] = trims[i].max(t.clamp(0.0, cap));
+        trims[j] = trims[j].max(s.clamp(0.0, cap));
+        if (0.0..=cap).contains(&t) && (0.0..=cap).contains(&s) {
+            corners[i] = Some(pos + a.dir * t + la * a.half_width);
+        }
+    }
+    let trims: Vec<f64> = trims
+        .into_iter()
+        .map(|t| (t + options.kerb_radius_m).max(1.0))
+        .collect();
+    let mut ring: Vec<Coord<f64>> = Vec::with_capacity(3 * k + 1);
+    let mut push = |p: DVec2| ring.push(Coord { x: p.x, y: p.y });
+    for i in 0..k {
+        let s = &spokes[i];
+        let end = pos + s.dir * trims[i];
+        push(end - s.dir.perp() * s.half_width);
+        push(end + s.dir.perp() * s.half_width);
+        if let Some(c) = corners[i] {
+            push(c);
+        }
+        if reflex[i] {
+            let next = &spokes[(i + 1) % k];
+            push(pos + s.dir.perp() * s.half_width);
+            push(pos - next.dir.perp() * next.half_width);
+        }
+    }
+    ring.push(ring[0]);
+    // The union resolves an outline that crosses itself (a way whose end
+    // reaches over its neighbour's).
+    let piece = MultiPolygon::new(vec![]).union(&Polygon::new(LineString::new(ring), vec![]));
+    Some((piece, trims))
 }
 
 /// Finds the intersections of a street graph.
@@ -516,7 +683,6 @@ fn build_one(
 
     struct ArmDraft {
         dir: DVec2,
-        offset: f64,
         half_width: f64,
         name: Option<String>,
         exits: Vec<(u32, u32)>,
@@ -556,7 +722,6 @@ fn build_one(
         street_ids.dedup();
         drafts.push(ArmDraft {
             dir,
-            offset: 0.5 * (lo + hi),
             half_width: 0.5 * (hi - lo),
             name,
             exits: members.iter().map(|x| (x.inside, x.outside)).collect(),
@@ -565,94 +730,72 @@ fn build_one(
     }
     drafts.sort_by(|a, b| bearing_deg(a.dir).total_cmp(&bearing_deg(b.dir)));
 
-    // Trim: where each strip stops overlapping its angular neighbours.
-    let k = drafts.len();
-    let mut trims = vec![0.0; k];
-    for i in 0..k {
-        let a = &drafts[i];
-        let mut t: f64 = a.half_width;
-        for j in [(i + k - 1) % k, (i + 1) % k] {
-            if j == i {
-                continue;
-            }
-            let b = &drafts[j];
-            let cos = a.dir.dot(b.dir).clamp(-1.0, 1.0);
-            let sin = (1.0 - cos * cos).sqrt();
-            // Where a's kerb line meets b's: for perpendicular arms it is
-            // b's half width along a; opposite arms never meet beyond the
-            // centre; nearly parallel ones meet far out (clamped below).
-            let corner = if sin > 0.2 {
-                (b.half_width + a.half_width * cos) / sin
-            } else if cos < 0.0 {
-                0.0
-            } else {
-                options.max_trim_m
-            };
-            t = t.max(corner);
-        }
-        let extent = cluster
-            .iter()
-            .map(|&n| (graph.pos(n) - centre).dot(a.dir))
-            .fold(0.0, f64::max);
-        trims[i] = (t + options.kerb_radius_m)
-            .max(extent + 1.0)
-            .min(options.max_trim_m.max(extent + 1.0));
-    }
-
-    // The polygon.
+    // The paved area: at each junction node, the roads cut back to where
+    // their kerbs meet their neighbours' (as osm2streets trims roads), and
+    // the carriageways between the cluster's nodes. Where the cluster has
+    // roads, only roads count: the sidewalks and crossings mapped beside
+    // them are not the junction's pavement.
+    // Each junction node's pavement, of all the ways meeting there (a
+    // footway at its own width). A consolidated junction's nodes far apart
+    // give separate parts: the carriageways between them are road, not
+    // junction (as osm2streets, which cuts roads at each node, has it).
+    let mut ends: HashMap<(u32, u32), (DVec2, DVec2)> = HashMap::new();
     let mut shape = MultiPolygon::new(vec![]);
-    let mut hull_pts: Vec<geo::Point<f64>> = cluster
-        .iter()
-        .map(|&n| {
-            let p = graph.pos(n);
-            geo::Point::new(p.x, p.y)
-        })
-        .collect();
-    for (a, &trim) in drafts.iter().zip(&trims) {
-        let left = DVec2::new(-a.dir.y, a.dir.x);
-        let axis = centre + left * a.offset;
-        let r = rect(axis, a.dir, -a.half_width.min(trim), trim, a.half_width);
-        for c in r.exterior().0.iter() {
-            hull_pts.push(geo::Point::new(c.x, c.y));
+    // Where roads meet in the cluster, the nodes of footways alone
+    // (sidewalk corners, a square's paths) are no part of its pavement:
+    // a patchwork of path crossings is not the junction a walker sees.
+    let on_road = |n: u32| {
+        graph.adjacency[n as usize]
+            .iter()
+            .any(|&e| !streets[graph.edges[e as usize].street as usize].is_footway)
+    };
+    let has_road = cluster.iter().any(|&n| is_junction(n) && on_road(n));
+    for &u in cluster {
+        if !is_junction(u) || (has_road && !on_road(u)) {
+            continue;
         }
-        shape = shape.union(&r);
+        let spokes = spokes_at(streets, graph, u, options.arm_sample_m.min(8.0));
+        let Some((piece, trims)) = node_piece(graph.pos(u), &spokes, options) else {
+            continue;
+        };
+        for (sp, t) in spokes.iter().zip(trims) {
+            ends.insert((u, sp.to), (graph.pos(u) + sp.dir * t, sp.dir));
+        }
+        shape = shape.union(&piece);
     }
-    // Fill the core between the arm strips' inner ends and the nodes.
-    let inner: Vec<geo::Point<f64>> = drafts
-        .iter()
-        .flat_map(|a| {
-            let left = DVec2::new(-a.dir.y, a.dir.x);
-            let axis = centre + left * a.offset;
-            [axis + left * a.half_width, axis - left * a.half_width]
-        })
-        .map(|p| geo::Point::new(p.x, p.y))
-        .chain(cluster.iter().map(|&n| {
-            let p = graph.pos(n);
-            geo::Point::new(p.x, p.y)
-        }))
-        .collect();
-    let core_hull = MultiPoint::new(inner).convex_hull();
-    shape = shape.union(&core_hull);
-    drop(hull_pts);
-    use geo::Area;
-    let polygon = shape
-        .0
-        .into_iter()
-        .max_by(|a, b| a.unsigned_area().total_cmp(&b.unsigned_area()))?;
+    let polygon = shape;
+    if polygon.0.is_empty() {
+        return None;
+    }
 
     let arms = drafts
         .into_iter()
-        .zip(trims)
-        .map(|(a, trim)| {
-            let left = DVec2::new(-a.dir.y, a.dir.x);
-            // Another arm's strip or the core can cover this strip's end:
-            // the mouth is where the axis leaves the polygon.
-            let trim = ray_exit(&polygon, centre + left * a.offset, a.dir, trim).unwrap_or(trim);
+        .map(|a| {
+            // The mouth: where the arm's ways are cut back at their nodes
+            // (their mean, for an arm of several: a dual carriageway's
+            // two, a road and its sidewalks), on the polygon's edge.
+            let exit_ends: Vec<DVec2> = a
+                .exits
+                .iter()
+                .filter_map(|e| ends.get(e).copied())
+                // A cut end that another node's piece covers: on along
+                // the way to the outline.
+                .map(|(p, dir)| p + dir * ray_exit(&polygon, p, dir).unwrap_or(0.0))
+                .collect();
+            let mouth = if exit_ends.is_empty() {
+                // No cut end (its paths leave from sidewalk corners): it
+                // opens where the outline comes nearest its first node.
+                let node = graph.pos(a.exits[0].0);
+                nearest_on_outline(&polygon, node).unwrap_or(node)
+            } else {
+                exit_ends.iter().copied().sum::<DVec2>() / exit_ends.len() as f64
+            };
+            let trim = (mouth - centre).dot(a.dir).max(0.5);
             Arm {
                 bearing_deg: bearing_deg(a.dir),
                 name: a.name,
                 width_m: 2.0 * a.half_width,
-                mouth_enu: centre + left * a.offset + a.dir * trim,
+                mouth_enu: mouth,
                 trim_m: trim,
                 exits: a.exits,
                 streets: a.streets,
@@ -677,6 +820,63 @@ fn build_one(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn spoke(bearing_from_east_deg: f64, width_m: f64) -> Spoke {
+        let a = bearing_from_east_deg.to_radians();
+        Spoke {
+            to: 0,
+            dir: DVec2::new(a.cos(), a.sin()),
+            half_width: 0.5 * width_m,
+        }
+    }
+
+    #[test]
+    fn node_piece_cuts_ways_back_to_their_kerb_corners() {
+        use geo::Area;
+        let o = IntersectionOptions::default();
+        // A cross of 6 m carriageways: the kerbs cross 3 m out, each way
+        // is cut 3.5 m out; the outline is the 6 x 6 m centre and four
+        // 6 x 0.5 m ends.
+        let cross: Vec<Spoke> = (0..4).map(|k| spoke(90.0 * k as f64, 6.0)).collect();
+        let (piece, trims) = node_piece(DVec2::ZERO, &cross, &o).unwrap();
+        assert!(trims.iter().all(|t| (t - 3.5).abs() < 1e-9), "{trims:?}");
+        assert!((piece.unsigned_area() - (36.0 + 4.0 * 3.0)).abs() < 1e-6);
+        // A 10 m road crossed by a 4 m one: the narrow way is cut back to
+        // the wide one's kerb (5 m) and the wide one to the narrow one's
+        // (2 m), each plus 0.5 m.
+        let mixed = [
+            spoke(0.0, 10.0),
+            spoke(90.0, 4.0),
+            spoke(180.0, 10.0),
+            spoke(270.0, 4.0),
+        ];
+        let (piece, trims) = node_piece(DVec2::ZERO, &mixed, &o).unwrap();
+        for (t, want) in trims.iter().zip([2.5, 5.5, 2.5, 5.5]) {
+            assert!((t - want).abs() < 1e-9, "{trims:?}");
+        }
+        assert!(
+            (piece.unsigned_area() - (4.0 * 10.0 + 2.0 * 4.0 * 0.5 + 2.0 * 10.0 * 0.5)).abs()
+                < 1e-6
+        );
+        // Two ways 5 degrees apart meet far out: the cut is capped at
+        // 2.5 times their half widths together.
+        let (_, trims) = node_piece(
+            DVec2::ZERO,
+            &[spoke(0.0, 6.0), spoke(5.0, 6.0), spoke(180.0, 6.0)],
+            &o,
+        )
+        .unwrap();
+        assert!((trims[0] - (15.0 + 0.5)).abs() < 1e-9, "{trims:?}");
+        // Ways all on one side (a gap over 180 degrees): the outline runs
+        // round the node, which the piece holds.
+        use geo::Contains;
+        let fan = [spoke(0.0, 6.0), spoke(45.0, 6.0), spoke(100.0, 6.0)];
+        let (piece, _) = node_piece(DVec2::ZERO, &fan, &o).unwrap();
+        assert!(piece.contains(&geo::Point::new(0.0, 0.0)));
+        assert!(piece.contains(&geo::Point::new(0.5, -2.9)));
+        // One way is no junction.
+        assert!(node_piece(DVec2::ZERO, &[spoke(0.0, 6.0)], &o).is_none());
+    }
 
     #[test]
     fn complete_linkage_does_not_chain() {

@@ -4,7 +4,7 @@
 //! [`MapIndex`]: normalised names (case- and accent-insensitive) and R-trees
 //! over building and intersection bounding boxes and street segments.
 
-use geo::{BoundingRect, Polygon};
+use geo::BoundingRect;
 use glam::DVec2;
 use rstar::primitives::{GeomWithData, Line, Rectangle};
 use rstar::{RTree, AABB};
@@ -131,11 +131,7 @@ impl MapIndex {
         Self {
             folded_names,
             buildings: boxes(buildings.iter().map(|b| b.footprint.bounding_rect())),
-            intersections: boxes(
-                intersections
-                    .iter()
-                    .map(|i| Polygon::bounding_rect(&i.polygon)),
-            ),
+            intersections: boxes(intersections.iter().map(|i| i.polygon.bounding_rect())),
             segments,
         }
     }

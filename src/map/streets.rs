@@ -25,8 +25,14 @@ pub struct Street {
     /// Estimated width in metres: `width`, else `lanes` x 3 m, else by class
     /// ([`default_width_m`]).
     pub width_m: f64,
+    /// Estimated width of its carriageway (the paved part a junction's
+    /// polygon is made of), metres: `width`, else `lanes` x 3 m, else a
+    /// lane each way (one if `oneway`) by class ([`carriageway_width_m`]);
+    /// a footway's own width.
+    pub carriageway_m: f64,
     /// Whether this is a footway, path, steps or similar (not a road).
     pub is_footway: bool,
+
     /// The graph node indices along the way.
     pub nodes: Vec<u32>,
 }
@@ -130,6 +136,8 @@ const WALKABLE: &[&str] = &[
     "secondary_link",
     "primary",
     "primary_link",
+    "trunk",
+    "trunk_link",
     "crossing",
     "corridor",
     "track",
@@ -139,7 +147,8 @@ const WALKABLE: &[&str] = &[
 ///
 /// Walkable: the classes in the list above (footway to primary and their
 /// links, crossings), cycleways only with `foot=yes|designated|permissive`.
-/// Not walkable: motorway and trunk, `foot=no`, `access=private|no` unless
+/// Trunk roads too, unless `motorroad=yes`. Not walkable: motorways,
+/// `foot=no`, `access=private|no` unless
 /// `foot` allows it, areas that are not pedestrian.
 pub fn is_walkable(tags: &Tags) -> bool {
     let Some(hw) = tags.get("highway") else {
@@ -156,12 +165,19 @@ pub fn is_walkable(tags: &Tags) -> bool {
     if hw == "cycleway" || hw == "bridleway" {
         return foot_allowed;
     }
+    // A trunk road is walkable by OSM's default access in most countries
+    // (its sidewalks mapped on it or beside it), not where it is signed
+    // as a motor road.
+    if hw.starts_with("trunk") && tags.is("motorroad", "yes") && !foot_allowed {
+        return false;
+    }
     WALKABLE.contains(&hw)
 }
 
 /// Width by class when neither `width` nor `lanes` is tagged, in metres.
 pub fn default_width_m(highway: &str) -> f64 {
     match highway {
+        "trunk" | "trunk_link" => 14.0,
         "primary" | "primary_link" => 12.0,
         "secondary" | "secondary_link" => 10.0,
         "tertiary" | "tertiary_link" => 8.0,
@@ -180,6 +196,46 @@ pub fn is_footway_class(highway: &str) -> bool {
         highway,
         "footway" | "path" | "steps" | "crossing" | "corridor" | "cycleway" | "bridleway" | "track"
     )
+}
+
+/// The carriageway's width of a road with neither `width` nor `lanes`:
+/// a lane each way, one on a `oneway` road, 3.5 m a lane on trunk, primary
+/// and secondary roads, 3 m on the others, 4 m for a two-way service road
+/// (a single wide lane); a path's own class width ([`default_width_m`]).
+/// [`default_width_m`] is a street's width from building line to
+/// building line, which is too wide for the junction's pavement, and wider
+/// still for each carriageway of a dual carriageway.
+pub fn carriageway_width_m(highway: &str, oneway: bool) -> f64 {
+    let lanes = if oneway { 1.0 } else { 2.0 };
+    match highway {
+        "trunk" | "trunk_link" | "primary" | "primary_link" | "secondary" | "secondary_link" => {
+            3.5 * lanes
+        }
+        "tertiary" | "tertiary_link" | "residential" | "unclassified" => 3.0 * lanes,
+        "service" if oneway => 3.0,
+        "service" => 4.0,
+        other => default_width_m(other),
+    }
+}
+
+fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
+    if let Some(w) = tags.get("width").and_then(parse_length_m) {
+        if (0.3..=100.0).contains(&w) {
+            return w;
+        }
+    }
+    if let Some(l) = tags
+        .get("lanes")
+        .and_then(|s| s.split(';').next())
+        .and_then(|s| s.trim().parse::<f64>().ok())
+    {
+        if (1.0..=20.0).contains(&l) {
+            return l * 3.0;
+        }
+    }
+    let oneway =
+        matches!(tags.get("oneway"), Some("yes" | "1" | "-1")) || tags.is("junction", "roundabout");
+    carriageway_width_m(highway, oneway)
 }
 
 fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
@@ -257,7 +313,9 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             osm_id: way.id,
             name: way.tags.get("name").map(str::to_owned),
             width_m: width_from_tags(&way.tags, &highway),
+            carriageway_m: carriageway_from_tags(&way.tags, &highway),
             is_footway: is_footway_class(&highway),
+
             highway,
             nodes: all_nodes,
         });
@@ -276,7 +334,15 @@ mod tests {
         assert!(is_walkable(&t(&[("highway", "primary")])));
         assert!(is_walkable(&t(&[("highway", "secondary_link")])));
         assert!(!is_walkable(&t(&[("highway", "motorway")])));
-        assert!(!is_walkable(&t(&[("highway", "trunk")])));
+        assert!(is_walkable(&t(&[("highway", "trunk")])));
+        assert!(!is_walkable(&t(&[
+            ("highway", "trunk"),
+            ("motorroad", "yes")
+        ])));
+        assert!(!is_walkable(&t(&[
+            ("highway", "trunk_link"),
+            ("foot", "no")
+        ])));
         assert!(!is_walkable(&t(&[("highway", "footway"), ("foot", "no")])));
         assert!(!is_walkable(&t(&[
             ("highway", "service"),
@@ -305,5 +371,26 @@ mod tests {
             width_from_tags(&t(&[("width", "nonsense")]), "footway"),
             2.0
         );
+        // The carriageway: tagged widths and lanes as the street's; else a
+        // lane each way by class, one on a oneway road.
+        assert_eq!(
+            carriageway_from_tags(&t(&[("width", "4.5")]), "primary"),
+            4.5
+        );
+        assert_eq!(
+            carriageway_from_tags(&t(&[("lanes", "4")]), "primary"),
+            12.0
+        );
+        assert_eq!(carriageway_from_tags(&t(&[]), "primary"), 7.0);
+        assert_eq!(
+            carriageway_from_tags(&t(&[("oneway", "yes")]), "primary"),
+            3.5
+        );
+        assert_eq!(
+            carriageway_from_tags(&t(&[("junction", "roundabout")]), "residential"),
+            3.0
+        );
+        assert_eq!(carriageway_from_tags(&t(&[]), "service"), 4.0);
+        assert_eq!(carriageway_from_tags(&t(&[]), "footway"), 2.0);
     }
 }

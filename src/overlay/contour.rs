@@ -30,55 +30,68 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     // the ground, hidden by what stands in front of it.
     if req.layers.contour && !weak {
         if let Some((_, turn)) = turn {
-            let ring: Vec<DVec2> = pano_index
-                .and_then(|pi| scene.contours.get(&(pi, turn.intersection)).cloned())
-                .unwrap_or_else(|| {
-                    let ext = &map.intersections[turn.intersection].polygon.exterior().0;
-                    let n = if ext.len() > 1 && ext.first() == ext.last() {
-                        ext.len() - 1
-                    } else {
-                        ext.len()
-                    };
-                    ext[..n].iter().map(|c| DVec2::new(c.x, c.y)).collect()
+            // One ring from the panorama's points; else each part of the
+            // polygon (a consolidated junction's separate paved parts).
+            let rings: Vec<Vec<DVec2>> =
+                match pano_index.and_then(|pi| scene.contours.get(&(pi, turn.intersection))) {
+                    Some(ring) => vec![ring.clone()],
+                    None => map.intersections[turn.intersection]
+                        .polygon
+                        .0
+                        .iter()
+                        .map(|part| {
+                            let ext = &part.exterior().0;
+                            let n = if ext.len() > 1 && ext.first() == ext.last() {
+                                ext.len() - 1
+                            } else {
+                                ext.len()
+                            };
+                            ext[..n].iter().map(|c| DVec2::new(c.x, c.y)).collect()
+                        })
+                        .collect(),
+                };
+            let mut any_seen = false;
+            for ring in rings.iter().filter(|r| r.len() >= 3) {
+                let ring3: Vec<DVec3> = ring
+                    .iter()
+                    .map(|p| DVec3::new(p.x, p.y, ground_z(*p) + 0.03))
+                    .collect();
+                // Far off, a line on the ground foreshortens to under a pixel
+                // and breaks into dashes where a frame is drawn with one
+                // sample a pixel: the ribbon, cut every 2 m, is widened where
+                // needed to stay MIN_LINE_PX thick on the frame (a line on
+                // flat ground d metres off, seen from h metres up, is
+                // width * fy * h / d^2 pixels thick).
+                let fine = densify(&ring3, 2.0);
+                let fy = cam.intrinsics.fy.max(1.0);
+                let eye = cam.centre_enu;
+                let width = |i: usize| {
+                    let p = fine[i];
+                    let d2 = (p.truncate() - eye.truncate()).length_squared();
+                    let h = (eye.z - p.z).max(0.1);
+                    style.contour.width_m.max(MIN_LINE_PX * d2 / (fy * h))
+                };
+                let (mut v, mut i) = (Vec::new(), Vec::new());
+                ribbon_widths(
+                    &fine,
+                    &width,
+                    c8(style.contour.colour),
+                    true,
+                    &mut v,
+                    &mut i,
+                );
+                // Drawn if any part of it, sampled every metre, is in view.
+                let seen = (0..ring3.len()).any(|i| {
+                    let (a, b) = (ring3[i], ring3[(i + 1) % ring3.len()]);
+                    let n = ((b - a).length().ceil() as usize).clamp(1, 200);
+                    (0..=n).any(|k| project_in(cam, a.lerp(b, k as f64 / n as f64)).is_some())
                 });
-            let ring3: Vec<DVec3> = ring
-                .iter()
-                .map(|p| DVec3::new(p.x, p.y, ground_z(*p) + 0.03))
-                .collect();
-            // Far off, a line on the ground foreshortens to under a pixel
-            // and breaks into dashes where a frame is drawn with one
-            // sample a pixel: the ribbon, cut every 2 m, is widened where
-            // needed to stay MIN_LINE_PX thick on the frame (a line on
-            // flat ground d metres off, seen from h metres up, is
-            // width * fy * h / d^2 pixels thick).
-            let fine = densify(&ring3, 2.0);
-            let fy = cam.intrinsics.fy.max(1.0);
-            let eye = cam.centre_enu;
-            let width = |i: usize| {
-                let p = fine[i];
-                let d2 = (p.truncate() - eye.truncate()).length_squared();
-                let h = (eye.z - p.z).max(0.1);
-                style.contour.width_m.max(MIN_LINE_PX * d2 / (fy * h))
-            };
-            let (mut v, mut i) = (Vec::new(), Vec::new());
-            ribbon_widths(
-                &fine,
-                &width,
-                c8(style.contour.colour),
-                true,
-                &mut v,
-                &mut i,
-            );
-            // Drawn if any part of it, sampled every metre, is in view.
-            let seen = (0..ring3.len()).any(|i| {
-                let (a, b) = (ring3[i], ring3[(i + 1) % ring3.len()]);
-                let n = ((b - a).length().ceil() as usize).clamp(1, 200);
-                (0..=n).any(|k| project_in(cam, a.lerp(b, k as f64 / n as f64)).is_some())
-            });
-            if seen {
+                any_seen |= seen;
+                draw.overlay_meshes.push(Mesh::new(v, i));
+            }
+            if any_seen {
                 drawn.push("contour");
             }
-            draw.overlay_meshes.push(Mesh::new(v, i));
         }
     }
 }

@@ -51,7 +51,7 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
         };
         let isect = &map.intersections[k];
         // The run of vertices in this intersection: its nodes, and vertices
-        // between them inside its polygon.
+        // between them (inside its polygon or not), within 40 m.
         let mut j = i;
         let mut look = i + 1;
         while look < n {
@@ -60,9 +60,17 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
                 look += 1;
                 continue;
             }
+            // Inside its polygon, or on the way to another of its nodes
+            // (the carriageway between a consolidated junction's parts).
             let p = route.points_enu[look];
             let inside = geo::Contains::contains(&isect.polygon, &geo::Point::new(p.x, p.y));
-            if inside && route.cum_m[look] - route.cum_m[j] < 40.0 {
+            let within = |m: usize| route.cum_m[m] - route.cum_m[j] < 40.0;
+            let rejoins = || {
+                (look + 1..n)
+                    .take_while(|&m| within(m))
+                    .any(|m| isect_of(m) == Some(k))
+            };
+            if within(look) && (inside || rejoins()) {
                 look += 1;
                 continue;
             }

@@ -272,14 +272,15 @@ impl MapView {
             if !rect.expand(100.0).contains(c) {
                 continue;
             }
-            let ring: Vec<Pos2> = isect
-                .polygon
-                .exterior()
-                .0
-                .iter()
-                .map(|p| self.to_screen(rect, DVec2::new(p.x, p.y)))
-                .collect();
-            painter.add(Shape::closed_line(ring, stroke));
+            for part in &isect.polygon.0 {
+                let ring: Vec<Pos2> = part
+                    .exterior()
+                    .0
+                    .iter()
+                    .map(|p| self.to_screen(rect, DVec2::new(p.x, p.y)))
+                    .collect();
+                painter.add(Shape::closed_line(ring, stroke));
+            }
             for a in &isect.arms {
                 painter.line_segment([c, self.to_screen(rect, a.mouth_enu)], arm);
             }

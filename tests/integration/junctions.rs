@@ -78,11 +78,13 @@ fn polygon_from(rings: &serde_json::Value, frame: &LocalFrame) -> Option<Polygon
 /// The union of polygons, taken one at a time (which is how their
 /// self-intersecting outlines are repaired; geo's `unary_union` resolves
 /// them otherwise, by 1-16% of a case's area).
-fn union_each<'a>(polygons: impl IntoIterator<Item = &'a Polygon<f64>>) -> MultiPolygon<f64> {
+fn union_each<'a, P: 'a + Clone + Into<MultiPolygon<f64>>>(
+    polygons: impl IntoIterator<Item = &'a P>,
+) -> MultiPolygon<f64> {
     polygons
         .into_iter()
         .fold(MultiPolygon::new(vec![]), |acc, p| {
-            acc.union(&MultiPolygon::new(vec![p.clone()]))
+            acc.union(&p.clone().into())
         })
 }
 
@@ -270,12 +272,11 @@ fn junction_polygons_against_osm2streets() {
     );
     std::fs::write(out.join("scores.txt"), &table).unwrap();
     eprintln!("{table}");
-    // Regression floors just under today's figures (median IoU 0.12,
-    // covered 0.98, precision 0.13, worst IoU 0.04), not issue 25's
-    // targets (IoU 0.6, covered 0.85, no case under 0.3), which are not
-    // met: the polygons are about seven times too large.
-    assert!(iou >= 0.10, "{table}");
-    assert!(cov >= 0.95, "{table}");
-    assert!(prec >= 0.11, "{table}");
-    assert!(worst >= 0.03, "{table}");
+    // Regression floors just under today's figures (median IoU 0.30,
+    // covered 0.85, precision 0.31, worst IoU 0.13), not issue 25's
+    // targets (IoU 0.6, covered 0.85, no case under 0.3), which are not met.
+    assert!(iou >= 0.28, "{table}");
+    assert!(cov >= 0.83, "{table}");
+    assert!(prec >= 0.29, "{table}");
+    assert!(worst >= 0.11, "{table}");
 }

@@ -40,14 +40,31 @@ fn assert_bearings(got: &[f64], want: &[f64]) {
     }
 }
 
+/// Each junction of one node holds its centre, and every arm of one way
+/// has its mouth on the polygon's outline (an arm of several ways opens
+/// between their cut ends, a dual carriageway's in its median).
 fn assert_mouths_on_outline(map: &Map) {
     for isect in &map.intersections {
-        assert!(isect
-            .polygon
-            .contains(&Point::new(isect.centre_enu.x, isect.centre_enu.y)));
-        for arm in &isect.arms {
+        if isect.nodes.len() == 1 {
+            assert!(
+                isect
+                    .polygon
+                    .contains(&Point::new(isect.centre_enu.x, isect.centre_enu.y)),
+                "intersection {} (nodes {:?}) does not hold its centre {:?}: {:?}",
+                isect.id,
+                isect.osm_node_ids,
+                isect.centre_enu,
+                isect.polygon
+            );
+        }
+        for arm in isect.arms.iter().filter(|a| a.exits.len() == 1) {
             let m = Point::new(arm.mouth_enu.x, arm.mouth_enu.y);
-            let d = Euclidean.distance(&m, isect.polygon.exterior());
+            let d = isect
+                .polygon
+                .0
+                .iter()
+                .map(|p| Euclidean.distance(&m, p.exterior()))
+                .fold(f64::INFINITY, f64::min);
             assert!(
                 d < 0.5,
                 "mouth {:?} is {d} m off the outline",
@@ -73,16 +90,18 @@ fn t_junction_has_three_arms() {
     assert_eq!(isect.arms[0].name.as_deref(), Some("Stem"));
     assert_eq!(isect.arms[1].name.as_deref(), Some("Main"));
     assert!((isect.centre_enu - DVec2::ZERO).length() < 1e-6);
-    // Residential: 6 m wide; perpendicular neighbours meet 3 m out, plus a
-    // 3 m kerb radius: the mouths are 6 m from the centre.
+    // Residential, two-way: a 6 m carriageway (a 3 m lane each way);
+    // perpendicular neighbours' kerbs meet 3 m out, plus the 0.5 m corner
+    // radius: every way is cut back 3.5 m from the node.
     for arm in &isect.arms {
         assert!((arm.width_m - 6.0).abs() < 1e-6);
-        assert!((arm.trim_m - 6.0).abs() < 1e-6, "{}", arm.trim_m);
+        assert!((arm.trim_m - 3.5).abs() < 1e-6, "{}", arm.trim_m);
     }
-    // The polygon is a T of 6 m strips: 12 x 6 plus the 6 x 3 stem stub,
-    // centred on the crossing.
+    // The polygon: Main's 7 x 6 m and the stem's 6 x 0.5 m beyond Main's
+    // kerb (the corners where the kerbs cross cut the 0.5 m squares
+    // beside it), centred on the node.
     let area = isect.polygon.unsigned_area();
-    assert!((area - (12.0 * 6.0 + 6.0 * 3.0)).abs() < 1.0, "{area}");
+    assert!((area - (7.0 * 6.0 + 6.0 * 0.5)).abs() < 1e-6, "{area}");
     assert_mouths_on_outline(&map);
 }
 

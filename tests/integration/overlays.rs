@@ -136,13 +136,25 @@ fn cases_on_the_demo_route() {
     );
     assert!(b.layers.contains(&"hud"));
     // At the second turn, looking at the mouth: at_turn, arrow and contour,
-    // no alarm.
-    let b = frame(&walk_to(t2, to_mouth(t2, 1), -4.0), m);
+    // no alarm. 5 m before the junction's centre: its paved area (3-4 m
+    // each way from the node) lies 1 to 9 m ahead, and the display's
+    // 13-degree view, tilted 4 degrees down from 1.6 m up, meets the ground
+    // from 8.6 m on.
+    let b = frame(&walk_to(t2 - 5.0, to_mouth(t2 - 5.0, 1), -4.0), m);
     assert_eq!(b.state, GuidanceState::AtTurn);
     assert!(
         b.layers.contains(&"arrow")
             && b.layers.contains(&"contour")
             && !b.layers.contains(&"alarm"),
+        "{:?}",
+        b.layers
+    );
+    // In the junction itself: the arrow, no alarm (the outline is at the
+    // feet, under the view).
+    let b = frame(&walk_to(t2, to_mouth(t2, 1), -4.0), m);
+    assert_eq!(b.state, GuidanceState::AtTurn);
+    assert!(
+        b.layers.contains(&"arrow") && !b.layers.contains(&"alarm"),
         "{:?}",
         b.layers
     );

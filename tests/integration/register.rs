@@ -57,8 +57,12 @@ fn true_pose(turn_deg: f64) -> Pose {
 }
 
 fn frame_of(pose: &Pose, k: Intrinsics) -> image::RgbImage {
+    frame_of_in(&fixture().scene, pose, k)
+}
+
+fn frame_of_in(scene: &SynthScene, pose: &Pose, k: Intrinsics) -> image::RgbImage {
     let camera = Camera::new(pose, k, Eye::Mono, 0.063);
-    fixture().scene.render_view(&camera, 300.0).image
+    scene.render_view(&camera, 300.0).image
 }
 
 /// `pose` with its heading turned by `error_deg`, claiming a 2 degree sigma
@@ -254,47 +258,97 @@ fn the_simulated_camera_is_seeded() {
 /// With the position searched, a pose 0.5 m to the side of the truth and
 /// 1.5 degrees off is moved towards the truth, and its heading with it:
 /// the parallax that a heading alone absorbs badly is the position's.
+///
+/// Whether a place shows enough near structure to see half a metre of
+/// parallax depends on what is near it (a kerb, a corner, the edge of a
+/// junction's paving), so this is asked of the route as a whole and not
+/// of one place: every 10 m from 30 m to 200 m, each with its panorama
+/// 3 m behind. (At 63 m alone, the search once passed only because an
+/// oversized junction polygon's painted edge lay just ahead of the
+/// camera; with the junctions at their real size there is nothing near
+/// there, and the search moves the pose 0.1 m the wrong way.)
 #[test]
 fn the_position_search_moves_the_pose_towards_the_truth() {
     let k = moverio_320();
-    let f = fixture();
-    let truth = true_pose(0.0);
-    let frame = frame_of(&truth, k);
-    let h = truth.heading_deg().to_radians();
-    let right = DVec2::new(h.cos(), -h.sin());
-    let mut pose = Pose::from_angles(
-        0.0,
-        truth.pos_enu() + right * 0.5,
-        truth.pos_enu.z,
-        truth.heading_deg() + 1.5,
-        truth.pitch_deg(),
-        0.0,
-    );
-    pose.accuracy_m = Some(0.5);
-    pose.heading_accuracy_deg = Some(2.0);
-    let heading_only =
-        register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default())
-            .unwrap()
-            .apply(&pose);
-    let o = RegisterOptions {
-        position_search_m: 0.4,
-        ..RegisterOptions::default()
+    let w = world();
+    let scene = &fixture().scene;
+    let (mut before, mut after, mut alone, mut with) = (vec![], vec![], vec![], vec![]);
+    let mut claimed = vec![];
+    let mut refused = 0;
+    for d in (30..=200).step_by(10).map(f64::from) {
+        let at: DVec2 = w.route.point_at(d - 3.0);
+        let synth = scene.render(
+            &w.map.frame,
+            at,
+            w.route.bearing_at(d - 3.0),
+            &SynthOptions {
+                size: (1024, 512),
+                ..SynthOptions::default()
+            },
+        );
+        let reference = PanoramaReference::new(&synth.panorama, &w.map.frame).unwrap();
+        let truth = along(&w.route, d, 0.0, 2.0, 0.0);
+        let frame = frame_of_in(scene, &truth, k);
+        let h = truth.heading_deg().to_radians();
+        let right = DVec2::new(h.cos(), -h.sin());
+        let mut pose = Pose::from_angles(
+            0.0,
+            truth.pos_enu() + right * 0.5,
+            truth.pos_enu.z,
+            truth.heading_deg() + 1.5,
+            truth.pitch_deg(),
+            0.0,
+        );
+        pose.accuracy_m = Some(0.5);
+        pose.heading_accuracy_deg = Some(2.0);
+        let err = |p: &Pose| {
+            wayglass::frame::bearing_diff_deg(truth.heading_deg(), p.heading_deg()).abs()
+        };
+        let o = RegisterOptions {
+            position_search_m: 0.4,
+            ..RegisterOptions::default()
+        };
+        let (Ok(heading_only), Ok(r)) = (
+            register_heading(&frame, &k, &pose, &reference, &RegisterOptions::default()),
+            register_heading(&frame, &k, &pose, &reference, &o),
+        ) else {
+            refused += 1;
+            continue;
+        };
+        let moved = r.apply(&pose);
+        before.push((pose.pos_enu() - truth.pos_enu()).length());
+        after.push((moved.pos_enu() - truth.pos_enu()).length());
+        alone.push(err(&heading_only.apply(&pose)));
+        with.push(err(&moved));
+        claimed.push(moved.accuracy_m.unwrap());
+    }
+    let n = after.len();
+    assert!(refused <= 2, "{refused} of 18 places refused");
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
     };
-    let r = register_heading(&frame, &k, &pose, &f.reference, &o).unwrap();
-    let moved = r.apply(&pose);
-    let before = (pose.pos_enu() - truth.pos_enu()).length();
-    let after = (moved.pos_enu() - truth.pos_enu()).length();
-    assert!(after < 0.8 * before, "{before:.2} m -> {after:.2} m: {r:?}");
-    let err =
-        |p: &Pose| wayglass::frame::bearing_diff_deg(truth.heading_deg(), p.heading_deg()).abs();
+    let closer = (0..n).filter(|i| after[*i] < before[*i]).count();
+    let m_after = median(&after);
+    println!(
+        "{n} places: median {:.2} -> {m_after:.2} m, {closer} closer; heading {:.3} alone, {:.3} with",
+        median(&before),
+        median(&alone),
+        median(&with)
+    );
     assert!(
-        err(&moved) < err(&heading_only) && err(&moved) < 0.15,
-        "heading {:.3} alone, {:.3} with the position: {r:?}",
-        err(&heading_only),
-        err(&moved)
+        m_after < 0.7 * median(&before) && 4 * closer >= 3 * n,
+        "median {m_after:.2} m after; {closer} of {n} moved closer: {after:.2?}"
+    );
+    assert!(
+        median(&with) < median(&alone) && median(&with) < 0.1,
+        "median heading error {:.3} alone, {:.3} with the position: {alone:.3?} / {with:.3?}",
+        median(&alone),
+        median(&with)
     );
     // It claims what the weighing gives.
-    assert!(moved.accuracy_m.unwrap() < 0.5);
+    assert!(claimed.iter().all(|a| *a < 0.5), "{claimed:?}");
 }
 
 /// The glasses' display pipeline gives the camera's frame with each pose

@@ -179,13 +179,17 @@ fn cases() -> Vec<Case> {
             &["arrow", "hud"],
             &["alarm"],
         ),
+        // At the node itself the junction's kerbs lie under the Moverio's
+        // view (at -4 degrees its lowest row meets the ground about 9 m
+        // ahead, past the mouth the walker faces), so no contour is asked
+        // for here; the wide view at the same place shows it.
         case(
             "at_turn",
             walk_to(t2, to_mouth(t2, 1), -4.0),
             m,
             tr.clone(),
             Some(AtTurn),
-            &["arrow", "contour"],
+            &["arrow"],
             &["alarm"],
         ),
         case(
@@ -335,7 +339,7 @@ fn cases() -> Vec<Case> {
             wide(320, 180, 60.0),
             Background::Virtual,
             Some(AtTurn),
-            &["arrow"],
+            &["arrow", "contour"],
             &[],
         ),
     ];
