@@ -8,9 +8,38 @@ cargo build --release --quiet
 W=./target/release/wayglass
 OSM=osm_samples/helsinki-center.osm.pbf
 S=fuzz/seeds
-rm -rf "$S" && mkdir -p "$S"/{pbf,gsv_depth,depth_png,image,ply,poses_jsonl,poses_csv,poses_colmap,poses_nvm,model_transform,gpx,geojson_route,osrm,style,pano_json}
+rm -rf "$S" && mkdir -p "$S"/{pbf,osm,gsv_depth,depth_png,image,ply,poses_jsonl,poses_csv,poses_colmap,poses_nvm,model_transform,gpx,geojson_route,osrm,style,pano_json}
 T=$(mktemp -d)
 cargo run --release --quiet --example fuzz_seeds -- "$S/pbf"
+# OSM XML as JOSM and Overpass write it, and compressed.
+cat > "$S/osm/josm.osm" <<'XML'
+<?xml version='1.0' encoding='UTF-8'?>
+<osm version='0.6' upload='false' generator='JOSM'>
+  <bounds minlat='60.1700' minlon='24.9400' maxlat='60.1720' maxlon='24.9440' origin='OpenStreetMap server' />
+  <node id='-1' action='modify' lat='60.1710' lon='24.9414' />
+  <node id='-2' action='modify' lat='60.1712' lon='24.9425'><tag k='highway' v='crossing' /></node>
+  <node id='-3' action='delete' lat='60.1714' lon='24.9440' />
+  <node id='4' lat='60.1705' lon='24.9420' /><node id='5' lat='60.1705' lon='24.9430' />
+  <node id='6' lat='60.1708' lon='24.9430' /><node id='7' lat='60.1708' lon='24.9420' />
+  <way id='-10' action='modify'><nd ref='-1' /><nd ref='-2' /><tag k='highway' v='footway' /></way>
+  <way id='11'><nd ref='4' /><nd ref='5' /><nd ref='6' /><nd ref='7' /><nd ref='4' /><tag k='building' v='yes' /><tag k='name' v='Kahvila &amp; Ravintola' /></way>
+  <relation id='12'><member type='way' ref='11' role='outer' /><tag k='type' v='multipolygon' /></relation>
+</osm>
+XML
+cat > "$S/osm/overpass.osm" <<'XML'
+<?xml version="1.0" encoding="UTF-8"?>
+<osm version="0.6" generator="Overpass API 0.7.62">
+<note>The data included in this document is from www.openstreetmap.org.</note>
+<meta osm_base="2026-12-01T00:00:00Z"/>
+  <node id="1" lat="60.1710" lon="24.9414"/>
+  <node id="2" lat="60.1712" lon="24.9425"/>
+  <node id="3" lat="60.1711" lon="24.9430"/>
+  <way id="10"><nd ref="1"/><nd ref="2"/><nd ref="3"/><tag k="highway" v="residential"/><tag k="name" v="Kaivokatu"/></way>
+</osm>
+XML
+gzip -9 -c "$S/osm/josm.osm" > "$S/osm/josm.osm.gz"
+bzip2 -9 -c "$S/osm/overpass.osm" > "$S/osm/overpass.osm.bz2"
+cp "$(ls "$S"/pbf/* | head -1)" "$S/osm/"
 $W pano synth --osm $OSM --at 60.1712,24.9418 --size 64x32 --depth-size 32x16 --out "$T/p" >/dev/null 2>&1
 cp "$T/p/depth.gsv.txt" "$S/gsv_depth/"
 cp "$T/p/depth.png" "$T/p/truth.png" "$S/depth_png/"

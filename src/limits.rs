@@ -17,9 +17,13 @@
 use std::io::{BufRead, Read};
 use std::path::Path;
 
-/// Largest OSM extract read (PBF), bytes: a metropolitan area's extract;
-/// a larger one should be cropped (`osmium extract --bbox`).
+/// Largest OSM extract read (the file as it is, any format), bytes: a
+/// metropolitan area's extract; a larger one should be cropped (`osmium
+/// extract --bbox`).
 pub const MAX_OSM_BYTES: u64 = 512 * 1024 * 1024;
+/// Most OSM XML a compressed file may decompress to, bytes (XML is about
+/// fifteen times its PBF; it is parsed as it decompresses, never held).
+pub const MAX_OSM_XML_BYTES: u64 = 4 * 1024 * 1024 * 1024;
 /// Widest map: the side of the square around the origin whose nodes a map
 /// keeps, metres; nodes outside it are dropped (and counted).
 pub const MAX_MAP_EXTENT_M: f64 = 50_000.0;
@@ -376,6 +380,7 @@ mod tests {
         let mib = |b: u64| format!("{} MiB", b / (1024 * 1024));
         for quoted in [
             mib(MAX_OSM_BYTES),
+            format!("{} GiB of XML", MAX_OSM_XML_BYTES >> 30),
             format!("{} km square", MAX_MAP_EXTENT_M / 1000.0),
             mib(MAX_STYLE_BYTES),
             mib(MAX_PANO_META_BYTES),

@@ -17,17 +17,17 @@ use super::write_output;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// The OSM extract (.osm.pbf).
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
     #[arg(long)]
-    pub osm: PathBuf,
+    pub osm: Option<PathBuf>,
     #[command(flatten)]
     pub route: RouteSource,
     /// True poses (JSON Lines or CSV); default: a walk along the route.
     #[arg(long)]
     pub poses: Option<PathBuf>,
-    /// Walk the route (the default when no --poses).
-    #[arg(long)]
-    pub walk: bool,
+    /// The walk (the default when no --poses) and its options.
+    #[command(flatten)]
+    pub walk: super::render_cmd::WalkArgs,
     /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
     #[arg(long, default_value = "none")]
     pub noise: String,
@@ -139,11 +139,12 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     let display: DisplayProfile = a.display.parse()?;
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let route = load_route(&map, &a.route)?;
-    let poses = match (&a.poses, a.walk) {
+    let poses = match (&a.poses, a.walk.walk) {
         (Some(_), true) => bail!("give --poses FILE or --walk, not both"),
         (Some(p), false) => {
+            a.walk.poses(&map, &route)?;
             let text = wayglass::limits::read_text(p, wayglass::limits::MAX_POSES_BYTES, "poses")?;
             let lines = wayglass::pose::adapters::read_poses(
                 &text,
@@ -161,7 +162,12 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             }
             v
         }
-        (None, _) => walk_poses(&map, &route, destination_centre(&map, &route)),
+        (None, true) => a.walk.poses(&map, &route)?.unwrap_or_default(),
+        (None, false) => {
+            // Its options need --walk: checked, though the walk is the default.
+            a.walk.poses(&map, &route)?;
+            walk_poses(&map, &route, destination_centre(&map, &route))
+        }
     };
     if poses.is_empty() {
         bail!("no poses to evaluate");

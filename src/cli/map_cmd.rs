@@ -4,25 +4,54 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
-use wayglass::map::{export, Map, MapOptions};
+use wayglass::map::osm_file::{parse_osm, read_osm, OsmFormat};
+use wayglass::map::{export, sample, Map, MapOptions};
 
 use super::write_output;
 
-/// Loads a map, returning it with its load time in milliseconds.
-pub fn load_map(osm: &Path) -> Result<(Map, f64)> {
-    let t0 = Instant::now();
-    let map = Map::load(osm, &MapOptions::default())?;
-    Ok((map, t0.elapsed().as_secs_f64() * 1e3))
+/// Loads a map (the embedded Helsinki sample when `osm` is `None`),
+/// returning it with its load time in milliseconds; says on stderr what
+/// the map lacks.
+pub fn load_map(osm: Option<&Path>) -> Result<(Map, f64)> {
+    let (map, _, ms) = load_map_with_format(osm)?;
+    Ok((map, ms))
 }
 
-pub fn info(osm: &Path, json: bool) -> Result<()> {
-    let (map, load_ms) = load_map(osm)?;
+/// [`load_map`], with the format the file was in.
+pub fn load_map_with_format(osm: Option<&Path>) -> Result<(Map, OsmFormat, f64)> {
+    let t0 = Instant::now();
+    let (data, format) = match osm {
+        Some(p) => read_osm(p)?,
+        None => parse_osm(sample::HELSINKI_PBF)?,
+    };
+    let name = osm_name(osm);
+    let map = Map::build(&data, &MapOptions::default(), &name)?;
+    for m in map.missing() {
+        eprintln!("warning: {name} holds {m}");
+    }
+    Ok((map, format, t0.elapsed().as_secs_f64() * 1e3))
+}
+
+/// How a map source is named in messages and records.
+pub fn osm_name(osm: Option<&Path>) -> String {
+    match osm {
+        Some(p) => p.display().to_string(),
+        None => sample::SAMPLE_NAME.to_owned(),
+    }
+}
+
+pub fn info(osm: Option<&Path>, json: bool) -> Result<()> {
+    let (map, format, load_ms) = load_map_with_format(osm)?;
+    let file = osm_name(osm);
+    let missing = map.missing();
     let s = map.stats;
     let skipped = s.buildings.skipped_incomplete + s.buildings.skipped_invalid;
     let origin = map.frame.origin();
     if json {
         let v = serde_json::json!({
-            "file": osm.display().to_string(),
+            "file": file,
+            "format": format,
+            "missing": missing,
             "buildings": map.buildings.len(),
             "buildings_from_ways": s.buildings.from_ways,
             "buildings_from_relations": s.buildings.from_relations,
@@ -42,7 +71,7 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
         });
         outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
-        outln!("{}", osm.display());
+        outln!("{file} ({format})");
         outln!(
             "  buildings:      {} ({} from ways, {} from relations, {} skipped: {} incomplete, {} invalid)",
             map.buildings.len(),
@@ -53,7 +82,7 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
             s.buildings.skipped_invalid
         );
         outln!("  named:          {}", map.named_buildings());
-        outln!("  footprint area: {:.0} m2", map.footprint_area_m2());
+        outln!("  footprint area: {:.0} m2", map.footprint_area_m2() + 0.0);
         outln!(
             "  walkable ways:  {} ({} graph nodes, {} edges)",
             s.walkable_ways,
@@ -72,13 +101,16 @@ pub fn info(osm: &Path, json: bool) -> Result<()> {
                 wayglass::limits::MAX_MAP_EXTENT_M / 1000.0
             );
         }
+        for m in &missing {
+            outln!("  missing:        {m}");
+        }
         outln!("  origin:         {origin}");
         outln!("  load time:      {load_ms:.1} ms");
     }
     Ok(())
 }
 
-pub fn export(osm: &Path, out: &Path) -> Result<()> {
+pub fn export(osm: Option<&Path>, out: &Path) -> Result<()> {
     let (map, _) = load_map(osm)?;
     let fc = export::map_to_geojson(&map);
     let text = serde_json::to_string(&fc)?;

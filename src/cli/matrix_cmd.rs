@@ -10,6 +10,7 @@ use super::write_output;
 
 pub fn run(a: &EvalArgs) -> Result<()> {
     if a.poses.is_some()
+        || a.walk.walk
         || (a.route.route.is_some() || a.route.from.is_some() || a.route.to.is_some())
         || a.register
         || a.world != "ideal"
@@ -17,7 +18,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         bail!("--matrix sets the routes, poses, worlds, noise and sensors itself: give only --osm, --out, --only and --adapter");
     }
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
     let only: Vec<String> = a.only.iter().map(|s| s.to_lowercase()).collect();
     let keep = |names: &[&str]| {

@@ -86,9 +86,9 @@ enum Command {
     Route(route_cmd::RouteArgs),
     /// Guidance per pose: one JSON line per pose line.
     Guide {
-        /// The OSM extract (.osm.pbf).
+        /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
         #[arg(long)]
-        osm: PathBuf,
+        osm: Option<PathBuf>,
         /// The route (GeoJSON as `wayglass route` writes it, GPX or OSRM).
         #[arg(long)]
         route: PathBuf,
@@ -133,7 +133,7 @@ enum Command {
 #[cfg(feature = "viewer")]
 #[derive(clap::Args)]
 struct ViewCli {
-    /// The OSM extract (.osm.pbf); default: the Helsinki sample, opened on the demo's route.
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample, opened on the demo's route.
     #[arg(long)]
     osm: Option<PathBuf>,
     #[command(flatten)]
@@ -163,8 +163,8 @@ struct ViewCli {
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     turn: f64,
     /// The preview's background: virtual (the designer's stand-in for the
-    /// camera) or see-through.
-    #[arg(long, default_value = "virtual", value_parser = ["see-through", "virtual"])]
+    /// camera) or see-through (alias transparent, as `render` names it).
+    #[arg(long, default_value = "virtual", value_parser = ["see-through", "transparent", "virtual"])]
     background: String,
     /// Save a screenshot of the window here once the panoramas are in, then quit.
     #[arg(long)]
@@ -176,9 +176,9 @@ struct ViewCli {
 
 #[derive(clap::Args)]
 struct SegmentCli {
-    /// The OSM extract (.osm.pbf).
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
     #[arg(long)]
-    osm: PathBuf,
+    osm: Option<PathBuf>,
     /// The point cloud (PLY, as `wayglass cloud` writes it).
     #[arg(long)]
     cloud: PathBuf,
@@ -236,9 +236,9 @@ impl SynthArgsCli {
 enum PanoCommand {
     /// One synthetic panorama at a point.
     Synth {
-        /// The OSM extract (.osm.pbf).
+        /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
         #[arg(long)]
-        osm: PathBuf,
+        osm: Option<PathBuf>,
         /// Where the camera stands, LAT,LON.
         #[arg(long)]
         at: wayglass::frame::LatLon,
@@ -253,9 +253,9 @@ enum PanoCommand {
     },
     /// Synthetic panoramas every N metres along a polyline, facing along it.
     SynthRoute {
-        /// The OSM extract (.osm.pbf).
+        /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
         #[arg(long)]
-        osm: PathBuf,
+        osm: Option<PathBuf>,
         /// The polyline as a GeoJSON LineString (a route file).
         #[arg(long, conflicts_with = "along")]
         line: Option<PathBuf>,
@@ -277,18 +277,18 @@ enum PanoCommand {
 enum MapCommand {
     /// Counts of buildings, walkable ways and intersections.
     Info {
-        /// The OSM extract (.osm.pbf).
+        /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
         #[arg(long)]
-        osm: PathBuf,
+        osm: Option<PathBuf>,
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
     },
     /// Write buildings, streets and intersections as GeoJSON (WGS84).
     Export {
-        /// The OSM extract (.osm.pbf).
+        /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
         #[arg(long)]
-        osm: PathBuf,
+        osm: Option<PathBuf>,
         /// The GeoJSON file to write.
         #[arg(long)]
         out: PathBuf,
@@ -306,15 +306,15 @@ pub fn run() -> i32 {
         }
     };
     let result = match cli.command {
-        Command::Map(MapCommand::Info { osm, json }) => map_cmd::info(&osm, json),
-        Command::Map(MapCommand::Export { osm, out }) => map_cmd::export(&osm, &out),
+        Command::Map(MapCommand::Info { osm, json }) => map_cmd::info(osm.as_deref(), json),
+        Command::Map(MapCommand::Export { osm, out }) => map_cmd::export(osm.as_deref(), &out),
         Command::Pano(PanoCommand::Synth {
             osm,
             at,
             heading,
             synth,
             out,
-        }) => pano_cmd::synth(&osm, at, heading, &synth.get(), &out),
+        }) => pano_cmd::synth(osm.as_deref(), at, heading, &synth.get(), &out),
         Command::Pano(PanoCommand::SynthRoute {
             osm,
             line,
@@ -323,7 +323,7 @@ pub fn run() -> i32 {
             synth,
             out,
         }) => pano_cmd::synth_route(
-            &osm,
+            osm.as_deref(),
             line.as_deref(),
             along.as_deref(),
             every,
@@ -332,7 +332,7 @@ pub fn run() -> i32 {
         ),
         Command::Route(a) => route_cmd::run_route(&a),
         Command::Guide { osm, route, poses } => {
-            route_cmd::run_guide(&osm, &route, poses.as_deref())
+            route_cmd::run_guide(osm.as_deref(), &route, poses.as_deref())
         }
         Command::Render(a) => render_cmd::run_render(&a),
         Command::Stream(a) => render_cmd::run_stream(&a),

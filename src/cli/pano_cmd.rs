@@ -84,7 +84,13 @@ impl SynthArgs {
     }
 }
 
-pub fn synth(osm: &Path, at: LatLon, heading_deg: f64, args: &SynthArgs, out: &Path) -> Result<()> {
+pub fn synth(
+    osm: Option<&Path>,
+    at: LatLon,
+    heading_deg: f64,
+    args: &SynthArgs,
+    out: &Path,
+) -> Result<()> {
     let options = args.options()?;
     if !heading_deg.is_finite() {
         bail!("--heading must be a finite number of degrees");
@@ -123,7 +129,7 @@ fn check_inside(map: &wayglass::map::Map, pos: glam::DVec2, at: LatLon) -> Resul
 }
 
 pub fn synth_route(
-    osm: &Path,
+    osm: Option<&Path>,
     line: Option<&Path>,
     along: Option<&str>,
     every_m: f64,

@@ -32,6 +32,63 @@ use super::route_cmd::make_route;
 use super::{write_output, Internal};
 
 /// The options `render`, `stream` and `demo` share.
+/// A walk along the route, made by the generator `eval` uses
+/// (`sim::walk`), in place of a pose file.
+#[derive(clap::Args, Clone, Copy)]
+pub struct WalkArgs {
+    /// Walk the route: at every turn a look-around before and after it, a pause and a wrong turn into another arm and back, a glance back mid-stretch, and looks at the destination (see --walk-speed, --walk-hz, --no-look-arounds, --no-wrong-turns).
+    #[arg(long)]
+    pub walk: bool,
+    /// With --walk, the walking speed, metres a second [default: 1.4].
+    #[arg(long)]
+    pub walk_speed: Option<f64>,
+    /// With --walk, poses a second [default: 10].
+    #[arg(long)]
+    pub walk_hz: Option<f64>,
+    /// With --walk, no look-arounds, glances back or looks at the destination.
+    #[arg(long)]
+    pub no_look_arounds: bool,
+    /// With --walk, no pause and no wrong turn at the turns.
+    #[arg(long)]
+    pub no_wrong_turns: bool,
+}
+
+impl WalkArgs {
+    /// The walk's poses along `route` (with whether each is measured),
+    /// `None` without `--walk`; its options without `--walk` are an error.
+    pub fn poses(
+        &self,
+        map: &wayglass::map::Map,
+        route: &wayglass::route::Route,
+    ) -> Result<Option<Vec<(wayglass::pose::Pose, bool)>>> {
+        if !self.walk {
+            for (given, flag) in [
+                (self.walk_speed.is_some(), "--walk-speed"),
+                (self.walk_hz.is_some(), "--walk-hz"),
+                (self.no_look_arounds, "--no-look-arounds"),
+                (self.no_wrong_turns, "--no-wrong-turns"),
+            ] {
+                if given {
+                    bail!("{flag} needs --walk");
+                }
+            }
+            return Ok(None);
+        }
+        let d = wayglass::sim::walk::WalkOptions::default();
+        let options = wayglass::sim::walk::WalkOptions {
+            speed_mps: self.walk_speed.unwrap_or(d.speed_mps),
+            rate_hz: self.walk_hz.unwrap_or(d.rate_hz),
+            look_arounds: !self.no_look_arounds,
+            wrong_turns: !self.no_wrong_turns,
+        };
+        options.validate().map_err(anyhow::Error::msg)?;
+        let centre = wayglass::sim::walk::destination_centre(map, route);
+        Ok(Some(wayglass::sim::walk::walk_poses_with(
+            map, route, centre, &options,
+        )))
+    }
+}
+
 #[derive(clap::Args)]
 pub struct FrameArgs {
     /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
@@ -40,8 +97,8 @@ pub struct FrameArgs {
     /// One frame per eye, this interpupillary distance apart (metres; 0.063 if no value).
     #[arg(long, num_args = 0..=1, default_missing_value = "0.063")]
     pub stereo: Option<f64>,
-    /// Background: transparent (see-through), black (additive), virtual or image:PATH.
-    #[arg(long, default_value = "transparent")]
+    /// Background: see-through (alias transparent: the glasses' optics show the world), black (alias additive), virtual or image:PATH.
+    #[arg(long, default_value = "see-through")]
     pub background: String,
     /// Layers to draw, comma-separated: arrow, contour, alarm, highlight, hud (or all).
     #[arg(long, default_value = "all")]
@@ -92,8 +149,8 @@ pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
     let display: DisplayProfile = a.display.parse()?;
     let layers: Layers = a.layers.parse().map_err(anyhow::Error::msg)?;
     let background = match a.background.as_str() {
-        "transparent" => Background::Transparent,
-        "black" => Background::Black,
+        "see-through" | "transparent" => Background::Transparent,
+        "black" | "additive" => Background::Black,
         "virtual" => Background::Virtual,
         s => match s.strip_prefix("image:") {
             Some(path) => {
@@ -102,7 +159,7 @@ pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
                 Background::Image(Arc::new(img.into_rgba8()))
             }
             None => {
-                bail!("unknown background {s:?}: use transparent, black, virtual or image:PATH")
+                bail!("unknown background {s:?}: use see-through (or transparent), black (or additive), virtual or image:PATH")
             }
         },
     };
@@ -234,14 +291,16 @@ fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {
 
 #[derive(clap::Args)]
 pub struct RenderArgs {
-    /// The OSM extract (.osm.pbf).
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
     #[arg(long)]
-    pub osm: PathBuf,
+    pub osm: Option<PathBuf>,
     #[command(flatten)]
     pub route: RouteSource,
-    /// Poses: JSON Lines, CSV, COLMAP images.txt or NVM (by file name).
-    #[arg(long)]
-    pub poses: PathBuf,
+    /// Poses: JSON Lines, CSV, COLMAP images.txt or NVM (by file name); or --walk.
+    #[arg(long, conflicts_with = "walk")]
+    pub poses: Option<PathBuf>,
+    #[command(flatten)]
+    pub walk: WalkArgs,
     /// The model-to-map similarity (JSON) for COLMAP and NVM poses.
     #[arg(long)]
     pub model_transform: Option<PathBuf>,
@@ -309,11 +368,25 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
         }
     }
     let display_k = config.display.intrinsics();
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let route = load_route(&map, &a.route)?;
-    let poses = read_pose_input(&a.poses, &map, a.model_transform.as_deref())?;
+    // The pose source's name in warnings: the file, or the walk.
+    let (poses, source) = match (&a.poses, a.walk.poses(&map, &route)?) {
+        (_, Some(walk)) => (
+            walk.into_iter()
+                .enumerate()
+                .map(|(i, (p, _))| (i + 1, Ok(p)))
+                .collect(),
+            "the walk".to_owned(),
+        ),
+        (Some(file), None) => (
+            read_pose_input(file, &map, a.model_transform.as_deref())?,
+            file.display().to_string(),
+        ),
+        (None, None) => bail!("give --poses FILE or --walk"),
+    };
     if poses.is_empty() {
-        bail!("{}: no poses", a.poses.display());
+        bail!("{source}: no poses");
     }
     let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
     std::fs::create_dir_all(&a.out)
@@ -337,12 +410,7 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
         let pose = match pose {
             Ok(p) => p,
             Err(e) => {
-                bar.suspend(|| {
-                    eprintln!(
-                        "wayglass: warning: {}:{line}: skipped: {e}",
-                        a.poses.display()
-                    )
-                });
+                bar.suspend(|| eprintln!("wayglass: warning: {source}:{line}: skipped: {e}"));
                 lines.push_str(&format!(
                     "{}\n",
                     serde_json::json!({"frame": index, "line": line, "skipped": e})
@@ -381,12 +449,7 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
                 return Err(Internal(e.to_string()).into())
             }
             Err(e) => {
-                bar.suspend(|| {
-                    eprintln!(
-                        "wayglass: warning: {}:{line}: skipped: {e}",
-                        a.poses.display()
-                    )
-                });
+                bar.suspend(|| eprintln!("wayglass: warning: {source}:{line}: skipped: {e}"));
                 lines.push_str(&format!("{}\n", serde_json::json!({"frame": index, "line": line, "t": pose.t, "skipped": e.to_string()})));
             }
         }
@@ -403,9 +466,9 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
 
 #[derive(clap::Args)]
 pub struct StreamArgs {
-    /// The OSM extract (.osm.pbf).
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
     #[arg(long)]
-    pub osm: PathBuf,
+    pub osm: Option<PathBuf>,
     #[command(flatten)]
     pub route: RouteSource,
     /// Panorama folders (or folders of pano_* folders).
@@ -419,6 +482,9 @@ pub struct StreamArgs {
     pub register_position_step_m: f64,
     #[command(flatten)]
     pub frame: FrameArgs,
+    /// Draw the walk's poses instead of reading pose lines from stdin (for tests and previews: the frames come as fast as they are drawn).
+    #[command(flatten)]
+    pub walk: WalkArgs,
     /// PNG frames instead of raw RGBA.
     #[arg(long)]
     pub png: bool,
@@ -450,8 +516,12 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         None => None,
     };
     let register = camera_options(a.camera, a.register_position_step_m, &a.panos)?;
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let route = load_route(&map, &a.route)?;
+    let walk: Option<Vec<wayglass::pose::Pose>> = a
+        .walk
+        .poses(&map, &route)?
+        .map(|v| v.into_iter().map(|(p, _)| p).collect());
     if !(a.prefetch_m.is_finite() && a.prefetch_m >= 0.0) {
         bail!("--prefetch-m {} is not a distance", a.prefetch_m);
     }
@@ -481,7 +551,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             // The first panoramas (at the route's start) before the first
             // frame, as a stream that starts with all its panoramas would.
             session.wait_for_panoramas(std::time::Duration::from_secs(60));
-            let result = stream_frames(a, &map, &mut session, profile.as_mut());
+            let result = stream_frames(a, &map, walk.as_deref(), &mut session, profile.as_mut());
             if let Some(report) = session.feed_report() {
                 let mut ms: Vec<f64> = report.prepared_ms.iter().map(|p| p.1).collect();
                 ms.sort_by(f64::total_cmp);
@@ -507,13 +577,14 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
     if let Some(options) = register {
         session.enable_registration(panoramas, options)?;
     }
-    stream_frames(a, &map, &mut session, profile.as_mut())
+    stream_frames(a, &map, walk.as_deref(), &mut session, profile.as_mut())
 }
 
 /// `stream`'s loop: a frame per pose line on stdin, to stdout.
 fn stream_frames(
     a: &StreamArgs,
     map: &Map,
+    walk: Option<&[wayglass::pose::Pose]>,
     session: &mut Session<'_>,
     profile: Option<&mut std::io::BufWriter<std::fs::File>>,
 ) -> Result<()> {
@@ -548,7 +619,7 @@ fn stream_frames(
             }
             Ok(())
         });
-        let drawn = draw_stream(a, map, session, profile, &to_writer, &written, eyes);
+        let drawn = draw_stream(a, map, walk, session, profile, &to_writer, &written, eyes);
         // The writer ends when its channel closes; a write error ended it
         // sooner (and so the frames' hand-off), and is the one to report.
         drop(to_writer);
@@ -563,9 +634,11 @@ fn stream_frames(
 /// (`to_writer`), whose written images come back on `written`. Stops
 /// early, with `Ok`, when the writer has stopped (its error is the one to
 /// report).
+#[allow(clippy::too_many_arguments)]
 fn draw_stream(
     a: &StreamArgs,
     map: &Map,
+    walk: Option<&[wayglass::pose::Pose]>,
     session: &mut Session<'_>,
     mut profile: Option<&mut std::io::BufWriter<std::fs::File>>,
     to_writer: &std::sync::mpsc::SyncSender<Vec<image::RgbaImage>>,
@@ -575,14 +648,22 @@ fn draw_stream(
     let display_k = session.config.display.intrinsics();
     let blank = image::RgbaImage::new(display_k.width, display_k.height);
     let blanks = || vec![blank.clone(); eyes];
+    // Pose lines from stdin, or the walk's poses written as pose lines
+    // (one loop for both).
     let stdin = std::io::stdin();
-    let lines = wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES);
+    let lines: Box<dyn Iterator<Item = std::io::Result<Result<String, String>>>> = match walk {
+        Some(poses) => Box::new(poses.iter().map(|p| Ok(Ok(walk_line(p))))),
+        None => Box::new(
+            wayglass::limits::BoundedLines::new(stdin.lock(), wayglass::limits::MAX_LINE_BYTES)
+                .map(|l| l.map(|l| l.into_text())),
+        ),
+    };
     for (i, line) in lines.enumerate() {
         let started = std::time::Instant::now();
         session.recycle_images(written.try_iter().flatten());
         // Blank lines are not pose lines: no frame. Every other line gives
         // one frame per eye, a blank one when the line cannot be used.
-        let line = match line.context("cannot read stdin")?.into_text() {
+        let line = match line.context("cannot read stdin")? {
             Ok(t) if t.trim().is_empty() => continue,
             Ok(t) => t,
             Err(why) => {
@@ -654,6 +735,20 @@ fn draw_stream(
     Ok(())
 }
 
+/// A walk's pose as a pose line (ENU, its rotation as a quaternion, so
+/// that it reads back exactly).
+fn walk_line(p: &wayglass::pose::Pose) -> String {
+    let q = p.world_from_camera;
+    serde_json::json!({
+        "t": p.t,
+        "e": p.pos_enu.x,
+        "n": p.pos_enu.y,
+        "height": p.pos_enu.z,
+        "q_world_from_camera": [q.w, q.x, q.y, q.z],
+    })
+    .to_string()
+}
+
 fn ms_since(t: std::time::Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -718,22 +813,11 @@ pub struct DemoArgs {
 pub const DEMO_FROM: LatLon = LatLon::new(60.17100, 24.94210);
 pub const DEMO_TO: &str = "Ateneum";
 
-/// The embedded sample extract (central Helsinki): next to the sources,
-/// else under the working directory.
-pub fn sample_osm() -> PathBuf {
-    let osm = Path::new(env!("CARGO_MANIFEST_DIR")).join("osm_samples/helsinki-center.osm.pbf");
-    if osm.exists() {
-        osm
-    } else {
-        PathBuf::from("osm_samples/helsinki-center.osm.pbf")
-    }
-}
-
 pub fn run_demo(a: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut config = session_config(&a.frame)?;
     config.count_highlight_pixels = true;
-    let (map, _) = load_map(&sample_osm())?;
+    let (map, _) = load_map(None)?;
     let route = make_route(&map, Some(DEMO_FROM), Some(DEMO_TO), None, None)?;
     eprintln!(
         "demo: {:.0} m from the station ({DEMO_FROM}) to {DEMO_TO}, {} turns",

@@ -17,9 +17,9 @@ use super::write_output;
 
 #[derive(clap::Args)]
 pub struct RouteArgs {
-    /// The OSM extract (.osm.pbf).
+    /// The OSM extract: .osm.pbf, .osm, .osm.gz or .osm.bz2 (told by its content); default: the embedded Helsinki sample.
     #[arg(long)]
-    pub osm: PathBuf,
+    pub osm: Option<PathBuf>,
     /// Start, LAT,LON.
     #[arg(long)]
     pub from: Option<wayglass::frame::LatLon>,
@@ -55,6 +55,14 @@ pub fn make_route(
     to_point: Option<LatLon>,
 ) -> Result<Route> {
     let from = from.context("give the start with --from LAT,LON")?;
+    for (flag, p) in [("--from", Some(from)), ("--to-point", to_point)] {
+        let Some(p) = p else { continue };
+        if let Some(swapped) = wayglass::route::router::swapped_lat_lon(map, p) {
+            bail!(
+                "{flag} {p} lies off the map, but {swapped} is on it: latitude and longitude swapped? (give LAT,LON)"
+            );
+        }
+    }
     let target = match (to, to_id, to_point) {
         (Some(n), None, None) => Target::Name(n.to_owned()),
         (None, Some(id), None) => Target::Id(id.parse::<OsmId>().map_err(anyhow::Error::msg)?),
@@ -68,7 +76,7 @@ pub fn make_route(
 }
 
 pub fn run_route(a: &RouteArgs) -> Result<()> {
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let given: Vec<(&PathBuf, RouteFormat)> = [
         a.gpx.as_ref().map(|p| (p, RouteFormat::Gpx)),
         a.geojson.as_ref().map(|p| (p, RouteFormat::GeoJson)),
@@ -122,7 +130,7 @@ pub fn run_route(a: &RouteArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn run_guide(osm: &Path, route_file: &Path, poses: Option<&Path>) -> Result<()> {
+pub fn run_guide(osm: Option<&Path>, route_file: &Path, poses: Option<&Path>) -> Result<()> {
     let (map, _) = load_map(osm)?;
     let r = read_route_file(route_file, &map)?;
     let mut guide = Guide::new(&map, &r, GuidanceOptions::default());

@@ -14,7 +14,7 @@ use super::map_cmd::load_map;
 use super::write_output;
 
 pub struct SegmentArgs {
-    pub osm: PathBuf,
+    pub osm: Option<PathBuf>,
     pub cloud: PathBuf,
     pub pano: Option<PathBuf>,
     pub truth: Option<PathBuf>,
@@ -27,7 +27,7 @@ pub struct SegmentArgs {
 }
 
 pub fn run(a: &SegmentArgs) -> Result<()> {
-    let (map, _) = load_map(&a.osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let bytes =
         wayglass::limits::read_file(&a.cloud, wayglass::limits::MAX_CLOUD_BYTES, "a point cloud")?;
     let (mut cloud, _) = ply::read_ply(&bytes).with_context(|| a.cloud.display().to_string())?;

@@ -11,7 +11,7 @@ use wayglass::route::io::read_route_file;
 use wayglass::viewer::{ViewerApp, ViewerOptions};
 
 use super::map_cmd::load_map;
-use super::render_cmd::{load_style, sample_osm, DEMO_FROM, DEMO_TO};
+use super::render_cmd::{load_style, DEMO_FROM, DEMO_TO};
 use super::Internal;
 
 pub struct ViewArgs {
@@ -34,7 +34,7 @@ pub struct ViewArgs {
 
 pub fn run(a: &ViewArgs) -> Result<()> {
     let osm = a.osm.clone().unwrap_or_else(sample_osm);
-    let (map, _) = load_map(&osm)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
     let display: DisplayProfile = a.display.parse()?;
     let adapter = match a.adapter.as_str() {
         "gpu" => AdapterPreference::Gpu,
@@ -147,5 +147,19 @@ impl eframe::App for Shell {
                 closer.send_viewport_cmd(egui::ViewportCommand::Close);
             });
         }
+    }
+}
+
+/// The name the viewer shows for the embedded sample: its file next to
+/// the sources when they are there (so that "Open" reopens it), else the
+/// file name under the working directory. The map itself comes from the
+/// binary.
+fn sample_osm() -> PathBuf {
+    let osm = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("osm_samples/helsinki-center.osm.pbf");
+    if osm.exists() {
+        osm
+    } else {
+        PathBuf::from("osm_samples/helsinki-center.osm.pbf")
     }
 }

@@ -1,7 +1,8 @@
 //! The map model: buildings, walkable streets and intersections from OSM.
 //!
-//! Takes an OpenStreetMap extract (a `.osm.pbf` file, read by [`pbf`], or
-//! [`osm::OsmData`] built by hand) and gives a [`Map`] in a local ENU frame:
+//! Takes an OpenStreetMap extract (a `.osm.pbf`, `.osm`, `.osm.gz` or
+//! `.osm.bz2` file, read by [`osm_file`] through [`pbf`] and [`xml`]; the
+//! embedded [`sample`]; or [`osm::OsmData`] built by hand) and gives a [`Map`] in a local ENU frame:
 //! [`Building`]s with footprints, names and heights; the walkable
 //! [`StreetGraph`]; consolidated [`Intersection`]s with their polygons and
 //! arms; and lookups by name, id and position.
@@ -13,8 +14,11 @@ pub mod ground;
 pub mod intersections;
 pub mod lookup;
 pub mod osm;
+pub mod osm_file;
 pub mod pbf;
+pub mod sample;
 pub mod streets;
+pub mod xml;
 
 use std::path::Path;
 
@@ -40,18 +44,12 @@ pub struct MapOptions {
 /// What is wrong with a map source.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
-    /// The PBF file could not be read or decoded.
+    /// The OSM file could not be read or decoded.
     #[error(transparent)]
-    Pbf(#[from] pbf::PbfError),
+    File(#[from] osm_file::OsmFileError),
     /// The extract holds no nodes at all.
     #[error("{source_name} holds no nodes")]
     Empty {
-        /// The file or source.
-        source_name: String,
-    },
-    /// The extract holds no buildings.
-    #[error("{source_name} holds no buildings (closed ways or multipolygons tagged building=*): wayglass needs them to segment and highlight")]
-    NoBuildings {
         /// The file or source.
         source_name: String,
     },
@@ -106,10 +104,27 @@ pub struct Map {
 }
 
 impl Map {
-    /// Reads a `.osm.pbf` file and builds its map.
+    /// Reads an OSM file (PBF, XML, gzip- or bzip2-compressed XML, told
+    /// by its content) and builds its map.
     pub fn load(path: &Path, options: &MapOptions) -> Result<Map, MapError> {
-        let data = pbf::read_pbf(path)?;
+        let (data, _) = osm_file::read_osm(path)?;
         Map::build(&data, options, &path.display().to_string())
+    }
+
+    /// What this map lacks for some of the overlays, in words (empty when
+    /// it lacks nothing): a map with no buildings routes, guides and draws
+    /// arrows, contours and the alarm, but highlights no destination and
+    /// hides nothing behind buildings.
+    pub fn missing(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        if self.buildings.is_empty() {
+            v.push(
+                "no buildings (closed ways or multipolygons tagged building=*): \
+                 no destination highlight, nothing hidden behind buildings, \
+                 no building points in a segmented cloud",
+            );
+        }
+        v
     }
 
     /// Builds the map of some OSM data; `source_name` names it in errors.
@@ -156,11 +171,6 @@ impl Map {
         };
         let (buildings, building_stats) =
             buildings::assemble_buildings(data, &frame, &options.buildings);
-        if buildings.is_empty() {
-            return Err(MapError::NoBuildings {
-                source_name: source_name.to_owned(),
-            });
-        }
         let (streets, graph) = streets::build_streets(data, &frame);
         if streets.is_empty() {
             return Err(MapError::NoStreets {

@@ -10,8 +10,90 @@ use serde::{Deserialize, Serialize};
 use crate::draw::text::Weight;
 use crate::guidance::GuidanceOptions;
 
-/// A colour as straight RGBA, 0..1.
+/// A colour as straight RGBA, 0..1. A style file writes it as an array
+/// (`[r, g, b, a]`, 0..1) or as hex (`"#rrggbb"`, `"#rrggbbaa"`, the
+/// viewer's notation; alpha 1 when left out).
 pub type Rgba = [f32; 4];
+
+/// Reading a colour in either notation (see [`Rgba`]).
+mod colour_serde {
+    use serde::de::{self, Deserializer, SeqAccess, Visitor};
+
+    use super::Rgba;
+
+    struct V;
+
+    impl<'de> Visitor<'de> for V {
+        type Value = Rgba;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a colour: [r, g, b, a] in 0..1, or \"#rrggbb\" or \"#rrggbbaa\"")
+        }
+
+        fn visit_str<E: de::Error>(self, s: &str) -> Result<Rgba, E> {
+            super::parse_hex_colour(s).ok_or_else(|| {
+                E::custom(format!(
+                    "{:?} is not a colour: write \"#rrggbb\", \"#rrggbbaa\" or [r, g, b, a]",
+                    crate::limits::echo(s)
+                ))
+            })
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Rgba, A::Error> {
+            let mut c = [0.0f32; 4];
+            for (i, v) in c.iter_mut().enumerate() {
+                *v = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(i, &self))?;
+            }
+            if seq.next_element::<f32>()?.is_some() {
+                return Err(de::Error::invalid_length(5, &self));
+            }
+            Ok(c)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Rgba, D::Error> {
+        d.deserialize_any(V)
+    }
+
+    pub fn serialize<S: serde::Serializer>(c: &Rgba, s: S) -> Result<S::Ok, S::Error> {
+        serde::Serialize::serialize(c, s)
+    }
+}
+
+/// Parses `#rrggbb` or `#rrggbbaa` (the `#` optional, white space around
+/// ignored).
+///
+/// ```
+/// use wayglass::overlay::style::{colour_to_hex, parse_hex_colour};
+/// assert_eq!(parse_hex_colour("#ff000080"), Some([1.0, 0.0, 0.0, 128.0 / 255.0]));
+/// assert_eq!(parse_hex_colour("00ff00"), Some([0.0, 1.0, 0.0, 1.0]));
+/// assert_eq!(parse_hex_colour("#00ff0"), None);
+/// assert_eq!(colour_to_hex([1.0, 0.0, 0.0, 0.5]), "#ff000080");
+/// ```
+pub fn parse_hex_colour(s: &str) -> Option<Rgba> {
+    let h = s.trim();
+    let h = h.strip_prefix('#').unwrap_or(h);
+    if !(h.len() == 6 || h.len() == 8) || !h.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return None;
+    }
+    let byte = |i: usize| u8::from_str_radix(&h[2 * i..2 * i + 2], 16).ok();
+    let a = if h.len() == 8 { byte(3)? } else { 255 };
+    Some([byte(0)?, byte(1)?, byte(2)?, a].map(|v| v as f32 / 255.0))
+}
+
+/// `#rrggbbaa` of a colour (each channel clamped to 0..1 and rounded).
+pub fn colour_to_hex(c: Rgba) -> String {
+    let b = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+    format!(
+        "#{:02x}{:02x}{:02x}{:02x}",
+        b(c[0]),
+        b(c[1]),
+        b(c[2]),
+        b(c[3])
+    )
+}
 
 /// How the turn arrow is drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -35,8 +117,10 @@ pub struct ArrowStyle {
     /// Which arrow.
     pub kind: ArrowKind,
     /// Fill colour (the raised arrow's front face; its sides are darker).
+    #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Outline colour.
+    #[serde(with = "colour_serde")]
     pub outline: Rgba,
     /// The raised arrow: its centre's height above the ground, metres.
     pub raise_m: f64,
@@ -93,6 +177,7 @@ impl Default for ArrowStyle {
 #[serde(default, deny_unknown_fields)]
 pub struct ContourStyle {
     /// Line colour.
+    #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Line width, metres.
     pub width_m: f64,
@@ -112,6 +197,7 @@ impl Default for ContourStyle {
 #[serde(default, deny_unknown_fields)]
 pub struct AlarmStyle {
     /// Fill colour.
+    #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Size as a fraction of the frame's height.
     pub size_fraction: f32,
@@ -139,8 +225,10 @@ impl Default for AlarmStyle {
 #[serde(default, deny_unknown_fields)]
 pub struct HighlightStyle {
     /// Fill colour (its alpha is the fill's).
+    #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Outline colour.
+    #[serde(with = "colour_serde")]
     pub outline: Rgba,
     /// Shown within this distance of the destination, metres.
     pub max_distance_m: f64,
@@ -169,6 +257,7 @@ impl Default for HighlightStyle {
 #[serde(default, deny_unknown_fields)]
 pub struct HudStyle {
     /// Text colour.
+    #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Text size as a fraction of the frame's height.
     pub size_fraction: f32,
@@ -177,6 +266,7 @@ pub struct HudStyle {
     /// The plate behind every line of text (the instruction, the label,
     /// the alarm's name): dark and mostly opaque, so that white text keeps
     /// a contrast of 4.5:1 or more over the brightest background.
+    #[serde(with = "colour_serde")]
     pub backing: Rgba,
     /// In stereo, the distance the screen-anchored layers (the HUD, the
     /// alarm, the label) are drawn at in both eyes, metres: their
@@ -214,8 +304,10 @@ pub struct VirtualViewStyle {
     pub saturation: f32,
     /// The ground, one smooth plane (the ground's points are not drawn:
     /// their splats band at a grazing view).
+    #[serde(with = "colour_serde")]
     pub ground: Rgba,
     /// The sky.
+    #[serde(with = "colour_serde")]
     pub sky: Rgba,
 }
 
@@ -242,6 +334,7 @@ pub struct ConfidenceStyle {
     /// ... and go above this one (degrees, `heading_accuracy_deg`).
     pub hide_above_deg: f64,
     /// The weak-position marker's colour.
+    #[serde(with = "colour_serde")]
     pub marker: Rgba,
 }
 
@@ -555,6 +648,34 @@ mod tests {
         let p = Style::parse("[highlight]\ncolour = [0.0, 1.0, 0.0, 0.5]\n").unwrap();
         assert_eq!(p.highlight.colour, [0.0, 1.0, 0.0, 0.5]);
         assert_eq!(p.arrow, ArrowStyle::default());
+    }
+
+    #[test]
+    fn colours_are_read_as_arrays_or_hex_and_color_is_colour() {
+        let a = Style::parse("[arrow]\ncolour = [0.0, 0.2, 1.0, 0.5]\n").unwrap();
+        let b = Style::parse("[arrow]\ncolor = \"#0033ff80\"\n").unwrap();
+        for (x, y) in a.arrow.colour.iter().zip(b.arrow.colour) {
+            assert!(
+                (x - y).abs() <= 1.0 / 255.0,
+                "{:?} {:?}",
+                a.arrow.colour,
+                b.arrow.colour
+            );
+        }
+        let c = Style::parse("{\"hud\": {\"color\": \"#ffffff\", \"backing\": \"#00000080\"}}")
+            .unwrap();
+        assert_eq!(c.hud.colour, [1.0; 4]);
+        assert_eq!(c.hud.backing[3], 128.0 / 255.0);
+        for bad in [
+            "[arrow]\ncolour = \"#12345\"\n",
+            "[arrow]\ncolour = \"red\"\n",
+            "[arrow]\ncolour = [1, 0, 0]\n",
+            "[arrow]\ncolour = [1, 0, 0, 1, 1]\n",
+            "[arrow]\ncolour = [1, 0, 0, 1]\ncolor = [1, 0, 0, 1]\n",
+        ] {
+            let e = Style::parse(bad).unwrap_err().to_string();
+            assert!(e.contains("colo"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -47,6 +47,33 @@ fn snap(map: &Map, p: DVec2, what: &str) -> Result<Snap, RouteError> {
     Ok(Snap { edge, point })
 }
 
+/// Whether `p` reads as a latitude and longitude given the wrong way
+/// round: farther than [`MAX_SNAP_M`] from every walkable street, while
+/// the pair swapped lies within it. Gives the swapped pair.
+///
+/// ```
+/// use wayglass::frame::LatLon;
+/// use wayglass::route::router::swapped_lat_lon;
+/// let map = wayglass::map::sample::helsinki(&Default::default()).unwrap();
+/// let swapped = swapped_lat_lon(&map, LatLon::new(24.9414, 60.1710)).unwrap();
+/// assert_eq!((swapped.lat, swapped.lon), (60.1710, 24.9414));
+/// assert!(swapped_lat_lon(&map, LatLon::new(60.1710, 24.9414)).is_none());
+/// ```
+pub fn swapped_lat_lon(map: &Map, p: crate::frame::LatLon) -> Option<crate::frame::LatLon> {
+    let distance = |q: crate::frame::LatLon| {
+        let e = map.frame.to_enu(q);
+        map.index
+            .nearest_edge(e)
+            .map_or(f64::INFINITY, |(_, on)| (on - e).length())
+    };
+    let swapped = crate::frame::LatLon::new(p.lon, p.lat);
+    (p.is_valid()
+        && swapped.is_valid()
+        && distance(p) > MAX_SNAP_M
+        && distance(swapped) <= MAX_SNAP_M)
+        .then_some(swapped)
+}
+
 /// The walkable point a building's route should end at.
 pub fn building_target(map: &Map, building: usize) -> DVec2 {
     let b = &map.buildings[building];

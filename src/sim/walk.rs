@@ -34,8 +34,71 @@ pub fn walk_poses(
     route: &Route,
     destination_centre: Option<DVec2>,
 ) -> Vec<(Pose, bool)> {
-    const DT: f64 = 0.1;
-    const SPEED: f64 = 1.4;
+    walk_poses_with(map, route, destination_centre, &WalkOptions::default())
+}
+
+/// How a walk goes: its pace, its rate, and which of its detours it makes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WalkOptions {
+    /// Walking speed, metres a second (1.4: a walker's pace).
+    pub speed_mps: f64,
+    /// Poses a second (10). The head turns at the same speed in degrees a
+    /// second whatever the rate.
+    pub rate_hz: f64,
+    /// The look-arounds before and after each turn, the glances back and
+    /// the looks at the destination.
+    pub look_arounds: bool,
+    /// The pause at each turn and the wrong turn into another arm.
+    pub wrong_turns: bool,
+}
+
+impl Default for WalkOptions {
+    fn default() -> Self {
+        Self {
+            speed_mps: 1.4,
+            rate_hz: 10.0,
+            look_arounds: true,
+            wrong_turns: true,
+        }
+    }
+}
+
+impl WalkOptions {
+    /// Checks the pace and rate: finite, speed 0.1 to 50 m/s, rate 0.5 to
+    /// 240 Hz.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.speed_mps.is_finite() && (0.1..=50.0).contains(&self.speed_mps)) {
+            return Err(format!(
+                "walking speed {} m/s is out of range 0.1..=50",
+                self.speed_mps
+            ));
+        }
+        if !(self.rate_hz.is_finite() && (0.5..=240.0).contains(&self.rate_hz)) {
+            return Err(format!(
+                "walk rate {} Hz is out of range 0.5..=240",
+                self.rate_hz
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// [`walk_poses`] with its pace, rate and detours chosen. With the default
+/// options it gives exactly what [`walk_poses`] gives; out-of-range
+/// options ([`WalkOptions::validate`]) are clamped.
+pub fn walk_poses_with(
+    map: &Map,
+    route: &Route,
+    destination_centre: Option<DVec2>,
+    options: &WalkOptions,
+) -> Vec<(Pose, bool)> {
+    let dt = 1.0 / options.rate_hz.clamp(0.5, 240.0);
+    let speed = options.speed_mps.clamp(0.1, 50.0);
+    // Frames for a span of seconds, and the head's step for a turning
+    // speed in degrees a second.
+    let frames = |seconds: f64| (seconds / dt).round().max(1.0) as usize;
+    let step = |deg_per_s: f64| deg_per_s * dt;
+    let measure_every = frames(0.2);
     const WRONG_TURN_M: f64 = 22.0;
     let mut out = Vec::new();
     let mut t = 0.0;
@@ -72,7 +135,7 @@ pub fn walk_poses(
         for i in 1..=k {
             let h = from + by * i as f64 / k as f64;
             out.push((pose(*t, p, h, -3.0), i % every == 0));
-            *t += DT;
+            *t += dt;
         }
     };
     while s <= len {
@@ -83,22 +146,44 @@ pub fn walk_poses(
             since = 0.0;
         }
         out.push((pose(t, p, h, -3.0), measure));
-        t += DT;
+        t += dt;
         for (k, turn) in route.turns.iter().enumerate() {
             let d = turn.distance_m;
             if !looked_before[k] && s >= d - 15.0 {
                 looked_before[k] = true;
-                // 0 -> -60 -> +60 -> 0 at 6 degrees per frame.
-                turn_head(&mut out, &mut t, p, h, -60.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h - 60.0, 120.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h + 60.0, -60.0, 6.0, 2);
+                if options.look_arounds {
+                    // 0 -> -60 -> +60 -> 0 at 60 degrees a second.
+                    turn_head(&mut out, &mut t, p, h, -60.0, step(60.0), measure_every);
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        h - 60.0,
+                        120.0,
+                        step(60.0),
+                        measure_every,
+                    );
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        h + 60.0,
+                        -60.0,
+                        step(60.0),
+                        measure_every,
+                    );
+                }
             }
             if !paused[k] && s >= d {
                 paused[k] = true;
+                if !options.wrong_turns {
+                    continue;
+                }
                 let h_in = route.bearing_at(d - 1.0);
-                for i in 0..20 {
-                    out.push((pose(t, p, h_in, -3.0), i % 5 == 4));
-                    t += DT;
+                let half_second = frames(0.5);
+                for i in 0..frames(2.0) {
+                    out.push((pose(t, p, h_in, -3.0), i % half_second == half_second - 1));
+                    t += dt;
                 }
                 // The wrong turn: the arm nearest straight on that the
                 // route does not take.
@@ -115,21 +200,29 @@ pub fn walk_poses(
                     })
                     .map(|(_, a)| a.bearing_deg);
                 if let Some(b) = wrong {
-                    turn_head(&mut out, &mut t, p, h_in, bearing_diff_deg(h_in, b), 9.0, 2);
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        h_in,
+                        bearing_diff_deg(h_in, b),
+                        step(90.0),
+                        measure_every,
+                    );
                     let dir = crate::frame::dir_from_bearing(b);
-                    let steps = (WRONG_TURN_M / (SPEED * DT)).ceil() as usize;
-                    let every = (1.0 / (SPEED * DT)).round() as usize;
+                    let steps = (WRONG_TURN_M / (speed * dt)).ceil() as usize;
+                    let every = ((1.0 / (speed * dt)).round() as usize).max(1);
                     for i in 1..=steps {
                         let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
                         out.push((pose(t, q, b, -3.0), i % every == 0));
-                        t += DT;
+                        t += dt;
                     }
                     let end = p + dir * WRONG_TURN_M;
-                    turn_head(&mut out, &mut t, end, b, 180.0, 18.0, 2);
+                    turn_head(&mut out, &mut t, end, b, 180.0, step(180.0), measure_every);
                     for i in 1..=steps {
                         let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
                         out.push((pose(t, q, b + 180.0, -3.0), i % every == 0));
-                        t += DT;
+                        t += dt;
                     }
                     let h_out = route.bearing_at(d + 1.0);
                     turn_head(
@@ -138,41 +231,61 @@ pub fn walk_poses(
                         p,
                         b + 180.0,
                         bearing_diff_deg(b + 180.0, h_out),
-                        9.0,
-                        2,
+                        step(90.0),
+                        measure_every,
                     );
                 }
             }
             if !looked_after[k] && s >= d + 10.0 && d + 10.0 < len {
                 looked_after[k] = true;
-                turn_head(&mut out, &mut t, p, h, 60.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h + 60.0, -120.0, 6.0, 2);
-                turn_head(&mut out, &mut t, p, h - 60.0, 60.0, 6.0, 2);
+                if options.look_arounds {
+                    turn_head(&mut out, &mut t, p, h, 60.0, step(60.0), measure_every);
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        h + 60.0,
+                        -120.0,
+                        step(60.0),
+                        measure_every,
+                    );
+                    turn_head(
+                        &mut out,
+                        &mut t,
+                        p,
+                        h - 60.0,
+                        60.0,
+                        step(60.0),
+                        measure_every,
+                    );
+                }
             }
         }
         for (gi, &g) in glances.iter().enumerate() {
-            if !glanced[gi] && s >= g {
+            if !glanced[gi] && s >= g && options.look_arounds {
                 glanced[gi] = true;
                 let by = if gi % 2 == 0 { 170.0 } else { -170.0 };
-                turn_head(&mut out, &mut t, p, h, by, 12.0, 2);
-                for i in 0..5 {
-                    out.push((pose(t, p, h + by, -3.0), i == 4));
-                    t += DT;
+                turn_head(&mut out, &mut t, p, h, by, step(120.0), measure_every);
+                let hold = frames(0.5);
+                for i in 0..hold {
+                    out.push((pose(t, p, h + by, -3.0), i == hold - 1));
+                    t += dt;
                 }
-                turn_head(&mut out, &mut t, p, h + by, -by, 12.0, 2);
+                turn_head(&mut out, &mut t, p, h + by, -by, step(120.0), measure_every);
             }
         }
-        if let Some(c) = destination_centre {
+        if let Some(c) = destination_centre.filter(|_| options.look_arounds) {
             if s >= next_dest_look {
                 next_dest_look += 15.0;
-                for i in 0..20 {
-                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == 19));
-                    t += DT;
+                let hold = frames(2.0);
+                for i in 0..hold {
+                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == hold - 1));
+                    t += dt;
                 }
             }
         }
-        s += SPEED * DT;
-        since += SPEED * DT;
+        s += speed * dt;
+        since += speed * dt;
     }
     out
 }

@@ -660,7 +660,7 @@ impl ViewerApp {
                 self.preview = Preview::new(self.adapter);
                 self.status = format!("opened {}", path.display());
             }
-            Err(e) => self.status = format!("cannot open {}: {e}", path.display()),
+            Err(e) => self.status = format!("not opened: {e}"),
         }
     }
 

@@ -6,33 +6,7 @@ use egui::{Slider, Ui};
 use crate::overlay::Style;
 use crate::render::text::Weight;
 
-/// `#rrggbbaa` of a straight RGBA colour.
-pub fn to_hex(c: [f32; 4]) -> String {
-    let b = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    format!(
-        "#{:02x}{:02x}{:02x}{:02x}",
-        b(c[0]),
-        b(c[1]),
-        b(c[2]),
-        b(c[3])
-    )
-}
-
-/// A colour from `#rrggbb` or `#rrggbbaa` (the `#` optional).
-pub fn from_hex(s: &str) -> Option<[f32; 4]> {
-    let h = s.trim().trim_start_matches('#');
-    if !(h.len() == 6 || h.len() == 8) || !h.is_ascii() {
-        return None;
-    }
-    let byte = |i: usize| u8::from_str_radix(&h[i..i + 2], 16).ok();
-    let a = if h.len() == 8 { byte(6)? } else { 255 };
-    Some([
-        byte(0)? as f32 / 255.0,
-        byte(2)? as f32 / 255.0,
-        byte(4)? as f32 / 255.0,
-        a as f32 / 255.0,
-    ])
-}
+pub use crate::overlay::style::{colour_to_hex as to_hex, parse_hex_colour as from_hex};
 
 /// One colour: a picker, its hex code (editable) and an alpha slider.
 fn colour_row(ui: &mut Ui, label: &str, c: &mut [f32; 4]) -> bool {

@@ -12,6 +12,7 @@ use wayglass::map::{Map, MapOptions};
 /// The fuzz targets, each a reader.
 pub const TARGETS: &[&str] = &[
     "pbf",
+    "osm",
     "gsv_depth",
     "depth_png",
     "image",
@@ -56,6 +57,11 @@ pub fn run(target: &str, data: &[u8]) {
     match target {
         "pbf" => {
             if let Ok(d) = wayglass::map::pbf::parse_pbf(data) {
+                let _ = Map::build(&d, &MapOptions::default(), "fuzz");
+            }
+        }
+        "osm" => {
+            if let Ok((d, _)) = wayglass::map::osm_file::parse_osm(data) {
                 let _ = Map::build(&d, &MapOptions::default(), "fuzz");
             }
         }

@@ -106,16 +106,27 @@ fn export_writes_a_feature_collection_in_wgs84() {
 #[test]
 fn missing_file() {
     assert_bad_input(Path::new("/nonexistent/helsinki.osm.pbf"), "cannot read");
+    // The cause once, with the path.
+    let (_, _, err) = wayglass(&["map", "info", "--osm", "/nonexistent/helsinki.osm.pbf"]);
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
+    assert_eq!(
+        err.matches("/nonexistent/helsinki.osm.pbf").count(),
+        1,
+        "{err}"
+    );
 }
 
 #[test]
 fn not_a_pbf() {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("map.osm.pbf");
+    // XML, whatever the name says: read as XML, and empty.
     std::fs::write(&f, "<?xml version='1.0'?>\n<osm version='0.6'></osm>\n").unwrap();
-    assert_bad_input(&f, "not a valid OSM PBF");
+    assert_bad_input(&f, "holds no nodes");
     std::fs::write(&f, "").unwrap();
     assert_bad_input(&f, "empty");
+    std::fs::write(&f, "PK\x03\x04 a zip archive").unwrap();
+    assert_bad_input(&f, "not a valid OSM PBF");
 }
 
 #[test]
@@ -178,7 +189,14 @@ fn extract_without_buildings_or_streets() {
     let mut b = OsmBuilder::new(LatLon::new(60.17, 24.94));
     b.way_at(&[(0.0, 0.0), (0.0, 50.0)], &[("highway", "footway")]);
     let f = write_extract(dir.path(), "streets-only.osm.pbf", b);
-    assert_bad_input(&f, "holds no buildings");
+    // No buildings: loaded, with a warning that says what is missing.
+    let (code, out, err) = wayglass(&["map", "info", "--osm", f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.starts_with("warning: ") && err.contains("no buildings"),
+        "{err}"
+    );
+    assert!(out.contains("missing:        no buildings"), "{out}");
 
     let mut b = OsmBuilder::new(LatLon::new(60.17, 24.94));
     b.building(0.0, 0.0, 10.0, 10.0, &[]);
@@ -189,7 +207,19 @@ fn extract_without_buildings_or_streets() {
 
 #[test]
 fn usage_errors_exit_2() {
-    let (code, _, err) = wayglass(&["map", "info"]);
+    let (code, _, err) = wayglass(&["map", "info", "--osm"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--osm"));
+}
+
+/// With no `--osm`, a command takes the Helsinki sample embedded in the
+/// binary.
+#[test]
+fn no_osm_is_the_embedded_sample() {
+    let (code, out, err) = wayglass(&["map", "info", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["buildings"], 446);
+    assert_eq!(v["format"], "pbf");
+    assert!(v["file"].as_str().unwrap().contains("embedded sample"));
 }

@@ -667,3 +667,150 @@ fn stream_feeds_its_panoramas_or_prepares_them_all() {
     assert_eq!(c, 2, "{e}");
     assert!(e.contains("pano.json"), "{e}");
 }
+
+/// `render --walk` and `stream --walk`: the walk `eval` uses, made from
+/// the route, in place of a pose file. A plain walk (no look-arounds, no
+/// wrong turns) at 1 Hz is a pose every 1.4 m from the start to the end,
+/// a second apart, ending on arrival; the stream draws the same frames.
+#[test]
+fn render_and_stream_walk_the_route() {
+    use wayglass::frame::LatLon;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("walk");
+    let plain = [
+        "--walk",
+        "--walk-hz",
+        "1",
+        "--no-look-arounds",
+        "--no-wrong-turns",
+    ];
+    let mut args = vec!["render", "--out", out.to_str().unwrap()];
+    args.extend_from_slice(&STREAM_ROUTE);
+    args.extend_from_slice(&plain);
+    let (c, _, e) = run(&args, None, &[]);
+    assert_eq!(c, 0, "{e}");
+    let rows = lines(&out);
+
+    let map = crate::common::helsinki();
+    let route = wayglass::route::router::route(
+        &map,
+        map.frame.to_enu(LatLon::new(60.171, 24.9421)),
+        &wayglass::route::router::Target::Name("Ateneum".into()),
+    )
+    .unwrap();
+    let (mut s, mut want) = (0.0, 0);
+    while s <= route.length_m() {
+        want += 1;
+        s += 1.4;
+    }
+    assert_eq!(
+        rows.len(),
+        want,
+        "a pose every 1.4 m of {} m",
+        route.length_m()
+    );
+    let at = |r: &serde_json::Value| {
+        map.frame.to_enu(LatLon::new(
+            r["lat"].as_f64().unwrap(),
+            r["lon"].as_f64().unwrap(),
+        ))
+    };
+    for (k, w) in rows.windows(2).enumerate() {
+        let dt = w[1]["t"].as_f64().unwrap() - w[0]["t"].as_f64().unwrap();
+        assert!((dt - 1.0).abs() < 1e-9, "frame {k}: {dt} s");
+        // 1.4 m along the route: as the crow flies, no more (less across
+        // a corner).
+        let step = (at(&w[1]) - at(&w[0])).length();
+        assert!(step <= 1.4 + 1e-6 && step > 0.9, "frame {k}: {step} m");
+    }
+    let last = rows.last().unwrap()["instruction"].as_str().unwrap();
+    assert!(last.starts_with("Arrived: Ateneum"), "{last}");
+
+    // With its look-arounds the walk turns the head 60 degrees and more
+    // off the route, and takes longer.
+    let out2 = tmp.path().join("looks");
+    let mut args = vec!["render", "--out", out2.to_str().unwrap()];
+    args.extend_from_slice(&STREAM_ROUTE);
+    args.extend_from_slice(&["--walk", "--walk-hz", "1", "--no-wrong-turns"]);
+    let (c, _, e) = run(&args, None, &[]);
+    assert_eq!(c, 0, "{e}");
+    let looks = lines(&out2);
+    assert!(
+        looks.len() > rows.len() + 10,
+        "{} vs {}",
+        looks.len(),
+        rows.len()
+    );
+
+    // The stream's walk: the same frames, as raw RGBA.
+    let (c, bytes, e) = stream(&plain, b"");
+    assert_eq!(c, 0, "{e}");
+    let frame_bytes = 320 * 180 * 4;
+    assert_eq!(bytes.len(), want * frame_bytes);
+    for k in [0, want / 2, want - 1] {
+        let png = image::open(out.join(format!("frame_{k:06}.png")))
+            .unwrap()
+            .into_rgba8();
+        assert!(
+            png.as_raw()[..] == bytes[k * frame_bytes..(k + 1) * frame_bytes],
+            "frame {k} differs between render and stream"
+        );
+    }
+
+    // Its options need --walk; --walk and --poses do not go together.
+    let poses = poses_file(tmp.path(), POSES, "poses.jsonl");
+    let (c, e, _) = render(tmp.path(), &poses, &["--walk-hz", "2"]);
+    assert_eq!(c, 2, "{e}");
+    assert!(e.contains("--walk-hz needs --walk"), "{e}");
+    let (c, e, _) = render(tmp.path(), &poses, &["--walk"]);
+    assert_eq!(c, 2, "{e}");
+    let (c, _, e) = stream(&["--walk", "--walk-speed", "100"], b"");
+    assert_eq!(c, 2, "{e}");
+    assert!(e.contains("out of range"), "{e}");
+}
+
+/// A binary copied away from the source tree (as `cargo install` puts
+/// it) runs the demo in an empty folder: the Helsinki sample is embedded.
+#[test]
+fn a_copied_binary_runs_the_demo_in_an_empty_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let bin = tmp.path().join("bin");
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::fs::create_dir_all(&empty).unwrap();
+    let exe = bin.join("wayglass");
+    std::fs::copy(env!("CARGO_BIN_EXE_wayglass"), &exe).unwrap();
+    let out = Command::new(&exe)
+        .args(["demo", "--adapter", "cpu", "--display", "vuzix-m100"])
+        .current_dir(&empty)
+        .env_remove("CARGO_MANIFEST_DIR")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let sheet = image::open(empty.join("out/demo/contact_sheet.png")).unwrap();
+    assert!(sheet.width() > 428, "{}", sheet.width());
+    assert!(empty.join("out/demo/see-through/frames.jsonl").exists());
+}
+
+/// `see-through` and `transparent` are one background (as are `black`
+/// and `additive`), in `render` as in `view`.
+#[test]
+fn background_names_are_one_set_with_aliases() {
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = poses_file(tmp.path(), POSES, "poses.jsonl");
+    let mut frames = Vec::new();
+    for bg in ["see-through", "transparent", "black", "additive"] {
+        let dir = tmp.path().join(bg);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (c, e, out) = render(&dir, &poses, &["--background", bg]);
+        assert_eq!(c, 0, "{bg}: {e}");
+        frames.push(std::fs::read(out.join("frame_000000.png")).unwrap());
+    }
+    assert!(frames[0] == frames[1], "see-through and transparent differ");
+    assert!(frames[2] == frames[3], "black and additive differ");
+    assert!(frames[0] != frames[2]);
+    let (c, e, _) = render(tmp.path(), &poses, &["--background", "clear"]);
+    assert_eq!(c, 2);
+    assert!(e.contains("see-through (or transparent)"), "{e}");
+}

@@ -146,6 +146,21 @@ fn bad_route_requests() {
         run(&["--from", "60.171,24.942", "--to", "Atenium"]),
         "no building is named",
     );
+    // Latitude and longitude the wrong way round, where the swapped pair
+    // is on the map: said so.
+    assert_bad(
+        run(&["--from", "24.942,60.171", "--to", "Ateneum"]),
+        "--from 24.9420000,60.1710000 lies off the map, but 60.1710000,24.9420000 is on it: latitude and longitude swapped?",
+    );
+    assert_bad(
+        run(&["--from", "60.171,24.942", "--to-point", "24.944,60.1714"]),
+        "--to-point 24.9440000,60.1714000 lies off the map",
+    );
+    // Off the map whichever way round: the distance, as before.
+    assert_bad(
+        run(&["--from", "48.85,2.35", "--to", "Ateneum"]),
+        "outside the map?",
+    );
     assert_bad(
         run(&["--from", "60.171,24.942", "--to", "Atenium"]),
         "Ateneum (w",

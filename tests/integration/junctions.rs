@@ -14,8 +14,7 @@ use std::path::{Path, PathBuf};
 use geo::{Area, BooleanOps, BoundingRect, Contains, Coord, LineString, MultiPolygon, Polygon};
 use glam::DVec2;
 use wayglass::frame::{LatLon, LocalFrame};
-use wayglass::map::intersections::{find_intersections, IntersectionOptions};
-use wayglass::map::{pbf, streets};
+use wayglass::map::{pbf, Map, MapOptions};
 
 fn cases_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/osm2streets")
@@ -91,11 +90,9 @@ fn union_each<'a, P: 'a + Clone + Into<MultiPolygon<f64>>>(
 fn load_case(dir: &Path) -> Case {
     let name = dir.file_name().unwrap().to_string_lossy().into_owned();
     let data = pbf::read_pbf(&dir.join("input.osm.pbf")).unwrap();
-    let frame = LocalFrame::new(data.centre().unwrap());
-    // The streets and junctions as `Map::build` makes them (which would
-    // refuse these extracts: they hold no buildings).
-    let (walkable, graph) = streets::build_streets(&data, &frame);
-    let found = find_intersections(&walkable, &graph, &IntersectionOptions::default());
+    let map = Map::build(&data, &MapOptions::default(), &name).unwrap();
+    let frame = map.frame;
+    let (walkable, graph, found) = (map.streets, map.graph, map.intersections);
     let ours = union_each(found.iter().map(|i| &i.polygon));
     let text = std::fs::read_to_string(dir.join("intersections.geojson")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();

@@ -21,6 +21,7 @@ mod hostile;
 mod junctions;
 mod layout;
 mod map_model;
+mod osm_formats;
 mod overlays;
 mod panorama_cloud;
 mod realistic;

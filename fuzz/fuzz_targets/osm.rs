@@ -1,0 +1,11 @@
+//! Fuzz target `osm`: OSM files in every format (XML, gzip, bzip2, PBF),
+//! told by their content; see `tests/common/readers.rs`.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+
+#[path = "../../tests/common/readers.rs"]
+#[allow(dead_code)]
+mod readers;
+
+fuzz_target!(|data: &[u8]| readers::run("osm", data));
