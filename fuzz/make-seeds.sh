@@ -57,7 +57,7 @@ cat > "$S/gpx/route.gpx" <<'GPX'
 GPX
 echo '{"code":"Ok","routes":[{"geometry":"ce`nJ{evwCg@cE","distance":80}]}' > "$S/osrm/polyline.json"
 echo '{"code":"Ok","routes":[{"geometry":{"type":"LineString","coordinates":[[24.9414,60.171],[24.944,60.1714]]}}]}' > "$S/osrm/geojson.json"
-sed -n '/^```toml$/,/^```$/p' README.md | sed '1d;$d' | awk '/^\[arrow\]/{p=1} p' > "$S/style/default.toml"
+sed -n '/^```toml$/,/^```$/p' docs/overlays.md | sed '1d;$d' | awk '/^\[arrow\]/{p=1} p' > "$S/style/default.toml"
 echo '{"arrow":{"colour":[1.0,0.8,0.0,1.0]},"hud":{"size_fraction":0.06}}' > "$S/style/partial.json"
 cat > "$S/poses_jsonl/poses.jsonl" <<'JL'
 {"t":0.0,"lat":60.1710,"lon":24.9414,"heading_deg":80.0}

@@ -3,8 +3,9 @@
 //! Takes nothing from the pipeline; gives every reader its bounds and the
 //! bounded readers at the edges. Each limit is checked before the memory it
 //! guards is allocated, and each refusal is an error that names the limit
-//! (and, where a user can act on it, what to do). The README's "Limits"
-//! section lists the same figures; a test checks that it quotes them.
+//! (and, where a user can act on it, what to do). The "Limits" section of
+//! `docs/formats.md` lists the same figures; a test checks that it quotes
+//! them.
 //!
 //! - Files are read through [`read_file`] / [`read_text`], which refuse
 //!   devices (`/dev/zero`) and stop one byte past their limit, so a FIFO
@@ -373,10 +374,13 @@ mod tests {
     }
 
     #[test]
-    fn the_readme_quotes_the_limits() {
-        let readme = include_str!("../README.md");
-        let start = readme.find("## Limits").expect("a Limits section");
-        let section = &readme[start..start + readme[start..].find("## Fuzzing").unwrap()];
+    fn the_docs_quote_the_limits() {
+        let doc = include_str!("../docs/formats.md");
+        let start = doc.find("## Limits").expect("a Limits section");
+        let end = doc[start + 3..]
+            .find("\n## ")
+            .map_or(doc.len(), |e| start + 3 + e);
+        let section = &doc[start..end];
         let mib = |b: u64| format!("{} MiB", b / (1024 * 1024));
         for quoted in [
             mib(MAX_OSM_BYTES),
@@ -402,7 +406,7 @@ mod tests {
         ] {
             assert!(
                 section.contains(&quoted),
-                "the README's Limits lack {quoted:?}"
+                "docs/formats.md's Limits lack {quoted:?}"
             );
         }
         assert_eq!(MAX_CLOUD_POINTS, 33_554_432);

@@ -58,7 +58,7 @@ pub struct EvalArgs {
     /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
     #[arg(long, default_value = "default")]
     pub world_error: String,
-    /// The world: ideal (the map moved rigidly by --world-error, exact panoramas on the walking line) or realistic (detailed outlines, missing and unmapped buildings, set-back tops, a graded terrain with kerbs, streets off the map's, trees, poles, signs, parked cars and people, Street View's panoramas and depth maps, the glasses' own camera; see the README's "The realistic world").
+    /// The world: ideal (the map moved rigidly by --world-error, exact panoramas on the walking line) or realistic (detailed outlines, missing and unmapped buildings, set-back tops, a graded terrain with kerbs, streets off the map's, trees, poles, signs, parked cars and people, Street View's panoramas and depth maps, the glasses' own camera; see docs/evaluation.md, "The realistic world").
     #[arg(long, default_value = "ideal")]
     pub world: String,
     /// With --world realistic: groups of the world's differences to switch off, comma-separated (geometry, terrain, streets, clutter, panoramas, camera), to measure what each costs.

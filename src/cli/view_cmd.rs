@@ -101,6 +101,9 @@ pub fn run(a: &ViewArgs) -> Result<()> {
                 screenshot,
                 frames_ready: 0,
                 requested: false,
+                started: std::time::Instant::now(),
+                panos_ready_s: None,
+                said: false,
             }))
         }),
     );
@@ -115,6 +118,11 @@ struct Shell {
     screenshot: Option<PathBuf>,
     frames_ready: u32,
     requested: bool,
+    started: std::time::Instant,
+    /// When the panoramas were all in, seconds after the start.
+    panos_ready_s: Option<f64>,
+    /// Whether what it waits for was said.
+    said: bool,
 }
 
 impl eframe::App for Shell {
@@ -124,12 +132,25 @@ impl eframe::App for Shell {
             return;
         };
         let ctx = ui.ctx().clone();
+        if !self.said {
+            self.said = true;
+            eprintln!(
+                "wayglass view: --screenshot waits for the panoramas along the route (synthetic ones are ray-cast now, on every core; --no-synth skips them), then for the preview to settle (3 frames)"
+            );
+        }
         if self.app.panos_finished() {
+            let t = self.started.elapsed().as_secs_f64();
+            self.panos_ready_s.get_or_insert(t);
             self.frames_ready += 1;
         }
         ctx.request_repaint();
-        if self.frames_ready > 10 && !self.requested {
+        if self.frames_ready > 3 && !self.requested {
             self.requested = true;
+            eprintln!(
+                "wayglass view: panoramas in after {:.1} s, screenshot at {:.1} s",
+                self.panos_ready_s.unwrap_or(0.0),
+                self.started.elapsed().as_secs_f64()
+            );
             let closer = ctx.clone();
             ctx.request_screenshot(move |image| {
                 let [w, h] = image.size;

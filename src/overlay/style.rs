@@ -679,11 +679,11 @@ mod tests {
     }
 
     #[test]
-    fn the_readme_lists_the_defaults() {
-        let readme = include_str!("../../README.md");
+    fn the_docs_list_the_defaults() {
+        let readme = include_str!("../../docs/overlays.md");
         let start = readme
             .find("```toml\n[arrow]")
-            .expect("style block in README")
+            .expect("style block in docs/overlays.md")
             + 8;
         let len = readme[start..].find("```").expect("end of the style block");
         assert_eq!(

@@ -156,7 +156,7 @@ pub fn prepare_panorama(
 /// buildings moved by [`POSE_FIX_MIN_M`] or more has its pose corrected and
 /// its cloud rebuilt and segmented again. Where the panoramas' poses are
 /// exact (the ideal world) the solution takes some of the buildings' own
-/// offsets for the panoramas' (a few tenths of a metre): the README's
+/// offsets for the panoramas' (a few tenths of a metre): docs/evaluation.md's
 /// "The realistic world" gives what that costs there. `panos` are the panoramas
 /// `prepared` was made from, in its order.
 pub fn refine_panorama_poses(

@@ -7,14 +7,14 @@ use std::sync::Arc;
 use egui::{Color32, RichText};
 use glam::DVec2;
 
-use crate::camera::DisplayProfile;
+use crate::camera::{DisplayProfile, Eye};
 use crate::frame::LatLon;
 use crate::map::{Map, MapOptions};
-use crate::overlay::Style;
+use crate::overlay::{Background, Style};
 use crate::render::AdapterPreference;
 use crate::route::io::route_to_geojson;
 use crate::route::Route;
-use crate::session::PreparedPano;
+use crate::session::{PreparedPano, Session, SessionConfig};
 use crate::viewer::map_view::{MapEvent, MapOverlay, MapView};
 use crate::viewer::model::{Model, PreviewBackground};
 use crate::viewer::panos::PanoJob;
@@ -101,6 +101,16 @@ pub struct ViewerApp {
     adapter: AdapterPreference,
     /// Route revision the synthetic job was started for.
     synth_for: u64,
+    /// Route revision the map view was last fitted to.
+    fitted_for: u64,
+    /// Playback's wall clock: the last frame's instant.
+    play_last: Option<std::time::Instant>,
+    /// Playback's achieved frame rate (frames a second, smoothed).
+    pub play_fps: f64,
+    /// The custom display's text (`custom:W,H,FX,FY,CX,CY`).
+    custom_display_text: String,
+    /// Whether exports write a stereo pair.
+    pub export_stereo: bool,
 }
 
 impl ViewerApp {
@@ -149,6 +159,11 @@ impl ViewerApp {
             show_timings: true,
             adapter: options.adapter,
             synth_for: 0,
+            fitted_for: 0,
+            play_last: None,
+            play_fps: 0.0,
+            custom_display_text: "custom:1920,1080,1400,1400,960,540".into(),
+            export_stereo: false,
         };
         if !options.pano_dirs.is_empty() {
             app.pano_text = options.pano_dirs[0].display().to_string();
@@ -210,9 +225,34 @@ impl ViewerApp {
         let ctx = ui.ctx().clone();
         self.start_jobs(&ctx);
         if self.model.playing {
-            let dt = ui.input(|i| i.stable_dt).clamp(0.0, 0.1) as f64;
-            self.model.advance(dt);
+            // Real time: the walk moves by the wall-clock time since the
+            // last frame, however long a frame takes (frames are dropped,
+            // not the walker slowed); a stall of over a second (a
+            // panorama arriving) counts as one second.
+            let now = std::time::Instant::now();
+            let dt = self
+                .play_last
+                .map_or(0.0, |t| now.duration_since(t).as_secs_f64())
+                .min(1.0);
+            self.play_last = Some(now);
+            if dt > 0.0 {
+                let fps = 1.0 / dt;
+                self.play_fps = if self.play_fps > 0.0 {
+                    0.8 * self.play_fps + 0.2 * fps
+                } else {
+                    fps
+                };
+                self.model.advance(dt);
+            }
             ctx.request_repaint();
+        } else {
+            self.play_last = None;
+        }
+        if self.fitted_for != self.model.route_revision {
+            self.fitted_for = self.model.route_revision;
+            if let Some(r) = &self.model.route {
+                self.map_view.fit(&r.points_enu);
+            }
         }
         if !self.panos_finished() {
             ctx.request_repaint_after(std::time::Duration::from_millis(200));
@@ -224,8 +264,11 @@ impl ViewerApp {
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| self.controls(ui));
             });
+        // The preview takes half the window (the glasses' frame is what
+        // the designer looks at), the controls a column, the map the rest.
+        let half = (ui.available_width() * 0.5).max(320.0);
         egui::Panel::right("preview")
-            .default_size(660.0)
+            .default_size(half)
             .min_size(320.0)
             .show(ui, |ui| self.preview_ui(ui));
         egui::CentralPanel::no_frame().show(ui, |ui| self.map_ui(ui));
@@ -249,6 +292,21 @@ impl ViewerApp {
                         let name = d.name();
                         ui.selectable_value(&mut self.model.display, d, name);
                     }
+                    // A display of one's own: its size and intrinsics.
+                    ui.separator();
+                    ui.horizontal(|ui| {
+                        ui.add(
+                            egui::TextEdit::singleline(&mut self.custom_display_text)
+                                .desired_width(220.0),
+                        );
+                        if ui.button("use").clicked() {
+                            match self.custom_display_text.trim().parse::<DisplayProfile>() {
+                                Ok(d) => self.model.display = d,
+                                Err(e) => self.status = format!("display: {e}"),
+                            }
+                        }
+                    });
+                    ui.small("custom:WIDTH,HEIGHT,FX,FY,CX,CY (pixels)");
                 });
             ui.separator();
             ui.selectable_value(
@@ -263,22 +321,7 @@ impl ViewerApp {
             );
             ui.separator();
             ui.checkbox(&mut self.map_view.follow_pose, "map follows pose");
-            ui.separator();
-            let l = ui.label("export to");
-            ui.add(egui::TextEdit::singleline(&mut self.export_text).desired_width(120.0))
-                .labelled_by(l.id);
-            if ui.button("Export PNG").clicked() {
-                self.status = match self.export_png() {
-                    Ok(p) => format!("wrote {}", p.display()),
-                    Err(e) => e,
-                };
-            }
-            if ui.button("Export GeoJSON").clicked() {
-                self.status = match self.export_geojson() {
-                    Ok(p) => format!("wrote {}", p.display()),
-                    Err(e) => e,
-                };
-            }
+            ui.checkbox(&mut self.map_view.legend, "legend");
         });
     }
 
@@ -376,6 +419,9 @@ impl ViewerApp {
         let len = self.model.timeline_len_m();
         ui.horizontal(|ui| {
             let play = if self.model.playing { "Pause" } else { "Play" };
+            if self.model.playing && self.play_fps > 0.0 {
+                ui.label(format!("real time, {:.1} frames/s", self.play_fps));
+            }
             if ui.button(play).clicked() {
                 if !self.model.playing && self.model.timeline_m >= len {
                     self.model.timeline_m = 0.0;
@@ -587,6 +633,46 @@ impl ViewerApp {
                 ui.label("position too uncertain: world-anchored overlays hidden");
             }
         }
+        ui.separator();
+        self.export_ui(ui);
+    }
+
+    /// The export row under the preview: where to, stereo, and the three
+    /// exports.
+    fn export_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal_wrapped(|ui| {
+            let l = ui.label("export to");
+            ui.add(egui::TextEdit::singleline(&mut self.export_text).desired_width(120.0))
+                .labelled_by(l.id);
+            ui.checkbox(&mut self.export_stereo, "stereo");
+            if ui.button("Export PNG").clicked() {
+                self.status = match self.export_png() {
+                    Ok(p) => format!(
+                        "wrote {} ({} at full size)",
+                        p.iter()
+                            .map(|p| p.display().to_string())
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        self.model.display.name()
+                    ),
+                    Err(e) => e,
+                };
+            }
+            if ui.button("Export walk").clicked() {
+                self.status = match self.export_walk() {
+                    Ok((dir, n)) => {
+                        format!("wrote {n} frames and frames.jsonl to {}", dir.display())
+                    }
+                    Err(e) => e,
+                };
+            }
+            if ui.button("Export GeoJSON").clicked() {
+                self.status = match self.export_geojson() {
+                    Ok(p) => format!("wrote {}", p.display()),
+                    Err(e) => e,
+                };
+            }
+        });
     }
 
     fn map_ui(&mut self, ui: &mut egui::Ui) {
@@ -680,24 +766,135 @@ impl ViewerApp {
         write_creating_dirs(path, self.style.to_toml().as_bytes())
     }
 
-    /// Writes the current frame as PNG into the export folder.
-    pub fn export_png(&self) -> Result<PathBuf, String> {
-        let f = self
-            .preview
-            .last
-            .as_ref()
+    /// The name an export goes by: the destination, the distance along
+    /// the route and the heading drawn (`ateneum_034.0m_087deg`).
+    fn export_stem(&self, heading_deg: f64) -> String {
+        let dest: String = self
+            .model
+            .destination
+            .and_then(|b| self.model.map.buildings[b].display_name())
+            .unwrap_or("route")
+            .chars()
+            .map(|c| {
+                if c.is_alphanumeric() {
+                    c.to_ascii_lowercase()
+                } else {
+                    '-'
+                }
+            })
+            .collect();
+        format!(
+            "{}_{:05.1}m_{:03.0}deg",
+            dest.trim_matches('-'),
+            self.model.timeline_m,
+            heading_deg.rem_euclid(360.0)
+        )
+    }
+
+    /// The session config an export draws with: the display at its full
+    /// size, stereo if asked, the preview's background and style.
+    fn export_config(&self) -> SessionConfig {
+        SessionConfig {
+            display: self.model.display,
+            stereo_ipd_m: self.export_stereo.then_some(0.063),
+            background: if self.model.background == PreviewBackground::Virtual {
+                Background::Virtual
+            } else {
+                Background::Transparent
+            },
+            pano_radius_m: crate::viewer::preview::PANO_RADIUS_M,
+            style: self.style.clone(),
+            count_highlight_pixels: true,
+            ..SessionConfig::default()
+        }
+    }
+
+    /// Writes the current pose's frame as PNG into the export folder, at
+    /// the display's full size (a left and right eye with "stereo"),
+    /// named by [`Self::export_stem`].
+    pub fn export_png(&mut self) -> Result<Vec<PathBuf>, String> {
+        let route = self
+            .model
+            .route
+            .clone()
             .ok_or("no frame to export: choose a destination")?;
-        let path = Path::new(self.export_text.trim())
-            .join(format!("frame_at_{:.1}m.png", self.model.timeline_m));
-        let mut bytes = Vec::new();
-        f.image
-            .write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                image::ImageFormat::Png,
-            )
-            .map_err(|e| format!("cannot encode the frame: {e}"))?;
-        write_creating_dirs(&path, &bytes)?;
-        Ok(path)
+        let panos = self.panos();
+        let pose = self.model.reported_pose();
+        let config = self.export_config();
+        let map = self.model.map.clone();
+        let renderer = self
+            .preview
+            .renderer_mut()
+            .ok_or("no renderer to export with")?;
+        let mut session = Session::on_renderer(&map, &route, &panos, config, renderer);
+        let frame = session.frame(&pose).map_err(|e| e.to_string())?;
+        let stem = self.export_stem(frame.pose.heading_deg());
+        let dir = PathBuf::from(self.export_text.trim());
+        let mut out = Vec::new();
+        for (eye, img) in &frame.images {
+            let suffix = match eye {
+                Eye::Mono => "",
+                Eye::Left => "_left",
+                Eye::Right => "_right",
+            };
+            let path = dir.join(format!("{stem}{suffix}.png"));
+            write_creating_dirs(&path, &encode_png(img)?)?;
+            out.push(path);
+        }
+        Ok(out)
+    }
+
+    /// Writes a walk of the route (the walk `render --walk` makes, at 2
+    /// poses a second) into `EXPORT/walk_<destination>/`: one PNG per pose
+    /// at the display's full size and `frames.jsonl`, as `render` writes
+    /// them. Runs on the viewer's thread: the window waits.
+    pub fn export_walk(&mut self) -> Result<(PathBuf, usize), String> {
+        let route = self
+            .model
+            .route
+            .clone()
+            .ok_or("no route to walk: choose a destination")?;
+        let panos = self.panos();
+        let config = self.export_config();
+        let map = self.model.map.clone();
+        let options = crate::sim::walk::WalkOptions {
+            rate_hz: 2.0,
+            ..Default::default()
+        };
+        let poses = crate::sim::walk::walk_poses_with(
+            &map,
+            &route,
+            crate::sim::walk::destination_centre(&map, &route),
+            &options,
+        );
+        let dir = PathBuf::from(self.export_text.trim()).join(format!(
+            "walk_{}",
+            self.export_stem(0.0).split('_').next().unwrap_or("route")
+        ));
+        let renderer = self
+            .preview
+            .renderer_mut()
+            .ok_or("no renderer to export with")?;
+        let mut session = Session::on_renderer(&map, &route, &panos, config, renderer);
+        let mut lines = String::new();
+        for (index, (pose, _)) in poses.iter().enumerate() {
+            let frame = session.frame(pose).map_err(|e| e.to_string())?;
+            let mut row = crate::session::frame_row(index, pose, &frame, &map.frame);
+            let mut files = Vec::new();
+            for (eye, img) in &frame.images {
+                let name = match eye {
+                    Eye::Mono => format!("frame_{index:06}.png"),
+                    Eye::Left => format!("frame_{index:06}_left.png"),
+                    Eye::Right => format!("frame_{index:06}_right.png"),
+                };
+                write_creating_dirs(&dir.join(&name), &encode_png(img)?)?;
+                files.push(name);
+            }
+            row["files"] = serde_json::json!(files);
+            lines.push_str(&format!("{row}\n"));
+        }
+        write_creating_dirs(&dir.join("frames.jsonl"), lines.as_bytes())?;
+        Ok((dir, poses.len()))
     }
 
     /// Writes the route as GeoJSON (as `wayglass route` writes it) into
@@ -719,6 +916,16 @@ impl eframe::App for ViewerApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         ViewerApp::ui(self, ui);
     }
+}
+
+fn encode_png(img: &image::RgbaImage) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|e| format!("cannot encode the frame: {e}"))?;
+    Ok(bytes)
 }
 
 fn write_creating_dirs(path: &Path, bytes: &[u8]) -> Result<(), String> {

@@ -61,6 +61,13 @@ pub struct MapOverlay<'a> {
     pub destination_colour: Color32,
 }
 
+/// A legend row's mark.
+enum LegendMark {
+    Dot(Color32),
+    Ring(Color32),
+    Line(Color32),
+}
+
 /// The map view: its camera and the map's shapes.
 pub struct MapView {
     /// Centre of the view (ENU metres).
@@ -71,6 +78,11 @@ pub struct MapView {
     /// the view (a view panned away from a pose that stands still stays).
     pub follow_pose: bool,
     followed_enu: Option<DVec2>,
+    /// A box (ENU, south-west and north-east corners) to fit the view to
+    /// at the next draw, when its size is known: a new route.
+    fit_to: Option<(DVec2, DVec2)>,
+    /// Whether the legend is drawn.
+    pub legend: bool,
     buildings: Vec<BuildingShape>,
     streets: Vec<(Vec<DVec2>, f32, bool)>,
 }
@@ -123,6 +135,8 @@ impl MapView {
             m_per_px: 0.6,
             follow_pose: true,
             followed_enu: None,
+            fit_to: None,
+            legend: true,
             buildings,
             streets,
         }
@@ -136,6 +150,79 @@ impl MapView {
     fn to_enu(&self, rect: Rect, s: Pos2) -> DVec2 {
         let d = s - rect.center();
         self.centre_enu + DVec2::new(d.x as f64, -d.y as f64) * self.m_per_px
+    }
+
+    /// Fits the view to `points` (a new route) at the next draw, with a
+    /// margin; no points, no change.
+    pub fn fit(&mut self, points: &[DVec2]) {
+        let Some(first) = points.first() else { return };
+        let (lo, hi) = points
+            .iter()
+            .fold((*first, *first), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+        self.fit_to = Some((lo, hi));
+    }
+
+    fn apply_fit(&mut self, rect: Rect) {
+        let Some((lo, hi)) = self.fit_to.take() else {
+            return;
+        };
+        self.centre_enu = 0.5 * (lo + hi);
+        let span = (hi - lo).max(DVec2::splat(20.0));
+        let room = (rect.size() - Vec2::splat(60.0)).max(Vec2::splat(32.0));
+        self.m_per_px = (span.x / room.x as f64)
+            .max(span.y / room.y as f64)
+            .clamp(MIN_M_PER_PX, MAX_M_PER_PX);
+        // The pose is on the route: following it keeps this view.
+        self.followed_enu = None;
+    }
+
+    /// The legend: what each mark on the map is.
+    fn paint_legend(&self, painter: &egui::Painter, rect: Rect, o: &MapOverlay<'_>) {
+        let rows: [(&str, LegendMark); 8] = [
+            ("start", LegendMark::Dot(Color32::from_rgb(30, 160, 60))),
+            (
+                "pose and field of view",
+                LegendMark::Dot(Color32::from_rgb(230, 110, 0)),
+            ),
+            ("route", LegendMark::Line(Color32::from_rgb(0, 150, 220))),
+            (
+                "turn (its way out)",
+                LegendMark::Dot(Color32::from_rgb(0, 90, 160)),
+            ),
+            ("destination", LegendMark::Dot(o.destination_colour)),
+            (
+                "junction outline",
+                LegendMark::Ring(Color32::from_rgb(230, 170, 20)),
+            ),
+            ("panorama", LegendMark::Ring(Color32::from_rgb(60, 60, 60))),
+            (
+                "true position (with noise)",
+                LegendMark::Ring(Color32::from_rgb(40, 40, 40)),
+            ),
+        ];
+        let row_h = 15.0;
+        let size = Vec2::new(178.0, row_h * rows.len() as f32 + 8.0);
+        let r = Rect::from_min_size(rect.right_top() + Vec2::new(-size.x - 8.0, 8.0), size);
+        painter.rect_filled(r, 4.0, Color32::from_rgba_unmultiplied(255, 255, 255, 215));
+        for (k, (label, mark)) in rows.iter().enumerate() {
+            let y = r.top() + 4.0 + row_h * (k as f32 + 0.5);
+            let c = Pos2::new(r.left() + 12.0, y);
+            match mark {
+                LegendMark::Dot(col) => painter.circle_filled(c, 4.5, *col),
+                LegendMark::Ring(col) => painter.circle_stroke(c, 4.0, Stroke::new(1.5, *col)),
+                LegendMark::Line(col) => painter.line_segment(
+                    [c - Vec2::new(7.0, 0.0), c + Vec2::new(7.0, 0.0)],
+                    Stroke::new(4.0, *col),
+                ),
+            };
+            painter.text(
+                Pos2::new(r.left() + 26.0, y),
+                egui::Align2::LEFT_CENTER,
+                *label,
+                FontId::proportional(11.0),
+                Color32::from_rgb(40, 40, 40),
+            );
+        }
     }
 
     /// Zooms by `factor` (above 1 zooms in) keeping `about` fixed on screen.
@@ -155,6 +242,7 @@ impl MapView {
         let size = ui.available_size().max(Vec2::splat(64.0));
         let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
         response.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Canvas, true, "Map"));
+        self.apply_fit(rect);
         if response.dragged() {
             let d = response.drag_delta();
             self.centre_enu -= DVec2::new(d.x as f64, -d.y as f64) * self.m_per_px;
@@ -202,6 +290,9 @@ impl MapView {
             FontId::proportional(12.0),
             Color32::BLACK,
         );
+        if self.legend {
+            self.paint_legend(&painter, rect, o);
+        }
         let at = |s: Option<Pos2>| s.map(|s| self.to_enu(rect, s));
         if response.clicked() {
             return at(response.interact_pointer_pos()).map(MapEvent::Click);
@@ -416,6 +507,8 @@ mod tests {
             m_per_px: 1.0,
             follow_pose: true,
             followed_enu: None,
+            fit_to: None,
+            legend: true,
             buildings: Vec::new(),
             streets: Vec::new(),
         };

@@ -221,6 +221,15 @@ impl Preview {
         true
     }
 
+    /// The preview's renderer, lent for an export.
+    pub fn renderer_mut(&mut self) -> Option<&mut Renderer> {
+        // An export's session draws other sizes: the preview's parts are
+        // made again for its next frame.
+        self.parts = None;
+        self.last_key = None;
+        self.renderer.as_mut()
+    }
+
     /// Forgets the last frame (the route went away).
     pub fn clear(&mut self) {
         self.last = None;

@@ -22,7 +22,12 @@ fn run(args: &[&str], stdin: Option<&[u8]>, env: &[(&str, &str)]) -> (i32, Vec<u
     let mut child = cmd.spawn().unwrap();
     let mut sin = child.stdin.take().unwrap();
     if let Some(s) = stdin {
-        sin.write_all(s).unwrap();
+        // A child that refuses its arguments exits before it reads: its
+        // closed pipe is not the test's failure.
+        match sin.write_all(s) {
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {}
+            r => r.unwrap(),
+        }
     }
     drop(sin);
     let out = child.wait_with_output().unwrap();

@@ -6,13 +6,13 @@
 //! (seed 1), and on those and Kiasma's in two others (seeds 2 and 3). The
 //! IMAGO target (90%) is asserted in seed 1's world with the glasses'
 //! tracking fused with the fixes, for one draw of the noise (seed 1): a
-//! regression check, since other draws score 81-100% there (the README
+//! regression check, since other draws score 81-100% there (docs/evaluation.md
 //! gives five draws per world). From the fixes alone the IMAGO target is not met: that floor is
 //! what the pipeline measurably does, so that it does not get worse. With
 //! the glasses' camera registered against the panoramas (`register`) and
 //! the filter taking each registration in, the tracked figures hold at 95%
 //! on the three routes and lose at most a frame against those without it,
-//! and the fixes alone improve (a floor). The figures are in the README.
+//! and the fixes alone improve (a floor). The figures are in docs/evaluation.md.
 
 use glam::DVec2;
 use wayglass::eval::{evaluate, evaluate_with, prepare, EvalOptions};

@@ -13,6 +13,7 @@ mod cli_pano;
 mod cli_render;
 mod cli_route;
 mod cli_segment;
+mod docs_examples;
 mod eval;
 mod feed;
 mod fuzz_corpus;

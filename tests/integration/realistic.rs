@@ -262,7 +262,7 @@ fn realistic_world_figures_regression_floors() {
         serde_json::to_string(s).unwrap()
     );
     // Regression floors, one draw, just under what was measured (55.8%
-    // destination success; the target, 80%, is not met: see the README's
+    // destination success; the target, 80%, is not met: see docs/evaluation.md's
     // "The realistic world").
     assert!(s.destination_eligible >= 60, "{s:?}");
     assert!(s.destination_success_rate.unwrap() >= 0.5, "{s:?}");

@@ -110,10 +110,23 @@ fn scrubbing_moves_the_pose_and_the_preview() {
         .set_value_accesskit(150.0);
     h.run_steps(2);
     assert!((h.state().model.timeline_m - 150.0).abs() < 0.5);
-    // Playing walks on.
+    // Playing walks on, in real time: by the wall-clock time between
+    // frames at 1.4 m/s, however quickly the frames come.
+    let at = h.state().model.timeline_m;
     h.get_by_label("Play").click();
-    h.run_steps(5);
-    assert!(h.state().model.timeline_m > 150.0);
+    h.step();
+    let t0 = std::time::Instant::now();
+    for _ in 0..5 {
+        std::thread::sleep(std::time::Duration::from_millis(60));
+        h.step();
+    }
+    let walked = h.state().model.timeline_m - at;
+    let wall = t0.elapsed().as_secs_f64();
+    assert!(
+        walked > 1.4 * 0.3 && walked <= 1.4 * wall + 1e-6,
+        "{walked} m in {wall} s"
+    );
+    assert!(h.state().play_fps > 0.0);
     h.get_by_label("Pause").click();
     h.step();
     assert!(!h.state().model.playing);
@@ -223,6 +236,9 @@ fn right_clicking_a_building_makes_it_the_destination_and_exports_work() {
     h.run_steps(2);
     assert_eq!(h.state().model.destination, Some(b));
     assert!(h.state().model.route.is_some());
+    // The new route zoomed the map to it; back to the building.
+    h.state_mut().map_view.centre_enu = inside;
+    h.step();
     // A primary click moves the start there and routes again.
     let rev = h.state().model.route_revision;
     h.get_by_label("Map").click();
@@ -234,13 +250,42 @@ fn right_clicking_a_building_makes_it_the_destination_and_exports_work() {
         h.state().model.start_enu
     );
     assert!(h.state().model.route_revision > rev);
-    // Exports: the frame as PNG, the route as GeoJSON.
-    let png = h.state().export_png().unwrap();
-    let img = image::open(&png).unwrap();
-    assert_eq!(
-        img.width(),
-        h.state().preview.last.as_ref().unwrap().image.width()
+    // Exports: the frame at the display's full size (not the preview's),
+    // named by destination, distance and heading; a stereo pair; a walk.
+    let pngs = h.state_mut().export_png().unwrap();
+    assert_eq!(pngs.len(), 1);
+    let img = image::open(&pngs[0]).unwrap();
+    let k = h.state().model.display.intrinsics();
+    assert_eq!((img.width(), img.height()), (k.width, k.height));
+    assert!(img.width() > h.state().preview.last.as_ref().unwrap().image.width());
+    let name = pngs[0].file_name().unwrap().to_string_lossy().into_owned();
+    let stem = name.trim_end_matches(".png");
+    let parts: Vec<&str> = stem.split('_').collect();
+    assert_eq!(parts.len(), 3, "{name}");
+    assert!(
+        parts[1].ends_with('m') && parts[2].ends_with("deg"),
+        "{name}"
     );
+    h.state_mut().export_stereo = true;
+    let pair = h.state_mut().export_png().unwrap();
+    assert_eq!(pair.len(), 2);
+    assert!(
+        pair[0].to_string_lossy().ends_with("deg_left.png"),
+        "{pair:?}"
+    );
+    assert!(
+        pair[1].to_string_lossy().ends_with("deg_right.png"),
+        "{pair:?}"
+    );
+    h.state_mut().export_stereo = false;
+    // The walk, on a small display to keep the test quick.
+    h.state_mut().model.display = "custom:160,90,180,180,80,45".parse().unwrap();
+    let (dir, n) = h.state_mut().export_walk().unwrap();
+    let rows = std::fs::read_to_string(dir.join("frames.jsonl")).unwrap();
+    assert_eq!(rows.lines().count(), n);
+    assert!(n >= 2, "{n}");
+    let first = image::open(dir.join("frame_000000.png")).unwrap();
+    assert_eq!((first.width(), first.height()), (160, 90));
     let gj = h.state().export_geojson().unwrap();
     let text = std::fs::read_to_string(gj).unwrap();
     assert!(text.contains("\"LineString\"") && text.contains("Ateneum"));
