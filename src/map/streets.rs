@@ -218,42 +218,31 @@ pub fn carriageway_width_m(highway: &str, oneway: bool) -> f64 {
     }
 }
 
-fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
+/// The width the tags give: `width` (0.3 to 100 m), else `lanes` (1 to
+/// 20, the first of a `;` list) at 3 m each.
+fn tagged_width_m(tags: &Tags) -> Option<f64> {
     if let Some(w) = tags.get("width").and_then(parse_length_m) {
         if (0.3..=100.0).contains(&w) {
-            return w;
+            return Some(w);
         }
     }
-    if let Some(l) = tags
-        .get("lanes")
+    tags.get("lanes")
         .and_then(|s| s.split(';').next())
         .and_then(|s| s.trim().parse::<f64>().ok())
-    {
-        if (1.0..=20.0).contains(&l) {
-            return l * 3.0;
-        }
-    }
-    let oneway =
-        matches!(tags.get("oneway"), Some("yes" | "1" | "-1")) || tags.is("junction", "roundabout");
-    carriageway_width_m(highway, oneway)
+        .filter(|l| (1.0..=20.0).contains(l))
+        .map(|l| l * 3.0)
+}
+
+fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
+    tagged_width_m(tags).unwrap_or_else(|| {
+        let oneway = matches!(tags.get("oneway"), Some("yes" | "1" | "-1"))
+            || tags.is("junction", "roundabout");
+        carriageway_width_m(highway, oneway)
+    })
 }
 
 fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
-    if let Some(w) = tags.get("width").and_then(parse_length_m) {
-        if (0.3..=100.0).contains(&w) {
-            return w;
-        }
-    }
-    if let Some(l) = tags
-        .get("lanes")
-        .and_then(|s| s.split(';').next())
-        .and_then(|s| s.trim().parse::<f64>().ok())
-    {
-        if (1.0..=20.0).contains(&l) {
-            return l * 3.0;
-        }
-    }
-    default_width_m(highway)
+    tagged_width_m(tags).unwrap_or_else(|| default_width_m(highway))
 }
 
 /// Extracts the walkable streets and builds their graph. Ways with missing

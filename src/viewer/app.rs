@@ -791,6 +791,18 @@ impl ViewerApp {
         )
     }
 
+    /// What an export draws from: the map, the route (an error without
+    /// one) and the panoramas ready.
+    #[allow(clippy::type_complexity)]
+    fn export_inputs(&self) -> Result<(Arc<Map>, Arc<Route>, Vec<PreparedPano>), String> {
+        let route = self
+            .model
+            .route
+            .clone()
+            .ok_or("nothing to export: choose a destination")?;
+        Ok((self.model.map.clone(), route, self.panos()))
+    }
+
     /// The session config an export draws with: the display at its full
     /// size, stereo if asked, the preview's background and style.
     fn export_config(&self) -> SessionConfig {
@@ -813,15 +825,9 @@ impl ViewerApp {
     /// the display's full size (a left and right eye with "stereo"),
     /// named by [`Self::export_stem`].
     pub fn export_png(&mut self) -> Result<Vec<PathBuf>, String> {
-        let route = self
-            .model
-            .route
-            .clone()
-            .ok_or("no frame to export: choose a destination")?;
-        let panos = self.panos();
+        let (map, route, panos) = self.export_inputs()?;
         let pose = self.model.reported_pose();
         let config = self.export_config();
-        let map = self.model.map.clone();
         let renderer = self
             .preview
             .renderer_mut()
@@ -849,14 +855,8 @@ impl ViewerApp {
     /// at the display's full size and `frames.jsonl`, as `render` writes
     /// them. Runs on the viewer's thread: the window waits.
     pub fn export_walk(&mut self) -> Result<(PathBuf, usize), String> {
-        let route = self
-            .model
-            .route
-            .clone()
-            .ok_or("no route to walk: choose a destination")?;
-        let panos = self.panos();
+        let (map, route, panos) = self.export_inputs()?;
         let config = self.export_config();
-        let map = self.model.map.clone();
         let options = crate::sim::walk::WalkOptions {
             rate_hz: 2.0,
             ..Default::default()

@@ -172,3 +172,16 @@ pub fn eixample() -> Map {
     }
     Map::build(&b.finish(), &MapOptions::default(), "eixample (generated)").unwrap()
 }
+
+/// Runs the binary under test: its exit status, stdout and stderr.
+pub fn wayglass(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}

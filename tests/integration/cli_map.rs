@@ -2,25 +2,13 @@
 //! naming the file, exit status 2, never a panic.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use wayglass::frame::LatLon;
 use wayglass::map::osm::OsmBuilder;
 use wayglass::map::pbf::{encode_pbf, parse_pbf};
 
 use crate::common::helsinki_path as sample;
-
-fn wayglass(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use crate::common::wayglass;
 
 fn assert_bad_input(file: &Path, expect: &str) {
     let (code, _, err) = wayglass(&["map", "info", "--osm", file.to_str().unwrap()]);

@@ -6,12 +6,13 @@
 //! copies are refused with the file, the format and the place.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use wayglass::map::osm::OsmData;
 use wayglass::map::osm_file::{parse_osm, read_osm, OsmFormat};
 use wayglass::map::pbf::read_pbf;
 use wayglass::map::{Map, MapOptions};
+
+use crate::common::wayglass;
 
 fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data")
@@ -212,18 +213,6 @@ fn broken_copies_say_what_is_wrong() {
             let _ = parse_osm(&b);
         }
     }
-}
-
-fn wayglass(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// `map info` on each format names it, and on an extract with no

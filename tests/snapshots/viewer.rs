@@ -77,6 +77,18 @@ fn typing_a_destination_and_picking_it_shows_the_route_and_its_turns() {
     // At the route's corner (137 m), not where it passes the junction's centre.
     assert!(h.query_by_label_contains("2. Turn left at 137 m").is_some());
     assert!(h.state().preview.last.is_some(), "the preview rendered");
+    // The map zoomed to the new route: centred on its box, which fits.
+    let (lo, hi) = r.points_enu.iter().fold(
+        (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let v = &h.state().map_view;
+    assert!((v.centre_enu - 0.5 * (lo + hi)).length() < 1e-6);
+    assert!(
+        v.m_per_px * 400.0 > (hi - lo).max_element(),
+        "{}",
+        v.m_per_px
+    );
     let img = h.render().unwrap();
     snapshot::check("viewer_route", &img);
 }
