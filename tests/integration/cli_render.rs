@@ -774,30 +774,6 @@ fn render_and_stream_walk_the_route() {
     assert!(e.contains("out of range"), "{e}");
 }
 
-/// A binary copied away from the source tree (as `cargo install` puts
-/// it) runs the demo in an empty folder: the Helsinki sample is embedded.
-#[test]
-fn a_copied_binary_runs_the_demo_in_an_empty_folder() {
-    let tmp = tempfile::tempdir().unwrap();
-    let bin = tmp.path().join("bin");
-    let empty = tmp.path().join("empty");
-    std::fs::create_dir_all(&bin).unwrap();
-    std::fs::create_dir_all(&empty).unwrap();
-    let exe = bin.join("wayglass");
-    std::fs::copy(env!("CARGO_BIN_EXE_wayglass"), &exe).unwrap();
-    let out = Command::new(&exe)
-        .args(["demo", "--adapter", "cpu", "--display", "vuzix-m100"])
-        .current_dir(&empty)
-        .env_remove("CARGO_MANIFEST_DIR")
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let sheet = image::open(empty.join("out/demo/contact_sheet.png")).unwrap();
-    assert!(sheet.width() > 428, "{}", sheet.width());
-    assert!(empty.join("out/demo/see-through/frames.jsonl").exists());
-}
-
 /// `see-through` and `transparent` are one background (as are `black`
 /// and `additive`), in `render` as in `view`.
 #[test]

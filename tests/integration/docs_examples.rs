@@ -1,9 +1,11 @@
 //! The shell examples of the README and `docs/` run: every ```sh block is
-//! taken line by line, in a fresh folder per block; a `wayglass ...` or
-//! `cargo run --release -- ...` line is run with the binary under test
-//! and must succeed; any other line (`cargo test`, `cargo install`, a
-//! script) names a cargo subcommand or a script that is there, and is not
-//! run (it is this test suite, an install, or a fuzzing session).
+//! taken line by line, in a fresh empty folder per block; a `wayglass ...`
+//! or `cargo run --release -- ...` line is run with the binary under test,
+//! copied away from the source tree (as `cargo install` puts it: the
+//! sample map is embedded), and must succeed; any other line (`cargo
+//! test`, `cargo install`, a script) names a cargo subcommand or a script
+//! that is there, and is not run (it is this test suite, an install, or a
+//! fuzzing session). The README's demo writes its contact sheet.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -67,7 +69,11 @@ fn words(line: &str) -> Vec<String> {
 #[test]
 fn every_shell_example_runs() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let bin = tempfile::tempdir().unwrap();
+    let exe = bin.path().join("wayglass");
+    std::fs::copy(env!("CARGO_BIN_EXE_wayglass"), &exe).unwrap();
     let mut ran = 0;
+    let mut demos = 0;
     for doc in docs() {
         let text = std::fs::read_to_string(&doc).unwrap();
         for block in sh_blocks(&text) {
@@ -96,9 +102,10 @@ fn every_shell_example_runs() {
                     }
                     [] => continue,
                 };
-                let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+                let out = Command::new(&exe)
                     .args(&args)
                     .current_dir(dir.path())
+                    .env_remove("CARGO_MANIFEST_DIR")
                     .output()
                     .unwrap();
                 assert!(
@@ -108,11 +115,20 @@ fn every_shell_example_runs() {
                     String::from_utf8_lossy(&out.stderr)
                 );
                 ran += 1;
+                if args.first() == Some(&"demo") {
+                    let sheet = image::open(dir.path().join("out/demo/contact_sheet.png")).unwrap();
+                    assert!(sheet.width() > 1000, "{}", sheet.width());
+                    assert!(dir
+                        .path()
+                        .join("out/demo/see-through/frames.jsonl")
+                        .exists());
+                    demos += 1;
+                }
             }
         }
     }
     // The README's demo and its first route (three commands), at least.
-    assert!(ran >= 4, "{ran} examples ran");
+    assert!(ran >= 4 && demos >= 1, "{ran} examples ran, {demos} demos");
 }
 
 #[test]
