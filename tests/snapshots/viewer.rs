@@ -134,8 +134,10 @@ fn scrubbing_moves_the_pose_and_the_preview() {
     }
     let walked = h.state().model.timeline_m - at;
     let wall = t0.elapsed().as_secs_f64();
+    // The first frame after Play starts the clock: four sleeps of 60 ms
+    // at least are walked, and never more than the wall clock allows.
     assert!(
-        walked > 1.4 * 0.3 && walked <= 1.4 * wall + 1e-6,
+        walked >= 1.4 * 0.24 && walked <= 1.4 * wall + 1e-6,
         "{walked} m in {wall} s"
     );
     assert!(h.state().play_fps > 0.0);
