@@ -230,6 +230,16 @@ pub enum Eye {
 }
 
 impl Eye {
+    /// What a file of this eye's frame adds to its name: nothing for one
+    /// camera, `_left` and `_right` for a stereo pair.
+    pub fn file_suffix(self) -> &'static str {
+        match self {
+            Eye::Mono => "",
+            Eye::Left => "_left",
+            Eye::Right => "_right",
+        }
+    }
+
     /// The eye's offset from the head's centre along the camera's x axis
     /// (right), metres, for an interpupillary distance `ipd_m`.
     pub fn offset_m(self, ipd_m: f64) -> f64 {

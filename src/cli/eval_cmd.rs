@@ -8,7 +8,7 @@ use wayglass::eval::{evaluate, prepare, table, EvalOptions};
 use wayglass::render::Renderer;
 use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
 use wayglass::sim::realistic::Realism;
-use wayglass::sim::walk::{destination_centre, walk_poses};
+use wayglass::sim::walk::{destination_centre, walk_poses_with};
 use wayglass::sim::world::WorldError;
 
 use super::map_cmd::load_map;
@@ -141,10 +141,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let (map, _) = load_map(a.osm.as_deref())?;
     let route = load_route(&map, &a.route)?;
-    let poses = match (&a.poses, a.walk.walk) {
-        (Some(_), true) => bail!("give --poses FILE or --walk, not both"),
-        (Some(p), false) => {
-            a.walk.poses(&map, &route)?;
+    let poses = match (&a.poses, a.walk.options()?) {
+        (Some(_), Some(_)) => bail!("give --poses FILE or --walk, not both"),
+        (Some(p), None) => {
             let text = wayglass::limits::read_text(p, wayglass::limits::MAX_POSES_BYTES, "poses")?;
             let lines = wayglass::pose::adapters::read_poses(
                 &text,
@@ -162,12 +161,13 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             }
             v
         }
-        (None, true) => a.walk.poses(&map, &route)?.unwrap_or_default(),
-        (None, false) => {
-            // Its options need --walk: checked, though the walk is the default.
-            a.walk.poses(&map, &route)?;
-            walk_poses(&map, &route, destination_centre(&map, &route))
-        }
+        // The walk is the default: as asked, or as it always goes.
+        (None, walk) => walk_poses_with(
+            &map,
+            &route,
+            destination_centre(&map, &route),
+            &walk.unwrap_or_default(),
+        ),
     };
     if poses.is_empty() {
         bail!("no poses to evaluate");

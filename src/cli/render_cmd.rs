@@ -21,8 +21,8 @@ use wayglass::route::io::read_route_file;
 use wayglass::route::Route;
 use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::session::{
-    frame_row, prepare_panorama, refine_panorama_poses, registration_row, Frame, PreparedPano,
-    Session, SessionConfig,
+    frame_file_name, frame_row, prepare_panorama, refine_panorama_poses, registration_row, Frame,
+    PreparedPano, Session, SessionConfig,
 };
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
@@ -31,7 +31,6 @@ use super::map_cmd::load_map;
 use super::route_cmd::make_route;
 use super::{write_output, Internal};
 
-/// The options `render`, `stream` and `demo` share.
 /// A walk along the route, made by the generator `eval` uses
 /// (`sim::walk`), in place of a pose file.
 #[derive(clap::Args, Clone, Copy)]
@@ -54,13 +53,9 @@ pub struct WalkArgs {
 }
 
 impl WalkArgs {
-    /// The walk's poses along `route` (with whether each is measured),
-    /// `None` without `--walk`; its options without `--walk` are an error.
-    pub fn poses(
-        &self,
-        map: &wayglass::map::Map,
-        route: &wayglass::route::Route,
-    ) -> Result<Option<Vec<(wayglass::pose::Pose, bool)>>> {
+    /// The walk's options, checked; `None` without `--walk` (its options
+    /// without `--walk` are an error).
+    pub fn options(&self) -> Result<Option<wayglass::sim::walk::WalkOptions>> {
         if !self.walk {
             for (given, flag) in [
                 (self.walk_speed.is_some(), "--walk-speed"),
@@ -82,13 +77,24 @@ impl WalkArgs {
             wrong_turns: !self.no_wrong_turns,
         };
         options.validate().map_err(anyhow::Error::msg)?;
-        let centre = wayglass::sim::walk::destination_centre(map, route);
-        Ok(Some(wayglass::sim::walk::walk_poses_with(
-            map, route, centre, &options,
-        )))
+        Ok(Some(options))
+    }
+
+    /// The walk's poses along `route` (with whether each is measured),
+    /// `None` without `--walk`.
+    pub fn poses(
+        &self,
+        map: &wayglass::map::Map,
+        route: &wayglass::route::Route,
+    ) -> Result<Option<Vec<(wayglass::pose::Pose, bool)>>> {
+        Ok(self.options()?.map(|options| {
+            let centre = wayglass::sim::walk::destination_centre(map, route);
+            wayglass::sim::walk::walk_poses_with(map, route, centre, &options)
+        }))
     }
 }
 
+/// The options `render`, `stream` and `demo` share.
 #[derive(clap::Args)]
 pub struct FrameArgs {
     /// Display profile: moverio-bt300, vuzix-m100, phone or custom:W,H,FX,FY,CX,CY.
@@ -267,15 +273,6 @@ fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<V
     };
     read_poses(&text, PoseFormat::of_path(path), &map.frame, t.as_ref())
         .with_context(|| path.display().to_string())
-}
-
-/// A frame's file name: `frame_NNNNNN.png`, `_left` and `_right` in stereo.
-fn frame_file_name(index: usize, eye: wayglass::camera::Eye) -> String {
-    match eye {
-        wayglass::camera::Eye::Mono => format!("frame_{index:06}.png"),
-        wayglass::camera::Eye::Left => format!("frame_{index:06}_left.png"),
-        wayglass::camera::Eye::Right => format!("frame_{index:06}_right.png"),
-    }
 }
 
 fn save_frame(dir: &Path, index: usize, f: &Frame) -> Result<Vec<String>> {

@@ -340,28 +340,17 @@ fn ray_exit(poly: &MultiPolygon<f64>, origin: DVec2, dir: DVec2) -> Option<f64> 
 
 /// The point of the polygon's outlines nearest `p`.
 fn nearest_on_outline(poly: &MultiPolygon<f64>, p: DVec2) -> Option<DVec2> {
-    poly.0
+    use geo::{Closest, ClosestPoint};
+    let outlines: geo::MultiLineString<f64> = poly
+        .0
         .iter()
         .flat_map(|part| std::iter::once(part.exterior()).chain(part.interiors()))
-        .flat_map(|r| r.lines())
-        .map(|l| {
-            let (a, b) = (
-                DVec2::new(l.start.x, l.start.y),
-                DVec2::new(l.end.x, l.end.y),
-            );
-            let e = b - a;
-            let t = if e.length_squared() > 0.0 {
-                ((p - a).dot(e) / e.length_squared()).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            a + e * t
-        })
-        .min_by(|x, y| {
-            (*x - p)
-                .length_squared()
-                .total_cmp(&(*y - p).length_squared())
-        })
+        .cloned()
+        .collect();
+    match outlines.closest_point(&geo::Point::new(p.x, p.y)) {
+        Closest::Intersection(q) | Closest::SinglePoint(q) => Some(DVec2::new(q.x(), q.y())),
+        Closest::Indeterminate => None,
+    }
 }
 
 /// A way leaving a junction node: the neighbour it goes to, its street,

@@ -108,14 +108,7 @@ pub fn parse_osm(bytes: &[u8]) -> Result<(OsmData, OsmFormat), OsmFileError> {
 fn parse_osm_named(bytes: &[u8], name: &str) -> Result<(OsmData, OsmFormat), OsmFileError> {
     let format = detect_format(&bytes[..bytes.len().min(64)]);
     let data = match format {
-        OsmFormat::Pbf => pbf::parse_pbf(bytes).map_err(|e| match e {
-            pbf::PbfError::Invalid { offset, reason, .. } => pbf::PbfError::Invalid {
-                path: name.to_owned(),
-                offset,
-                reason,
-            },
-            other => other,
-        })?,
+        OsmFormat::Pbf => pbf::parse_pbf(bytes).map_err(|e| e.in_file(name))?,
         OsmFormat::Xml => xml_from(bytes, name, format)?,
         OsmFormat::XmlGz => xml_from(
             Limited::new(flate2::read::MultiGzDecoder::new(bytes)),
@@ -167,8 +160,7 @@ fn xml_from(input: impl Read, name: &str, format: OsmFormat) -> Result<OsmData, 
 }
 
 /// A decompressing reader that fails past
-/// [`crate::limits::MAX_OSM_XML_BYTES`] (a zip bomb), and reports a
-/// stream that ends early as the error it is.
+/// [`crate::limits::MAX_OSM_XML_BYTES`] (a zip bomb).
 struct Limited<R> {
     inner: R,
     read: u64,

@@ -43,16 +43,23 @@ pub enum PbfError {
 
 /// Reads a PBF file from disk.
 pub fn read_pbf(path: &Path) -> Result<OsmData, PbfError> {
-    let name = path.display().to_string();
     let bytes = crate::limits::read_file(path, crate::limits::MAX_OSM_BYTES, "an OSM extract")?;
-    parse_pbf(&bytes).map_err(|e| match e {
-        PbfError::Invalid { offset, reason, .. } => PbfError::Invalid {
-            path: name,
-            offset,
-            reason,
-        },
-        other => other,
-    })
+    parse_pbf(&bytes).map_err(|e| e.in_file(&path.display().to_string()))
+}
+
+impl PbfError {
+    /// The error with the file it came from named (decoding bytes names
+    /// `<memory>`).
+    pub fn in_file(self, path: &str) -> Self {
+        match self {
+            PbfError::Invalid { offset, reason, .. } => PbfError::Invalid {
+                path: path.to_owned(),
+                offset,
+                reason,
+            },
+            other => other,
+        }
+    }
 }
 
 fn invalid(offset: usize, reason: impl Into<String>) -> PbfError {

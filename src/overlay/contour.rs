@@ -6,7 +6,7 @@
 
 use glam::{DVec2, DVec3};
 
-use super::geometry::{c8, ribbon_widths};
+use super::geometry::{c8, open_ring, ribbon_widths};
 use super::{project_in, FrameContext, FrameOut};
 use crate::draw::Mesh;
 
@@ -40,13 +40,10 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         .0
                         .iter()
                         .map(|part| {
-                            let ext = &part.exterior().0;
-                            let n = if ext.len() > 1 && ext.first() == ext.last() {
-                                ext.len() - 1
-                            } else {
-                                ext.len()
-                            };
-                            ext[..n].iter().map(|c| DVec2::new(c.x, c.y)).collect()
+                            open_ring(part.exterior())
+                                .iter()
+                                .map(|c| DVec2::new(c.x, c.y))
+                                .collect()
                         })
                         .collect(),
                 };

@@ -81,6 +81,16 @@ pub fn extrude(
     }
 }
 
+/// A ring's points without its closing point (the first repeated last).
+pub fn open_ring(ring: &geo::LineString<f64>) -> &[geo::Coord<f64>] {
+    let pts = &ring.0;
+    if pts.len() > 1 && pts.first() == pts.last() {
+        &pts[..pts.len() - 1]
+    } else {
+        pts
+    }
+}
+
 /// A polygon as triangles: its vertices flattened `[x0, y0, x1, y1, ...]`
 /// (the exterior, then the holes, closing points dropped) and the vertex
 /// indices of each triangle (earcut); `None` when earcut fails.
@@ -94,13 +104,7 @@ pub fn triangulate(poly: &geo::Polygon<f64>) -> Option<(Vec<f64>, Vec<usize>)> {
         if k > 0 {
             holes.push(flat.len() / 2);
         }
-        let pts = &ring.0;
-        let n = if pts.len() > 1 && pts.first() == pts.last() {
-            pts.len() - 1
-        } else {
-            pts.len()
-        };
-        for c in &pts[..n] {
+        for c in open_ring(ring) {
             flat.push(c.x);
             flat.push(c.y);
         }

@@ -60,18 +60,10 @@ fn snap(map: &Map, p: DVec2, what: &str) -> Result<Snap, RouteError> {
 /// assert!(swapped_lat_lon(&map, LatLon::new(60.1710, 24.9414)).is_none());
 /// ```
 pub fn swapped_lat_lon(map: &Map, p: crate::frame::LatLon) -> Option<crate::frame::LatLon> {
-    let distance = |q: crate::frame::LatLon| {
-        let e = map.frame.to_enu(q);
-        map.index
-            .nearest_edge(e)
-            .map_or(f64::INFINITY, |(_, on)| (on - e).length())
-    };
+    // The router's own rule for a point it can start or end at.
+    let snaps = |q: crate::frame::LatLon| snap(map, map.frame.to_enu(q), "").is_ok();
     let swapped = crate::frame::LatLon::new(p.lon, p.lat);
-    (p.is_valid()
-        && swapped.is_valid()
-        && distance(p) > MAX_SNAP_M
-        && distance(swapped) <= MAX_SNAP_M)
-        .then_some(swapped)
+    (p.is_valid() && swapped.is_valid() && !snaps(p) && snaps(swapped)).then_some(swapped)
 }
 
 /// The walkable point a building's route should end at.

@@ -899,6 +899,12 @@ impl<'a> Session<'a> {
     }
 }
 
+/// A frame's file name as `render` writes it: `frame_NNNNNN.png`, with
+/// `_left` and `_right` in stereo ([`crate::camera::Eye::file_suffix`]).
+pub fn frame_file_name(index: usize, eye: crate::camera::Eye) -> String {
+    format!("frame_{index:06}{}.png", eye.file_suffix())
+}
+
 /// One row of `frames.jsonl` (what `wayglass render`, `stream` and `demo`
 /// write per frame, and what a program linking wayglass writes the same
 /// way): `frame` (`index`), `t`, `state`, `layers_drawn`, `instruction`,

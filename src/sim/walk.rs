@@ -63,19 +63,25 @@ impl Default for WalkOptions {
     }
 }
 
+/// The walking speeds a walk takes, metres a second.
+pub const SPEED_RANGE_MPS: (f64, f64) = (0.1, 50.0);
+/// The rates a walk takes, poses a second.
+pub const RATE_RANGE_HZ: (f64, f64) = (0.5, 240.0);
+
 impl WalkOptions {
-    /// Checks the pace and rate: finite, speed 0.1 to 50 m/s, rate 0.5 to
-    /// 240 Hz.
+    /// Checks the pace and rate: finite and within [`SPEED_RANGE_MPS`]
+    /// and [`RATE_RANGE_HZ`].
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.speed_mps.is_finite() && (0.1..=50.0).contains(&self.speed_mps)) {
+        let ((s0, s1), (r0, r1)) = (SPEED_RANGE_MPS, RATE_RANGE_HZ);
+        if !(self.speed_mps.is_finite() && (s0..=s1).contains(&self.speed_mps)) {
             return Err(format!(
-                "walking speed {} m/s is out of range 0.1..=50",
+                "walking speed {} m/s is out of range {s0}..={s1}",
                 self.speed_mps
             ));
         }
-        if !(self.rate_hz.is_finite() && (0.5..=240.0).contains(&self.rate_hz)) {
+        if !(self.rate_hz.is_finite() && (r0..=r1).contains(&self.rate_hz)) {
             return Err(format!(
-                "walk rate {} Hz is out of range 0.5..=240",
+                "walk rate {} Hz is out of range {r0}..={r1}",
                 self.rate_hz
             ));
         }
@@ -92,8 +98,10 @@ pub fn walk_poses_with(
     destination_centre: Option<DVec2>,
     options: &WalkOptions,
 ) -> Vec<(Pose, bool)> {
-    let dt = 1.0 / options.rate_hz.clamp(0.5, 240.0);
-    let speed = options.speed_mps.clamp(0.1, 50.0);
+    let dt = 1.0 / options.rate_hz.clamp(RATE_RANGE_HZ.0, RATE_RANGE_HZ.1);
+    let speed = options
+        .speed_mps
+        .clamp(SPEED_RANGE_MPS.0, SPEED_RANGE_MPS.1);
     // Frames for a span of seconds, and the head's step for a turning
     // speed in degrees a second.
     let frames = |seconds: f64| (seconds / dt).round().max(1.0) as usize;

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use egui::{Color32, RichText};
 use glam::DVec2;
 
-use crate::camera::{DisplayProfile, Eye};
+use crate::camera::DisplayProfile;
 use crate::frame::LatLon;
 use crate::map::{Map, MapOptions};
 use crate::overlay::{Background, Style};
@@ -838,12 +838,7 @@ impl ViewerApp {
         let dir = PathBuf::from(self.export_text.trim());
         let mut out = Vec::new();
         for (eye, img) in &frame.images {
-            let suffix = match eye {
-                Eye::Mono => "",
-                Eye::Left => "_left",
-                Eye::Right => "_right",
-            };
-            let path = dir.join(format!("{stem}{suffix}.png"));
+            let path = dir.join(format!("{stem}{}.png", eye.file_suffix()));
             write_creating_dirs(&path, &encode_png(img)?)?;
             out.push(path);
         }
@@ -882,11 +877,7 @@ impl ViewerApp {
             let mut row = crate::session::frame_row(index, pose, &frame, &map.frame);
             let mut files = Vec::new();
             for (eye, img) in &frame.images {
-                let name = match eye {
-                    Eye::Mono => format!("frame_{index:06}.png"),
-                    Eye::Left => format!("frame_{index:06}_left.png"),
-                    Eye::Right => format!("frame_{index:06}_right.png"),
-                };
+                let name = crate::session::frame_file_name(index, *eye);
                 write_creating_dirs(&dir.join(&name), &encode_png(img)?)?;
                 files.push(name);
             }

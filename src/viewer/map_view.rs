@@ -61,6 +61,16 @@ pub struct MapOverlay<'a> {
     pub destination_colour: Color32,
 }
 
+/// The colours of the map's marks, shared by the painting and the legend.
+const START: Color32 = Color32::from_rgb(30, 160, 60);
+const POSE: Color32 = Color32::from_rgb(230, 110, 0);
+const ROUTE: Color32 = Color32::from_rgb(0, 150, 220);
+const TURN: Color32 = Color32::from_rgb(0, 90, 160);
+/// Opaque in the legend; the outlines on the map are drawn at alpha 150.
+const JUNCTION_OUTLINE: Color32 = Color32::from_rgb(230, 170, 20);
+const PANORAMA: Color32 = Color32::from_rgb(60, 60, 60);
+const TRUE_POSITION: Color32 = Color32::from_rgb(40, 40, 40);
+
 /// A legend row's mark.
 enum LegendMark {
     Dot(Color32),
@@ -179,25 +189,16 @@ impl MapView {
     /// The legend: what each mark on the map is.
     fn paint_legend(&self, painter: &egui::Painter, rect: Rect, o: &MapOverlay<'_>) {
         let rows: [(&str, LegendMark); 8] = [
-            ("start", LegendMark::Dot(Color32::from_rgb(30, 160, 60))),
-            (
-                "pose and field of view",
-                LegendMark::Dot(Color32::from_rgb(230, 110, 0)),
-            ),
-            ("route", LegendMark::Line(Color32::from_rgb(0, 150, 220))),
-            (
-                "turn (its way out)",
-                LegendMark::Dot(Color32::from_rgb(0, 90, 160)),
-            ),
+            ("start", LegendMark::Dot(START)),
+            ("pose and field of view", LegendMark::Dot(POSE)),
+            ("route", LegendMark::Line(ROUTE)),
+            ("turn (its way out)", LegendMark::Dot(TURN)),
             ("destination", LegendMark::Dot(o.destination_colour)),
-            (
-                "junction outline",
-                LegendMark::Ring(Color32::from_rgb(230, 170, 20)),
-            ),
-            ("panorama", LegendMark::Ring(Color32::from_rgb(60, 60, 60))),
+            ("junction outline", LegendMark::Ring(JUNCTION_OUTLINE)),
+            ("panorama", LegendMark::Ring(PANORAMA)),
             (
                 "true position (with noise)",
-                LegendMark::Ring(Color32::from_rgb(40, 40, 40)),
+                LegendMark::Ring(TRUE_POSITION),
             ),
         ];
         let row_h = 15.0;
@@ -356,7 +357,8 @@ impl MapView {
     }
 
     fn paint_intersections(&self, painter: &egui::Painter, rect: Rect, map: &Map) {
-        let stroke = Stroke::new(1.0, Color32::from_rgba_unmultiplied(230, 170, 20, 150));
+        let [r, g, b, _] = JUNCTION_OUTLINE.to_array();
+        let stroke = Stroke::new(1.0, Color32::from_rgba_unmultiplied(r, g, b, 150));
         let arm = Stroke::new(1.0, Color32::from_rgba_unmultiplied(210, 120, 20, 150));
         for isect in &map.intersections {
             let c = self.to_screen(rect, isect.centre_enu);
@@ -381,11 +383,7 @@ impl MapView {
 
     fn paint_route(&self, painter: &egui::Painter, rect: Rect, map: &Map, o: &MapOverlay<'_>) {
         for p in &o.panos {
-            painter.circle_stroke(
-                self.to_screen(rect, *p),
-                4.0,
-                Stroke::new(1.0, Color32::from_rgb(60, 60, 60)),
-            );
+            painter.circle_stroke(self.to_screen(rect, *p), 4.0, Stroke::new(1.0, PANORAMA));
         }
         if let Some(r) = o.route {
             let line: Vec<Pos2> = r
@@ -393,13 +391,10 @@ impl MapView {
                 .iter()
                 .map(|p| self.to_screen(rect, *p))
                 .collect();
-            painter.add(Shape::line(
-                line,
-                Stroke::new(5.0, Color32::from_rgb(0, 150, 220)),
-            ));
+            painter.add(Shape::line(line, Stroke::new(5.0, ROUTE)));
             for (k, t) in r.turns.iter().enumerate() {
                 let c = self.to_screen(rect, t.at_enu);
-                painter.circle_filled(c, 9.0, Color32::from_rgb(0, 90, 160));
+                painter.circle_filled(c, 9.0, TURN);
                 painter.text(
                     c,
                     egui::Align2::CENTER_CENTER,
@@ -424,16 +419,12 @@ impl MapView {
                 );
             }
         }
-        painter.circle_filled(
-            self.to_screen(rect, o.start_enu),
-            7.0,
-            Color32::from_rgb(30, 160, 60),
-        );
+        painter.circle_filled(self.to_screen(rect, o.start_enu), 7.0, START);
         if let Some(t) = o.true_pos_enu {
             painter.circle_stroke(
                 self.to_screen(rect, t),
                 5.0,
-                Stroke::new(1.5, Color32::from_rgb(40, 40, 40)),
+                Stroke::new(1.5, TRUE_POSITION),
             );
         }
         if let Some((p, heading_deg, hfov_deg)) = o.pose {
@@ -447,9 +438,9 @@ impl MapView {
             painter.add(Shape::convex_polygon(
                 wedge,
                 Color32::from_rgba_unmultiplied(255, 140, 0, 60),
-                Stroke::new(1.0, Color32::from_rgb(230, 110, 0)),
+                Stroke::new(1.0, POSE),
             ));
-            painter.circle_filled(c, 6.0, Color32::from_rgb(230, 110, 0));
+            painter.circle_filled(c, 6.0, POSE);
             let tip = self.to_screen(
                 rect,
                 p + dir_from_bearing(heading_deg) * 8.0 * self.m_per_px,
