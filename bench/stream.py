@@ -52,6 +52,7 @@ ap.add_argument("--all-panoramas", action="store_true",
                 help="prepare every panorama before the first frame (else the stream's feed prepares them as the walk reaches them)")
 ap.add_argument("--resident", type=int, help="the feed's --resident")
 ap.add_argument("--profile", help="the stream's --profile file (of the last run), and its stderr beside it (.stderr)")
+ap.add_argument("--profile-passes", action="store_true", help="with --profile, each pass's GPU time too")
 ap.add_argument("--bin", default="target/release/wayglass")
 ap.add_argument("--keep", help="keep the route and panoramas in this folder")
 a = ap.parse_args()
@@ -133,6 +134,8 @@ def run_once():
             cmd += ["--resident", str(a.resident)]
     if a.profile:
         cmd += ["--profile", a.profile]
+        if a.profile_passes:
+            cmd += ["--profile-passes"]
     err = open(a.profile + ".stderr", "w") if a.profile else subprocess.DEVNULL
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, bufsize=0)
     # A frame in one write, as a display pipeline's shared buffer would

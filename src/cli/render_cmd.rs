@@ -533,6 +533,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             resident: a.resident as usize,
             ahead_m: a.prefetch_m,
             radius_m: config.pano_radius_m,
+            virtual_view: config.background == wayglass::overlay::Background::Virtual,
         };
         let renderer = Session::open_renderer(&config)?;
         return std::thread::scope(|scope| {

@@ -36,14 +36,12 @@ pub struct PanoLayer {
     /// The segmentation.
     pub segmentation: Arc<Segmentation>,
     /// The points above the ground with their colours, muted by the
-    /// style's `virtual_view.saturation` (the virtual view).
+    /// style's `virtual_view.saturation` (the virtual view; empty in a
+    /// layer built without it, see [`PanoLayer::build`]).
     pub all: PointSet,
     /// Those points' own colours, in the same order (to mute them again
     /// when the style changes).
     pub all_rgb: Arc<Vec<[u8; 3]>>,
-    /// The ground's points with their colours (the virtual view; drawn
-    /// without depth so that their splats do not stand over the arrow).
-    pub ground: PointSet,
     /// Points that hide overlays: buildings but the destination, and
     /// other things above ground (not the ground the arrow lies on).
     pub occluders: PointSet,
@@ -188,13 +186,18 @@ impl PanoLayer {
     /// (and the map, the route's destination and the style), so a scene
     /// assembled from a changing set of panoramas
     /// ([`OverlayScene::assemble`]) keeps the layers it already has.
-    /// `alone`: [`alone_buildings`].
+    /// `alone`: [`alone_buildings`]. `virtual_view`: whether the layer
+    /// carries the virtual view's points ([`PanoLayer::all`]); a frame
+    /// loop that draws only see-through frames leaves them out (a
+    /// panorama's worth, some 3.5 MB, each) and a virtual view of such a
+    /// layer shows the extruded buildings alone.
     pub fn build(
         map: &Map,
         route: &Route,
         style: &Style,
         pano: (DVec3, Arc<Segmentation>, f64),
         alone: &[bool],
+        virtual_view: bool,
     ) -> Self {
         let (centre, seg, samples) = pano;
         let destination = route.destination.as_ref().and_then(|d| d.building);
@@ -216,9 +219,9 @@ impl PanoLayer {
             .collect();
         contours.sort_by_key(|c| c.0);
         let c = &seg.cloud;
-        let mut all = Vec::with_capacity(c.len());
-        let mut all_rgb = Vec::with_capacity(c.len());
-        let mut ground = Vec::new();
+        let virtual_len = if virtual_view { c.len() } else { 0 };
+        let mut all = Vec::with_capacity(virtual_len);
+        let mut all_rgb = Vec::with_capacity(virtual_len);
         let mut occ = Vec::new();
         let mut dest = Vec::new();
         let mut by_building: std::collections::HashMap<usize, Vec<[f32; 3]>> =
@@ -237,9 +240,7 @@ impl PanoLayer {
                 building: 0,
             };
             let label = seg.label(i);
-            if label.is_ground() {
-                ground.push(inst);
-            } else {
+            if virtual_view && !label.is_ground() {
                 all.push(PointInstance {
                     colour: muted(rgb, style.virtual_view.saturation),
                     ..inst
@@ -336,9 +337,6 @@ impl PanoLayer {
             segmentation: seg,
             all,
             all_rgb: Arc::new(all_rgb),
-            // The ground's splats write no depth: their order is kept
-            // (nearer rows last, drawn over the farther).
-            ground: PointSet::in_order(new_key(), ground),
             occluders: PointSet::spatial(new_key(), occ),
             destination: PointSet::spatial(new_key(), dest),
             destination_patch,
@@ -424,7 +422,7 @@ impl OverlayScene {
         let alone = alone_buildings(map);
         let layers = panos
             .into_iter()
-            .map(|p| PanoLayer::build(map, route, &style, p, &alone))
+            .map(|p| PanoLayer::build(map, route, &style, p, &alone, true))
             .collect();
         Self::assemble(map, route, style, layers, None)
     }

@@ -131,6 +131,12 @@ impl RenderContext {
     /// then name.
     pub fn new(preference: AdapterPreference) -> Result<Self, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        // No draw here is indirect: the validation of indirect calls (a
+        // compute pipeline, some 6 MB on llvmpipe) only where asked for.
+        if std::env::var_os("WGPU_VALIDATION_INDIRECT_CALL").is_none() {
+            desc.flags
+                .remove(wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL);
+        }
         if preference == AdapterPreference::Cpu {
             desc.flags |= wgpu::InstanceFlags::VALIDATION | wgpu::InstanceFlags::DEBUG;
         }
@@ -307,7 +313,8 @@ pub struct Targets {
     /// The silhouettes' id image, its depth, and the splats' bind group
     /// reading it.
     ids: wgpu::TextureView,
-    ids_depth: wgpu::TextureView,
+    /// `None`: the id pass uses `depth` (one sample a pixel).
+    ids_depth: Option<wgpu::TextureView>,
     ids_bind: wgpu::BindGroup,
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
@@ -368,13 +375,17 @@ impl Targets {
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
         )
         .create_view(&Default::default());
-        let ids_depth = tex(
-            "silhouette depth",
-            silhouettes::DEPTH_FORMAT,
-            1,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        )
-        .create_view(&Default::default());
+        // With one sample the id pass borrows the frame's depth (cleared
+        // by each); multisampled, that one cannot serve a one-sample pass.
+        let ids_depth = (samples > 1).then(|| {
+            tex(
+                "silhouette depth",
+                ctx.depth_format,
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        });
         let ids_bind = silhouettes.bind(device, &ids);
         let resolve = tex(
             "resolve",
@@ -637,7 +648,8 @@ impl Renderer {
             }));
         let frame = FrameResources::new(&ctx.device);
         let (df, n) = (ctx.depth_format, ctx.samples);
-        let silhouettes = silhouettes::SilhouettesPipeline::new(&ctx.device, &frame);
+        let silhouettes =
+            silhouettes::SilhouettesPipeline::new(&ctx.device, &frame, ctx.depth_format);
         let points = points::PointsPipeline::new(&ctx.device, &frame, &silhouettes, df, n);
         let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df, n);
         let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df, n);
@@ -1056,7 +1068,7 @@ impl Renderer {
                     },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &targets.ids_depth,
+                    view: targets.ids_depth.as_ref().unwrap_or(&targets.depth),
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(0.0),
                         store: wgpu::StoreOp::Discard,

@@ -17,8 +17,6 @@ pub use crate::draw::{SilhouetteMesh, SilhouetteVertex};
 
 /// The id target's format.
 pub const ID_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
-/// The id pass's own depth format.
-pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// The pipeline, and the layout the splats read the id image through.
 pub struct SilhouettesPipeline {
@@ -28,8 +26,14 @@ pub struct SilhouettesPipeline {
 }
 
 impl SilhouettesPipeline {
-    /// Creates the pipeline.
-    pub fn new(device: &wgpu::Device, frame: &FrameResources) -> Self {
+    /// Creates the pipeline, its depth in `depth_format` (the frame's: with
+    /// one sample a pixel the id pass uses the frame's depth target before
+    /// the frame pass clears it).
+    pub fn new(
+        device: &wgpu::Device,
+        frame: &FrameResources,
+        depth_format: wgpu::TextureFormat,
+    ) -> Self {
         let module = super::shader_module(
             device,
             "silhouettes.wgsl",
@@ -56,7 +60,7 @@ impl SilhouettesPipeline {
             },
             primitive: wgpu::PrimitiveState::default(),
             depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
+                format: depth_format,
                 depth_write_enabled: Some(true),
                 depth_compare: Some(wgpu::CompareFunction::GreaterEqual),
                 stencil: Default::default(),

@@ -44,7 +44,7 @@ use rayon::prelude::*;
 
 use crate::cloud::{PointCloud, PointLabels};
 use crate::map::grid::CellGrid;
-use crate::map::ground::{seg_dist, GroundClass};
+use crate::map::ground::{seg_dist, GroundClass, GroundIndex};
 use crate::map::{Building, Map};
 
 /// A point's class. The numbers are the PLY `label` property.
@@ -258,6 +258,12 @@ pub struct Segmenter<'a> {
     map: &'a Map,
     buildings: &'a [Building],
     options: SegmentOptions,
+    /// The region (ENU metres, south-west and north-east) the indexes
+    /// cover, for a segmenter of a region: a cloud reaching outside it gets
+    /// indexes of its own. `None`: the whole map's (no building outside
+    /// them, and the ground index is exact everywhere).
+    region: Option<(DVec2, DVec2)>,
+    ground_index: std::borrow::Cow<'a, GroundIndex>,
     building_index: BuildingIndex,
     /// Milliseconds spent building the indexes.
     pub index_ms: f64,
@@ -271,12 +277,7 @@ impl<'a> Segmenter<'a> {
         buildings: &'a [Building],
         options: &SegmentOptions,
     ) -> Result<Self, SegmentError> {
-        if !(options.tolerance_m.is_finite() && (0.0..=20.0).contains(&options.tolerance_m)) {
-            return Err(SegmentError::BadOption(format!(
-                "tolerance {} m is outside 0..=20",
-                options.tolerance_m
-            )));
-        }
+        check_tolerance(options)?;
         let t = Instant::now();
         let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
         for n in &map.graph.nodes {
@@ -295,12 +296,49 @@ impl<'a> Segmenter<'a> {
         }
         let pad = DVec2::splat(options.tolerance_m + 2.0);
         // Built once per map and shared with the synthetic street view.
-        let _ = map.ground_index();
+        let ground_index = std::borrow::Cow::Borrowed(map.ground_index());
         let building_index = BuildingIndex::new(buildings, lo - pad, hi + pad, options.tolerance_m);
         Ok(Self {
             map,
             buildings,
             options: *options,
+            region: None,
+            ground_index,
+            building_index,
+            index_ms: t.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// Builds the indexes over the region `min_enu..max_enu` only (ENU
+    /// metres), for clouds that lie in it: a stream along a route indexes
+    /// the panoramas' reach, not the whole map (the indexes of central
+    /// Helsinki take some 45 MB; a route's reach a few). The labels are the
+    /// same as [`Segmenter::new`]'s: a cloud reaching outside the region
+    /// is labelled with indexes built for its own extent.
+    pub fn for_region(
+        map: &'a Map,
+        buildings: &'a [Building],
+        options: &SegmentOptions,
+        min_enu: DVec2,
+        max_enu: DVec2,
+    ) -> Result<Self, SegmentError> {
+        check_tolerance(options)?;
+        if !(min_enu.is_finite() && max_enu.is_finite() && min_enu.cmple(max_enu).all()) {
+            return Err(SegmentError::BadOption(format!(
+                "region {min_enu}..{max_enu} is not a box"
+            )));
+        }
+        let t = Instant::now();
+        let pad = DVec2::splat(options.tolerance_m + 2.0);
+        let (lo, hi) = (min_enu - pad, max_enu + pad);
+        let ground_index = std::borrow::Cow::Owned(GroundIndex::new(map, lo, hi, 1.0));
+        let building_index = BuildingIndex::new(buildings, lo, hi, options.tolerance_m);
+        Ok(Self {
+            map,
+            buildings,
+            options: *options,
+            region: Some((lo, hi)),
+            ground_index,
             building_index,
             index_ms: t.elapsed().as_secs_f64() * 1e3,
         })
@@ -310,6 +348,24 @@ impl<'a> Segmenter<'a> {
     pub fn segment(
         &self,
         cloud: &PointCloud,
+        camera: Option<DVec3>,
+    ) -> Result<Segmentation, SegmentError> {
+        self.segment_cow(std::borrow::Cow::Borrowed(cloud), camera)
+    }
+
+    /// [`Segmenter::segment`] of a cloud the caller is done with: the
+    /// segmentation keeps it instead of a copy.
+    pub fn segment_owned(
+        &self,
+        cloud: PointCloud,
+        camera: Option<DVec3>,
+    ) -> Result<Segmentation, SegmentError> {
+        self.segment_cow(std::borrow::Cow::Owned(cloud), camera)
+    }
+
+    fn segment_cow(
+        &self,
+        cloud: std::borrow::Cow<'_, PointCloud>,
         camera: Option<DVec3>,
     ) -> Result<Segmentation, SegmentError> {
         let (map, buildings, options) = (self.map, self.buildings, &self.options);
@@ -323,10 +379,10 @@ impl<'a> Segmenter<'a> {
         let t0 = Instant::now();
         let (work, outliers_removed) = match &options.remove_outliers {
             Some(o) => {
-                let (c, n) = outliers::remove_outliers(cloud, camera, o);
+                let (c, n) = outliers::remove_outliers(&cloud, camera, o);
                 (std::borrow::Cow::Owned(c), n)
             }
-            None => (std::borrow::Cow::Borrowed(cloud), 0),
+            None => (cloud, 0),
         };
         times.outliers_ms = t0.elapsed().as_secs_f64() * 1e3;
 
@@ -425,8 +481,22 @@ impl<'a> Segmenter<'a> {
         times.align_ms = t2.elapsed().as_secs_f64() * 1e3;
 
         let t3 = Instant::now();
-        let ground_index = map.ground_index();
-        let building_index = &self.building_index;
+        // A cloud reaching outside the indexed region: indexes of its own
+        // extent (the same labels, built for this cloud).
+        let inside = self
+            .region
+            .is_none_or(|(rlo, rhi)| lo.cmpge(rlo).all() && hi.cmple(rhi).all());
+        let own = (!inside).then(|| {
+            let pad = DVec2::splat(options.tolerance_m + 2.0);
+            (
+                GroundIndex::new(map, lo - pad, hi + pad, 1.0),
+                BuildingIndex::new(buildings, lo - pad, hi + pad, options.tolerance_m),
+            )
+        });
+        let (ground_index, building_index) = match &own {
+            Some((g, b)) => (g, b),
+            None => (&*self.ground_index, &self.building_index),
+        };
         let labelled: Vec<(u8, i32)> = work
             .positions
             .par_iter()
@@ -475,6 +545,17 @@ impl<'a> Segmenter<'a> {
             times,
         })
     }
+}
+
+/// The segmenter's tolerance, checked.
+fn check_tolerance(options: &SegmentOptions) -> Result<(), SegmentError> {
+    if !(options.tolerance_m.is_finite() && (0.0..=20.0).contains(&options.tolerance_m)) {
+        return Err(SegmentError::BadOption(format!(
+            "tolerance {} m is outside 0..=20",
+            options.tolerance_m
+        )));
+    }
+    Ok(())
 }
 
 /// Most wall points the alignment looks at (an even subsample).

@@ -56,6 +56,10 @@ pub struct FeedOptions {
     /// A panorama within this of the walker (or of the route ahead) is
     /// wanted, metres: the session's `pano_radius_m`.
     pub radius_m: f64,
+    /// Whether the layers carry the virtual view's points (see
+    /// [`PanoLayer::build`]): a stream drawing see-through frames leaves
+    /// them out.
+    pub virtual_view: bool,
 }
 
 impl Default for FeedOptions {
@@ -64,6 +68,7 @@ impl Default for FeedOptions {
             resident: 4,
             ahead_m: 40.0,
             radius_m: 25.0,
+            virtual_view: true,
         }
     }
 }
@@ -195,7 +200,23 @@ impl Worker<'_> {
 
     fn run(mut self, from_session: mpsc::Receiver<Msg>, to_session: mpsc::Sender<FeedScene>) {
         let map = self.map;
-        let segmenter = match Segmenter::new(map, &map.buildings, &SegmentOptions::default()) {
+        // Indexes over what the panoramas' clouds can reach, not the
+        // whole map (the feed's memory).
+        let reach = DVec2::splat(CloudOptions::default().max_range_m + 10.0);
+        let (lo, hi) = (0..self.source.len())
+            .map(|i| self.source.site_enu(i))
+            .filter(|p| p.is_finite())
+            .fold(
+                (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.min(p), hi.max(p)),
+            );
+        let options = SegmentOptions::default();
+        let segmenter = if lo.is_finite() {
+            Segmenter::for_region(map, &map.buildings, &options, lo - reach, hi + reach)
+        } else {
+            Segmenter::new(map, &map.buildings, &options)
+        };
+        let segmenter = match segmenter {
             Ok(s) => s,
             Err(e) => {
                 let all = (0..self.source.len()).map(|i| (i, e.to_string())).collect();
@@ -327,6 +348,7 @@ impl Worker<'_> {
                 prepared.samples_per_turn,
             ),
             alone,
+            self.options.virtual_view,
         );
         Ok(Held { prepared, layer })
     }

@@ -134,7 +134,7 @@ pub fn prepare_panorama(
 ) -> Result<PreparedPano, PrepareError> {
     let cloud = cloud_from_panorama(pano, &map.frame, options)?;
     let centre = camera_centre(pano, &map.frame);
-    let seg = segmenter.segment(&cloud, Some(centre))?;
+    let seg = segmenter.segment_owned(cloud, Some(centre))?;
     let (w, _) = (pano.image.width(), pano.image.height());
     let (dw, _) = pano.depth.size();
     let step = options.step.unwrap_or((w / dw.max(1)).max(1));

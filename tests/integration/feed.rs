@@ -83,6 +83,7 @@ fn wanted_are_those_near_then_those_ahead_in_walking_order() {
         resident: 4,
         ahead_m: 75.0,
         radius_m: 25.0,
+        ..FeedOptions::default()
     };
     let walker = r.point_at(12.0);
     let wanted = wanted_sites(&source, r, walker, &options);
@@ -143,6 +144,7 @@ fn a_fed_session_holds_few_panoramas_and_draws_while_they_come() {
         resident: 2,
         ahead_m: 20.0,
         radius_m: 25.0,
+        ..FeedOptions::default()
     };
     let renderer = Session::open_renderer(&config()).unwrap();
     std::thread::scope(|scope| {

@@ -175,3 +175,53 @@ fn perturbed_like_real_data() {
         assert!(s.building.recall.unwrap() >= 0.9, "{at}");
     }
 }
+
+/// A segmenter of a region (what a stream along a route builds) labels a
+/// cloud as the whole map's does: one whose cloud lies inside it, and one
+/// whose cloud reaches far outside it (labelled with indexes of its own
+/// extent); a region that is not a box is refused.
+#[test]
+fn a_region_segmenter_labels_as_the_whole_maps() {
+    use wayglass::segment::{SegmentError, Segmenter};
+    let map = helsinki();
+    let scene = SynthScene::from_map(&map);
+    let (at, heading) = PLACES[0];
+    let pos = on_street(&map, at);
+    let synth = scene.render(&map.frame, pos, heading, &SynthOptions::default());
+    let cloud = cloud_from_panorama(&synth.panorama, &map.frame, &CloudOptions::default()).unwrap();
+    let options = SegmentOptions::default();
+    let whole = Segmenter::new(&map, &map.buildings, &options)
+        .unwrap()
+        .segment(&cloud, None)
+        .unwrap();
+    // The cloud reaches 100 m: inside a region 110 m round the camera, far
+    // outside one 20 m round it.
+    for half_m in [110.0, 20.0] {
+        let r = DVec2::splat(half_m);
+        let region = Segmenter::for_region(&map, &map.buildings, &options, pos - r, pos + r)
+            .unwrap()
+            .segment_owned(cloud.clone(), None)
+            .unwrap();
+        assert_eq!(region.labels, whole.labels, "region of {half_m} m");
+        assert_eq!(region.cloud, whole.cloud);
+    }
+    let labelled = |l| {
+        whole
+            .labels
+            .labels
+            .iter()
+            .filter(|&&x| x == l as u8)
+            .count()
+    };
+    use wayglass::segment::Label;
+    // (Not a cloud of one class: buildings, streets and the intersection.)
+    let (b, i) = (labelled(Label::Building), labelled(Label::Intersection));
+    assert!(
+        b > 3_000 && i > 3_000,
+        "{b} building, {i} intersection points"
+    );
+    assert!(matches!(
+        Segmenter::for_region(&map, &map.buildings, &options, pos, pos - DVec2::ONE),
+        Err(SegmentError::BadOption(_))
+    ));
+}
