@@ -1,12 +1,13 @@
 //! The occluders: what hides the overlays (depth only). The cloud near
 //! the pose, with the extruded buildings (where the panoramas put them)
 //! behind it where it is sparse; the buildings alone without one; as
-//! mapped where no panorama is used.
+//! mapped where no panorama is used. None in the virtual view with a
+//! panorama's points: its colour pass writes the same depth.
 //!
 //! Takes the frame's context; gives depth-only points and meshes and the
 //! silhouettes that clip the cloud's splats.
 
-use super::{FrameContext, FrameOut};
+use super::{Background, FrameContext, FrameOut};
 
 /// Draws the occluders.
 pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
@@ -26,6 +27,14 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
         &scene.buildings_occluders
     };
     match pano {
+        // The virtual view's colour pass drew this depth already: the
+        // layer's points above the ground (these among them, as deep) and
+        // the buildings where the panoramas put them, pushed back alike.
+        // (The silhouettes stay for the highlight's splats; the renderer
+        // draws them only for splats that read them.)
+        Some(l) if f.req.background == Background::Virtual && !l.all.points.is_empty() => {
+            draw.silhouettes.extend(scene.silhouettes.iter().cloned());
+        }
         Some(l) => {
             draw.silhouettes.extend(scene.silhouettes.iter().cloned());
             draw.occluder_points.push(l.occluders.clone());

@@ -90,7 +90,7 @@ impl MeshPipeline {
                 "mesh",
                 &layout,
                 &module,
-                if mode == MeshMode::Opaque {
+                if matches!(mode, MeshMode::Opaque | MeshMode::DepthBehind) {
                     "vs_behind"
                 } else {
                     "vs_main"
