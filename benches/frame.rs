@@ -1,6 +1,8 @@
 //! Frame speed through the library's loop (`Session::frame`): 1280 x 720
 //! (Moverio BT-300), all layers, a ~131 k-point cloud, see-through and the
-//! virtual view; the Vuzix M100 (428 x 240); on whatever adapter the
+//! virtual view; the Vuzix M100 (428 x 240); 15 m before arrival, the
+//! destination's highlight filling much of the frame (a walk's slowest
+//! frames); on whatever adapter the
 //! machine has (llvmpipe here: one sample a pixel and FXAA on the CPU).
 //! Targets (issue 24): 1280 x 720 p50 <= 16 ms and p99 <= 25 ms including
 //! read-back, virtual view p50 <= 25 ms, M100 p50 <= 4 ms; CPU-side scene
@@ -31,61 +33,78 @@ fn bench(c: &mut Criterion) {
         &Target::Name("Ateneum".into()),
     )
     .unwrap();
-    // Approaching the second turn, the destination ahead: every layer.
+    // Approaching the second turn, the destination ahead: every layer;
+    // and 15 m before arrival, the destination's highlight filling much of
+    // the frame (the slowest frames of a walk). A panorama at each.
     let s = r.turns[1].distance_m - 20.0;
     let p = r.point_at(s);
+    let s_end = r.length_m() - 15.0;
+    let p_end = r.point_at(s_end);
     let scene = SynthScene::from_map(&map);
-    let synth = scene.render(
-        &map.frame,
-        p,
-        r.bearing_at(s),
-        &SynthOptions {
-            size: (2816, 1408),
-            ..Default::default()
-        },
-    );
     let segmenter = Segmenter::new(&map, &map.buildings, &SegmentOptions::default()).unwrap();
-    let prepared = prepare_panorama(
-        &synth.panorama,
-        &map,
-        &segmenter,
-        &CloudOptions {
-            step: Some(4),
-            max_range_m: 100.0,
-        },
-    )
-    .unwrap();
-    eprintln!("cloud: {} points", prepared.segmentation.cloud.len());
+    let prepared: Vec<_> = [(p, r.bearing_at(s)), (p_end, r.bearing_at(s_end))]
+        .into_iter()
+        .map(|(at, heading)| {
+            let synth = scene.render(
+                &map.frame,
+                at,
+                heading,
+                &SynthOptions {
+                    size: (2816, 1408),
+                    ..Default::default()
+                },
+            );
+            prepare_panorama(
+                &synth.panorama,
+                &map,
+                &segmenter,
+                &CloudOptions {
+                    step: Some(4),
+                    max_range_m: 100.0,
+                },
+            )
+            .unwrap()
+        })
+        .collect();
+    eprintln!("cloud: {} points", prepared[0].segmentation.cloud.len());
     let config = SessionConfig {
         adapter: AdapterPreference::Gpu,
         ..SessionConfig::default()
     };
-    let mut session = Session::new(&map, &r, std::slice::from_ref(&prepared), config).unwrap();
+    let mut session = Session::new(&map, &r, &prepared, config).unwrap();
     eprintln!("adapter: {}", session.adapter());
-    let poses: Vec<Pose> = (0..20)
-        .map(|i| {
-            Pose::from_angles(
-                i as f64 * 0.1,
-                p + glam::DVec2::new(0.02 * i as f64, 0.0),
-                1.6,
-                r.bearing_at(s) - 25.0 + i as f64,
-                -4.0,
-                0.0,
-            )
-        })
-        .collect();
+    let sway = |at: glam::DVec2, heading: f64, i: usize| {
+        Pose::from_angles(
+            i as f64 * 0.1,
+            at + glam::DVec2::new(0.02 * i as f64, 0.0),
+            1.6,
+            heading - 25.0 + i as f64,
+            -4.0,
+            0.0,
+        )
+    };
+    let poses: Vec<Pose> = (0..20).map(|i| sway(p, r.bearing_at(s), i)).collect();
+    // Facing the destination, the head sweeping 20 degrees across it.
+    let building = r.destination.as_ref().and_then(|d| d.building).unwrap();
+    let centre = geo::Centroid::centroid(&map.buildings[building].footprint).unwrap();
+    let v = glam::DVec2::new(centre.x(), centre.y()) - p_end;
+    let to_dest = 90.0 - v.y.atan2(v.x).to_degrees();
+    let arrival: Vec<Pose> = (0..20).map(|i| sway(p_end, to_dest + 15.0, i)).collect();
     let first = session.frame(&poses[0]).unwrap();
     let pose3 = poses[3];
     eprintln!("layers drawn: {:?}", first.layers_drawn);
     let mut g = c.benchmark_group("frame");
     g.sample_size(40);
-    let mut i = 0usize;
-    let mut next = move || {
-        i += 1;
-        let mut p = poses[i % poses.len()];
+    // One clock for every case: a session refuses time going backwards.
+    let clock = std::cell::Cell::new(0usize);
+    let step = |list: &[Pose]| {
+        let i = clock.get() + 1;
+        clock.set(i);
+        let mut p = list[i % list.len()];
         p.t = i as f64;
         p
     };
+    let next = || step(&poses);
     for (name, background, display) in [
         (
             "frame_1280x720_all_layers",
@@ -112,6 +131,25 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    session.config.background = Background::Transparent;
+    session.config.display = DisplayProfile::MoverioBt300;
+    // (A few frames first: the pose smoothing catches up with the jump.)
+    for _ in 0..10 {
+        let f = session.frame(&step(&arrival)).unwrap();
+        session.recycle(f);
+    }
+    let f = session.frame(&step(&arrival)).unwrap();
+    eprintln!(
+        "arrival: layers drawn {:?}, guidance {:?}",
+        f.layers_drawn, f.guidance.state
+    );
+    session.recycle(f);
+    g.bench_function("frame_1280x720_arrival", |b| {
+        b.iter(|| {
+            let f = session.frame(&step(&arrival)).unwrap();
+            session.recycle(f);
+        })
+    });
     session.config.background = Background::Transparent;
     session.config.display = DisplayProfile::MoverioBt300;
     // The CPU side alone: overlay draw data for one frame.

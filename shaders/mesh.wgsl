@@ -34,14 +34,6 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }
 
-// The destination highlight's colour pass: its fill alpha bounded by the
-// frame's `highlight_alpha`.
-@fragment
-fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
-    let a = in.colour.a * frame.highlight_alpha;
-    return vec4<f32>(in.colour.rgb * a, a);
-}
-
 // The same, pushed 0.5% farther in depth: fallback geometry (the virtual
 // view's extruded buildings) that the cloud's own points win ties against.
 @vertex

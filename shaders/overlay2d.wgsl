@@ -1,5 +1,6 @@
 // Screen-space triangles in pixels, textured: the alarm arrow, panels, the
-// HUD's and legend's text (a coverage atlas), a background image.
+// HUD's and legend's text (a coverage atlas), a background image; and the
+// destination highlight's fill, where its depth pass marked the stencil.
 
 // `Frame` and its binding (group 0): `frame.wgsl`, joined before this at
 // load (`render::shader_module`).
@@ -34,4 +35,13 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let c = in.colour * textureSample(tex, samp, in.uv);
     // Premultiplied alpha.
     return vec4<f32>(c.rgb * c.a, c.a);
+}
+
+// The destination highlight's fill (drawn where the stencil marks it, once
+// a sample): its colour, its alpha bounded by the frame's
+// `highlight_alpha`.
+@fragment
+fn fs_fill(in: VsOut) -> @location(0) vec4<f32> {
+    let a = in.colour.a * frame.highlight_alpha;
+    return vec4<f32>(in.colour.rgb * a, a);
 }

@@ -76,14 +76,3 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }
-
-// The destination highlight's colour pass: clipped as above, its fill
-// alpha bounded by the frame's `highlight_alpha`.
-@fragment
-fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
-    if outside_its_silhouette(in) {
-        discard;
-    }
-    let a = in.colour.a * frame.highlight_alpha;
-    return vec4<f32>(in.colour.rgb * a, a);
-}

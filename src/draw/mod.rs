@@ -303,11 +303,14 @@ pub struct FrameDraw {
     /// Depth-only meshes pushed 0.5% back (fallback occluders behind a
     /// cloud's own points).
     pub occluder_meshes_behind: Vec<Mesh>,
-    /// Highlighted surfaces: their depth first, then their colour where
-    /// they are the nearest surface.
+    /// Highlighted surfaces, depth only: where one stands in front of
+    /// every occluder, the highlight is filled with `highlight_colour`,
+    /// once (their own colours are not drawn).
     pub highlight_points: Vec<PointSet>,
     /// See `highlight_points`.
     pub highlight_meshes: Vec<Mesh>,
+    /// The highlight's fill, straight RGBA.
+    pub highlight_colour: [f32; 4],
     /// The highlight's fill alpha is multiplied by this, 0..1 (its bound
     /// on how much of the street it hides).
     pub highlight_alpha: f32,
@@ -349,6 +352,7 @@ impl FrameDraw {
             occluder_meshes_behind: Vec::new(),
             highlight_points: Vec::new(),
             highlight_meshes: Vec::new(),
+            highlight_colour: [1.0, 0.0, 1.0, 0.5],
             highlight_alpha: 1.0,
             solid_meshes: Vec::new(),
             overlay_meshes: Vec::new(),
@@ -374,6 +378,7 @@ impl FrameDraw {
         d.occluder_meshes_behind = self.occluder_meshes_behind.clone();
         d.highlight_points = self.highlight_points.clone();
         d.highlight_meshes = self.highlight_meshes.clone();
+        d.highlight_colour = self.highlight_colour;
         d.highlight_alpha = self.highlight_alpha;
         d
     }

@@ -199,6 +199,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 let cover = bbox_px.map_or(0.0, |[x0, y0, x1, y1]| {
                     ((x1 - x0) * (y1 - y0) / (w as f64 * h as f64).max(1.0)) as f32
                 });
+                draw.highlight_colour = hs.colour;
                 draw.highlight_alpha =
                     highlight_alpha_scale(cover, hs.max_cover_fraction, hs.colour[3], hs.min_alpha);
                 if let Some(source) = anchors.highlight_source {

@@ -12,9 +12,9 @@ pub enum MeshMode {
     Opaque,
     /// Depth only (occluders, and a highlight's depth pass).
     DepthOnly,
-    /// Blended where the depth equals what is there (a highlight's colour
-    /// pass: its nearest surface, once).
-    EqualBlend,
+    /// Depth only, marking the stencil where it passes (the destination
+    /// highlight's surfaces: [`super::StencilUse::Mark`]).
+    DepthMark,
     /// Blended, depth tested, not written (arrows, contours).
     Overlay,
     /// Depth only, pushed 0.5% back like `Opaque` (fallback occluders that
@@ -60,17 +60,11 @@ impl MeshPipeline {
                     None,
                     wgpu::ColorWrites::ALL,
                 ),
-                MeshMode::DepthOnly | MeshMode::DepthBehind => (
+                MeshMode::DepthOnly | MeshMode::DepthBehind | MeshMode::DepthMark => (
                     true,
                     wgpu::CompareFunction::GreaterEqual,
                     None,
                     wgpu::ColorWrites::empty(),
-                ),
-                MeshMode::EqualBlend => (
-                    false,
-                    wgpu::CompareFunction::Equal,
-                    blend,
-                    wgpu::ColorWrites::ALL,
                 ),
                 MeshMode::Solid => (
                     true,
@@ -101,14 +95,14 @@ impl MeshPipeline {
                 super::PassState {
                     depth_write: write,
                     depth_compare: compare,
-                    stencil_once: mode == MeshMode::EqualBlend,
+                    stencil: if mode == MeshMode::DepthMark {
+                        super::StencilUse::Mark
+                    } else {
+                        super::StencilUse::None
+                    },
                     blend,
                     write_mask: mask,
-                    fs_entry: if mode == MeshMode::EqualBlend {
-                        "fs_highlight"
-                    } else {
-                        "fs_main"
-                    },
+                    fs_entry: "fs_main",
                 },
             )
         };
@@ -116,7 +110,7 @@ impl MeshPipeline {
             pipelines: [
                 make(MeshMode::Opaque),
                 make(MeshMode::DepthOnly),
-                make(MeshMode::EqualBlend),
+                make(MeshMode::DepthMark),
                 make(MeshMode::Overlay),
                 make(MeshMode::DepthBehind),
                 make(MeshMode::Solid),

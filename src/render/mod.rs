@@ -326,8 +326,7 @@ impl Targets {
     /// Colour format of the frames.
     pub const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
     // (Depth is a stencil format, float where the adapter has one: the
-    // stencil lets a highlight blend each sample once even where its
-    // surfaces meet at equal depth.)
+    // stencil marks where the highlight is seen, see [`StencilUse`].)
 
     fn new(
         ctx: &RenderContext,
@@ -526,18 +525,38 @@ fn texture_from_image(
     tex.create_view(&Default::default())
 }
 
-/// The stencil state of a pipeline: highlights' colour passes draw a
-/// sample only while its stencil is 0 and then mark it; the rest leave the
-/// stencil alone.
-pub fn stencil_state(once: bool) -> wgpu::StencilState {
-    if !once {
-        return wgpu::StencilState::default();
-    }
-    let face = wgpu::StencilFaceState {
-        compare: wgpu::CompareFunction::Equal,
-        fail_op: wgpu::StencilOperation::Keep,
-        depth_fail_op: wgpu::StencilOperation::Keep,
-        pass_op: wgpu::StencilOperation::IncrementClamp,
+/// How a pipeline uses the stencil, which marks where the destination
+/// highlight is seen (cleared to 0 each frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StencilUse {
+    /// Leaves it alone.
+    None,
+    /// Counts each fragment that passes the depth test (the highlight's
+    /// depth pass: a sample whose count is not 0 is where a highlighted
+    /// surface stands in front of every occluder).
+    Mark,
+    /// Draws only where it is not 0 (the highlight's fill, once a
+    /// sample).
+    Marked,
+}
+
+/// The stencil state of a pipeline ([`StencilUse`]).
+pub fn stencil_state(use_: StencilUse) -> wgpu::StencilState {
+    let face = match use_ {
+        StencilUse::None => return wgpu::StencilState::default(),
+        StencilUse::Mark => wgpu::StencilFaceState {
+            compare: wgpu::CompareFunction::Always,
+            fail_op: wgpu::StencilOperation::Keep,
+            depth_fail_op: wgpu::StencilOperation::Keep,
+            pass_op: wgpu::StencilOperation::IncrementClamp,
+        },
+        // (Against the reference 0.)
+        StencilUse::Marked => wgpu::StencilFaceState {
+            compare: wgpu::CompareFunction::NotEqual,
+            fail_op: wgpu::StencilOperation::Keep,
+            depth_fail_op: wgpu::StencilOperation::Keep,
+            pass_op: wgpu::StencilOperation::Keep,
+        },
     };
     wgpu::StencilState {
         front: face,
@@ -554,8 +573,8 @@ pub struct PassState {
     pub depth_write: bool,
     /// Its depth test.
     pub depth_compare: wgpu::CompareFunction,
-    /// Whether it blends each sample once ([`stencil_state`]).
-    pub stencil_once: bool,
+    /// Its use of the stencil.
+    pub stencil: StencilUse,
     /// Its colour blending.
     pub blend: Option<wgpu::BlendState>,
     /// Its fragment entry point.
@@ -593,7 +612,7 @@ pub fn overlay_pipeline(
             format: depth_format,
             depth_write_enabled: Some(pass.depth_write),
             depth_compare: Some(pass.depth_compare),
-            stencil: stencil_state(pass.stencil_once),
+            stencil: stencil_state(pass.stencil),
             bias: Default::default(),
         }),
         multisample: wgpu::MultisampleState {
@@ -943,6 +962,28 @@ impl Renderer {
             .flat_map(|l| l.iter().flatten())
             .map(|r| u64::from(r.end - r.start))
             .sum();
+        // The highlight's fill: a quad over where the depth-tested layers
+        // may draw, kept to the marked samples by the stencil.
+        let fill_buf = match clip_to(Clip::Depth) {
+            Some(r)
+                if !highlight_meshes.is_empty() || highlight_runs.iter().any(|r| !r.is_empty()) =>
+            {
+                let verts = quad(
+                    [r.x0 as f32, r.y0 as f32],
+                    [r.x1 as f32, r.y1 as f32],
+                    [0.0, 0.0],
+                    [1.0, 1.0],
+                    rgba8(draw.highlight_colour),
+                );
+                Some(buffer(
+                    &self.ctx.device,
+                    "highlight fill",
+                    bytemuck::cast_slice(&verts),
+                    wgpu::BufferUsages::VERTEX,
+                ))
+            }
+            _ => None,
+        };
         // Only the occluders' and highlight's splats read the silhouettes.
         let clipped_splats = occluder_runs
             .iter()
@@ -1001,15 +1042,10 @@ impl Renderer {
                     Step::Points(
                         &draw.highlight_points,
                         &highlight_runs,
-                        PointMode::DepthOnly,
+                        PointMode::DepthMark,
                     ),
-                    Step::Meshes(&highlight_meshes, MeshMode::DepthOnly),
-                    Step::Points(
-                        &draw.highlight_points,
-                        &highlight_runs,
-                        PointMode::EqualBlend,
-                    ),
-                    Step::Meshes(&highlight_meshes, MeshMode::EqualBlend),
+                    Step::Meshes(&highlight_meshes, MeshMode::DepthMark),
+                    Step::HighlightFill,
                 ],
             ),
             (
@@ -1026,6 +1062,7 @@ impl Renderer {
             transient: &transient,
             background: background.as_ref(),
             shapes: shapes_buf.as_ref().map(|b| (b, draw.shapes.len() as u32)),
+            fill: fill_buf.as_ref(),
             text: text
                 .as_ref()
                 .map(|t| (&t.bind, &t.buffer, t.vertices.len() as u32)),
@@ -1360,6 +1397,11 @@ impl Renderer {
                         .draw(pass, *mode, &g.vertices, &g.indices, g.count);
                 }
             }
+            Step::HighlightFill => {
+                if let Some(buf) = d.fill {
+                    self.overlay.draw_fill(pass, &self.white, buf, 6);
+                }
+            }
             Step::Shapes => {
                 if let Some((buf, n)) = d.shapes {
                     self.overlay.draw(pass, &self.white, buf, n);
@@ -1389,6 +1431,8 @@ enum Step<'d> {
     Meshes(&'d [(Option<u64>, usize)], MeshMode),
     /// Sets, each with the runs of its points to draw.
     Points(&'d [PointSet], &'d [Vec<std::ops::Range<u32>>], PointMode),
+    /// The highlight's fill where its depth pass marked the stencil.
+    HighlightFill,
     Shapes,
     Text,
 }
@@ -1398,6 +1442,8 @@ struct FrameDraws<'d> {
     transient: &'d [GpuMesh],
     background: Option<&'d (wgpu::BindGroup, wgpu::Buffer)>,
     shapes: Option<(&'d wgpu::Buffer, u32)>,
+    /// The highlight's fill quad.
+    fill: Option<&'d wgpu::Buffer>,
     text: Option<(&'d wgpu::BindGroup, &'d wgpu::Buffer, u32)>,
 }
 

@@ -7,6 +7,9 @@ pub use crate::draw::Vertex2d;
 /// The pipeline and its texture binding layout.
 pub struct Overlay2dPipeline {
     pipeline: wgpu::RenderPipeline,
+    /// The destination highlight's fill: blended where the stencil is
+    /// marked ([`super::StencilUse::Marked`]).
+    fill: wgpu::RenderPipeline,
     /// The layout of a texture and its sampler.
     pub texture_layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
@@ -57,24 +60,28 @@ impl Overlay2dPipeline {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &attrs,
         })];
-        let pipeline = super::overlay_pipeline(
-            device,
-            "overlay2d",
-            &layout,
-            &module,
-            "vs_main",
-            &buffers,
-            depth_format,
-            samples,
-            super::PassState {
-                depth_write: false,
-                depth_compare: wgpu::CompareFunction::Always,
-                stencil_once: false,
-                blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
-                write_mask: wgpu::ColorWrites::ALL,
-                fs_entry: "fs_main",
-            },
-        );
+        let make = |stencil, fs_entry| {
+            super::overlay_pipeline(
+                device,
+                "overlay2d",
+                &layout,
+                &module,
+                "vs_main",
+                &buffers,
+                depth_format,
+                samples,
+                super::PassState {
+                    depth_write: false,
+                    depth_compare: wgpu::CompareFunction::Always,
+                    stencil,
+                    blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
+                    write_mask: wgpu::ColorWrites::ALL,
+                    fs_entry,
+                },
+            )
+        };
+        let pipeline = make(super::StencilUse::None, "fs_main");
+        let fill = make(super::StencilUse::Marked, "fs_fill");
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("overlay2d"),
             mag_filter: wgpu::FilterMode::Linear,
@@ -83,6 +90,7 @@ impl Overlay2dPipeline {
         });
         Self {
             pipeline,
+            fill,
             texture_layout,
             sampler,
         }
@@ -119,6 +127,25 @@ impl Overlay2dPipeline {
         }
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(1, texture, &[]);
+        pass.set_vertex_buffer(0, vertices.slice(..));
+        pass.draw(0..count, 0..1);
+    }
+
+    /// Draws the highlight's fill: `vertices` (a quad over where it may
+    /// be, in its colour) where the stencil is marked.
+    pub fn draw_fill(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        white: &wgpu::BindGroup,
+        vertices: &wgpu::Buffer,
+        count: u32,
+    ) {
+        if count == 0 {
+            return;
+        }
+        pass.set_pipeline(&self.fill);
+        pass.set_stencil_reference(0);
+        pass.set_bind_group(1, white, &[]);
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.draw(0..count, 0..1);
     }

@@ -15,17 +15,17 @@ pub enum PointMode {
     /// Opaque colour, depth tested, not written: points on the ground,
     /// whose screen-facing squares must not hide what lies on the ground.
     Flat,
-    /// Blended colour where the depth equals what is there (a highlight
-    /// after its own depth pass).
-    EqualBlend,
+    /// Depth only, marking the stencil where it passes (the destination
+    /// highlight's points: [`super::StencilUse::Mark`]).
+    DepthMark,
 }
 
-/// The pipelines of the three modes.
+/// The pipelines of the modes.
 pub struct PointsPipeline {
     opaque: wgpu::RenderPipeline,
     depth_only: wgpu::RenderPipeline,
     flat: wgpu::RenderPipeline,
-    equal_blend: wgpu::RenderPipeline,
+    depth_mark: wgpu::RenderPipeline,
 }
 
 impl PointsPipeline {
@@ -62,7 +62,7 @@ impl PointsPipeline {
                     None,
                     wgpu::ColorWrites::ALL,
                 ),
-                PointMode::DepthOnly => (
+                PointMode::DepthOnly | PointMode::DepthMark => (
                     true,
                     wgpu::CompareFunction::GreaterEqual,
                     None,
@@ -72,12 +72,6 @@ impl PointsPipeline {
                     false,
                     wgpu::CompareFunction::GreaterEqual,
                     None,
-                    wgpu::ColorWrites::ALL,
-                ),
-                PointMode::EqualBlend => (
-                    false,
-                    wgpu::CompareFunction::Equal,
-                    Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                     wgpu::ColorWrites::ALL,
                 ),
             };
@@ -93,14 +87,14 @@ impl PointsPipeline {
                 super::PassState {
                     depth_write: write,
                     depth_compare: compare,
-                    stencil_once: mode == PointMode::EqualBlend,
+                    stencil: if mode == PointMode::DepthMark {
+                        super::StencilUse::Mark
+                    } else {
+                        super::StencilUse::None
+                    },
                     blend,
                     write_mask: mask,
-                    fs_entry: if mode == PointMode::EqualBlend {
-                        "fs_highlight"
-                    } else {
-                        "fs_main"
-                    },
+                    fs_entry: "fs_main",
                 },
             )
         };
@@ -108,7 +102,7 @@ impl PointsPipeline {
             opaque: make(PointMode::Opaque),
             depth_only: make(PointMode::DepthOnly),
             flat: make(PointMode::Flat),
-            equal_blend: make(PointMode::EqualBlend),
+            depth_mark: make(PointMode::DepthMark),
         }
     }
 
@@ -136,7 +130,7 @@ impl PointsPipeline {
             PointMode::Opaque => &self.opaque,
             PointMode::DepthOnly => &self.depth_only,
             PointMode::Flat => &self.flat,
-            PointMode::EqualBlend => &self.equal_blend,
+            PointMode::DepthMark => &self.depth_mark,
         });
         pass.set_bind_group(1, ids, &[]);
         pass.set_vertex_buffer(0, buffer.slice(..));

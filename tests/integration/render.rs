@@ -145,6 +145,8 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
     m.vertices = Arc::new(vs);
     m.indices = Arc::new(is);
     d.highlight_meshes.push(m);
+    // (The fill's colour is the frame's, not the mesh's.)
+    d.highlight_colour = [1.0, 0.0, 1.0, 128.0 / 255.0];
     // A point cloud occluder covering the right part, at 9 m.
     let pts: Vec<PointInstance> = (0..40)
         .flat_map(|i| {
@@ -237,6 +239,7 @@ fn splats_are_clipped_at_their_buildings_silhouette() {
     let frame = |with_silhouettes: bool| {
         let mut d = FrameDraw::new(camera());
         d.highlight_meshes.push(wall(12.0, 3.0, [255, 0, 255, 255]));
+        d.highlight_colour = [1.0, 0.0, 1.0, 1.0];
         d.occluder_points
             .push(PointSet::spatial(11, points.clone()));
         if with_silhouettes {
