@@ -241,6 +241,11 @@ pub struct TriangleMesh<V> {
     pub vertices: Arc<Vec<V>>,
     /// Triangle indices.
     pub indices: Arc<Vec<u32>>,
+    /// A closed solid whose triangles wind counter-clockwise seen from
+    /// outside (as [`crate::overlay::geometry::extrude`] makes them): where
+    /// only its nearest surface counts (depth, opaque colour, the
+    /// silhouettes) its back faces are culled. `false`: two-sided.
+    pub closed: bool,
 }
 
 /// A mesh with a colour per vertex (the mesh pipeline's).
@@ -252,6 +257,7 @@ impl<V> Default for TriangleMesh<V> {
             key: None,
             vertices: Arc::default(),
             indices: Arc::default(),
+            closed: false,
         }
     }
 }
@@ -263,6 +269,7 @@ impl<V> TriangleMesh<V> {
             key: None,
             vertices: Arc::new(vertices),
             indices: Arc::new(indices),
+            closed: false,
         }
     }
 
@@ -311,6 +318,11 @@ pub struct FrameDraw {
     pub highlight_meshes: Vec<Mesh>,
     /// The highlight's fill, straight RGBA.
     pub highlight_colour: [f32; 4],
+    /// Whether closed meshes ([`TriangleMesh::closed`]) are drawn
+    /// one-sided: the same picture from outside every one of them, and
+    /// cheaper; `false` where the camera may stand inside one (then it sees
+    /// their inner faces).
+    pub one_sided: bool,
     /// The highlight's fill alpha is multiplied by this, 0..1 (its bound
     /// on how much of the street it hides).
     pub highlight_alpha: f32,
@@ -353,6 +365,7 @@ impl FrameDraw {
             highlight_points: Vec::new(),
             highlight_meshes: Vec::new(),
             highlight_colour: [1.0, 0.0, 1.0, 0.5],
+            one_sided: true,
             highlight_alpha: 1.0,
             solid_meshes: Vec::new(),
             overlay_meshes: Vec::new(),
@@ -379,6 +392,7 @@ impl FrameDraw {
         d.highlight_points = self.highlight_points.clone();
         d.highlight_meshes = self.highlight_meshes.clone();
         d.highlight_colour = self.highlight_colour;
+        d.one_sided = self.one_sided;
         d.highlight_alpha = self.highlight_alpha;
         d
     }

@@ -33,7 +33,10 @@ pub fn push_wall_quad(
 }
 
 /// Appends the walls and the roof of a footprint extruded from `z0` to
-/// `z1`; walls shaded by their orientation when `shade` is set.
+/// `z1`; walls shaded by their orientation when `shade` is set. Every
+/// triangle winds counter-clockwise seen from outside the solid (the
+/// footprint oriented first, the roof's triangles facing up), so that the
+/// mesh may be drawn one-sided ([`crate::draw::TriangleMesh::closed`]).
 pub fn extrude(
     footprint: &MultiPolygon<f64>,
     z0: f64,
@@ -44,6 +47,9 @@ pub fn extrude(
     indices: &mut Vec<u32>,
 ) {
     let sun = DVec3::new(-0.3, -0.55, 0.78).normalize();
+    // Exterior counter-clockwise, holes clockwise: each wall's outside on
+    // its right.
+    let footprint = geo::Orient::orient(footprint, geo::orient::Direction::Default);
     for poly in &footprint.0 {
         for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
             for l in ring.lines() {
@@ -76,7 +82,13 @@ pub fn extrude(
                     colour: c,
                 });
             }
-            indices.extend(tris.iter().map(|&i| base + i as u32));
+            // Facing up: counter-clockwise seen from above.
+            for t in tris.chunks_exact(3) {
+                let p = |k: usize| DVec2::new(flat[2 * t[k]], flat[2 * t[k] + 1]);
+                let up = (p(1) - p(0)).perp_dot(p(2) - p(0)) >= 0.0;
+                let (b, c) = if up { (t[1], t[2]) } else { (t[2], t[1]) };
+                indices.extend([t[0], b, c].map(|i| base + i as u32));
+            }
         }
     }
 }
@@ -269,6 +281,45 @@ mod tests {
         // Four walls of two triangles, a roof of two.
         assert_eq!(i.len(), (4 * 2 + 2) * 3);
         assert!(v.iter().any(|p| p.pos[2] == 12.0));
+    }
+
+    /// Every triangle of an extrusion faces out of the solid: a step
+    /// along its counter-clockwise normal from its centre leaves the
+    /// solid, a step against it enters it; for a footprint given clockwise,
+    /// with a hole given counter-clockwise (neither as geo orients them).
+    #[test]
+    fn extrusions_wind_counter_clockwise_seen_from_outside() {
+        use geo::Contains;
+        let ring = |pts: &[(f64, f64)]| geo::LineString::from(pts.to_vec());
+        let fp = MultiPolygon::new(vec![geo::Polygon::new(
+            ring(&[(0.0, 0.0), (0.0, 8.0), (12.0, 8.0), (12.0, 0.0), (0.0, 0.0)]),
+            vec![ring(&[
+                (4.0, 3.0),
+                (8.0, 3.0),
+                (8.0, 5.0),
+                (4.0, 5.0),
+                (4.0, 3.0),
+            ])],
+        )]);
+        let (z0, z1) = (0.0, 10.0);
+        let (mut v, mut i) = (Vec::new(), Vec::new());
+        extrude(&fp, z0, z1, [1.0; 4], false, &mut v, &mut i);
+        let inside = |p: DVec3| p.z > z0 && p.z < z1 && fp.contains(&geo::Point::new(p.x, p.y));
+        assert_eq!(i.len() % 3, 0);
+        for t in i.chunks_exact(3) {
+            let p = |k: usize| {
+                let q = v[t[k] as usize].pos;
+                DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64)
+            };
+            let n = (p(1) - p(0)).cross(p(2) - p(0)).normalize();
+            let c = (p(0) + p(1) + p(2)) / 3.0;
+            assert!(
+                !inside(c + 0.01 * n) && inside(c - 0.01 * n),
+                "{t:?} at {c}: {n}"
+            );
+        }
+        // Eight walls, the roof over the ring round the hole.
+        assert!(i.len() >= (8 * 2 + 8) * 3);
     }
 
     #[test]

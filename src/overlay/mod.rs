@@ -654,8 +654,10 @@ pub fn build_frame(
             })
             .map(|t| (t, &route.turns[t.index])),
     };
+    let mut draw = FrameDraw::new(*cam);
+    draw.one_sided = !scene.inside_a_building(map, ground_pos);
     let mut out = FrameOut {
-        draw: FrameDraw::new(*cam),
+        draw,
         drawn: Vec::new(),
         anchors: Anchors::default(),
         records: LayerRecords::default(),

@@ -124,6 +124,9 @@ pub struct OverlayScene {
     /// panoramas placed it (else as mapped): drawn with its points, it
     /// closes the steps a cloud's lowest rows leave above the ground.
     pub(super) destination_skirt: Option<Mesh>,
+    /// Where the panoramas put each building they aligned (the meshes'
+    /// placement), by building.
+    pub(super) placements: std::collections::HashMap<usize, crate::segment::align::Alignment>,
     /// The outline of each intersection's segmented points, per panorama:
     /// `(panorama, intersection) -> ring (ENU xy)`.
     pub contours: std::collections::HashMap<(usize, usize), Vec<DVec2>>,
@@ -301,6 +304,8 @@ impl PanoLayer {
                 key: Some(new_key()),
                 vertices: Arc::new(v),
                 indices: Arc::new(i),
+                // (Walls alone, seen from either side.)
+                closed: false,
             })
         });
         // Each building's top as this panorama saw it, with how many of
@@ -567,6 +572,8 @@ impl OverlayScene {
                     key: Some(new_key()),
                     vertices: Arc::new(v),
                     indices: Arc::new(i),
+                    // Extrusions.
+                    closed: true,
                 })
             };
             // The mapped occluders do not depend on the panoramas.
@@ -585,6 +592,7 @@ impl OverlayScene {
                         key: Some(new_key()),
                         vertices: Arc::new(t.sv),
                         indices: Arc::new(t.si),
+                        closed: true,
                     }),
                 },
             );
@@ -631,8 +639,30 @@ impl OverlayScene {
             destination_mesh,
             destination_aligned_best,
             destination_placed,
+            placements: best,
             contours,
         }
+    }
+
+    /// Whether `p_enu` (ENU xy) lies inside a building's footprint, as
+    /// mapped or where the panoramas put it: a camera there may be inside
+    /// the scene's closed solids, whose back faces it sees (the frame
+    /// draws them two-sided then, [`crate::draw::FrameDraw::one_sided`]).
+    pub fn inside_a_building(&self, map: &Map, p_enu: DVec2) -> bool {
+        use geo::Contains;
+        let inside = |b: usize, q: DVec2| {
+            map.buildings
+                .get(b)
+                .is_some_and(|b| b.footprint.contains(&geo::Point::new(q.x, q.y)))
+        };
+        map.index
+            .buildings_near(p_enu, 0.0)
+            .into_iter()
+            .any(|b| inside(b, p_enu))
+            || self
+                .placements
+                .iter()
+                .any(|(&b, a)| inside(b, a.unapply(p_enu)))
     }
 
     /// Changes the style without rebuilding the scene: the destination's
@@ -692,6 +722,7 @@ fn highlight_extrusion(
         key: Some(new_key()),
         vertices: Arc::new(v),
         indices: Arc::new(i),
+        closed: true,
     }
 }
 

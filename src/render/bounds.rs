@@ -321,6 +321,7 @@ mod tests {
             key: None,
             vertices: Arc::new(vec![v(a), v(b), v(c)]),
             indices: Arc::new(vec![0, 1, 2]),
+            closed: false,
         }
     }
 

@@ -25,9 +25,12 @@ pub enum MeshMode {
     Solid,
 }
 
-/// The pipelines of the modes.
+/// The pipelines of the modes, and of those where a closed solid's back
+/// faces can be culled without changing the picture (its nearest surface
+/// is all that counts: depth, opaque colour).
 pub struct MeshPipeline {
     pipelines: [wgpu::RenderPipeline; 6],
+    one_sided: [Option<wgpu::RenderPipeline>; 6],
 }
 
 impl MeshPipeline {
@@ -46,7 +49,7 @@ impl MeshPipeline {
             immediate_size: 0,
         });
         let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
-        let make = |mode: MeshMode| {
+        let make = |mode: MeshMode, cull_back: bool| {
             let buffers = [Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<MeshVertex>() as u64,
                 step_mode: wgpu::VertexStepMode::Vertex,
@@ -100,29 +103,43 @@ impl MeshPipeline {
                     } else {
                         super::StencilUse::None
                     },
+                    cull_back,
                     blend,
                     write_mask: mask,
                     fs_entry: "fs_main",
                 },
             )
         };
+        const MODES: [MeshMode; 6] = [
+            MeshMode::Opaque,
+            MeshMode::DepthOnly,
+            MeshMode::DepthMark,
+            MeshMode::Overlay,
+            MeshMode::DepthBehind,
+            MeshMode::Solid,
+        ];
         Self {
-            pipelines: [
-                make(MeshMode::Opaque),
-                make(MeshMode::DepthOnly),
-                make(MeshMode::DepthMark),
-                make(MeshMode::Overlay),
-                make(MeshMode::DepthBehind),
-                make(MeshMode::Solid),
-            ],
+            pipelines: MODES.map(|m| make(m, false)),
+            one_sided: MODES.map(|m| {
+                matches!(
+                    m,
+                    MeshMode::Opaque
+                        | MeshMode::DepthOnly
+                        | MeshMode::DepthMark
+                        | MeshMode::DepthBehind
+                )
+                .then(|| make(m, true))
+            }),
         }
     }
 
-    /// Draws `count` indices.
+    /// Draws `count` indices; of a closed solid, one-sided where the mode
+    /// allows.
     pub fn draw(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
         mode: MeshMode,
+        closed: bool,
         vertices: &wgpu::Buffer,
         indices: &wgpu::Buffer,
         count: u32,
@@ -130,7 +147,8 @@ impl MeshPipeline {
         if count == 0 {
             return;
         }
-        pass.set_pipeline(&self.pipelines[mode as usize]);
+        let one_sided = self.one_sided[mode as usize].as_ref().filter(|_| closed);
+        pass.set_pipeline(one_sided.unwrap_or(&self.pipelines[mode as usize]));
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..count, 0, 0..1);

@@ -420,6 +420,8 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// A closed solid: drawn one-sided where the pipeline may.
+    closed: bool,
     /// The box of its vertices (ENU metres): smallest and largest corner.
     bounds_enu: ([f32; 3], [f32; 3]),
 }
@@ -575,6 +577,9 @@ pub struct PassState {
     pub depth_compare: wgpu::CompareFunction,
     /// Its use of the stencil.
     pub stencil: StencilUse,
+    /// Whether back faces are culled (closed solids,
+    /// [`crate::draw::TriangleMesh::closed`]).
+    pub cull_back: bool,
     /// Its colour blending.
     pub blend: Option<wgpu::BlendState>,
     /// Its fragment entry point.
@@ -607,7 +612,10 @@ pub fn overlay_pipeline(
             compilation_options: Default::default(),
             buffers,
         },
-        primitive: wgpu::PrimitiveState::default(),
+        primitive: wgpu::PrimitiveState {
+            cull_mode: pass.cull_back.then_some(wgpu::Face::Back),
+            ..Default::default()
+        },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: depth_format,
             depth_write_enabled: Some(pass.depth_write),
@@ -788,6 +796,7 @@ impl Renderer {
                 wgpu::BufferUsages::INDEX,
             ),
             count: m.indices.len() as u32,
+            closed: m.closed,
             bounds_enu: m.vertices.iter().fold(
                 ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
                 |(lo, hi), v| {
@@ -1063,6 +1072,7 @@ impl Renderer {
             background: background.as_ref(),
             shapes: shapes_buf.as_ref().map(|b| (b, draw.shapes.len() as u32)),
             fill: fill_buf.as_ref(),
+            one_sided: draw.one_sided,
             text: text
                 .as_ref()
                 .map(|t| (&t.bind, &t.buffer, t.vertices.len() as u32)),
@@ -1121,8 +1131,13 @@ impl Renderer {
                 set_scissor(&mut pass, rect);
                 for r in &silhouette_refs {
                     let g = gpu_mesh(&self.silhouette_cache, &transient, r);
-                    self.silhouettes
-                        .draw(&mut pass, &g.vertices, &g.indices, g.count);
+                    self.silhouettes.draw(
+                        &mut pass,
+                        g.closed && draw.one_sided,
+                        &g.vertices,
+                        &g.indices,
+                        g.count,
+                    );
                 }
             }
         }
@@ -1393,8 +1408,14 @@ impl Renderer {
             Step::Meshes(refs, mode) => {
                 for r in *refs {
                     let g = gpu_mesh(&self.mesh_cache, d.transient, r);
-                    self.mesh
-                        .draw(pass, *mode, &g.vertices, &g.indices, g.count);
+                    self.mesh.draw(
+                        pass,
+                        *mode,
+                        g.closed && d.one_sided,
+                        &g.vertices,
+                        &g.indices,
+                        g.count,
+                    );
                 }
             }
             Step::HighlightFill => {
@@ -1444,6 +1465,8 @@ struct FrameDraws<'d> {
     shapes: Option<(&'d wgpu::Buffer, u32)>,
     /// The highlight's fill quad.
     fill: Option<&'d wgpu::Buffer>,
+    /// [`FrameDraw::one_sided`].
+    one_sided: bool,
     text: Option<(&'d wgpu::BindGroup, &'d wgpu::Buffer, u32)>,
 }
 

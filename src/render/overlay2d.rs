@@ -74,6 +74,7 @@ impl Overlay2dPipeline {
                     depth_write: false,
                     depth_compare: wgpu::CompareFunction::Always,
                     stencil,
+                    cull_back: false,
                     blend: Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING),
                     write_mask: wgpu::ColorWrites::ALL,
                     fs_entry,

@@ -92,6 +92,7 @@ impl PointsPipeline {
                     } else {
                         super::StencilUse::None
                     },
+                    cull_back: false,
                     blend,
                     write_mask: mask,
                     fs_entry: "fs_main",

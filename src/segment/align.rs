@@ -114,6 +114,34 @@ impl Alignment {
         self.weakest_points / self.rms_after_m.max(RMS_FLOOR_M).powi(2)
     }
 
+    /// The point that [`Alignment::apply`] moves to `q` (ENU metres): the
+    /// inverse motion.
+    ///
+    /// ```
+    /// # use wayglass::segment::align::Alignment;
+    /// # use glam::DVec2;
+    /// let a = Alignment {
+    ///     building: 0,
+    ///     pivot_enu: [3.0, -2.0],
+    ///     shift_enu: [1.5, 0.5],
+    ///     rotate_deg: 7.0,
+    ///     points: 1000,
+    ///     rms_before_m: 0.5,
+    ///     rms_after_m: 0.02,
+    ///     weakest_points: 600.0,
+    /// };
+    /// let p = DVec2::new(10.0, 4.0);
+    /// assert!((a.unapply(a.apply(p)) - p).length() < 1e-12);
+    /// ```
+    pub fn unapply(&self, q: DVec2) -> DVec2 {
+        rigid(
+            q - DVec2::from(self.shift_enu),
+            DVec2::from(self.pivot_enu),
+            DVec2::ZERO,
+            -self.rotate_deg.to_radians(),
+        )
+    }
+
     /// The moved footprint.
     pub fn apply_footprint(&self, f: &geo::MultiPolygon<f64>) -> geo::MultiPolygon<f64> {
         f.map_coords(|c| {

@@ -514,3 +514,49 @@ fn tiny_displays_and_huge_sizes_lay_out_without_a_panic() {
         }
     }
 }
+
+/// Where the camera may stand inside a building the frame draws its closed
+/// solids two-sided: under the station's canopy (OSM way 28908668,
+/// `building=roof`, extruded from the ground) and inside the Citycenter
+/// shopping centre; on the street in front of the station, one-sided.
+#[test]
+fn frames_inside_a_building_draw_two_sided() {
+    use wayglass::frame::LatLon;
+    let w = world();
+    let s = scene();
+    let at = |lat, lon| w.map.frame.to_enu(LatLon::new(lat, lon));
+    let frame_at = |p: DVec2| {
+        let pose = Pose::from_angles(0.0, p, 1.6, 180.0, -4.0, 0.0);
+        let req = FrameRequest {
+            camera: Camera::new(
+                &pose,
+                DisplayProfile::MoverioBt300.intrinsics(),
+                Eye::Mono,
+                0.063,
+            ),
+            guidance: Guide::new(&w.map, &w.route, s.style.guidance).update(p, 180.0),
+            background: Background::Transparent,
+            layers: Layers::ALL,
+            pano_radius_m: 25.0,
+            accuracy_m: None,
+            heading_accuracy_deg: None,
+            eye_offset_m: 0.0,
+        };
+        build_frame(
+            s,
+            &w.map,
+            &w.route,
+            &req,
+            &mut FrameState::default(),
+            &Fonts::shipped(),
+        )
+    };
+    let canopy = at(60.1711672, 24.9423320);
+    let mall = at(60.1697181, 24.9420217);
+    let street = w.map.index.nearest_edge(at(60.17060, 24.94300)).unwrap().1;
+    assert!(s.inside_a_building(&w.map, canopy) && s.inside_a_building(&w.map, mall));
+    assert!(!s.inside_a_building(&w.map, street));
+    assert!(!frame_at(canopy).draw.one_sided);
+    assert!(!frame_at(mall).draw.one_sided);
+    assert!(frame_at(street).draw.one_sided);
+}

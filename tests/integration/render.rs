@@ -216,6 +216,7 @@ fn splats_are_clipped_at_their_buildings_silhouette() {
             key: None,
             vertices: Arc::new(vec![v(-1.0, -1.0), v(0.0, -1.0), v(0.0, 1.0), v(-1.0, 1.0)]),
             indices: Arc::new(vec![0, 1, 2, 0, 2, 3]),
+            closed: false,
         }
     };
     let splat = |x: f32, z: f32, building: u32| PointInstance {
@@ -362,4 +363,46 @@ fn buffers_not_drawn_for_a_while_are_dropped() {
     let img = r.render(&d).unwrap();
     assert_eq!(r.cached_buffers(), 2);
     assert_eq!(img.get_pixel(200, 150)[1], 255);
+}
+
+/// A closed solid (a box extruded from a footprint, as the buildings are)
+/// drawn one-sided: from outside, the same depth as two-sided (a wall
+/// behind it stays hidden); from inside, one-sided shows what lies beyond
+/// its walls and two-sided (what a frame asks for where the camera may be
+/// inside a building) hides it, as its inner faces do.
+#[test]
+fn closed_solids_are_culled_one_sided_only_where_asked() {
+    let mut r = renderer();
+    let square = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        geo::MultiPolygon::new(vec![geo::Polygon::new(
+            geo::LineString::from(vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)]),
+            vec![],
+        )])
+    };
+    let solid = |fp: &geo::MultiPolygon<f64>| {
+        let (mut v, mut i) = (Vec::new(), Vec::new());
+        wayglass::overlay::geometry::extrude(fp, 0.0, 10.0, [1.0; 4], false, &mut v, &mut i);
+        let mut m = Mesh::new(v, i);
+        m.closed = true;
+        m
+    };
+    let frame = |occluder: Mesh, one_sided: bool| {
+        let mut d = FrameDraw::new(camera());
+        d.occluder_meshes.push(occluder);
+        d.overlay_meshes.push(wall(20.0, 1.0, [0, 255, 0, 255]));
+        d.one_sided = one_sided;
+        d
+    };
+    // Outside: a box 8 to 12 m north, in front of the wall at 20 m.
+    let outside = solid(&square(-3.0, 8.0, 3.0, 12.0));
+    for one_sided in [true, false] {
+        let img = r.render(&frame(outside.clone(), one_sided)).unwrap();
+        assert_eq!(px(&img, 200, 150)[3], 0, "one-sided {one_sided}: hidden");
+    }
+    // Inside: the camera within a box 10 m round it.
+    let around = solid(&square(-10.0, -10.0, 10.0, 10.0));
+    let img = r.render(&frame(around.clone(), true)).unwrap();
+    assert_eq!(px(&img, 200, 150), [0, 255, 0, 255], "seen out of it");
+    let img = r.render(&frame(around, false)).unwrap();
+    assert_eq!(px(&img, 200, 150)[3], 0, "its inner wall hides it");
 }
