@@ -133,8 +133,22 @@ impl PanoramaFeed {
             report: report.clone(),
         };
         scope.spawn(move || {
-            // One core of its own at most: the frame loop keeps the rest.
-            match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+            // One core of its own at most, and the least priority the
+            // system gives without privileges (Linux: nice 19, a thread's
+            // own): where the frame loop wants both cores it gets them, and
+            // the feed works in what the frames leave. Best effort: where
+            // the system refuses, the feed runs as it is.
+            let lowest = || {
+                let _ = thread_priority::set_current_thread_priority(
+                    thread_priority::ThreadPriority::Min,
+                );
+            };
+            lowest();
+            match rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .start_handler(move |_| lowest())
+                .build()
+            {
                 Ok(pool) => pool.install(|| worker.run(from_session, to_session)),
                 Err(_) => worker.run(from_session, to_session),
             }
