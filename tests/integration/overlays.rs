@@ -21,6 +21,8 @@ struct Built {
     layers: Vec<&'static str>,
     anchors: wayglass::overlay::Anchors,
     weak: bool,
+    /// Whether its closed solids are drawn one-sided.
+    one_sided: bool,
 }
 
 fn scene() -> &'static OverlayScene {
@@ -66,6 +68,7 @@ fn frame(poses: &[Pose], display: DisplayProfile) -> Built {
             layers: b.layers_drawn,
             anchors: b.anchors,
             weak: b.weak_position,
+            one_sided: b.draw.one_sided,
         });
     }
     last.unwrap()
@@ -525,38 +528,14 @@ fn frames_inside_a_building_draw_two_sided() {
     let w = world();
     let s = scene();
     let at = |lat, lon| w.map.frame.to_enu(LatLon::new(lat, lon));
-    let frame_at = |p: DVec2| {
+    let one_sided = |p: DVec2| {
         let pose = Pose::from_angles(0.0, p, 1.6, 180.0, -4.0, 0.0);
-        let req = FrameRequest {
-            camera: Camera::new(
-                &pose,
-                DisplayProfile::MoverioBt300.intrinsics(),
-                Eye::Mono,
-                0.063,
-            ),
-            guidance: Guide::new(&w.map, &w.route, s.style.guidance).update(p, 180.0),
-            background: Background::Transparent,
-            layers: Layers::ALL,
-            pano_radius_m: 25.0,
-            accuracy_m: None,
-            heading_accuracy_deg: None,
-            eye_offset_m: 0.0,
-        };
-        build_frame(
-            s,
-            &w.map,
-            &w.route,
-            &req,
-            &mut FrameState::default(),
-            &Fonts::shipped(),
-        )
+        frame(&[pose], DisplayProfile::MoverioBt300).one_sided
     };
     let canopy = at(60.1711672, 24.9423320);
     let mall = at(60.1697181, 24.9420217);
     let street = w.map.index.nearest_edge(at(60.17060, 24.94300)).unwrap().1;
     assert!(s.inside_a_building(&w.map, canopy) && s.inside_a_building(&w.map, mall));
     assert!(!s.inside_a_building(&w.map, street));
-    assert!(!frame_at(canopy).draw.one_sided);
-    assert!(!frame_at(mall).draw.one_sided);
-    assert!(frame_at(street).draw.one_sided);
+    assert!(!one_sided(canopy) && !one_sided(mall) && one_sided(street));
 }
