@@ -14,6 +14,10 @@
 //!
 //! Each frame is two passes: the buildings' silhouettes into an id image
 //! ([`silhouettes`]), which clips their point splats, then everything else.
+//! The destination's highlight marks the stencil where its surfaces stand
+//! in front of every occluder, and one quad fills the marked samples
+//! ([`StencilUse`]). Closed solids (the extruded buildings) are drawn
+//! one-sided unless the camera may be inside one ([`FrameDraw::one_sided`]).
 //!
 //! Depth is reverse-Z with an infinite far plane (1 at 5 cm, 0 at infinity),
 //! cleared to 0 and tested with `GreaterEqual`. Colours blend premultiplied;
