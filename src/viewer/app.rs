@@ -823,7 +823,7 @@ impl ViewerApp {
 
     /// Writes the current pose's frame as PNG into the export folder, at
     /// the display's full size (a left and right eye with "stereo"),
-    /// named by [`Self::export_stem`].
+    /// named by `export_stem` (destination, distance, heading).
     pub fn export_png(&mut self) -> Result<Vec<PathBuf>, String> {
         let (map, route, panos) = self.export_inputs()?;
         let pose = self.model.reported_pose();
