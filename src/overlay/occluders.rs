@@ -27,19 +27,20 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
         &scene.buildings_occluders
     };
     match pano {
-        // The virtual view's colour pass drew this depth already: the
-        // layer's points above the ground (these among them, as deep) and
-        // the buildings where the panoramas put them, pushed back alike.
-        // (The silhouettes stay for the highlight's splats; the renderer
-        // draws them only for splats that read them.)
-        Some(l) if f.req.background == Background::Virtual && !l.all.points.is_empty() => {
-            draw.silhouettes.extend(scene.silhouettes.iter().cloned());
-        }
         Some(l) => {
+            // (Also for the highlight's splats; the renderer draws them
+            // only for splats that read them.)
             draw.silhouettes.extend(scene.silhouettes.iter().cloned());
-            draw.occluder_points.push(l.occluders.clone());
-            draw.occluder_meshes_behind
-                .extend(occluders.iter().cloned());
+            // The virtual view's colour pass drew this depth already: the
+            // layer's points above the ground (these among them, as deep)
+            // and the buildings where the panoramas put them, pushed back
+            // alike.
+            let drawn = f.req.background == Background::Virtual && !l.all.points.is_empty();
+            if !drawn {
+                draw.occluder_points.push(l.occluders.clone());
+                draw.occluder_meshes_behind
+                    .extend(occluders.iter().cloned());
+            }
         }
         None => draw.occluder_meshes.extend(occluders.iter().cloned()),
     }

@@ -25,6 +25,46 @@ pub enum MeshMode {
     Solid,
 }
 
+impl MeshMode {
+    /// Its depth write, depth test, blending and colour writes.
+    fn state(
+        self,
+    ) -> (
+        bool,
+        wgpu::CompareFunction,
+        Option<wgpu::BlendState>,
+        wgpu::ColorWrites,
+    ) {
+        let blend = Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING);
+        match self {
+            MeshMode::Opaque => (
+                true,
+                wgpu::CompareFunction::GreaterEqual,
+                None,
+                wgpu::ColorWrites::ALL,
+            ),
+            MeshMode::DepthOnly | MeshMode::DepthBehind | MeshMode::DepthMark => (
+                true,
+                wgpu::CompareFunction::GreaterEqual,
+                None,
+                wgpu::ColorWrites::empty(),
+            ),
+            MeshMode::Solid => (
+                true,
+                wgpu::CompareFunction::GreaterEqual,
+                blend,
+                wgpu::ColorWrites::ALL,
+            ),
+            MeshMode::Overlay => (
+                false,
+                wgpu::CompareFunction::GreaterEqual,
+                blend,
+                wgpu::ColorWrites::ALL,
+            ),
+        }
+    }
+}
+
 /// The pipelines of the modes, and of those where a closed solid's back
 /// faces can be culled without changing the picture (its nearest surface
 /// is all that counts: depth, opaque colour).
@@ -55,33 +95,7 @@ impl MeshPipeline {
                 step_mode: wgpu::VertexStepMode::Vertex,
                 attributes: &attrs,
             })];
-            let blend = Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING);
-            let (write, compare, blend, mask) = match mode {
-                MeshMode::Opaque => (
-                    true,
-                    wgpu::CompareFunction::GreaterEqual,
-                    None,
-                    wgpu::ColorWrites::ALL,
-                ),
-                MeshMode::DepthOnly | MeshMode::DepthBehind | MeshMode::DepthMark => (
-                    true,
-                    wgpu::CompareFunction::GreaterEqual,
-                    None,
-                    wgpu::ColorWrites::empty(),
-                ),
-                MeshMode::Solid => (
-                    true,
-                    wgpu::CompareFunction::GreaterEqual,
-                    blend,
-                    wgpu::ColorWrites::ALL,
-                ),
-                MeshMode::Overlay => (
-                    false,
-                    wgpu::CompareFunction::GreaterEqual,
-                    blend,
-                    wgpu::ColorWrites::ALL,
-                ),
-            };
+            let (write, compare, blend, mask) = mode.state();
             super::overlay_pipeline(
                 device,
                 "mesh",
@@ -120,16 +134,9 @@ impl MeshPipeline {
         ];
         Self {
             pipelines: MODES.map(|m| make(m, false)),
-            one_sided: MODES.map(|m| {
-                matches!(
-                    m,
-                    MeshMode::Opaque
-                        | MeshMode::DepthOnly
-                        | MeshMode::DepthMark
-                        | MeshMode::DepthBehind
-                )
-                .then(|| make(m, true))
-            }),
+            // A blended mode shows what lies behind the nearest surface:
+            // only the unblended ones may cull.
+            one_sided: MODES.map(|m| m.state().2.is_none().then(|| make(m, true))),
         }
     }
 

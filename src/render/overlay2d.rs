@@ -123,17 +123,12 @@ impl Overlay2dPipeline {
         vertices: &wgpu::Buffer,
         count: u32,
     ) {
-        if count == 0 {
-            return;
-        }
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(1, texture, &[]);
-        pass.set_vertex_buffer(0, vertices.slice(..));
-        pass.draw(0..count, 0..1);
+        Self::draw_with(&self.pipeline, pass, texture, vertices, count);
     }
 
     /// Draws the highlight's fill: `vertices` (a quad over where it may
-    /// be, in its colour) where the stencil is marked.
+    /// be, in its colour, with the white texture) where the stencil is
+    /// marked.
     pub fn draw_fill(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
@@ -141,12 +136,23 @@ impl Overlay2dPipeline {
         vertices: &wgpu::Buffer,
         count: u32,
     ) {
+        // (Marked: not equal to this reference.)
+        pass.set_stencil_reference(0);
+        Self::draw_with(&self.fill, pass, white, vertices, count);
+    }
+
+    fn draw_with(
+        pipeline: &wgpu::RenderPipeline,
+        pass: &mut wgpu::RenderPass<'_>,
+        texture: &wgpu::BindGroup,
+        vertices: &wgpu::Buffer,
+        count: u32,
+    ) {
         if count == 0 {
             return;
         }
-        pass.set_pipeline(&self.fill);
-        pass.set_stencil_reference(0);
-        pass.set_bind_group(1, white, &[]);
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(1, texture, &[]);
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.draw(0..count, 0..1);
     }

@@ -294,7 +294,7 @@ impl<'a> Segmenter<'a> {
             lo = DVec2::ZERO;
             hi = DVec2::ONE;
         }
-        let pad = DVec2::splat(options.tolerance_m + 2.0);
+        let pad = index_pad(options);
         // Built once per map and shared with the synthetic street view.
         let ground_index = std::borrow::Cow::Borrowed(map.ground_index());
         let building_index = BuildingIndex::new(buildings, lo - pad, hi + pad, options.tolerance_m);
@@ -329,16 +329,15 @@ impl<'a> Segmenter<'a> {
             )));
         }
         let t = Instant::now();
-        let pad = DVec2::splat(options.tolerance_m + 2.0);
-        let (lo, hi) = (min_enu - pad, max_enu + pad);
-        let ground_index = std::borrow::Cow::Owned(GroundIndex::new(map, lo, hi, 1.0));
-        let building_index = BuildingIndex::new(buildings, lo, hi, options.tolerance_m);
+        let pad = index_pad(options);
+        let (ground_index, building_index) =
+            region_indexes(map, buildings, options, min_enu, max_enu);
         Ok(Self {
             map,
             buildings,
             options: *options,
-            region: Some((lo, hi)),
-            ground_index,
+            region: Some((min_enu - pad, max_enu + pad)),
+            ground_index: std::borrow::Cow::Owned(ground_index),
             building_index,
             index_ms: t.elapsed().as_secs_f64() * 1e3,
         })
@@ -486,13 +485,7 @@ impl<'a> Segmenter<'a> {
         let inside = self
             .region
             .is_none_or(|(rlo, rhi)| lo.cmpge(rlo).all() && hi.cmple(rhi).all());
-        let own = (!inside).then(|| {
-            let pad = DVec2::splat(options.tolerance_m + 2.0);
-            (
-                GroundIndex::new(map, lo - pad, hi + pad, 1.0),
-                BuildingIndex::new(buildings, lo - pad, hi + pad, options.tolerance_m),
-            )
-        });
+        let own = (!inside).then(|| region_indexes(map, buildings, options, lo, hi));
         let (ground_index, building_index) = match &own {
             Some((g, b)) => (g, b),
             None => (&*self.ground_index, &self.building_index),
@@ -545,6 +538,27 @@ impl<'a> Segmenter<'a> {
             times,
         })
     }
+}
+
+/// How far the indexes reach past what they are built for.
+fn index_pad(options: &SegmentOptions) -> DVec2 {
+    DVec2::splat(options.tolerance_m + 2.0)
+}
+
+/// The ground and building indexes of the region `lo..hi` (ENU metres),
+/// grown by [`index_pad`].
+fn region_indexes(
+    map: &Map,
+    buildings: &[Building],
+    options: &SegmentOptions,
+    lo: DVec2,
+    hi: DVec2,
+) -> (GroundIndex, BuildingIndex) {
+    let pad = index_pad(options);
+    (
+        GroundIndex::new(map, lo - pad, hi + pad, 1.0),
+        BuildingIndex::new(buildings, lo - pad, hi + pad, options.tolerance_m),
+    )
 }
 
 /// The segmenter's tolerance, checked.
