@@ -534,6 +534,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             ahead_m: a.prefetch_m,
             radius_m: config.pano_radius_m,
             virtual_view: config.background == wayglass::overlay::Background::Virtual,
+            ..wayglass::session::feed::FeedOptions::default()
         };
         let renderer = Session::open_renderer(&config)?;
         return std::thread::scope(|scope| {

@@ -60,6 +60,16 @@ pub struct FeedOptions {
     /// [`PanoLayer::build`]): a stream drawing see-through frames leaves
     /// them out.
     pub virtual_view: bool,
+    /// Once its first scene is sent, the worker drops to the least
+    /// priority the system gives without privileges (Linux: nice 19, its
+    /// own threads only), so that a frame loop wanting both cores gets them
+    /// and the feed works in what the frames leave. Until then (the
+    /// start, where a session waits for its first panoramas and draws
+    /// nothing) it keeps the priority it started with. Off, it keeps that
+    /// throughout: for a feed beside other work of equal standing (a test
+    /// suite filling the cores), which at the least priority would starve
+    /// it. On by default.
+    pub yield_to_frames: bool,
 }
 
 impl Default for FeedOptions {
@@ -69,6 +79,7 @@ impl Default for FeedOptions {
             ahead_m: 40.0,
             radius_m: 25.0,
             virtual_view: true,
+            yield_to_frames: true,
         }
     }
 }
@@ -133,22 +144,9 @@ impl PanoramaFeed {
             report: report.clone(),
         };
         scope.spawn(move || {
-            // One core of its own at most, and the least priority the
-            // system gives without privileges (Linux: nice 19, a thread's
-            // own): where the frame loop wants both cores it gets them, and
-            // the feed works in what the frames leave. Best effort: where
-            // the system refuses, the feed runs as it is.
-            let lowest = || {
-                let _ = thread_priority::set_current_thread_priority(
-                    thread_priority::ThreadPriority::Min,
-                );
-            };
-            lowest();
-            match rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .start_handler(move |_| lowest())
-                .build()
-            {
+            // One core of its own at most (its priority: see
+            // `FeedOptions::yield_to_frames`, set on this one thread).
+            match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
                 Ok(pool) => pool.install(|| worker.run(from_session, to_session)),
                 Err(_) => worker.run(from_session, to_session),
             }
@@ -247,6 +245,7 @@ impl Worker<'_> {
         // panorama stands near the route's start): a session waiting for
         // it starts then.
         let mut changed = true;
+        let mut yielded = false;
         loop {
             let wanted = wanted_sites(self.source, self.route, at, &self.options);
             let before = held.len();
@@ -303,6 +302,14 @@ impl Worker<'_> {
                     return;
                 }
                 changed = false;
+                if !yielded && self.options.yield_to_frames {
+                    // Best effort: where the system refuses, the feed
+                    // runs as it is.
+                    let _ = thread_priority::set_current_thread_priority(
+                        thread_priority::ThreadPriority::Min,
+                    );
+                    yielded = true;
+                }
             }
             // With panoramas still to prepare, only what came meanwhile;
             // else wait for the walker to move.

@@ -144,6 +144,10 @@ fn a_fed_session_holds_few_panoramas_and_draws_while_they_come() {
         resident: 2,
         ahead_m: 20.0,
         radius_m: 25.0,
+        // This tests what the feed holds and draws, not its priority: beside
+        // the rest of the suite filling both cores, a worker at the least
+        // priority gets a hundredth of one (CI once waited 120 s here).
+        yield_to_frames: false,
         ..FeedOptions::default()
     };
     let renderer = Session::open_renderer(&config()).unwrap();
