@@ -42,8 +42,12 @@
 //! outline runs round the cut ends through those corners
 //! (`node_piece`); the cluster's polygon is the union of its nodes'
 //! pieces, in several parts where they do not touch (the carriageways
-//! between a dual carriageway's crossings are road, not junction). Each
-//! arm's mouth is where its ways are cut back.
+//! between a dual carriageway's crossings are road, not junction). A node
+//! where a carriageway only splits or merges (a fork: `is_fork`, by the
+//! ways' `oneway` directions) gives no piece where the cluster has a node
+//! where roads cross: it is road, as osm2streets has it (of the 28 nodes
+//! this drops in its 15 cases, it calls 21 forks and 5 connections).
+//! Each arm's mouth is where its ways are cut back.
 
 use std::collections::HashMap;
 
@@ -360,6 +364,37 @@ struct Spoke {
     to: u32,
     dir: DVec2,
     half_width: f64,
+    /// A road's (not a footway's).
+    road: bool,
+    /// Vehicles' way along it: 1 leaving the node, -1 coming to it, 0
+    /// both.
+    flow: i8,
+}
+
+/// Whether the roads among `spokes` make a fork, not a junction: three
+/// roads where one carriageway splits in two or two merge into one (a
+/// slip lane leaving, a dual carriageway's two one-way halves meeting its
+/// two-way part), with no traffic crossing. All three one-way (two in and
+/// one out, or one in and two out); or one two-way road and a one-way in
+/// and out within 90 degrees of each other (both on the side away from it;
+/// a one-way road passing through, its two ends opposite, with a two-way
+/// side road is a junction).
+fn is_fork(spokes: &[Spoke]) -> bool {
+    let roads: Vec<&Spoke> = spokes.iter().filter(|s| s.road).collect();
+    if roads.len() != 3 {
+        return false;
+    }
+    let flows = |f: i8| roads.iter().filter(|s| s.flow == f).count();
+    let (out, inn, two) = (flows(1), flows(-1), flows(0));
+    match (out, inn, two) {
+        (2, 1, 0) | (1, 2, 0) => true,
+        (1, 1, 1) => {
+            let a = roads.iter().find(|s| s.flow == 1).map(|s| s.dir);
+            let b = roads.iter().find(|s| s.flow == -1).map(|s| s.dir);
+            matches!((a, b), (Some(a), Some(b)) if a.dot(b) > 0.0)
+        }
+        _ => false,
+    }
 }
 
 /// The ways leaving node `n`, one per neighbour (the widest),
@@ -400,6 +435,7 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
             continue;
         };
         let half_width = 0.5 * street.carriageway_m;
+        let along = if edge.a == n { 1 } else { -1 };
         match out.iter_mut().find(|s| s.to == v) {
             Some(s) if s.half_width < half_width => s.half_width = half_width,
             Some(_) => {}
@@ -407,6 +443,8 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
                 to: v,
                 dir,
                 half_width,
+                road: !street.is_footway,
+                flow: street.oneway * along,
             }),
         }
     }
@@ -739,11 +777,28 @@ fn build_one(
             .any(|&e| !streets[graph.edges[e as usize].street as usize].is_footway)
     };
     let has_road = cluster.iter().any(|&n| is_junction(n) && on_road(n));
+    let sample = options.arm_sample_m.min(8.0);
+    // A fork (a carriageway splitting, by its first metres: a small
+    // roundabout's ring curves within the sample) is road, not junction,
+    // where the cluster has roads that cross. Where a road closed to
+    // walkers meets there too, the node is a junction of more ways than
+    // the graph shows.
+    let fork_at = |n: u32| {
+        graph.nodes[n as usize].closed_roads == 0 && is_fork(&spokes_at(streets, graph, n, 2.0))
+    };
+    let roads_cross = cluster.iter().any(|&n| {
+        let roads = spokes_at(streets, graph, n, sample)
+            .iter()
+            .filter(|s| s.road)
+            .count()
+            + graph.nodes[n as usize].closed_roads as usize;
+        is_junction(n) && roads >= 3 && !fork_at(n)
+    });
     for &u in cluster {
-        if !is_junction(u) || (has_road && !on_road(u)) {
+        if !is_junction(u) || (has_road && !on_road(u)) || (roads_cross && fork_at(u)) {
             continue;
         }
-        let spokes = spokes_at(streets, graph, u, options.arm_sample_m.min(8.0));
+        let spokes = spokes_at(streets, graph, u, sample);
         let Some((piece, trims)) = node_piece(graph.pos(u), &spokes, options) else {
             continue;
         };
@@ -816,7 +871,40 @@ mod tests {
             to: 0,
             dir: DVec2::new(a.cos(), a.sin()),
             half_width: 0.5 * width_m,
+            road: true,
+            flow: 0,
         }
+    }
+
+    #[test]
+    fn forks_are_carriageways_splitting_without_crossing_traffic() {
+        let road = |bearing_from_east_deg: f64, flow: i8| Spoke {
+            flow,
+            ..spoke(bearing_from_east_deg, 7.0)
+        };
+        // A one-way road splitting in two (one in, two out), or two
+        // merging.
+        assert!(is_fork(&[road(180.0, -1), road(10.0, 1), road(-10.0, 1)]));
+        assert!(is_fork(&[road(180.0, 1), road(10.0, -1), road(-10.0, -1)]));
+        // A dual carriageway's halves meeting its two-way part: the one-way
+        // in and out within 90 degrees of each other, away from it.
+        assert!(is_fork(&[road(180.0, 0), road(15.0, 1), road(-15.0, -1)]));
+        // A one-way road passing through with a two-way side road: its in
+        // and out are opposite, traffic turns across it.
+        assert!(!is_fork(&[road(180.0, -1), road(0.0, 1), road(90.0, 0)]));
+        // Three two-way roads (a T), four roads, or a footway among three.
+        assert!(!is_fork(&[road(180.0, 0), road(0.0, 0), road(90.0, 0)]));
+        assert!(!is_fork(&[
+            road(180.0, -1),
+            road(10.0, 1),
+            road(-10.0, 1),
+            road(90.0, 0)
+        ]));
+        let path = Spoke {
+            road: false,
+            ..road(90.0, 0)
+        };
+        assert!(!is_fork(&[road(180.0, -1), road(10.0, 1), path]));
     }
 
     #[test]

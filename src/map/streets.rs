@@ -32,6 +32,9 @@ pub struct Street {
     pub carriageway_m: f64,
     /// Whether this is a footway, path, steps or similar (not a road).
     pub is_footway: bool,
+    /// The direction vehicles may travel ([`oneway_of`]): 1 along the way's
+    /// nodes, -1 against them, 0 both ways.
+    pub oneway: i8,
 
     /// The graph node indices along the way.
     pub nodes: Vec<u32>,
@@ -44,6 +47,11 @@ pub struct GraphNode {
     pub osm_id: i64,
     /// Position in the map's ENU frame, metres.
     pub pos_enu: DVec2,
+    /// Ways out of this node along roads a walker may not use (a motorway,
+    /// a `foot=no` trunk road, a private service road, a cycleway without
+    /// foot access): paved, and meeting the streets here, but not in the
+    /// graph. Two for such a road passing through, one for one ending.
+    pub closed_roads: u8,
 }
 
 /// An edge of the street graph: one segment of a walkable way.
@@ -233,12 +241,21 @@ fn tagged_width_m(tags: &Tags) -> Option<f64> {
         .map(|l| l * 3.0)
 }
 
+/// The direction vehicles may travel on a way: 1 along its nodes
+/// (`oneway=yes|true|1`, or a roundabout's ring unless `oneway=no`), -1
+/// against them (`oneway=-1|reverse`), 0 both ways.
+pub fn oneway_of(tags: &Tags) -> i8 {
+    match tags.get("oneway") {
+        Some("yes" | "true" | "1") => 1,
+        Some("-1" | "reverse") => -1,
+        Some("no" | "false" | "0") => 0,
+        _ if matches!(tags.get("junction"), Some("roundabout" | "circular")) => 1,
+        _ => 0,
+    }
+}
+
 fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
-    tagged_width_m(tags).unwrap_or_else(|| {
-        let oneway = matches!(tags.get("oneway"), Some("yes" | "1" | "-1"))
-            || tags.is("junction", "roundabout");
-        carriageway_width_m(highway, oneway)
-    })
+    tagged_width_m(tags).unwrap_or_else(|| carriageway_width_m(highway, oneway_of(tags) != 0))
 }
 
 fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
@@ -287,6 +304,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
                 graph.nodes.push(GraphNode {
                     osm_id: *id,
                     pos_enu: frame.to_enu(*ll),
+                    closed_roads: 0,
                 });
                 graph.adjacency.push(Vec::new());
                 (graph.nodes.len() - 1) as u32
@@ -304,17 +322,99 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             width_m: width_from_tags(&way.tags, &highway),
             carriageway_m: carriageway_from_tags(&way.tags, &highway),
             is_footway: is_footway_class(&highway),
+            oneway: oneway_of(&way.tags),
 
             highway,
             nodes: all_nodes,
         });
     }
+    // The roads a walker may not use, where they meet the walkable ones.
+    for way in &data.ways {
+        let Some(highway) = way.tags.get("highway") else {
+            continue;
+        };
+        if is_walkable(&way.tags) || !is_carriageway_class(highway) {
+            continue;
+        }
+        let last = way.node_ids.len().saturating_sub(1);
+        for (k, id) in way.node_ids.iter().enumerate() {
+            if let Some(&i) = graph.index_of.get(id) {
+                let spokes = if k == 0 || k == last { 1 } else { 2 };
+                let node = &mut graph.nodes[i as usize];
+                node.closed_roads = node.closed_roads.saturating_add(spokes);
+            }
+        }
+    }
     (streets, graph)
+}
+
+/// Whether a `highway` class is paved for vehicles (roads of every class
+/// and cycleways), not a path or a way still being built.
+fn is_carriageway_class(highway: &str) -> bool {
+    !matches!(
+        highway,
+        "footway"
+            | "path"
+            | "steps"
+            | "crossing"
+            | "corridor"
+            | "bridleway"
+            | "track"
+            | "pedestrian"
+            | "proposed"
+            | "construction"
+            | "abandoned"
+            | "platform"
+            | "elevator"
+            | "via_ferrata"
+            | "raceway"
+            | "bus_stop"
+            | "street_lamp"
+            | "traffic_signals"
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frame::LatLon;
+    use crate::map::osm::OsmWay;
+
+    /// A residential street (nodes 1-2-3) crossed at node 2 by a motorway
+    /// (4-2-5), ended at node 3 by a `foot=no` trunk link (3-6) and a
+    /// footway (3-7): the closed roads are counted where they meet the
+    /// graph, and only there; the oneway direction is read.
+    #[test]
+    fn roads_closed_to_walkers_are_counted_where_they_meet_the_graph() {
+        let mut data = OsmData::default();
+        for i in 1..=7 {
+            data.nodes.insert(
+                i,
+                LatLon::new(60.17 + 1e-4 * i as f64, 24.94 + 1e-4 * (i % 3) as f64),
+            );
+        }
+        let way = |id: i64, nodes: &[i64], tags: &[(&str, &str)]| OsmWay {
+            id,
+            node_ids: nodes.to_vec(),
+            tags: Tags::from_pairs(tags.iter().copied()),
+        };
+        data.ways = vec![
+            way(
+                10,
+                &[1, 2, 3],
+                &[("highway", "residential"), ("oneway", "-1")],
+            ),
+            way(11, &[4, 2, 5], &[("highway", "motorway")]),
+            way(12, &[3, 6], &[("highway", "trunk_link"), ("foot", "no")]),
+            way(13, &[3, 7], &[("highway", "footway")]),
+        ];
+        let (streets, graph) = build_streets(&data, &LocalFrame::new(LatLon::new(60.17, 24.94)));
+        assert_eq!(streets.len(), 2);
+        assert_eq!((streets[0].oneway, streets[1].oneway), (-1, 0));
+        let closed = |id: i64| graph.nodes[graph.node_of(id).unwrap() as usize].closed_roads;
+        assert_eq!((closed(1), closed(2), closed(3), closed(7)), (0, 2, 1, 0));
+        assert!(graph.node_of(4).is_none());
+    }
 
     #[test]
     fn walkability_rules() {
