@@ -786,19 +786,21 @@ fn build_one(
     let fork_at = |n: u32| {
         graph.nodes[n as usize].closed_roads == 0 && is_fork(&spokes_at(streets, graph, n, 2.0))
     };
-    let roads_cross = cluster.iter().any(|&n| {
-        let roads = spokes_at(streets, graph, n, sample)
-            .iter()
-            .filter(|s| s.road)
-            .count()
-            + graph.nodes[n as usize].closed_roads as usize;
-        is_junction(n) && roads >= 3 && !fork_at(n)
+    // Each junction node's ways, and whether it is a fork, once.
+    let nodes: Vec<(u32, Vec<Spoke>, bool)> = cluster
+        .iter()
+        .filter(|&&n| is_junction(n))
+        .map(|&n| (n, spokes_at(streets, graph, n, sample), fork_at(n)))
+        .collect();
+    let roads_cross = nodes.iter().any(|(n, spokes, fork)| {
+        let roads = spokes.iter().filter(|s| s.road).count()
+            + graph.nodes[*n as usize].closed_roads as usize;
+        roads >= 3 && !fork
     });
-    for &u in cluster {
-        if !is_junction(u) || (has_road && !on_road(u)) || (roads_cross && fork_at(u)) {
+    for (u, spokes, fork) in nodes {
+        if (has_road && !on_road(u)) || (roads_cross && fork) {
             continue;
         }
-        let spokes = spokes_at(streets, graph, u, sample);
         let Some((piece, trims)) = node_piece(graph.pos(u), &spokes, options) else {
             continue;
         };

@@ -348,30 +348,25 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
     (streets, graph)
 }
 
-/// Whether a `highway` class is paved for vehicles (roads of every class
-/// and cycleways), not a path or a way still being built.
+/// Whether a `highway` class is paved for vehicles: roads of every class
+/// and cycleways; not the paths of [`is_footway_class`], pedestrian
+/// streets, or values that are no way in use.
 fn is_carriageway_class(highway: &str) -> bool {
-    !matches!(
-        highway,
-        "footway"
-            | "path"
-            | "steps"
-            | "crossing"
-            | "corridor"
-            | "bridleway"
-            | "track"
-            | "pedestrian"
-            | "proposed"
-            | "construction"
-            | "abandoned"
-            | "platform"
-            | "elevator"
-            | "via_ferrata"
-            | "raceway"
-            | "bus_stop"
-            | "street_lamp"
-            | "traffic_signals"
-    )
+    (highway == "cycleway" || !is_footway_class(highway))
+        && !matches!(
+            highway,
+            "pedestrian"
+                | "proposed"
+                | "construction"
+                | "abandoned"
+                | "platform"
+                | "elevator"
+                | "via_ferrata"
+                | "raceway"
+                | "bus_stop"
+                | "street_lamp"
+                | "traffic_signals"
+        )
 }
 
 #[cfg(test)]
