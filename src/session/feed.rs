@@ -119,6 +119,8 @@ pub struct PanoramaFeed {
     to_worker: mpsc::Sender<Msg>,
     scenes: mpsc::Receiver<FeedScene>,
     report: Arc<std::sync::Mutex<FeedReport>>,
+    /// Whether a scene has been taken from it yet.
+    given: std::cell::Cell<bool>,
 }
 
 impl PanoramaFeed {
@@ -155,6 +157,7 @@ impl PanoramaFeed {
             to_worker,
             scenes,
             report,
+            given: std::cell::Cell::new(false),
         }
     }
 
@@ -172,13 +175,22 @@ impl PanoramaFeed {
 
     /// The newest scene the worker made since the last call, if any.
     pub fn try_scene(&self) -> Option<FeedScene> {
-        self.scenes.try_iter().last()
+        let scene = self.scenes.try_iter().last();
+        self.given.set(self.given.get() || scene.is_some());
+        scene
+    }
+
+    /// Whether a scene has been taken from it ([`Self::try_scene`],
+    /// [`Self::wait_scene`]): the first came.
+    pub fn has_given_a_scene(&self) -> bool {
+        self.given.get()
     }
 
     /// Waits up to `timeout` for a scene (then the newest), for a caller
     /// that would rather start with panoramas than without.
     pub fn wait_scene(&self, timeout: Duration) -> Option<FeedScene> {
         let first = self.scenes.recv_timeout(timeout).ok()?;
+        self.given.set(true);
         Some(self.try_scene().unwrap_or(first))
     }
 

@@ -471,11 +471,19 @@ impl<'a> Session<'a> {
     }
 
     /// With a feed, waits up to `timeout` for its first scene and takes it
-    /// in; whether one came (always `true` without a feed).
+    /// in; whether one came (always `true` without a feed). A first scene
+    /// that a frame already took in counts: then it takes in a newer one if
+    /// there is one, and does not wait.
     pub fn wait_for_panoramas(&mut self, timeout: std::time::Duration) -> bool {
         let Some((f, _)) = &self.feed else {
             return true;
         };
+        if f.has_given_a_scene() {
+            if let Some(scene) = f.try_scene() {
+                self.take_scene(scene);
+            }
+            return true;
+        }
         match f.wait_scene(timeout) {
             Some(scene) => {
                 self.take_scene(scene);

@@ -228,3 +228,36 @@ fn nothing_near_the_start_does_not_hold_the_first_frame() {
         assert!(session.feed_report().unwrap().prepared_ms.is_empty());
     });
 }
+
+/// A first scene that a frame took in before the session waited counts as
+/// come: waiting does not wait for another that will not come (CI once
+/// waited its whole timeout here when the worker was quicker than the
+/// first frame).
+#[test]
+fn a_first_scene_a_frame_took_is_not_waited_for_again() {
+    let w = world();
+    let far = Sites(vec![w.route.point_at(0.0) + DVec2::new(0.0, 3000.0)]);
+    let renderer = Session::open_renderer(&config()).unwrap();
+    std::thread::scope(|scope| {
+        let feed = PanoramaFeed::start(
+            scope,
+            &w.map,
+            &w.route,
+            &far,
+            config().style,
+            FeedOptions::default(),
+        );
+        let mut session = Session::with_feed(&w.map, &w.route, feed, config(), renderer);
+        // Until the worker has sent its (empty) first scene.
+        while session.feed_report().unwrap().scenes_ms.is_empty() {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        // (It is noted just before it is sent.)
+        std::thread::sleep(Duration::from_millis(200));
+        // The frame takes it in; no second comes while the walker stands.
+        let pose = along(&w.route, 0.0, 0.0, -3.0, 0.0);
+        session.frame(&pose).unwrap();
+        assert!(session.wait_for_panoramas(Duration::from_secs(60)));
+        assert_eq!(session.feed_report().unwrap().scenes_ms.len(), 1);
+    });
+}
