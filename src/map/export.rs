@@ -119,6 +119,7 @@ pub fn map_to_geojson(map: &Map) -> FeatureCollection {
                 "kind": "intersection",
                 "id": i.id,
                 "osm_node_ids": i.osm_node_ids,
+                "junction": i.kind.as_str(),
                 "centre": [round7(centre.lon), round7(centre.lat)],
                 "arms": arms,
             }),

@@ -42,11 +42,22 @@
 //! outline runs round the cut ends through those corners
 //! (`node_piece`); the cluster's polygon is the union of its nodes'
 //! pieces, in several parts where they do not touch (the carriageways
-//! between a dual carriageway's crossings are road, not junction). A node
-//! where a carriageway only splits or merges (a fork: `is_fork`, by the
-//! ways' `oneway` directions) gives no piece where the cluster has a node
-//! where roads cross: it is road, as osm2streets has it (of the 28 nodes
-//! this drops in its 15 cases, it calls 21 forks and 5 connections).
+//! between a dual carriageway's crossings are road, not junction).
+//!
+//! Which nodes give a piece follows what vehicle traffic does there
+//! (`traffic_crosses`, a movement model with lanes on the side traffic
+//! keeps to, [`DrivingSide`], which [`crate::map::Map::build`] reads from
+//! the extract's dual carriageways): where it crosses at some node, the
+//! cluster is a road junction ([`JunctionKind::Roads`]) and only those
+//! nodes give pieces; the forks, crossings and sidewalk corners about them
+//! are road and sidewalk. A cluster whose roads only fork
+//! ([`JunctionKind::Fork`]: a slip lane, a roundabout's ring) or that only
+//! paths meet ([`JunctionKind::Paths`]: footway junctions, a crossing with
+//! its sidewalks) gets the pieces of its nodes on roads, or of all its
+//! nodes where it has no road. Against osm2streets' own kinds, node by
+//! node in its 15 cases: of its 159 `Intersection`s of three or more
+//! roads, we find traffic crossing at all 159; where we find a fork, it
+//! says `Fork` 86 times, `Connection` 11, `Intersection` never.
 //! Each arm's mouth is where its ways are cut back.
 
 use std::collections::HashMap;
@@ -87,6 +98,47 @@ pub struct IntersectionOptions {
     pub kerb_radius_m: f64,
     /// Fewest arms an intersection has.
     pub min_arms: usize,
+    /// Which side vehicles keep to, for telling a fork from a junction
+    /// where traffic crosses. `None`: [`crate::map::Map::build`] reads it
+    /// from the extract's dual carriageways
+    /// ([`super::streets::driving_side_of`]), keeping right where it has
+    /// none.
+    pub driving_side: Option<DrivingSide>,
+}
+
+/// The side of the road vehicles keep to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DrivingSide {
+    /// Keep right (most of the world, Finland included).
+    Right,
+    /// Keep left (the UK, Australia, Japan, ...).
+    Left,
+}
+
+/// What meets at an intersection, by the vehicle traffic through its
+/// nodes (`traffic_crosses`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JunctionKind {
+    /// Roads whose traffic crosses at a node: a road junction. Its polygon
+    /// is the pavement of those nodes only.
+    Roads,
+    /// Carriageways that only split or merge (a slip lane, a dual
+    /// carriageway's halves meeting): no traffic crosses.
+    Fork,
+    /// Walkers' paths: junctions of footways, or a crossing of one road
+    /// with the sidewalks beside it.
+    Paths,
+}
+
+impl JunctionKind {
+    /// Its name in exports: `roads`, `fork` or `paths`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Roads => "roads",
+            Self::Fork => "fork",
+            Self::Paths => "paths",
+        }
+    }
 }
 
 impl Default for IntersectionOptions {
@@ -103,6 +155,7 @@ impl Default for IntersectionOptions {
             arm_merge_offset_m: 20.0,
             kerb_radius_m: 0.5,
             min_arms: 3,
+            driving_side: None,
         }
     }
 }
@@ -157,6 +210,8 @@ pub struct Intersection {
     pub nodes: Vec<u32>,
     /// Its centre (ENU metres).
     pub centre_enu: DVec2,
+    /// Whether roads cross here, fork, or only paths meet.
+    pub kind: JunctionKind,
     /// The paved junction area (ENU metres): at each junction node the
     /// ways' carriageways cut back to where their kerbs meet, joined by
     /// the carriageways between nodes where roads meet; one part for each
@@ -371,30 +426,70 @@ struct Spoke {
     flow: i8,
 }
 
-/// Whether the roads among `spokes` make a fork, not a junction: three
-/// roads where one carriageway splits in two or two merge into one (a
-/// slip lane leaving, a dual carriageway's two one-way halves meeting its
-/// two-way part), with no traffic crossing. All three one-way (two in and
-/// one out, or one in and two out); or one two-way road and a one-way in
-/// and out within 90 degrees of each other (both on the side away from it;
-/// a one-way road passing through, its two ends opposite, with a two-way
-/// side road is a junction).
-fn is_fork(spokes: &[Spoke]) -> bool {
+/// Whether vehicle traffic crosses at a node with the roads among
+/// `spokes` (counter-clockwise), keeping to `side`.
+///
+/// Each road meets the node's boundary where its lanes end: a two-way road
+/// with its inbound lane on the side traffic keeps to and its outbound
+/// lane beside it, a one-way road with one of them. A movement is a chord
+/// from a road's inbound end to another road's outbound end (no U-turns);
+/// two movements cross when their four ends interleave round the
+/// boundary. Movements sharing an end diverge or merge: a fork. So two
+/// roads never cross (a road passing a crossing or a footway), three
+/// two-way roads always do (a T: the turn across the oncoming lane), and a
+/// carriageway splitting into two one-way halves does not.
+fn traffic_crosses(spokes: &[Spoke], side: DrivingSide) -> bool {
+    // Lane ends round the boundary, in order: (is inbound, road index).
+    let keep = match side {
+        DrivingSide::Right => 1.0,
+        DrivingSide::Left => -1.0,
+    };
+    let mut ends: Vec<(f64, bool, usize)> = Vec::new();
     let roads: Vec<&Spoke> = spokes.iter().filter(|s| s.road).collect();
-    if roads.len() != 3 {
-        return false;
-    }
-    let flows = |f: i8| roads.iter().filter(|s| s.flow == f).count();
-    let (out, inn, two) = (flows(1), flows(-1), flows(0));
-    match (out, inn, two) {
-        (2, 1, 0) | (1, 2, 0) => true,
-        (1, 1, 1) => {
-            let a = roads.iter().find(|s| s.flow == 1).map(|s| s.dir);
-            let b = roads.iter().find(|s| s.flow == -1).map(|s| s.dir);
-            matches!((a, b), (Some(a), Some(b)) if a.dot(b) > 0.0)
+    for (r, s) in roads.iter().enumerate() {
+        let angle = s.dir.y.atan2(s.dir.x);
+        // Traffic coming in keeps to its side: to the counter-clockwise
+        // side of the road's outward direction when keeping right.
+        if s.flow <= 0 {
+            ends.push((angle + keep * 1e-3, true, r));
         }
-        _ => false,
+        if s.flow >= 0 {
+            ends.push((angle - keep * 1e-3, false, r));
+        }
     }
+    ends.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let pos = |inbound: bool, r: usize| ends.iter().position(|e| e.1 == inbound && e.2 == r);
+    let mut chords: Vec<(usize, usize)> = Vec::new();
+    for a in 0..roads.len() {
+        for b in 0..roads.len() {
+            if a == b {
+                continue;
+            }
+            if let (Some(i), Some(o)) = (pos(true, a), pos(false, b)) {
+                chords.push((i.min(o), i.max(o)));
+            }
+        }
+    }
+    let inside = |x: usize, c: (usize, usize)| c.0 < x && x < c.1;
+    chords.iter().enumerate().any(|(k, &a)| {
+        chords[k + 1..].iter().any(|&b| {
+            let shared = a.0 == b.0 || a.0 == b.1 || a.1 == b.0 || a.1 == b.1;
+            !shared && (inside(b.0, a) != inside(b.1, a))
+        })
+    })
+}
+
+/// What vehicle traffic does at a junction node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Traffic {
+    /// Movements cross ([`traffic_crosses`]).
+    Crosses,
+    /// Three or more roads that only split or merge.
+    Forks,
+    /// Two roads: a road passing a crossing or a footway.
+    Passes,
+    /// Fewer than two roads: paths.
+    Paths,
 }
 
 /// The ways leaving node `n`, one per neighbour (the widest),
@@ -605,9 +700,10 @@ pub fn find_intersections(
     clusters.sort_by_key(|c| graph.nodes[c[0] as usize].osm_id);
 
     let is_junction = |n: u32| degree[n as usize] >= 3;
+    let side = options.driving_side.unwrap_or(DrivingSide::Right);
     let mut out = Vec::new();
     for cluster in clusters {
-        if let Some(mut isect) = build_one(streets, graph, &cluster, &is_junction, options) {
+        if let Some(mut isect) = build_one(streets, graph, &cluster, &is_junction, side, options) {
             isect.id = out.len();
             out.push(isect);
         }
@@ -620,6 +716,7 @@ fn build_one(
     graph: &StreetGraph,
     cluster: &[u32],
     is_junction: &dyn Fn(u32) -> bool,
+    side: DrivingSide,
     options: &IntersectionOptions,
 ) -> Option<Intersection> {
     let in_cluster = |n: u32| cluster.contains(&n);
@@ -778,27 +875,47 @@ fn build_one(
     };
     let has_road = cluster.iter().any(|&n| is_junction(n) && on_road(n));
     let sample = options.arm_sample_m.min(8.0);
-    // A fork (a carriageway splitting, by its first metres: a small
-    // roundabout's ring curves within the sample) is road, not junction,
-    // where the cluster has roads that cross. Where a road closed to
-    // walkers meets there too, the node is a junction of more ways than
-    // the graph shows.
-    let fork_at = |n: u32| {
-        graph.nodes[n as usize].closed_roads == 0 && is_fork(&spokes_at(streets, graph, n, 2.0))
-    };
-    // Each junction node's ways, and whether it is a fork, once.
-    let nodes: Vec<(u32, Vec<Spoke>, bool)> = cluster
+    // Each junction node's ways, and whether vehicle traffic crosses there
+    // (by the ways' first metres: a small roundabout's ring curves within
+    // the sample). Where a road closed to walkers meets too, the node is a
+    // junction of more ways than the graph shows, and counts as crossing.
+    let nodes: Vec<(u32, Vec<Spoke>, Traffic)> = cluster
         .iter()
         .filter(|&&n| is_junction(n))
-        .map(|&n| (n, spokes_at(streets, graph, n, sample), fork_at(n)))
+        .map(|&n| {
+            let first = spokes_at(streets, graph, n, 2.0);
+            let closed = graph.nodes[n as usize].closed_roads as usize;
+            let roads = first.iter().filter(|s| s.road).count() + closed;
+            let traffic = if roads < 2 {
+                Traffic::Paths
+            } else if (closed > 0 && roads >= 3) || traffic_crosses(&first, side) {
+                Traffic::Crosses
+            } else if roads >= 3 {
+                Traffic::Forks
+            } else {
+                Traffic::Passes
+            };
+            (n, spokes_at(streets, graph, n, sample), traffic)
+        })
         .collect();
-    let roads_cross = nodes.iter().any(|(n, spokes, fork)| {
-        let roads = spokes.iter().filter(|s| s.road).count()
-            + graph.nodes[*n as usize].closed_roads as usize;
-        roads >= 3 && !fork
-    });
-    for (u, spokes, fork) in nodes {
-        if (has_road && !on_road(u)) || (roads_cross && fork) {
+    let kind = if nodes.iter().any(|n| n.2 == Traffic::Crosses) {
+        JunctionKind::Roads
+    } else if nodes.iter().any(|n| n.2 == Traffic::Forks) {
+        JunctionKind::Fork
+    } else {
+        JunctionKind::Paths
+    };
+    for (u, spokes, traffic) in nodes {
+        // A road junction's pavement is where traffic crosses: the forks,
+        // crossings and footway corners about it are road and sidewalk (as
+        // osm2streets has it). Elsewhere, the nodes on roads where there
+        // are roads; every node of a junction of paths.
+        let keep = match kind {
+            JunctionKind::Roads => traffic == Traffic::Crosses,
+            JunctionKind::Fork => !has_road || on_road(u),
+            JunctionKind::Paths => !has_road || on_road(u),
+        };
+        if !keep {
             continue;
         }
         let Some((piece, trims)) = node_piece(graph.pos(u), &spokes, options) else {
@@ -858,6 +975,7 @@ fn build_one(
         osm_node_ids,
         nodes: cluster.to_vec(),
         centre_enu: centre,
+        kind,
         polygon,
         arms,
     })
@@ -879,34 +997,54 @@ mod tests {
     }
 
     #[test]
-    fn forks_are_carriageways_splitting_without_crossing_traffic() {
+    fn traffic_crosses_where_movements_interleave_not_where_they_split() {
+        use DrivingSide::{Left, Right};
         let road = |bearing_from_east_deg: f64, flow: i8| Spoke {
             flow,
             ..spoke(bearing_from_east_deg, 7.0)
         };
-        // A one-way road splitting in two (one in, two out), or two
-        // merging.
-        assert!(is_fork(&[road(180.0, -1), road(10.0, 1), road(-10.0, 1)]));
-        assert!(is_fork(&[road(180.0, 1), road(10.0, -1), road(-10.0, -1)]));
-        // A dual carriageway's halves meeting its two-way part: the one-way
-        // in and out within 90 degrees of each other, away from it.
-        assert!(is_fork(&[road(180.0, 0), road(15.0, 1), road(-15.0, -1)]));
-        // A one-way road passing through with a two-way side road: its in
-        // and out are opposite, traffic turns across it.
-        assert!(!is_fork(&[road(180.0, -1), road(0.0, 1), road(90.0, 0)]));
-        // Three two-way roads (a T), four roads, or a footway among three.
-        assert!(!is_fork(&[road(180.0, 0), road(0.0, 0), road(90.0, 0)]));
-        assert!(!is_fork(&[
-            road(180.0, -1),
-            road(10.0, 1),
-            road(-10.0, 1),
-            road(90.0, 0)
-        ]));
+        let both = |spokes: &[Spoke]| {
+            (
+                traffic_crosses(spokes, Right),
+                traffic_crosses(spokes, Left),
+            )
+        };
+        // A dual carriageway's end: the two-way part west, the halves east.
+        // Keeping right, the eastbound (outbound) half is the southern one:
+        // a fork. The same lanes keeping left would have to cross.
+        let dual = [road(180.0, 0), road(-15.0, 1), road(15.0, -1)];
+        assert_eq!(both(&dual), (false, true));
+        // A one-way road splitting in two, or two merging: a fork on
+        // either side.
+        assert_eq!(
+            both(&[road(180.0, -1), road(10.0, 1), road(-10.0, 1)]),
+            (false, false)
+        );
+        assert_eq!(
+            both(&[road(180.0, 1), road(10.0, -1), road(-10.0, -1)]),
+            (false, false)
+        );
+        // Three two-way roads (a T: the turn across the oncoming lane) and
+        // a crossroads cross on either side.
+        assert_eq!(
+            both(&[road(180.0, 0), road(0.0, 0), road(90.0, 0)]),
+            (true, true)
+        );
+        let four = [road(0.0, 0), road(90.0, 0), road(180.0, 0), road(-90.0, 0)];
+        assert_eq!(both(&four), (true, true));
+        // Two roads never cross: a road passing a crossing or a footway.
         let path = Spoke {
             road: false,
             ..road(90.0, 0)
         };
-        assert!(!is_fork(&[road(180.0, -1), road(10.0, 1), path]));
+        assert_eq!(both(&[road(0.0, 0), road(180.0, 0), path]), (false, false));
+        // An eastbound one-way road with a two-way side road to the south:
+        // keeping right it is turned into and out of on the right only, a
+        // fork; to the north, traffic turning in and out crosses.
+        let south = [road(180.0, -1), road(0.0, 1), road(-90.0, 0)];
+        let north = [road(180.0, -1), road(0.0, 1), road(90.0, 0)];
+        assert_eq!(both(&south), (false, true));
+        assert_eq!(both(&north), (true, false));
     }
 
     #[test]

@@ -23,7 +23,7 @@ pub mod xml;
 use std::path::Path;
 
 pub use buildings::{Building, BuildingOptions, BuildingStats, HeightSource};
-pub use intersections::{Arm, Intersection, IntersectionOptions};
+pub use intersections::{Arm, DrivingSide, Intersection, IntersectionOptions, JunctionKind};
 pub use lookup::{LookupError, MapIndex};
 pub use osm::{OsmData, OsmId};
 pub use streets::{GraphEdge, GraphNode, Street, StreetGraph};
@@ -180,8 +180,11 @@ impl Map {
         let junction_nodes = (0..graph.nodes.len() as u32)
             .filter(|&n| graph.neighbours(n).len() >= 3)
             .count();
-        let intersections =
-            intersections::find_intersections(&streets, &graph, &options.intersections);
+        let mut junction_options = options.intersections.clone();
+        if junction_options.driving_side.is_none() {
+            junction_options.driving_side = streets::driving_side_of(data, &frame);
+        }
+        let intersections = intersections::find_intersections(&streets, &graph, &junction_options);
         let index = MapIndex::new(&buildings, &intersections, &graph);
         let node_intersection = intersections
             .iter()

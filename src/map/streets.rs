@@ -10,6 +10,7 @@ use std::collections::HashMap;
 use glam::DVec2;
 
 use super::buildings::parse_length_m;
+use super::intersections::DrivingSide;
 use super::osm::{OsmData, Tags};
 use crate::frame::LocalFrame;
 
@@ -254,6 +255,76 @@ pub fn oneway_of(tags: &Tags) -> i8 {
     }
 }
 
+/// The side of the road traffic keeps to, read from the extract's dual
+/// carriageways: where two one-way carriageways (of any road class, open
+/// to walkers or not; roundabouts aside) run side by side in opposite
+/// directions, 4 to 40 m apart, the oncoming one lies to the left of
+/// each when traffic keeps right. Each segment votes for the side its
+/// nearest oncoming neighbour is on; `None` where no segment has one.
+pub fn driving_side_of(data: &OsmData, frame: &LocalFrame) -> Option<DrivingSide> {
+    use rstar::primitives::GeomWithData;
+    use rstar::RTree;
+    // (midpoint, unit direction of travel, way index).
+    let mut segments: Vec<(DVec2, DVec2, usize)> = Vec::new();
+    for (w, way) in data.ways.iter().enumerate() {
+        let Some(highway) = way.tags.get("highway") else {
+            continue;
+        };
+        let flow = oneway_of(&way.tags);
+        if flow == 0
+            || !is_carriageway_class(highway)
+            || highway == "cycleway"
+            || way.tags.get("junction").is_some()
+        {
+            continue;
+        }
+        let pts: Vec<DVec2> = way
+            .node_ids
+            .iter()
+            .filter_map(|id| data.nodes.get(id).map(|&ll| frame.to_enu(ll)))
+            .collect();
+        for pair in pts.windows(2) {
+            let d = pair[1] - pair[0];
+            if let Some(dir) = d.try_normalize() {
+                segments.push((0.5 * (pair[0] + pair[1]), dir * f64::from(flow), w));
+            }
+        }
+    }
+    let tree = RTree::bulk_load(
+        segments
+            .iter()
+            .enumerate()
+            .map(|(i, s)| GeomWithData::new([s.0.x, s.0.y], i))
+            .collect(),
+    );
+    let mut votes = 0i64;
+    for &(mid, dir, way) in &segments {
+        let oncoming = tree
+            .locate_within_distance([mid.x, mid.y], 40.0 * 40.0)
+            .map(|g| &segments[g.data])
+            .filter(|(m, d, w)| {
+                let lateral = dir.perp_dot(*m - mid).abs();
+                *w != way
+                    && d.dot(dir) < -0.9
+                    && lateral >= 4.0
+                    && (*m - mid).dot(dir).abs() < lateral
+            })
+            .min_by(|a, b| {
+                (a.0 - mid)
+                    .length_squared()
+                    .total_cmp(&(b.0 - mid).length_squared())
+            });
+        if let Some((m, _, _)) = oncoming {
+            votes += if dir.perp_dot(*m - mid) > 0.0 { 1 } else { -1 };
+        }
+    }
+    match votes {
+        0 => None,
+        v if v > 0 => Some(DrivingSide::Right),
+        _ => Some(DrivingSide::Left),
+    }
+}
+
 fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
     tagged_width_m(tags).unwrap_or_else(|| carriageway_width_m(highway, oneway_of(tags) != 0))
 }
@@ -379,6 +450,51 @@ mod tests {
     /// (4-2-5), ended at node 3 by a `foot=no` trunk link (3-6) and a
     /// footway (3-7): the closed roads are counted where they meet the
     /// graph, and only there; the oneway direction is read.
+    #[test]
+    fn the_driving_side_is_read_from_dual_carriageways() {
+        // Two one-way carriageways 12 m apart running east-west, 200 m
+        // long; a lone one-way street far off, which has no oncoming half.
+        let frame = LocalFrame::new(LatLon::new(60.17, 24.94));
+        let extract = |eastbound_north: bool, lone: bool| {
+            let mut data = OsmData::default();
+            let (north, south) = (6.0, -6.0);
+            let at = |id: i64, e: f64, n: f64| (id, frame.to_latlon(DVec2::new(e, n)));
+            for (id, ll) in [
+                at(1, 0.0, north),
+                at(2, 200.0, north),
+                at(3, 0.0, south),
+                at(4, 200.0, south),
+                at(5, 0.0, 500.0),
+                at(6, 100.0, 500.0),
+            ] {
+                data.nodes.insert(id, ll);
+            }
+            let way = |id: i64, nodes: &[i64], oneway: &str| OsmWay {
+                id,
+                node_ids: nodes.to_vec(),
+                tags: Tags::from_pairs([("highway", "primary"), ("oneway", oneway)]),
+            };
+            // Node order and `oneway=-1` are both read: the northern half
+            // runs 1 -> 2 (east) or is tagged against its nodes.
+            let northern = if eastbound_north { "yes" } else { "-1" };
+            data.ways = vec![way(10, &[1, 2], northern), way(11, &[4, 3], northern)];
+            if lone {
+                data.ways = vec![way(12, &[5, 6], "yes")];
+            }
+            data
+        };
+        // Eastbound traffic on the southern half keeps right.
+        assert_eq!(
+            driving_side_of(&extract(false, false), &frame),
+            Some(DrivingSide::Right)
+        );
+        assert_eq!(
+            driving_side_of(&extract(true, false), &frame),
+            Some(DrivingSide::Left)
+        );
+        assert_eq!(driving_side_of(&extract(true, true), &frame), None);
+    }
+
     #[test]
     fn roads_closed_to_walkers_are_counted_where_they_meet_the_graph() {
         let mut data = OsmData::default();

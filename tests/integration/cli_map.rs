@@ -86,6 +86,21 @@ fn export_writes_a_feature_collection_in_wgs84() {
         .find(|f| kind(f) == "intersection")
         .unwrap();
     let arm = &isect.properties.as_ref().unwrap()["arms"][0];
+    // Each intersection says what meets there; central Helsinki has all
+    // three kinds, road junctions the most.
+    let junctions = |j: &str| {
+        fc.features
+            .iter()
+            .filter(|f| kind(f) == "intersection")
+            .filter(|f| f.properties.as_ref().unwrap()["junction"] == j)
+            .count()
+    };
+    let (roads, fork, paths) = (junctions("roads"), junctions("fork"), junctions("paths"));
+    assert_eq!(roads + fork + paths, count("intersection"));
+    assert!(
+        roads > fork && roads > 0 && fork > 0 && paths > 0,
+        "{roads} {fork} {paths}"
+    );
     for key in ["bearing_deg", "width_m", "mouth"] {
         assert!(!arm[key].is_null(), "{key}");
     }

@@ -138,17 +138,27 @@ fn cases_on_the_demo_route() {
         b.layers
     );
     assert!(b.layers.contains(&"hud"));
-    // At the second turn, looking at the mouth: at_turn, arrow and contour,
-    // no alarm. 5 m before the junction's centre: its paved area (3-4 m
-    // each way from the node) lies 1 to 9 m ahead, and the display's
-    // 13-degree view, tilted 4 degrees down from 1.6 m up, meets the ground
-    // from 8.6 m on.
+    // At the second turn, looking at the mouth: at_turn, the arrow, no
+    // alarm. 5 m before the turn the walker stands at the edge of the
+    // junction's paved area (the carriageways' crossing, 8 by 9 m), all of
+    // it nearer than the 8.6 m where the display's 13-degree view, tilted
+    // 4 degrees down from 1.6 m up, meets the ground: no contour.
     let b = frame(&walk_to(t2 - 5.0, to_mouth(t2 - 5.0, 1), -4.0), m);
     assert_eq!(b.state, GuidanceState::AtTurn);
     assert!(
         b.layers.contains(&"arrow")
-            && b.layers.contains(&"contour")
+            && !b.layers.contains(&"contour")
             && !b.layers.contains(&"alarm"),
+        "{:?}",
+        b.layers
+    );
+    // Looking down at it from 9 m before (20 degrees down: the ground
+    // from 3.2 to 6.7 m ahead): its contour, and the alarm's chevron for
+    // the gap above the view.
+    let b = frame(&walk_to(t2 - 9.0, to_mouth(t2 - 9.0, 1), -20.0), m);
+    assert_eq!(b.state, GuidanceState::AtTurn);
+    assert!(
+        b.layers.contains(&"contour") && b.layers.contains(&"alarm"),
         "{:?}",
         b.layers
     );

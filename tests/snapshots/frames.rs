@@ -335,7 +335,10 @@ fn cases() -> Vec<Case> {
         ),
         case(
             "virtual_at_turn_wide",
-            walk_to(t2, to_mouth(t2, 1), -6.0),
+            // 8 m before the turn: the junction's paved area (the
+            // carriageways' crossing) lies ahead; at the turn itself it is
+            // at the feet, under the view.
+            walk_to(t2 - 8.0, to_mouth(t2 - 8.0, 1), -6.0),
             wide(320, 180, 60.0),
             Background::Virtual,
             Some(AtTurn),
