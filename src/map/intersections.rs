@@ -439,7 +439,7 @@ struct Spoke {
 /// two-way roads always do (a T: the turn across the oncoming lane), and a
 /// carriageway splitting into two one-way halves does not.
 fn traffic_crosses(spokes: &[Spoke], side: DrivingSide) -> bool {
-    // Lane ends round the boundary, in order: (is inbound, road index).
+    // Lane ends round the boundary: (angle, is inbound, road index).
     let keep = match side {
         DrivingSide::Right => 1.0,
         DrivingSide::Left => -1.0,
@@ -912,8 +912,7 @@ fn build_one(
         // are roads; every node of a junction of paths.
         let keep = match kind {
             JunctionKind::Roads => traffic == Traffic::Crosses,
-            JunctionKind::Fork => !has_road || on_road(u),
-            JunctionKind::Paths => !has_road || on_road(u),
+            JunctionKind::Fork | JunctionKind::Paths => !has_road || on_road(u),
         };
         if !keep {
             continue;
