@@ -113,7 +113,7 @@ fn union_each<'a, P: 'a + Clone + Into<MultiPolygon<f64>>>(
 /// calls a two-way road passing a crossing or a footway an `Intersection`
 /// (its conflict test counts the road's two directions as crossing), and
 /// the same in left-hand traffic a `Connection`: in these cases, 123 of
-/// the US junctions with two roads are `Intersection`s and none of the 128
+/// the US junctions with two roads are `Intersection`s and none of the 105
 /// in GB and AU. Its own earlier classifier called every two-road junction
 /// a `Connection`; the corrected truth does too.
 fn their_roads(properties: &serde_json::Value) -> usize {
