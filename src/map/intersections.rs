@@ -55,9 +55,10 @@
 //! paths meet ([`JunctionKind::Paths`]: footway junctions, a crossing with
 //! its sidewalks) gets the pieces of its nodes on roads, or of all its
 //! nodes where it has no road. Against osm2streets' own kinds, node by
-//! node in its 15 cases: of its 159 `Intersection`s of three or more
-//! roads, we find traffic crossing at all 159; where we find a fork, it
-//! says `Fork` 86 times, `Connection` 11, `Intersection` never.
+//! node in its 15 cases (its one-node junctions that are junction nodes
+//! of ours): at all 159 of its `Intersection`s of three or more roads we
+//! find traffic crossing; where we find a fork, it says `Fork` 86 times,
+//! `Connection` 11, `Intersection` never.
 //! Each arm's mouth is where its ways are cut back.
 
 use std::collections::HashMap;
