@@ -487,10 +487,9 @@ enum Traffic {
     Crosses,
     /// Three or more roads that only split or merge.
     Forks,
-    /// Two roads: a road passing a crossing or a footway.
+    /// Two roads or fewer: a road passing a crossing or a footway, or
+    /// paths only.
     Passes,
-    /// Fewer than two roads: paths.
-    Paths,
 }
 
 /// The ways leaving node `n`, one per neighbour (the widest),
@@ -887,9 +886,7 @@ fn build_one(
             let first = spokes_at(streets, graph, n, 2.0);
             let closed = graph.nodes[n as usize].closed_roads as usize;
             let roads = first.iter().filter(|s| s.road).count() + closed;
-            let traffic = if roads < 2 {
-                Traffic::Paths
-            } else if (closed > 0 && roads >= 3) || traffic_crosses(&first, side) {
+            let traffic = if (closed > 0 && roads >= 3) || traffic_crosses(&first, side) {
                 Traffic::Crosses
             } else if roads >= 3 {
                 Traffic::Forks

@@ -446,10 +446,6 @@ mod tests {
     use crate::frame::LatLon;
     use crate::map::osm::OsmWay;
 
-    /// A residential street (nodes 1-2-3) crossed at node 2 by a motorway
-    /// (4-2-5), ended at node 3 by a `foot=no` trunk link (3-6) and a
-    /// footway (3-7): the closed roads are counted where they meet the
-    /// graph, and only there; the oneway direction is read.
     #[test]
     fn the_driving_side_is_read_from_dual_carriageways() {
         // Two one-way carriageways 12 m apart running east-west, 200 m
@@ -495,6 +491,10 @@ mod tests {
         assert_eq!(driving_side_of(&extract(true, true), &frame), None);
     }
 
+    /// A residential street (nodes 1-2-3) crossed at node 2 by a motorway
+    /// (4-2-5), ended at node 3 by a `foot=no` trunk link (3-6) and a
+    /// footway (3-7): the closed roads are counted where they meet the
+    /// graph, and only there; the oneway direction is read.
     #[test]
     fn roads_closed_to_walkers_are_counted_where_they_meet_the_graph() {
         let mut data = OsmData::default();

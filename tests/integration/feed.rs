@@ -200,10 +200,9 @@ fn a_fed_session_holds_few_panoramas_and_draws_while_they_come() {
     });
 }
 
-/// With no panorama near the route's start, the first scene (empty) comes
-/// at once: a stream does not wait for panoramas that are not wanted.
-#[test]
-fn nothing_near_the_start_does_not_hold_the_first_frame() {
+/// A session on the demo route fed by a feed whose only panorama is 3 km
+/// off: its first scene is empty and no other comes.
+fn with_a_feed_of_far_panoramas(body: impl FnOnce(&mut Session<'_>)) {
     let w = world();
     let far = Sites(vec![w.route.point_at(0.0) + DVec2::new(0.0, 3000.0)]);
     let renderer = Session::open_renderer(&config()).unwrap();
@@ -217,6 +216,16 @@ fn nothing_near_the_start_does_not_hold_the_first_frame() {
             FeedOptions::default(),
         );
         let mut session = Session::with_feed(&w.map, &w.route, feed, config(), renderer);
+        body(&mut session);
+    });
+}
+
+/// With no panorama near the route's start, the first scene (empty) comes
+/// at once: a stream does not wait for panoramas that are not wanted.
+#[test]
+fn nothing_near_the_start_does_not_hold_the_first_frame() {
+    with_a_feed_of_far_panoramas(|session| {
+        let w = world();
         let started = std::time::Instant::now();
         assert!(session.wait_for_panoramas(Duration::from_secs(60)));
         assert!(started.elapsed() < Duration::from_secs(20));
@@ -235,19 +244,8 @@ fn nothing_near_the_start_does_not_hold_the_first_frame() {
 /// first frame).
 #[test]
 fn a_first_scene_a_frame_took_is_not_waited_for_again() {
-    let w = world();
-    let far = Sites(vec![w.route.point_at(0.0) + DVec2::new(0.0, 3000.0)]);
-    let renderer = Session::open_renderer(&config()).unwrap();
-    std::thread::scope(|scope| {
-        let feed = PanoramaFeed::start(
-            scope,
-            &w.map,
-            &w.route,
-            &far,
-            config().style,
-            FeedOptions::default(),
-        );
-        let mut session = Session::with_feed(&w.map, &w.route, feed, config(), renderer);
+    with_a_feed_of_far_panoramas(|session| {
+        let w = world();
         // Until the worker has sent its (empty) first scene.
         while session.feed_report().unwrap().scenes_ms.is_empty() {
             std::thread::sleep(Duration::from_millis(10));

@@ -276,9 +276,10 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Ours (orange) over theirs (blue), their overlap purple, with the
-/// walkable streets' centre lines (grey): the box of theirs and ours
-/// near theirs, 1 px = `scale` m.
+/// Our road junctions (orange) over their corrected `Intersection`s
+/// (blue), their overlap purple, with the walkable streets' centre lines
+/// (grey): the box of all their `Intersection`s and ours near them, 1 px =
+/// `scale` m.
 fn picture(case: &Case, out: &Path) {
     let Some(b) = case.theirs.bounding_rect() else {
         return;
