@@ -17,7 +17,8 @@
 //!    ([`pose::registration`]); and the display's camera.
 //! 3. [`map`]: an OpenStreetMap extract -> buildings (footprint, name,
 //!    height), the walkable street graph, and consolidated intersections
-//!    with their paved-area polygons and arms.
+//!    with their paved-area polygons and arms (and the paved road
+//!    junctions no walker turns at).
 //! 4. [`panorama`]: a street-level panorama with its depth (Street View
 //!    depth maps or 16-bit depth images, from folders).
 //! 5. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).

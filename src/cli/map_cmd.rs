@@ -66,6 +66,7 @@ pub fn info(osm: Option<&Path>, json: bool) -> Result<()> {
             "junction_nodes": s.junction_nodes,
             "nodes_outside": s.nodes_outside,
             "intersections": map.intersections.len(),
+            "road_junctions": map.road_junctions.len(),
             "origin": [origin.lat, origin.lon],
             "load_ms": (load_ms * 10.0).round() / 10.0,
         });
@@ -90,9 +91,10 @@ pub fn info(osm: Option<&Path>, json: bool) -> Result<()> {
             map.graph.edges.len()
         );
         outln!(
-            "  intersections:  {} (from {} junction nodes)",
+            "  intersections:  {} (from {} junction nodes), and {} road junctions no walker turns at",
             map.intersections.len(),
-            s.junction_nodes
+            s.junction_nodes,
+            map.road_junctions.len()
         );
         if s.nodes_outside > 0 {
             outln!(

@@ -1,8 +1,9 @@
 //! GeoJSON export of the map model, in WGS84, for QGIS or geojson.io.
 //!
 //! Takes a [`Map`], gives a `geojson::FeatureCollection` with one feature per
-//! building (`kind: "building"`), walkable street (`kind: "street"`) and
-//! intersection (`kind: "intersection"`, with its arms).
+//! building (`kind: "building"`), walkable street (`kind: "street"`),
+//! intersection (`kind: "intersection"`, with its arms) and paved road
+//! junction that is no intersection (`kind: "road_junction"`).
 
 use geo::{LineString, MultiPolygon, Polygon};
 use geojson::{Feature, FeatureCollection, Geometry, GeometryValue, JsonObject, Position};
@@ -122,6 +123,16 @@ pub fn map_to_geojson(map: &Map) -> FeatureCollection {
                 "junction": i.kind.as_str(),
                 "centre": [round7(centre.lon), round7(centre.lat)],
                 "arms": arms,
+            }),
+        ));
+    }
+    for j in &map.road_junctions {
+        features.push(feature(
+            multipolygon_geometry(frame, &j.polygon),
+            json!({
+                "kind": "road_junction",
+                "osm_node_id": j.osm_node_id,
+                "junction": "roads",
             }),
         ));
     }

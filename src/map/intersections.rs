@@ -1,7 +1,7 @@
 //! Intersections: consolidated junctions with a paved-area polygon and arms.
 //!
 //! Takes the walkable [`Street`]s and their [`StreetGraph`], gives
-//! [`Intersection`]s: each a set of OSM junction nodes consolidated into one
+//! [`Intersection`]s (and [`RoadJunction`]s): each a set of OSM junction nodes consolidated into one
 //! place, its centre, a polygon for the paved junction area, and its
 //! [`Arm`]s, the streets leaving it with their bearing, name, width and
 //! mouth (the "gap" a turn arrow sits in).
@@ -60,6 +60,17 @@
 //! find traffic crossing; where we find a fork, it says `Fork` 86 times,
 //! `Connection` 11, `Intersection` never.
 //! Each arm's mouth is where its ways are cut back.
+//!
+//! The roads a walker may not use are not in the graph, but their
+//! carriageways are paved where they meet it: each node's ways include
+//! them ([`super::streets::StreetGraph::closed_ways`]) for what traffic does
+//! there and for the piece. A stretch tagged `junction=intersection` (the
+//! carriageway between a dual carriageway's crossings, mapped as inside
+//! the junction) with both ends in a cluster is its pavement too. A street
+//! node where traffic crosses outside every intersection (a driveway's or
+//! a private road's mouth, a junction with a road closed to walkers) is a
+//! [`RoadJunction`] ([`find_road_junctions`]): paved, but no place a
+//! walker turns.
 
 use std::collections::HashMap;
 
@@ -413,11 +424,11 @@ fn nearest_on_outline(poly: &MultiPolygon<f64>, p: DVec2) -> Option<DVec2> {
     }
 }
 
-/// A way leaving a junction node: the neighbour it goes to, its street,
-/// its direction (to where it is `sample_m` along, or its next junction)
-/// and half its width.
+/// A way leaving a junction node: the neighbour it goes to (none for a
+/// road closed to walkers), its direction (to where it is `sample_m`
+/// along, or its next junction) and half its width.
 struct Spoke {
-    to: u32,
+    to: Option<u32>,
     dir: DVec2,
     half_width: f64,
     /// A road's (not a footway's).
@@ -492,6 +503,20 @@ enum Traffic {
     Passes,
 }
 
+/// What vehicle traffic does at node `n`, by its ways' first metres (a
+/// small roundabout's ring curves within a longer sample), the roads
+/// closed to walkers that meet there among them.
+fn traffic_at(streets: &[Street], graph: &StreetGraph, n: u32, side: DrivingSide) -> Traffic {
+    let first = spokes_at(streets, graph, n, 2.0);
+    if traffic_crosses(&first, side) {
+        Traffic::Crosses
+    } else if first.iter().filter(|s| s.road).count() >= 3 {
+        Traffic::Forks
+    } else {
+        Traffic::Passes
+    }
+}
+
 /// The ways leaving node `n`, one per neighbour (the widest),
 /// counter-clockwise from east.
 fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> Vec<Spoke> {
@@ -531,11 +556,11 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
         };
         let half_width = 0.5 * street.carriageway_m;
         let along = if edge.a == n { 1 } else { -1 };
-        match out.iter_mut().find(|s| s.to == v) {
+        match out.iter_mut().find(|s| s.to == Some(v)) {
             Some(s) if s.half_width < half_width => s.half_width = half_width,
             Some(_) => {}
             None => out.push(Spoke {
-                to: v,
+                to: Some(v),
                 dir,
                 half_width,
                 road: !street.is_footway,
@@ -543,8 +568,51 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
             }),
         }
     }
+    // The roads closed to walkers that meet here, each way along them.
+    for &(w, k) in graph.closed_at.get(&n).map(Vec::as_slice).unwrap_or(&[]) {
+        let way = &graph.closed_ways[w as usize];
+        for forward in [true, false] {
+            let Some(dir) = along(&way.points_enu, k as usize, forward, sample_m)
+                .and_then(|end| (end - origin).try_normalize())
+            else {
+                continue;
+            };
+            out.push(Spoke {
+                to: None,
+                dir,
+                half_width: 0.5 * way.carriageway_m,
+                road: !way.is_footway,
+                flow: way.oneway * if forward { 1 } else { -1 },
+            });
+        }
+    }
     out.sort_by(|a, b| a.dir.y.atan2(a.dir.x).total_cmp(&b.dir.y.atan2(b.dir.x)));
     out
+}
+
+/// The point `sample_m` along a polyline from its point `k`, forward or
+/// backward (its end if nearer); `None` at that end already.
+fn along(points: &[DVec2], k: usize, forward: bool, sample_m: f64) -> Option<DVec2> {
+    let next = |i: usize| {
+        if forward {
+            i.checked_add(1).filter(|&j| j < points.len())
+        } else {
+            i.checked_sub(1)
+        }
+    };
+    let (mut cur, mut walked) = (k, 0.0);
+    let mut end = None;
+    while let Some(j) = next(cur) {
+        let (a, b) = (points[cur], points[j]);
+        let seg = (b - a).length();
+        if walked + seg >= sample_m && seg > 0.0 {
+            return Some(a.lerp(b, (sample_m - walked) / seg));
+        }
+        walked += seg;
+        end = Some(b);
+        cur = j;
+    }
+    end
 }
 
 /// The paved area at one junction node (at `pos`) of the ways in `spokes`
@@ -707,6 +775,62 @@ pub fn find_intersections(
             isect.id = out.len();
             out.push(isect);
         }
+    }
+    out
+}
+
+/// A paved junction of roads that is no walker's [`Intersection`]: a
+/// street node where vehicle traffic crosses (`traffic_crosses`) outside
+/// every intersection. A driveway's or a private road's mouth on a street,
+/// a junction with a road closed to walkers, a junction whose ways give
+/// fewer than [`IntersectionOptions::min_arms`] arms: paved as a junction,
+/// but no place a walker turns.
+#[derive(Debug, Clone)]
+pub struct RoadJunction {
+    /// The OSM node.
+    pub osm_node_id: i64,
+    /// Its graph node.
+    pub node: u32,
+    /// Its position, ENU metres.
+    pub pos_enu: DVec2,
+    /// Its paved area, ENU metres (made as an intersection's node pieces
+    /// are).
+    pub polygon: MultiPolygon<f64>,
+}
+
+/// Finds the paved road junctions outside `intersections` (see
+/// [`RoadJunction`]).
+pub fn find_road_junctions(
+    streets: &[Street],
+    graph: &StreetGraph,
+    intersections: &[Intersection],
+    options: &IntersectionOptions,
+) -> Vec<RoadJunction> {
+    let taken: std::collections::HashSet<u32> = intersections
+        .iter()
+        .flat_map(|i| i.nodes.iter().copied())
+        .collect();
+    let side = options.driving_side.unwrap_or(DrivingSide::Right);
+    let sample = options.arm_sample_m.min(8.0);
+    let mut out = Vec::new();
+    for n in 0..graph.nodes.len() as u32 {
+        // Fewer than three ways cannot cross.
+        let ways =
+            graph.adjacency[n as usize].len() + 2 * graph.closed_at.get(&n).map_or(0, Vec::len);
+        if ways < 3 || taken.contains(&n) || traffic_at(streets, graph, n, side) != Traffic::Crosses
+        {
+            continue;
+        }
+        let spokes = spokes_at(streets, graph, n, sample);
+        let Some((polygon, _)) = node_piece(graph.pos(n), &spokes, options) else {
+            continue;
+        };
+        out.push(RoadJunction {
+            osm_node_id: graph.nodes[n as usize].osm_id,
+            node: n,
+            pos_enu: graph.pos(n),
+            polygon,
+        });
     }
     out
 }
@@ -875,25 +999,17 @@ fn build_one(
     };
     let has_road = cluster.iter().any(|&n| is_junction(n) && on_road(n));
     let sample = options.arm_sample_m.min(8.0);
-    // Each junction node's ways, and whether vehicle traffic crosses there
-    // (by the ways' first metres: a small roundabout's ring curves within
-    // the sample). Where a road closed to walkers meets too, the node is a
-    // junction of more ways than the graph shows, and counts as crossing.
+    // Each junction node's ways (the roads closed to walkers that meet
+    // there among them), and what vehicle traffic does there.
     let nodes: Vec<(u32, Vec<Spoke>, Traffic)> = cluster
         .iter()
         .filter(|&&n| is_junction(n))
         .map(|&n| {
-            let first = spokes_at(streets, graph, n, 2.0);
-            let closed = graph.nodes[n as usize].closed_roads as usize;
-            let roads = first.iter().filter(|s| s.road).count() + closed;
-            let traffic = if (closed > 0 && roads >= 3) || traffic_crosses(&first, side) {
-                Traffic::Crosses
-            } else if roads >= 3 {
-                Traffic::Forks
-            } else {
-                Traffic::Passes
-            };
-            (n, spokes_at(streets, graph, n, sample), traffic)
+            (
+                n,
+                spokes_at(streets, graph, n, sample),
+                traffic_at(streets, graph, n, side),
+            )
         })
         .collect();
     let kind = if nodes.iter().any(|n| n.2 == Traffic::Crosses) {
@@ -919,9 +1035,44 @@ fn build_one(
             continue;
         };
         for (sp, t) in spokes.iter().zip(trims) {
-            ends.insert((u, sp.to), (graph.pos(u) + sp.dir * t, sp.dir));
+            if let Some(v) = sp.to {
+                ends.insert((u, v), (graph.pos(u) + sp.dir * t, sp.dir));
+            }
         }
         shape = shape.union(&piece);
+    }
+    // The stretches tagged as inside the junction (`junction=intersection`)
+    // are its pavement, at their carriageway's width.
+    let mut inside: Vec<u32> = cluster
+        .iter()
+        .flat_map(|&u| graph.adjacency[u as usize].iter())
+        .map(|&e| graph.edges[e as usize].street)
+        .filter(|&s| streets[s as usize].in_junction)
+        .collect();
+    inside.sort_unstable();
+    inside.dedup();
+    for s in inside {
+        let street = &streets[s as usize];
+        // Only a stretch within this junction: both its ends in it.
+        let within = |n: Option<&u32>| n.is_some_and(|&n| in_cluster(n));
+        if !within(street.nodes.first()) || !within(street.nodes.last()) {
+            continue;
+        }
+        for pair in street.nodes.windows(2) {
+            let (a, b) = (graph.pos(pair[0]), graph.pos(pair[1]));
+            let Some(dir) = (b - a).try_normalize() else {
+                continue;
+            };
+            if graph.edge_between(pair[0], pair[1]).is_none() {
+                continue;
+            }
+            let side = dir.perp() * 0.5 * street.carriageway_m;
+            let ring: Vec<Coord<f64>> = [a - side, b - side, b + side, a + side, a - side]
+                .iter()
+                .map(|p| Coord { x: p.x, y: p.y })
+                .collect();
+            shape = shape.union(&Polygon::new(LineString::new(ring), vec![]));
+        }
     }
     let polygon = shape;
     if polygon.0.is_empty() {
@@ -985,7 +1136,7 @@ mod tests {
     fn spoke(bearing_from_east_deg: f64, width_m: f64) -> Spoke {
         let a = bearing_from_east_deg.to_radians();
         Spoke {
-            to: 0,
+            to: None,
             dir: DVec2::new(a.cos(), a.sin()),
             half_width: 0.5 * width_m,
             road: true,
@@ -1090,6 +1241,109 @@ mod tests {
         assert!(piece.contains(&geo::Point::new(0.5, -2.9)));
         // One way is no junction.
         assert!(node_piece(DVec2::ZERO, &[spoke(0.0, 6.0)], &o).is_none());
+    }
+
+    /// A residential street (two-way, 6 m of carriageway) passing a
+    /// driveway (two-way service road, 4 m) at right angles, once private
+    /// (closed to walkers: not in the graph) and once open but 8 m long (a
+    /// dead end too short to be an arm). Neither is a walker's
+    /// intersection, but traffic crosses (three two-way roads) and the
+    /// mouth is a paved junction: by hand, the street cut back 2 m either
+    /// side of the driveway plus the 0.5 m kerb radius (5 x 6 m), and the
+    /// driveway cut back 3 m plus 0.5 m from the street's centre line
+    /// (0.5 x 4 m beyond the kerb): 32 m2. And the same street passing a
+    /// `foot=no` cycleway: no vehicle traffic crosses there.
+    #[test]
+    fn a_driveway_on_a_street_is_a_road_junction_not_an_intersection() {
+        use crate::frame::LatLon;
+        use crate::map::osm::OsmBuilder;
+        use crate::map::{Map, MapOptions};
+        use geo::Area;
+        let origin = LatLon::new(60.17, 24.94);
+        for (driveway, length_m) in [
+            (&[("highway", "service"), ("access", "private")][..], 30.0),
+            (&[("highway", "service")][..], 8.0),
+            (&[("highway", "cycleway"), ("foot", "no")][..], 30.0),
+        ] {
+            let mut b = OsmBuilder::new(origin);
+            let (w, mid, e) = (b.node(-50.0, 0.0), b.node(0.0, 0.0), b.node(50.0, 0.0));
+            b.way(&[w, mid, e], &[("highway", "residential")]);
+            let end = b.node(0.0, length_m);
+            b.way(&[mid, end], driveway);
+            let options = MapOptions {
+                origin: Some(origin),
+                ..MapOptions::default()
+            };
+            let map = Map::build(&b.finish(), &options, "driveway").unwrap();
+            assert!(map.intersections.is_empty(), "{driveway:?}");
+            if driveway[0].1 == "cycleway" {
+                assert!(map.road_junctions.is_empty());
+                continue;
+            }
+            assert_eq!(map.road_junctions.len(), 1, "{driveway:?}");
+            let j = &map.road_junctions[0];
+            assert_eq!(j.osm_node_id, mid);
+            assert!(j.pos_enu.length() < 1e-6);
+            let area = j.polygon.unsigned_area();
+            assert!((area - 32.0).abs() < 0.1, "{driveway:?}: {area} m2");
+        }
+    }
+
+    /// A two-way street (6 m) crossing a dual carriageway (two one-way
+    /// primaries, 3.5 m each, 10 m apart): each crossing node's piece
+    /// reaches 2.25 m along the street (the carriageway's half width plus
+    /// the kerb radius), so the street's 5.5 m between them is road, and
+    /// the polygon two parts; unless that stretch is tagged
+    /// `junction=intersection`, when it is the junction's pavement too.
+    #[test]
+    fn a_stretch_tagged_as_inside_a_junction_is_its_pavement() {
+        use crate::frame::LatLon;
+        use crate::map::osm::OsmBuilder;
+        use crate::map::{Map, MapOptions};
+        use geo::{Area, Contains};
+        let origin = LatLon::new(60.17, 24.94);
+        for tagged in [false, true] {
+            let mut b = OsmBuilder::new(origin);
+            let (w, x0, x1, e) = (
+                b.node(-60.0, 0.0),
+                b.node(-5.0, 0.0),
+                b.node(5.0, 0.0),
+                b.node(60.0, 0.0),
+            );
+            b.way(&[w, x0], &[("highway", "residential")]);
+            let mut inner = vec![("highway", "residential")];
+            if tagged {
+                inner.push(("junction", "intersection"));
+            }
+            b.way(&[x0, x1], &inner);
+            b.way(&[x1, e], &[("highway", "residential")]);
+            for (x, from, to) in [(-5.0, 60.0, -60.0), (5.0, -60.0, 60.0)] {
+                let (a, z) = (b.node(x, from), b.node(x, to));
+                let mid = if x < 0.0 { x0 } else { x1 };
+                b.way(&[a, mid, z], &[("highway", "primary"), ("oneway", "yes")]);
+            }
+            let options = MapOptions {
+                origin: Some(origin),
+                ..MapOptions::default()
+            };
+            let map = Map::build(&b.finish(), &options, "dual").unwrap();
+            assert_eq!(map.intersections.len(), 1, "tagged {tagged}");
+            let isect = &map.intersections[0];
+            assert_eq!(isect.kind, JunctionKind::Roads);
+            let parts = isect.polygon.0.len();
+            let centre = geo::Point::new(0.0, 0.0);
+            let area = isect.polygon.unsigned_area();
+            if tagged {
+                assert_eq!(parts, 1);
+                assert!(isect.polygon.contains(&centre));
+                // The strip adds 10 x 6 m less the pieces' 2 x 2.25 x 6 m
+                // overlap with it.
+                assert!(area > 2.0 * 4.5 * 6.0 + 5.5 * 6.0 - 0.5, "{area}");
+            } else {
+                assert_eq!(parts, 2);
+                assert!(!isect.polygon.contains(&centre));
+            }
+        }
     }
 
     #[test]

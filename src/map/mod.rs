@@ -23,7 +23,9 @@ pub mod xml;
 use std::path::Path;
 
 pub use buildings::{Building, BuildingOptions, BuildingStats, HeightSource};
-pub use intersections::{Arm, DrivingSide, Intersection, IntersectionOptions, JunctionKind};
+pub use intersections::{
+    Arm, DrivingSide, Intersection, IntersectionOptions, JunctionKind, RoadJunction,
+};
 pub use lookup::{LookupError, MapIndex};
 pub use osm::{OsmData, OsmId};
 pub use streets::{GraphEdge, GraphNode, Street, StreetGraph};
@@ -93,6 +95,9 @@ pub struct Map {
     pub graph: StreetGraph,
     /// Consolidated intersections.
     pub intersections: Vec<Intersection>,
+    /// The paved road junctions that are no walker's intersection (a
+    /// driveway's mouth, a junction with a road closed to walkers).
+    pub road_junctions: Vec<RoadJunction>,
     /// Counts.
     pub stats: MapStats,
     /// Lookups.
@@ -185,6 +190,8 @@ impl Map {
             junction_options.driving_side = streets::driving_side_of(data, &frame);
         }
         let intersections = intersections::find_intersections(&streets, &graph, &junction_options);
+        let road_junctions =
+            intersections::find_road_junctions(&streets, &graph, &intersections, &junction_options);
         let index = MapIndex::new(&buildings, &intersections, &graph);
         let node_intersection = intersections
             .iter()
@@ -202,6 +209,7 @@ impl Map {
             streets,
             graph,
             intersections,
+            road_junctions,
             index,
             node_intersection,
             ground: std::sync::OnceLock::new(),

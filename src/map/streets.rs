@@ -36,6 +36,9 @@ pub struct Street {
     /// The direction vehicles may travel ([`oneway_of`]): 1 along the way's
     /// nodes, -1 against them, 0 both ways.
     pub oneway: i8,
+    /// Tagged `junction=intersection`: a stretch inside a junction (between
+    /// a dual carriageway's crossings), paved as the junction.
+    pub in_junction: bool,
 
     /// The graph node indices along the way.
     pub nodes: Vec<u32>,
@@ -89,7 +92,31 @@ pub struct StreetGraph {
     pub edges: Vec<GraphEdge>,
     /// Edge indices incident to each node.
     pub adjacency: Vec<Vec<u32>>,
+    /// The roads a walker may not use that meet the graph (see
+    /// [`GraphNode::closed_roads`]): their carriageways are part of the
+    /// paved junctions where they meet the streets.
+    pub closed_ways: Vec<ClosedWay>,
+    /// Per graph node on closed ways: (index into `closed_ways`, index of
+    /// the node along that way's points).
+    pub closed_at: HashMap<u32, Vec<(u32, u32)>>,
     index_of: HashMap<i64, u32>,
+}
+
+/// A road a walker may not use, kept for the paved junctions where it
+/// meets the walkable streets.
+#[derive(Debug, Clone)]
+pub struct ClosedWay {
+    /// The OSM way id.
+    pub osm_id: i64,
+    /// Its points in the map's ENU frame (the runs the extract holds,
+    /// joined), metres.
+    pub points_enu: Vec<DVec2>,
+    /// Its carriageway's width, metres (as [`Street::carriageway_m`]).
+    pub carriageway_m: f64,
+    /// Whether this is a cycleway (a path beside the roads, not a road).
+    pub is_footway: bool,
+    /// The direction vehicles may travel ([`oneway_of`]).
+    pub oneway: i8,
 }
 
 impl StreetGraph {
@@ -394,6 +421,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             carriageway_m: carriageway_from_tags(&way.tags, &highway),
             is_footway: is_footway_class(&highway),
             oneway: oneway_of(&way.tags),
+            in_junction: way.tags.is("junction", "intersection"),
 
             highway,
             nodes: all_nodes,
@@ -407,14 +435,35 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
         if is_walkable(&way.tags) || !is_carriageway_class(highway) {
             continue;
         }
-        let last = way.node_ids.len().saturating_sub(1);
-        for (k, id) in way.node_ids.iter().enumerate() {
+        let mut points_enu = Vec::with_capacity(way.node_ids.len());
+        let mut meets = Vec::new();
+        for id in &way.node_ids {
+            let Some(ll) = data.nodes.get(id) else {
+                continue;
+            };
             if let Some(&i) = graph.index_of.get(id) {
-                let spokes = if k == 0 || k == last { 1 } else { 2 };
-                let node = &mut graph.nodes[i as usize];
-                node.closed_roads = node.closed_roads.saturating_add(spokes);
+                meets.push((i, points_enu.len()));
             }
+            points_enu.push(frame.to_enu(*ll));
         }
+        if meets.is_empty() || points_enu.len() < 2 {
+            continue;
+        }
+        let w = graph.closed_ways.len() as u32;
+        let last = points_enu.len() - 1;
+        for &(i, k) in &meets {
+            let spokes = if k == 0 || k == last { 1 } else { 2 };
+            let node = &mut graph.nodes[i as usize];
+            node.closed_roads = node.closed_roads.saturating_add(spokes);
+            graph.closed_at.entry(i).or_default().push((w, k as u32));
+        }
+        graph.closed_ways.push(ClosedWay {
+            osm_id: way.id,
+            points_enu,
+            carriageway_m: carriageway_from_tags(&way.tags, highway),
+            is_footway: is_footway_class(highway),
+            oneway: oneway_of(&way.tags),
+        });
     }
     (streets, graph)
 }
@@ -525,6 +574,20 @@ mod tests {
         let closed = |id: i64| graph.nodes[graph.node_of(id).unwrap() as usize].closed_roads;
         assert_eq!((closed(1), closed(2), closed(3), closed(7)), (0, 2, 1, 0));
         assert!(graph.node_of(4).is_none());
+        // Their centre lines are kept where they meet: the motorway through
+        // node 2 (its second point), the trunk link from node 3 (its
+        // first), one way each way.
+        let ways: Vec<(i64, usize, i8)> = graph
+            .closed_ways
+            .iter()
+            .map(|w| (w.osm_id, w.points_enu.len(), w.oneway))
+            .collect();
+        assert_eq!(ways, [(11, 3, 0), (12, 2, 0)]);
+        let at = |id: i64| graph.closed_at.get(&graph.node_of(id).unwrap()).cloned();
+        assert_eq!(
+            (at(2), at(3), at(1)),
+            (Some(vec![(0, 1)]), Some(vec![(1, 0)]), None)
+        );
     }
 
     #[test]

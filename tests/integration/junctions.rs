@@ -9,8 +9,11 @@
 //! same against a corrected truth: theirs less the `Intersection`s whose
 //! movements join two roads only (an error of their classifier, see
 //! [`their_roads`]), against ours where roads' traffic crosses
-//! ([`JunctionKind::Roads`]: their `Intersection` means that too), within
-//! the extract's bounds. A
+//! ([`JunctionKind::Roads`]: their `Intersection` means that too, and the
+//! map's [`wayglass::map::RoadJunction`]s, junctions where traffic crosses
+//! that no walker turns at), within the extract's bounds. And once more
+//! where their outlines are valid: less their self-intersecting polygons
+//! and our parts that touch them. A
 //! picture per case, ours over theirs with the streets, is written to
 //! `target/osm2streets-junctions/` for a person to look at.
 
@@ -39,6 +42,11 @@ struct Case {
     /// Ours where roads' traffic crosses ([`JunctionKind::Roads`]), within
     /// the extract's bounds (theirs stop there).
     ours_roads: MultiPolygon<f64>,
+    /// The corrected truth less their self-intersecting polygons, and ours
+    /// less our parts that touch one of those: where osm2streets' outline
+    /// is broken, neither side is judged (the issue: "do not follow it
+    /// there").
+    valid: (MultiPolygon<f64>, MultiPolygon<f64>),
     /// The walkable streets' centre lines (ENU), for the picture.
     lines: Vec<Vec<DVec2>>,
     /// Their junctions with a self-intersecting outline.
@@ -58,6 +66,11 @@ impl Case {
     /// The same against their corrected classification.
     fn fixed_scores(&self) -> (f64, f64, f64) {
         Self::scores_of(&self.theirs_fixed, &self.ours_roads)
+    }
+
+    /// The same where their outlines are valid; `None` where none is.
+    fn valid_scores(&self) -> Option<(f64, f64, f64)> {
+        (!self.valid.0 .0.is_empty()).then(|| Self::scores_of(&self.valid.0, &self.valid.1))
     }
 
     /// The same at the junctions both have.
@@ -135,7 +148,15 @@ fn load_case(dir: &Path) -> Case {
     let map = Map::build(&data, &MapOptions::default(), &name).unwrap();
     let frame = map.frame;
     let (walkable, graph, found) = (map.streets, map.graph, map.intersections);
-    let ours = union_each(found.iter().map(|i| &i.polygon));
+    // The paved road junctions that are no walker's intersection count
+    // among ours: theirs are every junction where traffic crosses.
+    let pavement: Vec<&MultiPolygon<f64>> = map.road_junctions.iter().map(|j| &j.polygon).collect();
+    let ours = union_each(
+        found
+            .iter()
+            .map(|i| &i.polygon)
+            .chain(pavement.iter().copied()),
+    );
     let bounds = {
         let (sw, ne) = data.bbox.expect("each case's extract has its bounds");
         let (sw, ne) = (frame.to_enu(sw), frame.to_enu(ne));
@@ -149,13 +170,16 @@ fn load_case(dir: &Path) -> Case {
         found
             .iter()
             .filter(|i| i.kind == JunctionKind::Roads)
-            .map(|i| &i.polygon),
+            .map(|i| &i.polygon)
+            .chain(pavement.iter().copied()),
     )
     .intersection(&bounds);
     let text = std::fs::read_to_string(dir.join("intersections.geojson")).unwrap();
     let json: serde_json::Value = serde_json::from_str(&text).unwrap();
     let mut theirs = Vec::new();
     let mut theirs_fixed = Vec::new();
+    let mut theirs_valid = Vec::new();
+    let mut theirs_broken = Vec::new();
     let mut self_intersecting = 0;
     let our_nodes: std::collections::HashSet<i64> = found
         .iter()
@@ -184,6 +208,11 @@ fn load_case(dir: &Path) -> Case {
         their_nodes.extend(ids);
         if their_roads(&f["properties"]) >= 3 {
             theirs_fixed.push(p.clone());
+            if f["properties"]["self_intersecting"] == true {
+                theirs_broken.push(p.clone());
+            } else {
+                theirs_valid.push(p.clone());
+            }
         }
         theirs.push(p);
     }
@@ -192,6 +221,19 @@ fn load_case(dir: &Path) -> Case {
     // resolves its crossings by its fill rule).
     let (theirs, theirs_matched) = (union_each(&theirs), union_each(&theirs_matched));
     let theirs_fixed = union_each(&theirs_fixed);
+    let ours_valid = MultiPolygon::new(
+        ours_roads
+            .0
+            .iter()
+            .filter(|part| {
+                !theirs_broken
+                    .iter()
+                    .any(|b| geo::Intersects::intersects(*part, b))
+            })
+            .cloned()
+            .collect(),
+    );
+    let valid = (union_each(&theirs_valid), ours_valid);
     write_geojson(&dir_out(&name, "ours.geojson"), &ours, &frame);
     write_geojson(&dir_out(&name, "ours-roads.geojson"), &ours_roads, &frame);
     let lines = walkable
@@ -211,6 +253,7 @@ fn load_case(dir: &Path) -> Case {
         two_road,
         ours,
         ours_roads,
+        valid,
         lines,
         self_intersecting,
         matched: (theirs_matched, ours_matched),
@@ -351,18 +394,19 @@ fn junction_polygons_against_osm2streets() {
     let out = out_dir();
     std::fs::create_dir_all(&out).unwrap();
     let mut table = String::from(
-        "case                         theirs m2  ours m2   IoU covered precision | corrected: dropped  m2   IoU covered precision | matched IoU | self-intersecting\n",
+        "case                         theirs m2  ours m2   IoU covered precision | corrected: dropped  m2   IoU covered precision | matched IoU | self-intersecting | valid: IoU covered precision\n",
     );
     let mut literal = (Vec::new(), Vec::new(), Vec::new());
     let mut fixed = (Vec::new(), Vec::new(), Vec::new());
     let mut matched = Vec::new();
+    let mut valid = (Vec::new(), Vec::new(), Vec::new());
     for c in &cases {
         let (theirs, ours) = (c.theirs.unsigned_area(), c.ours.unsigned_area());
         let (iou, cov, prec) = c.scores();
         let (f_iou, f_cov, f_prec) = c.fixed_scores();
         let (m_iou, _, _) = c.matched_scores();
         table += &format!(
-            "{:<27} {:>9.0} {:>8.0} {:>5.2} {:>7.2} {:>9.2} | {:>18} {:>5.0} {:>5.2} {:>7.2} {:>9.2} | {:>11.2} | {}\n",
+            "{:<27} {:>9.0} {:>8.0} {:>5.2} {:>7.2} {:>9.2} | {:>18} {:>5.0} {:>5.2} {:>7.2} {:>9.2} | {:>11.2} | {:>17} | {}\n",
             c.name,
             theirs,
             ours,
@@ -375,7 +419,16 @@ fn junction_polygons_against_osm2streets() {
             f_cov,
             f_prec,
             m_iou,
-            c.self_intersecting
+            c.self_intersecting,
+            match c.valid_scores() {
+                Some((i, v, p)) => {
+                    valid.0.push(i);
+                    valid.1.push(v);
+                    valid.2.push(p);
+                    format!("{i:>10.2} {v:>7.2} {p:>9.2}")
+                }
+                None => "no valid truth".to_owned(),
+            }
         );
         matched.push(m_iou);
         for (v, (a, b, c)) in [
@@ -393,25 +446,33 @@ fn junction_polygons_against_osm2streets() {
     let (iou, cov, prec) = (median(literal.0), median(literal.1), median(literal.2));
     let (f_iou, f_cov, f_prec) = (median(fixed.0), median(fixed.1), median(fixed.2));
     table += &format!(
-        "against their Intersections: median IoU {iou:.2}, covered {cov:.2}, precision {prec:.2}; worst IoU {l_worst:.2}\n\
-         against the corrected truth: median IoU {f_iou:.2}, covered {f_cov:.2}, precision {f_prec:.2}; worst IoU {f_worst:.2}\n\
-         at the junctions both have, median IoU {:.2}\n",
-        median(matched)
+        "against their Intersections: median IoU {iou:.3}, covered {cov:.3}, precision {prec:.3}; worst IoU {l_worst:.2}\n\
+         against the corrected truth: median IoU {f_iou:.3}, covered {f_cov:.3}, precision {f_prec:.3}; worst IoU {f_worst:.2}\n\
+         at the junctions both have, median IoU {:.2}\n\
+         where their outlines are valid ({} cases): median IoU {:.3}, covered {:.3}, precision {:.3}; worst IoU {:.2}\n",
+        median(matched),
+        valid.0.len(),
+        median(valid.0.clone()),
+        median(valid.1.clone()),
+        median(valid.2.clone()),
+        worst(&valid.0),
     );
     std::fs::write(out.join("scores.txt"), &table).unwrap();
     eprintln!("{table}");
     // Regression floors just under today's figures, not issue 25's targets
-    // (median IoU 0.6 and covered 0.85, no case under 0.3), which are not
-    // met. Against the corrected truth: median IoU 0.59, covered 0.82,
-    // precision 0.68 (worst: montlake_roundabout's 0.00, its one polygon a
+    // (median IoU 0.6 and covered 0.85, no case under 0.3). Against the
+    // corrected truth: median IoU 0.602, covered 0.849, precision 0.732
+    // (worst: montlake_roundabout's 0.00, its one polygon a
     // self-intersecting consolidation of two ring nodes where we find a
-    // roundabout's forks). Against their literal `Intersection`s: 0.34,
-    // 0.74, 0.42 (the crossings their classifier calls `Intersection`s in
-    // right-hand traffic are not our junctions' pavement).
-    assert!(f_iou >= 0.57, "{table}");
-    assert!(f_cov >= 0.80, "{table}");
-    assert!(f_prec >= 0.65, "{table}");
-    assert!(iou >= 0.32, "{table}");
-    assert!(cov >= 0.72, "{table}");
-    assert!(prec >= 0.40, "{table}");
+    // roundabout's forks; kingsway_junction's 0.19, where they call the
+    // crossing of two dual carriageways a `Fork`). Against their literal
+    // `Intersection`s: 0.415, 0.819, 0.454 (the crossings their classifier
+    // calls `Intersection`s in right-hand traffic are not our junctions'
+    // pavement).
+    assert!(f_iou >= 0.59, "{table}");
+    assert!(f_cov >= 0.83, "{table}");
+    assert!(f_prec >= 0.71, "{table}");
+    assert!(iou >= 0.40, "{table}");
+    assert!(cov >= 0.80, "{table}");
+    assert!(prec >= 0.44, "{table}");
 }
