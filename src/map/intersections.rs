@@ -51,10 +51,11 @@
 //! cluster is a road junction ([`JunctionKind::Roads`]) and only those
 //! nodes give pieces; the forks, crossings and sidewalk corners about them
 //! are road and sidewalk. A cluster whose roads only fork
-//! ([`JunctionKind::Fork`]: a slip lane, a roundabout's ring) or that only
-//! paths meet ([`JunctionKind::Paths`]: footway junctions, a crossing with
-//! its sidewalks) gets the pieces of its nodes on roads, or of all its
-//! nodes where it has no road. Against osm2streets' own kinds, node by
+//! ([`JunctionKind::Fork`]: a slip lane, a roundabout's ring) gets the
+//! pieces of the nodes where they split or merge; one that only paths
+//! meet ([`JunctionKind::Paths`]: footway junctions, a crossing with its
+//! sidewalks) the pieces of its nodes on roads, or of all its nodes where
+//! it has no road. Against osm2streets' own kinds, node by
 //! node in its 15 cases (its one-node junctions that are junction nodes
 //! of ours): at all 159 of its `Intersection`s of three or more roads we
 //! find traffic crossing; where we find a fork, it says `Fork` 86 times,
@@ -1022,11 +1023,14 @@ fn build_one(
     for (u, spokes, traffic) in nodes {
         // A road junction's pavement is where traffic crosses: the forks,
         // crossings and footway corners about it are road and sidewalk (as
-        // osm2streets has it). Elsewhere, the nodes on roads where there
-        // are roads; every node of a junction of paths.
+        // osm2streets has it); a fork's, where its roads split or merge
+        // (a road passing a crossing beside it is road). Elsewhere, the
+        // nodes on roads where there are roads; every node of a junction
+        // of paths.
         let keep = match kind {
             JunctionKind::Roads => traffic == Traffic::Crosses,
-            JunctionKind::Fork | JunctionKind::Paths => !has_road || on_road(u),
+            JunctionKind::Fork => traffic != Traffic::Passes,
+            JunctionKind::Paths => !has_road || on_road(u),
         };
         if !keep {
             continue;
@@ -1344,6 +1348,39 @@ mod tests {
                 assert!(!isect.polygon.contains(&centre));
             }
         }
+    }
+
+    /// A two-way primary splitting into a dual carriageway's one-way
+    /// halves (right-hand traffic: the northbound half on the east), a
+    /// footway crossing it 6 m before the split. The split is a fork, and
+    /// its pavement is there only: the crossing is road, no part of it.
+    #[test]
+    fn a_forks_pavement_is_where_its_roads_split() {
+        use crate::frame::LatLon;
+        use crate::map::osm::OsmBuilder;
+        use crate::map::{Map, MapOptions};
+        use geo::Contains;
+        let origin = LatLon::new(60.17, 24.94);
+        let mut b = OsmBuilder::new(origin);
+        let (south, crossing, split) = (b.node(0.0, -60.0), b.node(0.0, -6.0), b.node(0.0, 0.0));
+        b.way(&[south, crossing, split], &[("highway", "primary")]);
+        let (ne, nw) = (b.node(8.0, 60.0), b.node(-8.0, 60.0));
+        b.way(&[split, ne], &[("highway", "primary"), ("oneway", "yes")]);
+        b.way(&[nw, split], &[("highway", "primary"), ("oneway", "yes")]);
+        let (w, e) = (b.node(-20.0, -6.0), b.node(20.0, -6.0));
+        b.way(&[w, crossing, e], &[("highway", "footway")]);
+        let options = MapOptions {
+            origin: Some(origin),
+            ..MapOptions::default()
+        };
+        let map = Map::build(&b.finish(), &options, "fork").unwrap();
+        assert_eq!(map.intersections.len(), 1);
+        let isect = &map.intersections[0];
+        assert_eq!(isect.kind, JunctionKind::Fork);
+        assert_eq!(isect.nodes.len(), 2);
+        assert!(isect.polygon.contains(&geo::Point::new(0.0, 0.5)));
+        assert!(!isect.polygon.contains(&geo::Point::new(0.0, -6.0)));
+        assert!(map.road_junctions.is_empty());
     }
 
     #[test]
