@@ -1,10 +1,11 @@
 //! Intersections: consolidated junctions with a paved-area polygon and arms.
 //!
 //! Takes the walkable [`Street`]s and their [`StreetGraph`], gives
-//! [`Intersection`]s (and [`RoadJunction`]s): each a set of OSM junction nodes consolidated into one
-//! place, its centre, a polygon for the paved junction area, and its
+//! [`Intersection`]s: each a set of OSM junction nodes consolidated into
+//! one place, its centre, a polygon for the paved junction area, and its
 //! [`Arm`]s, the streets leaving it with their bearing, name, width and
-//! mouth (the "gap" a turn arrow sits in).
+//! mouth (the "gap" a turn arrow sits in); and the [`RoadJunction`]s, paved
+//! junctions no walker turns at.
 //!
 //! The rule, chosen after looking at central Helsinki, where sidewalks and
 //! crossings are mapped as separate footways:
