@@ -120,6 +120,20 @@ pub struct IntersectionOptions {
     pub driving_side: Option<DrivingSide>,
 }
 
+impl IntersectionOptions {
+    /// The side traffic keeps to: as set, else right.
+    fn side(&self) -> DrivingSide {
+        self.driving_side.unwrap_or(DrivingSide::Right)
+    }
+
+    /// How far a node's ways are followed for their direction in its
+    /// piece: the arms' sample, at most 8 m (a small roundabout's ring
+    /// curves within a longer one).
+    fn piece_sample_m(&self) -> f64 {
+        self.arm_sample_m.min(8.0)
+    }
+}
+
 /// The side of the road vehicles keep to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DrivingSide {
@@ -700,6 +714,13 @@ fn node_piece(
     Some((piece, trims))
 }
 
+/// Whether a road (not only footways) meets at node `n`.
+fn on_road(streets: &[Street], graph: &StreetGraph, n: u32) -> bool {
+    graph.adjacency[n as usize]
+        .iter()
+        .any(|&e| !streets[graph.edges[e as usize].street as usize].is_footway)
+}
+
 /// Finds the intersections of a street graph.
 pub fn find_intersections(
     streets: &[Street],
@@ -713,11 +734,7 @@ pub fn find_intersections(
         .filter(|&n| degree[n as usize] >= 3)
         .collect();
     // Stage 1: junctions on roads cluster among themselves.
-    let on_road = |n: u32| {
-        graph.adjacency[n as usize]
-            .iter()
-            .any(|&e| !streets[graph.edges[e as usize].street as usize].is_footway)
-    };
+    let on_road = |n: u32| on_road(streets, graph, n);
     let (road, foot): (Vec<u32>, Vec<u32>) = junctions.iter().partition(|&&n| on_road(n));
     let cap = |w: f64| {
         (2.0 * w + options.cluster_margin_m).clamp(
@@ -770,7 +787,7 @@ pub fn find_intersections(
     clusters.sort_by_key(|c| graph.nodes[c[0] as usize].osm_id);
 
     let is_junction = |n: u32| degree[n as usize] >= 3;
-    let side = options.driving_side.unwrap_or(DrivingSide::Right);
+    let side = options.side();
     let mut out = Vec::new();
     for cluster in clusters {
         if let Some(mut isect) = build_one(streets, graph, &cluster, &is_junction, side, options) {
@@ -812,13 +829,11 @@ pub fn find_road_junctions(
         .iter()
         .flat_map(|i| i.nodes.iter().copied())
         .collect();
-    let side = options.driving_side.unwrap_or(DrivingSide::Right);
-    let sample = options.arm_sample_m.min(8.0);
+    let (side, sample) = (options.side(), options.piece_sample_m());
     let mut out = Vec::new();
     for n in 0..graph.nodes.len() as u32 {
         // Fewer than three ways cannot cross.
-        let ways =
-            graph.adjacency[n as usize].len() + 2 * graph.closed_at.get(&n).map_or(0, Vec::len);
+        let ways = graph.adjacency[n as usize].len() + graph.closed_roads(n);
         if ways < 3 || taken.contains(&n) || traffic_at(streets, graph, n, side) != Traffic::Crosses
         {
             continue;
@@ -994,13 +1009,9 @@ fn build_one(
     // Where roads meet in the cluster, the nodes of footways alone
     // (sidewalk corners, a square's paths) are no part of its pavement:
     // a patchwork of path crossings is not the junction a walker sees.
-    let on_road = |n: u32| {
-        graph.adjacency[n as usize]
-            .iter()
-            .any(|&e| !streets[graph.edges[e as usize].street as usize].is_footway)
-    };
+    let on_road = |n: u32| on_road(streets, graph, n);
     let has_road = cluster.iter().any(|&n| is_junction(n) && on_road(n));
-    let sample = options.arm_sample_m.min(8.0);
+    let sample = options.piece_sample_m();
     // Each junction node's ways (the roads closed to walkers that meet
     // there among them), and what vehicle traffic does there.
     let nodes: Vec<(u32, Vec<Spoke>, Traffic)> = cluster
@@ -1248,6 +1259,22 @@ mod tests {
         assert!(node_piece(DVec2::ZERO, &[spoke(0.0, 6.0)], &o).is_none());
     }
 
+    /// The origin of the hand-made maps below.
+    const ORIGIN: crate::frame::LatLon = crate::frame::LatLon {
+        lat: 60.17,
+        lon: 24.94,
+    };
+
+    /// The map of a hand-made extract, in its builder's frame (origin
+    /// [`ORIGIN`]).
+    fn map_of(b: crate::map::osm::OsmBuilder, name: &str) -> crate::map::Map {
+        let options = crate::map::MapOptions {
+            origin: Some(ORIGIN),
+            ..crate::map::MapOptions::default()
+        };
+        crate::map::Map::build(&b.finish(), &options, name).unwrap()
+    }
+
     /// A residential street (two-way, 6 m of carriageway) passing a
     /// driveway (two-way service road, 4 m) at right angles, once private
     /// (closed to walkers: not in the graph) and once open but 8 m long (a
@@ -1260,26 +1287,19 @@ mod tests {
     /// `foot=no` cycleway: no vehicle traffic crosses there.
     #[test]
     fn a_driveway_on_a_street_is_a_road_junction_not_an_intersection() {
-        use crate::frame::LatLon;
         use crate::map::osm::OsmBuilder;
-        use crate::map::{Map, MapOptions};
         use geo::Area;
-        let origin = LatLon::new(60.17, 24.94);
         for (driveway, length_m) in [
             (&[("highway", "service"), ("access", "private")][..], 30.0),
             (&[("highway", "service")][..], 8.0),
             (&[("highway", "cycleway"), ("foot", "no")][..], 30.0),
         ] {
-            let mut b = OsmBuilder::new(origin);
+            let mut b = OsmBuilder::new(ORIGIN);
             let (w, mid, e) = (b.node(-50.0, 0.0), b.node(0.0, 0.0), b.node(50.0, 0.0));
             b.way(&[w, mid, e], &[("highway", "residential")]);
             let end = b.node(0.0, length_m);
             b.way(&[mid, end], driveway);
-            let options = MapOptions {
-                origin: Some(origin),
-                ..MapOptions::default()
-            };
-            let map = Map::build(&b.finish(), &options, "driveway").unwrap();
+            let map = map_of(b, "driveway");
             assert!(map.intersections.is_empty(), "{driveway:?}");
             if driveway[0].1 == "cycleway" {
                 assert!(map.road_junctions.is_empty());
@@ -1302,13 +1322,10 @@ mod tests {
     /// `junction=intersection`, when it is the junction's pavement too.
     #[test]
     fn a_stretch_tagged_as_inside_a_junction_is_its_pavement() {
-        use crate::frame::LatLon;
         use crate::map::osm::OsmBuilder;
-        use crate::map::{Map, MapOptions};
         use geo::{Area, Contains};
-        let origin = LatLon::new(60.17, 24.94);
         for tagged in [false, true] {
-            let mut b = OsmBuilder::new(origin);
+            let mut b = OsmBuilder::new(ORIGIN);
             let (w, x0, x1, e) = (
                 b.node(-60.0, 0.0),
                 b.node(-5.0, 0.0),
@@ -1327,11 +1344,7 @@ mod tests {
                 let mid = if x < 0.0 { x0 } else { x1 };
                 b.way(&[a, mid, z], &[("highway", "primary"), ("oneway", "yes")]);
             }
-            let options = MapOptions {
-                origin: Some(origin),
-                ..MapOptions::default()
-            };
-            let map = Map::build(&b.finish(), &options, "dual").unwrap();
+            let map = map_of(b, "dual");
             assert_eq!(map.intersections.len(), 1, "tagged {tagged}");
             let isect = &map.intersections[0];
             assert_eq!(isect.kind, JunctionKind::Roads);
@@ -1357,12 +1370,9 @@ mod tests {
     /// its pavement is there only: the crossing is road, no part of it.
     #[test]
     fn a_forks_pavement_is_where_its_roads_split() {
-        use crate::frame::LatLon;
         use crate::map::osm::OsmBuilder;
-        use crate::map::{Map, MapOptions};
         use geo::Contains;
-        let origin = LatLon::new(60.17, 24.94);
-        let mut b = OsmBuilder::new(origin);
+        let mut b = OsmBuilder::new(ORIGIN);
         let (south, crossing, split) = (b.node(0.0, -60.0), b.node(0.0, -6.0), b.node(0.0, 0.0));
         b.way(&[south, crossing, split], &[("highway", "primary")]);
         let (ne, nw) = (b.node(8.0, 60.0), b.node(-8.0, 60.0));
@@ -1370,11 +1380,7 @@ mod tests {
         b.way(&[nw, split], &[("highway", "primary"), ("oneway", "yes")]);
         let (w, e) = (b.node(-20.0, -6.0), b.node(20.0, -6.0));
         b.way(&[w, crossing, e], &[("highway", "footway")]);
-        let options = MapOptions {
-            origin: Some(origin),
-            ..MapOptions::default()
-        };
-        let map = Map::build(&b.finish(), &options, "fork").unwrap();
+        let map = map_of(b, "fork");
         assert_eq!(map.intersections.len(), 1);
         let isect = &map.intersections[0];
         assert_eq!(isect.kind, JunctionKind::Fork);

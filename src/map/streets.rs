@@ -51,11 +51,6 @@ pub struct GraphNode {
     pub osm_id: i64,
     /// Position in the map's ENU frame, metres.
     pub pos_enu: DVec2,
-    /// Ways out of this node along roads a walker may not use (a motorway,
-    /// a `foot=no` trunk road, a private service road, a cycleway without
-    /// foot access): paved, and meeting the streets here, but not in the
-    /// graph. Two for such a road passing through, one for one ending.
-    pub closed_roads: u8,
 }
 
 /// An edge of the street graph: one segment of a walkable way.
@@ -93,7 +88,7 @@ pub struct StreetGraph {
     /// Edge indices incident to each node.
     pub adjacency: Vec<Vec<u32>>,
     /// The roads a walker may not use that meet the graph (see
-    /// [`GraphNode::closed_roads`]): their carriageways are part of the
+    /// [`StreetGraph::closed_roads`]): their carriageways are part of the
     /// paved junctions where they meet the streets.
     pub closed_ways: Vec<ClosedWay>,
     /// Per graph node on closed ways: (index into `closed_ways`, index of
@@ -135,6 +130,28 @@ impl StreetGraph {
         v.sort_unstable();
         v.dedup();
         v
+    }
+
+    /// Ways out of node `n` along roads a walker may not use (a motorway,
+    /// a `foot=no` trunk road, a private service road, a cycleway without
+    /// foot access): paved, and meeting the streets here, but not in the
+    /// graph. Two for such a road passing through, one for one ending.
+    pub fn closed_roads(&self, n: u32) -> usize {
+        self.closed_at.get(&n).map_or(0, |at| {
+            at.iter()
+                .map(|&(w, k)| {
+                    let last = self.closed_ways[w as usize]
+                        .points_enu
+                        .len()
+                        .saturating_sub(1);
+                    if k == 0 || k as usize == last {
+                        1
+                    } else {
+                        2
+                    }
+                })
+                .sum()
+        })
     }
 
     /// Position of a node.
@@ -402,7 +419,6 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
                 graph.nodes.push(GraphNode {
                     osm_id: *id,
                     pos_enu: frame.to_enu(*ll),
-                    closed_roads: 0,
                 });
                 graph.adjacency.push(Vec::new());
                 (graph.nodes.len() - 1) as u32
@@ -450,11 +466,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             continue;
         }
         let w = graph.closed_ways.len() as u32;
-        let last = points_enu.len() - 1;
         for &(i, k) in &meets {
-            let spokes = if k == 0 || k == last { 1 } else { 2 };
-            let node = &mut graph.nodes[i as usize];
-            node.closed_roads = node.closed_roads.saturating_add(spokes);
             graph.closed_at.entry(i).or_default().push((w, k as u32));
         }
         graph.closed_ways.push(ClosedWay {
@@ -571,7 +583,7 @@ mod tests {
         let (streets, graph) = build_streets(&data, &LocalFrame::new(LatLon::new(60.17, 24.94)));
         assert_eq!(streets.len(), 2);
         assert_eq!((streets[0].oneway, streets[1].oneway), (-1, 0));
-        let closed = |id: i64| graph.nodes[graph.node_of(id).unwrap() as usize].closed_roads;
+        let closed = |id: i64| graph.closed_roads(graph.node_of(id).unwrap());
         assert_eq!((closed(1), closed(2), closed(3), closed(7)), (0, 2, 1, 0));
         assert!(graph.node_of(4).is_none());
         // Their centre lines are kept where they meet: the motorway through
