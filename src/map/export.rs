@@ -37,7 +37,9 @@ fn polygon(frame: &LocalFrame, p: &Polygon<f64>) -> Vec<Vec<Position>> {
         .collect()
 }
 
-fn multipolygon_geometry(frame: &LocalFrame, mp: &MultiPolygon<f64>) -> GeometryValue {
+/// A GeoJSON geometry (WGS84) of an ENU multipolygon: a `Polygon` for one
+/// part, else a `MultiPolygon`, positions as [`position`] rounds them.
+pub fn multipolygon_geometry(frame: &LocalFrame, mp: &MultiPolygon<f64>) -> GeometryValue {
     if mp.0.len() == 1 {
         GeometryValue::Polygon {
             coordinates: polygon(frame, &mp.0[0]),

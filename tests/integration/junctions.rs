@@ -22,6 +22,7 @@ use std::path::{Path, PathBuf};
 use geo::{Area, BooleanOps, BoundingRect, Contains, Coord, LineString, MultiPolygon, Polygon};
 use glam::DVec2;
 use wayglass::frame::{LatLon, LocalFrame};
+use wayglass::map::export::multipolygon_geometry;
 use wayglass::map::{pbf, JunctionKind, Map, MapOptions};
 
 fn cases_dir() -> PathBuf {
@@ -270,31 +271,13 @@ fn dir_out(case: &str, what: &str) -> PathBuf {
     out.join(format!("{case}.{what}"))
 }
 
-/// Our polygons as GeoJSON (WGS84), beside the picture, for a person to
-/// overlay on theirs.
+/// Our polygons as GeoJSON (WGS84, as `map export` writes them), beside
+/// the picture, for a person to overlay on theirs.
 fn write_geojson(path: &Path, shape: &MultiPolygon<f64>, frame: &LocalFrame) {
-    let ring = |r: &LineString<f64>| -> serde_json::Value {
-        r.coords()
-            .map(|c| {
-                let ll = frame.to_latlon(DVec2::new(c.x, c.y));
-                serde_json::json!([ll.lon, ll.lat])
-            })
-            .collect()
-    };
-    let polygons: Vec<serde_json::Value> = shape
-        .0
-        .iter()
-        .map(|p| {
-            std::iter::once(p.exterior())
-                .chain(p.interiors())
-                .map(ring)
-                .collect()
-        })
-        .collect();
     let json = serde_json::json!({
         "type": "Feature",
         "properties": {},
-        "geometry": {"type": "MultiPolygon", "coordinates": polygons},
+        "geometry": geojson::Geometry::new(multipolygon_geometry(frame, shape)),
     });
     std::fs::write(path, json.to_string()).unwrap();
 }
