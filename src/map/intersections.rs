@@ -48,7 +48,8 @@
 //! Which nodes give a piece follows what vehicle traffic does there
 //! (`traffic_crosses`, a movement model with lanes on the side traffic
 //! keeps to, [`DrivingSide`], which [`crate::map::Map::build`] reads from
-//! the extract's dual carriageways): where it crosses at some node, the
+//! the extract's dual carriageways, less the movements the node's
+//! [`TurnRestriction`]s forbid): where it crosses at some node, the
 //! cluster is a road junction ([`JunctionKind::Roads`]) and only those
 //! nodes give pieces; the forks, crossings and sidewalk corners about them
 //! are road and sidewalk. A cluster whose roads only fork
@@ -79,7 +80,7 @@ use std::collections::HashMap;
 use geo::{BooleanOps, Coord, LineString, MultiPolygon, Polygon};
 use glam::DVec2;
 
-use super::streets::{Street, StreetGraph};
+use super::streets::{Street, StreetGraph, TurnRestriction};
 use crate::frame::bearing_deg;
 
 /// Tuning of intersection consolidation.
@@ -445,6 +446,8 @@ fn nearest_on_outline(poly: &MultiPolygon<f64>, p: DVec2) -> Option<DVec2> {
 /// along, or its next junction) and half its width.
 struct Spoke {
     to: Option<u32>,
+    /// The OSM way it is on (for turn restrictions).
+    way: i64,
     dir: DVec2,
     half_width: f64,
     /// A road's (not a footway's).
@@ -455,7 +458,8 @@ struct Spoke {
 }
 
 /// Whether vehicle traffic crosses at a node with the roads among
-/// `spokes` (counter-clockwise), keeping to `side`.
+/// `spokes` (counter-clockwise), keeping to `side`, making no movement
+/// the node's turn `restrictions` forbid.
 ///
 /// Each road meets the node's boundary where its lanes end: a two-way road
 /// with its inbound lane on the side traffic keeps to and its outbound
@@ -465,8 +469,10 @@ struct Spoke {
 /// boundary. Movements sharing an end diverge or merge: a fork. So two
 /// roads never cross (a road passing a crossing or a footway), three
 /// two-way roads always do (a T: the turn across the oncoming lane), and a
-/// carriageway splitting into two one-way halves does not.
-fn traffic_crosses(spokes: &[Spoke], side: DrivingSide) -> bool {
+/// carriageway splitting into two one-way halves does not. A turn
+/// restriction takes its movements away: a dual carriageway's end where
+/// the U-turn between its halves is signed off is a fork.
+fn traffic_crosses(spokes: &[Spoke], side: DrivingSide, restrictions: &[TurnRestriction]) -> bool {
     // Lane ends round the boundary: (angle, is inbound, road index).
     let keep = match side {
         DrivingSide::Right => 1.0,
@@ -490,7 +496,11 @@ fn traffic_crosses(spokes: &[Spoke], side: DrivingSide) -> bool {
     let mut chords: Vec<(usize, usize)> = Vec::new();
     for a in 0..roads.len() {
         for b in 0..roads.len() {
-            if a == b {
+            if a == b
+                || restrictions
+                    .iter()
+                    .any(|r| r.forbids(roads[a].way, roads[b].way))
+            {
                 continue;
             }
             if let (Some(i), Some(o)) = (pos(true, a), pos(false, b)) {
@@ -524,7 +534,8 @@ enum Traffic {
 /// closed to walkers that meet there among them.
 fn traffic_at(streets: &[Street], graph: &StreetGraph, n: u32, side: DrivingSide) -> Traffic {
     let first = spokes_at(streets, graph, n, 2.0);
-    if traffic_crosses(&first, side) {
+    let restrictions = graph.restrictions.get(&n).map(Vec::as_slice).unwrap_or(&[]);
+    if traffic_crosses(&first, side, restrictions) {
         Traffic::Crosses
     } else if first.iter().filter(|s| s.road).count() >= 3 {
         Traffic::Forks
@@ -573,10 +584,14 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
         let half_width = 0.5 * street.carriageway_m;
         let along = if edge.a == n { 1 } else { -1 };
         match out.iter_mut().find(|s| s.to == Some(v)) {
-            Some(s) if s.half_width < half_width => s.half_width = half_width,
+            Some(s) if s.half_width < half_width => {
+                s.half_width = half_width;
+                s.way = street.osm_id;
+            }
             Some(_) => {}
             None => out.push(Spoke {
                 to: Some(v),
+                way: street.osm_id,
                 dir,
                 half_width,
                 road: !street.is_footway,
@@ -595,6 +610,7 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
             };
             out.push(Spoke {
                 to: None,
+                way: way.osm_id,
                 dir,
                 half_width: 0.5 * way.carriageway_m,
                 road: !way.is_footway,
@@ -1153,6 +1169,7 @@ mod tests {
         let a = bearing_from_east_deg.to_radians();
         Spoke {
             to: None,
+            way: 0,
             dir: DVec2::new(a.cos(), a.sin()),
             half_width: 0.5 * width_m,
             road: true,
@@ -1169,8 +1186,8 @@ mod tests {
         };
         let both = |spokes: &[Spoke]| {
             (
-                traffic_crosses(spokes, Right),
-                traffic_crosses(spokes, Left),
+                traffic_crosses(spokes, Right, &[]),
+                traffic_crosses(spokes, Left, &[]),
             )
         };
         // A dual carriageway's end: the two-way part west, the halves east.
@@ -1209,6 +1226,49 @@ mod tests {
         let north = [road(180.0, -1), road(0.0, 1), road(90.0, 0)];
         assert_eq!(both(&south), (false, true));
         assert_eq!(both(&north), (true, false));
+    }
+
+    #[test]
+    fn turn_restrictions_take_their_movements_away() {
+        use DrivingSide::Right;
+        let on = |way: i64, bearing_from_east_deg: f64, flow: i8| Spoke {
+            way,
+            flow,
+            ..spoke(bearing_from_east_deg, 7.0)
+        };
+        // A T keeping right: west (way 1) and east (2) of the through
+        // road, the side road (3) south. Its crossings are the left turns:
+        // from the east into the side road (across the eastbound lane) and
+        // out of the side road to the west (across both).
+        let t = [on(1, 180.0, 0), on(2, 0.0, 0), on(3, -90.0, 0)];
+        let no = |from_way, to_way| TurnRestriction {
+            from_way,
+            to_way,
+            only: false,
+        };
+        assert!(traffic_crosses(&t, Right, &[]));
+        // Signing off one left turn leaves the other crossing.
+        assert!(traffic_crosses(&t, Right, &[no(2, 3)]));
+        // Both off (the second as "only right" out of the side road): the
+        // side road is entered and left on the right only, as a slip lane.
+        let only_right_out = TurnRestriction {
+            from_way: 3,
+            to_way: 2,
+            only: true,
+        };
+        assert!(!traffic_crosses(&t, Right, &[no(2, 3), only_right_out]));
+        assert!(!traffic_crosses(&t, Right, &[no(2, 3), no(3, 1)]));
+        // A restriction on other ways (another node's) changes nothing.
+        assert!(traffic_crosses(&t, Right, &[no(7, 8), no(3, 7)]));
+        // "Only straight on" from the west still lets the east's traffic
+        // turn left across it.
+        let only_on = TurnRestriction {
+            from_way: 1,
+            to_way: 2,
+            only: true,
+        };
+        assert!(traffic_crosses(&t, Right, &[only_on]));
+        assert!(only_on.forbids(1, 3) && !only_on.forbids(1, 2) && !only_on.forbids(2, 3));
     }
 
     #[test]

@@ -11,7 +11,7 @@ use glam::DVec2;
 
 use super::buildings::parse_length_m;
 use super::intersections::DrivingSide;
-use super::osm::{OsmData, Tags};
+use super::osm::{MemberKind, OsmData, OsmRelation, Tags};
 use crate::frame::LocalFrame;
 
 /// A walkable way.
@@ -28,7 +28,8 @@ pub struct Street {
     pub width_m: f64,
     /// Estimated width of its carriageway (the paved part a junction's
     /// polygon is made of), metres: `width`, else `lanes` x 3 m, else a
-    /// lane each way (one if `oneway`) by class ([`carriageway_width_m`]);
+    /// lane each way (one if `oneway`) at the class's [`lane_width_m`]
+    /// ([`carriageway_width_m`]);
     /// a footway's own width.
     pub carriageway_m: f64,
     /// Whether this is a footway, path, steps or similar (not a road).
@@ -94,7 +95,72 @@ pub struct StreetGraph {
     /// Per graph node on closed ways: (index into `closed_ways`, index of
     /// the node along that way's points).
     pub closed_at: HashMap<u32, Vec<(u32, u32)>>,
+    /// The turn restrictions whose `via` is a graph node, by that node
+    /// ([`turn_restriction_of`]).
+    pub restrictions: HashMap<u32, Vec<TurnRestriction>>,
     index_of: HashMap<i64, u32>,
+}
+
+/// A turn restriction at a node (an OSM `type=restriction` relation with a
+/// `from` way, a `via` node and a `to` way): which movements vehicles may
+/// not make there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TurnRestriction {
+    /// The OSM way traffic comes from.
+    pub from_way: i64,
+    /// The OSM way it turns into.
+    pub to_way: i64,
+    /// `only_*`: from `from_way` the one movement allowed is into
+    /// `to_way`. Otherwise (`no_*`) that movement is the one forbidden.
+    pub only: bool,
+}
+
+impl TurnRestriction {
+    /// Whether this restriction forbids traffic from way `from` to way
+    /// `to`.
+    pub fn forbids(&self, from: i64, to: i64) -> bool {
+        from == self.from_way && (to == self.to_way) != self.only
+    }
+}
+
+/// The turn restriction a relation gives and its `via` node's OSM id:
+/// `type=restriction` with `restriction` (or `restriction:motorcar`)
+/// `no_*` or `only_*`, exactly one `from` way, one `via` node and one `to`
+/// way. `None` for anything else: restrictions through a `via` way, only
+/// for some vehicles or some hours (`restriction:conditional`), or broken.
+pub fn turn_restriction_of(rel: &OsmRelation) -> Option<(i64, TurnRestriction)> {
+    if !rel.tags.is("type", "restriction") {
+        return None;
+    }
+    let value = rel
+        .tags
+        .get("restriction")
+        .or_else(|| rel.tags.get("restriction:motorcar"))?;
+    let only = if value.starts_with("only_") {
+        true
+    } else if value.starts_with("no_") {
+        false
+    } else {
+        return None;
+    };
+    let one = |role: &str, kind: MemberKind| {
+        let mut it = rel.members.iter().filter(|m| m.role == role);
+        match (it.next(), it.next()) {
+            (Some(m), None) if m.kind == kind => Some(m.id),
+            _ => None,
+        }
+    };
+    let from_way = one("from", MemberKind::Way)?;
+    let via = one("via", MemberKind::Node)?;
+    let to_way = one("to", MemberKind::Way)?;
+    Some((
+        via,
+        TurnRestriction {
+            from_way,
+            to_way,
+            only,
+        },
+    ))
 }
 
 /// A road a walker may not use, kept for the paved junctions where it
@@ -251,29 +317,58 @@ pub fn is_footway_class(highway: &str) -> bool {
     )
 }
 
+/// A traffic lane's width by class where `lanes` is not tagged, metres:
+/// 3.5 m on motorways, trunk, primary and secondary roads (and their
+/// links), 3 m on the others.
+pub fn lane_width_m(highway: &str) -> f64 {
+    match highway {
+        "motorway" | "motorway_link" | "trunk" | "trunk_link" | "primary" | "primary_link"
+        | "secondary" | "secondary_link" => 3.5,
+        _ => 3.0,
+    }
+}
+
 /// The carriageway's width of a road with neither `width` nor `lanes`:
-/// a lane each way, one on a `oneway` road, 3.5 m a lane on trunk, primary
-/// and secondary roads, 3 m on the others, 4 m for a two-way service road
-/// (a single wide lane); a path's own class width ([`default_width_m`]).
+/// a lane each way, one on a `oneway` road, at its class's
+/// [`lane_width_m`]; 4 m for a two-way service road (a single wide lane);
+/// a path's own class width ([`default_width_m`]).
 /// [`default_width_m`] is a street's width from building line to
 /// building line, which is too wide for the junction's pavement, and wider
 /// still for each carriageway of a dual carriageway.
 pub fn carriageway_width_m(highway: &str, oneway: bool) -> f64 {
     let lanes = if oneway { 1.0 } else { 2.0 };
     match highway {
-        "trunk" | "trunk_link" | "primary" | "primary_link" | "secondary" | "secondary_link" => {
-            3.5 * lanes
-        }
-        "tertiary" | "tertiary_link" | "residential" | "unclassified" => 3.0 * lanes,
         "service" if oneway => 3.0,
         "service" => 4.0,
-        other => default_width_m(other),
+        h if is_footway_class(h) || !ROAD_CLASSES.contains(&h) => default_width_m(h),
+        h => lane_width_m(h) * lanes,
     }
 }
 
+/// The classes [`carriageway_width_m`] counts in traffic lanes.
+const ROAD_CLASSES: &[&str] = &[
+    "motorway",
+    "motorway_link",
+    "trunk",
+    "trunk_link",
+    "primary",
+    "primary_link",
+    "secondary",
+    "secondary_link",
+    "tertiary",
+    "tertiary_link",
+    "residential",
+    "unclassified",
+];
+
+/// A tagged lane's width, metres. Mappers tag `lanes` on narrow urban
+/// streets as on arterials, so tagged lanes count at the narrower urban
+/// width whatever the class ([`lane_width_m`] is the untagged guess).
+const TAGGED_LANE_M: f64 = 3.0;
+
 /// The width the tags give: `width` (0.3 to 100 m), else `lanes` (1 to
-/// 20, the first of a `;` list) at 3 m each.
-fn tagged_width_m(tags: &Tags) -> Option<f64> {
+/// 20, the first of a `;` list) at `lane_m` each.
+fn tagged_width_m(tags: &Tags, lane_m: f64) -> Option<f64> {
     if let Some(w) = tags.get("width").and_then(parse_length_m) {
         if (0.3..=100.0).contains(&w) {
             return Some(w);
@@ -283,7 +378,7 @@ fn tagged_width_m(tags: &Tags) -> Option<f64> {
         .and_then(|s| s.split(';').next())
         .and_then(|s| s.trim().parse::<f64>().ok())
         .filter(|l| (1.0..=20.0).contains(l))
-        .map(|l| l * 3.0)
+        .map(|l| l * lane_m)
 }
 
 /// The direction vehicles may travel on a way: 1 along its nodes
@@ -370,11 +465,12 @@ pub fn driving_side_of(data: &OsmData, frame: &LocalFrame) -> Option<DrivingSide
 }
 
 fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
-    tagged_width_m(tags).unwrap_or_else(|| carriageway_width_m(highway, oneway_of(tags) != 0))
+    tagged_width_m(tags, TAGGED_LANE_M)
+        .unwrap_or_else(|| carriageway_width_m(highway, oneway_of(tags) != 0))
 }
 
 fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
-    tagged_width_m(tags).unwrap_or_else(|| default_width_m(highway))
+    tagged_width_m(tags, TAGGED_LANE_M).unwrap_or_else(|| default_width_m(highway))
 }
 
 /// Extracts the walkable streets and builds their graph. Ways with missing
@@ -477,6 +573,13 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             oneway: oneway_of(&way.tags),
         });
     }
+    for rel in &data.relations {
+        if let Some((via, r)) = turn_restriction_of(rel) {
+            if let Some(&n) = graph.index_of.get(&via) {
+                graph.restrictions.entry(n).or_default().push(r);
+            }
+        }
+    }
     (streets, graph)
 }
 
@@ -506,6 +609,77 @@ mod tests {
     use super::*;
     use crate::frame::LatLon;
     use crate::map::osm::OsmWay;
+
+    #[test]
+    fn turn_restrictions_are_read_at_their_via_nodes() {
+        use crate::map::osm::{Member, OsmBuilder};
+        let mut b = OsmBuilder::new(LatLon::new(60.17, 24.94));
+        let road = [("highway", "residential")];
+        let w = b.node(-50.0, 0.0);
+        let c = b.node(0.0, 0.0);
+        let e = b.node(50.0, 0.0);
+        let s = b.node(0.0, -50.0);
+        let west = b.way(&[w, c], &road);
+        let east = b.way(&[c, e], &road);
+        let south = b.way(&[s, c], &road);
+        let m = |kind, id, role: &str| Member {
+            kind,
+            id,
+            role: role.into(),
+        };
+        let (n, wy) = (MemberKind::Node, MemberKind::Way);
+        fn restriction(value: &str) -> [(&str, &str); 2] {
+            [("type", "restriction"), ("restriction", value)]
+        }
+        let members = |from, via, to| vec![m(wy, from, "from"), m(n, via, "via"), m(wy, to, "to")];
+        b.relation(members(east, c, south), &restriction("no_left_turn"));
+        b.relation(members(south, c, east), &restriction("only_right_turn"));
+        // Not read: a via way, two `from` ways, a conditional or
+        // unknown value, another relation type, a via node off the graph.
+        b.relation(
+            vec![m(wy, east, "from"), m(wy, west, "via"), m(wy, south, "to")],
+            &restriction("no_u_turn"),
+        );
+        let mut two_from = members(east, c, south);
+        two_from.push(m(wy, west, "from"));
+        b.relation(two_from, &restriction("no_left_turn"));
+        b.relation(
+            members(west, c, south),
+            &[
+                ("type", "restriction"),
+                ("restriction:conditional", "no_right_turn @ (Mo-Fr)"),
+            ],
+        );
+        b.relation(members(west, c, south), &restriction("give_way"));
+        b.relation(members(west, c, south), &[("type", "route")]);
+        b.relation(members(west, 999_999, south), &restriction("no_right_turn"));
+        let data = b.finish();
+        let frame = LocalFrame::new(LatLon::new(60.17, 24.94));
+        let (_, graph) = build_streets(&data, &frame);
+        let at = graph.node_of(c).unwrap();
+        assert_eq!(graph.restrictions.len(), 1);
+        let read = &graph.restrictions[&at];
+        assert_eq!(
+            read,
+            &[
+                TurnRestriction {
+                    from_way: east,
+                    to_way: south,
+                    only: false
+                },
+                TurnRestriction {
+                    from_way: south,
+                    to_way: east,
+                    only: true
+                }
+            ]
+        );
+        // "No left turn" forbids that one turn; "only right" every turn
+        // from its way but the one.
+        assert!(read[0].forbids(east, south) && !read[0].forbids(east, west));
+        assert!(read[1].forbids(south, west) && !read[1].forbids(south, east));
+        assert!(!read[1].forbids(west, east));
+    }
 
     #[test]
     fn the_driving_side_is_read_from_dual_carriageways() {
@@ -656,6 +830,14 @@ mod tests {
             carriageway_from_tags(&t(&[("lanes", "4")]), "primary"),
             12.0
         );
+        // A motorway (closed to walkers, paved where it meets the streets)
+        // counts in lanes too.
+        assert_eq!(carriageway_from_tags(&t(&[]), "motorway"), 7.0);
+        assert_eq!(
+            carriageway_from_tags(&t(&[("oneway", "yes")]), "motorway_link"),
+            3.5
+        );
+        assert_eq!(carriageway_from_tags(&t(&[]), "living_street"), 5.0);
         assert_eq!(carriageway_from_tags(&t(&[]), "primary"), 7.0);
         assert_eq!(
             carriageway_from_tags(&t(&[("oneway", "yes")]), "primary"),

@@ -428,16 +428,18 @@ fn junction_polygons_against_osm2streets() {
     let (l_worst, f_worst) = (worst(&literal.0), worst(&fixed.0));
     let (iou, cov, prec) = (median(literal.0), median(literal.1), median(literal.2));
     let (f_iou, f_cov, f_prec) = (median(fixed.0), median(fixed.1), median(fixed.2));
+    let (v_iou, v_cov, v_prec) = (
+        median(valid.0.clone()),
+        median(valid.1.clone()),
+        median(valid.2.clone()),
+    );
     table += &format!(
         "against their Intersections: median IoU {iou:.3}, covered {cov:.3}, precision {prec:.3}; worst IoU {l_worst:.2}\n\
          against the corrected truth: median IoU {f_iou:.3}, covered {f_cov:.3}, precision {f_prec:.3}; worst IoU {f_worst:.2}\n\
          at the junctions both have, median IoU {:.2}\n\
-         where their outlines are valid ({} cases): median IoU {:.3}, covered {:.3}, precision {:.3}; worst IoU {:.2}\n",
+         where their outlines are valid ({} cases): median IoU {v_iou:.3}, covered {v_cov:.3}, precision {v_prec:.3}; worst IoU {:.2}\n",
         median(matched),
         valid.0.len(),
-        median(valid.0.clone()),
-        median(valid.1.clone()),
-        median(valid.2.clone()),
         worst(&valid.0),
     );
     std::fs::write(out.join("scores.txt"), &table).unwrap();
@@ -452,11 +454,15 @@ fn junction_polygons_against_osm2streets() {
     // `Intersection`s: 0.419, 0.798, 0.462 (the crossings their classifier
     // calls `Intersection`s in right-hand traffic are not our junctions'
     // pavement: a fork's pavement is where its roads split or merge, not
-    // where one passes a crossing).
+    // where one passes a crossing). Where their outlines are valid (14
+    // cases): 0.621, 0.831, 0.746.
     assert!(f_iou >= 0.59, "{table}");
     assert!(f_cov >= 0.83, "{table}");
     assert!(f_prec >= 0.71, "{table}");
     assert!(iou >= 0.41, "{table}");
     assert!(cov >= 0.78, "{table}");
     assert!(prec >= 0.45, "{table}");
+    assert!(v_iou >= 0.61, "{table}");
+    assert!(v_cov >= 0.82, "{table}");
+    assert!(v_prec >= 0.73, "{table}");
 }
