@@ -48,8 +48,9 @@
 //! Which nodes give a piece follows what vehicle traffic does there
 //! (`traffic_crosses`, a movement model with lanes on the side traffic
 //! keeps to, [`DrivingSide`], which [`crate::map::Map::build`] reads from
-//! the extract's dual carriageways, less the movements the node's
-//! [`TurnRestriction`]s forbid): where it crosses at some node, the
+//! the extract's dual carriageways, on the roads motor vehicles use
+//! ([`crate::map::streets::carries_vehicles`]), less the movements the
+//! node's [`TurnRestriction`]s forbid): where it crosses at some node, the
 //! cluster is a road junction ([`JunctionKind::Roads`]) and only those
 //! nodes give pieces; the forks, crossings and sidewalk corners about them
 //! are road and sidewalk. A cluster whose roads only fork
@@ -450,7 +451,8 @@ struct Spoke {
     way: i64,
     dir: DVec2,
     half_width: f64,
-    /// A road's (not a footway's).
+    /// A road's that motor vehicles drive on
+    /// ([`crate::map::streets::carries_vehicles`]), not a path's.
     road: bool,
     /// Vehicles' way along it: 1 leaving the node, -1 coming to it, 0
     /// both.
@@ -594,7 +596,7 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
                 way: street.osm_id,
                 dir,
                 half_width,
-                road: !street.is_footway,
+                road: street.carries_vehicles,
                 flow: street.oneway * along,
             }),
         }
@@ -613,7 +615,7 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
                 way: way.osm_id,
                 dir,
                 half_width: 0.5 * way.carriageway_m,
-                road: !way.is_footway,
+                road: way.carries_vehicles,
                 flow: way.oneway * if forward { 1 } else { -1 },
             });
         }

@@ -34,6 +34,9 @@ pub struct Street {
     pub carriageway_m: f64,
     /// Whether this is a footway, path, steps or similar (not a road).
     pub is_footway: bool,
+    /// Whether motor vehicles drive on it ([`carries_vehicles`]): a road
+    /// not closed to them.
+    pub carries_vehicles: bool,
     /// The direction vehicles may travel ([`oneway_of`]): 1 along the way's
     /// nodes, -1 against them, 0 both ways.
     pub oneway: i8,
@@ -176,6 +179,8 @@ pub struct ClosedWay {
     pub carriageway_m: f64,
     /// Whether this is a cycleway (a path beside the roads, not a road).
     pub is_footway: bool,
+    /// Whether motor vehicles drive on it ([`carries_vehicles`]).
+    pub carries_vehicles: bool,
     /// The direction vehicles may travel ([`oneway_of`]).
     pub oneway: i8,
 }
@@ -291,6 +296,27 @@ pub fn is_walkable(tags: &Tags) -> bool {
         return false;
     }
     WALKABLE.contains(&hw)
+}
+
+/// Whether motor vehicles drive on a way of class `highway`: a road unless
+/// `access`, `vehicle` or `motor_vehicle` is `no` with no `motor_vehicle`,
+/// `motorcar`, `psv` or `bus` allowed; a pedestrian street only where
+/// one of those is allowed (deliveries, buses); never a path of
+/// [`is_footway_class`]. Private and destination roads carry their
+/// traffic; a road closed to all (a stretch taken out of a junction, a
+/// street turned over to walkers) carries none.
+pub fn carries_vehicles(tags: &Tags, highway: &str) -> bool {
+    if is_footway_class(highway) {
+        return false;
+    }
+    let allowed = ["motor_vehicle", "motorcar", "psv", "bus"]
+        .iter()
+        .any(|k| tags.get(k).is_some_and(|v| v != "no"));
+    let closed = highway == "pedestrian"
+        || ["access", "vehicle", "motor_vehicle"]
+            .iter()
+            .any(|k| tags.is(k, "no"));
+    allowed || !closed
 }
 
 /// Width by class when neither `width` nor `lanes` is tagged, in metres.
@@ -532,6 +558,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             width_m: width_from_tags(&way.tags, &highway),
             carriageway_m: carriageway_from_tags(&way.tags, &highway),
             is_footway: is_footway_class(&highway),
+            carries_vehicles: carries_vehicles(&way.tags, &highway),
             oneway: oneway_of(&way.tags),
             in_junction: way.tags.is("junction", "intersection"),
 
@@ -570,6 +597,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             points_enu,
             carriageway_m: carriageway_from_tags(&way.tags, highway),
             is_footway: is_footway_class(highway),
+            carries_vehicles: carries_vehicles(&way.tags, highway),
             oneway: oneway_of(&way.tags),
         });
     }
@@ -808,6 +836,37 @@ mod tests {
             ("foot", "designated")
         ])));
         assert!(!is_walkable(&t(&[("building", "yes")])));
+    }
+
+    #[test]
+    fn who_drives_where() {
+        let t = |pairs: &[(&str, &str)]| Tags::from_pairs(pairs.iter().copied());
+        let drives = |pairs: &[(&str, &str)], highway| carries_vehicles(&t(pairs), highway);
+        assert!(drives(&[], "residential"));
+        assert!(drives(&[("access", "private")], "service"));
+        assert!(drives(&[("motor_vehicle", "destination")], "unclassified"));
+        // Closed to all, or to motor vehicles: no traffic.
+        assert!(!drives(&[("access", "no")], "trunk"));
+        assert!(!drives(&[("motor_vehicle", "no")], "primary"));
+        assert!(!drives(
+            &[("vehicle", "no"), ("foot", "yes")],
+            "residential"
+        ));
+        // ... unless buses or some motor vehicles may.
+        assert!(drives(
+            &[("access", "no"), ("bus", "designated")],
+            "primary_link"
+        ));
+        assert!(drives(
+            &[("motor_vehicle", "no"), ("psv", "yes")],
+            "service"
+        ));
+        // A pedestrian street carries deliveries only where they are
+        // allowed; paths never carry vehicles.
+        assert!(!drives(&[], "pedestrian"));
+        assert!(drives(&[("motor_vehicle", "destination")], "pedestrian"));
+        assert!(!drives(&[("motor_vehicle", "yes")], "footway"));
+        assert!(!drives(&[], "cycleway"));
     }
 
     #[test]

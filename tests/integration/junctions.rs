@@ -451,18 +451,19 @@ fn junction_polygons_against_osm2streets() {
     // self-intersecting consolidation of two ring nodes where we find a
     // roundabout's forks; kingsway_junction's 0.19, where they call the
     // crossing of two dual carriageways a `Fork`). Against their literal
-    // `Intersection`s: 0.419, 0.798, 0.462 (the crossings their classifier
+    // `Intersection`s: 0.403, 0.798, 0.448 (the crossings their classifier
     // calls `Intersection`s in right-hand traffic are not our junctions'
     // pavement: a fork's pavement is where its roads split or merge, not
-    // where one passes a crossing). Where their outlines are valid (14
-    // cases): 0.621, 0.831, 0.746.
+    // where one passes a crossing; a junction of pedestrian streets is
+    // `Paths`, paved at its nodes, where they have none). Where their
+    // outlines are valid (14 cases): 0.629, 0.831, 0.746.
     assert!(f_iou >= 0.59, "{table}");
     assert!(f_cov >= 0.83, "{table}");
     assert!(f_prec >= 0.71, "{table}");
-    assert!(iou >= 0.41, "{table}");
+    assert!(iou >= 0.39, "{table}");
     assert!(cov >= 0.78, "{table}");
-    assert!(prec >= 0.45, "{table}");
-    assert!(v_iou >= 0.61, "{table}");
+    assert!(prec >= 0.43, "{table}");
+    assert!(v_iou >= 0.62, "{table}");
     assert!(v_cov >= 0.82, "{table}");
     assert!(v_prec >= 0.73, "{table}");
 }
