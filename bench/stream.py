@@ -140,11 +140,18 @@ def run_once():
     p = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, bufsize=0)
     # A frame in one write, as a display pipeline's shared buffer would
     # take it: the pipe made a frame big where the system lets it
-    # (F_SETPIPE_SZ; root may pass /proc/sys/fs/pipe-max-size).
+    # (F_SETPIPE_SZ; past /proc/sys/fs/pipe-max-size only with
+    # CAP_SYS_RESOURCE, else as big as that allows). On this project's
+    # machine the size made no difference: a 1280 x 720 RGBA frame costs
+    # some 3.3 ms through a pipe at 64 KiB and at 1 MiB alike.
     try:
         import fcntl
-        fcntl.fcntl(p.stdout.fileno(), 1031, max(frame_bytes, 65536))
-    except OSError:
+        try:
+            fcntl.fcntl(p.stdout.fileno(), 1031, max(frame_bytes, 65536))
+        except OSError:
+            with open("/proc/sys/fs/pipe-max-size") as f:
+                fcntl.fcntl(p.stdout.fileno(), 1031, int(f.read()))
+    except (OSError, ValueError):
         pass
     buf = bytearray(frame_bytes)
     view = memoryview(buf)
