@@ -177,8 +177,6 @@ pub struct ClosedWay {
     pub points_enu: Vec<DVec2>,
     /// Its carriageway's width, metres (as [`Street::carriageway_m`]).
     pub carriageway_m: f64,
-    /// Whether this is a cycleway (a path beside the roads, not a road).
-    pub is_footway: bool,
     /// Whether motor vehicles drive on it ([`carries_vehicles`]).
     pub carries_vehicles: bool,
     /// The direction vehicles may travel ([`oneway_of`]).
@@ -345,19 +343,22 @@ pub fn is_footway_class(highway: &str) -> bool {
 
 /// A traffic lane's width by class where `lanes` is not tagged, metres:
 /// 3.5 m on motorways, trunk, primary and secondary roads (and their
-/// links), 3 m on the others.
-pub fn lane_width_m(highway: &str) -> f64 {
+/// links), 3 m on tertiary, residential and unclassified roads; `None` for
+/// the classes not counted in lanes (service roads, paths, pedestrian and
+/// living streets).
+pub fn lane_width_m(highway: &str) -> Option<f64> {
     match highway {
         "motorway" | "motorway_link" | "trunk" | "trunk_link" | "primary" | "primary_link"
-        | "secondary" | "secondary_link" => 3.5,
-        _ => 3.0,
+        | "secondary" | "secondary_link" => Some(3.5),
+        "tertiary" | "tertiary_link" | "residential" | "unclassified" => Some(3.0),
+        _ => None,
     }
 }
 
 /// The carriageway's width of a road with neither `width` nor `lanes`:
 /// a lane each way, one on a `oneway` road, at its class's
 /// [`lane_width_m`]; 4 m for a two-way service road (a single wide lane);
-/// a path's own class width ([`default_width_m`]).
+/// another class's own width ([`default_width_m`]).
 /// [`default_width_m`] is a street's width from building line to
 /// building line, which is too wide for the junction's pavement, and wider
 /// still for each carriageway of a dual carriageway.
@@ -366,30 +367,14 @@ pub fn carriageway_width_m(highway: &str, oneway: bool) -> f64 {
     match highway {
         "service" if oneway => 3.0,
         "service" => 4.0,
-        h if is_footway_class(h) || !ROAD_CLASSES.contains(&h) => default_width_m(h),
-        h => lane_width_m(h) * lanes,
+        h => lane_width_m(h).map_or_else(|| default_width_m(h), |lane_m| lane_m * lanes),
     }
 }
 
-/// The classes [`carriageway_width_m`] counts in traffic lanes.
-const ROAD_CLASSES: &[&str] = &[
-    "motorway",
-    "motorway_link",
-    "trunk",
-    "trunk_link",
-    "primary",
-    "primary_link",
-    "secondary",
-    "secondary_link",
-    "tertiary",
-    "tertiary_link",
-    "residential",
-    "unclassified",
-];
-
-/// A tagged lane's width, metres. Mappers tag `lanes` on narrow urban
-/// streets as on arterials, so tagged lanes count at the narrower urban
-/// width whatever the class ([`lane_width_m`] is the untagged guess).
+/// A tagged lane's width, metres, whatever the class: 3 m, as tagged lanes
+/// always counted. At the class's [`lane_width_m`] they covered more of
+/// osm2streets' junctions but scored a lower IoU (0.593 against 0.602);
+/// the choice between the two is left open.
 const TAGGED_LANE_M: f64 = 3.0;
 
 /// The width the tags give: `width` (0.3 to 100 m), else `lanes` (1 to
@@ -596,7 +581,6 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             osm_id: way.id,
             points_enu,
             carriageway_m: carriageway_from_tags(&way.tags, highway),
-            is_footway: is_footway_class(highway),
             carries_vehicles: carries_vehicles(&way.tags, highway),
             oneway: oneway_of(&way.tags),
         });

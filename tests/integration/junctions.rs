@@ -449,7 +449,7 @@ fn junction_polygons_against_osm2streets() {
     // corrected truth: median IoU 0.602, covered 0.849, precision 0.732
     // (worst: montlake_roundabout's 0.00, its one polygon a
     // self-intersecting consolidation of two ring nodes where we find a
-    // roundabout's forks; kingsway_junction's 0.19, where they call the
+    // roundabout's forks; kingsway_junction's 0.20, where they call the
     // crossing of two dual carriageways a `Fork`). Against their literal
     // `Intersection`s: 0.403, 0.798, 0.448 (the crossings their classifier
     // calls `Intersection`s in right-hand traffic are not our junctions'
