@@ -38,8 +38,10 @@
 //! The polygon is the paved junction area, made as osm2streets makes it
 //! (measured against its polygons in `tests/integration/junctions.rs`): at
 //! each junction node of the cluster, every way's carriageway
-//! ([`Street::carriageway_m`]) is cut back to where its kerb line crosses
-//! its neighbours' plus [`IntersectionOptions::kerb_radius_m`], and the
+//! ([`Street::carriageway_m`]) with the sidewalks tagged on it
+//! ([`Street::sidewalks_m`]: osm2streets paves them too, and a walker at
+//! the junction stands on them) is cut back to where its edge crosses its
+//! neighbours' plus [`IntersectionOptions::kerb_radius_m`], and the
 //! outline runs round the cut ends through those corners
 //! (`node_piece`); the cluster's polygon is the union of its nodes'
 //! pieces, in several parts where they do not touch (the carriageways
@@ -450,7 +452,11 @@ struct Spoke {
     /// The OSM way it is on (for turn restrictions).
     way: i64,
     dir: DVec2,
-    half_width: f64,
+    /// From its centre line to its pavement's edge on its left and on its
+    /// right, looking out from the node along `dir`, metres: half its
+    /// carriageway plus the sidewalk tagged on that side.
+    left_m: f64,
+    right_m: f64,
     /// A road's that motor vehicles drive on
     /// ([`crate::map::streets::carries_vehicles`]), not a path's.
     road: bool,
@@ -583,11 +589,11 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
         let Some(dir) = (end - origin).try_normalize() else {
             continue;
         };
-        let half_width = 0.5 * street.carriageway_m;
         let along = if edge.a == n { 1 } else { -1 };
+        let (left_m, right_m) = sides_m(street.carriageway_m, street.sidewalks_m, along > 0);
         match out.iter_mut().find(|s| s.to == Some(v)) {
-            Some(s) if s.half_width < half_width => {
-                s.half_width = half_width;
+            Some(s) if s.left_m + s.right_m < left_m + right_m => {
+                (s.left_m, s.right_m) = (left_m, right_m);
                 s.way = street.osm_id;
             }
             Some(_) => {}
@@ -595,7 +601,8 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
                 to: Some(v),
                 way: street.osm_id,
                 dir,
-                half_width,
+                left_m,
+                right_m,
                 road: street.carries_vehicles,
                 flow: street.oneway * along,
             }),
@@ -610,11 +617,13 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
             else {
                 continue;
             };
+            let (left_m, right_m) = sides_m(way.carriageway_m, way.sidewalks_m, forward);
             out.push(Spoke {
                 to: None,
                 way: way.osm_id,
                 dir,
-                half_width: 0.5 * way.carriageway_m,
+                left_m,
+                right_m,
                 road: way.carries_vehicles,
                 flow: way.oneway * if forward { 1 } else { -1 },
             });
@@ -622,6 +631,20 @@ fn spokes_at(streets: &[Street], graph: &StreetGraph, n: u32, sample_m: f64) -> 
     }
     out.sort_by(|a, b| a.dir.y.atan2(a.dir.x).total_cmp(&b.dir.y.atan2(b.dir.x)));
     out
+}
+
+/// A way's pavement on its left and right, looking out from a node along
+/// it (`forward`: the way's own direction), metres: half the carriageway
+/// plus the sidewalk tagged on that side (`sidewalks_m`: the way's left and
+/// right).
+fn sides_m(carriageway_m: f64, sidewalks_m: [f64; 2], forward: bool) -> (f64, f64) {
+    let half = 0.5 * carriageway_m;
+    let [left, right] = sidewalks_m;
+    if forward {
+        (half + left, half + right)
+    } else {
+        (half + right, half + left)
+    }
 }
 
 /// The point `sample_m` along a polyline from its point `k`, forward or
@@ -691,18 +714,18 @@ fn node_piece(
         }
         let (la, lb) = (a.dir.perp(), b.dir.perp());
         // a.dir t + la wa = b.dir s - lb wb.
-        let r = -lb * b.half_width - la * a.half_width;
+        let r = -lb * b.right_m - la * a.left_m;
         let det = cross(a.dir, -b.dir);
         if det.abs() < 1e-9 {
             continue;
         }
         let t = cross(r, -b.dir) / det;
         let s = cross(a.dir, r) / det;
-        let cap = 2.5 * (a.half_width + b.half_width);
+        let cap = 2.5 * (a.left_m + b.right_m);
         trims[i] = trims[i].max(t.clamp(0.0, cap));
         trims[j] = trims[j].max(s.clamp(0.0, cap));
         if (0.0..=cap).contains(&t) && (0.0..=cap).contains(&s) {
-            corners[i] = Some(pos + a.dir * t + la * a.half_width);
+            corners[i] = Some(pos + a.dir * t + la * a.left_m);
         }
     }
     let trims: Vec<f64> = trims
@@ -714,15 +737,15 @@ fn node_piece(
     for i in 0..k {
         let s = &spokes[i];
         let end = pos + s.dir * trims[i];
-        push(end - s.dir.perp() * s.half_width);
-        push(end + s.dir.perp() * s.half_width);
+        push(end - s.dir.perp() * s.right_m);
+        push(end + s.dir.perp() * s.left_m);
         if let Some(c) = corners[i] {
             push(c);
         }
         if reflex[i] {
             let next = &spokes[(i + 1) % k];
-            push(pos + s.dir.perp() * s.half_width);
-            push(pos - next.dir.perp() * next.half_width);
+            push(pos + s.dir.perp() * s.left_m);
+            push(pos - next.dir.perp() * next.right_m);
         }
     }
     ring.push(ring[0]);
@@ -1100,8 +1123,9 @@ fn build_one(
             if graph.edge_between(pair[0], pair[1]).is_none() {
                 continue;
             }
-            let side = dir.perp() * 0.5 * street.carriageway_m;
-            let ring: Vec<Coord<f64>> = [a - side, b - side, b + side, a + side, a - side]
+            let (left_m, right_m) = sides_m(street.carriageway_m, street.sidewalks_m, true);
+            let (left, right) = (dir.perp() * left_m, dir.perp() * right_m);
+            let ring: Vec<Coord<f64>> = [a - right, b - right, b + left, a + left, a - right]
                 .iter()
                 .map(|p| Coord { x: p.x, y: p.y })
                 .collect();
@@ -1173,7 +1197,8 @@ mod tests {
             to: None,
             way: 0,
             dir: DVec2::new(a.cos(), a.sin()),
-            half_width: 0.5 * width_m,
+            left_m: 0.5 * width_m,
+            right_m: 0.5 * width_m,
             road: true,
             flow: 0,
         }
@@ -1373,6 +1398,57 @@ mod tests {
             assert!(j.pos_enu.length() < 1e-6);
             let area = j.polygon.unsigned_area();
             assert!((area - 32.0).abs() < 0.1, "{driveway:?}: {area} m2");
+        }
+    }
+
+    /// The same street and private driveway with sidewalks tagged on the
+    /// street: its pavement reaches to their outer edges. By hand: a 1.5 m
+    /// sidewalk on the south side moves the outline's south edge from 3 m
+    /// to 4.5 m off the centre line and adds 5 x 1.5 m (39.5 m2); one on
+    /// the north side too moves the corners with the driveway 1.5 m north,
+    /// so the driveway is cut back 1.5 m farther: 5 x 9 + 2 x 0.5 x 2 =
+    /// 47 m2. The sides are the way's own: drawn east to west, its left is
+    /// the south. A sidewalk mapped as a way of its own is not the road's.
+    #[test]
+    fn sidewalks_tagged_on_a_road_are_its_junctions_pavement() {
+        use crate::map::osm::OsmBuilder;
+        use geo::{Area, Contains};
+        for (tags, eastward, want_m2, south_m) in [
+            (&[("sidewalk", "separate")][..], true, 32.0, 3.0),
+            (&[("sidewalk", "right")][..], true, 39.5, 4.5),
+            (&[("sidewalk", "left")][..], false, 39.5, 4.5),
+            (&[("sidewalk", "both")][..], true, 47.0, 4.5),
+            (
+                &[("sidewalk", "right"), ("sidewalk:left", "yes")][..],
+                true,
+                47.0,
+                4.5,
+            ),
+            (
+                &[("sidewalk", "both"), ("sidewalk:right", "separate")][..],
+                false,
+                39.5,
+                4.5,
+            ),
+        ] {
+            let mut b = OsmBuilder::new(ORIGIN);
+            let (w, mid, e) = (b.node(-50.0, 0.0), b.node(0.0, 0.0), b.node(50.0, 0.0));
+            let mut street = vec![("highway", "residential")];
+            street.extend_from_slice(tags);
+            let nodes = if eastward { [w, mid, e] } else { [e, mid, w] };
+            b.way(&nodes, &street);
+            let end = b.node(0.0, 30.0);
+            b.way(
+                &[mid, end],
+                &[("highway", "service"), ("access", "private")],
+            );
+            let map = map_of(b, "sidewalks");
+            assert_eq!(map.road_junctions.len(), 1, "{tags:?}");
+            let polygon = &map.road_junctions[0].polygon;
+            let area = polygon.unsigned_area();
+            assert!((area - want_m2).abs() < 0.1, "{tags:?}: {area} m2");
+            let south = |y: f64| polygon.contains(&geo::Point::new(0.0, -y));
+            assert!(south(south_m - 0.1) && !south(south_m + 0.1), "{tags:?}");
         }
     }
 

@@ -27,11 +27,16 @@ pub struct Street {
     /// ([`default_width_m`]).
     pub width_m: f64,
     /// Estimated width of its carriageway (the paved part a junction's
-    /// polygon is made of), metres: `width`, else `lanes` x 3 m, else a
+    /// polygon is made of, with [`Street::sidewalks_m`]), metres: `width`, else `lanes` x 3 m, else a
     /// lane each way (one if `oneway`) at the class's [`lane_width_m`]
     /// ([`carriageway_width_m`]);
     /// a footway's own width.
     pub carriageway_m: f64,
+    /// The sidewalks tagged on it (not mapped as ways of their own), left
+    /// and right looking along its nodes, metres; 0 where it has none
+    /// ([`tagged_sidewalks_m`]). A junction's pavement takes them in
+    /// beside the carriageway.
+    pub sidewalks_m: [f64; 2],
     /// Whether this is a footway, path, steps or similar (not a road).
     pub is_footway: bool,
     /// Whether motor vehicles drive on it ([`carries_vehicles`]): a road
@@ -177,6 +182,8 @@ pub struct ClosedWay {
     pub points_enu: Vec<DVec2>,
     /// Its carriageway's width, metres (as [`Street::carriageway_m`]).
     pub carriageway_m: f64,
+    /// Its tagged sidewalks, left and right (as [`Street::sidewalks_m`]).
+    pub sidewalks_m: [f64; 2],
     /// Whether motor vehicles drive on it ([`carries_vehicles`]).
     pub carries_vehicles: bool,
     /// The direction vehicles may travel ([`oneway_of`]).
@@ -372,9 +379,9 @@ pub fn carriageway_width_m(highway: &str, oneway: bool) -> f64 {
 }
 
 /// A tagged lane's width, metres, whatever the class: 3 m, as tagged lanes
-/// always counted. At the class's [`lane_width_m`] they covered more of
-/// osm2streets' junctions but scored a lower IoU (0.593 against 0.602);
-/// the choice between the two is left open.
+/// always counted. At the class's [`lane_width_m`] they cover more of
+/// osm2streets' junctions (a median 0.962 against 0.921) but score a lower
+/// IoU and precision (0.635 and 0.635 against 0.662 and 0.732).
 const TAGGED_LANE_M: f64 = 3.0;
 
 /// The width the tags give: `width` (0.3 to 100 m), else `lanes` (1 to
@@ -480,6 +487,64 @@ fn carriageway_from_tags(tags: &Tags, highway: &str) -> f64 {
         .unwrap_or_else(|| carriageway_width_m(highway, oneway_of(tags) != 0))
 }
 
+/// A tagged sidewalk's width where no `width` says: 1.5 m, the least a
+/// sidewalk is built to in most rules (the US ADA's 5 ft, Finland's 1.5 m
+/// for a street's walkway), and the width osm2streets gives it.
+pub const SIDEWALK_M: f64 = 1.5;
+
+/// The sidewalks a road's tags put beside its carriageway, left and right
+/// looking along its nodes, metres: `sidewalk=both|yes|left|right`, then
+/// `sidewalk:both|left|right=yes|no|separate|none` overriding it per side,
+/// each as wide as `sidewalk:<side>:width`, `sidewalk:both:width` or
+/// `sidewalk:width` say (0.3 to 10 m), else [`SIDEWALK_M`]. A sidewalk
+/// mapped as a way of its own (`separate`) is not the road's: its own
+/// way is paved where it meets others.
+///
+/// ```
+/// use wayglass::map::osm::Tags;
+/// use wayglass::map::streets::tagged_sidewalks_m;
+/// let tags = |kv: &[(&str, &str)]| Tags::from_pairs(kv.iter().copied());
+/// assert_eq!(tagged_sidewalks_m(&tags(&[("sidewalk", "both")])), [1.5, 1.5]);
+/// assert_eq!(
+///     tagged_sidewalks_m(&tags(&[("sidewalk", "right"), ("sidewalk:right:width", "2.5")])),
+///     [0.0, 2.5]
+/// );
+/// assert_eq!(tagged_sidewalks_m(&tags(&[("sidewalk", "separate")])), [0.0, 0.0]);
+/// ```
+pub fn tagged_sidewalks_m(tags: &Tags) -> [f64; 2] {
+    let (mut left, mut right) = match tags.get("sidewalk") {
+        Some("both" | "yes") => (true, true),
+        Some("left") => (true, false),
+        Some("right") => (false, true),
+        _ => (false, false),
+    };
+    let says = |key: &str| match tags.get(key) {
+        Some("yes") => Some(true),
+        Some("no" | "none" | "separate") => Some(false),
+        _ => None,
+    };
+    if let Some(both) = says("sidewalk:both") {
+        (left, right) = (both, both);
+    }
+    left = says("sidewalk:left").unwrap_or(left);
+    right = says("sidewalk:right").unwrap_or(right);
+    let width = |side: &str| {
+        [
+            format!("sidewalk:{side}:width"),
+            "sidewalk:both:width".to_owned(),
+            "sidewalk:width".to_owned(),
+        ]
+        .iter()
+        .find_map(|k| tags.get(k).and_then(parse_length_m))
+        .filter(|w| (0.3..=10.0).contains(w))
+        .unwrap_or(SIDEWALK_M)
+    };
+    [
+        if left { width("left") } else { 0.0 },
+        if right { width("right") } else { 0.0 },
+    ]
+}
+
 fn width_from_tags(tags: &Tags, highway: &str) -> f64 {
     tagged_width_m(tags, TAGGED_LANE_M).unwrap_or_else(|| default_width_m(highway))
 }
@@ -542,6 +607,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             name: way.tags.get("name").map(str::to_owned),
             width_m: width_from_tags(&way.tags, &highway),
             carriageway_m: carriageway_from_tags(&way.tags, &highway),
+            sidewalks_m: tagged_sidewalks_m(&way.tags),
             is_footway: is_footway_class(&highway),
             carries_vehicles: carries_vehicles(&way.tags, &highway),
             oneway: oneway_of(&way.tags),
@@ -581,6 +647,7 @@ pub fn build_streets(data: &OsmData, frame: &LocalFrame) -> (Vec<Street>, Street
             osm_id: way.id,
             points_enu,
             carriageway_m: carriageway_from_tags(&way.tags, highway),
+            sidewalks_m: tagged_sidewalks_m(&way.tags),
             carries_vehicles: carries_vehicles(&way.tags, highway),
             oneway: oneway_of(&way.tags),
         });
@@ -851,6 +918,48 @@ mod tests {
         assert!(drives(&[("motor_vehicle", "destination")], "pedestrian"));
         assert!(!drives(&[("motor_vehicle", "yes")], "footway"));
         assert!(!drives(&[], "cycleway"));
+    }
+
+    #[test]
+    fn sidewalks_tagged_on_roads() {
+        let t =
+            |pairs: &[(&str, &str)]| tagged_sidewalks_m(&Tags::from_pairs(pairs.iter().copied()));
+        assert_eq!(t(&[]), [0.0, 0.0]);
+        assert_eq!(t(&[("sidewalk", "yes")]), [1.5, 1.5]);
+        assert_eq!(t(&[("sidewalk", "left")]), [1.5, 0.0]);
+        for none in ["no", "none", "separate", "this", ""] {
+            assert_eq!(t(&[("sidewalk", none)]), [0.0, 0.0], "{none:?}");
+        }
+        // Per side, the side's own key wins over `both`, and over `sidewalk`.
+        assert_eq!(
+            t(&[("sidewalk:both", "yes"), ("sidewalk:left", "separate")]),
+            [0.0, 1.5]
+        );
+        assert_eq!(
+            t(&[("sidewalk", "both"), ("sidewalk:both", "separate")]),
+            [0.0, 0.0]
+        );
+        // Widths: the side's, else both sides', else the road's sidewalks'.
+        assert_eq!(
+            t(&[
+                ("sidewalk", "both"),
+                ("sidewalk:width", "2"),
+                ("sidewalk:left:width", "3 m")
+            ]),
+            [3.0, 2.0]
+        );
+        assert_eq!(
+            t(&[("sidewalk", "right"), ("sidewalk:both:width", "6'")]),
+            [0.0, 6.0 * 0.3048]
+        );
+        // Broken or absurd widths fall back to the default.
+        for bad in ["wide", "-2", "0", "0.1", "40", "nan", "1e400"] {
+            assert_eq!(
+                t(&[("sidewalk", "right"), ("sidewalk:right:width", bad)]),
+                [0.0, SIDEWALK_M],
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

@@ -8,7 +8,8 @@
 //! ours covers, and the share of ours that is theirs (precision). And the
 //! same against a corrected truth: theirs less the `Intersection`s whose
 //! movements join two roads only (an error of their classifier, see
-//! [`their_roads`]), against ours where roads' traffic crosses
+//! [`their_roads`]), with the kinds of [`KIND_CORRECTIONS`] (junctions the
+//! OSM data shows they misclassify, each with its evidence), against ours where roads' traffic crosses
 //! ([`JunctionKind::Roads`]: their `Intersection` means that too, and the
 //! map's [`wayglass::map::RoadJunction`]s, junctions where traffic crosses
 //! that no walker turns at), within the extract's bounds. And once more
@@ -143,6 +144,29 @@ fn their_roads(properties: &serde_json::Value) -> usize {
     roads.len()
 }
 
+/// Their junctions whose kind the OSM data itself shows wrong, by case and
+/// their `id`: whether it is an `Intersection` (traffic crossing), and
+/// why. The corrected truth takes these; the literal one does not.
+const KIND_CORRECTIONS: &[(&str, u64, bool, &str)] = &[(
+    "kingsway_junction",
+    24,
+    true,
+    "a `Fork`, but at its node 21653579 two one-way trunks, Chester Road \
+     (A56, ways 60577046 -> 288283759) and Edge Lane (A5145, 999493252 -> \
+     60577048), each run straight through the other, at traffic signals: \
+     their straight movements cross. Its `movements` list only one road's \
+     (Road #2's three), missing the other's altogether",
+)];
+
+/// The corrected kind of their junction `id` in `case`: `Some(true)` an
+/// `Intersection` ([`KIND_CORRECTIONS`]).
+fn corrected_kind(case: &str, id: u64) -> Option<bool> {
+    KIND_CORRECTIONS
+        .iter()
+        .find(|(c, i, _, _)| *c == case && *i == id)
+        .map(|&(_, _, kind, _)| kind)
+}
+
 fn load_case(dir: &Path) -> Case {
     let name = dir.file_name().unwrap().to_string_lossy().into_owned();
     let data = pbf::read_pbf(&dir.join("input.osm.pbf")).unwrap();
@@ -188,8 +212,13 @@ fn load_case(dir: &Path) -> Case {
         .collect();
     let mut their_nodes = std::collections::HashSet::new();
     let mut theirs_matched = Vec::new();
+    let mut two_road = 0;
     for f in json["features"].as_array().unwrap() {
-        if f["properties"]["intersection_kind"] != "Intersection" {
+        let literal = f["properties"]["intersection_kind"] == "Intersection";
+        let corrected = f["properties"]["id"]
+            .as_u64()
+            .and_then(|id| corrected_kind(&name, id));
+        if corrected.is_none() && !literal {
             continue;
         }
         assert_eq!(f["geometry"]["type"], "Polygon", "{name}");
@@ -203,11 +232,17 @@ fn load_case(dir: &Path) -> Case {
             .iter()
             .filter_map(|v| v.as_i64())
             .collect();
-        if ids.iter().any(|n| our_nodes.contains(n)) {
+        if literal && ids.iter().any(|n| our_nodes.contains(n)) {
             theirs_matched.push(p.clone());
         }
-        their_nodes.extend(ids);
-        if their_roads(&f["properties"]) >= 3 {
+        if literal {
+            their_nodes.extend(ids);
+        }
+        let roads = their_roads(&f["properties"]);
+        if literal && roads < 3 {
+            two_road += 1;
+        }
+        if corrected.unwrap_or(literal) && roads >= 3 {
             theirs_fixed.push(p.clone());
             if f["properties"]["self_intersecting"] == true {
                 theirs_broken.push(p.clone());
@@ -215,9 +250,10 @@ fn load_case(dir: &Path) -> Case {
                 theirs_valid.push(p.clone());
             }
         }
-        theirs.push(p);
+        if literal {
+            theirs.push(p);
+        }
     }
-    let two_road = theirs.len() - theirs_fixed.len();
     // The union repairs a self-intersecting outline (each boolean op
     // resolves its crossings by its fill rule).
     let (theirs, theirs_matched) = (union_each(&theirs), union_each(&theirs_matched));
@@ -444,26 +480,30 @@ fn junction_polygons_against_osm2streets() {
     );
     std::fs::write(out.join("scores.txt"), &table).unwrap();
     eprintln!("{table}");
-    // Regression floors just under today's figures, not issue 25's targets
-    // (median IoU 0.6 and covered 0.85, no case under 0.3). Against the
-    // corrected truth: median IoU 0.602, covered 0.849, precision 0.732
-    // (worst: montlake_roundabout's 0.00, its one polygon a
-    // self-intersecting consolidation of two ring nodes where we find a
-    // roundabout's forks; kingsway_junction's 0.20, where they call the
-    // crossing of two dual carriageways a `Fork`). Against their literal
-    // `Intersection`s: 0.403, 0.798, 0.448 (the crossings their classifier
-    // calls `Intersection`s in right-hand traffic are not our junctions'
+    // Regression floors just under today's figures; the corrected truth's
+    // are above issue 25's median targets (IoU 0.6, covered 0.85), which
+    // they so also check. Against the corrected truth: median IoU 0.662,
+    // covered 0.921, precision 0.732 (worst: montlake_roundabout's 0.00,
+    // its one polygon a self-intersecting consolidation of two ring nodes
+    // where we find a roundabout's forks; seattle_triangle's 0.18, its
+    // self-intersecting bowties; then kingsway_junction's 0.39).
+    // Against their literal `Intersection`s:
+    // 0.419, 0.874, 0.447 (the crossings their classifier calls
+    // `Intersection`s in right-hand traffic are not our junctions'
     // pavement: a fork's pavement is where its roads split or merge, not
     // where one passes a crossing; a junction of pedestrian streets is
     // `Paths`, paved at its nodes, where they have none). Where their
-    // outlines are valid (14 cases): 0.629, 0.831, 0.746.
-    assert!(f_iou >= 0.59, "{table}");
-    assert!(f_cov >= 0.83, "{table}");
+    // outlines are valid (14 cases): 0.703, 0.945, 0.746, and there no case
+    // under 0.33 (seattle_triangle): the issue's third target, no case
+    // under 0.3, is met where their outlines are valid, and asserted.
+    assert!(f_iou >= 0.65, "{table}");
+    assert!(f_cov >= 0.90, "{table}");
     assert!(f_prec >= 0.71, "{table}");
-    assert!(iou >= 0.39, "{table}");
-    assert!(cov >= 0.78, "{table}");
+    assert!(iou >= 0.41, "{table}");
+    assert!(cov >= 0.86, "{table}");
     assert!(prec >= 0.43, "{table}");
-    assert!(v_iou >= 0.62, "{table}");
-    assert!(v_cov >= 0.82, "{table}");
+    assert!(v_iou >= 0.69, "{table}");
+    assert!(v_cov >= 0.93, "{table}");
     assert!(v_prec >= 0.73, "{table}");
+    assert!(worst(&valid.0) >= 0.3, "{table}");
 }
