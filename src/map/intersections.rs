@@ -675,11 +675,12 @@ fn along(points: &[DVec2], k: usize, forward: bool, sample_m: f64) -> Option<DVe
 /// The paved area at one junction node (at `pos`) of the ways in `spokes`
 /// (counter-clockwise), and how far each way is cut back from the node.
 ///
-/// Between each way and the next counter-clockwise, the first's left kerb
-/// line meets the second's right kerb line at a corner; each way is cut
-/// back to the farther of its two corners (measured along it) plus the
-/// kerb radius, at least 1 m and at most 2.5 times the two ways' half
-/// widths together (ways nearly parallel meet far out). Ways more than 170
+/// Between each way and the next counter-clockwise, the first's left edge
+/// (its kerb, or its tagged sidewalk's outer edge) meets the second's right
+/// edge at a corner; each way is cut back to the farther of its two
+/// corners (measured along it) plus the kerb radius, at least 1 m and at
+/// most 2.5 times the widths of those two sides together (ways nearly
+/// parallel meet far out). Ways more than 170
 /// degrees apart have no corner between them: the kerb runs straight on,
 /// and round the node where they are more than 180 degrees apart.
 /// The outline runs round the cut ends through the corners.
