@@ -9,8 +9,13 @@ struct Frame {
     point_scale: f32,
     // The destination highlight's fill alpha is multiplied by this (its
     // bound on how much of the street it may hide).
-    // (The struct rounds up to 96 bytes, its mat4x4's alignment.)
     highlight_alpha: f32,
+    // The highlight's fill as it lands on a transparent pixel
+    // (premultiplied; the fill quad's colour, its alpha times
+    // `highlight_alpha`): what its surfaces write straight on a frame
+    // cleared transparent with nothing under them.
+    // (The struct rounds up to 112 bytes, its mat4x4's alignment.)
+    highlight_rgba: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;

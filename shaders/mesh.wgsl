@@ -34,6 +34,13 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }
 
+// The destination highlight's fill, written straight (on a frame cleared
+// transparent with nothing under it: what the fill quad would leave).
+@fragment
+fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
+    return frame.highlight_rgba;
+}
+
 // The same, pushed 0.5% farther in depth: fallback geometry (the virtual
 // view's extruded buildings) that the cloud's own points win ties against.
 @vertex

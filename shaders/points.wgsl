@@ -76,3 +76,13 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     // Premultiplied alpha.
     return vec4<f32>(in.colour.rgb * in.colour.a, in.colour.a);
 }
+
+// The destination highlight's fill, written straight (on a frame cleared
+// transparent with nothing under it: what the fill quad would leave).
+@fragment
+fn fs_highlight(in: VsOut) -> @location(0) vec4<f32> {
+    if outside_its_silhouette(in) {
+        discard;
+    }
+    return frame.highlight_rgba;
+}

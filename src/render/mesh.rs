@@ -23,6 +23,12 @@ pub enum MeshMode {
     /// Blended, depth tested and written (solid overlays: the raised turn
     /// arrow, whose near faces hide its far ones).
     Solid,
+    /// The highlight's fill colour written straight (not blended), depth
+    /// tested and written: the destination highlight's surfaces on a frame
+    /// cleared transparent with nothing under them, where this is what
+    /// marking the stencil and filling it would leave, in one draw
+    /// ([`super::FrameUniform::highlight_rgba`]).
+    Highlight,
 }
 
 impl MeshMode {
@@ -37,7 +43,7 @@ impl MeshMode {
     ) {
         let blend = Some(wgpu::BlendState::PREMULTIPLIED_ALPHA_BLENDING);
         match self {
-            MeshMode::Opaque => (
+            MeshMode::Opaque | MeshMode::Highlight => (
                 true,
                 wgpu::CompareFunction::GreaterEqual,
                 None,
@@ -69,8 +75,8 @@ impl MeshMode {
 /// faces can be culled without changing the picture (its nearest surface
 /// is all that counts: depth, opaque colour).
 pub struct MeshPipeline {
-    pipelines: [wgpu::RenderPipeline; 6],
-    one_sided: [Option<wgpu::RenderPipeline>; 6],
+    pipelines: [wgpu::RenderPipeline; 7],
+    one_sided: [Option<wgpu::RenderPipeline>; 7],
 }
 
 impl MeshPipeline {
@@ -120,17 +126,22 @@ impl MeshPipeline {
                     cull_back,
                     blend,
                     write_mask: mask,
-                    fs_entry: "fs_main",
+                    fs_entry: if mode == MeshMode::Highlight {
+                        "fs_highlight"
+                    } else {
+                        "fs_main"
+                    },
                 },
             )
         };
-        const MODES: [MeshMode; 6] = [
+        const MODES: [MeshMode; 7] = [
             MeshMode::Opaque,
             MeshMode::DepthOnly,
             MeshMode::DepthMark,
             MeshMode::Overlay,
             MeshMode::DepthBehind,
             MeshMode::Solid,
+            MeshMode::Highlight,
         ];
         Self {
             pipelines: MODES.map(|m| make(m, false)),

@@ -16,7 +16,9 @@
 //! ([`silhouettes`]), which clips their point splats, then everything else.
 //! The destination's highlight marks the stencil where its surfaces stand
 //! in front of every occluder, and one quad fills the marked samples
-//! ([`StencilUse`]). Closed solids (the extruded buildings) are drawn
+//! ([`StencilUse`]); on a frame cleared transparent with nothing under the
+//! overlays (see-through), its surfaces write the fill straight instead
+//! ([`MeshMode::Highlight`]), the same picture in one draw. Closed solids (the extruded buildings) are drawn
 //! one-sided unless the camera may be inside one ([`FrameDraw::one_sided`]).
 //!
 //! Depth is reverse-Z with an infinite far plane (1 at 5 cm, 0 at infinity),
@@ -237,11 +239,14 @@ pub struct FrameUniform {
     pub point_scale: f32,
     /// Multiplier of the destination highlight's fill alpha.
     pub highlight_alpha: f32,
-    /// Padding to the uniform's 16-byte alignment.
+    /// Padding to the next field's 16-byte alignment.
     pub _pad: [f32; 3],
+    /// The highlight's fill as it lands on a transparent pixel,
+    /// premultiplied ([`MeshMode::Highlight`]).
+    pub highlight_rgba: [f32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 96);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 112);
 
 /// `shaders/frame.wgsl`: the [`FrameUniform`] and its binding, joined
 /// before every pipeline's shader.
@@ -529,6 +534,15 @@ fn texture_from_image(
         );
     }
     tex.create_view(&Default::default())
+}
+
+/// The highlight's fill as the fill quad leaves it on a transparent pixel:
+/// its colour in 8 bits (the quad's vertex colour), its alpha times
+/// `alpha` (within 0..1), premultiplied.
+fn highlight_rgba(colour: [f32; 4], alpha: f32) -> [f32; 4] {
+    let c = rgba8(colour).map(|k| f32::from(k) / 255.0);
+    let a = c[3] * alpha.clamp(0.0, 1.0);
+    [c[0] * a, c[1] * a, c[2] * a, a]
 }
 
 /// How a pipeline uses the stencil, which marks where the destination
@@ -883,6 +897,7 @@ impl Renderer {
             point_scale: draw.point_scale,
             highlight_alpha: draw.highlight_alpha.clamp(0.0, 1.0),
             _pad: [0.0; 3],
+            highlight_rgba: highlight_rgba(draw.highlight_colour, draw.highlight_alpha),
         };
         self.ctx
             .queue
@@ -975,11 +990,18 @@ impl Renderer {
             .flat_map(|l| l.iter().flatten())
             .map(|r| u64::from(r.end - r.start))
             .sum();
-        // The highlight's fill: a quad over where the depth-tested layers
-        // may draw, kept to the marked samples by the stencil.
+        // On a frame cleared transparent with nothing under the overlays,
+        // the highlight's surfaces write its fill straight: what marking
+        // the stencil and filling the marked samples would leave there (the
+        // fill over a transparent pixel is the fill), in one draw.
+        let highlight_direct = windowed && draw.clear == [0.0; 4];
+        // Else its fill: a quad over where the depth-tested layers may
+        // draw, kept to the marked samples by the stencil.
         let fill_buf = match clip_to(Clip::Depth) {
             Some(r)
-                if !highlight_meshes.is_empty() || highlight_runs.iter().any(|r| !r.is_empty()) =>
+                if !highlight_direct
+                    && (!highlight_meshes.is_empty()
+                        || highlight_runs.iter().any(|r| !r.is_empty())) =>
             {
                 let verts = quad(
                     [r.x0 as f32, r.y0 as f32],
@@ -1051,15 +1073,26 @@ impl Renderer {
             (
                 "highlight",
                 Clip::Depth,
-                vec![
-                    Step::Points(
-                        &draw.highlight_points,
-                        &highlight_runs,
-                        PointMode::DepthMark,
-                    ),
-                    Step::Meshes(&highlight_meshes, MeshMode::DepthMark),
-                    Step::HighlightFill,
-                ],
+                if highlight_direct {
+                    vec![
+                        Step::Points(
+                            &draw.highlight_points,
+                            &highlight_runs,
+                            PointMode::Highlight,
+                        ),
+                        Step::Meshes(&highlight_meshes, MeshMode::Highlight),
+                    ]
+                } else {
+                    vec![
+                        Step::Points(
+                            &draw.highlight_points,
+                            &highlight_runs,
+                            PointMode::DepthMark,
+                        ),
+                        Step::Meshes(&highlight_meshes, MeshMode::DepthMark),
+                        Step::HighlightFill,
+                    ]
+                },
             ),
             (
                 "overlays",

@@ -18,6 +18,10 @@ pub enum PointMode {
     /// Depth only, marking the stencil where it passes (the destination
     /// highlight's points: [`super::StencilUse::Mark`]).
     DepthMark,
+    /// The highlight's fill colour written straight, depth tested and
+    /// written (the highlight's points where
+    /// [`super::mesh::MeshMode::Highlight`] draws its surfaces).
+    Highlight,
 }
 
 /// The pipelines of the modes.
@@ -26,6 +30,7 @@ pub struct PointsPipeline {
     depth_only: wgpu::RenderPipeline,
     flat: wgpu::RenderPipeline,
     depth_mark: wgpu::RenderPipeline,
+    highlight: wgpu::RenderPipeline,
 }
 
 impl PointsPipeline {
@@ -56,7 +61,7 @@ impl PointsPipeline {
                 attributes: &attrs,
             })];
             let (write, compare, blend, mask) = match mode {
-                PointMode::Opaque => (
+                PointMode::Opaque | PointMode::Highlight => (
                     true,
                     wgpu::CompareFunction::GreaterEqual,
                     None,
@@ -95,7 +100,11 @@ impl PointsPipeline {
                     cull_back: false,
                     blend,
                     write_mask: mask,
-                    fs_entry: "fs_main",
+                    fs_entry: if mode == PointMode::Highlight {
+                        "fs_highlight"
+                    } else {
+                        "fs_main"
+                    },
                 },
             )
         };
@@ -104,6 +113,7 @@ impl PointsPipeline {
             depth_only: make(PointMode::DepthOnly),
             flat: make(PointMode::Flat),
             depth_mark: make(PointMode::DepthMark),
+            highlight: make(PointMode::Highlight),
         }
     }
 
@@ -132,6 +142,7 @@ impl PointsPipeline {
             PointMode::DepthOnly => &self.depth_only,
             PointMode::Flat => &self.flat,
             PointMode::DepthMark => &self.depth_mark,
+            PointMode::Highlight => &self.highlight,
         });
         pass.set_bind_group(1, ids, &[]);
         pass.set_vertex_buffer(0, buffer.slice(..));

@@ -166,6 +166,57 @@ fn the_highlight_fills_its_nearest_visible_surface_once() {
     assert_eq!(px(&img, 220, 150)[3], 0, "hidden by the cloud in front");
 }
 
+/// On a frame cleared transparent the highlight's surfaces write its fill
+/// straight; under any other clear they mark the stencil and a quad fills
+/// it. A clear that is all but transparent (alpha 1e-6: no 8-bit value in
+/// it) takes the second way to the same picture: the highlight's surfaces
+/// two deep, partly behind an occluding cloud, and its own splats, with
+/// one sample a pixel (the CPU adapter's FXAA) and four.
+#[test]
+fn the_highlight_written_straight_is_the_stencil_fill() {
+    for samples in [1, 4] {
+        let mut ctx = wayglass::render::RenderContext::new(AdapterPreference::Cpu)
+            .expect("a CPU adapter (Mesa llvmpipe)");
+        ctx.samples = samples;
+        let mut r = Renderer::with_context(ctx, Fonts::shipped());
+        let mut d = FrameDraw::new(camera());
+        d.highlight_meshes.push(wall(10.0, 1.0, [255, 0, 255, 128]));
+        d.highlight_meshes.push(wall(12.0, 1.5, [255, 0, 255, 128]));
+        d.highlight_colour = [0.9, 0.2, 0.7, 0.6];
+        d.highlight_alpha = 0.8;
+        let splats = |x0: f32, y: f32| -> Vec<PointInstance> {
+            (0..20)
+                .flat_map(|i| {
+                    (0..20).map(move |j| PointInstance {
+                        pos: [x0 + i as f32 * 0.05, y, 0.6 + j as f32 * 0.05],
+                        half_size_m: 0.05,
+                        colour: [0; 4],
+                        building: 0,
+                    })
+                })
+                .collect()
+        };
+        d.occluder_points
+            .push(PointSet::spatial(1, splats(0.2, 9.0)));
+        d.highlight_points
+            .push(PointSet::spatial(2, splats(-1.4, 8.0)));
+        let straight = r.render(&d).unwrap();
+        d.clear = [0.0, 0.0, 0.0, 1e-6];
+        let filled = r.render(&d).unwrap();
+        assert_eq!(r.take_errors(), None);
+        let lit = straight.pixels().filter(|p| p[3] > 0).count();
+        // The far face's 75 x 75 pixels (f = 300), less the cloud's hole
+        // (about 28 x 28), with the near splats beside it.
+        assert!(lit > 4_500, "{samples} samples: {lit} pixels drawn");
+        let differ = straight
+            .pixels()
+            .zip(filled.pixels())
+            .filter(|(a, b)| a != b)
+            .count();
+        assert_eq!(differ, 0, "{samples} samples: {differ} pixels differ");
+    }
+}
+
 /// A splat is a screen-facing square of side 2 h f / d pixels (half-size
 /// h metres at depth d): here h = 0.1 m at 10 m with f = 300 gives 6 px,
 /// centred where the point projects (200, 150).

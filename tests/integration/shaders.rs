@@ -78,6 +78,10 @@ fn the_frame_uniform_is_laid_out_as_the_rust_struct() {
             "highlight_alpha",
             std::mem::offset_of!(FrameUniform, highlight_alpha),
         ),
+        (
+            "highlight_rgba",
+            std::mem::offset_of!(FrameUniform, highlight_rgba),
+        ),
     ];
     let wgsl: Vec<(String, usize)> = members
         .iter()
