@@ -680,9 +680,9 @@ fn along(points: &[DVec2], k: usize, forward: bool, sample_m: f64) -> Option<DVe
 /// edge at a corner; each way is cut back to the farther of its two
 /// corners (measured along it) plus the kerb radius, at least 1 m and at
 /// most 2.5 times the widths of those two sides together (ways nearly
-/// parallel meet far out). Ways more than 170
-/// degrees apart have no corner between them: the kerb runs straight on,
-/// and round the node where they are more than 180 degrees apart.
+/// parallel meet far out). Ways more than 170 degrees apart have no corner
+/// between them: the kerb runs straight on, and round the node where they
+/// are more than 180 degrees apart.
 /// The outline runs round the cut ends through the corners.
 fn node_piece(
     pos: DVec2,

@@ -27,10 +27,10 @@ pub struct Street {
     /// ([`default_width_m`]).
     pub width_m: f64,
     /// Estimated width of its carriageway (the paved part a junction's
-    /// polygon is made of, with [`Street::sidewalks_m`]), metres: `width`, else `lanes` x 3 m, else a
-    /// lane each way (one if `oneway`) at the class's [`lane_width_m`]
-    /// ([`carriageway_width_m`]);
-    /// a footway's own width.
+    /// polygon is made of, with [`Street::sidewalks_m`]), metres: `width`,
+    /// else `lanes` x 3 m, else a lane each way (one if `oneway`) at the
+    /// class's [`lane_width_m`] ([`carriageway_width_m`]); a footway's own
+    /// width.
     pub carriageway_m: f64,
     /// The sidewalks tagged on it (not mapped as ways of their own), left
     /// and right looking along its nodes, metres; 0 where it has none

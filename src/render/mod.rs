@@ -18,8 +18,9 @@
 //! in front of every occluder, and one quad fills the marked samples
 //! ([`StencilUse`]); on a frame cleared transparent with nothing under the
 //! overlays (see-through), its surfaces write the fill straight instead
-//! ([`MeshMode::Highlight`]), the same picture in one draw. Closed solids (the extruded buildings) are drawn
-//! one-sided unless the camera may be inside one ([`FrameDraw::one_sided`]).
+//! ([`MeshMode::Highlight`]), the same picture in one draw. Closed solids
+//! (the extruded buildings) are drawn one-sided unless the camera may be
+//! inside one ([`FrameDraw::one_sided`]).
 //!
 //! Depth is reverse-Z with an infinite far plane (1 at 5 cm, 0 at infinity),
 //! cleared to 0 and tested with `GreaterEqual`. Colours blend premultiplied;

@@ -9,8 +9,8 @@
 //! same against a corrected truth: theirs less the `Intersection`s whose
 //! movements join two roads only (an error of their classifier, see
 //! [`their_roads`]), with the kinds of [`KIND_CORRECTIONS`] (junctions the
-//! OSM data shows they misclassify, each with its evidence), against ours where roads' traffic crosses
-//! ([`JunctionKind::Roads`]: their `Intersection` means that too, and the
+//! OSM data shows they misclassify, each with its evidence), against ours
+//! where roads' traffic crosses ([`JunctionKind::Roads`]: their `Intersection` means that too, and the
 //! map's [`wayglass::map::RoadJunction`]s, junctions where traffic crosses
 //! that no walker turns at), within the extract's bounds. And once more
 //! where their outlines are valid: less their self-intersecting polygons
@@ -223,28 +223,25 @@ fn load_case(dir: &Path) -> Case {
         }
         assert_eq!(f["geometry"]["type"], "Polygon", "{name}");
         let p = polygon_from(&f["geometry"]["coordinates"], &frame).unwrap();
-        if f["properties"]["self_intersecting"] == true {
-            self_intersecting += 1;
-        }
-        let ids: Vec<i64> = f["properties"]["osm_node_ids"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter_map(|v| v.as_i64())
-            .collect();
-        if literal && ids.iter().any(|n| our_nodes.contains(n)) {
-            theirs_matched.push(p.clone());
-        }
-        if literal {
-            their_nodes.extend(ids);
-        }
+        let broken = f["properties"]["self_intersecting"] == true;
         let roads = their_roads(&f["properties"]);
-        if literal && roads < 3 {
-            two_road += 1;
+        if literal {
+            let ids: Vec<i64> = f["properties"]["osm_node_ids"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter_map(|v| v.as_i64())
+                .collect();
+            if ids.iter().any(|n| our_nodes.contains(n)) {
+                theirs_matched.push(p.clone());
+            }
+            their_nodes.extend(ids);
+            self_intersecting += usize::from(broken);
+            two_road += usize::from(roads < 3);
         }
         if corrected.unwrap_or(literal) && roads >= 3 {
             theirs_fixed.push(p.clone());
-            if f["properties"]["self_intersecting"] == true {
+            if broken {
                 theirs_broken.push(p.clone());
             } else {
                 theirs_valid.push(p.clone());
