@@ -23,6 +23,7 @@ macro_rules! out {
 }
 
 mod eval_cmd;
+mod frame_out;
 mod matrix_cmd;
 mod map_cmd;
 mod pano_cmd;

@@ -608,16 +608,7 @@ fn stream_frames(
     std::thread::scope(|scope| -> Result<()> {
         let (to_writer, frames) = std::sync::mpsc::sync_channel::<Vec<image::RgbaImage>>(0);
         let (give_back, written) = std::sync::mpsc::channel::<Vec<image::RgbaImage>>();
-        let writer = scope.spawn(move || -> Result<()> {
-            let stdout = std::io::stdout();
-            let mut out = std::io::BufWriter::new(stdout.lock());
-            for images in frames {
-                let refs: Vec<&image::RgbaImage> = images.iter().collect();
-                write_frames(&mut out, &refs, png)?;
-                let _ = give_back.send(images);
-            }
-            Ok(())
-        });
+        let writer = scope.spawn(move || super::frame_out::write_stream(frames, give_back, png));
         let drawn = draw_stream(a, map, walk, session, profile, &to_writer, &written, eyes);
         // The writer ends when its channel closes; a write error ended it
         // sooner (and so the frames' hand-off), and is the one to report.
@@ -750,25 +741,6 @@ fn walk_line(p: &wayglass::pose::Pose) -> String {
 
 fn ms_since(t: std::time::Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
-}
-
-/// Writes frames to the stream (raw RGBA or PNG) and flushes.
-fn write_frames(out: &mut impl Write, images: &[&image::RgbaImage], png: bool) -> Result<()> {
-    for img in images {
-        if png {
-            let mut bytes = Vec::new();
-            img.write_to(
-                &mut std::io::Cursor::new(&mut bytes),
-                image::ImageFormat::Png,
-            )
-            .map_err(|e| Internal(e.to_string()))?;
-            out.write_all(&bytes).map_err(super::stdout_error)?;
-        } else {
-            out.write_all(img.as_raw()).map_err(super::stdout_error)?;
-        }
-    }
-    out.flush().map_err(super::stdout_error)?;
-    Ok(())
 }
 
 /// The demo walk: along the route every 3 m, looking along it, with a

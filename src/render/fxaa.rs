@@ -82,15 +82,46 @@ const REDUCE_MIN: f32 = 1.0 / 128.0;
 /// The farthest the blend reaches along an edge, pixels.
 const SPAN_MAX: f32 = 8.0;
 
+/// What the pixels outside the rectangles to smooth hold, for
+/// [`resolve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResolveOutside {
+    /// Anything: each is converted.
+    Copy,
+    /// One colour, the frame's clear colour (a frame whose every draw was
+    /// scissored to the rectangles): each run of them takes its first
+    /// pixel's colour, read once, and the rest of it is not read.
+    OneColour,
+}
+
 /// `src`: `h` rows of premultiplied RGBA, `stride` bytes apart, `w` pixels
 /// each; `out`: `w * h * 4` bytes, written in straight alpha. Pixels in
-/// the rectangles `aa` are anti-aliased, the rest copied (unpremultiplied).
-pub fn resolve(src: &[u8], stride: usize, w: u32, h: u32, aa: &[PixelRect], out: &mut [u8]) {
+/// the rectangles `aa` are anti-aliased, the rest copied (unpremultiplied;
+/// with [`ResolveOutside::OneColour`], a run's first pixel for all of it).
+pub fn resolve(
+    src: &[u8],
+    stride: usize,
+    w: u32,
+    h: u32,
+    aa: &[PixelRect],
+    outside: ResolveOutside,
+    out: &mut [u8],
+) {
     let (wu, hu) = (w as usize, h as usize);
     let row_bytes = wu * 4;
     if wu == 0 || hu == 0 {
         return;
     }
+    let copy = |src: &[u8], dst: &mut [u8]| match outside {
+        ResolveOutside::Copy => unpremultiply(src, dst),
+        ResolveOutside::OneColour => {
+            if src.len() >= 4 {
+                let mut c = [0u8; 4];
+                straight(&[src[0], src[1], src[2], src[3]], &mut c);
+                fill(dst, c);
+            }
+        }
+    };
     out[..row_bytes * hu]
         .par_chunks_mut(row_bytes)
         .enumerate()
@@ -109,12 +140,23 @@ pub fn resolve(src: &[u8], stride: usize, w: u32, h: u32, aa: &[PixelRect], out:
                 if x0 >= x1 {
                     continue;
                 }
-                unpremultiply(&row[done * 4..x0 * 4], &mut dst[done * 4..x0 * 4]);
+                copy(&row[done * 4..x0 * 4], &mut dst[done * 4..x0 * 4]);
                 smooth_span(src, stride, wu, hu, y, x0..x1, dst);
                 done = x1;
             }
-            unpremultiply(&row[done * 4..], &mut dst[done * 4..]);
+            copy(&row[done * 4..], &mut dst[done * 4..]);
         });
+}
+
+/// Every pixel of `dst` set to `c`.
+fn fill(dst: &mut [u8], c: [u8; 4]) {
+    if c == [0; 4] {
+        dst.fill(0);
+    } else {
+        for d in dst.chunks_exact_mut(4) {
+            d.copy_from_slice(&c);
+        }
+    }
 }
 
 /// Pixels `xs` of row `y`, anti-aliased, into `dst` (the row).
@@ -140,18 +182,18 @@ fn smooth_span(
         let end = (x + BLOCK).min(xs.end);
         let (l, r) = (x.saturating_sub(1), (end + 1).min(w));
         let first = &rows[1][x * 4..x * 4 + 4];
-        // One colour along a row: the row equals itself moved by a pixel
-        // (a memcmp).
+        let m = u32::from_ne_bytes([first[0], first[1], first[2], first[3]]);
+        // Every pixel of the band against the first, as words OR-ed
+        // together (which vectorises; a memcmp a row cost more).
         let uniform = rows.iter().all(|row| {
-            let band = &row[l * 4..r * 4];
-            &band[..4] == first && band[4..] == band[..band.len() - 4]
+            row[l * 4..r * 4].chunks_exact(4).fold(0u32, |d, c| {
+                d | (u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) ^ m)
+            }) == 0
         });
         if uniform {
             let mut c = [0u8; 4];
             straight(&[first[0], first[1], first[2], first[3]], &mut c);
-            for d in dst[x * 4..end * 4].chunks_exact_mut(4) {
-                d.copy_from_slice(&c);
-            }
+            fill(&mut dst[x * 4..end * 4], c);
             x = end;
             continue;
         }
@@ -177,7 +219,9 @@ fn smooth_span(
 pub fn unpremultiply(src: &[u8], dst: &mut [u8]) {
     // Runs of transparent pixels (most of a see-through frame) at once.
     for (d, s) in dst.chunks_mut(64).zip(src.chunks(64)) {
-        if s.iter().all(|&b| b == 0) {
+        // (An OR over the chunk, which vectorises, where `all` would stop
+        // early byte by byte.)
+        if s.iter().fold(0u8, |a, &b| a | b) == 0 {
             d.fill(0);
             continue;
         }
@@ -252,13 +296,35 @@ fn mix(a: [f32; 4], b: [f32; 4], ka: f32, kb: f32) -> [f32; 4] {
 /// `x + 0.5, y + 0.5`), clamped at the frame's edges.
 fn bilinear(src: &[u8], stride: usize, w: usize, h: usize, u: f32, v: f32) -> [f32; 4] {
     let (sx, sy) = (u - 0.5, v - 0.5);
-    let (fx, fy) = (sx.floor(), sy.floor());
+    let (fx, fy) = (floor(sx), floor(sy));
     let (tx, ty) = (sx - fx, sy - fy);
     let (x, y) = (fx as isize, fy as isize);
     let p = |dx, dy| to_f(at(src, stride, w, h, x + dx, y + dy));
     let top = mix(p(0, 0), p(1, 0), 1.0 - tx, tx);
     let bottom = mix(p(0, 1), p(1, 1), 1.0 - tx, tx);
     mix(top, bottom, 1.0 - ty, ty)
+}
+
+/// `v.floor()` for `|v| < 2^23` (a frame's coordinates): without SSE4.1,
+/// `f32::floor` is a call into libm, a tenth of a frame's smoothing.
+fn floor(v: f32) -> f32 {
+    let t = v as i32 as f32;
+    if t > v {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `v.round()` (half away from zero) for `0 <= v < 2^23`, exactly, and
+/// without libm's call: `v - trunc(v)` is exact there.
+fn round(v: f32) -> f32 {
+    let t = v as i32 as f32;
+    if v - t >= 0.5 {
+        t + 1.0
+    } else {
+        t
+    }
 }
 
 /// The anti-aliased premultiplied pixel `(x, y)`.
@@ -276,17 +342,17 @@ fn pixel(src: &[u8], stride: usize, w: usize, h: usize, x: usize, y: usize) -> [
         );
     }
     let m = n[4];
+    let f = n.map(to_f);
     // The 2 x 2 blocks' averages (FXAA's bilinear corner taps).
     let block = |a: usize, b: usize, c: usize, d: usize| {
-        let s = |i: usize| to_f(n[i]);
-        let (p, q, r, t) = (s(a), s(b), s(c), s(d));
+        let (p, q, r, t) = (f[a], f[b], f[c], f[d]);
         [0, 1, 2, 3].map(|i| 0.25 * (p[i] + q[i] + r[i] + t[i]))
     };
     let l_nw = luma(block(0, 1, 3, 4));
     let l_ne = luma(block(1, 2, 4, 5));
     let l_sw = luma(block(3, 4, 6, 7));
     let l_se = luma(block(4, 5, 7, 8));
-    let l_m = luma(to_f(m));
+    let l_m = luma(f[4]);
     let l_min = l_m.min(l_nw.min(l_ne).min(l_sw.min(l_se)));
     let l_max = l_m.max(l_nw.max(l_ne).max(l_sw.max(l_se)));
     if l_max - l_min < EDGE_MIN.max(l_max * EDGE_REL) {
@@ -306,8 +372,8 @@ fn pixel(src: &[u8], stride: usize, w: usize, h: usize, x: usize, y: usize) -> [
     let l_b = luma(b);
     let c = if l_b < l_min || l_b > l_max { a } else { b };
     // Premultiplied: no channel above alpha.
-    let alpha = c[3].round().clamp(0.0, 255.0);
-    let channel = |v: f32| v.round().clamp(0.0, alpha) as u8;
+    let alpha = round(c[3]).clamp(0.0, 255.0);
+    let channel = |v: f32| round(v).clamp(0.0, alpha) as u8;
     [channel(c[0]), channel(c[1]), channel(c[2]), alpha as u8]
 }
 
@@ -334,11 +400,27 @@ mod tests {
         // A half-plane, edge at 1 in 3 (the stair-steps FXAA is for).
         let src = frame(w, h, |x, y| y > 20.0 + x / 3.0);
         let mut plain = vec![0u8; w * h * 4];
-        resolve(&src, w * 4, w as u32, h as u32, &[], &mut plain);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[],
+            ResolveOutside::Copy,
+            &mut plain,
+        );
         assert_eq!(plain, src, "no AA: a straight copy");
         let mut out = vec![0u8; w * h * 4];
         let r = PixelRect::full(w as u32, h as u32);
-        resolve(&src, w * 4, w as u32, h as u32, &[r], &mut out);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r],
+            ResolveOutside::Copy,
+            &mut out,
+        );
         let partial = out.chunks(4).filter(|p| p[3] > 10 && p[3] < 245).count();
         // About one pixel in two along the 64-pixel edge is blended.
         assert!(partial >= 20, "{partial} blended pixels");
@@ -371,7 +453,15 @@ mod tests {
             x1: 32,
             y1: 32,
         };
-        resolve(&src, w * 4, w as u32, h as u32, &[r2, r], &mut out);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r2, r],
+            ResolveOutside::Copy,
+            &mut out,
+        );
         for y in 0..h {
             for x in 0..16 {
                 let i = (y * w + x) * 4;
@@ -392,7 +482,7 @@ mod tests {
         src[0..4].copy_from_slice(&[128, 0, 0, 128]);
         src[20..24].copy_from_slice(&[10, 20, 30, 255]);
         let mut out = vec![0u8; 16];
-        resolve(&src, 16, 2, 2, &[], &mut out);
+        resolve(&src, 16, 2, 2, &[], ResolveOutside::Copy, &mut out);
         assert_eq!(out[0..4], [255, 0, 0, 128]);
         assert_eq!(out[4..8], [0, 0, 0, 0]);
         assert_eq!(out[12..16], [10, 20, 30, 255]);

@@ -1158,7 +1158,14 @@ impl Renderer {
                         load: wgpu::LoadOp::Clear(0.0),
                         store: wgpu::StoreOp::Discard,
                     }),
-                    stencil_ops: None,
+                    // The stencil cleared too, though the id pass does not
+                    // use it: a depth-only clear of a depth-stencil target
+                    // keeps the stencil, which llvmpipe does pixel by pixel
+                    // (1.4-1.6 ms of a 1280 x 720 frame, against a fill).
+                    stencil_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
                 }),
                 timestamp_writes: None,
                 occlusion_query_set: None,
@@ -1191,6 +1198,13 @@ impl Renderer {
             rects.list()
         } else {
             vec![full]
+        };
+        // Outside them, a windowed frame is its clear colour: every draw
+        // was scissored to them.
+        let outside = if windowed && !multisampled {
+            fxaa::ResolveOutside::OneColour
+        } else {
+            fxaa::ResolveOutside::Copy
         };
         let runs: Vec<std::ops::Range<usize>> = if profiling {
             (0..groups.len()).map(|i| i..i + 1).collect()
@@ -1322,7 +1336,15 @@ impl Renderer {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| RenderError::Readback(e.to_string()))?;
-            fxaa::resolve(&data, targets.padded_row as usize, w, h, &aa_rects, out);
+            fxaa::resolve(
+                &data,
+                targets.padded_row as usize,
+                w,
+                h,
+                &aa_rects,
+                outside,
+                out,
+            );
         }
         targets.readback.unmap();
         timings.readback_ms = ms_since(convert_started);
