@@ -268,6 +268,7 @@ fn unpremultiplied() -> &'static [u8] {
     })
 }
 
+#[inline(always)]
 fn at(src: &[u8], stride: usize, w: usize, h: usize, x: isize, y: isize) -> [u8; 4] {
     let x = x.clamp(0, w as isize - 1) as usize;
     let y = y.clamp(0, h as isize - 1) as usize;
@@ -275,14 +276,19 @@ fn at(src: &[u8], stride: usize, w: usize, h: usize, x: isize, y: isize) -> [u8;
     [src[i], src[i + 1], src[i + 2], src[i + 3]]
 }
 
+#[inline(always)]
 fn luma(c: [f32; 4]) -> f32 {
     (0.5 * (0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]) + 0.5 * c[3]) / 255.0
 }
 
+// (Arrays built element by element here, not with `map`: in this loop
+// `[T; N]::map` was not inlined and cost a tenth of the smoothing.)
+#[inline(always)]
 fn to_f(c: [u8; 4]) -> [f32; 4] {
-    c.map(f32::from)
+    [c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32]
 }
 
+#[inline(always)]
 fn mix(a: [f32; 4], b: [f32; 4], ka: f32, kb: f32) -> [f32; 4] {
     [
         a[0] * ka + b[0] * kb,
@@ -294,6 +300,7 @@ fn mix(a: [f32; 4], b: [f32; 4], ka: f32, kb: f32) -> [f32; 4] {
 
 /// Bilinear sample at `(u, v)` in pixels (pixel `(x, y)`'s centre is at
 /// `x + 0.5, y + 0.5`), clamped at the frame's edges.
+#[inline(always)]
 fn bilinear(src: &[u8], stride: usize, w: usize, h: usize, u: f32, v: f32) -> [f32; 4] {
     let (sx, sy) = (u - 0.5, v - 0.5);
     let (fx, fy) = (floor(sx), floor(sy));
@@ -342,11 +349,15 @@ fn pixel(src: &[u8], stride: usize, w: usize, h: usize, x: usize, y: usize) -> [
         );
     }
     let m = n[4];
-    let f = n.map(to_f);
+    let mut f = [[0f32; 4]; 9];
+    for (f, n) in f.iter_mut().zip(&n) {
+        *f = to_f(*n);
+    }
     // The 2 x 2 blocks' averages (FXAA's bilinear corner taps).
     let block = |a: usize, b: usize, c: usize, d: usize| {
         let (p, q, r, t) = (f[a], f[b], f[c], f[d]);
-        [0, 1, 2, 3].map(|i| 0.25 * (p[i] + q[i] + r[i] + t[i]))
+        let avg = |i: usize| 0.25 * (p[i] + q[i] + r[i] + t[i]);
+        [avg(0), avg(1), avg(2), avg(3)]
     };
     let l_nw = luma(block(0, 1, 3, 4));
     let l_ne = luma(block(1, 2, 4, 5));
@@ -364,7 +375,8 @@ fn pixel(src: &[u8], stride: usize, w: usize, h: usize, x: usize, y: usize) -> [
     ];
     let reduce = ((l_nw + l_ne + l_sw + l_se) * 0.25 * REDUCE_MUL).max(REDUCE_MIN);
     let rcp_min = 1.0 / (dir[0].abs().min(dir[1].abs()) + reduce);
-    let dir = dir.map(|d| (d * rcp_min).clamp(-SPAN_MAX, SPAN_MAX));
+    let span = |d: f32| (d * rcp_min).clamp(-SPAN_MAX, SPAN_MAX);
+    let dir = [span(dir[0]), span(dir[1])];
     let (cu, cv) = (x as f32 + 0.5, y as f32 + 0.5);
     let tap = |k: f32| bilinear(src, stride, w, h, cu + dir[0] * k, cv + dir[1] * k);
     let a = mix(tap(1.0 / 3.0 - 0.5), tap(2.0 / 3.0 - 0.5), 0.5, 0.5);
