@@ -19,6 +19,10 @@ draws them: about 1.4 m a frame, some 50 times a walker's pace, so a
 stream that prepares panoramas as it reaches them (the default; see
 `--all-panoramas`) does so all through the run. `--hz 60 --walk-speed 14`
 asks for 60 frames a second of a walk ten times a walker's pace.
+The stream is asked to hand its frames to the pipe by reference
+(`--zero-copy`), as a display pipeline that reads the pipe would; `--copy`
+measures the stream's default (frames copied in), and must be given for a
+binary older than that option.
 `--in-flight 2` keeps two pose lines ahead of the frame being read, as a
 display pipeline that renders one frame while it shows the one before.
 `--peer` times, in the same run, OpenCV's projectPoints plus a numpy
@@ -53,6 +57,8 @@ ap.add_argument("--all-panoramas", action="store_true",
 ap.add_argument("--resident", type=int, help="the feed's --resident")
 ap.add_argument("--profile", help="the stream's --profile file (of the last run), and its stderr beside it (.stderr)")
 ap.add_argument("--profile-passes", action="store_true", help="with --profile, each pass's GPU time too")
+ap.add_argument("--copy", action="store_true",
+                help="without the stream's --zero-copy (frames copied into the pipe: the stream's default, and an older binary's only way)")
 ap.add_argument("--bin", default="target/release/wayglass")
 ap.add_argument("--keep", help="keep the route and panoramas in this folder")
 a = ap.parse_args()
@@ -132,6 +138,8 @@ def run_once():
             cmd += ["--all-panoramas"]
         if a.resident:
             cmd += ["--resident", str(a.resident)]
+    if not a.copy:
+        cmd += ["--zero-copy"]
     if a.profile:
         cmd += ["--profile", a.profile]
         if a.profile_passes:

@@ -15,6 +15,11 @@ use wayglass::render::fxaa::{resolve, PixelRect, ResolveOutside};
 const W: usize = 1280;
 const H: usize = 720;
 
+/// The pixels `x0..x1` by `y0..y1`.
+fn rect(x0: u32, y0: u32, x1: u32, y1: u32) -> PixelRect {
+    PixelRect { x0, y0, x1, y1 }
+}
+
 /// A transparent frame with `fill` (premultiplied) where `inside`.
 fn paint(frame: &mut [u8], rect: PixelRect, fill: [u8; 4], inside: impl Fn(f32, f32) -> bool) {
     for y in rect.y0 as usize..rect.y1 as usize {
@@ -60,12 +65,7 @@ fn contour(frame: &mut [u8], rect: PixelRect) {
 fn turn_frame() -> (Vec<u8>, Vec<PixelRect>) {
     let mut f = vec![0u8; W * H * 4];
     // The arrow on the ground, opaque cyan, in the depth rectangle.
-    let depth = PixelRect {
-        x0: 60,
-        y0: 400,
-        x1: 1220,
-        y1: 680,
-    };
+    let depth = rect(60, 400, 1220, 680);
     contour(&mut f, depth);
     paint(&mut f, depth, [0, 200, 230, 255], |x, y| {
         let (u, v) = ((x - 700.0) / 280.0, (y - 420.0) / 140.0);
@@ -74,12 +74,7 @@ fn turn_frame() -> (Vec<u8>, Vec<PixelRect>) {
         bar || head
     });
     // The instruction's plate and words, in the screen rectangle.
-    let screen = PixelRect {
-        x0: 40,
-        y0: 40,
-        x1: 420,
-        y1: 110,
-    };
+    let screen = rect(40, 40, 420, 110);
     paint(&mut f, screen, [0, 0, 0, 160], |_, _| true);
     label(&mut f, 56, 60, 30);
     (f, vec![depth, screen])
@@ -87,12 +82,7 @@ fn turn_frame() -> (Vec<u8>, Vec<PixelRect>) {
 
 fn arrival_frame() -> (Vec<u8>, Vec<PixelRect>) {
     let mut f = vec![0u8; W * H * 4];
-    let depth = PixelRect {
-        x0: 60,
-        y0: 0,
-        x1: 1280,
-        y1: 640,
-    };
+    let depth = rect(60, 0, 1280, 640);
     // The highlight, straight (255, 170, 0) at 35%, premultiplied, over
     // a facade seen at an angle; its outline opaque.
     let a = 0.35f32;
@@ -107,12 +97,7 @@ fn arrival_frame() -> (Vec<u8>, Vec<PixelRect>) {
     paint(&mut f, depth, [255, 170, 0, 255], |x, y| {
         facade(x, y) && !(facade(x - 3.0, y) && facade(x, y + 3.0))
     });
-    let screen = PixelRect {
-        x0: 200,
-        y0: 640,
-        x1: 1080,
-        y1: 700,
-    };
+    let screen = rect(200, 640, 1080, 700);
     contour(&mut f, depth);
     paint(&mut f, screen, [0, 0, 0, 160], |_, _| true);
     label(&mut f, 220, 660, 60);

@@ -2,17 +2,20 @@
 //! thread that hands each frame's images back to be drawn into again
 //! once they are out.
 //!
-//! Where stdout is a pipe (a display pipeline reading the stream, Linux),
-//! raw frames go into it by reference (`vmsplice`): the pipe takes the
-//! image's pages and the reader's `read` copies from them, one copy where
-//! a `write` makes two (into the pipe, out of it). On this project's
-//! 2-core machine a 1280 x 720 RGBA frame then costs 0.4 ms to pass
-//! instead of 1.7-3.2. The pipe may still hold the last bytes of a frame
-//! when the call returns, so its images are handed back only once the
-//! reader has read past them (the pipe's unread bytes, `FIONREAD`). Anywhere else (a file, a terminal, another system, a
-//! pipe refusing the splice) frames are written.
+//! With `--zero-copy`, where stdout is a pipe (a display pipeline reading
+//! the stream, Linux), raw frames go into it by reference (`vmsplice`):
+//! the pipe takes the image's pages and the reader's `read` copies from
+//! them, one copy where a `write` makes two (into the pipe, out of it).
+//! On this project's 2-core machine a 1280 x 720 RGBA frame then costs
+//! 0.4 ms to pass instead of 1.7-3.2. The pipe may still hold the last
+//! bytes of a frame when the call returns, so its images are handed back
+//! only once the reader has read past them (the pipe's unread bytes,
+//! `FIONREAD`). A reader that moves the pipe's pages on instead of
+//! reading them (`splice`: `pv` does) would see them drawn into again,
+//! which is why it is asked for, not the default. Anywhere else (a file,
+//! a terminal, another system, a pipe refusing the splice) frames are
+//! written.
 
-use std::collections::VecDeque;
 use std::io::Write;
 #[cfg(target_os = "linux")]
 use std::os::fd::AsFd;
@@ -24,19 +27,22 @@ use super::{stdout_error, Internal};
 /// A frame's images (one per eye).
 pub type Images = Vec<image::RgbaImage>;
 
-/// Writes the frames that come on `frames` to stdout and sends each
-/// frame's images to `give_back` when they may be drawn into again; ends
-/// when `frames` closes, or at the first error (a closed stdout:
-/// [`super::StdoutClosed`]).
+/// Writes the frames that come on `frames` to stdout (spliced into a
+/// pipe with `zero_copy`) and sends each frame's images to `give_back`
+/// when they may be drawn into again; ends when `frames` closes, or at the
+/// first error (a closed stdout: [`super::StdoutClosed`]).
 pub fn write_stream(
     frames: std::sync::mpsc::Receiver<Images>,
     give_back: std::sync::mpsc::Sender<Images>,
     png: bool,
+    zero_copy: bool,
 ) -> Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
     #[cfg(target_os = "linux")]
-    let mut pipe = (!png).then(splice::Pipe::default);
+    let mut pipe = (zero_copy && !png).then(splice::Pipe::default);
+    #[cfg(not(target_os = "linux"))]
+    let _ = zero_copy;
     for images in frames {
         #[cfg(target_os = "linux")]
         if let Some(p) = pipe.as_mut() {
@@ -95,6 +101,7 @@ mod splice {
     use super::*;
     use nix::errno::Errno;
     use nix::fcntl::{fcntl, vmsplice, FcntlArg, SpliceFFlags};
+    use std::collections::VecDeque;
     use std::io::IoSlice;
     use std::os::fd::BorrowedFd;
 

@@ -485,6 +485,9 @@ pub struct StreamArgs {
     /// PNG frames instead of raw RGBA.
     #[arg(long)]
     pub png: bool,
+    /// Hand raw frames to the stdout pipe by reference (Linux: vmsplice) instead of copying them in: a 1280 x 720 frame passes in 0.4 ms instead of 2-3. The reader must read the pipe (`read`), not move its pages on (`splice`, as `pv` does): a frame's memory is drawn into again once the pipe's reader has read past it. Elsewhere (a file, another system, --png) frames are written.
+    #[arg(long, conflicts_with = "png")]
+    pub zero_copy: bool,
     /// Write where each frame's time went to this file, one JSON line per frame: `frame`, `frame_ms` (pose line read to frame handed to the writer thread, which writes it to stdout while the next is drawn), `pose_ms` (parsing the line), `write_ms` (waiting for the writer to take it: the frame before still being written), and per eye `scene_ms`, `upload_ms`, `encode_ms`, `gpu_ms`, `readback_ms` (and `passes` with --profile-passes).
     #[arg(long)]
     pub profile: Option<PathBuf>,
@@ -605,10 +608,15 @@ fn stream_frames(
     // a display pipeline that sends poses ahead), and hands the written
     // images back to be drawn into again.
     let png = a.png;
+    let zero_copy = a.zero_copy;
+    if zero_copy && !cfg!(target_os = "linux") {
+        eprintln!("wayglass: warning: --zero-copy needs Linux; the frames are written");
+    }
     std::thread::scope(|scope| -> Result<()> {
         let (to_writer, frames) = std::sync::mpsc::sync_channel::<Vec<image::RgbaImage>>(0);
         let (give_back, written) = std::sync::mpsc::channel::<Vec<image::RgbaImage>>();
-        let writer = scope.spawn(move || super::frame_out::write_stream(frames, give_back, png));
+        let writer =
+            scope.spawn(move || super::frame_out::write_stream(frames, give_back, png, zero_copy));
         let drawn = draw_stream(a, map, walk, session, profile, &to_writer, &written, eyes);
         // The writer ends when its channel closes; a write error ended it
         // sooner (and so the frames' hand-off), and is the one to report.

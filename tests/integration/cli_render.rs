@@ -273,9 +273,10 @@ fn stream_gives_one_raw_frame_per_pose_line() {
 /// frame while its writer writes the one before. The frames must still
 /// come one per line, in order: the same bytes as a lock-step reader gets
 /// (one line written, its frame read, then the next line), and the frames
-/// differ from each other (the head turns). A reader that closes stdout
-/// mid-stream ends it quietly with the SIGPIPE status, not a hang or a
-/// panic.
+/// differ from each other (the head turns), and are those written to a
+/// file (the first reader's handed to its pipe by reference,
+/// `--zero-copy`). A reader that closes stdout mid-stream ends it quietly with the
+/// SIGPIPE status, not a hang or a panic.
 #[test]
 fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
     let pose = |t: u32, lon: f64, heading: u32| {
@@ -285,21 +286,22 @@ fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
         .map(|i| pose(i, 24.94235 + 0.00002 * f64::from(i), 90 + 25 * i))
         .collect();
     let frame = 320 * 180 * 4;
-    let (c, ahead, e) = stream(&[], lines.concat().as_bytes());
+    let (c, ahead, e) = stream(&["--zero-copy"], lines.concat().as_bytes());
     assert_eq!(c, 0, "{e}");
     assert_eq!(ahead.len(), 6 * frame);
     let osm = sample();
-    let spawn = || {
+    let spawn_with = |extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_wayglass"))
             .args(["stream", "--osm", &osm])
             .args(STREAM_ROUTE)
+            .args(extra)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
             .unwrap()
     };
-    let mut child = spawn();
+    let mut child = spawn_with(&[]);
     let mut sin = child.stdin.take().unwrap();
     let mut sout = child.stdout.take().unwrap();
     let mut lockstep = vec![0u8; 6 * frame];
@@ -315,29 +317,51 @@ fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
         assert!(ahead[range.clone()] == lockstep[range], "frame {i} differs");
     }
     assert_ne!(&ahead[..frame], &ahead[3 * frame..4 * frame]);
-
-    // Stdout closed after one frame, with many poses still to come.
-    let mut child = spawn();
+    // Into a pipe by reference (--zero-copy, Linux) above, copied into
+    // one (lock-step) and written to a file: the same bytes.
+    let file = tempfile::NamedTempFile::new().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args(["stream", "--osm", &osm])
+        .args(STREAM_ROUTE)
+        .stdin(Stdio::piped())
+        .stdout(file.reopen().unwrap())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     let mut sin = child.stdin.take().unwrap();
-    let writer = std::thread::spawn(move || {
-        for i in 0..400 {
-            if sin
-                .write_all(pose(i, 24.94235, 90 + i % 90).as_bytes())
-                .is_err()
-            {
-                break;
+    sin.write_all(lines.concat().as_bytes()).unwrap();
+    drop(sin);
+    assert!(child.wait().unwrap().success());
+    assert!(
+        std::fs::read(file.path()).unwrap() == ahead,
+        "a file's frames differ from a pipe's"
+    );
+
+    // Stdout closed after one frame, with many poses still to come,
+    // copied into the pipe or handed to it.
+    for extra in [&[][..], &["--zero-copy"]] {
+        let mut child = spawn_with(extra);
+        let mut sin = child.stdin.take().unwrap();
+        let writer = std::thread::spawn(move || {
+            for i in 0..400 {
+                if sin
+                    .write_all(pose(i, 24.94235, 90 + i % 90).as_bytes())
+                    .is_err()
+                {
+                    break;
+                }
             }
-        }
-    });
-    let mut sout = child.stdout.take().unwrap();
-    let mut first = vec![0u8; frame];
-    std::io::Read::read_exact(&mut sout, &mut first).unwrap();
-    drop(sout);
-    let out = child.wait_with_output().unwrap();
-    writer.join().unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(141), "{e}");
-    assert!(!e.contains("panicked") && !e.contains("error"), "{e}");
+        });
+        let mut sout = child.stdout.take().unwrap();
+        let mut first = vec![0u8; frame];
+        std::io::Read::read_exact(&mut sout, &mut first).unwrap();
+        drop(sout);
+        let out = child.wait_with_output().unwrap();
+        writer.join().unwrap();
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(141), "{extra:?}: {e}");
+        assert!(!e.contains("panicked") && !e.contains("error"), "{e}");
+    }
 }
 
 /// Issue 23: a blank line is no pose line (no frame); a line that is not
