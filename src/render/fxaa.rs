@@ -281,8 +281,8 @@ fn luma(c: [f32; 4]) -> f32 {
     (0.5 * (0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2]) + 0.5 * c[3]) / 255.0
 }
 
-// (Arrays built element by element here, not with `map`: in this loop
-// `[T; N]::map` was not inlined and cost a tenth of the smoothing.)
+// (Built element by element: a profile of this loop found `[T; N]::map`
+// left out of line.)
 #[inline(always)]
 fn to_f(c: [u8; 4]) -> [f32; 4] {
     [c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32]
@@ -484,6 +484,66 @@ mod tests {
             .chunks(4)
             .enumerate()
             .any(|(i, p)| i % w >= 16 && p[3] > 0 && p[3] < 255));
+    }
+
+    #[test]
+    fn outside_the_rectangles_one_colour_reads_a_pixel_a_run() {
+        let (w, h) = (48usize, 24usize);
+        // The clear colour, premultiplied black at half alpha, with a
+        // white triangle inside the rectangle only.
+        let mut src = frame(w, h, |x, y| x > 10.0 && x < 30.0 && y > 4.0 + x / 3.0);
+        for p in src.chunks_mut(4).filter(|p| p[3] == 0) {
+            p.copy_from_slice(&[0, 0, 0, 128]);
+        }
+        let r = PixelRect {
+            x0: 8,
+            y0: 0,
+            x1: 32,
+            y1: 24,
+        };
+        let (mut copied, mut one) = (vec![0u8; w * h * 4], vec![0u8; w * h * 4]);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r],
+            ResolveOutside::Copy,
+            &mut copied,
+        );
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r],
+            ResolveOutside::OneColour,
+            &mut one,
+        );
+        assert_eq!(copied, one, "a frame that is its clear colour outside");
+        // A run outside is its first pixel's colour, whatever follows it
+        // (which a frame scissored to the rectangle cannot hold).
+        src[(2 * w + 40) * 4..][..4].copy_from_slice(&[255; 4]);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r],
+            ResolveOutside::OneColour,
+            &mut one,
+        );
+        assert_eq!(one[(2 * w + 40) * 4..][..4], [0, 0, 0, 128]);
+        resolve(
+            &src,
+            w * 4,
+            w as u32,
+            h as u32,
+            &[r],
+            ResolveOutside::Copy,
+            &mut copied,
+        );
+        assert_eq!(copied[(2 * w + 40) * 4..][..4], [255; 4]);
     }
 
     #[test]
