@@ -43,7 +43,8 @@ pub fn write_stream(
     let mut pipe = (zero_copy && !png).then(splice::Pipe::default);
     #[cfg(not(target_os = "linux"))]
     let _ = zero_copy;
-    for images in frames {
+    #[cfg_attr(not(target_os = "linux"), allow(unused_mut))]
+    for mut images in frames {
         #[cfg(target_os = "linux")]
         if let Some(p) = pipe.as_mut() {
             // Those read already go back before this one is spliced (which
@@ -58,12 +59,10 @@ pub fn write_stream(
                     }
                     continue;
                 }
-                // Not a pipe: written from now on.
-                splice::Sent::Refused(images) => {
+                // Not a pipe: written, this frame and those after it.
+                splice::Sent::Refused(back) => {
                     pipe = None;
-                    write_frames(&mut out, &images, png)?;
-                    let _ = give_back.send(images);
-                    continue;
+                    images = back;
                 }
             }
         }
@@ -127,7 +126,7 @@ mod splice {
         /// Splices the frame's images into `fd`, in order.
         pub fn send(&mut self, fd: impl AsFd, images: Images) -> Result<Sent> {
             let fd = fd.as_fd();
-            for (i, img) in images.iter().enumerate() {
+            for img in &images {
                 let mut bytes: &[u8] = img.as_raw();
                 while !bytes.is_empty() {
                     match vmsplice(fd, &[IoSlice::new(bytes)], SpliceFFlags::empty()) {
@@ -140,9 +139,9 @@ mod splice {
                         }
                         Err(Errno::EINTR) => {}
                         // Not a pipe (EBADF), or one that takes no splice.
-                        Err(Errno::EBADF | Errno::EINVAL)
-                            if self.spliced == 0 && i == 0 && bytes.len() == img.as_raw().len() =>
-                        {
+                        // (Only before anything was spliced: after, the
+                        // reader has part of a frame.)
+                        Err(Errno::EBADF | Errno::EINVAL) if self.spliced == 0 => {
                             return Ok(Sent::Refused(images));
                         }
                         Err(e) => return Err(stdout_error(std::io::Error::from(e))),

@@ -182,13 +182,11 @@ fn smooth_span(
         let end = (x + BLOCK).min(xs.end);
         let (l, r) = (x.saturating_sub(1), (end + 1).min(w));
         let first = &rows[1][x * 4..x * 4 + 4];
-        let m = u32::from_ne_bytes([first[0], first[1], first[2], first[3]]);
-        // Every pixel of the band against the first, as words OR-ed
-        // together (which vectorises; a memcmp a row cost more).
+        // One colour along a row: the row equals itself moved by a pixel
+        // (a memcmp).
         let uniform = rows.iter().all(|row| {
-            row[l * 4..r * 4].chunks_exact(4).fold(0u32, |d, c| {
-                d | (u32::from_ne_bytes([c[0], c[1], c[2], c[3]]) ^ m)
-            }) == 0
+            let band = &row[l * 4..r * 4];
+            &band[..4] == first && band[4..] == band[..band.len() - 4]
         });
         if uniform {
             let mut c = [0u8; 4];
@@ -313,7 +311,8 @@ fn bilinear(src: &[u8], stride: usize, w: usize, h: usize, u: f32, v: f32) -> [f
 }
 
 /// `v.floor()` for `|v| < 2^23` (a frame's coordinates): without SSE4.1,
-/// `f32::floor` is a call into libm, a tenth of a frame's smoothing.
+/// `f32::floor` is a call into libm (with `round`'s, a tenth of the
+/// smoothing in `benches/readback.rs`).
 fn floor(v: f32) -> f32 {
     let t = v as i32 as f32;
     if t > v {
@@ -406,33 +405,28 @@ mod tests {
         v
     }
 
+    /// `src` (`w` x `h`, rows unpadded) resolved with `aa` and `outside`.
+    fn resolved(
+        src: &[u8],
+        w: usize,
+        h: usize,
+        aa: &[PixelRect],
+        outside: ResolveOutside,
+    ) -> Vec<u8> {
+        let mut out = vec![0u8; w * h * 4];
+        resolve(src, w * 4, w as u32, h as u32, aa, outside, &mut out);
+        out
+    }
+
     #[test]
     fn a_slanted_edge_gets_partial_alpha_and_flat_areas_stay() {
         let (w, h) = (64usize, 64usize);
         // A half-plane, edge at 1 in 3 (the stair-steps FXAA is for).
         let src = frame(w, h, |x, y| y > 20.0 + x / 3.0);
-        let mut plain = vec![0u8; w * h * 4];
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[],
-            ResolveOutside::Copy,
-            &mut plain,
-        );
+        let plain = resolved(&src, w, h, &[], ResolveOutside::Copy);
         assert_eq!(plain, src, "no AA: a straight copy");
-        let mut out = vec![0u8; w * h * 4];
         let r = PixelRect::full(w as u32, h as u32);
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r],
-            ResolveOutside::Copy,
-            &mut out,
-        );
+        let out = resolved(&src, w, h, &[r], ResolveOutside::Copy);
         let partial = out.chunks(4).filter(|p| p[3] > 10 && p[3] < 245).count();
         // About one pixel in two along the 64-pixel edge is blended.
         assert!(partial >= 20, "{partial} blended pixels");
@@ -451,7 +445,6 @@ mod tests {
     fn only_the_rectangle_is_smoothed() {
         let (w, h) = (32usize, 32usize);
         let src = frame(w, h, |x, y| y > 4.0 + x / 2.0);
-        let mut out = vec![0u8; w * h * 4];
         // Two overlapping rectangles making the right half.
         let r = PixelRect {
             x0: 16,
@@ -465,15 +458,7 @@ mod tests {
             x1: 32,
             y1: 32,
         };
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r2, r],
-            ResolveOutside::Copy,
-            &mut out,
-        );
+        let out = resolved(&src, w, h, &[r2, r], ResolveOutside::Copy);
         for y in 0..h {
             for x in 0..16 {
                 let i = (y * w + x) * 4;
@@ -501,48 +486,15 @@ mod tests {
             x1: 32,
             y1: 24,
         };
-        let (mut copied, mut one) = (vec![0u8; w * h * 4], vec![0u8; w * h * 4]);
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r],
-            ResolveOutside::Copy,
-            &mut copied,
-        );
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r],
-            ResolveOutside::OneColour,
-            &mut one,
-        );
+        let copied = resolved(&src, w, h, &[r], ResolveOutside::Copy);
+        let one = resolved(&src, w, h, &[r], ResolveOutside::OneColour);
         assert_eq!(copied, one, "a frame that is its clear colour outside");
         // A run outside is its first pixel's colour, whatever follows it
         // (which a frame scissored to the rectangle cannot hold).
         src[(2 * w + 40) * 4..][..4].copy_from_slice(&[255; 4]);
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r],
-            ResolveOutside::OneColour,
-            &mut one,
-        );
+        let one = resolved(&src, w, h, &[r], ResolveOutside::OneColour);
         assert_eq!(one[(2 * w + 40) * 4..][..4], [0, 0, 0, 128]);
-        resolve(
-            &src,
-            w * 4,
-            w as u32,
-            h as u32,
-            &[r],
-            ResolveOutside::Copy,
-            &mut copied,
-        );
+        let copied = resolved(&src, w, h, &[r], ResolveOutside::Copy);
         assert_eq!(copied[(2 * w + 40) * 4..][..4], [255; 4]);
     }
 
