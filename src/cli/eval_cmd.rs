@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use wayglass::camera::DisplayProfile;
-use wayglass::eval::{evaluate, prepare, table, EvalOptions};
+use wayglass::eval::routes::{random_routes, Resampled};
+use wayglass::eval::{evaluate, prepare, table, EvalOptions, GuidanceRates, Rate};
 use wayglass::render::Renderer;
 use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
 use wayglass::sim::realistic::Realism;
@@ -22,6 +23,9 @@ pub struct EvalArgs {
     pub osm: Option<PathBuf>,
     #[command(flatten)]
     pub route: RouteSource,
+    /// Routes nobody chose: random:N samples N origin/destination pairs from the extract with --seed (a building, named or not, as the destination where it has buildings, else a point; 150-700 m apart by the router, or as far as a small extract allows) and evaluates each with its walk; with --matrix, they replace the four Helsinki routes.
+    #[arg(long, conflicts_with_all = ["route", "from", "to", "poses"])]
+    pub routes: Option<String>,
     /// True poses (JSON Lines or CSV); default: a walk along the route.
     #[arg(long)]
     pub poses: Option<PathBuf>,
@@ -88,9 +92,84 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     if a.matrix {
         return super::matrix_cmd::run(a);
     }
+    if let Some(spec) = &a.routes {
+        let n = parse_random_routes(spec)?;
+        return run_random(a, n);
+    }
     if !a.only.is_empty() {
         bail!("--only needs --matrix");
     }
+    let (options, adapter) = eval_options(a)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
+    let route = load_route(&map, &a.route)?;
+    let poses = match (&a.poses, a.walk.options()?) {
+        (Some(_), Some(_)) => bail!("give --poses FILE or --walk, not both"),
+        (Some(p), None) => {
+            let text = wayglass::limits::read_text(p, wayglass::limits::MAX_POSES_BYTES, "poses")?;
+            let lines = wayglass::pose::adapters::read_poses(
+                &text,
+                wayglass::pose::adapters::PoseFormat::of_path(p),
+                &map.frame,
+                None,
+            )
+            .with_context(|| p.display().to_string())?;
+            let mut v = Vec::new();
+            for (line, r) in lines {
+                match r {
+                    Ok(pose) => v.push((pose, true)),
+                    Err(e) => eprintln!("wayglass: warning: {}:{line}: skipped: {e}", p.display()),
+                }
+            }
+            v
+        }
+        // The walk is the default: as asked, or as it always goes.
+        (None, walk) => walk_poses_with(
+            &map,
+            &route,
+            destination_centre(&map, &route),
+            &walk.unwrap_or_default(),
+        ),
+    };
+    if poses.is_empty() {
+        bail!("no poses to evaluate");
+    }
+    let t0 = std::time::Instant::now();
+    let world = prepare(&map, &route, &options)?;
+    let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
+    let report = evaluate(&map, &route, &world, &poses, &options, &mut renderer)?;
+    write_output(&a.out, serde_json::to_string_pretty(&report)?.as_bytes())?;
+    out!("{}", table(&report));
+    eprintln!(
+        "wrote {} ({:.1} s)",
+        a.out.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `--world` and `--without`: the realistic world's knobs, or none.
+pub fn parse_world(world: &str, without: &[String]) -> Result<Option<Realism>> {
+    match world {
+        "ideal" => {
+            if !without.is_empty() {
+                bail!("--without needs --world realistic");
+            }
+            Ok(None)
+        }
+        "realistic" => {
+            let mut r = Realism::default();
+            for g in without {
+                r = r.without(g.trim()).map_err(anyhow::Error::msg)?;
+            }
+            Ok(Some(r))
+        }
+        s => bail!("unknown world {s:?}: use ideal or realistic"),
+    }
+}
+
+/// The evaluation's options and adapter from the command line (all but
+/// the map, the route and the poses).
+fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterPreference)> {
     let realism = parse_world(&a.world, &a.without)?;
     let noise: Noise = a.noise.parse().map_err(anyhow::Error::msg)?;
     let motion = parse_motion(&a.motion).map_err(anyhow::Error::msg)?;
@@ -139,39 +218,6 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     let display: DisplayProfile = a.display.parse()?;
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
-    let (map, _) = load_map(a.osm.as_deref())?;
-    let route = load_route(&map, &a.route)?;
-    let poses = match (&a.poses, a.walk.options()?) {
-        (Some(_), Some(_)) => bail!("give --poses FILE or --walk, not both"),
-        (Some(p), None) => {
-            let text = wayglass::limits::read_text(p, wayglass::limits::MAX_POSES_BYTES, "poses")?;
-            let lines = wayglass::pose::adapters::read_poses(
-                &text,
-                wayglass::pose::adapters::PoseFormat::of_path(p),
-                &map.frame,
-                None,
-            )
-            .with_context(|| p.display().to_string())?;
-            let mut v = Vec::new();
-            for (line, r) in lines {
-                match r {
-                    Ok(pose) => v.push((pose, true)),
-                    Err(e) => eprintln!("wayglass: warning: {}:{line}: skipped: {e}", p.display()),
-                }
-            }
-            v
-        }
-        // The walk is the default: as asked, or as it always goes.
-        (None, walk) => walk_poses_with(
-            &map,
-            &route,
-            destination_centre(&map, &route),
-            &walk.unwrap_or_default(),
-        ),
-    };
-    if poses.is_empty() {
-        bail!("no poses to evaluate");
-    }
     let options = EvalOptions {
         noise,
         noise_correlation_s: a.noise_correlation_s,
@@ -190,12 +236,66 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         style: load_style(a.style.as_deref())?,
         ..EvalOptions::default()
     };
-    let t0 = std::time::Instant::now();
-    let world = prepare(&map, &route, &options)?;
+    Ok((options, adapter))
+}
+
+/// `--routes random:N`: N, 1 to 1000.
+pub(super) fn parse_random_routes(spec: &str) -> Result<usize> {
+    let n = spec
+        .strip_prefix("random:")
+        .and_then(|n| n.trim().parse::<usize>().ok())
+        .filter(|n| (1..=1000).contains(n));
+    n.ok_or_else(|| anyhow::anyhow!("--routes {spec:?}: use random:N with N from 1 to 1000"))
+}
+
+/// `eval --routes random:N`: each sampled route evaluated with its walk;
+/// a line each and the rates pooled over them.
+fn run_random(a: &EvalArgs, n: usize) -> Result<()> {
+    let (options, adapter) = eval_options(a)?;
+    let (map, _) = load_map(a.osm.as_deref())?;
+    let sampled = random_routes(&map, n, a.seed)?;
+    let walk = a.walk.options()?.unwrap_or_default();
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
-    let report = evaluate(&map, &route, &world, &poses, &options, &mut renderer)?;
+    let t0 = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for r in &sampled.routes {
+        let poses = walk_poses_with(&map, &r.route, destination_centre(&map, &r.route), &walk);
+        let world = prepare(&map, &r.route, &options)?;
+        let report = evaluate(&map, &r.route, &world, &poses, &options, &mut renderer)?;
+        let from = map.frame.to_latlon(r.from_enu);
+        let row = RandomRouteRow {
+            name: r.name.clone(),
+            from: [from.lat, from.lon],
+            to: r
+                .route
+                .destination
+                .as_ref()
+                .and_then(|d| d.name.clone().or(d.osm_id.map(|i| i.to_string()))),
+            length_m: r.route.length_m(),
+            turns: r.route.turns.len(),
+            guidance: GuidanceRates::of(&report.summary),
+            summary: report.summary,
+        };
+        eprintln!(
+            "{:>6.0} s  {}: {:.0} m, {} turns, to {}",
+            t0.elapsed().as_secs_f64(),
+            row.name,
+            row.length_m,
+            row.turns,
+            row.to.as_deref().unwrap_or("a point")
+        );
+        rows.push(row);
+    }
+    let pooled = GuidanceRates::pooled(rows.iter().map(|r| &r.guidance));
+    let report = RandomRoutesReport {
+        seed: a.seed,
+        resampled: sampled.resampled,
+        small_extract: sampled.small_extract,
+        pooled,
+        routes: rows,
+    };
     write_output(&a.out, serde_json::to_string_pretty(&report)?.as_bytes())?;
-    out!("{}", table(&report));
+    out!("{}", random_table(&report));
     eprintln!(
         "wrote {} ({:.1} s)",
         a.out.display(),
@@ -204,22 +304,63 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// `--world` and `--without`: the realistic world's knobs, or none.
-pub fn parse_world(world: &str, without: &[String]) -> Result<Option<Realism>> {
-    match world {
-        "ideal" => {
-            if !without.is_empty() {
-                bail!("--without needs --world realistic");
-            }
-            Ok(None)
-        }
-        "realistic" => {
-            let mut r = Realism::default();
-            for g in without {
-                r = r.without(g.trim()).map_err(anyhow::Error::msg)?;
-            }
-            Ok(Some(r))
-        }
-        s => bail!("unknown world {s:?}: use ideal or realistic"),
+/// One sampled route's evaluation.
+#[derive(serde::Serialize)]
+struct RandomRouteRow {
+    name: String,
+    /// Its start, latitude and longitude.
+    from: [f64; 2],
+    /// The destination building's name or OSM id (none: a point).
+    to: Option<String>,
+    length_m: f64,
+    turns: usize,
+    guidance: GuidanceRates,
+    summary: wayglass::eval::Summary,
+}
+
+/// `eval --routes random:N`'s report.
+#[derive(serde::Serialize)]
+struct RandomRoutesReport {
+    seed: u64,
+    resampled: Resampled,
+    small_extract: bool,
+    /// The guidance rates pooled over the routes' frames.
+    pooled: GuidanceRates,
+    routes: Vec<RandomRouteRow>,
+}
+
+/// The guidance rates of each route, and pooled.
+fn random_table(r: &RandomRoutesReport) -> String {
+    let names = GuidanceRates::default().rows().map(|(n, _)| n);
+    let pct = |x: Rate| x.rate.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
+    let mut out = format!(
+        "{} routes (seed {}), {} draws resampled ({} no route, {} length){}\n{:<10}",
+        r.routes.len(),
+        r.seed,
+        r.resampled.total(),
+        r.resampled.no_route,
+        r.resampled.length,
+        if r.small_extract {
+            ", a small extract: routes as long as it allows"
+        } else {
+            ""
+        },
+        "route"
+    );
+    for n in names {
+        out.push_str(&format!(" {:>14}", n.replace('_', " ").chars().take(14).collect::<String>()));
     }
+    out.push('\n');
+    let mut line = |name: &str, g: &GuidanceRates| {
+        out.push_str(&format!("{name:<10}"));
+        for (_, x) in g.rows() {
+            out.push_str(&format!(" {:>8} {:>5}", pct(x), x.frames));
+        }
+        out.push('\n');
+    };
+    for row in &r.routes {
+        line(&row.name, &row.guidance);
+    }
+    line("pooled", &r.pooled);
+    out
 }

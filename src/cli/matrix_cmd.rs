@@ -1,7 +1,7 @@
 //! `wayglass eval --matrix`.
 
 use anyhow::{bail, Result};
-use wayglass::eval::matrix::{matrix_table, Matrix};
+use wayglass::eval::matrix::{matrix_table, Matrix, MatrixRoute};
 use wayglass::render::Renderer;
 
 use super::eval_cmd::EvalArgs;
@@ -15,7 +15,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         || a.register
         || a.world != "ideal"
     {
-        bail!("--matrix sets the routes, poses, worlds, noise and sensors itself: give only --osm, --out, --only and --adapter");
+        bail!("--matrix sets the routes, poses, worlds, noise and sensors itself: give only --osm, --routes, --seed, --out, --only and --adapter");
     }
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let (map, _) = load_map(a.osm.as_deref())?;
@@ -28,7 +28,18 @@ pub fn run(a: &EvalArgs) -> Result<()> {
                 .all(|w| names.iter().any(|n| n.to_lowercase().contains(w.as_str())))
     };
     let t0 = std::time::Instant::now();
-    let rows = Matrix::default().run(&map, &mut renderer, keep, |r| {
+    let mut matrix = Matrix::default();
+    if let Some(spec) = &a.routes {
+        let n = super::eval_cmd::parse_random_routes(spec)?;
+        let sampled = wayglass::eval::routes::random_routes(&map, n, a.seed)?;
+        eprintln!(
+            "{n} random routes (seed {}), {} draws resampled",
+            a.seed,
+            sampled.resampled.total()
+        );
+        matrix.routes = MatrixRoute::sampled(&map, &sampled);
+    }
+    let rows = matrix.run(&map, &mut renderer, keep, |r| {
         eprintln!(
             "{:>6.0} s  {} / {} / seed {} / {} / {}: destination {}",
             t0.elapsed().as_secs_f64(),

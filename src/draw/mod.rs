@@ -329,6 +329,10 @@ pub struct FrameDraw {
     /// Blended meshes, depth tested and written (solid overlays: the
     /// raised turn arrow), drawn before `overlay_meshes`.
     pub solid_meshes: Vec<Mesh>,
+    /// Blended meshes drawn only where something nearer hides them, not
+    /// written (the turn arrow's ghost: its hidden part seen through a
+    /// building), drawn before `solid_meshes`.
+    pub ghost_meshes: Vec<Mesh>,
     /// Blended, depth-tested meshes (the ground arrow, the contour).
     pub overlay_meshes: Vec<Mesh>,
     /// Screen-space triangles (pixels), untextured.
@@ -368,6 +372,7 @@ impl FrameDraw {
             one_sided: true,
             highlight_alpha: 1.0,
             solid_meshes: Vec::new(),
+            ghost_meshes: Vec::new(),
             overlay_meshes: Vec::new(),
             shapes: Vec::new(),
             texts: Vec::new(),
@@ -408,6 +413,18 @@ impl FrameDraw {
         d.occluder_points.append(&mut d.highlight_points);
         d.occluder_meshes.append(&mut d.highlight_meshes);
         d.solid_meshes = self.solid_meshes.clone();
+        d
+    }
+
+    /// The same frame with the turn arrow's ghost alone in colour (its
+    /// part hidden behind what stands nearer, see [`FrameDraw::arrow_alone`]
+    /// for the rest): its non-transparent pixels are the arrow's hidden
+    /// ones.
+    pub fn ghost_alone(&self) -> FrameDraw {
+        let mut d = self.highlight_alone();
+        d.occluder_points.append(&mut d.highlight_points);
+        d.occluder_meshes.append(&mut d.highlight_meshes);
+        d.ghost_meshes = self.ghost_meshes.clone();
         d
     }
 }

@@ -27,6 +27,16 @@
 //!   ground (z = 0); its azimuth and elevation in the eye's frame (x right,
 //!   y down, z forward, from the pose's rotation); in view when inside the
 //!   display's half-angles `atan(cx / fx)` and so on.
+//! - **way ahead**: the point of the route [`LEAD_M`] ahead of the
+//!   walker's progress (its end at most), seen as the gap is; what a cue
+//!   should point to while no manoeuvre is within [`NEAR_TURN_M`].
+//!
+//! Where the pipeline's guidance (`crate::guidance`) differs, and why: it
+//! counts a turn done at the gap too, but not while the walker stands
+//! inside the junction's polygon (the judge knows no junctions: a walker
+//! crossing a wide street is still turning), and already 4 m past the turn
+//! when the head looks along the outgoing street (the judge's
+//! [`NextVerdict::following`] allows for that).
 
 use glam::{DVec2, DVec3};
 use serde::Serialize;
@@ -45,8 +55,12 @@ pub const STRAIGHT_DEG: f64 = 20.0;
 pub const COMPLETED_M: f64 = 8.0;
 /// The gap: this far past the turn along the route, metres ...
 pub const GAP_M: f64 = 8.0;
-/// ... or this far ahead of the walker, once nearer.
+/// ... or this far ahead of the walker, once nearer; the way ahead is this
+/// far ahead of the walker too.
 pub const LEAD_M: f64 = 10.0;
+/// A manoeuvre within this distance along the route is near: the cue is
+/// about it, not about the way ahead, metres.
+pub const NEAR_TURN_M: f64 = 45.0;
 
 /// Which way a manoeuvre goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -96,6 +110,20 @@ pub struct NextVerdict {
     pub following: Option<Manoeuvre>,
 }
 
+/// Where a point of the route lies in the view from a true pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sighting {
+    /// The point (ENU metres, 1 m above the ground).
+    pub point_enu: [f64; 3],
+    /// Its azimuth from the eye, degrees (positive right).
+    pub azimuth_deg: f64,
+    /// Its elevation from the eye, degrees (positive up).
+    pub elevation_deg: f64,
+    /// How far inside the field of view it lies, degrees: positive inside
+    /// (by the nearer edge), negative outside.
+    pub in_view_by_deg: f64,
+}
+
 /// What the judge says of one pose.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct Verdict {
@@ -110,6 +138,8 @@ pub struct Verdict {
     pub completed: Option<(Manoeuvre, f64)>,
     /// Distance along the route to its end, metres.
     pub remaining_m: f64,
+    /// The way ahead, [`LEAD_M`] ahead along the route.
+    pub way_ahead: Option<Sighting>,
 }
 
 /// Follows a walk along a route.
@@ -266,23 +296,7 @@ impl Judge {
             .find(|m| progress_m < m.distance_m + COMPLETED_M)
             .map(|m| {
                 let s = (m.distance_m + GAP_M).max(progress_m + LEAD_M);
-                let g2 = self.at(s);
-                let gap = DVec3::new(g2.x, g2.y, 1.0);
-                let d = pose.world_from_camera.inverse() * (gap - pose.pos_enu);
-                let az = d.x.atan2(d.z).to_degrees();
-                let el = (-d.y).atan2(d.x.hypot(d.z)).to_degrees();
-                let k = &self.intrinsics;
-                let half = |c: f64, f: f64| c.max(0.0).atan2(f).to_degrees();
-                let inside_h = if az >= 0.0 {
-                    half(k.width as f64 - k.cx, k.fx) - az
-                } else {
-                    half(k.cx, k.fx) + az
-                };
-                let inside_v = if el >= 0.0 {
-                    half(k.cy, k.fy) - el
-                } else {
-                    half(k.height as f64 - k.cy, k.fy) + el
-                };
+                let sight = self.sight(pose, s);
                 let following = (progress_m >= m.distance_m)
                     .then(|| self.manoeuvres.get(m.index + 1).copied())
                     .flatten();
@@ -290,18 +304,49 @@ impl Judge {
                     following,
                     manoeuvre: *m,
                     to_go_m: m.distance_m - progress_m,
-                    gap_enu: gap.to_array(),
-                    gap_azimuth_deg: az,
-                    gap_elevation_deg: el,
-                    in_view_by_deg: inside_h.min(inside_v),
+                    gap_enu: sight.point_enu,
+                    gap_azimuth_deg: sight.azimuth_deg,
+                    gap_elevation_deg: sight.elevation_deg,
+                    in_view_by_deg: sight.in_view_by_deg,
                 }
             });
+        let way_ahead = (self.points.len() >= 2)
+            .then(|| self.sight(pose, (progress_m + LEAD_M).min(self.length_m())));
         Verdict {
             progress_m,
             off_route_m,
             next,
             completed,
             remaining_m: self.length_m() - progress_m,
+            way_ahead,
+        }
+    }
+
+    /// Where the route's point `along_m` metres along it, 1 m above the
+    /// ground, lies in the view from `pose`.
+    fn sight(&self, pose: &Pose, along_m: f64) -> Sighting {
+        let g2 = self.at(along_m);
+        let p = DVec3::new(g2.x, g2.y, 1.0);
+        let d = pose.world_from_camera.inverse() * (p - pose.pos_enu);
+        let az = d.x.atan2(d.z).to_degrees();
+        let el = (-d.y).atan2(d.x.hypot(d.z)).to_degrees();
+        let k = &self.intrinsics;
+        let half = |c: f64, f: f64| c.max(0.0).atan2(f).to_degrees();
+        let inside_h = if az >= 0.0 {
+            half(k.width as f64 - k.cx, k.fx) - az
+        } else {
+            half(k.cx, k.fx) + az
+        };
+        let inside_v = if el >= 0.0 {
+            half(k.cy, k.fy) - el
+        } else {
+            half(k.height as f64 - k.cy, k.fy) + el
+        };
+        Sighting {
+            point_enu: p.to_array(),
+            azimuth_deg: az,
+            elevation_deg: el,
+            in_view_by_deg: inside_h.min(inside_v),
         }
     }
 }

@@ -21,15 +21,52 @@ use crate::sim::localiser::{Faults, Motion, Noise};
 use crate::sim::realistic::Realism;
 use crate::sim::walk::{destination_centre, walk_poses};
 
-/// A route of the matrix: from a position to a named building.
+/// A route of the matrix: from a position to a building or a point.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MatrixRoute {
     /// Its name in the table.
     pub name: String,
     /// Where it starts.
     pub from: LatLon,
-    /// The destination's name.
+    /// The destination: a building's name, its OSM id, or a point's
+    /// latitude and longitude.
     pub to: String,
+    /// What the router routes to.
+    #[serde(skip)]
+    pub target: Target,
+}
+
+impl MatrixRoute {
+    /// From `lat`, `lon` to the building named `to`.
+    pub fn named(name: &str, lat: f64, lon: f64, to: &str) -> Self {
+        Self {
+            name: name.into(),
+            from: LatLon::new(lat, lon),
+            to: to.into(),
+            target: Target::Name(to.into()),
+        }
+    }
+
+    /// The routes sampled by [`super::routes::random_routes`].
+    pub fn sampled(map: &Map, routes: &super::routes::RandomRoutes) -> Vec<Self> {
+        routes
+            .routes
+            .iter()
+            .map(|r| Self {
+                name: r.name.clone(),
+                from: map.frame.to_latlon(r.from_enu),
+                to: match (&r.target, r.building) {
+                    (_, Some(id)) => id.to_string(),
+                    (Target::Point(p), None) => {
+                        let ll = map.frame.to_latlon(*p);
+                        format!("{:.6},{:.6}", ll.lat, ll.lon)
+                    }
+                    (t, None) => format!("{t:?}"),
+                },
+                target: r.target.clone(),
+            })
+            .collect()
+    }
 }
 
 /// A localiser's noise preset.
@@ -96,11 +133,7 @@ pub struct Matrix {
 
 impl Default for Matrix {
     fn default() -> Self {
-        let r = |name: &str, lat, lon, to: &str| MatrixRoute {
-            name: name.into(),
-            from: LatLon::new(lat, lon),
-            to: to.into(),
-        };
+        let r = MatrixRoute::named;
         Self {
             routes: vec![
                 r("station -> Ateneum", 60.17100, 24.94210, "Ateneum"),
@@ -219,7 +252,7 @@ impl Matrix {
             if !any {
                 continue;
             }
-            let r = route(map, map.frame.to_enu(mr.from), &Target::Name(mr.to.clone())).map_err(
+            let r = route(map, map.frame.to_enu(mr.from), &mr.target).map_err(
                 |source| MatrixError::Route {
                     name: mr.name.clone(),
                     source,

@@ -34,6 +34,7 @@ use serde::Serialize;
 pub mod judge;
 pub mod legibility;
 pub mod matrix;
+pub mod routes;
 
 use crate::camera::{Camera, DisplayProfile, Eye, Intrinsics, DEFAULT_IPD_M};
 use crate::cloud::CloudOptions;
@@ -228,6 +229,15 @@ pub struct FrameRow {
     /// With the gap in view by 3 degrees or more: the arrow's head is on
     /// screen and nothing of the world stands between the true eye and it.
     pub arrow_head_visible: Option<bool>,
+    /// With the gap in view by 3 degrees or more, 5-40 m from the eye: the
+    /// arrow covers pixels of the rendered frame, seen or as its ghost
+    /// (`visible_px` + `hidden_px` of its record).
+    pub arrow_seen: Option<bool>,
+    /// On the route with no manoeuvre within 45 m ([`judge::NEAR_TURN_M`])
+    /// and not at the end, the way ahead ([`judge::Verdict::way_ahead`])
+    /// out of view by more than 10 degrees: a cue (the alarm) is drawn
+    /// (when that is so).
+    pub way_ahead_cue: Option<bool>,
     /// With the gap in view by 3 degrees or more and the arrow drawn: its
     /// length on screen, pixels.
     pub arrow_length_px: Option<f64>,
@@ -309,10 +319,20 @@ pub struct Summary {
     pub gap_out_of_view_frames: usize,
     /// Of those, with no alarm drawn (target 0).
     pub missed_alarm_rate: Option<f64>,
+    /// Frames on the route, no manoeuvre within 45 m and not at the end,
+    /// with the way ahead out of view by more than 10 degrees.
+    pub way_ahead_out_of_view_frames: usize,
+    /// Of those, with a cue (the alarm) drawn (target 0.98 or more).
+    pub way_ahead_cue_rate: Option<f64>,
     /// Judged frames with the gap in view by 3 degrees or more.
     pub arrow_head_frames: usize,
     /// Of those, the arrow's head on screen and unoccluded.
     pub arrow_head_visible_rate: Option<f64>,
+    /// Judged frames with the gap in view by 3 degrees or more, 5-40 m
+    /// from the eye.
+    pub arrow_seen_frames: usize,
+    /// Of those, the arrow seen or its ghost (target 0.98 or more).
+    pub arrow_seen_rate: Option<f64>,
     /// Judged frames with the gap in view by 3 degrees or more and the
     /// arrow drawn.
     pub arrow_frames: usize,
@@ -413,6 +433,105 @@ pub struct Report {
     pub summary: Summary,
     /// Per frame.
     pub frames: Vec<FrameRow>,
+}
+
+/// A rate and the frames it is over.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Rate {
+    /// The frames where the measure counts.
+    pub frames: usize,
+    /// The rate of `true` among them.
+    pub rate: Option<f64>,
+}
+
+impl Rate {
+    /// Pools rates over several evaluations: the frames added, the rate
+    /// weighted by them.
+    pub fn pooled(parts: impl IntoIterator<Item = Rate>) -> Rate {
+        let (mut frames, mut hits) = (0usize, 0.0f64);
+        for p in parts {
+            if let Some(r) = p.rate {
+                frames += p.frames;
+                hits += r * p.frames as f64;
+            }
+        }
+        Rate {
+            frames,
+            rate: (frames > 0).then(|| hits / frames as f64),
+        }
+    }
+}
+
+/// The judge's guidance rates of an evaluation, each with its frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct GuidanceRates {
+    /// [`Summary::hud_direction_consistent_rate`] (target 1).
+    pub hud_direction_consistent: Rate,
+    /// [`Summary::stale_turn_rate`] (target 0).
+    pub stale_turn: Rate,
+    /// [`Summary::alarm_side_correct_rate`] (target 0.99 or more).
+    pub alarm_side_correct: Rate,
+    /// [`Summary::false_alarm_rate`] (target 0 without noise).
+    pub false_alarm: Rate,
+    /// [`Summary::missed_alarm_rate`] (target 0.01 or less without noise).
+    pub missed_alarm: Rate,
+    /// [`Summary::way_ahead_cue_rate`] (target 0.98 or more).
+    pub way_ahead_cue: Rate,
+    /// [`Summary::arrow_head_visible_rate`].
+    pub arrow_head_visible: Rate,
+    /// [`Summary::arrow_seen_rate`] (target 0.98 or more).
+    pub arrow_seen: Rate,
+    /// [`Summary::off_route_detected_rate`].
+    pub off_route_detected: Rate,
+}
+
+impl GuidanceRates {
+    /// A summary's.
+    pub fn of(s: &Summary) -> Self {
+        let r = |frames, rate| Rate { frames, rate };
+        Self {
+            hud_direction_consistent: r(s.hud_direction_frames, s.hud_direction_consistent_rate),
+            stale_turn: r(s.stale_turn_frames, s.stale_turn_rate),
+            alarm_side_correct: r(s.alarm_frames, s.alarm_side_correct_rate),
+            false_alarm: r(s.gap_in_view_frames, s.false_alarm_rate),
+            missed_alarm: r(s.gap_out_of_view_frames, s.missed_alarm_rate),
+            way_ahead_cue: r(s.way_ahead_out_of_view_frames, s.way_ahead_cue_rate),
+            arrow_head_visible: r(s.arrow_head_frames, s.arrow_head_visible_rate),
+            arrow_seen: r(s.arrow_seen_frames, s.arrow_seen_rate),
+            off_route_detected: r(s.off_route_frames, s.off_route_detected_rate),
+        }
+    }
+
+    /// Several evaluations' rates pooled over their frames.
+    pub fn pooled<'a>(all: impl IntoIterator<Item = &'a GuidanceRates> + Clone) -> Self {
+        let p = |f: fn(&GuidanceRates) -> Rate| Rate::pooled(all.clone().into_iter().map(f));
+        Self {
+            hud_direction_consistent: p(|g| g.hud_direction_consistent),
+            stale_turn: p(|g| g.stale_turn),
+            alarm_side_correct: p(|g| g.alarm_side_correct),
+            false_alarm: p(|g| g.false_alarm),
+            missed_alarm: p(|g| g.missed_alarm),
+            way_ahead_cue: p(|g| g.way_ahead_cue),
+            arrow_head_visible: p(|g| g.arrow_head_visible),
+            arrow_seen: p(|g| g.arrow_seen),
+            off_route_detected: p(|g| g.off_route_detected),
+        }
+    }
+
+    /// Its rates as named rows: (name, rate).
+    pub fn rows(&self) -> [(&'static str, Rate); 9] {
+        [
+            ("hud_direction_consistent", self.hud_direction_consistent),
+            ("stale_turn", self.stale_turn),
+            ("alarm_side_correct", self.alarm_side_correct),
+            ("false_alarm", self.false_alarm),
+            ("missed_alarm", self.missed_alarm),
+            ("way_ahead_cue", self.way_ahead_cue),
+            ("arrow_head_visible", self.arrow_head_visible),
+            ("arrow_seen", self.arrow_seen),
+            ("off_route_detected", self.off_route_detected),
+        ]
+    }
 }
 
 fn median(v: &mut [f64]) -> Option<f64> {
@@ -615,7 +734,7 @@ fn measure_legibility(row: &mut FrameRow, frame: &Frame) {
     if row.arrow_head_visible.is_some() {
         if let Some(a) = &rec.arrow {
             row.arrow_length_px = a.length_px;
-            row.arrow_pixels = a.pixels;
+            row.arrow_pixels = a.visible_px;
             row.arrow_head_in_frame = Some(a.head_in_frame);
         }
     }
@@ -978,6 +1097,8 @@ pub fn evaluate_with(
     let (gap_in_view_frames, false_alarm_rate) = measure(|r| r.false_alarm);
     let (gap_out_of_view_frames, missed_alarm_rate) = measure(|r| r.missed_alarm);
     let (arrow_head_frames, arrow_head_visible_rate) = measure(|r| r.arrow_head_visible);
+    let (way_ahead_out_of_view_frames, way_ahead_cue_rate) = measure(|r| r.way_ahead_cue);
+    let (arrow_seen_frames, arrow_seen_rate) = measure(|r| r.arrow_seen);
     let (off_route_frames, off_route_detected_rate) = measure(|r| r.off_route_detected);
     let (arrow_frames, arrow_head_in_frame_rate) = measure(|r| r.arrow_head_in_frame);
     let mut lengths: Vec<f64> = rows.iter().filter_map(|r| r.arrow_length_px).collect();
@@ -1014,8 +1135,12 @@ pub fn evaluate_with(
         false_alarm_rate,
         gap_out_of_view_frames,
         missed_alarm_rate,
+        way_ahead_out_of_view_frames,
+        way_ahead_cue_rate,
         arrow_head_frames,
         arrow_head_visible_rate,
+        arrow_seen_frames,
+        arrow_seen_rate,
         arrow_frames,
         arrow_length_px_median: median(&mut lengths),
         arrow_length_px_min: lengths.iter().copied().reduce(f64::min),
@@ -1117,7 +1242,6 @@ fn judge_guidance(
     tp: &Pose,
     ground_z: f64,
 ) {
-    use crate::overlay::AlarmSide;
     let v = row.judge;
     let on_route = v.off_route_m <= 3.0;
     if let (Some(n), Some(text), true) = (v.next, row.instruction.as_deref(), on_route) {
@@ -1143,6 +1267,7 @@ fn judge_guidance(
     if v.off_route_m >= 16.0 {
         row.off_route_detected = Some(g.state == GuidanceState::OffRoute);
     }
+    judge_way_ahead(row, on_route);
     // Past the turn's vertex, only while the frame's guidance is still
     // about it (a guide that has counted it done is about the next).
     let same_turn = |n: &judge::NextVerdict| {
@@ -1161,14 +1286,7 @@ fn judge_guidance(
     let alarm = row.layers.alarm.as_ref();
     let az = n.gap_azimuth_deg;
     if let Some(a) = alarm {
-        let behind = az.abs() >= 150.0;
-        row.alarm_side_correct = Some(match a.side {
-            AlarmSide::Left => az < 0.0 || behind,
-            AlarmSide::Right => az > 0.0 || behind,
-            AlarmSide::Behind => az.abs() >= 130.0,
-            AlarmSide::Up => n.gap_elevation_deg > 0.0,
-            AlarmSide::Down => n.gap_elevation_deg < 0.0,
-        });
+        row.alarm_side_correct = Some(side_agrees(a.side, az, n.gap_elevation_deg));
     }
     if n.in_view_by_deg > 3.0 {
         row.false_alarm = Some(alarm.is_some());
@@ -1190,6 +1308,60 @@ fn judge_guidance(
             }
         });
         row.arrow_head_visible = Some(visible);
+        // 5-40 m off: the arrow is seen, where nothing hides it or as its
+        // ghost where something does, by the rendered frame's pixels.
+        let range_m = (DVec3::from_array(n.gap_enu) - tp.pos_enu).length();
+        if (5.0..=40.0).contains(&range_m) {
+            row.arrow_seen = Some(row.layers.arrow.as_ref().is_some_and(|a| {
+                match (a.visible_px, a.hidden_px) {
+                    (Some(v), Some(h)) => v + h > 0,
+                    _ => visible,
+                }
+            }));
+        }
+    }
+}
+
+/// Whether an alarm on `side` points to a point at azimuth `az_deg` and
+/// elevation `el_deg` from the eye: its side (either, from 150 degrees
+/// round), the turn-around cue from 130 degrees.
+fn side_agrees(side: crate::overlay::AlarmSide, az_deg: f64, el_deg: f64) -> bool {
+    use crate::overlay::AlarmSide;
+    let behind = az_deg.abs() >= 150.0;
+    match side {
+        AlarmSide::Left => az_deg < 0.0 || behind,
+        AlarmSide::Right => az_deg > 0.0 || behind,
+        AlarmSide::Behind => az_deg.abs() >= 130.0,
+        AlarmSide::Up => el_deg > 0.0,
+        AlarmSide::Down => el_deg < 0.0,
+    }
+}
+
+/// Fills a row's way-ahead measures: on the route (`on_route`), with no
+/// manoeuvre within [`judge::NEAR_TURN_M`] and more than 15 m to go, the
+/// judge's way ahead out of view by more than 10 degrees wants a cue (an
+/// alarm, its side on the way ahead's); in view by more than 3 degrees it
+/// wants none.
+fn judge_way_ahead(row: &mut FrameRow, on_route: bool) {
+    let v = row.judge;
+    let no_turn_near = v
+        .next
+        .is_none_or(|n| n.to_go_m > judge::NEAR_TURN_M);
+    let Some(a) = v
+        .way_ahead
+        .filter(|_| on_route && no_turn_near && v.remaining_m > 15.0)
+    else {
+        return;
+    };
+    let alarm = row.layers.alarm.as_ref();
+    if a.in_view_by_deg < -10.0 {
+        row.way_ahead_cue = Some(alarm.is_some());
+        if let Some(al) = alarm {
+            row.alarm_side_correct = Some(side_agrees(al.side, a.azimuth_deg, a.elevation_deg));
+        }
+    }
+    if a.in_view_by_deg > 3.0 {
+        row.false_alarm = Some(alarm.is_some());
     }
 }
 
@@ -1334,9 +1506,19 @@ pub fn table(r: &Report) -> String {
             s.gap_out_of_view_frames,
         ),
         (
+            "way-ahead cue (no turn near)",
+            s.way_ahead_cue_rate,
+            s.way_ahead_out_of_view_frames,
+        ),
+        (
             "arrow head visible (gap in view)",
             s.arrow_head_visible_rate,
             s.arrow_head_frames,
+        ),
+        (
+            "arrow seen, or its ghost (5-40 m)",
+            s.arrow_seen_rate,
+            s.arrow_seen_frames,
         ),
         (
             "off route detected (wrong turn)",

@@ -17,19 +17,26 @@
 //! so a noisy pose at a threshold does not flicker between states.
 //! Everything is deterministic: the same poses give the same answers.
 //!
-//! A turn is *done* once the progress along the route is past the
-//! junction's exit on the outgoing street plus [`GuidanceOptions::turn_done_m`]
-//! (the exit, [`exit_along_m`]: where the kerbs of the widest street it
-//! crosses end, half that street's width plus
-//! [`GuidanceOptions::kerb_radius_m`], else the outgoing arm's mouth);
-//! guidance then moves to the next turn or the destination, whatever the
-//! head does, and a done turn comes back only if the wearer walks back 10 m
+//! A turn is *done* once the walker has made it: the progress along the
+//! route is past the turn's gap ([`GuidanceOptions::gap_m`] past its
+//! centre, where the judge of `eval` counts it completed too), or past
+//! [`GuidanceOptions::heading_done_m`] with the head along the outgoing
+//! street (within [`GuidanceOptions::heading_done_deg`] of the route's
+//! bearing there) and near the route; in either case not while the walker
+//! still stands inside the junction's polygon (a walker crossing a wide
+//! street is still turning), and then at the latest once past the
+//! junction's exit on the outgoing street plus
+//! [`GuidanceOptions::turn_done_m`] (the exit, [`exit_along_m`]: where the
+//! kerbs of the widest street it crosses end, half that street's width plus
+//! [`GuidanceOptions::kerb_radius_m`], else the outgoing arm's mouth).
+//! Guidance then moves to the next turn or the way ahead, whatever the head
+//! does, and a done turn comes back only if the wearer walks back 10 m
 //! before its junction. A wearer who walks into an arm of a junction the
 //! route passes that is neither the way in nor the way out (more than
 //! [`GuidanceOptions::wrong_arm_m`] past that arm's exit, and at least
 //! [`GuidanceOptions::wrong_arm_offset_m`] off the route, three poses in a
-//! row) is off route, led back, until back at that arm's exit or within half a metre less of the
-//! route.
+//! row) is off route, led back, until back at that arm's exit or within
+//! half a metre less of the route.
 //!
 //! The *gap* of a turn is where the wearer must look to take it: the
 //! route's point [`GuidanceOptions::gap_m`] past the turn, in the outgoing
@@ -72,8 +79,17 @@ pub struct GuidanceOptions {
     /// Matching window ahead of the last progress.
     pub window_ahead_m: f64,
     /// A turn is done this far past its junction's exit on the outgoing
-    /// street.
+    /// street at the latest, even with the walker inside its polygon.
     pub turn_done_m: f64,
+    /// A turn is done this far past its centre when the head looks along
+    /// the outgoing street (and the walker is outside the junction's
+    /// polygon, within [`GuidanceOptions::heading_done_offset_m`] of the
+    /// route), metres ...
+    pub heading_done_m: f64,
+    /// ... within this of the route's bearing, degrees ...
+    pub heading_done_deg: f64,
+    /// ... and this near the route, metres.
+    pub heading_done_offset_m: f64,
     /// A junction's exit along an arm is at most half the widest street
     /// it crosses plus this (the kerbs' corner radius), metres ...
     pub kerb_radius_m: f64,
@@ -107,6 +123,9 @@ impl Default for GuidanceOptions {
             window_back_m: 15.0,
             window_ahead_m: 60.0,
             turn_done_m: 1.0,
+            heading_done_m: 4.0,
+            heading_done_deg: 30.0,
+            heading_done_offset_m: 3.0,
             kerb_radius_m: 3.0,
             max_exit_m: 15.0,
             wrong_arm_m: 2.0,
@@ -179,8 +198,9 @@ pub struct NextTurn {
     /// Bearing from the pose to the gap relative to the heading, in
     /// (-180, 180] (positive right).
     pub gap_relative_deg: f64,
-    /// Distance along the route past the turn's centre at which it is done,
-    /// metres.
+    /// Distance along the route past the turn's centre at which it is done
+    /// outside the junction's polygon (the gap, or the junction's exit
+    /// when nearer), metres; inside the polygon it lasts to the exit.
     pub done_at_m: f64,
     /// The outgoing street's name.
     pub out_street: Option<String>,
@@ -197,6 +217,23 @@ pub struct BackToRoute {
     pub distance_m: f64,
 }
 
+/// The way ahead: the route's point [`GuidanceOptions::gap_lead_m`] ahead
+/// of the wearer's progress, what the alarm points to while no turn is
+/// near and that point is out of view.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WayAhead {
+    /// The point (ENU metres).
+    pub point_enu: [f64; 2],
+    /// Its distance along the route, metres.
+    pub along_m: f64,
+    /// Bearing from the pose to it relative to the heading, in
+    /// (-180, 180] (positive right).
+    pub relative_deg: f64,
+    /// The name of the street the route follows there, when the map has
+    /// one.
+    pub street: Option<String>,
+}
+
 /// Guidance for one pose.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Guidance {
@@ -210,6 +247,8 @@ pub struct Guidance {
     pub next_turn: Option<NextTurn>,
     /// When off route: the way back.
     pub back_to_route: Option<BackToRoute>,
+    /// When on the route: the way ahead.
+    pub way_ahead: Option<WayAhead>,
     /// Distance along the route to its end, metres.
     pub remaining_m: f64,
     /// Straight-line distance to the destination point, metres.
@@ -350,6 +389,67 @@ impl<'a> Guide<'a> {
             })
     }
 
+    /// The name of the street the route follows `along_m` metres along it:
+    /// the arm it left its last junction by before there, else the arm it
+    /// comes into the first one by.
+    fn street_at(&self, along_m: f64) -> Option<String> {
+        let name = |isect: usize, arm: Option<usize>| {
+            arm.and_then(|a| self.map.intersections[isect].arms[a].name.clone())
+        };
+        let passages = &self.route.passages;
+        let last = passages
+            .iter()
+            .rev()
+            .find(|p| p.distance_m <= along_m && p.out_arm.is_some());
+        match last {
+            Some(p) => name(p.intersection, p.out_arm),
+            None => passages
+                .iter()
+                .find(|p| p.distance_m > along_m)
+                .and_then(|p| name(p.intersection, p.in_arm)),
+        }
+    }
+
+    /// How far past turn `t`'s centre it is done outside its junction's
+    /// polygon: at its gap, or at the junction's exit when that is nearer.
+    fn done_outside_m(&self, t: &crate::route::Turn) -> f64 {
+        self.options.gap_m.min(self.done_inside_m(t))
+    }
+
+    /// How far past turn `t`'s centre it is done at the latest, inside its
+    /// junction's polygon too: the junction's exit plus `turn_done_m`.
+    fn done_inside_m(&self, t: &crate::route::Turn) -> f64 {
+        let isect = &self.map.intersections[t.intersection];
+        exit_along_m(isect, t.out_arm, &self.options) + self.options.turn_done_m
+    }
+
+    /// Whether the walker at `pos_enu` (progress `along_m`, `route_dist_m`
+    /// from the route) looking along `heading_deg` has made turn `t`.
+    fn turn_made(
+        &self,
+        t: &crate::route::Turn,
+        pos_enu: DVec2,
+        heading_deg: f64,
+        along_m: f64,
+        route_dist_m: f64,
+    ) -> bool {
+        let o = &self.options;
+        let past = along_m - t.distance_m;
+        if past >= self.done_inside_m(t) {
+            return true;
+        }
+        let polygon = &self.map.intersections[t.intersection].polygon;
+        let inside = geo::Contains::contains(polygon, &geo::Point::new(pos_enu.x, pos_enu.y));
+        if inside {
+            return false;
+        }
+        let heading_along = past >= o.heading_done_m
+            && route_dist_m <= o.heading_done_offset_m
+            && bearing_diff_deg(heading_deg, self.route.bearing_at(along_m)).abs()
+                <= o.heading_done_deg;
+        past >= self.done_outside_m(t) || heading_along
+    }
+
     /// The guidance for the next pose of the sequence.
     pub fn update(&mut self, pos_enu: DVec2, heading_deg: f64) -> Guidance {
         let o = self.options;
@@ -385,14 +485,9 @@ impl<'a> Guide<'a> {
         let destination_distance_m = (dest - pos_enu).length();
         let remaining_m = len - along;
 
-        // The next turn: the first not yet left behind.
-        let done_at = |t: &crate::route::Turn| {
-            let isect = &self.map.intersections[t.intersection];
-            exit_along_m(isect, t.out_arm, &o) + o.turn_done_m
-        };
-        let exit_of = |t: &crate::route::Turn| t.distance_m + done_at(t);
+        // The next turn: the first not yet made.
         while self.memory.passed < route.turns.len()
-            && exit_of(&route.turns[self.memory.passed]) <= along
+            && self.turn_made(&route.turns[self.memory.passed], pos_enu, heading_deg, along, dist)
         {
             self.memory.passed += 1;
         }
@@ -488,7 +583,7 @@ impl<'a> Guide<'a> {
                 gap_enu: [gap.x, gap.y],
                 gap_along_m,
                 gap_relative_deg: bearing_diff_deg(heading_deg, bearing_deg(gap - pos_enu)),
-                done_at_m: done_at(t),
+                done_at_m: self.done_outside_m(t),
                 out_street: arm.name.clone(),
             }
         });
@@ -500,12 +595,23 @@ impl<'a> Guide<'a> {
                 distance_m: dist,
             }
         });
+        let way_ahead = (state != GuidanceState::OffRoute).then(|| {
+            let along_m = (along + o.gap_lead_m).min(len);
+            let p = route.point_at(along_m);
+            WayAhead {
+                point_enu: [p.x, p.y],
+                along_m,
+                relative_deg: bearing_diff_deg(heading_deg, bearing_deg(p - pos_enu)),
+                street: self.street_at(along_m),
+            }
+        });
         Guidance {
             state,
             progress_m: along,
             off_route_distance_m: dist,
             next_turn,
             back_to_route,
+            way_ahead,
             remaining_m,
             destination_distance_m,
             destination_relative_deg: bearing_diff_deg(heading_deg, bearing_deg(dest - pos_enu)),

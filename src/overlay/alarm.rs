@@ -1,5 +1,7 @@
-//! The alarm: while the point to look at (the next turn's gap, off route
-//! the way back, on arrival the destination's nearest wall) is out of view, a chevron at the frame's edge on
+//! The alarm: while the point to look at (the next turn's gap within
+//! `alarm.within_m`, else the way ahead along the route, off route the way
+//! back, on arrival the destination's nearest wall) is out of view, a
+//! chevron at the frame's edge on
 //! the side to turn the head to (up or down at the top or bottom edge's
 //! middle), or from 150 degrees round the turn-around cue at the bottom
 //! centre; never with the turn arrow.
@@ -12,8 +14,8 @@ use glam::{DVec2, DVec3};
 
 use super::geometry::c8;
 use super::{
-    camera_angles_deg, push_plated_text, shapes_bbox, AlarmRecord, AlarmSide, FrameContext,
-    FrameOut, FrameState, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
+    camera_angles_deg, push_plated_text, shapes_bbox, AlarmRecord, AlarmSide, AlarmTarget,
+    FrameContext, FrameOut, FrameState, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
 };
 use crate::draw::Vertex2d;
 use crate::guidance::GuidanceState;
@@ -22,9 +24,9 @@ use crate::guidance::GuidanceState;
 /// never drawn together).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct AlarmDecision {
-    /// The point to look at (ENU xy) and its bearing from the heading,
-    /// degrees.
-    look_at: Option<(DVec2, f64)>,
+    /// The point to look at (ENU xy), its bearing from the heading,
+    /// degrees, and what it is.
+    look_at: Option<(DVec2, f64, AlarmTarget)>,
     /// Where it shows, when it shows.
     side: Option<AlarmSide>,
     /// Whether it is drawn (shown, asked for, and the heading not weak).
@@ -33,7 +35,8 @@ pub(super) struct AlarmDecision {
 
 /// Decides the alarm: shown while the point to look at is out of view,
 /// with hysteresis at the view's edge. That point is the next turn's gap
-/// (within `alarm.within_m` along the route) or, off route, the nearest
+/// (within `alarm.within_m` along the route), else the way ahead (the
+/// route's point `guidance.gap_lead_m` ahead), or, off route, the nearest
 /// point of the route. Its side is the sign of that point's bearing from
 /// the pose; from 150 degrees round (until back under 140) it is the
 /// turn-around cue.
@@ -52,25 +55,36 @@ pub(super) fn decide(f: &FrameContext, state: &mut FrameState) -> AlarmDecision 
     let look_at = match g.state {
         GuidanceState::OffRoute => g.back_to_route.map(|b| {
             let p = ground_pos + crate::frame::dir_from_bearing(b.bearing_deg) * b.distance_m;
-            (p, b.relative_deg)
+            (p, b.relative_deg, AlarmTarget::Route)
         }),
         // Arrived: the building, while the highlight cannot show it.
         GuidanceState::Arrived => {
             if req.layers.highlight && super::highlight::destination_in_view(f) {
                 None
             } else {
-                super::destination_look_at(f)
+                super::destination_look_at(f).map(|(p, rel)| (p, rel, AlarmTarget::Destination))
             }
         }
-        _ => g
-            .next_turn
-            .as_ref()
-            .filter(|t| t.distance_m <= style.alarm.within_m)
-            .map(|t| (DVec2::new(t.gap_enu[0], t.gap_enu[1]), t.gap_relative_deg)),
+        _ => {
+            let turn = g
+                .next_turn
+                .as_ref()
+                .filter(|t| t.distance_m <= style.alarm.within_m)
+                .map(|t| {
+                    let p = DVec2::new(t.gap_enu[0], t.gap_enu[1]);
+                    (p, t.gap_relative_deg, AlarmTarget::Turn)
+                });
+            turn.or_else(|| {
+                g.way_ahead.as_ref().map(|a| {
+                    let p = DVec2::new(a.point_enu[0], a.point_enu[1]);
+                    (p, a.relative_deg, AlarmTarget::WayAhead)
+                })
+            })
+        }
     };
     let mut alarm_now = false;
     let mut alarm_side = None;
-    if let Some((target, relative_deg)) = look_at {
+    if let Some((target, relative_deg, _)) = look_at {
         let p = DVec3::new(target.x, target.y, ground_z(target) + 1.0);
         let (az, el) = camera_angles_deg(cam, p);
         let half = |c: f64, f: f64| c.max(0.0).atan2(f).to_degrees();
@@ -138,7 +152,8 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
         anchors,
         records,
     } = out;
-    if let (true, Some(side), Some((_, relative_deg))) = (alarm_drawn, alarm_side, look_at) {
+    if let (true, Some(side), Some((_, relative_deg, target))) = (alarm_drawn, alarm_side, look_at)
+    {
         let size = (style.alarm.size_fraction * h).min(0.4 * w).min(0.4 * h);
         let hud_h = 1.3 * style.hud.size_fraction * h;
         let col = c8(style.alarm.colour);
@@ -199,20 +214,25 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
         // What it points to, under it, inside the frame: the street's name
         // says why it may point against the turn's own direction (the
         // head turned past the gap).
-        let text = match (side, g.state) {
+        let text = match (side, target) {
             (AlarmSide::Behind, _) => "Turn around".to_string(),
-            (_, GuidanceState::OffRoute) => "Route".to_string(),
-            (_, GuidanceState::Arrived) => f
+            (_, AlarmTarget::Route) => "Route".to_string(),
+            (_, AlarmTarget::Destination) => f
                 .scene
                 .destination
                 .and_then(|d| super::shown_name(&f.map.buildings[d], style))
                 .unwrap_or("Destination")
                 .to_string(),
-            _ => g
+            (_, AlarmTarget::Turn) => g
                 .next_turn
                 .as_ref()
                 .and_then(|t| t.out_street.clone())
                 .unwrap_or_else(|| "Next turn".to_string()),
+            (_, AlarmTarget::WayAhead) => g
+                .way_ahead
+                .as_ref()
+                .and_then(|a| a.street.clone())
+                .unwrap_or_else(|| "Way ahead".to_string()),
         };
         let size_px = 0.7 * style.hud.size_fraction * h;
         let tw = fonts.measure(&text, size_px, style.hud.weight);
@@ -233,6 +253,7 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
         anchors.alarm_side = Some(side);
         records.alarm = Some(AlarmRecord {
             side,
+            target,
             centre_px: [cx, cy],
             direction_px,
             bbox_px,

@@ -115,13 +115,30 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
                             cam,
                             v.iter().map(|m| DVec3::from(m.pos.map(f64::from))),
                         ),
-                        pixels: None,
+                        visible_px: None,
+                        hidden_px: None,
                     });
                 }
                 anchors.arrow_tip_px = tip_px;
                 anchors.arrow_tip_enu = Some([head[1].x, head[1].y]);
                 anchors.arrow_bearing_deg =
                     Some(crate::frame::bearing_deg((head[1] - base).truncate()));
+                if let Some((ghost_fill, ghost_rim)) = ghost_colours(&style.arrow) {
+                    // The ghost: the same ribbons, the outline's and the
+                    // fill's colours swapped for the hidden ones.
+                    let ghost: Vec<MeshVertex> = v
+                        .iter()
+                        .map(|m| MeshVertex {
+                            colour: if m.colour == outline_c {
+                                ghost_rim
+                            } else {
+                                ghost_fill
+                            },
+                            ..*m
+                        })
+                        .collect();
+                    draw.ghost_meshes.push(Mesh::new(ghost, i.clone()));
+                }
                 draw.solid_meshes.push(Mesh::new(v, i));
             }
         }
@@ -251,6 +268,27 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
             &mut i,
         );
     }
+    // The ghost: the face and its rim again, drawn only where something
+    // nearer hides them (the hidden part, seen through).
+    let (mut gv, mut gi) = (Vec::new(), Vec::new());
+    if let Some((ghost_fill, ghost_rim)) = ghost_colours(a) {
+        push(
+            &[front[0], front[1], front[5], front[6]],
+            ghost_fill,
+            &mut gv,
+            &mut gi,
+        );
+        push(&[front[2], front[3], front[4]], ghost_fill, &mut gv, &mut gi);
+        for k in 0..7 {
+            let n = (k + 1) % 7;
+            push(
+                &[front[k], grown[k], grown[n], front[n]],
+                ghost_rim,
+                &mut gv,
+                &mut gi,
+            );
+        }
+    }
     let back = face(&outline, thick);
     for k in 0..7 {
         let n = (k + 1) % 7;
@@ -300,13 +338,26 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
                 .all(|p| project_in(cam, *p).is_some()),
             length_px,
             bbox_px: screen_bbox(cam, v.iter().map(|m| DVec3::from(m.pos.map(f64::from)))),
-            pixels: None,
+            visible_px: None,
+            hidden_px: None,
         });
     }
     anchors.arrow_tip_px = tip_px;
     anchors.arrow_tip_enu = Some([tip.x, tip.y]);
     anchors.arrow_bearing_deg = Some(crate::frame::bearing_deg(out_dir));
     draw.solid_meshes.push(Mesh::new(v, i));
+    if !gi.is_empty() {
+        draw.ghost_meshes.push(Mesh::new(gv, gi));
+    }
+}
+
+/// The ghost's fill and outline colours (the arrow's fill at
+/// `hidden_alpha`, the `hidden_outline`), or none when both are
+/// transparent.
+fn ghost_colours(a: &super::style::ArrowStyle) -> Option<([u8; 4], [u8; 4])> {
+    let [r, g, b, _] = a.colour;
+    let fill = [r, g, b, a.hidden_alpha];
+    (a.hidden_alpha > 0.0 || a.hidden_outline[3] > 0.0).then(|| (c8(fill), c8(a.hidden_outline)))
 }
 
 /// The raised arrow's axes in the world: its face's `normal` (towards the

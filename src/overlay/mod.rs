@@ -214,9 +214,13 @@ pub struct ArrowRecord {
     /// The bounding box of its vertices in front of the eye, when any
     /// land in the frame (occlusion not accounted).
     pub bbox_px: Option<[f64; 4]>,
-    /// The pixels it covers after occlusion, when counted (the renderer's
-    /// arrow alone: see `Session`'s `count_highlight_pixels`).
-    pub pixels: Option<u64>,
+    /// The pixels where it is seen, nothing nearer hiding it, when counted
+    /// (the renderer's arrow alone: see `Session`'s `count_arrow_pixels`).
+    pub visible_px: Option<u64>,
+    /// The pixels where something nearer hides it and its ghost is drawn
+    /// (the style's `arrow.hidden_alpha` and `arrow.hidden_outline`),
+    /// when counted (the renderer's ghost alone).
+    pub hidden_px: Option<u64>,
 }
 
 /// The alarm as drawn.
@@ -224,6 +228,8 @@ pub struct ArrowRecord {
 pub struct AlarmRecord {
     /// Which way the wearer must turn their head.
     pub side: AlarmSide,
+    /// What it points to.
+    pub target: AlarmTarget,
     /// Its centre.
     pub centre_px: [f32; 2],
     /// The way it points on screen (a unit vector); for the turn-around
@@ -235,7 +241,9 @@ pub struct AlarmRecord {
     /// degrees (positive right).
     pub gap_relative_deg: f64,
     /// What it points to, written under it: the outgoing street's name
-    /// ("Next turn" without one), "Route" off route, "Turn around" behind.
+    /// ("Next turn" without one), the way ahead's street ("Way ahead"
+    /// without one), "Route" off route, the destination's name on
+    /// arrival, "Turn around" behind.
     pub label: TextRecord,
 }
 
@@ -349,6 +357,21 @@ pub enum AlarmSide {
     /// Turn around: the gap is behind (150 degrees or more from the
     /// heading; it stays until 140).
     Behind,
+}
+
+/// What the alarm points to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlarmTarget {
+    /// The next turn's gap (a turn within `alarm.within_m`).
+    Turn,
+    /// The way ahead: the route's point `guidance.gap_lead_m` ahead of the
+    /// wearer's progress (no turn near).
+    WayAhead,
+    /// Off route: the nearest point of the route.
+    Route,
+    /// Arrived: the destination's nearest wall.
+    Destination,
 }
 
 /// From how far from the heading (degrees) the gap counts as behind the
@@ -646,11 +669,14 @@ pub fn build_frame(
         turn: g
             .next_turn
             .as_ref()
-            .filter(|_| {
-                matches!(
-                    g.state,
-                    GuidanceState::ApproachingTurn | GuidanceState::AtTurn
-                )
+            .filter(|t| match g.state {
+                GuidanceState::ApproachingTurn | GuidanceState::AtTurn => true,
+                // A gap in sight before the approach begins.
+                GuidanceState::OnRoute => {
+                    DVec2::from_array(t.gap_enu).distance(ground_pos)
+                        <= scene.style.arrow.within_m
+                }
+                GuidanceState::OffRoute | GuidanceState::Arrived => false,
             })
             .map(|t| (t, &route.turns[t.index])),
     };

@@ -116,12 +116,24 @@ pub enum ArrowKind {
 pub struct ArrowStyle {
     /// Which arrow.
     pub kind: ArrowKind,
+    /// The arrow (and the intersection's contour) is drawn once the next
+    /// turn's gap is this near the walker in a straight line, metres, or
+    /// once the guidance approaches the turn, whichever comes first: a gap
+    /// in sight some 40 m ahead shows its arrow though the HUD still says
+    /// "Continue".
+    pub within_m: f64,
     /// Fill colour (the raised arrow's front face; its sides are darker).
     #[serde(with = "colour_serde", alias = "color")]
     pub colour: Rgba,
     /// Outline colour.
     #[serde(with = "colour_serde")]
     pub outline: Rgba,
+    /// Where buildings or the panorama's cloud hide the arrow, its fill is
+    /// drawn at this alpha (a ghost; 0: the hidden part is not drawn) ...
+    pub hidden_alpha: f32,
+    /// ... inside an outline of this colour (its alpha 0: none).
+    #[serde(with = "colour_serde")]
+    pub hidden_outline: Rgba,
     /// The raised arrow: its centre's height above the ground, metres.
     pub raise_m: f64,
     /// The raised arrow: its length, tail to tip, metres, before the
@@ -155,8 +167,11 @@ impl Default for ArrowStyle {
     fn default() -> Self {
         Self {
             kind: ArrowKind::Raised,
+            within_m: 45.0,
             colour: [0.0, 0.9, 1.0, 0.85],
             outline: [1.0, 1.0, 1.0, 0.95],
+            hidden_alpha: 0.3,
+            hidden_outline: [1.0, 1.0, 1.0, 0.8],
             raise_m: 1.1,
             length_m: 1.6,
             tilt_deg: 25.0,
@@ -410,6 +425,7 @@ impl Style {
         let colours = [
             ("arrow.colour", self.arrow.colour),
             ("arrow.outline", self.arrow.outline),
+            ("arrow.hidden_outline", self.arrow.hidden_outline),
             ("contour.colour", self.contour.colour),
             ("alarm.colour", self.alarm.colour),
             ("highlight.colour", self.highlight.colour),
@@ -434,6 +450,7 @@ impl Style {
         let pos = |name: &'static str, v: f64, most: f64| (name, v, most, false);
         let non_neg = |name: &'static str, v: f64, most: f64| (name, v, most, true);
         let ranges = [
+            pos("arrow.within_m", self.arrow.within_m, 10_000.0),
             pos("arrow.width_fraction", self.arrow.width_fraction, 1.0),
             pos("arrow.min_width_m", self.arrow.min_width_m, 50.0),
             pos("arrow.max_width_m", self.arrow.max_width_m, 50.0),
@@ -444,6 +461,7 @@ impl Style {
             pos("arrow.min_size_fraction", self.arrow.min_size_fraction, 1.0),
             pos("arrow.max_size_fraction", self.arrow.max_size_fraction, 1.0),
             non_neg("arrow.shade", self.arrow.shade as f64, 1.0),
+            non_neg("arrow.hidden_alpha", self.arrow.hidden_alpha as f64, 1.0),
             pos("contour.width_m", self.contour.width_m, 10.0),
             pos("alarm.size_fraction", self.alarm.size_fraction as f64, 0.5),
             non_neg("alarm.hysteresis_deg", self.alarm.hysteresis_deg, 90.0),
@@ -477,6 +495,13 @@ impl Style {
             non_neg("guidance.window_back_m", g.window_back_m, 10_000.0),
             pos("guidance.window_ahead_m", g.window_ahead_m, 10_000.0),
             non_neg("guidance.turn_done_m", g.turn_done_m, 10_000.0),
+            non_neg("guidance.heading_done_m", g.heading_done_m, 10_000.0),
+            non_neg("guidance.heading_done_deg", g.heading_done_deg, 180.0),
+            non_neg(
+                "guidance.heading_done_offset_m",
+                g.heading_done_offset_m,
+                10_000.0,
+            ),
             non_neg("guidance.kerb_radius_m", g.kerb_radius_m, 1_000.0),
             pos("guidance.max_exit_m", g.max_exit_m, 1_000.0),
             non_neg("guidance.wrong_arm_m", g.wrong_arm_m, 10_000.0),

@@ -280,6 +280,7 @@ pub fn overlay_rects(draw: &FrameDraw, text: &[Vertex2d], w: u32, h: u32) -> Ove
         .highlight_meshes
         .iter()
         .chain(&draw.solid_meshes)
+        .chain(&draw.ghost_meshes)
         .chain(&draw.overlay_meshes)
     {
         p.mesh(&mut b, m);

@@ -23,6 +23,10 @@ pub enum MeshMode {
     /// Blended, depth tested and written (solid overlays: the raised turn
     /// arrow, whose near faces hide its far ones).
     Solid,
+    /// Blended, drawn only where something nearer was drawn before it (the
+    /// depth test passes behind), not written: the turn arrow's ghost, its
+    /// part a building hides.
+    Ghost,
     /// The highlight's fill colour written straight (not blended), depth
     /// tested and written: the destination highlight's surfaces on a frame
     /// cleared transparent with nothing under them, where this is what
@@ -32,6 +36,19 @@ pub enum MeshMode {
 }
 
 impl MeshMode {
+    /// Every mode, in the order of their discriminants: the pipelines are
+    /// indexed by `mode as usize` (a test holds the two orders together).
+    const ALL: [MeshMode; 8] = [
+        MeshMode::Opaque,
+        MeshMode::DepthOnly,
+        MeshMode::DepthMark,
+        MeshMode::Overlay,
+        MeshMode::DepthBehind,
+        MeshMode::Solid,
+        MeshMode::Ghost,
+        MeshMode::Highlight,
+    ];
+
     /// Its depth write, depth test, blending and colour writes.
     fn state(
         self,
@@ -67,6 +84,13 @@ impl MeshMode {
                 blend,
                 wgpu::ColorWrites::ALL,
             ),
+            // Depth is reversed (nearer is greater): behind is less.
+            MeshMode::Ghost => (
+                false,
+                wgpu::CompareFunction::Less,
+                blend,
+                wgpu::ColorWrites::ALL,
+            ),
         }
     }
 }
@@ -75,8 +99,8 @@ impl MeshMode {
 /// faces can be culled without changing the picture (its nearest surface
 /// is all that counts: depth, opaque colour).
 pub struct MeshPipeline {
-    pipelines: [wgpu::RenderPipeline; 7],
-    one_sided: [Option<wgpu::RenderPipeline>; 7],
+    pipelines: [wgpu::RenderPipeline; 8],
+    one_sided: [Option<wgpu::RenderPipeline>; 8],
 }
 
 impl MeshPipeline {
@@ -134,20 +158,11 @@ impl MeshPipeline {
                 },
             )
         };
-        const MODES: [MeshMode; 7] = [
-            MeshMode::Opaque,
-            MeshMode::DepthOnly,
-            MeshMode::DepthMark,
-            MeshMode::Overlay,
-            MeshMode::DepthBehind,
-            MeshMode::Solid,
-            MeshMode::Highlight,
-        ];
         Self {
-            pipelines: MODES.map(|m| make(m, false)),
+            pipelines: MeshMode::ALL.map(|m| make(m, false)),
             // A blended mode shows what lies behind the nearest surface:
             // only the unblended ones may cull.
-            one_sided: MODES.map(|m| m.state().2.is_none().then(|| make(m, true))),
+            one_sided: MeshMode::ALL.map(|m| m.state().2.is_none().then(|| make(m, true))),
         }
     }
 
@@ -170,5 +185,17 @@ impl MeshPipeline {
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..count, 0, 0..1);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MeshMode;
+
+    #[test]
+    fn the_pipeline_table_follows_the_discriminants() {
+        for (i, m) in MeshMode::ALL.iter().enumerate() {
+            assert_eq!(*m as usize, i, "{m:?}");
+        }
     }
 }

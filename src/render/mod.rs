@@ -773,6 +773,7 @@ impl Renderer {
             &draw.occluder_meshes_behind,
             &draw.highlight_meshes,
             &draw.solid_meshes,
+            &draw.ghost_meshes,
             &draw.overlay_meshes,
         ]
         .into_iter()
@@ -921,6 +922,7 @@ impl Renderer {
         let behind_meshes = mesh_refs(&draw.occluder_meshes_behind);
         let highlight_meshes = mesh_refs(&draw.highlight_meshes);
         let solid_meshes = mesh_refs(&draw.solid_meshes);
+        let ghost_meshes = mesh_refs(&draw.ghost_meshes);
         let overlay_meshes = mesh_refs(&draw.overlay_meshes);
         let silhouette_refs = Self::triangle_refs(
             device,
@@ -980,6 +982,7 @@ impl Renderer {
         let behind_meshes = seen(behind_meshes, meshes, Clip::Depth);
         let highlight_meshes = seen(highlight_meshes, meshes, Clip::Depth);
         let solid_meshes = seen(solid_meshes, meshes, Clip::Depth);
+        let ghost_meshes = seen(ghost_meshes, meshes, Clip::Depth);
         let overlay_meshes = seen(overlay_meshes, meshes, Clip::Depth);
         let silhouette_refs = seen(silhouette_refs, &self.silhouette_cache, Clip::Depth);
         let flat_runs = runs_in(&draw.flat_points, Clip::Frame);
@@ -1099,6 +1102,7 @@ impl Renderer {
                 "overlays",
                 Clip::Depth,
                 vec![
+                    Step::Meshes(&ghost_meshes, MeshMode::Ghost),
                     Step::Meshes(&solid_meshes, MeshMode::Solid),
                     Step::Meshes(&overlay_meshes, MeshMode::Overlay),
                 ],

@@ -14,6 +14,7 @@
 //! [`ARMS_AGREE_DEG`]; else the route's. A consolidated junction's merged
 //! arms can lie tens of metres from the street the route takes, and then
 //! the arm an edge exits through says little of the way the wearer walks.
+//! A passage at the route's very start ([`START_M`]) is never a turn.
 
 use super::{Passage, Route, Turn, TurnClass};
 use crate::frame::{bearing_deg, bearing_diff_deg};
@@ -30,6 +31,11 @@ const CORNER_DEG: f64 = 30.0;
 const CORNER_SAMPLE_M: f64 = 5.0;
 /// The arms' angle is kept within this of the route's own.
 const ARMS_AGREE_DEG: f64 = 45.0;
+/// A passage whose turn lies this near the route's start is not a turn:
+/// the walker starts in the junction, with no way in to turn from (a
+/// route snapped from a start on a corner would otherwise open with
+/// "Turn right now" whichever way the walker faces).
+const START_M: f64 = 3.0;
 
 fn nearest_arm(isect: &Intersection, bearing: f64) -> Option<usize> {
     (0..isect.arms.len()).min_by(|&a, &b| {
@@ -157,7 +163,7 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
             out_arm,
             distance_m,
             angle_deg,
-            is_turn,
+            is_turn: is_turn && distance_m >= START_M,
         });
         i = j + 1;
     }

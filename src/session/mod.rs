@@ -863,8 +863,14 @@ impl<'a> Session<'a> {
                     c.count_highlight_pixels || c.count_arrow_pixels,
                     record.arrow.as_mut(),
                 ) {
-                    let alone = renderer.render(&built.draw.arrow_alone())?;
-                    a.pixels = Some(alone.pixels().filter(|p| p[3] > 0).count() as u64);
+                    let count = |img: image::RgbaImage| img.pixels().filter(|p| p[3] > 0).count();
+                    let seen = renderer.render(&built.draw.arrow_alone())?;
+                    a.visible_px = Some(count(seen) as u64);
+                    a.hidden_px = Some(if built.draw.ghost_meshes.is_empty() {
+                        0
+                    } else {
+                        count(renderer.render(&built.draw.ghost_alone())?) as u64
+                    });
                 }
             }
             highlight_images.push(highlight_image);

@@ -12,8 +12,10 @@ use crate::map::Map;
 use crate::pose::Pose;
 use crate::route::Route;
 
-/// True poses for a walk at 10 Hz, as a localiser streams them: along the
-/// route at 1.4 m/s looking along it, and at every turn
+/// True poses for a walk at 10 Hz, as a localiser streams them: at the
+/// start, a second standing facing away from the route's first leg and a
+/// half turn to it (at 90 degrees a second); along the route at 1.4 m/s
+/// looking along it, and at every turn
 /// - a look-around 15 m before it (the head turning at 60 degrees per
 ///   second to 60 degrees either side and back),
 /// - a pause of two seconds at its centre,
@@ -146,6 +148,16 @@ pub fn walk_poses_with(
             *t += dt;
         }
     };
+    if options.look_arounds && len > 0.0 {
+        // The start, facing away from the first leg, then turning to it.
+        let (p, h) = (route.point_at(0.0), route.bearing_at(0.0));
+        let half_second = frames(0.5);
+        for i in 0..frames(1.0) {
+            out.push((pose(t, p, h + 180.0, -3.0), i % half_second == half_second - 1));
+            t += dt;
+        }
+        turn_head(&mut out, &mut t, p, h + 180.0, -180.0, step(90.0), measure_every);
+    }
     while s <= len {
         let p = route.point_at(s);
         let h = route.bearing_at(s);

@@ -81,8 +81,11 @@ pub fn style_editor(ui: &mut Ui, style: &mut Style) -> bool {
                         .selectable_value(&mut a.kind, ArrowKind::Ground, "ground")
                         .changed();
                 });
+            ch |= slider(ui, &mut a.within_m, 5.0..=100.0, "shown within m");
             ch |= colour_row(ui, "arrow colour", &mut a.colour);
             ch |= colour_row(ui, "arrow outline", &mut a.outline);
+            ch |= slider32(ui, &mut a.hidden_alpha, 0.0..=1.0, "hidden: fill alpha");
+            ch |= colour_row(ui, "hidden: outline", &mut a.hidden_outline);
             ch |= slider(ui, &mut a.raise_m, 0.1..=3.0, "raised: height m");
             ch |= slider(ui, &mut a.length_m, 0.3..=5.0, "raised: length m");
             ch |= slider(ui, &mut a.tilt_deg, 0.0..=90.0, "raised: tilt deg");
