@@ -254,7 +254,13 @@ fn run_random(a: &EvalArgs, n: usize) -> Result<()> {
     let (options, adapter) = eval_options(a)?;
     let (map, _) = load_map(a.osm.as_deref())?;
     let sampled = random_routes(&map, n, a.seed)?;
-    let walk = a.walk.options()?.unwrap_or_default();
+    // Each route is walked: the walk's options apply with --walk or without.
+    let walk = super::render_cmd::WalkArgs {
+        walk: true,
+        ..a.walk
+    }
+    .options()?
+    .unwrap_or_default();
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();
@@ -348,7 +354,10 @@ fn random_table(r: &RandomRoutesReport) -> String {
         "route"
     );
     for n in names {
-        out.push_str(&format!(" {:>14}", n.replace('_', " ").chars().take(14).collect::<String>()));
+        out.push_str(&format!(
+            " {:>14}",
+            n.replace('_', " ").chars().take(14).collect::<String>()
+        ));
     }
     out.push('\n');
     let mut line = |name: &str, g: &GuidanceRates| {

@@ -18,7 +18,10 @@
 //! - **direction**: the polyline's bearing over the 12 m after a turn
 //!   (from 3 m past it) against its bearing over the 12 m before it (up
 //!   to 3 m before it): straight under [`STRAIGHT_DEG`], else left or
-//!   right.
+//!   right. An instruction may also agree with the same angle over the
+//!   stretches from [`FAR_FROM_M`] to [`FAR_M`] either side (within
+//!   half-way to the neighbouring turns): a junction's jogs within a few
+//!   metres of its vertex turn the near stretches, not the far.
 //! - **completed**: a turn is completed once the progress is
 //!   [`COMPLETED_M`] past it (the walker is in the outgoing street), and
 //!   stays so unless the walker goes back before the turn.
@@ -51,6 +54,10 @@ pub const WINDOW_BACK_M: f64 = 20.0;
 pub const WINDOW_AHEAD_M: f64 = 40.0;
 /// A turn under this angle is straight on, degrees.
 pub const STRAIGHT_DEG: f64 = 20.0;
+/// The far stretches of a turn's direction begin this far from its vertex ...
+pub const FAR_FROM_M: f64 = 10.0;
+/// ... and end at most this far.
+pub const FAR_M: f64 = 30.0;
 /// A turn is completed this far past it along the route, metres.
 pub const COMPLETED_M: f64 = 8.0;
 /// The gap: this far past the turn along the route, metres ...
@@ -83,6 +90,13 @@ pub struct Manoeuvre {
     pub distance_m: f64,
     /// The polyline's turn there, degrees (positive right).
     pub angle_deg: f64,
+    /// The polyline's turn over its farther stretches (10 to 30 m either
+    /// side, each kept within half-way to the neighbouring manoeuvre and
+    /// the route's ends), past the junction's own jogs: a dual
+    /// carriageway's link or a crossing's kink within a few metres of the
+    /// vertex can turn the near stretches' bearings by tens of degrees.
+    /// `None` where there is no room for it.
+    pub angle_far_deg: Option<f64>,
     /// Its direction.
     pub direction: Direction,
 }
@@ -177,12 +191,18 @@ impl Judge {
             .enumerate()
             .map(|(index, t)| {
                 let d = t.distance_m;
-                let before = judge.at(d - 3.0) - judge.at(d - 15.0);
-                let after = judge.at(d + 15.0) - judge.at(d + 3.0);
-                // Signed angle from `before` to `after`, positive clockwise
-                // (right) in a frame with y north.
-                let cross = before.x * after.y - before.y * after.x;
-                let angle_deg = (-cross).atan2(before.dot(after)).to_degrees();
+                let angle_deg = judge.turn_deg(d, 3.0, 15.0, 15.0);
+                // The far stretches, within half-way to the neighbours.
+                let back = index
+                    .checked_sub(1)
+                    .map_or(d, |k| 0.5 * (d - route.turns[k].distance_m));
+                let ahead = route
+                    .turns
+                    .get(index + 1)
+                    .map_or(judge.length_m() - d, |n| 0.5 * (n.distance_m - d));
+                let reach = back.min(ahead).min(FAR_M);
+                let angle_far_deg = (reach >= FAR_FROM_M + 5.0)
+                    .then(|| judge.turn_deg(d, FAR_FROM_M, reach, reach));
                 let direction = if angle_deg.abs() < STRAIGHT_DEG {
                     Direction::Straight
                 } else if angle_deg > 0.0 {
@@ -194,6 +214,7 @@ impl Judge {
                     index,
                     distance_m: d,
                     angle_deg,
+                    angle_far_deg,
                     direction,
                 }
             })
@@ -204,6 +225,18 @@ impl Judge {
     /// The route's manoeuvres.
     pub fn manoeuvres(&self) -> &[Manoeuvre] {
         &self.manoeuvres
+    }
+
+    /// The polyline's turn at `d` metres along it, degrees (positive
+    /// right): its bearing from `far_back_m` to `near_m` before `d` against
+    /// its bearing from `near_m` to `far_ahead_m` after.
+    fn turn_deg(&self, d: f64, near_m: f64, far_back_m: f64, far_ahead_m: f64) -> f64 {
+        let before = self.at(d - near_m) - self.at(d - far_back_m);
+        let after = self.at(d + far_ahead_m) - self.at(d + near_m);
+        // Signed angle from `before` to `after`, positive clockwise (right)
+        // in a frame with y north.
+        let cross = before.x * after.y - before.y * after.x;
+        (-cross).atan2(before.dot(after)).to_degrees()
     }
 
     fn length_m(&self) -> f64 {
@@ -377,14 +410,14 @@ pub fn instruction_direction(text: &str) -> Option<Direction> {
 /// Whether an instruction's direction agrees with a manoeuvre's: the same,
 /// or within 10 degrees of the straight-on threshold and the neighbouring
 /// class (a slight turn is "bear left" to one reader and "straight on" to
-/// another).
+/// another), by its near stretches' angle or its far ones'.
 pub fn directions_agree(said: Direction, m: &Manoeuvre) -> bool {
-    let a = m.angle_deg;
-    match said {
+    let agrees = |a: f64| match said {
         Direction::Straight => a.abs() < STRAIGHT_DEG + 10.0,
         Direction::Left => a <= -(STRAIGHT_DEG - 10.0),
         Direction::Right => a >= STRAIGHT_DEG - 10.0,
-    }
+    };
+    agrees(m.angle_deg) || m.angle_far_deg.is_some_and(agrees)
 }
 
 #[cfg(test)]
@@ -427,6 +460,7 @@ mod tests {
             index: 0,
             distance_m: 0.0,
             angle_deg: a,
+            angle_far_deg: None,
             direction: Direction::Straight,
         };
         assert!(directions_agree(Direction::Right, &m(90.0)));
@@ -434,5 +468,14 @@ mod tests {
         assert!(directions_agree(Direction::Straight, &m(25.0)));
         assert!(directions_agree(Direction::Right, &m(15.0)));
         assert!(!directions_agree(Direction::Straight, &m(60.0)));
+        // A bend whose near stretches a jog straightens (-2 degrees) but
+        // whose far ones turn 24 degrees right (a dual carriageway's link).
+        let jog = Manoeuvre {
+            angle_far_deg: Some(24.0),
+            ..m(-2.0)
+        };
+        assert!(directions_agree(Direction::Right, &jog));
+        assert!(directions_agree(Direction::Straight, &jog));
+        assert!(!directions_agree(Direction::Left, &jog));
     }
 }

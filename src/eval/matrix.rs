@@ -252,12 +252,12 @@ impl Matrix {
             if !any {
                 continue;
             }
-            let r = route(map, map.frame.to_enu(mr.from), &mr.target).map_err(
-                |source| MatrixError::Route {
+            let r = route(map, map.frame.to_enu(mr.from), &mr.target).map_err(|source| {
+                MatrixError::Route {
                     name: mr.name.clone(),
                     source,
-                },
-            )?;
+                }
+            })?;
             let poses = walk_poses(map, &r, destination_centre(map, &r));
             for world in &self.worlds {
                 for &seed in &self.seeds {

@@ -1344,9 +1344,7 @@ fn side_agrees(side: crate::overlay::AlarmSide, az_deg: f64, el_deg: f64) -> boo
 /// wants none.
 fn judge_way_ahead(row: &mut FrameRow, on_route: bool) {
     let v = row.judge;
-    let no_turn_near = v
-        .next
-        .is_none_or(|n| n.to_go_m > judge::NEAR_TURN_M);
+    let no_turn_near = v.next.is_none_or(|n| n.to_go_m > judge::NEAR_TURN_M);
     let Some(a) = v
         .way_ahead
         .filter(|_| on_route && no_turn_near && v.remaining_m > 15.0)

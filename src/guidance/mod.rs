@@ -487,7 +487,13 @@ impl<'a> Guide<'a> {
 
         // The next turn: the first not yet made.
         while self.memory.passed < route.turns.len()
-            && self.turn_made(&route.turns[self.memory.passed], pos_enu, heading_deg, along, dist)
+            && self.turn_made(
+                &route.turns[self.memory.passed],
+                pos_enu,
+                heading_deg,
+                along,
+                dist,
+            )
         {
             self.memory.passed += 1;
         }

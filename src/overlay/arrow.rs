@@ -278,7 +278,12 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
             &mut gv,
             &mut gi,
         );
-        push(&[front[2], front[3], front[4]], ghost_fill, &mut gv, &mut gi);
+        push(
+            &[front[2], front[3], front[4]],
+            ghost_fill,
+            &mut gv,
+            &mut gi,
+        );
         for k in 0..7 {
             let n = (k + 1) % 7;
             push(

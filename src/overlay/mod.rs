@@ -673,8 +673,7 @@ pub fn build_frame(
                 GuidanceState::ApproachingTurn | GuidanceState::AtTurn => true,
                 // A gap in sight before the approach begins.
                 GuidanceState::OnRoute => {
-                    DVec2::from_array(t.gap_enu).distance(ground_pos)
-                        <= scene.style.arrow.within_m
+                    DVec2::from_array(t.gap_enu).distance(ground_pos) <= scene.style.arrow.within_m
                 }
                 GuidanceState::OffRoute | GuidanceState::Arrived => false,
             })

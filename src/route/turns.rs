@@ -10,11 +10,12 @@
 //! The angle is the arms' (from the way in, opposite the in arm's bearing,
 //! to the out arm's bearing) where it agrees with the route's own heading
 //! change through the passage (its bearing over [`HEADING_SAMPLE_M`]
-//! before the passage against the same after it) within
+//! before the passage against the same after it; before and after its
+//! corner, where it turns at one) within
 //! [`ARMS_AGREE_DEG`]; else the route's. A consolidated junction's merged
 //! arms can lie tens of metres from the street the route takes, and then
 //! the arm an edge exits through says little of the way the wearer walks.
-//! A passage at the route's very start ([`START_M`]) is never a turn.
+//! A passage at the route's very start or end ([`ENDS_M`]) is never a turn.
 
 use super::{Passage, Route, Turn, TurnClass};
 use crate::frame::{bearing_deg, bearing_diff_deg};
@@ -31,11 +32,12 @@ const CORNER_DEG: f64 = 30.0;
 const CORNER_SAMPLE_M: f64 = 5.0;
 /// The arms' angle is kept within this of the route's own.
 const ARMS_AGREE_DEG: f64 = 45.0;
-/// A passage whose turn lies this near the route's start is not a turn:
-/// the walker starts in the junction, with no way in to turn from (a
-/// route snapped from a start on a corner would otherwise open with
-/// "Turn right now" whichever way the walker faces).
-const START_M: f64 = 3.0;
+/// A passage whose turn lies this near the route's start or end is not a
+/// turn: at the start the walker stands in the junction with no way in to
+/// turn from (a route snapped from a start on a corner would otherwise
+/// open with "Turn right now" whichever way the walker faces); at the end
+/// there is no way out to point along, and the destination is there.
+const ENDS_M: f64 = 3.0;
 
 fn nearest_arm(isect: &Intersection, bearing: f64) -> Option<usize> {
     (0..isect.arms.len()).min_by(|&a, &b| {
@@ -128,13 +130,22 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
                 .project(isect.centre_enu, from_m, to_m)
                 .map_or(route.cum_m[i], |p| p.0)
         });
-        // The route's own heading in and out of the passage.
+        // The route's own heading in and out of the passage; where it
+        // turns at a corner, in and out of the corner: a passage through a
+        // square can turn right at its corner and left again 35 m on,
+        // straight on as a whole but a right turn where the walker turns.
         let walked = (i > 0 && j + 1 < n).then(|| {
-            let (pi, pj) = (route.points_enu[i], route.points_enu[j]);
-            let before = route.point_at(route.cum_m[i] - HEADING_SAMPLE_M);
-            let after = route.point_at(route.cum_m[j] + HEADING_SAMPLE_M);
-            let h_in = bearing_deg(pi - before);
-            (h_in, bearing_diff_deg(h_in, bearing_deg(after - pj)))
+            let (from, to) = match corner {
+                Some(c) => (c, c),
+                None => (route.cum_m[i], route.cum_m[j]),
+            };
+            let before = route.point_at(from - HEADING_SAMPLE_M);
+            let after = route.point_at(to + HEADING_SAMPLE_M);
+            let h_in = bearing_deg(route.point_at(from) - before);
+            (
+                h_in,
+                bearing_diff_deg(h_in, bearing_deg(after - route.point_at(to))),
+            )
         });
         let (angle_deg, is_turn) = match (in_arm, out_arm) {
             (Some(a), Some(b)) => {
@@ -163,7 +174,7 @@ pub(super) fn find(map: &Map, route: &Route) -> (Vec<Passage>, Vec<Turn>) {
             out_arm,
             distance_m,
             angle_deg,
-            is_turn: is_turn && distance_m >= START_M,
+            is_turn: is_turn && distance_m >= ENDS_M && route.length_m() - distance_m >= ENDS_M,
         });
         i = j + 1;
     }

@@ -153,10 +153,21 @@ pub fn walk_poses_with(
         let (p, h) = (route.point_at(0.0), route.bearing_at(0.0));
         let half_second = frames(0.5);
         for i in 0..frames(1.0) {
-            out.push((pose(t, p, h + 180.0, -3.0), i % half_second == half_second - 1));
+            out.push((
+                pose(t, p, h + 180.0, -3.0),
+                i % half_second == half_second - 1,
+            ));
             t += dt;
         }
-        turn_head(&mut out, &mut t, p, h + 180.0, -180.0, step(90.0), measure_every);
+        turn_head(
+            &mut out,
+            &mut t,
+            p,
+            h + 180.0,
+            -180.0,
+            step(90.0),
+            measure_every,
+        );
     }
     while s <= len {
         let p = route.point_at(s);

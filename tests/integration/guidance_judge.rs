@@ -8,12 +8,17 @@
 //! targets are the issue's: the HUD's direction always the manoeuvre's, no
 //! stale "now" 12 m past a completed turn, every alarm on the gap's side,
 //! no alarm with the gap in view by more than 3 degrees, none missed with
-//! it out of view by more than 10 (within 40 m, not behind).
+//! it out of view by more than 10 (within 40 m, not behind). Then routes
+//! nobody chose (`eval::routes`, seeded): ten in Helsinki and five in each
+//! of two real extracts elsewhere (Bristol, Tempe), on the three display
+//! profiles, against issue 42's targets (the way-ahead cue, the arrow seen
+//! or its ghost behind a corner, and the alarm's rates).
 
 use glam::DVec2;
 use wayglass::camera::DisplayProfile;
 use wayglass::eval::judge::{Direction, Judge};
-use wayglass::eval::{evaluate, prepare, EvalOptions, Report};
+use wayglass::eval::routes::random_routes;
+use wayglass::eval::{evaluate, prepare, EvalOptions, GuidanceRates, Rate, Report};
 use wayglass::frame::LatLon;
 use wayglass::guidance::{GuidanceOptions, GuidanceState, Guide};
 use wayglass::map::osm::OsmBuilder;
@@ -24,7 +29,7 @@ use wayglass::render::{AdapterPreference, Renderer};
 use wayglass::route::router::{route, Target};
 use wayglass::route::Route;
 use wayglass::sim::localiser::{Motion, Noise};
-use wayglass::sim::walk::{destination_centre, walk_poses};
+use wayglass::sim::walk::{destination_centre, walk_poses, walk_poses_with, WalkOptions};
 
 use crate::common::{eixample, helsinki};
 
@@ -254,5 +259,104 @@ fn walks_meet_the_guidance_targets_in_two_cities() {
         };
         let rep = evaluate(map, &r, &world, &poses, &noisy, &mut renderer).unwrap();
         assert_targets(&format!("{to}, imago + vio"), &rep);
+    }
+}
+
+/// The judge's targets on pooled rates over routes nobody chose: the
+/// alarm's (no false alarm and at most 1% missed without noise, at most
+/// 2% of each under IMAGO with tracking; 99% on the gap's side), no stale
+/// turn, the way-ahead cue in 98% of the frames that want it and the arrow
+/// seen, or its ghost, in 98%. Each with its frame count, so that a rate
+/// over nothing fails.
+fn assert_random_targets(label: &str, g: &GuidanceRates, noisy: bool) {
+    eprintln!("{label}: {}", serde_json::to_string(g).unwrap());
+    let alarm_most = if noisy { 0.02 } else { 0.0 };
+    let missed_most = if noisy { 0.02 } else { 0.01 };
+    // (name, rate, least frames, lowest rate, highest rate)
+    let checks: [(&str, Rate, usize, f64, f64); 7] = [
+        ("stale turn", g.stale_turn, 100, 0.0, 0.0),
+        ("alarm side", g.alarm_side_correct, 100, 0.99, 1.0),
+        ("false alarm", g.false_alarm, 50, 0.0, alarm_most),
+        ("missed alarm", g.missed_alarm, 50, 0.0, missed_most),
+        ("way-ahead cue", g.way_ahead_cue, 50, 0.98, 1.0),
+        ("arrow seen", g.arrow_seen, 10, 0.98, 1.0),
+        ("off route detected", g.off_route_detected, 10, 0.99, 1.0),
+    ];
+    for (name, r, frames, lo, hi) in checks {
+        let rate = r.rate.unwrap_or(f64::NAN);
+        assert!(
+            r.frames >= frames && (lo..=hi).contains(&rate),
+            "{label}, {name}: {r:?}, want {lo}..={hi} over {frames} frames or more"
+        );
+    }
+}
+
+#[test]
+fn random_routes_meet_the_guidance_targets_in_three_cities() {
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/osm-formats");
+    let load = |name: &str| Map::load(&data.join(name), &MapOptions::default()).unwrap();
+    // (the extract, how many routes, the display): each profile in one
+    // city, the narrowest where the routes are longest (a 15 degree
+    // display sees a gap 5-40 m off in few frames of a short route). Seed
+    // 7 was not looked at while tuning (seed 1 was).
+    let cities: [(&str, Map, usize, DisplayProfile); 3] = [
+        ("Helsinki", helsinki(), 10, DisplayProfile::VuzixM100),
+        (
+            "Bristol",
+            load("bristol_sausage_links.osm"),
+            5,
+            DisplayProfile::Phone,
+        ),
+        (
+            "Tempe",
+            load("tempe_light_rail.osm.gz"),
+            5,
+            DisplayProfile::MoverioBt300,
+        ),
+    ];
+    let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
+    // Five poses a second: the walk's head turns at the same speed in
+    // degrees a second whatever the rate, so its look-arounds stay.
+    let walk = WalkOptions {
+        rate_hz: 5.0,
+        ..WalkOptions::default()
+    };
+    for (city, map, n, display) in cities {
+        let sampled = random_routes(&map, n, 7).unwrap();
+        assert_eq!(sampled.routes.len(), n, "{city}");
+        eprintln!(
+            "{city}: {n} routes, {} draws resampled ({:?})",
+            sampled.resampled.total(),
+            sampled.resampled
+        );
+        let exact = EvalOptions {
+            destination: false,
+            intrinsics: display.intrinsics(),
+            ..EvalOptions::default()
+        };
+        let noisy = EvalOptions {
+            noise: "imago".parse::<Noise>().unwrap(),
+            motion: Some(Motion::VIO),
+            ..exact.clone()
+        };
+        let (mut quiet, mut imago) = (Vec::new(), Vec::new());
+        for r in &sampled.routes {
+            let poses = walk_poses_with(&map, &r.route, destination_centre(&map, &r.route), &walk);
+            let world = prepare(&map, &r.route, &exact).unwrap();
+            for (options, into) in [(&exact, &mut quiet), (&noisy, &mut imago)] {
+                let rep = evaluate(&map, &r.route, &world, &poses, options, &mut renderer).unwrap();
+                into.push(GuidanceRates::of(&rep.summary));
+            }
+        }
+        assert_random_targets(
+            &format!("{city}, no noise"),
+            &GuidanceRates::pooled(&quiet),
+            false,
+        );
+        assert_random_targets(
+            &format!("{city}, imago + vio"),
+            &GuidanceRates::pooled(&imago),
+            true,
+        );
     }
 }
