@@ -133,6 +133,27 @@ fn bench(c: &mut Criterion) {
     }
     session.config.background = Background::Transparent;
     session.config.display = DisplayProfile::MoverioBt300;
+    // 17 m before the first turn, looking 28 degrees right of the route
+    // at its gap through the corner's building: the arrow wholly hidden,
+    // drawn as its ghost (a walk's render there counts 0 pixels seen and
+    // 49,707 of ghost). No panorama is near: the extruded buildings hide it.
+    let behind = map.frame.to_enu(LatLon::new(60.171168668, 24.942388941));
+    let corner: Vec<Pose> = (0..20)
+        .map(|i| sway(behind, 108.2 + 25.0 - 0.5 * i as f64, i))
+        .collect();
+    for _ in 0..10 {
+        let f = session.frame(&step(&corner)).unwrap();
+        session.recycle(f);
+    }
+    let f = session.frame(&step(&corner)).unwrap();
+    eprintln!("behind a corner: layers drawn {:?}", f.layers_drawn);
+    session.recycle(f);
+    g.bench_function("frame_1280x720_arrow_behind_a_corner", |b| {
+        b.iter(|| {
+            let f = session.frame(&step(&corner)).unwrap();
+            session.recycle(f);
+        })
+    });
     // (A few frames first: the pose smoothing catches up with the jump.)
     for _ in 0..10 {
         let f = session.frame(&step(&arrival)).unwrap();
