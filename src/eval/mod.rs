@@ -2,7 +2,8 @@
 //!
 //! Takes the map, a route and true poses; gives a [`Report`] of how right
 //! the overlays are ([`matrix`]: many of them, over routes, worlds, noise
-//! and sensors). The world is not the map: the ideal world is made by
+//! and sensors; [`routes`]: routes nobody chose, sampled from any
+//! extract). The world is not the map: the ideal world is made by
 //! perturbing every building of the map ([`WorldError`]: shifted, turned,
 //! taller or lower; buildings whose footprints overlap move together, as
 //! one structure); the realistic one ([`EvalOptions::realism`],
