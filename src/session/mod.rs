@@ -59,10 +59,11 @@ pub struct SessionConfig {
     /// [`crate::overlay::HighlightRecord::pixels`]): one more render of
     /// the highlight alone per frame that draws it.
     pub count_highlight_pixels: bool,
-    /// Count the pixels the turn arrow covers after occlusion (its
-    /// [`crate::overlay::ArrowRecord::pixels`]): one more render of the
-    /// arrow alone per frame that draws it. Also on with
-    /// `count_highlight_pixels`.
+    /// Count the pixels the turn arrow covers after occlusion and those of
+    /// its ghost (its [`crate::overlay::ArrowRecord::visible_px`] and
+    /// [`crate::overlay::ArrowRecord::hidden_px`]): one more render of the
+    /// arrow alone per frame that draws it, and one of its ghost alone
+    /// where it has one. Also on with `count_highlight_pixels`.
     pub count_arrow_pixels: bool,
     /// Keep that render of the highlight alone in the frame
     /// ([`Frame::highlight_images`]), for measuring it.
