@@ -92,12 +92,12 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     if a.matrix {
         return super::matrix_cmd::run(a);
     }
+    if !a.only.is_empty() {
+        bail!("--only needs --matrix");
+    }
     if let Some(spec) = &a.routes {
         let n = parse_random_routes(spec)?;
         return run_random(a, n);
-    }
-    if !a.only.is_empty() {
-        bail!("--only needs --matrix");
     }
     let (options, adapter) = eval_options(a)?;
     let (map, _) = load_map(a.osm.as_deref())?;

@@ -241,14 +241,40 @@ mod tests {
     }
 
     #[test]
-    fn an_extract_without_streets_is_refused() {
-        let b = crate::map::osm::OsmBuilder::new(crate::frame::LatLon::new(60.0, 25.0));
-        let map = Map::build(&b.finish(), &Default::default(), "empty");
-        if let Ok(map) = map {
-            assert_eq!(
-                random_routes(&map, 1, 1).unwrap_err(),
-                RandomRoutesError::NoStreets
-            );
+    fn an_extract_without_streets_never_reaches_the_sampler() {
+        // A building and no street: the map itself is refused, so the
+        // sampler's own `NoStreets` is a guard for maps built otherwise.
+        let mut b = crate::map::osm::OsmBuilder::new(crate::frame::LatLon::new(60.0, 25.0));
+        b.building(0.0, 0.0, 20.0, 20.0, &[("name", "Alone")]);
+        let err = Map::build(&b.finish(), &Default::default(), "no streets").unwrap_err();
+        assert!(
+            matches!(err, crate::map::MapError::NoStreets { .. }),
+            "{err:?}"
+        );
+    }
+
+    #[test]
+    fn without_buildings_the_destinations_are_street_points() {
+        // Two streets crossing at (0, 0), 300 m each way, no buildings.
+        let mut b = crate::map::osm::OsmBuilder::new(crate::frame::LatLon::new(60.0, 25.0));
+        let c = b.node(0.0, 0.0);
+        for (x, y) in [(0.0, -300.0), (300.0, 0.0), (0.0, 300.0), (-300.0, 0.0)] {
+            let mid = b.node(0.5 * x, 0.5 * y);
+            let end = b.node(x, y);
+            b.way(&[c, mid, end], &[("highway", "residential")]);
+        }
+        let map = Map::build(&b.finish(), &Default::default(), "crossing").unwrap();
+        let r = random_routes(&map, 3, 5).unwrap();
+        assert!(!r.small_extract);
+        for x in &r.routes {
+            assert!(x.building.is_none());
+            let Target::Point(p) = x.target else {
+                panic!("{:?}", x.target);
+            };
+            // On one of the two streets, and routed to.
+            assert!(p.x.abs() < 1e-6 || p.y.abs() < 1e-6, "{p}");
+            let len = x.route.length_m();
+            assert!((MIN_ROUTE_M..=MAX_ROUTE_M).contains(&len), "{len}");
         }
     }
 }

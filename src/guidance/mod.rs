@@ -435,7 +435,8 @@ impl<'a> Guide<'a> {
     ) -> bool {
         let o = &self.options;
         let past = along_m - t.distance_m;
-        if past >= self.done_inside_m(t) {
+        let inside_m = self.done_inside_m(t);
+        if past >= inside_m {
             return true;
         }
         let polygon = &self.map.intersections[t.intersection].polygon;
@@ -447,7 +448,8 @@ impl<'a> Guide<'a> {
             && route_dist_m <= o.heading_done_offset_m
             && bearing_diff_deg(heading_deg, self.route.bearing_at(along_m)).abs()
                 <= o.heading_done_deg;
-        past >= self.done_outside_m(t) || heading_along
+        // As `done_outside_m`, from the exit found above.
+        past >= o.gap_m.min(inside_m) || heading_along
     }
 
     /// The guidance for the next pose of the sequence.

@@ -250,49 +250,24 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
     // it: the face (shaft, head), the rim about it, the sides, the back.
     let face = |o: &[DVec2], back: f64| o.iter().map(|p| at(*p, back)).collect::<Vec<_>>();
     let front = face(&outline, 0.0);
-    push(
-        &[front[0], front[1], front[5], front[6]],
-        fill,
-        &mut v,
-        &mut i,
-    );
-    push(&[front[2], front[3], front[4]], fill, &mut v, &mut i);
-    let outline_c = c8(a.outline);
     let grown = face(&rim, 0.0);
-    for k in 0..7 {
-        let n = (k + 1) % 7;
-        push(
-            &[front[k], grown[k], grown[n], front[n]],
-            outline_c,
-            &mut v,
-            &mut i,
-        );
-    }
+    // The face (shaft, head) in one colour and the rim about it in another.
+    let face_and_rim =
+        |fill: [u8; 4], rim_c: [u8; 4], v: &mut Vec<MeshVertex>, i: &mut Vec<u32>| {
+            push(&[front[0], front[1], front[5], front[6]], fill, v, i);
+            push(&[front[2], front[3], front[4]], fill, v, i);
+            for k in 0..7 {
+                let n = (k + 1) % 7;
+                push(&[front[k], grown[k], grown[n], front[n]], rim_c, v, i);
+            }
+        };
+    let outline_c = c8(a.outline);
+    face_and_rim(fill, outline_c, &mut v, &mut i);
     // The ghost: the face and its rim again, drawn only where something
     // nearer hides them (the hidden part, seen through).
     let (mut gv, mut gi) = (Vec::new(), Vec::new());
     if let Some((ghost_fill, ghost_rim)) = ghost_colours(a) {
-        push(
-            &[front[0], front[1], front[5], front[6]],
-            ghost_fill,
-            &mut gv,
-            &mut gi,
-        );
-        push(
-            &[front[2], front[3], front[4]],
-            ghost_fill,
-            &mut gv,
-            &mut gi,
-        );
-        for k in 0..7 {
-            let n = (k + 1) % 7;
-            push(
-                &[front[k], grown[k], grown[n], front[n]],
-                ghost_rim,
-                &mut gv,
-                &mut gi,
-            );
-        }
+        face_and_rim(ghost_fill, ghost_rim, &mut gv, &mut gi);
     }
     let back = face(&outline, thick);
     for k in 0..7 {
