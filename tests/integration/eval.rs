@@ -313,6 +313,42 @@ fn noise_presets_and_bad_arguments() {
         assert_eq!(out.status.code(), Some(2), "{arg}: {err}");
         assert!(err.contains(says), "{arg}: {err}");
     }
+    // Bad random routes, or random routes with a route given: bad input,
+    // exit 2, before anything is sampled.
+    for (args, says) in [
+        (
+            &["--routes", "random:0"][..],
+            "use random:N with N from 1 to 1000",
+        ),
+        (
+            &["--routes", "random:1001"],
+            "use random:N with N from 1 to 1000",
+        ),
+        (
+            &["--routes", "random:ten"],
+            "use random:N with N from 1 to 1000",
+        ),
+        (&["--routes", "ten"], "use random:N with N from 1 to 1000"),
+        (
+            &["--routes", "random:2", "--only", "x"],
+            "--only needs --matrix",
+        ),
+        (
+            &["--routes", "random:2", "--to", "Ateneum"],
+            "cannot be used with",
+        ),
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_wayglass"))
+            .arg("eval")
+            .args(args)
+            .args(["--out", "/tmp/x.json"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
 }
 
 /// Mean, standard deviation and lag-1 autocorrelation.
