@@ -2,16 +2,20 @@
 //! Moverio frame at 320 pixels across against a 1024 x 512 synthetic
 //! panorama 3 m behind it, as `eval --register` does per measured frame;
 //! the heading alone (searching three sigmas of 2 degrees), and with the
-//! ground position searched from a 0.4 m step. No target is set: the
-//! figures say what a registration costs.
+//! ground position searched from a 0.4 m step; and the full pose (six
+//! degrees of freedom) from the glasses' own 480 x 270 camera, 62 degrees
+//! across, off by 1.5 degrees and 0.4 m. The full pose's target is 15 ms
+//! median on one core (it uses no threads of its own); the heading's
+//! figures say what it costs.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use glam::DVec2;
+use wayglass::camera::Intrinsics;
 use wayglass::camera::{Camera, DisplayProfile, Eye};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
 use wayglass::pose::Pose;
-use wayglass::register::{register_heading, PanoramaReference, RegisterOptions};
+use wayglass::register::{register_heading, register_pose, PanoramaReference, RegisterOptions};
 use wayglass::route::router::{route, Target};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
 
@@ -62,6 +66,16 @@ fn bench(c: &mut Criterion) {
     };
     g.bench_function("heading_and_position_moverio_320", |b| {
         b.iter(|| register_heading(&frame, &k, &pose, &reference, &position).unwrap())
+    });
+    let kc = Intrinsics::from_horizontal_fov(480, 270, 62.0);
+    let frame_c = scene
+        .render_view(&Camera::new(&truth, kc, Eye::Mono, 0.063), 300.0)
+        .image;
+    let mut from = pose;
+    from.pos_enu.x += 0.4;
+    let full = RegisterOptions::default();
+    g.bench_function("pose_glasses_480x270", |b| {
+        b.iter(|| register_pose(&frame_c, &kc, &from, &reference, &full).unwrap())
     });
     g.finish();
 }

@@ -53,10 +53,13 @@ pub struct EvalArgs {
     /// Seed of the world alone (default: --seed), to tell the world's part from the noise's.
     #[arg(long)]
     pub world_seed: Option<u64>,
-    /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn heading.
+    /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn pose.
     #[arg(long)]
     pub register: bool,
-    /// With --register, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
+    /// With --register, what is measured: pose (six degrees of freedom: features matched against the panorama seen from the predicted pose, P3P in RANSAC) or heading (the heading alone, by correlating brightness over azimuth).
+    #[arg(long, default_value = "pose", value_parser = ["pose", "heading"])]
+    pub register_method: String,
+    /// With --register-method heading, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
     #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
     /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
@@ -228,6 +231,11 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
         world_seed: a.world_seed,
         register: a.register.then(|| wayglass::register::RegisterOptions {
             position_search_m: a.register_position_step_m,
+            method: if a.register_method == "heading" {
+                wayglass::register::RegisterMethod::Heading
+            } else {
+                wayglass::register::RegisterMethod::Pose
+            },
             ..Default::default()
         }),
         world_error,

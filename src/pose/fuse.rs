@@ -208,8 +208,16 @@ impl Fusion {
         let searched = registration.position_sigma_m > 0.0;
         let nu = DVec3::new(offset, dx, dy);
         let gate = self.options.gate_sigma.powi(2);
+        // A full pose's covariance couples heading and position; else
+        // they are independent.
+        let r_mat = match &registration.full {
+            Some(f) if f.covariance.iter().flatten().all(|v| v.is_finite()) => {
+                DMat3::from_cols_array_2d(&f.covariance).transpose()
+            }
+            _ => DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m)),
+        };
         let beyond = if searched {
-            let s_mat = s.p + DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m));
+            let s_mat = s.p + r_mat;
             s_mat.determinant().abs() < 1e-300 || nu.dot(s_mat.inverse() * nu) > gate * 3.0
         } else {
             let s_yaw = s.p.x_axis.x + r_deg;
@@ -233,7 +241,7 @@ impl Fusion {
         }
         s.registrations_rejected = 0;
         let (x, p) = if searched {
-            let r = DMat3::from_diagonal(DVec3::new(r_deg, r_m, r_m));
+            let r = r_mat;
             let s_mat = s.p + r;
             if s_mat.determinant().abs() < 1e-300 {
                 return None;
@@ -259,7 +267,11 @@ impl Fusion {
         s.x = DVec3::new(bearing_diff_deg(0.0, x.x), x.y, x.z);
         s.p = p;
         self.state = Some(s);
-        Some(pose_of(&s, pose))
+        let out = pose_of(&s, pose);
+        Some(match &registration.full {
+            Some(f) => f.tilt(&out),
+            None => out,
+        })
     }
 
     /// Predicts `s` forward by the tracker's motion and updates it with the
@@ -589,6 +601,7 @@ mod tests {
             position_sigma_m: sigma_m,
             prior_accuracy_m: 0.5,
             median_range_m: 20.0,
+            full: None,
         }
     }
 

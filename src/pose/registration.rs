@@ -36,6 +36,63 @@ pub struct Registration {
     /// the match, metres (infinite when all of it was sky): a metre of
     /// position error turns the match by a radian over this.
     pub median_range_m: f64,
+    /// With the full pose measured ([`crate::register::register_pose`]):
+    /// the rest of it, and the covariance.
+    pub full: Option<FullPose>,
+}
+
+/// What a six-degree-of-freedom registration measures beyond the heading
+/// and the ground position.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct FullPose {
+    /// The covariance of the heading offset (degrees), east and north
+    /// offsets (metres), in that order: what the fusion takes in.
+    pub covariance: [[f64; 3]; 3],
+    /// The camera's measured turn from the pose about its own x axis
+    /// (pitch) and z axis (roll), degrees, right-handed in the camera's
+    /// frame (x right, y down, z forward).
+    pub tilt_offset_deg: [f64; 2],
+    /// Its sigma, degrees.
+    pub tilt_sigma_deg: f64,
+    /// The gravity sensor's own tilt sigma it is weighed against, degrees.
+    pub prior_tilt_sigma_deg: f64,
+    /// The camera's measured height less the pose's, metres.
+    pub height_offset_m: f64,
+    /// Its sigma, metres.
+    pub height_sigma_m: f64,
+    /// Features matched in the frame.
+    pub matches: usize,
+    /// Matches that agree with the pose.
+    pub inliers: usize,
+    /// The inliers' reprojection error (RMS), view pixels.
+    pub reprojection_px: f64,
+}
+
+impl FullPose {
+    /// The tilt to apply: the measured one weighed against the gravity
+    /// sensor's by their variances, degrees about camera x and z.
+    pub fn fused_tilt_deg(&self) -> [f64; 2] {
+        let (p, r) = (
+            self.prior_tilt_sigma_deg.powi(2),
+            self.tilt_sigma_deg.powi(2),
+        );
+        if p + r <= 0.0 || !(p + r).is_finite() {
+            return [0.0, 0.0];
+        }
+        self.tilt_offset_deg.map(|t| t * p / (p + r))
+    }
+
+    /// `pose` tilted by [`Self::fused_tilt_deg`].
+    pub fn tilt(&self, pose: &Pose) -> Pose {
+        let [x, z] = self.fused_tilt_deg().map(f64::to_radians);
+        let mut out = *pose;
+        if x.is_finite() && z.is_finite() {
+            out.world_from_camera = (pose.world_from_camera
+                * DQuat::from_scaled_axis(glam::DVec3::new(x, 0.0, z)))
+            .normalize();
+        }
+        out
+    }
 }
 
 impl Registration {
@@ -82,8 +139,11 @@ impl Registration {
     /// [`Self::fused_position`] when the position was searched.
     pub fn apply(&self, pose: &Pose) -> Pose {
         let turn = DQuat::from_rotation_z(-self.fused_offset_deg().to_radians());
-        let mut out = *pose;
-        out.world_from_camera = (turn * pose.world_from_camera).normalize();
+        let mut out = match &self.full {
+            Some(f) => f.tilt(pose),
+            None => *pose,
+        };
+        out.world_from_camera = (turn * out.world_from_camera).normalize();
         out.heading_accuracy_deg = Some(self.fused_sigma_deg());
         if self.position_sigma_m > 0.0 {
             let (d, sigma) = self.fused_position();

@@ -395,6 +395,7 @@ mod tests {
             position_sigma_m: 0.0,
             prior_accuracy_m: 0.5,
             median_range_m: 20.0,
+            full: None,
         };
         let mut s = PoseSmoother::new(SmoothingOptions::default());
         let mut last = s.smooth(&pose(0));

@@ -27,7 +27,75 @@ pub const TARGETS: &[&str] = &[
     "osrm",
     "style",
     "pano_json",
+    "registration",
 ];
+
+/// A small panorama of the Helsinki sample's synthetic street view and its
+/// registration reference, built once: what the `registration` target
+/// registers camera frames against.
+fn registration_reference() -> &'static (wayglass::register::PanoramaReference, glam::DVec3, f64) {
+    static R: OnceLock<(wayglass::register::PanoramaReference, glam::DVec3, f64)> = OnceLock::new();
+    R.get_or_init(|| {
+        let m = map();
+        let scene = wayglass::sim::synth::SynthScene::from_map(m);
+        let at = m.frame.to_enu(LatLon::new(60.17100, 24.94210));
+        let synth = scene.render(
+            &m.frame,
+            at,
+            90.0,
+            &wayglass::sim::synth::SynthOptions {
+                size: (256, 128),
+                ..Default::default()
+            },
+        );
+        let r = wayglass::register::PanoramaReference::new(&synth.panorama, &m.frame)
+            .expect("a reference");
+        (r, glam::DVec3::new(at.x, at.y, 1.6), 90.0)
+    })
+}
+
+/// The `registration` target's input: width and height (two bytes each,
+/// up to 1023), the pose's heading and position offsets (a byte each),
+/// then the frame's pixels, repeated to fill it; registered in six
+/// degrees of freedom against [`registration_reference`].
+fn registration(data: &[u8]) {
+    use wayglass::camera::Intrinsics;
+    use wayglass::register::{register_pose, RegisterOptions};
+    if data.len() < 7 {
+        return;
+    }
+    let w = u32::from(u16::from_le_bytes([data[0], data[1]]) % 1024);
+    let h = u32::from(u16::from_le_bytes([data[2], data[3]]) % 1024);
+    let (dh, de, dn) = (
+        f64::from(data[4] as i8) / 8.0,
+        f64::from(data[5] as i8) / 32.0,
+        f64::from(data[6] as i8) / 32.0,
+    );
+    let pixels = &data[7..];
+    let frame = image::RgbImage::from_fn(w, h, |x, y| {
+        let i = 3 * (y as usize * w as usize + x as usize);
+        let at = |k: usize| {
+            pixels
+                .get((i + k) % pixels.len().max(1))
+                .copied()
+                .unwrap_or(0)
+        };
+        image::Rgb([at(0), at(1), at(2)])
+    });
+    let k = Intrinsics::from_horizontal_fov(w.max(1), h.max(1), 62.0);
+    let (reference, eye, heading) = registration_reference();
+    let mut pose = wayglass::pose::Pose::from_angles(
+        0.0,
+        glam::DVec2::new(eye.x + de, eye.y + dn),
+        eye.z,
+        heading + dh,
+        0.0,
+        0.0,
+    );
+    pose.heading_accuracy_deg = Some(2.0);
+    pose.accuracy_m = Some(0.5);
+    let _ = register_pose(&frame, &k, &pose, reference, &RegisterOptions::default());
+}
 
 /// The Helsinki sample's map, built once: given routes are matched on it.
 pub fn map() -> &'static Map {
@@ -116,6 +184,7 @@ pub fn run(target: &str, data: &[u8]) {
                 let _ = wayglass::overlay::style::Style::parse(t);
             }
         }
+        "registration" => registration(data),
         "pano_json" => {
             use wayglass::panorama::folder::{file_in, PanoMeta};
             if let Ok(m) = serde_json::from_slice::<PanoMeta>(data) {

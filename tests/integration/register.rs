@@ -9,7 +9,8 @@ use glam::DVec2;
 use wayglass::camera::{Camera, DisplayProfile, Eye, Intrinsics};
 use wayglass::pose::Pose;
 use wayglass::register::{
-    register_heading, PanoramaReference, RegisterError, RegisterOptions, RegistrarError,
+    register_heading, register_pose, PanoramaReference, RegisterError, RegisterOptions,
+    RegistrarError,
 };
 use wayglass::render::AdapterPreference;
 use wayglass::session::{PanoramaCountError, Session, SessionConfig};
@@ -422,4 +423,131 @@ fn a_session_draws_with_the_heading_its_camera_measured() {
         )))
     ));
     assert_eq!(refused.images.len(), 1);
+}
+
+/// The glasses' own camera as `eval --world realistic` has it: 480 x 270,
+/// 62 degrees across.
+fn glasses_480() -> Intrinsics {
+    Intrinsics::from_horizontal_fov(480, 270, 62.0)
+}
+
+/// `pose` moved by `error_m` (east, north) and turned by `error_deg`,
+/// claiming IMAGO's sigmas (0.5 m, 2 degrees).
+fn reported_6dof(pose: &Pose, error_deg: f64, error_m: DVec2) -> Pose {
+    let mut p = reported(pose, error_deg);
+    p.pos_enu.x += error_m.x;
+    p.pos_enu.y += error_m.y;
+    p.accuracy_m = Some(0.5);
+    p
+}
+
+/// The full pose, measured: from a pose off the truth by IMAGO-sized
+/// errors, the registration's poses lie within 0.3 m and 0.3 degrees of
+/// the truth at the median (the target), each within 0.75 m and
+/// 0.75 degrees (the frame ray-cast from the true pose in the scene the
+/// panorama was ray-cast in, so the truth is the scene's own geometry).
+#[test]
+fn a_known_pose_error_is_measured_in_six_degrees_of_freedom() {
+    let k = glasses_480();
+    let f = fixture();
+    let (mut heading_errs, mut pos_errs) = (Vec::new(), Vec::new());
+    for turn in [-10.0, 0.0, 10.0] {
+        let truth = true_pose(turn);
+        let frame = frame_of(&truth, k);
+        for (error_deg, error_m) in [
+            (1.5, DVec2::new(0.4, 0.0)),
+            (-2.0, DVec2::new(0.0, -0.4)),
+            (0.5, DVec2::new(-0.3, 0.3)),
+        ] {
+            let from = reported_6dof(&truth, error_deg, error_m);
+            let r = register_pose(&frame, &k, &from, &f.reference, &RegisterOptions::default())
+                .unwrap_or_else(|e| panic!("turn {turn}, error {error_deg}, {error_m}: {e}"));
+            let full = r.full.expect("a full pose");
+            let heading_err = r.heading_offset_deg + error_deg;
+            let pos_err = (DVec2::from(r.position_offset_enu) + error_m).length();
+            assert!(
+                heading_err.abs() <= 0.75 && pos_err <= 0.75,
+                "turn {turn}, error {error_deg}, {error_m}: off by {heading_err:.3} deg, {pos_err:.3} m ({full:?})"
+            );
+            assert!(full.height_offset_m.abs() <= 0.3, "{full:?}");
+            assert!(full.inliers >= 12 && full.inliers <= full.matches);
+            // The covariance is symmetric and positive.
+            let c = full.covariance;
+            assert!(c[0][0] > 0.0 && c[1][1] > 0.0 && c[2][2] > 0.0);
+            assert!((c[1][2] - c[2][1]).abs() < 1e-12 && (c[0][1] - c[1][0]).abs() < 1e-12);
+            heading_errs.push(heading_err.abs());
+            pos_errs.push(pos_err);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (h, p) = (median(&mut heading_errs), median(&mut pos_errs));
+    assert!(h <= 0.3 && p <= 0.3, "medians {h:.3} deg, {p:.3} m");
+}
+
+/// Bad camera frames are refused with a reason, never a panic: black,
+/// saturated, one pixel, 8192 pixels wide, another size than the
+/// intrinsics say, another aspect, and frames of noise.
+#[test]
+fn bad_camera_frames_are_refused_with_a_reason() {
+    let f = fixture();
+    let truth = true_pose(0.0);
+    let from = reported_6dof(&truth, 1.0, DVec2::new(0.2, 0.0));
+    let o = RegisterOptions::default();
+    let k = glasses_480();
+    let refuse = |frame: &image::RgbImage, k: &Intrinsics| {
+        let r = register_pose(frame, k, &from, &f.reference, &o);
+        assert!(r.is_err(), "{}x{}: {r:?}", frame.width(), frame.height());
+        r.unwrap_err()
+    };
+    let black = image::RgbImage::new(480, 270);
+    assert!(matches!(
+        refuse(&black, &k),
+        RegisterError::TooFewFeatures { found: 0, .. }
+    ));
+    let white = image::RgbImage::from_pixel(480, 270, image::Rgb([255, 255, 255]));
+    assert!(matches!(
+        refuse(&white, &k),
+        RegisterError::TooFewFeatures { found: 0, .. }
+    ));
+    let one = image::RgbImage::new(1, 1);
+    let k1 = Intrinsics::from_horizontal_fov(1, 1, 62.0);
+    let e = refuse(&one, &k1);
+    assert!(
+        matches!(
+            e,
+            RegisterError::BadInput("intrinsics") | RegisterError::FrameTooSmall { .. }
+        ),
+        "{e:?}"
+    );
+    // 8192 pixels wide (8192 x 4608): downsampled to a view of at most
+    // 640 across, black so refused for its lack of features.
+    let wide = image::RgbImage::new(8192, 4608);
+    let kw = Intrinsics::from_horizontal_fov(8192, 4608, 62.0);
+    assert!(matches!(
+        refuse(&wide, &kw),
+        RegisterError::TooFewFeatures { .. }
+    ));
+    // Another size than the intrinsics'.
+    let small = image::RgbImage::new(320, 180);
+    assert!(matches!(
+        refuse(&small, &k),
+        RegisterError::FrameSize { .. }
+    ));
+    // Another aspect: a strip 8192 x 8, and a tall frame 40 x 900.
+    let strip = image::RgbImage::new(8192, 8);
+    let e = refuse(&strip, &Intrinsics::from_horizontal_fov(8192, 8, 62.0));
+    assert!(matches!(e, RegisterError::FrameAspect { .. }), "{e:?}");
+    let tall = image::RgbImage::new(40, 900);
+    let e = refuse(&tall, &Intrinsics::from_horizontal_fov(40, 900, 62.0));
+    assert!(matches!(e, RegisterError::FrameAspect { .. }), "{e:?}");
+    // Noise matches nothing of the panorama.
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let noise = image::RgbImage::from_fn(480, 270, |_, _| {
+        image::Rgb([rng.random(), rng.random(), rng.random()])
+    });
+    let _ = refuse(&noise, &k);
 }

@@ -58,6 +58,9 @@ use crate::panorama::Panorama;
 use crate::pose::Pose;
 use rayon::prelude::*;
 
+pub mod six_dof;
+pub use six_dof::{register_pose, register_pose_traced, PoseRegisterOptions, RegistrationTrace};
+
 /// How far the reference keeps the panorama's points, metres: beyond it
 /// they count as sky (a few pixels of parallax at most).
 pub const REFERENCE_RANGE_M: f64 = 250.0;
@@ -121,6 +124,72 @@ pub enum RegisterError {
     /// likely beyond it.
     #[error("the best match lies at the end of the {0:.2} degrees searched")]
     AtSearchEdge(f64),
+    /// The frame is too small to find features in.
+    #[error("the camera frame is {width} x {height}, too small to register")]
+    FrameTooSmall {
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+    },
+    /// The frame is further from a camera's shape than 4:1 either way.
+    #[error(
+        "the camera frame is {width} x {height}, not a camera's shape (at most 4:1 either way)"
+    )]
+    FrameAspect {
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+    },
+    /// Too few features to match (a black, saturated or featureless
+    /// frame, or a view of sky).
+    #[error("only {found} features in {what}, {needed} needed")]
+    TooFewFeatures {
+        /// How many were found.
+        found: usize,
+        /// How many are needed.
+        needed: usize,
+        /// Where.
+        what: &'static str,
+    },
+    /// Too few of the features were found in the frame.
+    #[error("only {matches} of {features} features matched in the frame, {needed} needed")]
+    TooFewMatches {
+        /// Matches made.
+        matches: usize,
+        /// Features looked for.
+        features: usize,
+        /// Matches needed.
+        needed: usize,
+    },
+    /// No pose agrees with enough of the matches.
+    #[error("no pose agrees with the {matches} matches")]
+    NoPose {
+        /// Matches made.
+        matches: usize,
+    },
+    /// Too few matches agree with the pose found.
+    #[error("only {inliers} of {matches} matches agree with the pose, {needed} needed")]
+    TooFewInliers {
+        /// Matches that agree.
+        inliers: usize,
+        /// Matches made.
+        matches: usize,
+        /// Inliers needed.
+        needed: usize,
+    },
+    /// The matches do not determine the pose well.
+    #[error("degenerate geometry: {0}")]
+    Degenerate(&'static str),
+    /// The pose found lies too far from the prediction to trust.
+    #[error("the pose found is {metres:.2} m and {degrees:.2} degrees from the prediction")]
+    FarCorrection {
+        /// How far, metres.
+        metres: f64,
+        /// How far turned, degrees.
+        degrees: f64,
+    },
     /// Another heading matches nearly as well.
     #[error(
         "ambiguous: {best_deg:+.2} degrees scores {best:.3}, {rival_deg:+.2} degrees {rival:.3}"
@@ -178,6 +247,23 @@ pub struct RegisterOptions {
     /// heading sigma taken as that much larger: a pose that claims more
     /// than it has is caught rather than refused for ever. 1: no retry.
     pub edge_retry_factor: f64,
+    /// What is measured: the heading alone, or the full pose.
+    pub method: RegisterMethod,
+    /// The full pose's parameters.
+    pub pose: six_dof::PoseRegisterOptions,
+}
+
+/// What a registration measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RegisterMethod {
+    /// The heading alone, by correlating brightness over azimuth
+    /// ([`register_heading`]).
+    Heading,
+    /// The full pose, six degrees of freedom, from features matched and
+    /// P3P in RANSAC ([`six_dof::register_pose`]).
+    #[default]
+    Pose,
 }
 
 impl Default for RegisterOptions {
@@ -198,6 +284,8 @@ impl Default for RegisterOptions {
             position_search_m: 0.0,
             position_match_sigma_m: 0.3,
             edge_retry_factor: 3.0,
+            method: RegisterMethod::default(),
+            pose: six_dof::PoseRegisterOptions::default(),
         }
     }
 }
@@ -210,6 +298,8 @@ struct RefPoint {
     pos_enu: [f32; 3],
     /// How wide its pixel is where it lies, metres.
     size_m: f32,
+    /// Its brightness in the panorama, `[0, 1]`.
+    luma: f32,
 }
 
 /// A panorama made ready to register frames against: its pixels placed in
@@ -266,11 +356,13 @@ impl PanoramaReference {
         let points = cloud
             .positions
             .iter()
-            .map(|p| {
+            .zip(&cloud.colors)
+            .map(|(p, c)| {
                 let range = (DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64) - centre).length();
                 RefPoint {
                     pos_enu: *p,
                     size_m: (range * pixel_rad) as f32,
+                    luma: luma(*c),
                 }
             })
             .collect();
@@ -728,6 +820,7 @@ fn search_position(
 ///     position_sigma_m: 0.0,
 ///     prior_accuracy_m: 0.5,
 ///     median_range_m: 20.0,
+///     full: None,
 /// };
 /// let turned = r.apply(&pose);
 /// assert!((turned.heading_deg() - (10.0 + 2.0 * 4.0 / 4.25)).abs() < 1e-9);
@@ -936,6 +1029,7 @@ pub fn register_heading(
         },
         prior_accuracy_m: accuracy_m,
         median_range_m: 1.0 / inverse_range_per_m,
+        full: None,
     };
     // What is left of the position's error shows as parallax.
     reg.sigma_deg = o
@@ -1032,7 +1126,12 @@ impl Registrar {
             }
         };
         match &self.references[at].1 {
-            Ok(reference) => Ok(register_heading(frame, k, pose, reference, &self.options)?),
+            Ok(reference) => Ok(match self.options.method {
+                RegisterMethod::Heading => {
+                    register_heading(frame, k, pose, reference, &self.options)?
+                }
+                RegisterMethod::Pose => register_pose(frame, k, pose, reference, &self.options)?,
+            }),
             Err(e) => Err(e.clone().into()),
         }
     }
