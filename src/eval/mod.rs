@@ -1037,11 +1037,13 @@ pub fn evaluate_with(
         measure_legibility(&mut row, &frame);
         rows.push(row);
     }
+    // The panoramas' ground, which the OSM-only highlight stands on too.
+    let ground_planes = session.scene.ground_planes.clone();
     drop(session);
 
-    // The OSM-only highlight: a session without panoramas, at the drawn
-    // poses (all of them: the highlight's weak-position hysteresis follows
-    // the stream).
+    // The OSM-only highlight: a session without panoramas' clouds (their
+    // ground planes alone, for the terrain), at the drawn poses (all of
+    // them: the highlight's weak-position hysteresis follows the stream).
     if !truths.is_empty() {
         let mut style = options.style.clone();
         style.smoothing.enabled = false;
@@ -1057,6 +1059,7 @@ pub fn evaluate_with(
             ..config.clone()
         };
         let mut baseline = Session::on_renderer(map, route, &[], baseline_config, renderer);
+        baseline.scene.set_ground_planes(ground_planes);
         // The measured drawn poses are the truths', in order.
         let mut truths = truths.into_iter();
         for (pose, measure) in &drawn {

@@ -96,10 +96,16 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     if req.layers.highlight && !weak {
         if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
             let b = &map.buildings[d];
-            let zs = base_middle_top(b);
             // Where the panoramas put it (where the highlight stands), else
             // as mapped.
             let footprint = f.destination_footprint(b);
+            // The map's heights are above the building's own ground: the
+            // panoramas' ground under its centre (0 on flat ground, and
+            // where the scene has no panorama).
+            let dz = geo::Centroid::centroid(footprint)
+                .map_or(0.0, |c| ground_z(DVec2::new(c.x(), c.y())));
+            let zs = base_middle_top(b).map(|z| z + dz);
+            let raised = |m: &crate::draw::Mesh| raise_mesh(m, dz);
             let in_view = destination_in_view(f);
             if in_view {
                 // The panorama's own points of the destination are its true
@@ -122,11 +128,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         draw.highlight_points.push(l.destination.clone());
                         // Its skirt closes the steps at the bottom.
                         if let Some(m) = &scene.destination_skirt {
-                            draw.highlight_meshes.push(m.clone());
+                            draw.highlight_meshes.push(raised(m));
                         }
                         anchors.highlight_source = Some(HighlightSource::Cloud);
                         if let Some(m) = aligned {
-                            draw.highlight_meshes.push(m.clone());
+                            draw.highlight_meshes.push(raised(m));
                             anchors.highlight_source =
                                 Some(HighlightSource::CloudAndAlignedExtrusion);
                         } else if let Some(patch) = l
@@ -140,7 +146,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         }
                     }
                     None => {
-                        draw.highlight_meshes.push(aligned.unwrap_or(mesh).clone());
+                        draw.highlight_meshes.push(raised(aligned.unwrap_or(mesh)));
                         anchors.highlight_source = Some(match aligned {
                             Some(_) => HighlightSource::AlignedExtrusion,
                             None => HighlightSource::Extrusion,
@@ -162,8 +168,15 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                             })
                             .filter(|(a, c)| (*c - *a).length() > 0.05)
                             .collect();
+                        let bottom = |a: DVec2| {
+                            if b.min_height_m > 0.0 {
+                                b.min_height_m + dz
+                            } else {
+                                ground_z(a)
+                            }
+                        };
                         for (k, &(a, c)) in lines.iter().enumerate() {
-                            for z in [b.min_height_m.max(ground_z(a)), b.height_m] {
+                            for z in [bottom(a), b.height_m + dz] {
                                 segs.push((a.extend(z), c.extend(z)));
                             }
                             // A corner only where the outline turns.
@@ -172,10 +185,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                                 .normalize_or_zero()
                                 .dot((c - a).normalize_or_zero());
                             if turn < 20f64.to_radians().cos() {
-                                segs.push((
-                                    a.extend(b.min_height_m.max(ground_z(a))),
-                                    a.extend(b.height_m),
-                                ));
+                                segs.push((a.extend(bottom(a)), a.extend(b.height_m + dz)));
                             }
                         }
                     }
@@ -242,6 +252,26 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             }
         }
     }
+}
+
+/// `m` raised by `dz` metres: a copy, uploaded afresh (no cache key); `m`
+/// itself when `dz` is nil.
+fn raise_mesh(m: &crate::draw::Mesh, dz: f64) -> crate::draw::Mesh {
+    let mut out = m.clone();
+    if dz.abs() > 1e-4 && dz.is_finite() {
+        out.key = None;
+        out.vertices = std::sync::Arc::new(
+            m.vertices
+                .iter()
+                .map(|v| {
+                    let mut v = *v;
+                    v.pos[2] += dz as f32;
+                    v
+                })
+                .collect(),
+        );
+    }
+    out
 }
 
 #[cfg(test)]

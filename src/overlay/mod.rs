@@ -607,10 +607,13 @@ impl<'a> FrameContext<'a> {
             .unwrap_or(&b.footprint)
     }
 
-    /// The ground's height at `p` (the panorama's ground plane, else 0).
+    /// The ground's height at `p` (this frame's panorama's ground plane,
+    /// else the nearest panorama's, else 0).
     fn ground_z(&self, p: DVec2) -> f64 {
-        self.pano
-            .map_or(0.0, |l| l.segmentation.ground.z_at(p.x, p.y))
+        self.pano.map_or_else(
+            || self.scene.terrain_z(p),
+            |l| l.segmentation.ground.z_at(p.x, p.y),
+        )
     }
 }
 
@@ -638,12 +641,14 @@ pub fn build_frame(
     // The pose's height is above the ground under it: on a slope, the
     // panorama's ground plane is not at 0 there.
     let mut lifted = req.camera;
-    if let Some(p) = pano_index {
-        lifted.centre_enu.z += scene.panos[p]
+    lifted.centre_enu.z += match pano_index {
+        Some(p) => scene.panos[p]
             .segmentation
             .ground
-            .z_at(ground_pos.x, ground_pos.y);
-    }
+            .z_at(ground_pos.x, ground_pos.y),
+        // No panorama near: the nearest one's ground, if the scene has any.
+        None => scene.terrain_z(ground_pos),
+    };
     let cam = &lifted;
     let mut head_cam = lifted;
     head_cam.centre_enu -= req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);

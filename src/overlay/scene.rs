@@ -95,6 +95,12 @@ pub struct OverlayScene {
     pub panos: Vec<PanoLayer>,
     /// The destination building (index in the map).
     pub destination: Option<usize>,
+    /// The panoramas' fitted ground planes, each with its panorama's
+    /// centre (ENU metres): the terrain the eye and the OSM extrusions
+    /// stand on ([`OverlayScene::terrain_z`]). Filled from `panos`, or
+    /// given alone ([`OverlayScene::set_ground_planes`]) to a scene that
+    /// draws from the map only.
+    pub ground_planes: Vec<(DVec2, crate::segment::GroundPlane)>,
     /// The buildings extruded, shaded (the virtual view), in tiles of
     /// [`TILE_M`] (the renderer draws only the tiles a frame can see).
     pub(super) buildings_virtual: Vec<Mesh>,
@@ -626,10 +632,20 @@ impl OverlayScene {
                 style.highlight.colour,
             )
         });
+        let ground_planes = layers
+            .iter()
+            .map(|l| {
+                (
+                    DVec2::new(l.centre_enu.x, l.centre_enu.y),
+                    l.segmentation.ground,
+                )
+            })
+            .collect();
         Self {
             style,
             panos: layers,
             destination,
+            ground_planes,
             destination_skirt,
             buildings_virtual,
             buildings_occluders,
@@ -687,6 +703,28 @@ impl OverlayScene {
             }
         }
         self.style = style;
+    }
+
+    /// The ground's height at `p` (ENU metres): the fitted ground plane of
+    /// the panorama nearest `p` ([`OverlayScene::ground_planes`]), 0 with
+    /// none.
+    pub fn terrain_z(&self, p: DVec2) -> f64 {
+        self.ground_planes
+            .iter()
+            .map(|(c, g)| ((*c - p).length_squared(), g))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or(0.0, |(_, g)| g.z_at(p.x, p.y))
+            .clamp(-1e4, 1e4)
+    }
+
+    /// Gives a scene the panoramas' ground planes without their clouds
+    /// (a map-only scene then stands its eye and extrusions on the
+    /// panoramas' ground, not on 0). Non-finite planes are left out.
+    pub fn set_ground_planes(&mut self, planes: Vec<(DVec2, crate::segment::GroundPlane)>) {
+        self.ground_planes = planes
+            .into_iter()
+            .filter(|(c, g)| c.is_finite() && g.a.is_finite() && g.b.is_finite() && g.c.is_finite())
+            .collect();
     }
 
     /// The panorama nearest a ground position within `radius_m`.

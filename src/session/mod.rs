@@ -975,6 +975,7 @@ pub fn registration_row(f: &Frame) -> serde_json::Value {
             "score": r.score,
             "sigma_deg": r.sigma_deg,
             "position_offset_enu": r.position_offset_enu,
+            "full": r.full,
         }),
         Some(Err(e)) => serde_json::json!({ "refused": e.to_string() }),
     }

@@ -184,7 +184,9 @@ pub struct StreetKnobs {
     /// Street nodes moved by a smooth field of this amplitude, metres, over
     /// about 150 m (an imagery offset that varies across town; chosen).
     pub shift_m: f64,
-    /// Junction polygons scaled by up to this fraction either way (chosen).
+    /// The world's own junction corners ([`JUNCTION_CORNER_M`] past the
+    /// widest street's kerb) scaled by up to this fraction either way
+    /// (chosen).
     pub junction_fraction: f64,
 }
 
@@ -492,6 +494,57 @@ fn detail_polygon(poly: &Polygon<f64>, k: &GeometryKnobs, rng: &mut ChaCha8Rng) 
 }
 
 /// A smooth displacement field of amplitude `amp_m` over about 150 m.
+/// The paved area of each of `map`'s junctions as the world has it: at
+/// each of its nodes a disc as wide as the widest street there, plus a
+/// corner radius ([`JUNCTION_CORNER_M`], scaled by up to `spread` either
+/// way), the discs of one junction joined. The streets' own buffers
+/// (half their width each side of the centre line) do the rest of the
+/// carriageway; this rounds their corners where they meet.
+fn own_junctions(map: &mut Map, spread: Option<f64>, rng: &mut ChaCha8Rng) {
+    let mut half_width = vec![0.0f64; map.graph.nodes.len()];
+    for e in &map.graph.edges {
+        let w = 0.5 * map.streets[e.street as usize].width_m;
+        for n in [e.a, e.b] {
+            if let Some(h) = half_width.get_mut(n as usize) {
+                *h = h.max(w);
+            }
+        }
+    }
+    for x in &mut map.intersections {
+        let mut paved: Option<geo::MultiPolygon<f64>> = None;
+        for &n in &x.nodes {
+            let Some(&hw) = half_width.get(n as usize) else {
+                continue;
+            };
+            let f = spread.map_or(1.0, |s| 1.0 + rng.random_range(-s..=s));
+            let r = hw + JUNCTION_CORNER_M * f;
+            let c = map.graph.pos(n);
+            let ring: Vec<Coord<f64>> = (0..=24)
+                .map(|i| {
+                    let a = std::f64::consts::TAU * f64::from(i % 24) / 24.0;
+                    Coord {
+                        x: c.x + r * a.cos(),
+                        y: c.y + r * a.sin(),
+                    }
+                })
+                .collect();
+            let disc = geo::MultiPolygon(vec![Polygon::new(LineString::new(ring), vec![])]);
+            paved = Some(match paved {
+                None => disc,
+                Some(p) => geo::BooleanOps::union(&p, &disc),
+            });
+        }
+        if let Some(p) = paved {
+            x.polygon = p;
+        }
+    }
+}
+
+/// The corner radius of the world's junctions, metres (kerb radii at
+/// urban junctions are 2-6 m; the paving reaches about this far past the
+/// widest street's kerb line at the node; chosen).
+pub const JUNCTION_CORNER_M: f64 = 2.0;
+
 fn field(p: DVec2, amp_m: f64, phase: [f64; 4]) -> DVec2 {
     let k = std::f64::consts::TAU / 150.0;
     DVec2::new(
@@ -527,15 +580,14 @@ pub fn realistic_world(
             s.width_m *= 1.0 + rng.random_range(-k.width_fraction..=k.width_fraction);
         }
         for x in &mut ground_map.intersections {
-            let c = x.centre_enu;
-            let d = field(c, k.shift_m, phase);
-            let f = 1.0 + rng.random_range(-k.junction_fraction..=k.junction_fraction);
-            let origin = geo::Point::new(c.x, c.y);
-            x.polygon =
-                geo::Translate::translate(&x.polygon.scale_around_point(f, f, origin), d.x, d.y);
-            x.centre_enu = c + d;
+            x.centre_enu += field(x.centre_enu, k.shift_m, phase);
         }
     }
+    // The junctions' paving, the world's own: not the pipeline's junction
+    // polygons (`map::intersections`), which the pipeline segments with,
+    // but a rounded corner at each junction node of the world's streets.
+    let corner = realism.streets.map(|k| k.junction_fraction);
+    own_junctions(&mut ground_map, corner, &mut stream(6));
     let ground = GroundIndex::for_map(&ground_map);
 
     // Buildings: detailed outlines, then moved as structures.
