@@ -12,9 +12,14 @@
 //! the view's scale with its matches (green: inliers, red: the rest), the
 //! panorama seen from the predicted pose with its features (yellow), and a
 //! line of text on stderr with the registration's outcome and its error
-//! against the true eye. `OUT_DIR/registration_sheet.png` holds them all
-//! (successes, refusals and the worst accepted, sorted so); the errors go
-//! to `OUT_DIR/registration_errors.csv`.
+//! against the true eye. `OUT_DIR/registration_sheet.png` holds the three
+//! best accepted, the three worst accepted and three refusals (green and
+//! red borders); the errors go to `OUT_DIR/registration_errors.csv`.
+//! `REGISTRATION_SHEET_IDEAL=1` uses the ideal world's exact panoramas
+//! (the realistic camera still), `REGISTRATION_SHEET_WITHOUT=GROUPS` the
+//! realistic world with groups switched off, `REGISTRATION_SHEET_EXACT=1`
+//! the true pose as the prediction, `REGISTRATION_SHEET_OPTIONS=JSON`
+//! other registration options.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -202,9 +207,19 @@ fn main() -> Result<()> {
         tile.save(out.join(format!("registration_{i:05}.png")))?;
         tiles.push((rank, err_after, tile));
     }
-    // Successes (best first, so the worst accepted is the last green), then
-    // refusals.
+    // The sheet: the three best accepted, the three worst accepted, and
+    // three refusals (every tile is written alone as well).
     tiles.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let accepted = tiles.iter().filter(|t| t.0 == 0).count();
+    let picked: Vec<usize> = (0..accepted.min(3))
+        .chain(accepted.saturating_sub(3).max(3.min(accepted))..accepted)
+        .chain(
+            (accepted..tiles.len())
+                .step_by(((tiles.len() - accepted) / 3).max(1))
+                .take(3),
+        )
+        .collect();
+    let tiles: Vec<_> = picked.into_iter().map(|i| tiles[i].clone()).collect();
     let (w, h) = tiles.iter().fold((1, 0), |(w, h), t| {
         (t.2.width().max(w), h + t.2.height() + 4)
     });

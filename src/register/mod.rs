@@ -124,6 +124,14 @@ pub enum RegisterError {
     /// likely beyond it.
     #[error("the best match lies at the end of the {0:.2} degrees searched")]
     AtSearchEdge(f64),
+    /// Neither the full pose nor the heading alone could be measured.
+    #[error("full pose: {pose}; heading: {heading}")]
+    Neither {
+        /// Why not the full pose.
+        pose: Box<RegisterError>,
+        /// Why not the heading.
+        heading: Box<RegisterError>,
+    },
     /// The frame is too small to find features in.
     #[error("the camera frame is {width} x {height}, too small to register")]
     FrameTooSmall {
@@ -206,6 +214,24 @@ pub enum RegisterError {
     },
 }
 
+impl RegisterError {
+    /// Whether the input was fine and the match was refused (too few
+    /// features, matches or inliers, degenerate or far): another method
+    /// may still measure something.
+    pub fn is_refusal(&self) -> bool {
+        matches!(
+            self,
+            Self::TooFewFeatures { .. }
+                | Self::TooFewMatches { .. }
+                | Self::NoPose { .. }
+                | Self::TooFewInliers { .. }
+                | Self::Degenerate(_)
+                | Self::FarCorrection { .. }
+                | Self::TooLittleOverlap(_)
+        )
+    }
+}
+
 /// Parameters of a registration.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -261,7 +287,9 @@ pub enum RegisterMethod {
     /// ([`register_heading`]).
     Heading,
     /// The full pose, six degrees of freedom, from features matched and
-    /// P3P in RANSAC ([`six_dof::register_pose`]).
+    /// P3P in RANSAC ([`six_dof::register_pose`]); where that is refused
+    /// for too little to match (a narrow camera, a near wall), the heading
+    /// alone ([`Registrar::register`]).
     #[default]
     Pose,
 }
@@ -1130,7 +1158,22 @@ impl Registrar {
                 RegisterMethod::Heading => {
                     register_heading(frame, k, pose, reference, &self.options)?
                 }
-                RegisterMethod::Pose => register_pose(frame, k, pose, reference, &self.options)?,
+                RegisterMethod::Pose => {
+                    match register_pose(frame, k, pose, reference, &self.options) {
+                        Ok(r) => r,
+                        // Too little to solve the whole pose from (a
+                        // narrow camera, a near wall): the heading alone.
+                        Err(e) if e.is_refusal() => {
+                            register_heading(frame, k, pose, reference, &self.options).map_err(
+                                |h| RegisterError::Neither {
+                                    pose: Box::new(e),
+                                    heading: Box::new(h),
+                                },
+                            )?
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
+                }
             }),
             Err(e) => Err(e.clone().into()),
         }
