@@ -56,8 +56,8 @@ pub struct EvalArgs {
     /// Simulate the glasses' camera (the world seen from the true pose, with people, exposure and noise the panoramas lack) and register each frame against the nearest panorama, correcting the drawn pose.
     #[arg(long)]
     pub register: bool,
-    /// With --register, what is measured: pose (six degrees of freedom: features matched against the panorama seen from the predicted pose, P3P in RANSAC) or heading (the heading alone, by correlating brightness over azimuth).
-    #[arg(long, default_value = "pose", value_parser = ["pose", "heading"])]
+    /// With --register, what is measured: heading (the heading alone, by correlating brightness over azimuth; the default) or pose (six degrees of freedom: features matched against the panorama seen from the predicted pose, P3P in RANSAC, the heading alone where that is refused).
+    #[arg(long, default_value = "heading", value_parser = ["pose", "heading"])]
     pub register_method: String,
     /// With --register-method heading, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
     #[arg(long, default_value_t = 0.0)]

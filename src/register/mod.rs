@@ -284,13 +284,14 @@ pub struct RegisterOptions {
 #[serde(rename_all = "kebab-case")]
 pub enum RegisterMethod {
     /// The heading alone, by correlating brightness over azimuth
-    /// ([`register_heading`]).
+    /// ([`register_heading`]): the default until the full pose holds the
+    /// ideal world's figures (on Stockmann's route it lost three frames).
+    #[default]
     Heading,
     /// The full pose, six degrees of freedom, from features matched and
     /// P3P in RANSAC ([`six_dof::register_pose`]); where that is refused
     /// for too little to match (a narrow camera, a near wall), the heading
     /// alone ([`Registrar::register`]).
-    #[default]
     Pose,
 }
 
