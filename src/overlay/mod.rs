@@ -607,14 +607,20 @@ impl<'a> FrameContext<'a> {
             .unwrap_or(&b.footprint)
     }
 
-    /// The ground's height at `p` (this frame's panorama's ground plane,
-    /// else the nearest panorama's, else 0).
+    /// The ground's height at `p` ([`ground_z_at`] with this frame's
+    /// panorama).
     fn ground_z(&self, p: DVec2) -> f64 {
-        self.pano.map_or_else(
-            || self.scene.terrain_z(p),
-            |l| l.segmentation.ground.z_at(p.x, p.y),
-        )
+        ground_z_at(self.scene, self.pano, p)
     }
+}
+
+/// The ground's height at `p`: `pano`'s ground plane, else the scene's
+/// terrain (the nearest panorama's plane, else 0).
+fn ground_z_at(scene: &OverlayScene, pano: Option<&PanoLayer>, p: DVec2) -> f64 {
+    pano.map_or_else(
+        || scene.terrain_z(p),
+        |l| l.segmentation.ground.z_at(p.x, p.y),
+    )
 }
 
 /// What the layers give, each adding to it.
@@ -641,14 +647,8 @@ pub fn build_frame(
     // The pose's height is above the ground under it: on a slope, the
     // panorama's ground plane is not at 0 there.
     let mut lifted = req.camera;
-    lifted.centre_enu.z += match pano_index {
-        Some(p) => scene.panos[p]
-            .segmentation
-            .ground
-            .z_at(ground_pos.x, ground_pos.y),
-        // No panorama near: the nearest one's ground, if the scene has any.
-        None => scene.terrain_z(ground_pos),
-    };
+    let pano = pano_index.map(|i| &scene.panos[i]);
+    lifted.centre_enu.z += ground_z_at(scene, pano, ground_pos);
     let cam = &lifted;
     let mut head_cam = lifted;
     head_cam.centre_enu -= req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
@@ -668,7 +668,7 @@ pub fn build_frame(
         head_cam,
         stereo_margin_px: vergence_dx.abs(),
         pano_index,
-        pano: pano_index.map(|i| &scene.panos[i]),
+        pano,
         use_panoramas: req.pano_radius_m > 0.0,
         confidence: Confidence::of(req, &scene.style, state),
         turn: g

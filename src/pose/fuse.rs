@@ -241,12 +241,11 @@ impl Fusion {
         }
         s.registrations_rejected = 0;
         let (x, p) = if searched {
-            let r = r_mat;
-            let s_mat = s.p + r;
+            let s_mat = s.p + r_mat;
             if s_mat.determinant().abs() < 1e-300 {
                 return None;
             }
-            update(s.x, s.p, nu, r, s_mat.inverse())
+            update(s.x, s.p, nu, r_mat, s_mat.inverse())
         } else {
             // The yaw alone: H = (1, 0, 0), so the gain is the state's
             // first column over the yaw's variance plus the measurement's.

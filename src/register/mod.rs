@@ -695,6 +695,49 @@ fn median_inverse_range(
 }
 
 /// Checks the options and the intrinsics before anything is sized by them.
+/// The checks every registration makes of its input: the frame's size
+/// against its intrinsics, the options and intrinsics
+/// ([`check_options`]), and the pose's values.
+fn check_inputs(
+    frame: &RgbImage,
+    k: &Intrinsics,
+    pose: &Pose,
+    o: &RegisterOptions,
+) -> Result<(), RegisterError> {
+    if frame.width() != k.width || frame.height() != k.height {
+        return Err(RegisterError::FrameSize {
+            width: frame.width(),
+            height: frame.height(),
+            k_width: k.width,
+            k_height: k.height,
+        });
+    }
+    check_options(o, k)?;
+    let finite = pose.pos_enu.is_finite()
+        && pose.heading_deg().is_finite()
+        && pose.world_from_camera.is_finite();
+    if finite {
+        Ok(())
+    } else {
+        Err(RegisterError::BadInput("pose"))
+    }
+}
+
+/// The pose's claimed heading sigma (degrees) and position accuracy
+/// (metres), the options' unclaimed ones where it claims none (or a
+/// non-finite or negative one).
+fn claimed_sigmas(pose: &Pose, o: &RegisterOptions) -> (f64, f64) {
+    let valid = |s: &f64| s.is_finite() && *s >= 0.0;
+    (
+        pose.heading_accuracy_deg
+            .filter(valid)
+            .unwrap_or(o.unclaimed_heading_accuracy_deg),
+        pose.accuracy_m
+            .filter(valid)
+            .unwrap_or(o.unclaimed_accuracy_m),
+    )
+}
+
 fn check_options(o: &RegisterOptions, k: &Intrinsics) -> Result<(), RegisterError> {
     if !(o.cell_deg.is_finite() && o.cell_deg >= 0.005 && o.cell_deg <= 5.0) {
         return Err(RegisterError::BadOption("cell_deg"));
@@ -866,20 +909,9 @@ pub fn register_heading(
     reference: &PanoramaReference,
     options: &RegisterOptions,
 ) -> Result<Registration, RegisterError> {
-    if frame.width() != k.width || frame.height() != k.height {
-        return Err(RegisterError::FrameSize {
-            width: frame.width(),
-            height: frame.height(),
-            k_width: k.width,
-            k_height: k.height,
-        });
-    }
     let o = options;
-    check_options(o, k)?;
+    check_inputs(frame, k, pose, o)?;
     let heading = pose.heading_deg();
-    if !(pose.pos_enu.is_finite() && heading.is_finite() && pose.world_from_camera.is_finite()) {
-        return Err(RegisterError::BadInput("pose"));
-    }
     let (w, h) = (k.width as usize, k.height as usize);
     let image: Vec<f32> = frame.pixels().map(|p| luma(p.0)).collect();
     let camera_from_world = pose.world_from_camera.inverse();
@@ -890,10 +922,7 @@ pub fn register_heading(
     if az_max - az_min > 170.0 {
         return Err(RegisterError::BadInput("field of view (over 170 degrees)"));
     }
-    let sigma = pose
-        .heading_accuracy_deg
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .unwrap_or(o.unclaimed_heading_accuracy_deg);
+    let (sigma, accuracy_m) = claimed_sigmas(pose, o);
     let search_deg = (o.search_sigmas * sigma).clamp(o.min_search_deg, o.max_search_deg);
     let cell = o.cell_deg;
     let shifts = (search_deg / cell).ceil() as i64;
@@ -1039,10 +1068,6 @@ pub fn register_heading(
         });
     }
     let inverse_range_per_m = median_inverse_range(&obs, &ranges, (cols, pred_cols, rows), best);
-    let accuracy_m = pose
-        .accuracy_m
-        .filter(|a| a.is_finite() && *a >= 0.0)
-        .unwrap_or(o.unclaimed_accuracy_m);
     let mut reg = Registration {
         heading_offset_deg: best_deg,
         score,

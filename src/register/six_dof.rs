@@ -53,7 +53,9 @@ use lambda_twist::LambdaTwist;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{check_options, luma, PanoramaReference, RegisterError, RegisterOptions};
+use super::{
+    check_inputs, claimed_sigmas, luma, PanoramaReference, RegisterError, RegisterOptions,
+};
 use crate::camera::Intrinsics;
 use crate::frame::bearing_diff_deg;
 use crate::pose::registration::{FullPose, Registration};
@@ -533,11 +535,12 @@ fn global_shift(view: &Plane, frame: &Plane, sx: i64, sy: i64) -> Option<(i64, i
 }
 
 /// A feature found in the frame: where (view pixels, centres at
-/// half-integers) and its point.
+/// half-integers), its point, and the feature it is.
 #[derive(Debug, Clone, Copy)]
 struct Match {
     at: DVec2,
     point: DVec3,
+    feature: Feature,
 }
 
 fn parabola(l: f32, c: f32, r: f32) -> f64 {
@@ -613,6 +616,7 @@ fn match_features(
                 (cy + by) as f64 + 0.5 + sub_y,
             ),
             point: f.point,
+            feature: *f,
         });
     }
     out
@@ -851,15 +855,7 @@ fn register_inner(
     options: &RegisterOptions,
     mut trace: Option<&mut RegistrationTrace>,
 ) -> Result<Registration, RegisterError> {
-    if frame.width() != k.width || frame.height() != k.height {
-        return Err(RegisterError::FrameSize {
-            width: frame.width(),
-            height: frame.height(),
-            k_width: k.width,
-            k_height: k.height,
-        });
-    }
-    check_options(options, k)?;
+    check_inputs(frame, k, pose, options)?;
     let (w, h) = (u64::from(k.width), u64::from(k.height));
     if w > 4 * h || h > 4 * w {
         return Err(RegisterError::FrameAspect {
@@ -869,10 +865,6 @@ fn register_inner(
     }
     let o = &options.pose;
     o.check()?;
-    let heading = pose.heading_deg();
-    if !(pose.pos_enu.is_finite() && heading.is_finite() && pose.world_from_camera.is_finite()) {
-        return Err(RegisterError::BadInput("pose"));
-    }
     let factor = view_factor(k, reference, o);
     let kv = ViewK::of(k, factor);
     let margin = (o.patch_radius_px + o.local_search_px) as usize + 2;
@@ -929,14 +921,7 @@ fn register_inner(
     let view_g = magnitude(&vgx, &vgy);
 
     // 3. The whole view's shift, then each feature.
-    let sigma_deg = pose
-        .heading_accuracy_deg
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .unwrap_or(options.unclaimed_heading_accuracy_deg);
-    let accuracy_m = pose
-        .accuracy_m
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .unwrap_or(options.unclaimed_accuracy_m);
+    let (sigma_deg, accuracy_m) = claimed_sigmas(pose, options);
     // The position's parallax at 10 m, beside the heading's own error.
     let parallax_deg = (accuracy_m / 10.0).atan().to_degrees();
     let search_deg = (o.search_sigmas * sigma_deg.hypot(parallax_deg)).clamp(1.0, o.max_search_deg);
@@ -956,11 +941,11 @@ fn register_inner(
         t.matches = matches
             .iter()
             .map(|m| {
-                let f = feats
-                    .iter()
-                    .find(|f| f.point == m.point)
-                    .map_or([0.0; 2], |f| [f.x as f32 + 0.5, f.y as f32 + 0.5]);
-                (f, [m.at.x as f32, m.at.y as f32])
+                let f = &m.feature;
+                (
+                    [f.x as f32 + 0.5, f.y as f32 + 0.5],
+                    [m.at.x as f32, m.at.y as f32],
+                )
             })
             .collect();
     }
@@ -1001,24 +986,30 @@ fn register_inner(
     };
     full_registration(
         pose,
-        &measured,
-        &cov,
-        &matches,
-        &inliers,
-        sigma_norm * kv.fx,
-        o,
-        RegisterContext {
-            feats: feats.len(),
+        Measured {
+            pose: &measured,
+            cov: &cov,
+            matches: &matches,
+            inliers: &inliers,
+            reprojection_px: sigma_norm * kv.fx,
+            features: feats.len(),
             search_deg,
             prior_sigma_deg: sigma_deg,
             prior_accuracy_m: accuracy_m,
         },
+        o,
     )
 }
 
-/// What [`full_registration`] needs beside the solution.
-struct RegisterContext {
-    feats: usize,
+/// What [`full_registration`] turns into a [`Registration`]: the pose
+/// solved, its covariance and what it rests on, and what was searched from.
+struct Measured<'a> {
+    pose: &'a Pose,
+    cov: &'a Matrix6<f64>,
+    matches: &'a [Match],
+    inliers: &'a [usize],
+    reprojection_px: f64,
+    features: usize,
     search_deg: f64,
     prior_sigma_deg: f64,
     prior_accuracy_m: f64,
@@ -1049,17 +1040,22 @@ fn inlier_spread(matches: &[Match], inliers: &[usize], kv: &ViewK) -> f64 {
     (d.x / kv.w as f64).max(d.y / kv.h as f64)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn full_registration(
     pose: &Pose,
-    measured: &Pose,
-    cov: &Matrix6<f64>,
-    matches: &[Match],
-    inliers: &[usize],
-    reprojection_px: f64,
+    m: Measured,
     o: &PoseRegisterOptions,
-    cx: RegisterContext,
 ) -> Result<Registration, RegisterError> {
+    let Measured {
+        pose: measured,
+        cov,
+        matches,
+        inliers,
+        reprojection_px,
+        features,
+        search_deg,
+        prior_sigma_deg,
+        prior_accuracy_m,
+    } = m;
     let heading_offset_deg = bearing_diff_deg(pose.heading_deg(), measured.heading_deg());
     let d = measured.pos_enu - pose.pos_enu;
     // The turn from the prediction to the measurement, in the camera's
@@ -1113,13 +1109,13 @@ fn full_registration(
     Ok(Registration {
         heading_offset_deg,
         score: inliers.len() as f64 / matches.len() as f64,
-        overlap: matches.len() as f64 / cx.feats.max(1) as f64,
-        search_deg: cx.search_deg,
+        overlap: matches.len() as f64 / features.max(1) as f64,
+        search_deg,
         sigma_deg: covariance[0][0].sqrt(),
-        prior_sigma_deg: cx.prior_sigma_deg,
+        prior_sigma_deg,
         position_offset_enu: [d.x, d.y],
         position_sigma_m,
-        prior_accuracy_m: cx.prior_accuracy_m,
+        prior_accuracy_m,
         median_range_m,
         full: Some(FullPose {
             covariance,
