@@ -313,11 +313,15 @@ fn noise_presets_and_bad_arguments() {
         assert_eq!(out.status.code(), Some(2), "{arg}: {err}");
         assert!(err.contains(says), "{arg}: {err}");
     }
-    // Bad random routes, or random routes with a route given: bad input,
-    // exit 2, before anything is sampled.
+    // Bad random routes, random routes with a route given, or an unknown
+    // registration method: bad input, exit 2, before anything is sampled.
     for (args, says) in [
         (
-            &["--routes", "random:0"][..],
+            &["--register", "--register-method", "full"][..],
+            "invalid value 'full' for '--register-method",
+        ),
+        (
+            &["--routes", "random:0"],
             "use random:N with N from 1 to 1000",
         ),
         (
