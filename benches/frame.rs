@@ -15,7 +15,7 @@ use wayglass::camera::{Camera, DisplayProfile, Eye};
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
-use wayglass::overlay::{build_frame, Background, FrameRequest, FrameState, Layers};
+use wayglass::overlay::{build_frame, Background, FrameRequest, FrameState};
 use wayglass::pose::Pose;
 use wayglass::render::AdapterPreference;
 use wayglass::route::router::{route, Target};
@@ -180,16 +180,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("scene_building_cpu", |b| {
         let mut state = FrameState::default();
         b.iter(|| {
-            let req = FrameRequest {
-                camera: Camera::new(&pose3, k, Eye::Mono, 0.063),
-                guidance: guidance.clone(),
-                background: Background::Transparent,
-                layers: Layers::ALL,
-                pano_radius_m: 25.0,
-                accuracy_m: None,
-                heading_accuracy_deg: None,
-                eye_offset_m: 0.0,
-            };
+            let req = FrameRequest::new(Camera::new(&pose3, k, Eye::Mono, 0.063), guidance.clone());
             build_frame(&session.scene, &map, &r, &req, &mut state, &fonts)
         })
     });

@@ -91,10 +91,9 @@ pub struct EvalArgs {
     pub out: PathBuf,
 }
 
+/// One evaluation (`eval` without `--matrix`; the matrix is
+/// `matrix_cmd`'s, which takes the same arguments).
 pub fn run(a: &EvalArgs) -> Result<()> {
-    if a.matrix {
-        return super::matrix_cmd::run(a);
-    }
     if !a.only.is_empty() {
         bail!("--only needs --matrix");
     }

@@ -337,6 +337,7 @@ pub fn run() -> i32 {
         }
         Command::Render(a) => render_cmd::run_render(&a),
         Command::Stream(a) => render_cmd::run_stream(&a),
+        Command::Eval(a) if a.matrix => matrix_cmd::run(&a),
         Command::Eval(a) => eval_cmd::run(&a),
         Command::Demo(a) => render_cmd::run_demo(&a),
         #[cfg(feature = "viewer")]

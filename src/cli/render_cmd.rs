@@ -10,7 +10,7 @@ use wayglass::camera::{DisplayProfile, Intrinsics};
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::Map;
-use wayglass::overlay::{Background, Layers, Style};
+use wayglass::overlay::{Background, Layer, Layers, Style};
 use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
 use wayglass::panorama::Panorama;
 use wayglass::pose::adapters::{read_poses, ModelTransform, PoseFormat, PoseLine};
@@ -859,7 +859,7 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
             }
             lines.push_str(&format!("{v}\n"));
             let interesting =
-                f.layers_drawn.contains(&"alarm") || f.layers_drawn.contains(&"highlight");
+                f.layers_drawn.contains(Layer::Alarm) || f.layers_drawn.contains(Layer::Highlight);
             if pick(i) || (interesting && i % 3 == 0) {
                 sheet_tiles.push((
                     format!(

@@ -42,7 +42,7 @@ use crate::cloud::CloudOptions;
 use crate::frame::bearing_diff_deg;
 use crate::guidance::{GuidanceState, Guide};
 use crate::map::{Building, Map};
-use crate::overlay::{Background, Layers, Style};
+use crate::overlay::{Background, Layer, Layers, Style};
 use crate::pose::Pose;
 use crate::register::RegisterOptions;
 use crate::render::Renderer;
@@ -1048,13 +1048,7 @@ pub fn evaluate_with(
         let mut style = options.style.clone();
         style.smoothing.enabled = false;
         let baseline_config = SessionConfig {
-            layers: Layers {
-                arrow: false,
-                contour: false,
-                alarm: false,
-                highlight: true,
-                hud: false,
-            },
+            layers: Layers::only(Layer::Highlight),
             style,
             ..config.clone()
         };

@@ -83,7 +83,7 @@ use std::collections::HashMap;
 use geo::{BooleanOps, Coord, LineString, MultiPolygon, Polygon};
 use glam::DVec2;
 
-use super::streets::{Street, StreetGraph, TurnRestriction};
+use super::streets::{DrivingSide, Street, StreetGraph, TurnRestriction};
 use crate::frame::bearing_deg;
 
 /// Tuning of intersection consolidation.
@@ -136,15 +136,6 @@ impl IntersectionOptions {
     fn piece_sample_m(&self) -> f64 {
         self.arm_sample_m.min(8.0)
     }
-}
-
-/// The side of the road vehicles keep to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum DrivingSide {
-    /// Keep right (most of the world, Finland included).
-    Right,
-    /// Keep left (the UK, Australia, Japan, ...).
-    Left,
 }
 
 /// What meets at an intersection, by the vehicle traffic through its

@@ -23,12 +23,10 @@ pub mod xml;
 use std::path::Path;
 
 pub use buildings::{Building, BuildingOptions, BuildingStats, HeightSource};
-pub use intersections::{
-    Arm, DrivingSide, Intersection, IntersectionOptions, JunctionKind, RoadJunction,
-};
+pub use intersections::{Arm, Intersection, IntersectionOptions, JunctionKind, RoadJunction};
 pub use lookup::{LookupError, MapIndex};
 pub use osm::{OsmData, OsmId};
-pub use streets::{GraphEdge, GraphNode, Street, StreetGraph};
+pub use streets::{DrivingSide, GraphEdge, GraphNode, Street, StreetGraph};
 
 use crate::frame::{LatLon, LocalFrame};
 

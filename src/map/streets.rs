@@ -10,7 +10,6 @@ use std::collections::HashMap;
 use glam::DVec2;
 
 use super::buildings::parse_length_m;
-use super::intersections::DrivingSide;
 use super::osm::{MemberKind, OsmData, OsmRelation, Tags};
 use crate::frame::LocalFrame;
 
@@ -410,6 +409,15 @@ pub fn oneway_of(tags: &Tags) -> i8 {
         _ if matches!(tags.get("junction"), Some("roundabout" | "circular")) => 1,
         _ => 0,
     }
+}
+
+/// The side of the road vehicles keep to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DrivingSide {
+    /// Keep right (most of the world, Finland included).
+    Right,
+    /// Keep left (the UK, Australia, Japan, ...).
+    Left,
 }
 
 /// The side of the road traffic keeps to, read from the extract's dual

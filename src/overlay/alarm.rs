@@ -15,7 +15,7 @@ use glam::{DVec2, DVec3};
 use super::geometry::c8;
 use super::{
     camera_angles_deg, push_plated_text, shapes_bbox, AlarmRecord, AlarmSide, AlarmTarget,
-    FrameContext, FrameOut, FrameState, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
+    FrameContext, FrameOut, FrameState, Layer, BEHIND_ENTER_DEG, BEHIND_EXIT_DEG,
 };
 use crate::draw::Vertex2d;
 use crate::guidance::GuidanceState;
@@ -59,7 +59,7 @@ pub(super) fn decide(f: &FrameContext, state: &mut FrameState) -> AlarmDecision 
         }),
         // Arrived: the building, while the highlight cannot show it.
         GuidanceState::Arrived => {
-            if req.layers.highlight && super::highlight::destination_in_view(f) {
+            if req.layers.contains(Layer::Highlight) && super::highlight::destination_in_view(f) {
                 None
             } else {
                 super::destination_look_at(f).map(|(p, rel)| (p, rel, AlarmTarget::Destination))
@@ -126,7 +126,7 @@ pub(super) fn decide(f: &FrameContext, state: &mut FrameState) -> AlarmDecision 
         state.alarm_behind = false;
     }
     state.alarm_shown = alarm_now;
-    let alarm_drawn = alarm_now && req.layers.alarm && !weak_head;
+    let alarm_drawn = alarm_now && req.layers.contains(Layer::Alarm) && !weak_head;
     AlarmDecision {
         look_at,
         side: alarm_side,
@@ -260,7 +260,7 @@ pub(super) fn draw(f: &FrameContext, d: &AlarmDecision, state: &FrameState, out:
             gap_relative_deg: relative_deg,
             label,
         });
-        drawn.push("alarm");
+        drawn.insert(Layer::Alarm);
     }
 }
 

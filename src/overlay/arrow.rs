@@ -11,7 +11,7 @@ use glam::{DVec2, DVec3};
 
 use super::geometry::{self, arrow_shape, c8, ribbon};
 use super::style::ArrowKind;
-use super::{project_in, screen_bbox, ArrowRecord, FrameContext, FrameOut};
+use super::{project_in, screen_bbox, ArrowRecord, FrameContext, FrameOut, Layer};
 use crate::camera::{Camera, Projection};
 use crate::draw::{Mesh, MeshVertex};
 use crate::guidance::NextTurn;
@@ -39,13 +39,17 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
     } = out;
     // The turn arrow, lying on the ground from inside the intersection into
     // the outgoing arm, its head at the turn's gap.
-    if req.layers.arrow && !weak && !alarm_drawn && style.arrow.kind == ArrowKind::Raised {
+    if req.layers.contains(Layer::Arrow)
+        && !weak
+        && !alarm_drawn
+        && style.arrow.kind == ArrowKind::Raised
+    {
         if let Some((t, turn)) = turn {
             raised(f, t, turn, out);
         }
         return;
     }
-    if req.layers.arrow && !weak && !alarm_drawn {
+    if req.layers.contains(Layer::Arrow) && !weak && !alarm_drawn {
         if let Some((t, turn)) = turn {
             let out = &map.intersections[turn.intersection].arms[turn.out_arm];
             // Along the route: from 6 m before the turn, round its corner,
@@ -101,7 +105,7 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
                 let base = 0.5 * (head[0] + head[2]);
                 let tip_px = project_in(cam, head[1]).map(|(u, v)| [u, v]);
                 if path.iter().any(|p| project_in(cam, *p).is_some()) {
-                    drawn.push("arrow");
+                    drawn.insert(Layer::Arrow);
                     let direction_px = screen_vector(cam, base, head[1])
                         .and_then(DVec2::try_normalize)
                         .map(|d| [d.x, d.y]);
@@ -303,7 +307,7 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
         records,
     } = out;
     if front.iter().any(|p| project_in(cam, *p).is_some()) {
-        drawn.push("arrow");
+        drawn.insert(Layer::Arrow);
         let direction_px = screen_vector(cam, head_base, tip)
             .and_then(DVec2::try_normalize)
             .map(|d| [d.x, d.y]);

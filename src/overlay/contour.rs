@@ -7,7 +7,7 @@
 use glam::{DVec2, DVec3};
 
 use super::geometry::{c8, open_ring, ribbon_widths};
-use super::{project_in, FrameContext, FrameOut};
+use super::{project_in, FrameContext, FrameOut, Layer};
 use crate::draw::Mesh;
 
 /// Draws the contour of the turn's intersection.
@@ -28,7 +28,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     // The intersection's contour: the outline of its segmented points where
     // a panorama is near (thesis Fig. 23), its OSM polygon otherwise; on
     // the ground, hidden by what stands in front of it.
-    if req.layers.contour && !weak {
+    if req.layers.contains(Layer::Contour) && !weak {
         if let Some((_, turn)) = turn {
             // One ring from the panorama's points; else each part of the
             // polygon (a consolidated junction's separate paved parts).
@@ -87,7 +87,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                 draw.overlay_meshes.push(Mesh::new(v, i));
             }
             if any_seen {
-                drawn.push("contour");
+                drawn.insert(Layer::Contour);
             }
         }
     }

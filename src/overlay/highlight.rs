@@ -13,7 +13,8 @@ use glam::{DVec2, DVec3};
 use super::geometry::{self, c8};
 use super::{
     project_in, push_plated_text, segments_bbox, shown_name, spoken_distance, text_record,
-    view_wedge, FrameContext, FrameOut, HighlightRecord, HighlightSource, MIN_DESTINATION_POINTS,
+    view_wedge, FrameContext, FrameOut, HighlightRecord, HighlightSource, Layer,
+    MIN_DESTINATION_POINTS,
 };
 use crate::camera::Projection;
 use crate::draw::Mesh;
@@ -93,7 +94,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
     } = out;
     // The destination highlight: its visible surfaces filled once, with a
     // crisp outline, and its name in the legend.
-    if req.layers.highlight && !weak {
+    if req.layers.contains(Layer::Highlight) && !weak {
         if let (Some(d), Some(mesh)) = (scene.destination, &scene.destination_mesh) {
             let b = &map.buildings[d];
             // Where the panoramas put it (where the highlight stands), else
@@ -201,7 +202,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                     &mut i,
                 );
                 draw.overlay_meshes.push(Mesh::new(v, i));
-                drawn.push("highlight");
+                drawn.insert(Layer::Highlight);
                 let bbox_px = segments_bbox(cam, &segs);
                 // The fill's alpha, bounded by how much of the frame the
                 // highlight's box covers.

@@ -10,7 +10,7 @@
 use super::geometry::c8;
 use super::{
     destination_look_at, instruction, overlap_px2, plate_box, push_plated_text, text_record,
-    FrameContext, FrameOut,
+    FrameContext, FrameOut, Layer,
 };
 use crate::draw::text::TextItem;
 use crate::draw::Vertex2d;
@@ -57,7 +57,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
     } = out;
     // The instruction line, and the weak-position marker.
     let mut instruction_text = None;
-    if req.layers.hud {
+    if req.layers.contains(Layer::Hud) {
         let mut text = instruction(g, route);
         if g.state == GuidanceState::Arrived {
             if let Some((_, rel)) = destination_look_at(f) {
@@ -179,7 +179,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) -> Option<String> {
             });
         }
         instruction_text = Some(text);
-        drawn.push("hud");
+        drawn.insert(Layer::Hud);
     }
     instruction_text
 }

@@ -44,32 +44,127 @@ use crate::map::Map;
 use crate::route::{Route, Turn};
 pub use style::Style;
 
-/// The overlay layers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Layers {
+/// An overlay layer. This table is the one place a layer is named: the
+/// `--layers` option, frame records and the layers themselves take their
+/// names from [`Layer::name`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Layer {
     /// The turn arrow in the gap.
-    pub arrow: bool,
+    Arrow,
     /// The intersection's contour.
-    pub contour: bool,
+    Contour,
     /// The off-view alarm arrow.
-    pub alarm: bool,
+    Alarm,
     /// The destination highlight and its legend.
-    pub highlight: bool,
+    Highlight,
     /// The instruction line.
-    pub hud: bool,
+    Hud,
 }
+
+impl Layer {
+    /// Every layer, in drawing order.
+    pub const ALL: [Layer; 5] = [
+        Layer::Arrow,
+        Layer::Contour,
+        Layer::Alarm,
+        Layer::Highlight,
+        Layer::Hud,
+    ];
+
+    /// The layer's name, as `--layers` takes it and frame records write it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Layer::Arrow => "arrow",
+            Layer::Contour => "contour",
+            Layer::Alarm => "alarm",
+            Layer::Highlight => "highlight",
+            Layer::Hud => "hud",
+        }
+    }
+
+    const fn bit(self) -> u8 {
+        1 << self as u8
+    }
+}
+
+impl std::fmt::Display for Layer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Layer {
+    type Err = String;
+
+    /// A layer's name.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Layer::ALL
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| format!("unknown layer {s:?}: use {}", Layers::ALL))
+    }
+}
+
+/// A set of overlay layers: those asked for, or those that drew something.
+///
+/// ```
+/// use wayglass::overlay::{Layer, Layers};
+/// let l: Layers = "hud, arrow".parse().unwrap();
+/// assert!(l.contains(Layer::Arrow) && !l.contains(Layer::Alarm));
+/// // Listed in drawing order, whatever order they were asked in.
+/// assert_eq!(l.to_string(), "arrow, hud");
+/// assert_eq!(Layers::only(Layer::Highlight).names(), ["highlight"]);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Layers(u8);
 
 impl Layers {
     /// Every layer.
-    pub const ALL: Layers = Layers {
-        arrow: true,
-        contour: true,
-        alarm: true,
-        highlight: true,
-        hud: true,
-    };
-    /// The layer names, in drawing order.
-    pub const NAMES: [&'static str; 5] = ["arrow", "contour", "alarm", "highlight", "hud"];
+    pub const ALL: Layers = Layers((1 << Layer::ALL.len()) - 1);
+    /// No layer.
+    pub const NONE: Layers = Layers(0);
+
+    /// One layer alone.
+    pub const fn only(layer: Layer) -> Layers {
+        Layers(layer.bit())
+    }
+
+    /// Whether the set holds `layer`.
+    pub const fn contains(self, layer: Layer) -> bool {
+        self.0 & layer.bit() != 0
+    }
+
+    /// Whether the set is empty.
+    pub const fn is_empty(self) -> bool {
+        self.0 == 0
+    }
+
+    /// Adds `layer`.
+    pub fn insert(&mut self, layer: Layer) {
+        self.0 |= layer.bit();
+    }
+
+    /// The set with `other`'s layers too.
+    pub const fn union(self, other: Layers) -> Layers {
+        Layers(self.0 | other.0)
+    }
+
+    /// The layers, in drawing order.
+    pub fn iter(self) -> impl Iterator<Item = Layer> {
+        Layer::ALL.into_iter().filter(move |&l| self.contains(l))
+    }
+
+    /// The layers' names, in drawing order.
+    pub fn names(self) -> Vec<&'static str> {
+        self.iter().map(Layer::name).collect()
+    }
+}
+
+impl std::fmt::Display for Layers {
+    /// The names, comma-separated, in drawing order.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.names().join(", "))
+    }
 }
 
 impl std::str::FromStr for Layers {
@@ -77,30 +172,22 @@ impl std::str::FromStr for Layers {
 
     /// A comma list of layer names, or `all`.
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let mut l = Layers {
-            arrow: false,
-            contour: false,
-            alarm: false,
-            highlight: false,
-            hud: false,
-        };
+        let mut l = Layers::NONE;
         for name in s.split(',').map(str::trim).filter(|n| !n.is_empty()) {
-            match name {
-                "all" => l = Layers::ALL,
-                "arrow" => l.arrow = true,
-                "contour" => l.contour = true,
-                "alarm" => l.alarm = true,
-                "highlight" => l.highlight = true,
-                "hud" => l.hud = true,
-                _ => {
-                    return Err(format!(
-                        "unknown layer {name:?}: use {}",
-                        Layers::NAMES.join(", ")
-                    ))
-                }
+            if name == "all" {
+                l = Layers::ALL;
+            } else {
+                l.insert(name.parse()?);
             }
         }
         Ok(l)
+    }
+}
+
+impl serde::Serialize for Layers {
+    /// A list of names, in drawing order.
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.iter().map(Layer::name))
     }
 }
 
@@ -157,13 +244,96 @@ pub struct FrameRequest {
     pub eye_offset_m: f64,
 }
 
+/// The panorama radius a [`FrameRequest`] uses unless told otherwise:
+/// clouds of panoramas within 25 m of the camera.
+pub const DEFAULT_PANO_RADIUS_M: f64 = 25.0;
+
+impl FrameRequest {
+    /// A request for `camera` and its guidance, with the defaults a session
+    /// uses: a transparent background, every layer, panoramas within
+    /// [`DEFAULT_PANO_RADIUS_M`], no claimed accuracy and a mono eye. The
+    /// `with_*` methods change one field each.
+    ///
+    /// ```
+    /// # use wayglass::camera::{Camera, DisplayProfile, Eye};
+    /// # use wayglass::guidance::Guidance;
+    /// # use wayglass::overlay::{Background, FrameRequest, Layer, Layers};
+    /// # use wayglass::pose::Pose;
+    /// # fn doc(pose: &Pose, guidance: Guidance) {
+    /// let k = DisplayProfile::MoverioBt300.intrinsics();
+    /// let req = FrameRequest::for_eye(pose, k, Eye::Left, 0.063, guidance)
+    ///     .with_background(Background::Black)
+    ///     .with_layers(Layers::only(Layer::Highlight));
+    /// assert!(req.eye_offset_m < 0.0);
+    /// # }
+    /// ```
+    pub fn new(camera: Camera, guidance: Guidance) -> Self {
+        Self {
+            camera,
+            guidance,
+            background: Background::Transparent,
+            layers: Layers::ALL,
+            pano_radius_m: DEFAULT_PANO_RADIUS_M,
+            accuracy_m: None,
+            heading_accuracy_deg: None,
+            eye_offset_m: 0.0,
+        }
+    }
+
+    /// A request for one eye of a pose: its camera for the eye (the
+    /// interpupillary distance `ipd_m`), the eye's offset and the pose's
+    /// claimed accuracies, with [`FrameRequest::new`]'s other defaults.
+    pub fn for_eye(
+        pose: &crate::pose::Pose,
+        intrinsics: crate::camera::Intrinsics,
+        eye: crate::camera::Eye,
+        ipd_m: f64,
+        guidance: Guidance,
+    ) -> Self {
+        Self::new(Camera::new(pose, intrinsics, eye, ipd_m), guidance)
+            .with_accuracy(pose.accuracy_m, pose.heading_accuracy_deg)
+            .with_eye_offset_m(eye.offset_m(ipd_m))
+    }
+
+    /// The background.
+    pub fn with_background(mut self, background: Background) -> Self {
+        self.background = background;
+        self
+    }
+
+    /// The layers asked for.
+    pub fn with_layers(mut self, layers: Layers) -> Self {
+        self.layers = layers;
+        self
+    }
+
+    /// The largest distance to a panorama whose cloud is used, metres.
+    pub fn with_pano_radius_m(mut self, pano_radius_m: f64) -> Self {
+        self.pano_radius_m = pano_radius_m;
+        self
+    }
+
+    /// The pose's claimed position (metres) and heading (degrees) accuracy.
+    pub fn with_accuracy(mut self, accuracy_m: Option<f64>, heading_deg: Option<f64>) -> Self {
+        self.accuracy_m = accuracy_m;
+        self.heading_accuracy_deg = heading_deg;
+        self
+    }
+
+    /// The camera's offset from the head's centre along its x axis, metres.
+    pub fn with_eye_offset_m(mut self, eye_offset_m: f64) -> Self {
+        self.eye_offset_m = eye_offset_m;
+        self
+    }
+}
+
 /// A built frame.
 #[derive(Debug, Clone)]
 pub struct BuiltFrame {
     /// What to draw.
     pub draw: FrameDraw,
-    /// The layers that drew something, in [`Layers::NAMES`] order.
-    pub layers_drawn: Vec<&'static str>,
+    /// The layers that drew something.
+    pub layers_drawn: Layers,
     /// The panorama whose cloud was used, if any.
     pub pano: Option<usize>,
     /// The HUD's instruction, if any.
@@ -626,7 +796,7 @@ fn ground_z_at(scene: &OverlayScene, pano: Option<&PanoLayer>, p: DVec2) -> f64 
 /// What the layers give, each adding to it.
 struct FrameOut {
     draw: FrameDraw,
-    drawn: Vec<&'static str>,
+    drawn: Layers,
     anchors: Anchors,
     records: LayerRecords,
 }
@@ -688,7 +858,7 @@ pub fn build_frame(
     draw.one_sided = !scene.inside_a_building(map, ground_pos);
     let mut out = FrameOut {
         draw,
-        drawn: Vec::new(),
+        drawn: Layers::NONE,
         anchors: Anchors::default(),
         records: LayerRecords::default(),
     };
@@ -707,11 +877,7 @@ pub fn build_frame(
         shift_screen_layers(&mut out, vergence_dx);
     }
     BuiltFrame {
-        layers_drawn: Layers::NAMES
-            .iter()
-            .copied()
-            .filter(|n| out.drawn.contains(n))
-            .collect(),
+        layers_drawn: out.drawn,
         draw: out.draw,
         pano: pano_index,
         instruction,

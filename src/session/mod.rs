@@ -19,7 +19,7 @@ use std::sync::Arc;
 
 use glam::{DVec2, DVec3};
 
-use crate::camera::{Camera, DisplayProfile, Eye, DEFAULT_IPD_M};
+use crate::camera::{DisplayProfile, Eye, DEFAULT_IPD_M};
 use crate::cloud::{camera_centre, cloud_from_panorama, CloudOptions};
 use crate::frame::bearing_diff_deg;
 use crate::guidance::{Guidance, Guide, GuideMemory};
@@ -91,7 +91,7 @@ impl Default for SessionConfig {
             stereo_ipd_m: None,
             background: Background::Transparent,
             layers: Layers::ALL,
-            pano_radius_m: 25.0,
+            pano_radius_m: crate::overlay::DEFAULT_PANO_RADIUS_M,
             adapter: AdapterPreference::Gpu,
             style: Style::default(),
             count_highlight_pixels: false,
@@ -289,7 +289,7 @@ pub struct Frame {
     /// Guidance for the pose.
     pub guidance: Guidance,
     /// The layers that drew something (in any eye).
-    pub layers_drawn: Vec<&'static str>,
+    pub layers_drawn: Layers,
     /// The panorama used, if any.
     pub pano: Option<usize>,
     /// The HUD's instruction.
@@ -803,7 +803,7 @@ impl<'a> Session<'a> {
         let ipd = self.config.stereo_ipd_m.unwrap_or(DEFAULT_IPD_M);
         let intrinsics = self.config.display.intrinsics();
         let mut images = Vec::with_capacity(eyes.len());
-        let mut layers: Vec<&'static str> = Vec::new();
+        let mut layers = Layers::NONE;
         let mut pano = None;
         let mut instruction = None;
         let mut weak = false;
@@ -813,17 +813,10 @@ impl<'a> Session<'a> {
         let mut timings = Vec::new();
         for &eye in eyes {
             let scene_started = std::time::Instant::now();
-            let camera = Camera::new(pose, intrinsics, eye, ipd);
-            let req = FrameRequest {
-                camera,
-                guidance: guidance.clone(),
-                background: self.config.background.clone(),
-                layers: self.config.layers,
-                pano_radius_m: self.config.pano_radius_m,
-                accuracy_m: pose.accuracy_m,
-                heading_accuracy_deg: pose.heading_accuracy_deg,
-                eye_offset_m: eye.offset_m(ipd),
-            };
+            let req = FrameRequest::for_eye(pose, intrinsics, eye, ipd, guidance.clone())
+                .with_background(self.config.background.clone())
+                .with_layers(self.config.layers)
+                .with_pano_radius_m(self.config.pano_radius_m);
             let state = &mut self.states[eye as usize];
             let built = build_frame(
                 &self.scene,
@@ -877,11 +870,7 @@ impl<'a> Session<'a> {
             highlight_images.push(highlight_image);
             timings.push(timing);
             records.push(record);
-            for l in built.layers_drawn {
-                if !layers.contains(&l) {
-                    layers.push(l);
-                }
-            }
+            layers = layers.union(built.layers_drawn);
             pano = match &self.feed {
                 Some((_, sites)) => built.pano.and_then(|i| sites.get(i).copied()),
                 None => built.pano,
@@ -890,16 +879,10 @@ impl<'a> Session<'a> {
             weak |= built.weak_position;
             anchors.push(built.anchors);
         }
-        let mut ordered: Vec<&'static str> = Layers::NAMES
-            .iter()
-            .copied()
-            .filter(|n| layers.contains(n))
-            .collect();
-        ordered.dedup();
         Ok(Frame {
             images,
             guidance,
-            layers_drawn: ordered,
+            layers_drawn: layers,
             pano,
             instruction,
             weak_position: weak,

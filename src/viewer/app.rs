@@ -338,7 +338,7 @@ impl ViewerApp {
                 let layers = if f.layers_drawn.is_empty() {
                     "no layers".to_owned()
                 } else {
-                    f.layers_drawn.join(", ")
+                    f.layers_drawn.to_string()
                 };
                 let mut line = format!("{} | {layers}", f.guidance.state.name());
                 if self.show_timings {

@@ -31,7 +31,7 @@ pub struct PreviewFrame {
     /// Guidance for the pose.
     pub guidance: Guidance,
     /// The layers that drew.
-    pub layers_drawn: Vec<&'static str>,
+    pub layers_drawn: crate::overlay::Layers,
     /// The HUD's instruction.
     pub instruction: Option<String>,
     /// The panorama used.

@@ -566,8 +566,7 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
     use wayglass::camera::{Camera, DisplayProfile, Eye};
     use wayglass::guidance::Guide;
     use wayglass::overlay::{
-        build_frame, Background, FrameRequest, FrameState, HighlightSource, Layers, OverlayScene,
-        Style,
+        build_frame, FrameRequest, FrameState, HighlightSource, OverlayScene, Style,
     };
     use wayglass::pose::Pose;
 
@@ -618,16 +617,9 @@ fn the_best_alignment_places_the_destination_far_from_every_panorama() {
     let guidance = Guide::new(&map, &r, style.guidance).update(pose.pos_enu(), pose.heading_deg());
     let fonts = Fonts::shipped();
     let source = |pano_radius_m: f64| {
-        let req = FrameRequest {
-            camera,
-            guidance: guidance.clone(),
-            background: Background::Transparent,
-            layers: Layers::ALL,
-            pano_radius_m,
-            accuracy_m: Some(0.0),
-            heading_accuracy_deg: Some(0.0),
-            eye_offset_m: 0.0,
-        };
+        let req = FrameRequest::new(camera, guidance.clone())
+            .with_pano_radius_m(pano_radius_m)
+            .with_accuracy(Some(0.0), Some(0.0));
         let built = build_frame(&scene, &map, &r, &req, &mut FrameState::default(), &fonts);
         (built.pano, built.anchors.highlight_source)
     };

@@ -5,11 +5,9 @@ use glam::DVec2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use wayglass::camera::{Camera, DisplayProfile, Eye};
+use wayglass::camera::{DisplayProfile, Eye};
 use wayglass::guidance::{GuidanceState, Guide};
-use wayglass::overlay::{
-    build_frame, Background, FrameRequest, FrameState, Layers, OverlayScene, Style,
-};
+use wayglass::overlay::{build_frame, FrameRequest, FrameState, OverlayScene, Style};
 use wayglass::pose::smooth::{PoseSmoother, SmoothingOptions};
 use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
@@ -52,20 +50,11 @@ fn frame(poses: &[Pose], display: DisplayProfile) -> Built {
     let mut last = None;
     for p in poses {
         let g = guide.update(p.pos_enu(), p.heading_deg());
-        let req = FrameRequest {
-            camera: Camera::new(p, display.intrinsics(), Eye::Mono, 0.063),
-            guidance: g.clone(),
-            background: Background::Transparent,
-            layers: Layers::ALL,
-            pano_radius_m: 25.0,
-            accuracy_m: p.accuracy_m,
-            heading_accuracy_deg: p.heading_accuracy_deg,
-            eye_offset_m: 0.0,
-        };
+        let req = FrameRequest::for_eye(p, display.intrinsics(), Eye::Mono, 0.063, g.clone());
         let b = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
         last = Some(Built {
             state: g.state,
-            layers: b.layers_drawn,
+            layers: b.layers_drawn.names(),
             anchors: b.anchors,
             weak: b.weak_position,
             one_sided: b.draw.one_sided,
@@ -511,16 +500,8 @@ fn tiny_displays_and_huge_sizes_lay_out_without_a_panic() {
                 let p = along(&w.route, s, turn, -4.0, s);
                 let g = guide.update(p.pos_enu(), p.heading_deg());
                 for (i, eye) in [Eye::Left, Eye::Right].into_iter().enumerate() {
-                    let req = FrameRequest {
-                        camera: Camera::new(&p, display.intrinsics(), eye, 0.063),
-                        guidance: g.clone(),
-                        background: Background::Transparent,
-                        layers: Layers::ALL,
-                        pano_radius_m: 25.0,
-                        accuracy_m: None,
-                        heading_accuracy_deg: None,
-                        eye_offset_m: eye.offset_m(0.063),
-                    };
+                    let req =
+                        FrameRequest::for_eye(&p, display.intrinsics(), eye, 0.063, g.clone());
                     build_frame(&scene, &w.map, &w.route, &req, &mut states[i], &fonts);
                 }
             }

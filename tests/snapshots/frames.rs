@@ -3,10 +3,10 @@
 //! validation on, compared with `snapshots/*.png`.
 
 use glam::DVec2;
-use wayglass::camera::{Camera, Eye, Intrinsics};
+use wayglass::camera::{Eye, Intrinsics};
 use wayglass::guidance::{GuidanceState, Guide};
 use wayglass::overlay::{
-    build_frame, Background, FrameRequest, FrameState, LayerRecords, Layers, OverlayScene, Style,
+    build_frame, Background, FrameRequest, FrameState, LayerRecords, OverlayScene, Style,
 };
 use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
@@ -113,22 +113,14 @@ fn render_case(
     let mut last = None;
     for (i, p) in c.poses.iter().enumerate() {
         let g = guide.update(p.pos_enu(), p.heading_deg());
-        let req = FrameRequest {
-            camera: Camera::new(p, c.k, c.eye, 0.063),
-            guidance: g.clone(),
-            background: c.background.clone(),
-            layers: Layers::ALL,
-            pano_radius_m: 25.0,
-            accuracy_m: p.accuracy_m,
-            heading_accuracy_deg: p.heading_accuracy_deg,
-            eye_offset_m: c.eye.offset_m(0.063),
-        };
+        let req = FrameRequest::for_eye(p, c.k, c.eye, 0.063, g.clone())
+            .with_background(c.background.clone());
         let built = build_frame(scene, &w.map, &w.route, &req, &mut state, &fonts);
         if i + 1 == c.poses.len() {
             last = Some((
                 renderer.render(&built.draw).unwrap(),
                 g.state,
-                built.layers_drawn,
+                built.layers_drawn.names(),
                 built.records,
             ));
         }

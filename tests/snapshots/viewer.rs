@@ -11,6 +11,7 @@ use egui_kittest::kittest::Queryable;
 use egui_kittest::Harness;
 use glam::DVec2;
 use wayglass::frame::LatLon;
+use wayglass::overlay::Layer;
 use wayglass::render::AdapterPreference;
 use wayglass::viewer::{ViewerApp, ViewerOptions};
 
@@ -160,7 +161,11 @@ fn dragging_in_the_preview_turns_the_head_until_the_alarm_goes() {
         mouth_deg > fov / 2.0,
         "mouth {mouth_deg} deg right, fov {fov}"
     );
-    assert!(f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
+    assert!(
+        f.layers_drawn.contains(Layer::Alarm),
+        "{:?}",
+        f.layers_drawn
+    );
     // Drag right (mouse-look) by the gap's angle: the head turns to it.
     let rect = h.get_by_label("Preview").rect();
     let from = rect.center();
@@ -179,8 +184,16 @@ fn dragging_in_the_preview_turns_the_head_until_the_alarm_goes() {
     let f = h.state().preview.last.as_ref().unwrap();
     let now = f.guidance.next_turn.as_ref().unwrap().gap_relative_deg;
     assert!(now.abs() < 1.0, "the gap is ahead now: {now}");
-    assert!(!f.layers_drawn.contains(&"alarm"), "{:?}", f.layers_drawn);
-    assert!(f.layers_drawn.contains(&"arrow"), "{:?}", f.layers_drawn);
+    assert!(
+        !f.layers_drawn.contains(Layer::Alarm),
+        "{:?}",
+        f.layers_drawn
+    );
+    assert!(
+        f.layers_drawn.contains(Layer::Arrow),
+        "{:?}",
+        f.layers_drawn
+    );
     // "Look ahead" undoes it.
     h.get_by_label("Look ahead").click();
     h.run_steps(2);
@@ -205,7 +218,7 @@ fn changing_a_style_colour_changes_the_preview() {
         .as_ref()
         .unwrap()
         .layers_drawn
-        .contains(&"highlight"));
+        .contains(Layer::Highlight));
     let edit = h.get_by_label("highlight colour");
     edit.focus();
     h.step();
