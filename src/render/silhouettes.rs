@@ -12,7 +12,11 @@
 //! building's silhouette is clipped to it. A splat whose centre lies outside (the building is bigger than
 //! mapped, or taller) is kept whole: the cloud knows better there.
 
-use super::FrameResources;
+use std::collections::HashMap;
+
+use super::frame_pass::set_scissor;
+use super::prepare::{gpu_mesh, Clip, GpuMesh, Prepared};
+use super::{FrameResources, Targets};
 pub use crate::draw::{SilhouetteMesh, SilhouetteVertex};
 
 /// The id target's format.
@@ -144,5 +148,62 @@ impl SilhouettesPipeline {
         pass.set_vertex_buffer(0, vertices.slice(..));
         pass.set_index_buffer(indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..count, 0, 0..1);
+    }
+
+    /// Records the silhouettes' pass into their id image (cleared to
+    /// "none", so that nothing is clipped where none is drawn), scissored
+    /// to where the depth-tested overlays may draw.
+    pub(super) fn record_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        targets: &Targets,
+        frame: &FrameResources,
+        p: &Prepared<'_>,
+        cache: &HashMap<u64, GpuMesh>,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("silhouettes"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &targets.ids,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: targets.ids_depth.as_ref().unwrap_or(&targets.depth),
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                // The stencil cleared too, though the id pass does not use
+                // it: a depth-only clear of a depth-stencil target keeps
+                // the stencil, which llvmpipe does pixel by pixel (1.4-1.6
+                // ms of a 1280 x 720 frame, against a fill).
+                stencil_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &frame.bind_group, &[]);
+        if let Some(rect) = p.clips.rect(Clip::Depth) {
+            set_scissor(&mut pass, rect);
+            for r in &p.meshes.silhouettes {
+                let g = gpu_mesh(cache, &p.transient, r);
+                self.draw(
+                    &mut pass,
+                    g.closed && p.draw.one_sided,
+                    &g.vertices,
+                    &g.indices,
+                    g.count,
+                );
+            }
+        }
     }
 }
