@@ -371,6 +371,55 @@ fn rendering_is_deterministic() {
     );
 }
 
+/// Profiling wraps the passes: each is submitted alone and timed, in the
+/// frame's order, and the frame is the same picture (with 4 samples the
+/// groups' passes store and load the multisampled targets between them;
+/// with one sample, the frame itself).
+#[test]
+fn a_profiled_frame_times_each_pass_and_draws_the_same_picture() {
+    for samples in [4, 1] {
+        let mut ctx = wayglass::render::RenderContext::new(AdapterPreference::Cpu).unwrap();
+        ctx.samples = samples;
+        let mut r = Renderer::with_context(ctx, Fonts::shipped());
+        let mut d = FrameDraw::new(camera());
+        d.clear = [0.1, 0.2, 0.3, 1.0];
+        d.colour_meshes.push(wall(20.0, 6.0, [40, 90, 40, 255]));
+        d.occluder_meshes.push(wall(8.0, 0.5, [0; 4]));
+        d.highlight_meshes.push(wall(12.0, 2.0, [255, 0, 255, 255]));
+        d.highlight_colour = [1.0, 0.0, 1.0, 0.5];
+        d.overlay_meshes.push(wall(6.0, 0.3, [255, 120, 0, 200]));
+        d.texts.push(TextItem {
+            text: "Ateneum".into(),
+            origin_px: [20.0, 280.0],
+            size_px: 20.0,
+            colour: [1.0; 4],
+            weight: Weight::Regular,
+        });
+        let plain = r.render(&d).unwrap();
+        assert!(r.last_timings().passes.is_empty(), "no passes timed unasked");
+        r.set_profiling(true);
+        let profiled = r.render(&d).unwrap();
+        let names: Vec<&str> = r.last_timings().passes.iter().map(|p| p.name).collect();
+        assert_eq!(
+            names,
+            [
+                "silhouettes",
+                "background",
+                "cloud",
+                "occluders",
+                "highlight",
+                "overlays",
+                "screen",
+                "copy"
+            ],
+            "{samples} samples"
+        );
+        assert!(r.last_timings().passes.iter().all(|p| p.ms >= 0.0));
+        assert!(plain == profiled, "{samples} samples: the same picture");
+        assert_eq!(r.take_errors(), None);
+    }
+}
+
 #[test]
 fn bad_sizes_are_errors() {
     let mut r = renderer();
