@@ -22,7 +22,7 @@ use wayglass::route::Route;
 use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::session::{
     frame_file_name, frame_row, prepare_panorama, refine_panorama_poses, registration_row, Frame,
-    PreparedPano, Session, SessionConfig,
+    PixelCounts, PreparedPano, Session, SessionConfig,
 };
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
@@ -355,9 +355,7 @@ fn read_camera_frame(
 }
 
 pub fn run_render(a: &RenderArgs) -> Result<()> {
-    let mut config = session_config(&a.frame)?;
-    // Offline: frames.jsonl says how many pixels the highlight covers.
-    config.count_highlight_pixels = true;
+    let config = session_config(&a.frame)?;
     let register = camera_options(a.camera.is_some(), a.register_position_step_m, &a.panos)?;
     if let Some(dir) = &a.camera {
         if !dir.is_dir() {
@@ -424,10 +422,13 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
             }
             None => None,
         };
-        let result = match &camera_frame {
-            Some(Ok((k, img))) => session.frame_with_camera(pose, img, k),
-            _ => session.frame(pose),
+        let camera = match &camera_frame {
+            Some(Ok((k, img))) => Some((img, k)),
+            _ => None,
         };
+        // Offline: frames.jsonl says how many pixels the highlight and the
+        // arrow cover.
+        let result = session.frame_observed(pose, camera, &mut PixelCounts::all());
         match result {
             Ok(f) => {
                 let mut v = frame_row(index, pose, &f, &map.frame);
@@ -795,7 +796,6 @@ pub const DEMO_TO: &str = "Ateneum";
 pub fn run_demo(a: &DemoArgs) -> Result<()> {
     let t0 = Instant::now();
     let mut config = session_config(&a.frame)?;
-    config.count_highlight_pixels = true;
     let (map, _) = load_map(None)?;
     let route = make_route(&map, Some(DEMO_FROM), Some(DEMO_TO), None, None)?;
     eprintln!(
@@ -838,7 +838,7 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
         let mut lines = String::new();
         let pick = |i: usize| i % 6 == 0;
         for (i, pose) in poses.iter().enumerate() {
-            let f = session.frame(pose)?;
+            let f = session.frame_observed(pose, None, &mut PixelCounts::all())?;
             let mut v = frame_row(i, pose, &f, &map.frame);
             v["files"] = serde_json::json!(save_frame(&dir, i, &f)?);
             if mode == "see-through" {

@@ -47,7 +47,9 @@ use crate::pose::Pose;
 use crate::register::RegisterOptions;
 use crate::render::Renderer;
 use crate::route::Route;
-use crate::session::{Frame, FrameError, PanoramaCountError, PreparedPano, Session, SessionConfig};
+use crate::session::{
+    Frame, FrameError, PanoramaCountError, PixelCounts, PreparedPano, Session, SessionConfig,
+};
 use crate::sim::camera_frame::simulate_camera_frame;
 use crate::sim::localiser::{reported_poses, Faults, Localiser, Motion, Noise};
 use crate::sim::realistic::{glasses_camera_frame, realistic_world, street_view_stations, Realism};
@@ -730,7 +732,11 @@ fn drawn_fill_alpha(frame: &Frame, style_alpha: f32) -> f32 {
 /// length, pixels and head (on frames where the judge put the gap in
 /// view), the text's contrast against its plate, the highlight's cover and
 /// alpha.
-fn measure_legibility(row: &mut FrameRow, frame: &Frame) {
+fn measure_legibility(
+    row: &mut FrameRow,
+    frame: &Frame,
+    highlight_alone: Option<&image::RgbaImage>,
+) {
     let rec = &row.layers;
     if row.arrow_head_visible.is_some() {
         if let Some(a) = &rec.arrow {
@@ -754,7 +760,7 @@ fn measure_legibility(row: &mut FrameRow, frame: &Frame) {
         .alarm
         .as_ref()
         .and_then(|a| legibility::plate_contrast(img, &a.label));
-    if let Some(Some(h)) = frame.highlight_images.first() {
+    if let Some(h) = highlight_alone {
         let (c, a) = legibility::highlight_cover_and_alpha(h);
         if c > 0.0 {
             row.highlight_cover = Some(c);
@@ -778,7 +784,6 @@ fn stereo_pass(
     let stereo_config = SessionConfig {
         stereo_ipd_m: Some(DEFAULT_IPD_M),
         render: false,
-        keep_highlight_images: false,
         style,
         ..config.clone()
     };
@@ -855,6 +860,10 @@ pub fn evaluate(
 /// [`evaluate`], giving `on_frame` each pose's index and the frame the
 /// session returned for it (rendered where the destination was measured,
 /// [`Frame::images`] empty elsewhere).
+///
+/// Three stages: the walk through the session, measuring each frame
+/// ([`walk`]); the OSM-only highlight and the stereo pass at the drawn
+/// poses; the summary of the rows ([`summarise`]).
 pub fn evaluate_with(
     map: &Map,
     route: &Route,
@@ -862,38 +871,94 @@ pub fn evaluate_with(
     true_poses: &[(Pose, bool)],
     options: &EvalOptions,
     renderer: &mut Renderer,
-    mut on_frame: impl FnMut(usize, &Frame),
+    on_frame: impl FnMut(usize, &Frame),
 ) -> Result<Report, EvalError> {
     let k = options.intrinsics.scaled_to_width(options.eval_width);
-    let npx = (k.width * k.height) as usize;
-    let fill_alpha = options.style.highlight.colour[3];
     let config = SessionConfig {
         display: DisplayProfile::Custom(k),
         stereo_ipd_m: None,
         background: Background::Transparent,
         layers: Layers::ALL,
         style: options.style.clone(),
-        keep_highlight_images: true,
-        count_arrow_pixels: true,
         registration_references: world.panoramas.len(),
         ..SessionConfig::default()
     };
+    let walk_inputs = (map, route, world, true_poses, options);
+    let mut walked = walk(walk_inputs, &config, renderer, on_frame)?;
+    measure_osm_only(walk_inputs, &config, &mut walked, renderer)?;
+    let stereo = stereo_pass(map, route, world, &walked.drawn, &config, renderer)?;
+    let summary = summarise(&walked.rows, stereo, options);
+    Ok(Report {
+        noise: options.noise,
+        noise_correlation_s: options.noise_correlation_s,
+        fix_interval_s: options.fix_interval_s,
+        motion: options.motion,
+        faults: options.faults,
+        seed: options.seed,
+        world_seed: options.world_seed(),
+        world_error: options.world_error,
+        realism: options.realism,
+        depth_planes_and_sky: depth_fidelity(world),
+        pano_pose_errors: pano_pose_errors(map, world),
+        resolution: [k.width, k.height],
+        panoramas: world.panos.len(),
+        register: options.register,
+        summary,
+        frames: walked.rows,
+    })
+}
+
+/// What an evaluation walks: the map, the route, the world, the true poses
+/// (each with whether it is measured) and the options.
+type WalkInputs<'a> = (
+    &'a Map,
+    &'a Route,
+    &'a EvalWorld,
+    &'a [(Pose, bool)],
+    &'a EvalOptions,
+);
+
+/// What the walk gives the stages after it.
+struct Walked {
+    /// A row per measured frame.
+    rows: Vec<FrameRow>,
+    /// The frames whose destination is measured: their row and truth.
+    truths: Vec<(usize, Vec<bool>)>,
+    /// Each frame's drawn pose, and whether its highlight is measured.
+    drawn: Vec<(Pose, bool)>,
+    /// The panoramas' ground, which the OSM-only highlight stands on too.
+    ground_planes: Vec<(glam::DVec2, crate::segment::GroundPlane)>,
+}
+
+/// The walk: the reported poses through a session (the loop the glasses
+/// run), each measured frame judged against the true pose and its
+/// destination highlight against the ray-cast truth.
+fn walk(
+    (map, route, world, true_poses, options): WalkInputs<'_>,
+    config: &SessionConfig,
+    renderer: &mut Renderer,
+    mut on_frame: impl FnMut(usize, &Frame),
+) -> Result<Walked, EvalError> {
+    let k = config.display.intrinsics();
     let dest = route.destination.as_ref().and_then(|d| d.building);
     let reported_poses = reported_poses(true_poses, &options.localiser());
     let mut true_guide = Guide::new(map, route, options.style.guidance);
     let mut judge = judge::Judge::new(route, k);
     let mut rows = Vec::with_capacity(true_poses.len());
-    // The frames whose destination is measured: their row and truth.
     let mut truths: Vec<(usize, Vec<bool>)> = Vec::new();
-    // Each frame's drawn pose, and whether its highlight is measured.
     let mut drawn: Vec<(Pose, bool)> = Vec::with_capacity(true_poses.len());
+    // The arrow's pixels counted, the highlight rendered alone kept.
+    let mut counts = PixelCounts {
+        arrow: true,
+        keep_highlight: true,
+        ..PixelCounts::default()
+    };
     let mut session = Session::on_renderer(map, route, &world.panos, config.clone(), renderer);
     if let Some(ro) = options.register {
         // All references kept: the walk's look-arounds come back to a
         // panorama. Cannot fail: the panoramas are the prepared ones'.
         session.enable_registration(world.panoramas.clone(), ro)?;
     }
-    let camera_knobs = options.realism.and_then(|r| r.camera);
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
         // The true eye: the pose's height is above the ground under it.
         let eye = world.scene.on_ground(tp);
@@ -915,167 +980,221 @@ pub fn evaluate_with(
         let verdict = judge.judge(tp);
         let gap_in_view = verdict.next.is_some_and(|n| n.in_view_by_deg >= 3.0);
         session.config.render = seen.is_some() || (*measured && gap_in_view);
-        let frame = match (options.register.is_some(), *measured) {
-            // The glasses' camera sees the world from the true pose; the
-            // session matches it from the drawn pose against the panorama
-            // nearest it, and the filter takes the registration in, so the
-            // frames after it draw from it too. The measured frames alone
-            // are registered (about one a second while walking, every
-            // other frame of a head turn), as a camera with a
-            // registration budget of that rate would.
-            (true, true) => match &camera_knobs {
-                None => {
-                    let image =
-                        simulate_camera_frame(&world.scene, &eye, k, options.seed ^ fi as u64);
-                    session.frame_with_camera(reported, &image, &k)?
-                }
-                Some(ck) => {
-                    let yaw_rate = fi
-                        .checked_sub(1)
-                        .map(|p| &true_poses[p].0)
-                        .filter(|p| tp.t > p.t)
-                        .map_or(0.0, |p| {
-                            bearing_diff_deg(p.heading_deg(), tp.heading_deg()) / (tp.t - p.t)
-                        });
-                    let (image, kc) = glasses_camera_frame(
-                        &world.scene,
-                        &eye,
-                        yaw_rate,
-                        ck,
-                        options.seed ^ fi as u64,
-                    );
-                    session.frame_with_camera(reported, &image, &kc)?
-                }
-            },
-            _ => session.frame(reported)?,
-        };
+        let camera = (options.register.is_some() && *measured)
+            .then(|| camera_frame_at(world, options, true_poses, fi, &eye, k));
+        let camera = camera.as_ref().map(|(img, kc)| (img, kc));
+        let frame = session.frame_observed(reported, camera, &mut counts)?;
         on_frame(fi, &frame);
         drawn.push((frame.pose, false));
         let tg = true_guide.update(tp.pos_enu(), tp.heading_deg());
         if !measured {
             continue;
         }
-        let pose = frame.pose;
-        let g = frame.guidance.clone();
-        let registered = frame
-            .registration
-            .as_ref()
-            .and_then(|r| r.as_ref().ok())
-            .zip(frame.heading_correction_deg);
-        let mut row = FrameRow {
-            frame: fi,
-            t: tp.t,
-            true_pos_enu: [tp.pos_enu.x, tp.pos_enu.y],
-            true_heading_deg: tp.heading_deg(),
-            pos_enu: [pose.pos_enu.x, pose.pos_enu.y],
-            heading_deg: pose.heading_deg(),
-            true_state: tg.state.name().into(),
-            state: g.state.name().into(),
-            pano: frame.pano,
-            highlight_source: frame.anchors.first().and_then(|a| a.highlight_source),
-            registration_offset_deg: registered.map(|r| r.1),
-            registration_score: registered.map(|r| r.0.score),
-            registration_sigma_deg: registered.map(|r| r.0.sigma_deg),
-            registration_range_m: registered
-                .map(|r| r.0.median_range_m)
-                .filter(|m| m.is_finite()),
-            registration_refused: frame
-                .registration
-                .as_ref()
-                .and_then(|r| r.as_ref().err())
-                .map(|e| e.to_string()),
-            instruction: frame.instruction.clone(),
-            layers: frame.records.first().cloned().unwrap_or_default(),
-            judge: verdict,
-            ..Default::default()
-        };
-
-        // The destination.
+        let mut row = row_of(fi, tp, tg.state, &frame, verdict);
         if let Some(d) = seen {
-            let truth = truth_mask(&world.scene, &tcam, d);
-            let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
-            row.destination_coverage = cover;
-            use geo::{Distance, Euclidean};
-            let dist = Euclidean.distance(
-                &geo::Point::new(tp.pos_enu.x, tp.pos_enu.y),
-                &map.buildings[d].footprint,
-            );
-            row.destination_eligible =
-                cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
-            let mask = mask_of(
-                frame.highlight_images.first().and_then(|i| i.as_ref()),
-                npx,
-                drawn_fill_alpha(&frame, fill_alpha),
-            );
-            if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
-                // Truth in green, the highlight in magenta, both white.
-                let mut img = image::RgbaImage::new(k.width, k.height);
-                for (i, px) in img.pixels_mut().enumerate() {
-                    *px = match (truth[i], mask[i]) {
-                        (true, true) => image::Rgba([255, 255, 255, 255]),
-                        (true, false) => image::Rgba([0, 200, 0, 255]),
-                        (false, true) => image::Rgba([255, 0, 255, 255]),
-                        _ => image::Rgba([40, 40, 40, 255]),
-                    };
-                }
-                let _ = img.save(std::path::Path::new(&dir).join(format!("dest_{fi:05}.png")));
-            }
-            if row.destination_eligible {
-                let (o, p, i) = scores(&mask, &truth);
-                row.overlap = Some(o);
-                row.precision = Some(p);
-                row.iou = Some(i);
-                row.success = Some(o >= 0.8 && p >= 0.8);
+            let alone = counts.first_highlight_image();
+            if let Some(truth) =
+                measure_destination(&mut row, (map, world, options), &tcam, d, &frame, alone)
+            {
                 if let Some(last) = drawn.last_mut() {
                     last.1 = true;
                 }
                 truths.push((rows.len(), truth));
             }
         }
-
-        judge_guidance(&mut row, &g, &world.scene, &eye, ground_z);
-        measure_legibility(&mut row, &frame);
+        judge_guidance(&mut row, &frame.guidance, &world.scene, &eye, ground_z);
+        measure_legibility(&mut row, &frame, counts.first_highlight_image());
         rows.push(row);
     }
-    // The panoramas' ground, which the OSM-only highlight stands on too.
-    let ground_planes = session.scene.ground_planes.clone();
-    drop(session);
+    Ok(Walked {
+        rows,
+        truths,
+        drawn,
+        ground_planes: session.scene.ground_planes.clone(),
+    })
+}
 
-    // The OSM-only highlight: a session without panoramas' clouds (their
-    // ground planes alone, for the terrain), at the drawn poses (all of
-    // them: the highlight's weak-position hysteresis follows the stream).
-    if !truths.is_empty() {
-        let mut style = options.style.clone();
-        style.smoothing.enabled = false;
-        let baseline_config = SessionConfig {
-            layers: Layers::only(Layer::Highlight),
-            style,
-            ..config.clone()
-        };
-        let mut baseline = Session::on_renderer(map, route, &[], baseline_config, renderer);
-        baseline.scene.set_ground_planes(ground_planes);
-        // The measured drawn poses are the truths', in order.
-        let mut truths = truths.into_iter();
-        for (pose, measure) in &drawn {
-            baseline.config.render = *measure;
-            let frame = baseline.frame(pose)?;
-            let Some((ri, truth)) = measure.then(|| truths.next()).flatten() else {
-                continue;
-            };
-            let mask = mask_of(
-                frame.highlight_images.first().and_then(|i| i.as_ref()),
-                npx,
-                drawn_fill_alpha(&frame, fill_alpha),
-            );
-            let (o, p, i) = scores(&mask, &truth);
-            let row = &mut rows[ri];
-            row.osm_only_overlap = Some(o);
-            row.osm_only_precision = Some(p);
-            row.osm_only_iou = Some(i);
-            row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+/// The glasses' camera frame at true pose `fi` (its eye `eye`): the
+/// world seen from the true pose, which the session matches from the
+/// drawn pose against the panorama nearest it. The measured frames alone
+/// are registered (about one a second while walking, every other frame of
+/// a head turn), as a camera with a registration budget of that rate
+/// would.
+fn camera_frame_at(
+    world: &EvalWorld,
+    options: &EvalOptions,
+    true_poses: &[(Pose, bool)],
+    fi: usize,
+    eye: &Pose,
+    k: Intrinsics,
+) -> (image::RgbImage, Intrinsics) {
+    let seed = options.seed ^ fi as u64;
+    match options.realism.and_then(|r| r.camera) {
+        None => (simulate_camera_frame(&world.scene, eye, k, seed), k),
+        Some(ck) => {
+            let tp = &true_poses[fi].0;
+            let yaw_rate = fi
+                .checked_sub(1)
+                .map(|p| &true_poses[p].0)
+                .filter(|p| tp.t > p.t)
+                .map_or(0.0, |p| {
+                    bearing_diff_deg(p.heading_deg(), tp.heading_deg()) / (tp.t - p.t)
+                });
+            glasses_camera_frame(&world.scene, eye, yaw_rate, &ck, seed)
         }
     }
-    let stereo = stereo_pass(map, route, world, &drawn, &config, renderer)?;
+}
+
+/// A measured frame's row, before the destination and the judge's
+/// measures: the true and drawn poses and states, the registration, the
+/// layers' records.
+fn row_of(
+    fi: usize,
+    tp: &Pose,
+    true_state: GuidanceState,
+    frame: &Frame,
+    judge: judge::Verdict,
+) -> FrameRow {
+    let pose = frame.pose;
+    let registered = frame
+        .registration
+        .as_ref()
+        .and_then(|r| r.as_ref().ok())
+        .zip(frame.heading_correction_deg);
+    FrameRow {
+        frame: fi,
+        t: tp.t,
+        true_pos_enu: [tp.pos_enu.x, tp.pos_enu.y],
+        true_heading_deg: tp.heading_deg(),
+        pos_enu: [pose.pos_enu.x, pose.pos_enu.y],
+        heading_deg: pose.heading_deg(),
+        true_state: true_state.name().into(),
+        state: frame.guidance.state.name().into(),
+        pano: frame.pano,
+        highlight_source: frame.anchors.first().and_then(|a| a.highlight_source),
+        registration_offset_deg: registered.map(|r| r.1),
+        registration_score: registered.map(|r| r.0.score),
+        registration_sigma_deg: registered.map(|r| r.0.sigma_deg),
+        registration_range_m: registered
+            .map(|r| r.0.median_range_m)
+            .filter(|m| m.is_finite()),
+        registration_refused: frame
+            .registration
+            .as_ref()
+            .and_then(|r| r.as_ref().err())
+            .map(|e| e.to_string()),
+        instruction: frame.instruction.clone(),
+        layers: frame.records.first().cloned().unwrap_or_default(),
+        judge,
+        ..Default::default()
+    }
+}
+
+/// The destination `d` in a measured frame: its truth ray-cast from the
+/// true camera `tcam`, and where the frame is eligible (the building
+/// covers enough of it, near enough) the drawn highlight (`alone`, the
+/// highlight rendered alone) scored against it. Gives the truth of an
+/// eligible frame, for the OSM-only highlight.
+fn measure_destination(
+    row: &mut FrameRow,
+    (map, world, options): (&Map, &EvalWorld, &EvalOptions),
+    tcam: &Camera,
+    d: usize,
+    frame: &Frame,
+    alone: Option<&image::RgbaImage>,
+) -> Option<Vec<bool>> {
+    let k = tcam.intrinsics;
+    let npx = (k.width * k.height) as usize;
+    let truth = truth_mask(&world.scene, tcam, d);
+    let cover = truth.iter().filter(|b| **b).count() as f64 / npx as f64;
+    row.destination_coverage = cover;
+    use geo::{Distance, Euclidean};
+    let dist = Euclidean.distance(
+        &geo::Point::new(row.true_pos_enu[0], row.true_pos_enu[1]),
+        &map.buildings[d].footprint,
+    );
+    row.destination_eligible = cover >= 0.005 && dist <= options.style.highlight.max_distance_m;
+    let fill_alpha = options.style.highlight.colour[3];
+    let mask = mask_of(alone, npx, drawn_fill_alpha(frame, fill_alpha));
+    if let Ok(dir) = std::env::var("WAYGLASS_EVAL_DEBUG_DIR") {
+        // Truth in green, the highlight in magenta, both white.
+        let mut img = image::RgbaImage::new(k.width, k.height);
+        for (i, px) in img.pixels_mut().enumerate() {
+            *px = match (truth[i], mask[i]) {
+                (true, true) => image::Rgba([255, 255, 255, 255]),
+                (true, false) => image::Rgba([0, 200, 0, 255]),
+                (false, true) => image::Rgba([255, 0, 255, 255]),
+                _ => image::Rgba([40, 40, 40, 255]),
+            };
+        }
+        let name = format!("dest_{:05}.png", row.frame);
+        let _ = img.save(std::path::Path::new(&dir).join(name));
+    }
+    if !row.destination_eligible {
+        return None;
+    }
+    let (o, p, i) = scores(&mask, &truth);
+    row.overlap = Some(o);
+    row.precision = Some(p);
+    row.iou = Some(i);
+    row.success = Some(o >= 0.8 && p >= 0.8);
+    Some(truth)
+}
+
+/// The OSM-only highlight: a session without panoramas' clouds (their
+/// ground planes alone, for the terrain), at the drawn poses (all of them:
+/// the highlight's weak-position hysteresis follows the stream), its
+/// smoothing off (they are smoothed already), scored against the truths
+/// the walk kept.
+fn measure_osm_only(
+    (map, route, _, _, options): WalkInputs<'_>,
+    config: &SessionConfig,
+    walked: &mut Walked,
+    renderer: &mut Renderer,
+) -> Result<(), EvalError> {
+    if walked.truths.is_empty() {
+        return Ok(());
+    }
+    let k = config.display.intrinsics();
+    let npx = (k.width * k.height) as usize;
+    let fill_alpha = options.style.highlight.colour[3];
+    let mut style = options.style.clone();
+    style.smoothing.enabled = false;
+    let baseline_config = SessionConfig {
+        layers: Layers::only(Layer::Highlight),
+        style,
+        ..config.clone()
+    };
+    let mut baseline = Session::on_renderer(map, route, &[], baseline_config, renderer);
+    baseline
+        .scene
+        .set_ground_planes(std::mem::take(&mut walked.ground_planes));
+    let mut counts = PixelCounts {
+        keep_highlight: true,
+        ..PixelCounts::default()
+    };
+    // The measured drawn poses are the truths', in order.
+    let mut truths = std::mem::take(&mut walked.truths).into_iter();
+    for (pose, measure) in &walked.drawn {
+        baseline.config.render = *measure;
+        let frame = baseline.frame_observed(pose, None, &mut counts)?;
+        let Some((ri, truth)) = measure.then(|| truths.next()).flatten() else {
+            continue;
+        };
+        let alpha = drawn_fill_alpha(&frame, fill_alpha);
+        let mask = mask_of(counts.first_highlight_image(), npx, alpha);
+        let (o, p, i) = scores(&mask, &truth);
+        let row = &mut walked.rows[ri];
+        row.osm_only_overlap = Some(o);
+        row.osm_only_precision = Some(p);
+        row.osm_only_iou = Some(i);
+        row.osm_only_success = Some(o >= 0.8 && p >= 0.8);
+    }
+    Ok(())
+}
+
+/// The summary of an evaluation's rows.
+fn summarise(rows: &[FrameRow], stereo: Option<StereoSummary>, options: &EvalOptions) -> Summary {
     let eligible: Vec<&FrameRow> = rows.iter().filter(|r| r.destination_eligible).collect();
     let mut ious: Vec<f64> = eligible.iter().filter_map(|r| r.iou).collect();
     let mut osm_ious: Vec<f64> = eligible.iter().filter_map(|r| r.osm_only_iou).collect();
@@ -1105,7 +1224,7 @@ pub fn evaluate_with(
         .filter_map(|r| r.arrow_pixels.map(|p| p as f64))
         .collect();
     let min_of = |f: fn(&FrameRow) -> Option<f64>| rows.iter().filter_map(f).reduce(f64::min);
-    let summary = Summary {
+    Summary {
         frames: rows.len(),
         destination_eligible: eligible.len(),
         destination_success_rate: rate(
@@ -1183,25 +1302,7 @@ pub fn evaluate_with(
                 rows.len(),
             )
         }),
-    };
-    Ok(Report {
-        noise: options.noise,
-        noise_correlation_s: options.noise_correlation_s,
-        fix_interval_s: options.fix_interval_s,
-        motion: options.motion,
-        faults: options.faults,
-        seed: options.seed,
-        world_seed: options.world_seed(),
-        world_error: options.world_error,
-        realism: options.realism,
-        depth_planes_and_sky: depth_fidelity(world),
-        pano_pose_errors: pano_pose_errors(map, world),
-        resolution: [k.width, k.height],
-        panoramas: world.panos.len(),
-        register: options.register,
-        summary,
-        frames: rows,
-    })
+    }
 }
 
 /// The pixels of `cam`'s frame where a part of the world standing for map

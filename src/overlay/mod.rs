@@ -385,7 +385,7 @@ pub struct ArrowRecord {
     /// land in the frame (occlusion not accounted).
     pub bbox_px: Option<[f64; 4]>,
     /// The pixels where it is seen, nothing nearer hiding it, when counted
-    /// (the renderer's arrow alone: see `Session`'s `count_arrow_pixels`).
+    /// (the renderer's arrow alone: see [`crate::session::PixelCounts`]).
     pub visible_px: Option<u64>,
     /// The pixels where something nearer hides it and its ghost is drawn
     /// (the style's `arrow.hidden_alpha` and `arrow.hidden_outline`),
@@ -429,7 +429,7 @@ pub struct HighlightRecord {
     /// covers much of the frame).
     pub fill_alpha: f32,
     /// The pixels it covers after occlusion, when counted (the renderer's
-    /// highlight alone: see `Session`'s `count_highlight_pixels`).
+    /// highlight alone: see [`crate::session::PixelCounts`]).
     pub pixels: Option<u64>,
 }
 

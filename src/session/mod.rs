@@ -14,6 +14,9 @@
 //! measured.
 
 pub mod feed;
+pub mod observe;
+
+pub use observe::{FrameObserver, PixelCounts};
 
 use std::sync::Arc;
 
@@ -55,19 +58,6 @@ pub struct SessionConfig {
     pub adapter: AdapterPreference,
     /// The style.
     pub style: Style,
-    /// Count the pixels the destination highlight covers (its
-    /// [`crate::overlay::HighlightRecord::pixels`]): one more render of
-    /// the highlight alone per frame that draws it.
-    pub count_highlight_pixels: bool,
-    /// Count the pixels the turn arrow covers after occlusion and those of
-    /// its ghost (its [`crate::overlay::ArrowRecord::visible_px`] and
-    /// [`crate::overlay::ArrowRecord::hidden_px`]): one more render of the
-    /// arrow alone per frame that draws it, and one of its ghost alone
-    /// where it has one. Also on with `count_highlight_pixels`.
-    pub count_arrow_pixels: bool,
-    /// Keep that render of the highlight alone in the frame
-    /// ([`Frame::highlight_images`]), for measuring it.
-    pub keep_highlight_images: bool,
     /// Render the images; `false` builds each frame (its guidance,
     /// instruction and [`Frame::records`]) without rendering it, and
     /// [`Frame::images`] is empty: for measuring the guidance without the
@@ -94,9 +84,6 @@ impl Default for SessionConfig {
             pano_radius_m: crate::overlay::DEFAULT_PANO_RADIUS_M,
             adapter: AdapterPreference::Gpu,
             style: Style::default(),
-            count_highlight_pixels: false,
-            count_arrow_pixels: false,
-            keep_highlight_images: false,
             render: true,
             registration_references: STREAM_REFERENCES_KEPT,
             profile_passes: false,
@@ -312,10 +299,6 @@ pub struct Frame {
     /// (degrees, clockwise positive; the filter's weighing of the measured
     /// offset against its own heading), when it did.
     pub heading_correction_deg: Option<f64>,
-    /// With [`SessionConfig::keep_highlight_images`], per eye: the
-    /// highlight rendered alone (behind the same occluders), when the
-    /// frame drew it.
-    pub highlight_images: Vec<Option<image::RgbaImage>>,
     /// Where the frame's time went, per eye in the order of `images`.
     pub timings: Vec<FrameTimings>,
 }
@@ -691,7 +674,20 @@ impl<'a> Session<'a> {
 
     /// The frame of the next pose.
     pub fn frame(&mut self, pose: &Pose) -> Result<Frame, FrameError> {
-        self.frame_inner(pose, None)
+        self.frame_inner(pose, None, None)
+    }
+
+    /// The frame of the next pose (with the glasses' camera frame taken at
+    /// it, as [`Session::frame_with_camera`] takes one), showing each eye
+    /// to `observer` once it is rendered: for measuring a frame (its
+    /// layers' pixels, [`PixelCounts`]) outside the path that draws it.
+    pub fn frame_observed(
+        &mut self,
+        pose: &Pose,
+        camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
+        observer: &mut dyn FrameObserver,
+    ) -> Result<Frame, FrameError> {
+        self.frame_inner(pose, camera_frame, Some(observer))
     }
 
     /// Gives a frame's images back to be rendered into by the next frames:
@@ -730,13 +726,14 @@ impl<'a> Session<'a> {
         image: &image::RgbImage,
         k: &crate::camera::Intrinsics,
     ) -> Result<Frame, FrameError> {
-        self.frame_inner(pose, Some((image, k)))
+        self.frame_inner(pose, Some((image, k)), None)
     }
 
     fn frame_inner(
         &mut self,
         pose: &Pose,
         camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
+        mut observer: Option<&mut dyn FrameObserver>,
     ) -> Result<Frame, FrameError> {
         let finite =
             pose.t.is_finite() && pose.pos_enu.is_finite() && pose.world_from_camera.is_finite();
@@ -796,6 +793,9 @@ impl<'a> Session<'a> {
         if let Some((f, _)) = &self.feed {
             f.tell(ground);
         }
+        if let Some(o) = observer.as_deref_mut() {
+            o.begin_frame();
+        }
         let eyes: &[Eye] = match self.config.stereo_ipd_m {
             Some(_) => &[Eye::Left, Eye::Right],
             None => &[Eye::Mono],
@@ -809,7 +809,6 @@ impl<'a> Session<'a> {
         let mut weak = false;
         let mut anchors = Vec::new();
         let mut records = Vec::new();
-        let mut highlight_images = Vec::new();
         let mut timings = Vec::new();
         for &eye in eyes {
             let scene_started = std::time::Instant::now();
@@ -833,7 +832,6 @@ impl<'a> Session<'a> {
             let renderer = self.renderer.get();
             renderer.set_profiling(self.config.profile_passes);
             let mut record = built.records;
-            let mut highlight_image = None;
             if self.config.render {
                 let mut img = self
                     .spare_images
@@ -842,32 +840,10 @@ impl<'a> Session<'a> {
                 renderer.render_into(&built.draw, &mut img)?;
                 timing.render = renderer.last_timings().clone();
                 images.push((eye, img));
-                let c = &self.config;
-                if let (true, Some(h)) = (
-                    c.count_highlight_pixels || c.keep_highlight_images,
-                    record.highlight.as_mut(),
-                ) {
-                    let alone = renderer.render(&built.draw.highlight_alone())?;
-                    if c.count_highlight_pixels {
-                        h.pixels = Some(alone.pixels().filter(|p| p[3] > 0).count() as u64);
-                    }
-                    highlight_image = c.keep_highlight_images.then_some(alone);
-                }
-                if let (true, Some(a)) = (
-                    c.count_highlight_pixels || c.count_arrow_pixels,
-                    record.arrow.as_mut(),
-                ) {
-                    let count = |img: image::RgbaImage| img.pixels().filter(|p| p[3] > 0).count();
-                    let seen = renderer.render(&built.draw.arrow_alone())?;
-                    a.visible_px = Some(count(seen) as u64);
-                    a.hidden_px = Some(if built.draw.ghost_meshes.is_empty() {
-                        0
-                    } else {
-                        count(renderer.render(&built.draw.ghost_alone())?) as u64
-                    });
+                if let Some(o) = observer.as_deref_mut() {
+                    o.rendered(eye, &built.draw, &mut record, renderer)?;
                 }
             }
-            highlight_images.push(highlight_image);
             timings.push(timing);
             records.push(record);
             layers = layers.union(built.layers_drawn);
@@ -891,7 +867,6 @@ impl<'a> Session<'a> {
             pose: *pose,
             registration,
             heading_correction_deg,
-            highlight_images,
             timings,
         })
     }

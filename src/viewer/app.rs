@@ -816,7 +816,6 @@ impl ViewerApp {
             },
             pano_radius_m: crate::viewer::preview::PANO_RADIUS_M,
             style: self.style.clone(),
-            count_highlight_pixels: true,
             ..SessionConfig::default()
         }
     }
@@ -872,8 +871,12 @@ impl ViewerApp {
             .ok_or("no renderer to export with")?;
         let mut session = Session::on_renderer(&map, &route, &panos, config, renderer);
         let mut lines = String::new();
+        // frames.jsonl says how many pixels the highlight and arrow cover.
+        let mut counts = crate::session::PixelCounts::all();
         for (index, (pose, _)) in poses.iter().enumerate() {
-            let frame = session.frame(pose).map_err(|e| e.to_string())?;
+            let frame = session
+                .frame_observed(pose, None, &mut counts)
+                .map_err(|e| e.to_string())?;
             let mut row = crate::session::frame_row(index, pose, &frame, &map.frame);
             let mut files = Vec::new();
             for (eye, img) in &frame.images {

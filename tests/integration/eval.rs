@@ -670,9 +670,12 @@ fn eval_draws_what_a_session_draws() {
         background: Background::Transparent,
         layers: Layers::ALL,
         adapter: AdapterPreference::Cpu,
-        // Eval counts the arrow's pixels.
-        count_arrow_pixels: true,
         ..SessionConfig::default()
+    };
+    // Eval counts the arrow's pixels, through the observer.
+    let mut counts = wayglass::session::PixelCounts {
+        arrow: true,
+        ..Default::default()
     };
     let mut session = Session::new(&map, &r, &world.panos, config).unwrap();
     let reported = reported_poses(&poses, &options.localiser());
@@ -681,7 +684,9 @@ fn eval_draws_what_a_session_draws() {
         // Rendered where eval rendered (the arrow's pixels are counted
         // only there).
         session.config.render = !f.images.is_empty();
-        let mine = session.frame(&reported[*i]).unwrap();
+        let mine = session
+            .frame_observed(&reported[*i], None, &mut counts)
+            .unwrap();
         assert_eq!(mine.pose, f.pose, "pose {i}");
         assert_eq!(mine.instruction, f.instruction, "pose {i}");
         assert_eq!(mine.records, f.records, "pose {i}");

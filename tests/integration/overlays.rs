@@ -311,14 +311,16 @@ fn jitter_and_lag_with_and_without_smoothing() {
 fn layer_records_agree_with_the_pixels() {
     use wayglass::overlay::AlarmSide;
     use wayglass::render::AdapterPreference;
-    use wayglass::session::{Session, SessionConfig};
+    use wayglass::session::{PixelCounts, Session, SessionConfig};
     let w = world();
     let r = &w.route;
     let config = SessionConfig {
         adapter: AdapterPreference::Cpu,
-        count_highlight_pixels: true,
-        keep_highlight_images: true,
         ..SessionConfig::default()
+    };
+    let mut counts = PixelCounts {
+        keep_highlight: true,
+        ..PixelCounts::all()
     };
     let mut session = Session::new(&w.map, r, &w.panos, config).unwrap();
     let style = Style::default();
@@ -345,7 +347,7 @@ fn layer_records_agree_with_the_pixels() {
         session.reset();
         let mut f = None;
         for p in walk_to(s, turn, -4.0) {
-            f = Some(session.frame(&p).unwrap());
+            f = Some(session.frame_observed(&p, None, &mut counts).unwrap());
         }
         let f = f.unwrap();
         let img = &f.images[0].1;
@@ -427,7 +429,7 @@ fn layer_records_agree_with_the_pixels() {
                 .filter_map(|t| t.plate_px.map(|b| b.map(f64::from)))
                 .collect();
             let open = |x: u32, y: u32| !plates.iter().any(|b| inside(x, y, *b, 1.0));
-            let alone = f.highlight_images[0].as_ref().unwrap();
+            let alone = counts.first_highlight_image().unwrap();
             assert_eq!(
                 h.pixels,
                 Some(alone.pixels().filter(|p| p[3] > 0).count() as u64)

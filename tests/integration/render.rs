@@ -396,7 +396,10 @@ fn a_profiled_frame_times_each_pass_and_draws_the_same_picture() {
             weight: Weight::Regular,
         });
         let plain = r.render(&d).unwrap();
-        assert!(r.last_timings().passes.is_empty(), "no passes timed unasked");
+        assert!(
+            r.last_timings().passes.is_empty(),
+            "no passes timed unasked"
+        );
         r.set_profiling(true);
         let profiled = r.render(&d).unwrap();
         let names: Vec<&str> = r.last_timings().passes.iter().map(|p| p.name).collect();
