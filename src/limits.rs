@@ -43,6 +43,9 @@ pub const MAX_CLOUD_BYTES: u64 = 1024 * 1024 * 1024;
 /// Most points in a cloud read from PLY (a 16384 x 8192 panorama sampled
 /// every pixel is 134 M; a cloud of 32 M points is about 1 GB in memory).
 pub const MAX_CLOUD_POINTS: usize = 32 * 1024 * 1024;
+/// Most points a panorama's cloud samples per cell of its depth map
+/// ([`crate::cloud::max_points`]): 64, an 8 x 8 block of pixels a cell.
+pub const MAX_SAMPLES_PER_DEPTH_CELL: u64 = 64;
 /// Largest image or depth image file (PNG, JPEG), bytes.
 pub const MAX_IMAGE_BYTES: u64 = 256 * 1024 * 1024;
 /// Most pixels in an image decoded (a 16384 x 8192 panorama), checked from
@@ -238,6 +241,190 @@ pub fn read_image(path: &Path) -> Result<image::DynamicImage, ReadError> {
         path: path_name(path),
         source: std::io::Error::other(format!("not a readable image: {reason}")),
     })
+}
+
+/// Reads an image and scales it, as it is decoded, to at most `max_w` x
+/// `max_h` pixels: each side larger than its bound is averaged down to it
+/// (an area average, colours weighed by their alpha); a side within it is
+/// kept. A 16384 x 8192 background for a 1280 x 720 frame (stretched to
+/// the frame anyway) thus never holds its full size: a PNG is decoded a
+/// row at a time; another format is decoded whole (an 8-bit RGB JPEG of
+/// that size is 400 MB) and averaged from that. An image within the
+/// bounds is [`read_image`]'s, as it is.
+pub fn read_image_fitted(
+    path: &Path,
+    max_w: u32,
+    max_h: u32,
+) -> Result<image::RgbaImage, ReadError> {
+    let bytes = read_file(path, MAX_IMAGE_BYTES, "an image")?;
+    fit_image(&bytes, max_w.max(1), max_h.max(1)).map_err(|reason| ReadError::Io {
+        path: path_name(path),
+        source: std::io::Error::other(format!("not a readable image: {reason}")),
+    })
+}
+
+/// [`read_image_fitted`] on an image's bytes.
+fn fit_image(bytes: &[u8], max_w: u32, max_h: u32) -> Result<image::RgbaImage, String> {
+    let (w, h) = image::ImageReader::new(std::io::Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?
+        .into_dimensions()
+        .map_err(|e| e.to_string())?;
+    if w <= max_w && h <= max_h {
+        return Ok(decode_image(bytes)?.into_rgba8());
+    }
+    if w as u64 * h as u64 > MAX_IMAGE_PIXELS {
+        return Err(format!(
+            "{w} x {h} is more than {MAX_IMAGE_PIXELS} pixels (limits::MAX_IMAGE_PIXELS)"
+        ));
+    }
+    let mut avg = RowAverager::new((w, h), (w.min(max_w), h.min(max_h)));
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        if let Some(done) = fit_png_by_rows(bytes, &mut avg)? {
+            return Ok(done);
+        }
+        avg = RowAverager::new((w, h), (w.min(max_w), h.min(max_h)));
+    }
+    let img = decode_image(bytes)?;
+    match img.as_rgb8() {
+        Some(rgb) => {
+            let mut row = vec![0u8; 4 * w as usize];
+            for src in rgb.rows() {
+                for (d, p) in row.chunks_exact_mut(4).zip(src) {
+                    d.copy_from_slice(&[p[0], p[1], p[2], 255]);
+                }
+                avg.push(&row);
+            }
+        }
+        None => {
+            let rgba = img.into_rgba8();
+            for y in 0..h {
+                let start = (y * w * 4) as usize;
+                avg.push(&rgba.as_raw()[start..start + 4 * w as usize]);
+            }
+        }
+    }
+    Ok(avg.finish())
+}
+
+/// A PNG averaged row by row into `avg`; `None` for an interlaced one
+/// (its rows come in passes), which is decoded whole instead.
+fn fit_png_by_rows(
+    bytes: &[u8],
+    avg: &mut RowAverager,
+) -> Result<Option<image::RgbaImage>, String> {
+    let mut decoder = png::Decoder::new_with_limits(
+        std::io::Cursor::new(bytes),
+        png::Limits {
+            bytes: MAX_IMAGE_ALLOC_BYTES as usize,
+        },
+    );
+    decoder.set_transformations(png::Transformations::normalize_to_color8());
+    let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+    if reader.info().interlaced {
+        return Ok(None);
+    }
+    let w = reader.info().width as usize;
+    let (colour, _) = reader.output_color_type();
+    let mut rgba = vec![0u8; 4 * w];
+    while let Some(row) = reader.next_row().map_err(|e| e.to_string())? {
+        let data = row.data();
+        let channels = colour.samples();
+        if data.len() < channels * w {
+            return Err("a PNG row is shorter than its width".into());
+        }
+        for (d, p) in rgba.chunks_exact_mut(4).zip(data.chunks_exact(channels)) {
+            d.copy_from_slice(&match p {
+                [g] => [*g, *g, *g, 255],
+                [g, a] => [*g, *g, *g, *a],
+                [r, g, b] => [*r, *g, *b, 255],
+                [r, g, b, a] => [*r, *g, *b, *a],
+                _ => [0; 4],
+            });
+        }
+        avg.push(&rgba);
+    }
+    Ok(Some(
+        std::mem::replace(avg, RowAverager::new((1, 1), (1, 1))).finish(),
+    ))
+}
+
+/// Averages rows of RGBA8 pixels, as they come, into a smaller image:
+/// each source pixel goes to the target pixel its position falls in, its
+/// colour weighed by its alpha.
+struct RowAverager {
+    src: (u32, u32),
+    out: image::RgbaImage,
+    /// Sums of the target row being filled: colour times alpha, alpha,
+    /// and the source pixels, per target pixel.
+    sums: Vec<[u64; 5]>,
+    /// The source rows seen, and the target row they fill.
+    y: u32,
+    target_row: u32,
+}
+
+impl RowAverager {
+    fn new(src: (u32, u32), dst: (u32, u32)) -> Self {
+        Self {
+            src,
+            out: image::RgbaImage::new(dst.0, dst.1),
+            sums: vec![[0; 5]; dst.0 as usize],
+            y: 0,
+            target_row: 0,
+        }
+    }
+
+    /// The next source row (4 bytes a pixel, the source's width).
+    fn push(&mut self, row: &[u8]) {
+        let (sw, sh) = self.src;
+        let (tw, th) = self.out.dimensions();
+        if self.y >= sh {
+            return;
+        }
+        let ty = (self.y as u64 * th as u64 / sh as u64) as u32;
+        if ty != self.target_row {
+            self.flush();
+            self.target_row = ty;
+        }
+        for (x, p) in row.chunks_exact(4).take(sw as usize).enumerate() {
+            let tx = (x as u64 * tw as u64 / sw as u64) as usize;
+            let a = u64::from(p[3]);
+            let s = &mut self.sums[tx];
+            s[0] += u64::from(p[0]) * a;
+            s[1] += u64::from(p[1]) * a;
+            s[2] += u64::from(p[2]) * a;
+            s[3] += a;
+            s[4] += 1;
+        }
+        self.y += 1;
+    }
+
+    /// Writes the target row being filled and clears the sums.
+    fn flush(&mut self) {
+        if self.target_row >= self.out.height() {
+            return;
+        }
+        for (x, s) in self.sums.iter_mut().enumerate() {
+            let px = match (s[3], s[4]) {
+                (0, _) | (_, 0) => [0; 4],
+                (a, n) => [
+                    ((s[0] + a / 2) / a) as u8,
+                    ((s[1] + a / 2) / a) as u8,
+                    ((s[2] + a / 2) / a) as u8,
+                    ((a + n / 2) / n) as u8,
+                ],
+            };
+            self.out
+                .put_pixel(x as u32, self.target_row, image::Rgba(px));
+            *s = [0; 5];
+        }
+    }
+
+    /// The averaged image.
+    fn finish(mut self) -> image::RgbaImage {
+        self.flush();
+        self.out
+    }
 }
 
 /// One line from [`BoundedLines`].

@@ -9,12 +9,52 @@ use wayglass::eval::{evaluate, prepare, table, EvalOptions, GuidanceRates, Rate}
 use wayglass::render::Renderer;
 use wayglass::sim::localiser::{parse_faults, parse_motion, Noise};
 use wayglass::sim::realistic::Realism;
-use wayglass::sim::walk::{destination_centre, walk_poses_with};
+use wayglass::sim::walk::{destination_centre, walk_poses_with, WalkOptions};
 use wayglass::sim::world::WorldError;
 
 use super::map_cmd::load_map;
 use super::render_cmd::{load_route, load_style, RouteSource};
 use super::write_output;
+
+/// Eval's walk: the detours (look-arounds, wrong turns) on unless turned
+/// off, where `render --walk` and `stream --walk` walk as a person does.
+#[derive(clap::Args, Clone, Copy)]
+pub struct EvalWalkArgs {
+    /// Walk the route (the default without --poses): at every turn a look-around before and after it, a pause and a wrong turn into another arm and back, a glance back mid-stretch, and looks at the destination (see --walk-speed, --walk-hz, --no-look-arounds, --no-wrong-turns).
+    #[arg(long)]
+    pub walk: bool,
+    /// With --walk, the walking speed, metres a second [default: 1.4].
+    #[arg(long)]
+    pub walk_speed: Option<f64>,
+    /// With --walk, poses a second [default: 10].
+    #[arg(long)]
+    pub walk_hz: Option<f64>,
+    /// With --walk, no look-arounds, glances back or looks at the destination.
+    #[arg(long)]
+    pub no_look_arounds: bool,
+    /// With --walk, no pause and no wrong turn at the turns.
+    #[arg(long)]
+    pub no_wrong_turns: bool,
+}
+
+impl EvalWalkArgs {
+    /// The walk's options, checked; `None` without `--walk`.
+    pub fn options(&self) -> Result<Option<WalkOptions>> {
+        super::render_cmd::walk_options(
+            self.walk,
+            (self.walk_speed, self.walk_hz),
+            [
+                (self.no_look_arounds, "--no-look-arounds"),
+                (self.no_wrong_turns, "--no-wrong-turns"),
+            ],
+            WalkOptions {
+                look_arounds: !self.no_look_arounds,
+                wrong_turns: !self.no_wrong_turns,
+                ..WalkOptions::eval()
+            },
+        )
+    }
+}
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -31,7 +71,7 @@ pub struct EvalArgs {
     pub poses: Option<PathBuf>,
     /// The walk (the default when no --poses) and its options.
     #[command(flatten)]
-    pub walk: super::render_cmd::WalkArgs,
+    pub walk: EvalWalkArgs,
     /// Localiser noise: none, imago, thesis, gps or SIGMA_M,SIGMA_DEG.
     #[arg(long, default_value = "none")]
     pub noise: String,
@@ -129,7 +169,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             &map,
             &route,
             destination_centre(&map, &route),
-            &walk.unwrap_or_default(),
+            &walk.unwrap_or_else(WalkOptions::eval),
         ),
     };
     if poses.is_empty() {
@@ -262,12 +302,12 @@ fn run_random(a: &EvalArgs, n: usize) -> Result<()> {
     let (map, _) = load_map(a.osm.as_deref())?;
     let sampled = random_routes(&map, n, a.seed)?;
     // Each route is walked: the walk's options apply with --walk or without.
-    let walk = super::render_cmd::WalkArgs {
+    let walk = EvalWalkArgs {
         walk: true,
         ..a.walk
     }
     .options()?
-    .unwrap_or_default();
+    .unwrap_or_else(WalkOptions::eval);
     let mut renderer = Renderer::new(adapter, wayglass::render::text::Fonts::shipped())?;
     let t0 = std::time::Instant::now();
     let mut rows = Vec::new();

@@ -35,7 +35,7 @@ use super::{write_output, Internal};
 /// (`sim::walk`), in place of a pose file.
 #[derive(clap::Args, Clone, Copy)]
 pub struct WalkArgs {
-    /// Walk the route: at every turn a look-around before and after it, a pause and a wrong turn into another arm and back, a glance back mid-stretch, and looks at the destination (see --walk-speed, --walk-hz, --no-look-arounds, --no-wrong-turns).
+    /// Walk the route as a person does, looking ahead (see --walk-speed, --walk-hz; --look-arounds and --wrong-turns add eval's detours).
     #[arg(long)]
     pub walk: bool,
     /// With --walk, the walking speed, metres a second [default: 1.4].
@@ -44,40 +44,32 @@ pub struct WalkArgs {
     /// With --walk, poses a second [default: 10].
     #[arg(long)]
     pub walk_hz: Option<f64>,
-    /// With --walk, no look-arounds, glances back or looks at the destination.
+    /// With --walk, look around before and after each turn, glance back mid-stretch and look at the destination.
     #[arg(long)]
-    pub no_look_arounds: bool,
-    /// With --walk, no pause and no wrong turn at the turns.
+    pub look_arounds: bool,
+    /// With --walk, pause at each turn and take a wrong turn into another arm and back.
     #[arg(long)]
-    pub no_wrong_turns: bool,
+    pub wrong_turns: bool,
 }
 
 impl WalkArgs {
     /// The walk's options, checked; `None` without `--walk` (its options
-    /// without `--walk` are an error).
+    /// without `--walk` are an error). A person's walk unless the detours
+    /// are asked for.
     pub fn options(&self) -> Result<Option<wayglass::sim::walk::WalkOptions>> {
-        if !self.walk {
-            for (given, flag) in [
-                (self.walk_speed.is_some(), "--walk-speed"),
-                (self.walk_hz.is_some(), "--walk-hz"),
-                (self.no_look_arounds, "--no-look-arounds"),
-                (self.no_wrong_turns, "--no-wrong-turns"),
-            ] {
-                if given {
-                    bail!("{flag} needs --walk");
-                }
-            }
-            return Ok(None);
-        }
-        let d = wayglass::sim::walk::WalkOptions::default();
-        let options = wayglass::sim::walk::WalkOptions {
-            speed_mps: self.walk_speed.unwrap_or(d.speed_mps),
-            rate_hz: self.walk_hz.unwrap_or(d.rate_hz),
-            look_arounds: !self.no_look_arounds,
-            wrong_turns: !self.no_wrong_turns,
-        };
-        options.validate().map_err(anyhow::Error::msg)?;
-        Ok(Some(options))
+        walk_options(
+            self.walk,
+            (self.walk_speed, self.walk_hz),
+            [
+                (self.look_arounds, "--look-arounds"),
+                (self.wrong_turns, "--wrong-turns"),
+            ],
+            wayglass::sim::walk::WalkOptions {
+                look_arounds: self.look_arounds,
+                wrong_turns: self.wrong_turns,
+                ..Default::default()
+            },
+        )
     }
 
     /// The walk's poses along `route` (with whether each is measured),
@@ -92,6 +84,34 @@ impl WalkArgs {
             wayglass::sim::walk::walk_poses_with(map, route, centre, &options)
         }))
     }
+}
+
+/// A walk's options: `base` with the pace and rate given, checked; `None`
+/// without `--walk`, where any of its options (`flags`, each with whether
+/// it was given) is an error.
+pub fn walk_options(
+    walk: bool,
+    (speed_mps, rate_hz): (Option<f64>, Option<f64>),
+    flags: [(bool, &str); 2],
+    base: wayglass::sim::walk::WalkOptions,
+) -> Result<Option<wayglass::sim::walk::WalkOptions>> {
+    if !walk {
+        let given = [
+            (speed_mps.is_some(), "--walk-speed"),
+            (rate_hz.is_some(), "--walk-hz"),
+        ];
+        if let Some((_, flag)) = given.into_iter().chain(flags).find(|(g, _)| *g) {
+            bail!("{flag} needs --walk");
+        }
+        return Ok(None);
+    }
+    let options = wayglass::sim::walk::WalkOptions {
+        speed_mps: speed_mps.unwrap_or(base.speed_mps),
+        rate_hz: rate_hz.unwrap_or(base.rate_hz),
+        ..base
+    };
+    options.validate().map_err(anyhow::Error::msg)?;
+    Ok(Some(options))
 }
 
 /// The options `render`, `stream` and `demo` share.
@@ -160,9 +180,12 @@ pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
         "virtual" => Background::Virtual,
         s => match s.strip_prefix("image:") {
             Some(path) => {
-                let img = wayglass::limits::read_image(Path::new(path))
+                // Decoded to at most the frame's size (it is stretched to
+                // the frame): a 16384 x 8192 picture never held whole.
+                let k = display.intrinsics();
+                let img = wayglass::limits::read_image_fitted(Path::new(path), k.width, k.height)
                     .context("cannot use the background image")?;
-                Background::Image(Arc::new(img.into_rgba8()))
+                Background::Image(Arc::new(img))
             }
             None => {
                 bail!("unknown background {s:?}: use see-through (or transparent), black (or additive), virtual or image:PATH")

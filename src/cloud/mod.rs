@@ -103,6 +103,68 @@ pub enum CloudError {
     /// The image is too large for 16-bit pixel coordinates.
     #[error("the image is {0} pixels wide; point pixels are 16-bit")]
     TooWide(u32),
+    /// The step would sample far more points than the depth map resolves.
+    #[error("step {step} on a {width} x {height} panorama gives {points} points, {per_cell} per cell of its {depth_width} x {depth_height} depth map; at most {max} are made (limits::MAX_SAMPLES_PER_DEPTH_CELL a cell, limits::MAX_CLOUD_POINTS in all): use step {min_step} or more")]
+    TooManyPoints {
+        /// The step asked for.
+        step: u32,
+        /// The image's size.
+        width: u32,
+        /// The image's height.
+        height: u32,
+        /// The points it would give.
+        points: u64,
+        /// Of them, per depth cell.
+        per_cell: u64,
+        /// The depth map's size.
+        depth_width: u32,
+        /// The depth map's height.
+        depth_height: u32,
+        /// The most points made.
+        max: u64,
+        /// The smallest step within them.
+        min_step: u32,
+    },
+}
+
+/// The most points [`cloud_from_panorama`] makes of a `w` x `h` panorama
+/// with a `dw` x `dh` depth map: [`crate::limits::MAX_SAMPLES_PER_DEPTH_CELL`]
+/// a cell, and [`crate::limits::MAX_CLOUD_POINTS`] in all. Past the depth
+/// map's resolution a point adds only the image's colour on the same
+/// plane, and a 16384 x 8192 panorama at step 1 (134 million points) would
+/// take some 5 GB.
+///
+/// ```
+/// // A full-resolution Street View panorama, its 512 x 256 depth map:
+/// // step 4 (4096 x 2048 points, 64 a cell) is the finest.
+/// assert_eq!(wayglass::cloud::max_points(512, 256), 8_388_608);
+/// ```
+pub fn max_points(dw: u32, dh: u32) -> u64 {
+    (dw.max(1) as u64 * dh.max(1) as u64 * crate::limits::MAX_SAMPLES_PER_DEPTH_CELL)
+        .min(crate::limits::MAX_CLOUD_POINTS as u64)
+}
+
+/// Refuses a step that samples more than [`max_points`].
+fn check_points(step: u32, (w, h): (u32, u32), (dw, dh): (u32, u32)) -> Result<(), CloudError> {
+    let points = |s: u32| (w / s) as u64 * (h / s) as u64;
+    let max = max_points(dw, dh);
+    if points(step) <= max {
+        return Ok(());
+    }
+    let min_step = (step..=w.max(1))
+        .find(|&s| points(s) <= max)
+        .unwrap_or(w.max(1));
+    Err(CloudError::TooManyPoints {
+        step,
+        width: w,
+        height: h,
+        points: points(step),
+        per_cell: points(step) / (dw.max(1) as u64 * dh.max(1) as u64),
+        depth_width: dw,
+        depth_height: dh,
+        max,
+        min_step,
+    })
 }
 
 /// The camera centre of a panorama in a map's frame: its ground position
@@ -122,11 +184,12 @@ pub fn cloud_from_panorama(
     if w > u16::MAX as u32 + 1 || h > u16::MAX as u32 + 1 {
         return Err(CloudError::TooWide(w));
     }
-    let (dw, _) = pano.depth.size();
+    let (dw, dh) = pano.depth.size();
     let step = options.step.unwrap_or((w / dw.max(1)).max(1));
     if step == 0 || step > w {
         return Err(CloudError::BadStep { step, width: w });
     }
+    check_points(step, (w, h), (dw, dh))?;
     if options.max_range_m.is_nan() || options.max_range_m <= 0.0 {
         return Err(CloudError::BadRange(options.max_range_m));
     }

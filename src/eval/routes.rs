@@ -241,15 +241,21 @@ mod tests {
     }
 
     #[test]
-    fn an_extract_without_streets_never_reaches_the_sampler() {
-        // A building and no street: the map itself is refused, so the
-        // sampler's own `NoStreets` is a guard for maps built otherwise.
+    fn an_extract_without_streets_is_refused_by_the_sampler() {
+        // A building and no street: a map (`map info` describes it), on
+        // which the sampler finds nothing to route on.
         let mut b = crate::map::osm::OsmBuilder::new(crate::frame::LatLon::new(60.0, 25.0));
         b.building(0.0, 0.0, 20.0, 20.0, &[("name", "Alone")]);
-        let err = Map::build(&b.finish(), &Default::default(), "no streets").unwrap_err();
-        assert!(
-            matches!(err, crate::map::MapError::NoStreets { .. }),
-            "{err:?}"
+        let map = Map::build(&b.finish(), &Default::default(), "no streets").unwrap();
+        assert!(map.streets.is_empty());
+        assert_eq!(
+            random_routes(&map, 3, 1).unwrap_err(),
+            RandomRoutesError::NoStreets
+        );
+        let to = crate::route::router::Target::Id(map.buildings[0].osm_id);
+        assert_eq!(
+            route(&map, glam::DVec2::ZERO, &to).unwrap_err(),
+            crate::route::RouteError::NoStreets
         );
     }
 

@@ -894,6 +894,52 @@ fn build_one(
     options: &IntersectionOptions,
 ) -> Option<Intersection> {
     let in_cluster = |n: u32| cluster.contains(&n);
+    let exits = cluster_exits(graph, cluster, &in_cluster, is_junction, options);
+    if exits.len() < options.min_arms {
+        return None;
+    }
+    let group = group_exits(&exits, options);
+    let mut groups: Vec<usize> = group.clone();
+    groups.sort_unstable();
+    groups.dedup();
+    if groups.len() < options.min_arms {
+        return None;
+    }
+    let centre = cluster_centre(streets, graph, cluster);
+    let drafts = arm_drafts(streets, &exits, &group, &groups, centre);
+    let (kind, polygon, ends) = pavement(streets, graph, cluster, is_junction, side, options);
+    if polygon.0.is_empty() {
+        return None;
+    }
+    let arms = drafts
+        .into_iter()
+        .map(|a| a.into_arm(graph, &polygon, &ends, centre))
+        .collect();
+    let mut osm_node_ids: Vec<i64> = cluster
+        .iter()
+        .map(|&n| graph.nodes[n as usize].osm_id)
+        .collect();
+    osm_node_ids.sort_unstable();
+    Some(Intersection {
+        id: 0,
+        osm_node_ids,
+        nodes: cluster.to_vec(),
+        centre_enu: centre,
+        kind,
+        polygon,
+        arms,
+    })
+}
+
+/// The ways leaving a cluster of nodes, each followed out to where it
+/// gives its direction (`follow`).
+fn cluster_exits(
+    graph: &StreetGraph,
+    cluster: &[u32],
+    in_cluster: &dyn Fn(u32) -> bool,
+    is_junction: &dyn Fn(u32) -> bool,
+    options: &IntersectionOptions,
+) -> Vec<Exit> {
     let mut exits = Vec::new();
     for &u in cluster {
         for &e in &graph.adjacency[u as usize] {
@@ -906,7 +952,7 @@ fn build_one(
                 graph,
                 u,
                 v,
-                &in_cluster,
+                in_cluster,
                 is_junction,
                 options.arm_sample_m,
                 options.min_arm_length_m,
@@ -927,10 +973,13 @@ fn build_one(
             });
         }
     }
-    if exits.len() < options.min_arms {
-        return None;
-    }
-    // Group exits into arms.
+    exits
+}
+
+/// The exits grouped into arms: each exit's group, the lowest index of
+/// the exits it merges with (side by side, leaving within the merge
+/// angle).
+fn group_exits(exits: &[Exit], options: &IntersectionOptions) -> Vec<usize> {
     let n = exits.len();
     let mut group: Vec<usize> = (0..n).collect();
     let cos_max = options.arm_merge_angle_deg.to_radians().cos();
@@ -962,14 +1011,12 @@ fn build_one(
             }
         }
     }
-    let mut groups: Vec<usize> = group.clone();
-    groups.sort_unstable();
-    groups.dedup();
-    if groups.len() < options.min_arms {
-        return None;
-    }
+    group
+}
 
-    // The centre: mean of the nodes on roads (the widest class present).
+/// The centre of a cluster: the mean of its nodes on roads (the widest
+/// class present).
+fn cluster_centre(streets: &[Street], graph: &StreetGraph, cluster: &[u32]) -> DVec2 {
     let node_width = |n: u32| widest_at(streets, graph, n);
     let max_w = cluster.iter().map(|&n| node_width(n)).fold(0.0, f64::max);
     let core: Vec<DVec2> = cluster
@@ -977,17 +1024,31 @@ fn build_one(
         .filter(|&&n| node_width(n) >= 0.5 * max_w)
         .map(|&n| graph.pos(n))
         .collect();
-    let centre = core.iter().copied().sum::<DVec2>() / core.len().max(1) as f64;
+    core.iter().copied().sum::<DVec2>() / core.len().max(1) as f64
+}
 
-    struct ArmDraft {
-        dir: DVec2,
-        half_width: f64,
-        name: Option<String>,
-        exits: Vec<(u32, u32)>,
-        streets: Vec<u32>,
-    }
+/// An arm before its mouth is known.
+struct ArmDraft {
+    dir: DVec2,
+    half_width: f64,
+    name: Option<String>,
+    exits: Vec<(u32, u32)>,
+    streets: Vec<u32>,
+}
+
+/// Each group of exits as an arm's draft: its direction (its roads'
+/// where it has roads), width about the centre, name, exits and streets,
+/// in bearing order.
+fn arm_drafts(
+    streets: &[Street],
+    exits: &[Exit],
+    group: &[usize],
+    groups: &[usize],
+    centre: DVec2,
+) -> Vec<ArmDraft> {
+    let n = exits.len();
     let mut drafts: Vec<ArmDraft> = Vec::new();
-    for g in groups {
+    for &g in groups {
         let members: Vec<&Exit> = (0..n)
             .filter(|&i| group[i] == g)
             .map(|i| &exits[i])
@@ -1028,6 +1089,28 @@ fn build_one(
     }
     drafts.sort_by(|a, b| bearing_deg(a.dir).total_cmp(&bearing_deg(b.dir)));
 
+    drafts
+}
+
+/// The paved area of a cluster: at each junction node, the roads cut
+/// back to where their kerbs meet their neighbours' (as osm2streets trims
+/// roads), and the stretches tagged as inside the junction. Gives the
+/// junction's kind, the polygon, and where each way `(node, next node)`
+/// was cut (its point and direction).
+#[allow(clippy::type_complexity)]
+fn pavement(
+    streets: &[Street],
+    graph: &StreetGraph,
+    cluster: &[u32],
+    is_junction: &dyn Fn(u32) -> bool,
+    side: DrivingSide,
+    options: &IntersectionOptions,
+) -> (
+    JunctionKind,
+    MultiPolygon<f64>,
+    HashMap<(u32, u32), (DVec2, DVec2)>,
+) {
+    let in_cluster = |n: u32| cluster.contains(&n);
     // The paved area: at each junction node, the roads cut back to where
     // their kerbs meet their neighbours' (as osm2streets trims roads), and
     // the carriageways between the cluster's nodes. Where the cluster has
@@ -1124,59 +1207,49 @@ fn build_one(
             shape = shape.union(&Polygon::new(LineString::new(ring), vec![]));
         }
     }
-    let polygon = shape;
-    if polygon.0.is_empty() {
-        return None;
-    }
+    (kind, shape, ends)
+}
 
-    let arms = drafts
-        .into_iter()
-        .map(|a| {
-            // The mouth: where the arm's ways are cut back at their nodes
-            // (their mean, for an arm of several: a dual carriageway's
-            // two, a road and its sidewalks), on the polygon's edge.
-            let exit_ends: Vec<DVec2> = a
-                .exits
-                .iter()
-                .filter_map(|e| ends.get(e).copied())
-                // A cut end that another node's piece covers: on along
-                // the way to the outline.
-                .map(|(p, dir)| p + dir * ray_exit(&polygon, p, dir).unwrap_or(0.0))
-                .collect();
-            let mouth = if exit_ends.is_empty() {
-                // No cut end (its paths leave from sidewalk corners): it
-                // opens where the outline comes nearest its first node.
-                let node = graph.pos(a.exits[0].0);
-                nearest_on_outline(&polygon, node).unwrap_or(node)
-            } else {
-                exit_ends.iter().copied().sum::<DVec2>() / exit_ends.len() as f64
-            };
-            let trim = (mouth - centre).dot(a.dir).max(0.5);
-            Arm {
-                bearing_deg: bearing_deg(a.dir),
-                name: a.name,
-                width_m: 2.0 * a.half_width,
-                mouth_enu: mouth,
-                trim_m: trim,
-                exits: a.exits,
-                streets: a.streets,
-            }
-        })
-        .collect();
-    let mut osm_node_ids: Vec<i64> = cluster
-        .iter()
-        .map(|&n| graph.nodes[n as usize].osm_id)
-        .collect();
-    osm_node_ids.sort_unstable();
-    Some(Intersection {
-        id: 0,
-        osm_node_ids,
-        nodes: cluster.to_vec(),
-        centre_enu: centre,
-        kind,
-        polygon,
-        arms,
-    })
+impl ArmDraft {
+    /// The arm, its mouth placed on `polygon`.
+    fn into_arm(
+        self,
+        graph: &StreetGraph,
+        polygon: &MultiPolygon<f64>,
+        ends: &HashMap<(u32, u32), (DVec2, DVec2)>,
+        centre: DVec2,
+    ) -> Arm {
+        let a = self;
+        // The mouth: where the arm's ways are cut back at their nodes
+        // (their mean, for an arm of several: a dual carriageway's
+        // two, a road and its sidewalks), on the polygon's edge.
+        let exit_ends: Vec<DVec2> = a
+            .exits
+            .iter()
+            .filter_map(|e| ends.get(e).copied())
+            // A cut end that another node's piece covers: on along
+            // the way to the outline.
+            .map(|(p, dir)| p + dir * ray_exit(polygon, p, dir).unwrap_or(0.0))
+            .collect();
+        let mouth = if exit_ends.is_empty() {
+            // No cut end (its paths leave from sidewalk corners): it
+            // opens where the outline comes nearest its first node.
+            let node = graph.pos(a.exits[0].0);
+            nearest_on_outline(polygon, node).unwrap_or(node)
+        } else {
+            exit_ends.iter().copied().sum::<DVec2>() / exit_ends.len() as f64
+        };
+        let trim = (mouth - centre).dot(a.dir).max(0.5);
+        Arm {
+            bearing_deg: bearing_deg(a.dir),
+            name: a.name,
+            width_m: 2.0 * a.half_width,
+            mouth_enu: mouth,
+            trim_m: trim,
+            exits: a.exits,
+            streets: a.streets,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -41,6 +41,11 @@ pub struct MapOptions {
     pub intersections: IntersectionOptions,
 }
 
+/// What [`Map::missing`] says of a map without walkable streets, and the
+/// router's refusal.
+pub const NO_STREETS: &str =
+    "no walkable streets (highway=* ways a pedestrian may use): wayglass needs them to route";
+
 /// What is wrong with a map source.
 #[derive(Debug, thiserror::Error)]
 pub enum MapError {
@@ -50,12 +55,6 @@ pub enum MapError {
     /// The extract holds no nodes at all.
     #[error("{source_name} holds no nodes")]
     Empty {
-        /// The file or source.
-        source_name: String,
-    },
-    /// The extract holds no walkable streets.
-    #[error("{source_name} holds no walkable streets (highway=* ways a pedestrian may use): wayglass needs them to route")]
-    NoStreets {
         /// The file or source.
         source_name: String,
     },
@@ -120,6 +119,9 @@ impl Map {
     /// hides nothing behind buildings.
     pub fn missing(&self) -> Vec<&'static str> {
         let mut v = Vec::new();
+        if self.streets.is_empty() {
+            v.push(NO_STREETS);
+        }
         if self.buildings.is_empty() {
             v.push(
                 "no buildings (closed ways or multipolygons tagged building=*): \
@@ -174,12 +176,10 @@ impl Map {
         };
         let (buildings, building_stats) =
             buildings::assemble_buildings(data, &frame, &options.buildings);
+        // An extract without walkable streets (every way `foot=no`, as some
+        // routing engines' test extracts are) is still a map: `map info`
+        // describes it and warns ([`Map::missing`]); routing refuses it.
         let (streets, graph) = streets::build_streets(data, &frame);
-        if streets.is_empty() {
-            return Err(MapError::NoStreets {
-                source_name: source_name.to_owned(),
-            });
-        }
         let junction_nodes = (0..graph.nodes.len() as u32)
             .filter(|&n| graph.neighbours(n).len() >= 3)
             .count();

@@ -5,8 +5,8 @@
 //! Takes a [`FrameDraw`]'s text items; gives a [`TextDraw`] (the atlas's
 //! bind group and the glyphs' vertices).
 
-use super::prepare::{buffer, texture_from_image};
 use super::text;
+use super::upload::{buffer, texture_from_image};
 use super::{quad, rgba8, FrameDraw, Renderer, Vertex2d};
 
 /// Size of the text atlas, pixels.

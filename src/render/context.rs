@@ -61,7 +61,20 @@ impl RenderContext {
     /// else by preference and device type, then backend (Vulkan before GL),
     /// then name.
     pub fn new(preference: AdapterPreference) -> Result<Self, RenderError> {
+        Self::on_backends(preference, None)
+    }
+
+    /// [`RenderContext::new`] on the given backends only (`None`: those
+    /// `WGPU_BACKEND` names, else all): the tests run on each of Mesa's
+    /// CPU backends in turn, GL (llvmpipe) and Vulkan (lavapipe).
+    pub fn on_backends(
+        preference: AdapterPreference,
+        backends: Option<wgpu::Backends>,
+    ) -> Result<Self, RenderError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        if let Some(b) = backends {
+            desc.backends = b;
+        }
         // No draw here is indirect: the validation of indirect calls (a
         // compute pipeline, some 6 MB on llvmpipe) only where asked for.
         if std::env::var_os("WGPU_VALIDATION_INDIRECT_CALL").is_none() {

@@ -56,6 +56,7 @@ mod readback;
 pub mod silhouettes;
 mod targets;
 pub mod text;
+mod upload;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -180,7 +181,7 @@ impl Renderer {
         let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df, n);
         let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df, n);
         let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
-        let white_view = prepare::texture_from_image(&ctx, &white_img, "white");
+        let white_view = upload::texture_from_image(&ctx, &white_img, "white");
         let white = overlay.bind(&ctx.device, &white_view);
         Self {
             ctx,

@@ -220,6 +220,9 @@ pub fn match_line(
     line: &[LatLon],
     destination: Option<Destination>,
 ) -> Result<Route, RouteError> {
+    if map.streets.is_empty() {
+        return Err(RouteError::NoStreets);
+    }
     if line.len() > crate::limits::MAX_ROUTE_VERTICES {
         return Err(GivenRouteError::TooManyPoints(line.len()).into());
     }

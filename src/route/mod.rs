@@ -191,6 +191,9 @@ pub enum RouteError {
     /// The destination name is unknown or ambiguous, or the id unknown.
     #[error(transparent)]
     Destination(#[from] crate::map::LookupError),
+    /// The map has no walkable street at all.
+    #[error("the map holds {}", crate::map::NO_STREETS)]
+    NoStreets,
     /// A point is too far from every walkable street.
     #[error("{what} is {distance_m:.0} m from the nearest walkable street (at most {max_m:.0} m): outside the map?")]
     FarFromStreets {

@@ -126,6 +126,9 @@ pub fn resolve(map: &Map, target: &Target) -> Result<Destination, RouteError> {
 
 /// The shortest walking route from `start_enu` to `target`.
 pub fn route(map: &Map, start_enu: DVec2, target: &Target) -> Result<Route, RouteError> {
+    if map.streets.is_empty() {
+        return Err(RouteError::NoStreets);
+    }
     let mut destination = resolve(map, target)?;
     let s = snap(map, start_enu, "the start")?;
     let g = snap(map, destination.point_enu, "the destination")?;

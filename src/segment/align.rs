@@ -224,110 +224,88 @@ pub fn align_and_confirm(
     if walls_enu.is_empty() || candidates.is_empty() {
         return (Vec::new(), Vec::new());
     }
-    // Points in a grid.
-    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-    for p in walls_enu {
-        lo = lo.min(*p);
-        hi = hi.max(*p);
-    }
-    let dims = (
-        (((hi.x - lo.x) / CELL_M) as usize + 1).min(4096),
-        (((hi.y - lo.y) / CELL_M) as usize + 1).min(4096),
+    let grid = PointGrid::new(walls_enu);
+    let groups = Groups::of(buildings, candidates);
+    // Current motion per group: (tx, ty, theta rad).
+    let mut motion = vec![[0.0f64; 3]; groups.members.len()];
+    let edges_of = |motion: &[[f64; 3]]| groups.edges(buildings, candidates, motion);
+    let first_edges = edges_of(&motion);
+    let before = groups.rms(
+        &first_edges,
+        &grid.matches(walls_enu, &first_edges, GATES_M[0]),
     );
-    let cell_of = |p: DVec2| {
-        let c = ((p - lo) / CELL_M).floor();
-        (c.x >= 0.0 && c.y >= 0.0 && (c.x as usize) < dims.0 && (c.y as usize) < dims.1)
-            .then(|| c.y as usize * dims.0 + c.x as usize)
-    };
-    let mut starts = vec![0u32; dims.0 * dims.1 + 1];
-    for p in walls_enu {
-        if let Some(c) = cell_of(*p) {
-            starts[c + 1] += 1;
+    // The last iteration's shift information per group (see
+    // `Alignment::weakest_points`).
+    let mut weakest = vec![0.0f64; groups.members.len()];
+    for &gate in &GATES_M {
+        let edges = edges_of(&motion);
+        let best = grid.matches(walls_enu, &edges, gate);
+        let sys = groups.normal_equations(walls_enu, &edges, &best, &motion);
+        groups.step(sys, &mut motion, &mut weakest, options);
+    }
+    let last_edges = edges_of(&motion);
+    let after = groups.rms(
+        &last_edges,
+        &grid.matches(walls_enu, &last_edges, GATES_M[0]),
+    );
+    groups.verdicts(candidates, &motion, (&before, &after), &weakest, options)
+}
+
+/// The wall points in a grid of [`CELL_M`] cells: each cell's points are
+/// `order[starts[c]..starts[c + 1]]`.
+struct PointGrid {
+    lo: DVec2,
+    dims: (usize, usize),
+    starts: Vec<u32>,
+    order: Vec<u32>,
+}
+
+impl PointGrid {
+    fn new(walls_enu: &[DVec2]) -> Self {
+        let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+        for p in walls_enu {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
         }
-    }
-    for i in 1..starts.len() {
-        starts[i] += starts[i - 1];
-    }
-    let mut fill = starts.clone();
-    let mut order = vec![0u32; walls_enu.len()];
-    for (i, p) in walls_enu.iter().enumerate() {
-        if let Some(c) = cell_of(*p) {
-            order[fill[c] as usize] = i as u32;
-            fill[c] += 1;
+        let dims = (
+            (((hi.x - lo.x) / CELL_M) as usize + 1).min(4096),
+            (((hi.y - lo.y) / CELL_M) as usize + 1).min(4096),
+        );
+        let cell_of = |p: DVec2| {
+            let c = ((p - lo) / CELL_M).floor();
+            (c.x >= 0.0 && c.y >= 0.0 && (c.x as usize) < dims.0 && (c.y as usize) < dims.1)
+                .then(|| c.y as usize * dims.0 + c.x as usize)
+        };
+        let mut starts = vec![0u32; dims.0 * dims.1 + 1];
+        for p in walls_enu {
+            if let Some(c) = cell_of(*p) {
+                starts[c + 1] += 1;
+            }
+        }
+        for i in 1..starts.len() {
+            starts[i] += starts[i - 1];
+        }
+        let mut fill = starts.clone();
+        let mut order = vec![0u32; walls_enu.len()];
+        for (i, p) in walls_enu.iter().enumerate() {
+            if let Some(c) = cell_of(*p) {
+                order[fill[c] as usize] = i as u32;
+                fill[c] += 1;
+            }
+        }
+
+        Self {
+            lo,
+            dims,
+            starts,
+            order,
         }
     }
 
-    // Footprints that overlap (a building mapped inside another, parts of
-    // one structure) move as one: groups of candidates.
-    let mut group: Vec<usize> = (0..candidates.len()).collect();
-    fn root(g: &mut [usize], mut i: usize) -> usize {
-        while g[i] != i {
-            g[i] = g[g[i]];
-            i = g[i];
-        }
-        i
-    }
-    for i in 0..candidates.len() {
-        for j in i + 1..candidates.len() {
-            if overlaps(&buildings[candidates[i]], &buildings[candidates[j]]) {
-                let (a, b) = (root(&mut group, i), root(&mut group, j));
-                group[a] = b;
-            }
-        }
-    }
-    let roots: Vec<usize> = (0..candidates.len()).map(|i| root(&mut group, i)).collect();
-    let mut ids = vec![usize::MAX; candidates.len()];
-    let mut members: Vec<Vec<usize>> = Vec::new();
-    for i in 0..candidates.len() {
-        if ids[roots[i]] == usize::MAX {
-            ids[roots[i]] = members.len();
-            members.push(Vec::new());
-        }
-        members[ids[roots[i]]].push(i);
-    }
-    let group_of: Vec<usize> = (0..candidates.len()).map(|i| ids[roots[i]]).collect();
-    // The groups' pivots and sizes.
-    let pivots: Vec<(DVec2, f64)> = members
-        .iter()
-        .map(|m| {
-            let (mut mn, mut mx) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
-            for &k in m {
-                if let Some(r) = buildings[candidates[k]].footprint.bounding_rect() {
-                    mn = mn.min(DVec2::new(r.min().x, r.min().y));
-                    mx = mx.max(DVec2::new(r.max().x, r.max().y));
-                }
-            }
-            if mn.is_finite() {
-                (0.5 * (mn + mx), (0.5 * (mx - mn).length()).max(1.0))
-            } else {
-                (DVec2::ZERO, 1.0)
-            }
-        })
-        .collect();
-    // Current motion per group: (tx, ty, theta rad).
-    let mut motion = vec![[0.0f64; 3]; members.len()];
-    let moved =
-        |k: usize, m: &[f64; 3], p: DVec2| rigid(p, pivots[k].0, DVec2::new(m[0], m[1]), m[2]);
-    let edges_of = |motion: &[[f64; 3]]| {
-        let mut edges = Vec::new();
-        for (ci, &b) in candidates.iter().enumerate() {
-            let k = group_of[ci];
-            for poly in &buildings[b].footprint.0 {
-                for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
-                    for l in ring.lines() {
-                        let a = moved(k, &motion[k], DVec2::new(l.start.x, l.start.y));
-                        let e = moved(k, &motion[k], DVec2::new(l.end.x, l.end.y));
-                        if (e - a).length() > 0.3 {
-                            edges.push(Edge { a, b: e, owner: k });
-                        }
-                    }
-                }
-            }
-        }
-        edges
-    };
-    // For each point, its nearest edge within the gate: (distance, edge).
-    let matches = |edges: &[Edge], gate: f64| {
+    /// For each point, its nearest edge within the gate: (distance, edge;
+    /// `u32::MAX` for none).
+    fn matches(&self, walls_enu: &[DVec2], edges: &[Edge], gate: f64) -> Vec<(f64, u32)> {
+        let (lo, dims, starts, order) = (self.lo, self.dims, &self.starts, &self.order);
         let mut best: Vec<(f64, u32)> = vec![(f64::INFINITY, u32::MAX); walls_enu.len()];
         for (ei, e) in edges.iter().enumerate() {
             let (mn, mx) = (
@@ -357,16 +335,127 @@ pub fn align_and_confirm(
             }
         }
         best
-    };
-    let huber = |r: f64| {
-        if r.abs() <= HUBER_M {
-            1.0
-        } else {
-            HUBER_M / r.abs()
+    }
+}
+
+/// A group's fit: the robust RMS distance of its matched points, and how
+/// many there are.
+type Fit = (f64, usize);
+
+/// A normal-equation system of one group in (tx, ty, theta * size): the
+/// matrix, the right-hand side, the weights' sum and the points.
+type System = ([[f64; 3]; 3], [f64; 3], f64, usize);
+
+/// The candidates grouped: footprints that overlap (a building mapped
+/// inside another, parts of one structure) move as one.
+struct Groups {
+    /// Each candidate's group.
+    group_of: Vec<usize>,
+    /// Each group's candidates.
+    members: Vec<Vec<usize>>,
+    /// Each group's pivot (its box's centre) and size (half its diagonal,
+    /// at least 1 m).
+    pivots: Vec<(DVec2, f64)>,
+}
+
+/// The robust weight of a residual (Huber at [`HUBER_M`]).
+fn huber(r: f64) -> f64 {
+    if r.abs() <= HUBER_M {
+        1.0
+    } else {
+        HUBER_M / r.abs()
+    }
+}
+
+impl Groups {
+    fn of(buildings: &[Building], candidates: &[usize]) -> Self {
+        fn root(g: &mut [usize], mut i: usize) -> usize {
+            while g[i] != i {
+                g[i] = g[g[i]];
+                i = g[i];
+            }
+            i
         }
-    };
-    // Robust RMS per candidate for a set of matches.
-    let rms = |edges: &[Edge], best: &[(f64, u32)]| {
+        let mut group: Vec<usize> = (0..candidates.len()).collect();
+        for i in 0..candidates.len() {
+            for j in i + 1..candidates.len() {
+                if overlaps(&buildings[candidates[i]], &buildings[candidates[j]]) {
+                    let (a, b) = (root(&mut group, i), root(&mut group, j));
+                    group[a] = b;
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..candidates.len()).map(|i| root(&mut group, i)).collect();
+        let mut ids = vec![usize::MAX; candidates.len()];
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        for i in 0..candidates.len() {
+            if ids[roots[i]] == usize::MAX {
+                ids[roots[i]] = members.len();
+                members.push(Vec::new());
+            }
+            members[ids[roots[i]]].push(i);
+        }
+        let group_of: Vec<usize> = (0..candidates.len()).map(|i| ids[roots[i]]).collect();
+        let pivots: Vec<(DVec2, f64)> = members
+            .iter()
+            .map(|m| {
+                let (mut mn, mut mx) =
+                    (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+                for &k in m {
+                    if let Some(r) = buildings[candidates[k]].footprint.bounding_rect() {
+                        mn = mn.min(DVec2::new(r.min().x, r.min().y));
+                        mx = mx.max(DVec2::new(r.max().x, r.max().y));
+                    }
+                }
+                if mn.is_finite() {
+                    (0.5 * (mn + mx), (0.5 * (mx - mn).length()).max(1.0))
+                } else {
+                    (DVec2::ZERO, 1.0)
+                }
+            })
+            .collect();
+        Self {
+            group_of,
+            members,
+            pivots,
+        }
+    }
+
+    /// The outline's point `p` of group `k` moved by `m`.
+    fn moved(&self, k: usize, m: &[f64; 3], p: DVec2) -> DVec2 {
+        rigid(p, self.pivots[k].0, DVec2::new(m[0], m[1]), m[2])
+    }
+
+    /// The candidates' outline edges (longer than 0.3 m), moved.
+    fn edges(
+        &self,
+        buildings: &[Building],
+        candidates: &[usize],
+        motion: &[[f64; 3]],
+    ) -> Vec<Edge> {
+        let group_of = &self.group_of;
+        let moved = |k: usize, m: &[f64; 3], p: DVec2| self.moved(k, m, p);
+        let mut edges = Vec::new();
+        for (ci, &b) in candidates.iter().enumerate() {
+            let k = group_of[ci];
+            for poly in &buildings[b].footprint.0 {
+                for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
+                    for l in ring.lines() {
+                        let a = moved(k, &motion[k], DVec2::new(l.start.x, l.start.y));
+                        let e = moved(k, &motion[k], DVec2::new(l.end.x, l.end.y));
+                        if (e - a).length() > 0.3 {
+                            edges.push(Edge { a, b: e, owner: k });
+                        }
+                    }
+                }
+            }
+        }
+        edges
+    }
+
+    /// Robust RMS per group for a set of matches, and its matched points.
+    fn rms(&self, edges: &[Edge], best: &[(f64, u32)]) -> Vec<Fit> {
+        let members = &self.members;
         let mut acc = vec![(0.0f64, 0.0f64, 0usize); members.len()];
         for &(d, ei) in best {
             if ei != u32::MAX {
@@ -389,18 +478,20 @@ pub fn align_and_confirm(
                 )
             })
             .collect::<Vec<_>>()
-    };
+    }
 
-    let first_edges = edges_of(&motion);
-    let before = rms(&first_edges, &matches(&first_edges, GATES_M[0]));
-    // The last iteration's shift information per group (see
-    // `Alignment::weakest_points`).
-    let mut weakest = vec![0.0f64; members.len()];
-    for &gate in &GATES_M {
-        let edges = edges_of(&motion);
-        let best = matches(&edges, gate);
+    /// Each group's normal equations for the matched points.
+    fn normal_equations(
+        &self,
+        walls_enu: &[DVec2],
+        edges: &[Edge],
+        best: &[(f64, u32)],
+        motion: &[[f64; 3]],
+    ) -> Vec<System> {
+        let (members, pivots) = (&self.members, &self.pivots);
         // Normal equations per candidate in (tx, ty, theta * size).
-        let mut sys = vec![([[0.0f64; 3]; 3], [0.0f64; 3], 0.0f64, 0usize); members.len()];
+        let mut sys: Vec<System> =
+            vec![([[0.0f64; 3]; 3], [0.0f64; 3], 0.0f64, 0usize); members.len()];
         for (pi, &(_, ei)) in best.iter().enumerate() {
             if ei == u32::MAX {
                 continue;
@@ -437,6 +528,21 @@ pub fn align_and_confirm(
             s.2 += w;
             s.3 += 1;
         }
+        sys
+    }
+
+    /// One Gauss-Newton step per group (with a small ridge), the motion
+    /// clamped to the options' largest shift and turn; a group with too few
+    /// points stays where it is mapped. Keeps each group's weakest shift
+    /// information in `weakest`.
+    fn step(
+        &self,
+        sys: Vec<System>,
+        motion: &mut [[f64; 3]],
+        weakest: &mut [f64],
+        options: &AlignOptions,
+    ) {
+        let pivots = &self.pivots;
         for (k, (mut m, rhs, wsum, n)) in sys.into_iter().enumerate() {
             // The smaller eigenvalue of the 2 x 2 shift block.
             let (a, b, c) = (m[0][0], m[0][1], m[1][1]);
@@ -470,34 +576,45 @@ pub fn align_and_confirm(
             cur[2] = cur[2].clamp(-max_rot, max_rot);
         }
     }
-    let last_edges = edges_of(&motion);
-    let after = rms(&last_edges, &matches(&last_edges, GATES_M[0]));
-    let (mut out, mut confirmed) = (Vec::new(), Vec::new());
-    for (k, m) in motion.iter().enumerate() {
-        let (c, size) = pivots[k];
-        let reach = DVec2::new(m[0], m[1]).length() + m[2].abs() * size;
-        let (rb, nb) = before[k];
-        let (ra, na) = after[k];
-        // Far enough to be worth moving, and fitting clearly better moved.
-        let worth = reach >= options.min_motion_m && ra < 0.8 * rb;
-        if !worth && nb >= options.min_points && rb <= CONFIRM_RMS_M {
-            confirmed.extend(members[k].iter().map(|&ci| candidates[ci]));
-        } else if worth && na >= options.min_points {
-            for &ci in &members[k] {
-                out.push(Alignment {
-                    building: candidates[ci],
-                    pivot_enu: [c.x, c.y],
-                    shift_enu: [m[0], m[1]],
-                    rotate_deg: m[2].to_degrees(),
-                    points: na.max(nb),
-                    rms_before_m: rb,
-                    rms_after_m: ra,
-                    weakest_points: weakest[k],
-                });
+
+    /// The alignments worth making (far enough, fitting clearly better)
+    /// and the buildings the walls confirm as mapped.
+    fn verdicts(
+        &self,
+        candidates: &[usize],
+        motion: &[[f64; 3]],
+        (before, after): (&[Fit], &[Fit]),
+        weakest: &[f64],
+        options: &AlignOptions,
+    ) -> (Vec<Alignment>, Vec<usize>) {
+        let (members, pivots) = (&self.members, &self.pivots);
+        let (mut out, mut confirmed) = (Vec::new(), Vec::new());
+        for (k, m) in motion.iter().enumerate() {
+            let (c, size) = pivots[k];
+            let reach = DVec2::new(m[0], m[1]).length() + m[2].abs() * size;
+            let (rb, nb) = before[k];
+            let (ra, na) = after[k];
+            // Far enough to be worth moving, and fitting clearly better moved.
+            let worth = reach >= options.min_motion_m && ra < 0.8 * rb;
+            if !worth && nb >= options.min_points && rb <= CONFIRM_RMS_M {
+                confirmed.extend(members[k].iter().map(|&ci| candidates[ci]));
+            } else if worth && na >= options.min_points {
+                for &ci in &members[k] {
+                    out.push(Alignment {
+                        building: candidates[ci],
+                        pivot_enu: [c.x, c.y],
+                        shift_enu: [m[0], m[1]],
+                        rotate_deg: m[2].to_degrees(),
+                        points: na.max(nb),
+                        rms_before_m: rb,
+                        rms_after_m: ra,
+                        weakest_points: weakest[k],
+                    });
+                }
             }
         }
+        (out, confirmed)
     }
-    (out, confirmed)
 }
 
 #[cfg(test)]

@@ -36,7 +36,7 @@ pub fn walk_poses(
     route: &Route,
     destination_centre: Option<DVec2>,
 ) -> Vec<(Pose, bool)> {
-    walk_poses_with(map, route, destination_centre, &WalkOptions::default())
+    walk_poses_with(map, route, destination_centre, &WalkOptions::eval())
 }
 
 /// How a walk goes: its pace, its rate, and which of its detours it makes.
@@ -55,12 +55,14 @@ pub struct WalkOptions {
 }
 
 impl Default for WalkOptions {
+    /// A walk as a person walks it: along the route at 1.4 m/s looking
+    /// ahead, 10 poses a second, no detours.
     fn default() -> Self {
         Self {
             speed_mps: 1.4,
             rate_hz: 10.0,
-            look_arounds: true,
-            wrong_turns: true,
+            look_arounds: false,
+            wrong_turns: false,
         }
     }
 }
@@ -71,6 +73,16 @@ pub const SPEED_RANGE_MPS: (f64, f64) = (0.1, 50.0);
 pub const RATE_RANGE_HZ: (f64, f64) = (0.5, 240.0);
 
 impl WalkOptions {
+    /// Eval's walk ([`walk_poses`]): the default pace and rate with every
+    /// detour, the look-arounds and the wrong turns.
+    pub fn eval() -> Self {
+        Self {
+            look_arounds: true,
+            wrong_turns: true,
+            ..Self::default()
+        }
+    }
+
     /// Checks the pace and rate: finite and within [`SPEED_RANGE_MPS`]
     /// and [`RATE_RANGE_HZ`].
     pub fn validate(&self) -> Result<(), String> {
@@ -91,8 +103,9 @@ impl WalkOptions {
     }
 }
 
-/// [`walk_poses`] with its pace, rate and detours chosen. With the default
-/// options it gives exactly what [`walk_poses`] gives; out-of-range
+/// [`walk_poses`] with its pace, rate and detours chosen. With
+/// [`WalkOptions::eval`] it gives exactly what [`walk_poses`] gives;
+/// with the default, the same walk without the detours; out-of-range
 /// options ([`WalkOptions::validate`]) are clamped.
 pub fn walk_poses_with(
     map: &Map,

@@ -3,6 +3,7 @@
 
 #![allow(dead_code)]
 
+pub mod backends;
 pub mod snapshot;
 
 use std::sync::{Arc, OnceLock};

@@ -6,6 +6,11 @@
 //! and `snapshots/<name>.diff.png` (expected | failing pixels | actual) are
 //! written and the counts at a few thresholds printed. `UPDATE_SNAPSHOTS=1`
 //! rewrites the references. A missing reference fails.
+//!
+//! The references are llvmpipe GL's images; an image from another backend
+//! ([`check_on`], `tests/common/backends.rs`) is compared with them under
+//! that backend's allowance, its failure files named after it
+//! (`<name>.vulkan.new.png`), and never rewrites them.
 
 #![allow(dead_code)]
 
@@ -32,9 +37,15 @@ pub fn failing(a: &image::RgbaImage, b: &image::RgbaImage, threshold: u8) -> usi
         .count()
 }
 
-/// The most failing pixels an image of `n` pixels may have.
+/// The most failing pixels an image of `n` pixels may have (on GL, the
+/// references' backend).
 pub fn allowed(n: usize) -> usize {
-    10.max(n * 4 / 10_000)
+    allowed_on(n, &super::backends::GL)
+}
+
+/// The most failing pixels an image of `n` pixels from `backend` may have.
+pub fn allowed_on(n: usize, backend: &super::backends::CpuBackend) -> usize {
+    10.max(n * backend.allowed_per_10k / 10_000)
 }
 
 fn diff_image(expected: &image::RgbaImage, actual: &image::RgbaImage) -> image::RgbaImage {
@@ -67,13 +78,25 @@ fn diff_image(expected: &image::RgbaImage, actual: &image::RgbaImage) -> image::
     out
 }
 
-/// Compares `actual` with `snapshots/<name>.png`; panics with the counts on
-/// failure.
+/// Compares `actual` (rendered on GL) with `snapshots/<name>.png`; panics
+/// with the counts on failure.
 pub fn check(name: &str, actual: &image::RgbaImage) {
+    check_on(name, actual, &super::backends::GL)
+}
+
+/// Compares `actual`, rendered on `backend`, with `snapshots/<name>.png`
+/// under that backend's allowance; panics with the counts on failure.
+pub fn check_on(name: &str, actual: &image::RgbaImage, backend: &super::backends::CpuBackend) {
     let path = dir().join(format!("{name}.png"));
-    let new = dir().join(format!("{name}.new.png"));
-    let diff = dir().join(format!("{name}.diff.png"));
-    if std::env::var("UPDATE_SNAPSHOTS").is_ok_and(|v| v == "1") {
+    let tag = if backend.references {
+        String::new()
+    } else {
+        format!(".{}", backend.name)
+    };
+    let new = dir().join(format!("{name}{tag}.new.png"));
+    let diff = dir().join(format!("{name}{tag}.diff.png"));
+    let update = std::env::var("UPDATE_SNAPSHOTS").is_ok_and(|v| v == "1");
+    if update && backend.references {
         std::fs::create_dir_all(dir()).unwrap();
         save_small(actual, &path);
         let _ = std::fs::remove_file(&new);
@@ -98,7 +121,14 @@ pub fn check(name: &str, actual: &image::RgbaImage) {
         );
     }
     let n = failing(&expected, actual, CHANNEL_TOLERANCE);
-    let limit = allowed((actual.width() * actual.height()) as usize);
+    let limit = allowed_on((actual.width() * actual.height()) as usize, backend);
+    if std::env::var("SNAPSHOT_REPORT").is_ok_and(|v| v == "1") {
+        // For measuring how backends differ.
+        eprintln!(
+            "{name} on {}: {n} failing pixels (limit {limit})",
+            backend.name
+        );
+    }
     if n > limit {
         save_small(actual, &new);
         diff_image(&expected, actual).save(&diff).unwrap();
@@ -107,7 +137,8 @@ pub fn check(name: &str, actual: &image::RgbaImage) {
             .map(|&t| format!(">{t}: {}", failing(&expected, actual, t)))
             .collect();
         panic!(
-            "{name}: {n} pixels differ by more than {CHANNEL_TOLERANCE}/255 (at most {limit} may); failing pixels by threshold: {}; see {} and {}; to accept, run UPDATE_SNAPSHOTS=1 cargo test",
+            "{name} on {}: {n} pixels differ by more than {CHANNEL_TOLERANCE}/255 (at most {limit} may); failing pixels by threshold: {}; see {} and {}; to accept (GL), run UPDATE_SNAPSHOTS=1 cargo test",
+            backend.name,
             counts.join(", "),
             new.display(),
             diff.display()

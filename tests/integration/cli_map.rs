@@ -205,7 +205,28 @@ fn extract_without_buildings_or_streets() {
     b.building(0.0, 0.0, 10.0, 10.0, &[]);
     b.way_at(&[(0.0, 20.0), (0.0, 50.0)], &[("highway", "motorway")]);
     let f = write_extract(dir.path(), "buildings-only.osm.pbf", b);
-    assert_bad_input(&f, "holds no walkable streets");
+    // No walkable street (a motorway alone): described, with a warning;
+    // routing on it is refused as bad input.
+    let (code, out, err) = wayglass(&["map", "info", "--osm", f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("warning: ") && err.contains("no walkable streets"),
+        "{err}"
+    );
+    assert!(out.contains("wayglass needs them to route"), "{out}");
+    let (code, _, err) = wayglass(&[
+        "route",
+        "--osm",
+        f.to_str().unwrap(),
+        "--from",
+        "60.17,24.94",
+        "--to",
+        "60.1701,24.9401",
+        "--out",
+        dir.path().join("r.geojson").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("wayglass needs them to route"), "{err}");
 }
 
 #[test]

@@ -360,7 +360,13 @@ fn stream_with_poses_ahead_keeps_order_and_ends_when_stdout_closes() {
         writer.join().unwrap();
         let e = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(141), "{extra:?}: {e}");
-        assert!(!e.contains("panicked") && !e.contains("error"), "{e}");
+        // (Lines not ours, such as Mesa's Vulkan loader's "error:
+        // XDG_RUNTIME_DIR is invalid" on a machine without a session, do
+        // not count.)
+        assert!(
+            !e.contains("panicked") && !e.contains("wayglass: error"),
+            "{e}"
+        );
     }
 }
 
@@ -697,22 +703,17 @@ fn stream_feeds_its_panoramas_or_prepares_them_all() {
     assert!(e.contains("pano.json"), "{e}");
 }
 
-/// `render --walk` and `stream --walk`: the walk `eval` uses, made from
-/// the route, in place of a pose file. A plain walk (no look-arounds, no
-/// wrong turns) at 1 Hz is a pose every 1.4 m from the start to the end,
-/// a second apart, ending on arrival; the stream draws the same frames.
+/// `render --walk` and `stream --walk`: a walk made from the route, in
+/// place of a pose file. By default a person's walk (no look-arounds, no
+/// wrong turns): at 1 Hz a pose every 1.4 m from the start to the end, a
+/// second apart, ending on arrival; the stream draws the same frames.
+/// `--look-arounds` and `--wrong-turns` add eval's detours.
 #[test]
 fn render_and_stream_walk_the_route() {
     use wayglass::frame::LatLon;
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("walk");
-    let plain = [
-        "--walk",
-        "--walk-hz",
-        "1",
-        "--no-look-arounds",
-        "--no-wrong-turns",
-    ];
+    let plain = ["--walk", "--walk-hz", "1"];
     let mut args = vec!["render", "--out", out.to_str().unwrap()];
     args.extend_from_slice(&STREAM_ROUTE);
     args.extend_from_slice(&plain);
@@ -760,7 +761,7 @@ fn render_and_stream_walk_the_route() {
     let out2 = tmp.path().join("looks");
     let mut args = vec!["render", "--out", out2.to_str().unwrap()];
     args.extend_from_slice(&STREAM_ROUTE);
-    args.extend_from_slice(&["--walk", "--walk-hz", "1", "--no-wrong-turns"]);
+    args.extend_from_slice(&["--walk", "--walk-hz", "1", "--look-arounds"]);
     let (c, _, e) = run(&args, None, &[]);
     assert_eq!(c, 0, "{e}");
     let looks = lines(&out2);

@@ -178,3 +178,88 @@ fn the_readme_is_short_and_its_links_resolve() {
         }
     }
 }
+
+/// docs/commands.md gives each command a section (`## wayglass COMMAND`)
+/// whose text names every option the command's `--help` lists, and the
+/// index table links to each section.
+#[test]
+fn every_commands_options_are_in_its_section() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let doc = std::fs::read_to_string(root.join("docs/commands.md")).unwrap();
+    let commands = [
+        "demo",
+        "render",
+        "stream",
+        "view",
+        "route",
+        "guide",
+        "map info",
+        "map export",
+        "pano synth",
+        "pano synth-route",
+        "cloud",
+        "segment",
+        "eval",
+    ];
+    let mut missing = Vec::new();
+    for c in commands {
+        let heading = format!("\n## wayglass {c}\n");
+        let Some(start) = doc.find(&heading) else {
+            missing.push(format!("no section {heading:?}"));
+            continue;
+        };
+        let rest = &doc[start + heading.len()..];
+        let section = &rest[..rest.find("\n## ").unwrap_or(rest.len())];
+        let anchor = format!("(#wayglass-{})", c.replace(' ', "-"));
+        if !doc.contains(&anchor) {
+            missing.push(format!("the index does not link {anchor}"));
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+            .args(c.split(' '))
+            .arg("--help")
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{c} --help");
+        let help = String::from_utf8_lossy(&out.stdout);
+        // The options: words starting "--" at the start of a help line.
+        let options: Vec<&str> = help
+            .lines()
+            .filter_map(|l| {
+                l.trim_start()
+                    .strip_prefix("-h, ")
+                    .map_or(Some(l), |_| None)
+            })
+            .filter_map(|l| {
+                let w = l.trim_start().split([' ', ',']).next()?;
+                w.starts_with("--").then_some(w)
+            })
+            .filter(|w| *w != "--help")
+            .collect();
+        assert!(
+            !options.is_empty() || c == "map info",
+            "{c}: no options read"
+        );
+        // Frame and walk options may be named in their shared sections.
+        let shared = |o: &str| {
+            let frame = [
+                "--display",
+                "--stereo",
+                "--background",
+                "--layers",
+                "--style",
+                "--adapter",
+            ];
+            frame.contains(&o) && section.contains("[frame options](#frame-options)")
+        };
+        for o in options {
+            if !section.contains(&format!("`{o}")) && !shared(o) {
+                missing.push(format!("{c}: {o}"));
+            }
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "docs/commands.md lacks:\n{}",
+        missing.join("\n")
+    );
+}

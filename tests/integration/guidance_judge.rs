@@ -319,7 +319,7 @@ fn random_routes_meet_the_guidance_targets_in_three_cities() {
     // degrees a second whatever the rate, so its look-arounds stay.
     let walk = WalkOptions {
         rate_hz: 5.0,
-        ..WalkOptions::default()
+        ..WalkOptions::eval()
     };
     for (city, map, n, display) in cities {
         let sampled = random_routes(&map, n, 7).unwrap();

@@ -623,3 +623,133 @@ fn a_closed_stdout_ends_the_command_quietly() {
     assert_eq!(out.status.code(), Some(141), "{e}");
     assert!(e.is_empty(), "{e}");
 }
+
+/// Runs wayglass with `args`, sampling its peak resident memory (`VmHWM`,
+/// KiB) every few milliseconds while it runs: (exit status, stderr, the
+/// last peak read; the peak only grows, so the last read is within a few
+/// milliseconds of the whole run's).
+fn wayglass_peak_kib(args: &[&str]) -> (i32, String, u64) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let mut peak = 0;
+    let code = loop {
+        if let Some(hwm) = std::fs::read_to_string(&status).ok().and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:"))
+                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        }) {
+            peak = peak.max(hwm);
+        }
+        if let Some(st) = child.try_wait().unwrap() {
+            break st.code().unwrap_or(-1);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(3));
+    };
+    let mut e = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut e).unwrap();
+    (code, e, peak)
+}
+
+/// A 16384 x 8192 RGB PNG (a Street View panorama's full resolution), a
+/// grey gradient by rows, so that it compresses.
+fn full_resolution_png(path: &Path) {
+    let (w, h) = (16384u32, 8192u32);
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut enc = png::Encoder::new(file, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_compression(png::Compression::Fast);
+    let mut writer = enc.write_header().unwrap();
+    let mut stream = writer.stream_writer().unwrap();
+    let mut row = vec![0u8; 3 * w as usize];
+    for y in 0..h {
+        row.fill((y / 32) as u8);
+        std::io::Write::write_all(&mut stream, &row).unwrap();
+    }
+    stream.finish().unwrap();
+}
+
+const GIB_KIB: u64 = 1024 * 1024;
+
+/// Issue 44: `cloud --step 1` on a full-resolution panorama aborted on a
+/// failed 276 MB allocation after 1.7 GB. Now the step is refused up
+/// front with the figure and the step to use, within 1 GB; the default
+/// step (a point per depth cell) makes the cloud.
+#[test]
+fn a_full_resolution_panorama_at_step_1_is_refused_within_a_gigabyte() {
+    let dir = tempfile::tempdir().unwrap();
+    let pano = pano_folder(dir.path());
+    full_resolution_png(&pano.join("pano.png"));
+    let out = dir.path().join("c.ply");
+    let out = out.to_str().unwrap();
+    let p = pano.to_str().unwrap();
+    let (c, e, peak) = wayglass_peak_kib(&["cloud", "--pano", p, "--step", "1", "--out", out]);
+    assert_eq!(c, 2, "{e}");
+    // 134,217,728 points, 262,144 a cell of the 32 x 16 depth map; at most
+    // 32,768 (64 a cell): 16384 / s * 8192 / s <= 32768 from s = 64.
+    assert!(
+        e.contains("gives 134217728 points") && e.contains("use step 64 or more"),
+        "{e}"
+    );
+    assert!(peak < GIB_KIB, "peak {peak} KiB");
+    let (c, e, peak) = wayglass_peak_kib(&["cloud", "--pano", p, "--out", out]);
+    assert_eq!(c, 0, "{e}");
+    assert!(peak < GIB_KIB, "peak {peak} KiB");
+}
+
+/// Issue 44: `--background image:` with a 16384 x 8192 PNG went past 2
+/// GB. It is scaled to the frame as it is decoded, row by row, and the
+/// frame is the picture's grey.
+#[test]
+fn a_full_resolution_background_is_scaled_as_it_is_decoded() {
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.png");
+    full_resolution_png(&big);
+    let poses = dir.path().join("p.jsonl");
+    std::fs::write(
+        &poses,
+        r#"{"t": 0, "lat": 60.17085, "lon": 24.94235, "heading": 120}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("frames");
+    let bg = format!("image:{}", big.display());
+    let osm = sample();
+    let (c, e, peak) = wayglass_peak_kib(&[
+        "render",
+        "--osm",
+        &osm,
+        "--from",
+        "60.17100,24.94210",
+        "--to",
+        "Ateneum",
+        "--poses",
+        poses.to_str().unwrap(),
+        "--layers",
+        "",
+        "--background",
+        &bg,
+        "--display",
+        "custom:320,180,500,500,160,90",
+        "--adapter",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(c, 0, "{e}");
+    assert!(peak < GIB_KIB, "peak {peak} KiB");
+    // The picture's rows run from grey 0 (top) to 255 (bottom): averaged
+    // to 180 rows, row y is about 256 * (y + 0.5) / 180 - 0.5.
+    let img = image::open(out.join("frame_000000.png"))
+        .unwrap()
+        .to_rgba8();
+    for y in [10u32, 90, 170] {
+        let want = 256.0 * (y as f64 + 0.5) / 180.0 - 0.5;
+        let got = img.get_pixel(5, y)[0] as f64;
+        assert!((got - want).abs() <= 2.0, "row {y}: {got} vs {want}");
+    }
+}

@@ -307,22 +307,26 @@ fn jitter_and_lag_with_and_without_smoothing() {
 /// bottom; the highlight's counted pixels are the frame's highlight-
 /// coloured ones, up to its outline. Through `Session` (the CPU adapter),
 /// on the demo route at the Moverio's 1280 x 720.
+/// On each of Mesa's CPU backends (`tests/common/backends.rs`).
 #[test]
 fn layer_records_agree_with_the_pixels() {
+    for (backend, mut renderer) in crate::common::backends::renderers() {
+        eprintln!("on {}", backend.name);
+        layer_records_agree_on(&mut renderer);
+    }
+}
+
+fn layer_records_agree_on(renderer: &mut wayglass::render::Renderer) {
     use wayglass::overlay::AlarmSide;
-    use wayglass::render::AdapterPreference;
     use wayglass::session::{PixelCounts, Session, SessionConfig};
     let w = world();
     let r = &w.route;
-    let config = SessionConfig {
-        adapter: AdapterPreference::Cpu,
-        ..SessionConfig::default()
-    };
     let mut counts = PixelCounts {
         keep_highlight: true,
         ..PixelCounts::all()
     };
-    let mut session = Session::new(&w.map, r, &w.panos, config).unwrap();
+    let config = SessionConfig::default();
+    let mut session = Session::on_renderer(&w.map, r, &w.panos, config, renderer);
     let style = Style::default();
     let near = |p: &image::Rgba<u8>, c: [f32; 4]| {
         p[3] > 0 && (0..3).all(|i| (p[i] as f32 - 255.0 * c[i]).abs() <= 12.0)

@@ -10,25 +10,14 @@ use wayglass::overlay::{
 };
 use wayglass::pose::Pose;
 use wayglass::render::text::Fonts;
-use wayglass::render::{AdapterPreference, Renderer};
+use wayglass::render::Renderer;
 
-use crate::common::snapshot::check;
+use crate::common::backends::{self, CpuBackend};
+use crate::common::snapshot::check_on;
 use crate::common::{along, world};
 
 /// The Moverio BT-300's field of view (23 degrees diagonal) at half its
 /// resolution, to keep the references small.
-/// The references are rendered by Mesa's llvmpipe through GL, which every
-/// fresh Debian machine has. lavapipe through Vulkan differs from it by up
-/// to 95 pixels (0.16%) on the small virtual-view frame, more than the
-/// tolerance: so the tests pick GL when `WGPU_BACKEND` does not say.
-fn renderer() -> Renderer {
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        // Set before any thread reads it (the renderer is made right here).
-        std::env::set_var("WGPU_BACKEND", "gl");
-    }
-    Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap()
-}
-
 fn moverio_half() -> Intrinsics {
     let k = wayglass::camera::DisplayProfile::MoverioBt300.intrinsics();
     Intrinsics {
@@ -460,8 +449,23 @@ fn layout_faults(r: &LayerRecords, k: Intrinsics) -> Vec<String> {
     faults
 }
 
+/// The canonical frames on each of Mesa's CPU backends: the references
+/// are llvmpipe GL's; lavapipe Vulkan's images are compared with them
+/// under its own allowance ([`backends::VULKAN`]).
 #[test]
 fn canonical_frames_match_their_snapshots() {
+    let mut failures = Vec::new();
+    for (backend, mut renderer) in backends::renderers() {
+        eprintln!("snapshots on {}", renderer.context().describe());
+        failures.extend(canonical_frames_on(&backend, &mut renderer));
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The canonical frames rendered by `renderer` (on `backend`): their
+/// snapshots, layers, layout and determinism; the failures, each naming
+/// the backend and the case.
+fn canonical_frames_on(backend: &CpuBackend, renderer: &mut Renderer) -> Vec<String> {
     let w = world();
     let mut style = Style::default();
     style.smoothing.enabled = false;
@@ -474,37 +478,36 @@ fn canonical_frames_match_their_snapshots() {
             .map(|p| (p.centre_enu, p.segmentation.clone(), p.samples_per_turn))
             .collect(),
     );
-    let mut renderer = renderer();
-    eprintln!("snapshots on {}", renderer.context().describe());
+    let on = backend.name;
     let mut failures = Vec::new();
     let mut images = std::collections::HashMap::new();
     let mut records = std::collections::HashMap::new();
     for c in cases() {
-        let (img, state, layers, rec) = render_case(&mut renderer, &scene, &c);
+        let (img, state, layers, rec) = render_case(renderer, &scene, &c);
         for f in layout_faults(&rec, c.k) {
-            failures.push(format!("{}: {f}", c.name));
+            failures.push(format!("{on}: {}: {f}", c.name));
         }
         records.insert(c.name, rec);
         if let Some(s) = c.expect_state {
             if s != state {
-                failures.push(format!("{}: state {state:?}, expected {s:?}", c.name));
+                failures.push(format!("{on}: {}: state {state:?}, expected {s:?}", c.name));
             }
         }
         for l in c.expect_layers {
             if !layers.contains(l) {
-                failures.push(format!("{}: {l} not drawn ({layers:?})", c.name));
+                failures.push(format!("{on}: {}: {l} not drawn ({layers:?})", c.name));
             }
         }
         for l in c.forbid_layers {
             if layers.contains(l) {
-                failures.push(format!("{}: {l} drawn ({layers:?})", c.name));
+                failures.push(format!("{on}: {}: {l} drawn ({layers:?})", c.name));
             }
         }
-        if let Err(e) = std::panic::catch_unwind(|| check(c.name, &img)) {
+        if let Err(e) = std::panic::catch_unwind(|| check_on(c.name, &img, backend)) {
             failures.push(
                 e.downcast_ref::<String>()
                     .cloned()
-                    .unwrap_or_else(|| format!("{}: snapshot mismatch", c.name)),
+                    .unwrap_or_else(|| format!("{on}: {}: snapshot mismatch", c.name)),
             );
         }
         images.insert(c.name, img);
@@ -546,10 +549,10 @@ fn canonical_frames_match_their_snapshots() {
         .into_iter()
         .find(|c| c.name == "virtual_at_turn_wide")
         .unwrap();
-    let (again, _, _, _) = render_case(&mut renderer, &scene, &c);
+    let (again, _, _, _) = render_case(renderer, &scene, &c);
     assert!(
         again == images["virtual_at_turn_wide"],
         "the same inputs gave other bytes"
     );
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    failures
 }
