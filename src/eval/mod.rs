@@ -1486,9 +1486,27 @@ fn may_be_seen(cam: &Camera, b: &Building) -> bool {
 
 /// A human-readable table of a report.
 pub fn table(r: &Report) -> String {
+    let mut out = conditions(r);
+    out.push_str(&destination_rows(&r.summary));
+    out.push_str(&guidance_rows(r));
+    out.push_str(&legibility_rows(&r.summary));
+    out
+}
+
+/// A percentage, or "-".
+fn pct(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v))
+}
+
+/// A number to three places, or "-".
+fn num(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.3}"))
+}
+
+/// The table's first lines: what was evaluated (noise, tracking, seeds,
+/// world, frames, panoramas, faults).
+fn conditions(r: &Report) -> String {
     let s = &r.summary;
-    let pct = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.1}%", 100.0 * v));
-    let num = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
     let mut out = String::new();
     out.push_str(&format!(
         "noise {:.1} m / {:.1} deg (correlated over {} s), a fix every {}, tracking {}, seed {}, world error {} (seed {}), {} frames at {} x {}, {} panoramas\n",
@@ -1546,6 +1564,12 @@ pub fn table(r: &Report) -> String {
             f.attitude_deg
         ));
     }
+    out
+}
+
+/// The destination's rows: the pipeline against the OSM-only highlight.
+fn destination_rows(s: &Summary) -> String {
+    let mut out = String::new();
     out.push_str(&format!(
         "{:<34} {:>10} {:>10}\n",
         "measure", "pipeline", "OSM only"
@@ -1575,6 +1599,14 @@ pub fn table(r: &Report) -> String {
             num(s.mean_destination_precision)
         )
     ));
+    out
+}
+
+/// The judge's guidance rates, the drawn heading's error and the
+/// registration rate.
+fn guidance_rows(r: &Report) -> String {
+    let s = &r.summary;
+    let mut out = String::new();
     out.push_str("guidance, judged from the true pose and the route    rate   frames\n");
     for (name, v, n) in [
         (
@@ -1637,6 +1669,12 @@ pub fn table(r: &Report) -> String {
             pct(s.registration_rate)
         ));
     }
+    out
+}
+
+/// The legibility measures and the stereo depths.
+fn legibility_rows(s: &Summary) -> String {
+    let mut out = String::new();
     out.push_str("legibility (rendered frames)                        value   frames\n");
     let rows: [(&str, String, usize); 10] = [
         (

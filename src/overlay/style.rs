@@ -422,7 +422,34 @@ impl Style {
     /// Checks every value is in range (colours in 0..=1, sizes positive,
     /// thresholds ordered).
     pub fn validate(&self) -> Result<(), StyleError> {
-        let colours = [
+        for (name, c) in self.colours() {
+            if c.iter().any(|v| !(0.0..=1.0).contains(v)) {
+                return Err(StyleError::Range(format!(
+                    "{name} {c:?} has a component outside 0..=1"
+                )));
+            }
+        }
+        for (name, v, hi, zero_ok) in self.ranges() {
+            let above = if zero_ok { v >= 0.0 } else { v > 0.0 };
+            if !(v.is_finite() && above && v <= hi) {
+                let kind = if !v.is_finite() {
+                    "is not a finite number".to_string()
+                } else if v > hi {
+                    format!("is more than {hi}")
+                } else if zero_ok {
+                    "is negative".to_string()
+                } else {
+                    "is not positive".to_string()
+                };
+                return Err(StyleError::Range(format!("{name} {v} {kind}")));
+            }
+        }
+        self.check_orders()
+    }
+
+    /// Every colour, by its name in the file.
+    fn colours(&self) -> [(&'static str, [f32; 4]); 12] {
+        [
             ("arrow.colour", self.arrow.colour),
             ("arrow.outline", self.arrow.outline),
             ("arrow.hidden_outline", self.arrow.hidden_outline),
@@ -435,21 +462,18 @@ impl Style {
             ("confidence.marker", self.confidence.marker),
             ("virtual_view.ground", self.virtual_view.ground),
             ("virtual_view.sky", self.virtual_view.sky),
-        ];
-        for (name, c) in colours {
-            if c.iter().any(|v| !(0.0..=1.0).contains(v)) {
-                return Err(StyleError::Range(format!(
-                    "{name} {c:?} has a component outside 0..=1"
-                )));
-            }
-        }
-        // Every number is finite and inside a range a display can use,
-        // from 0 (allowed or not) to a most.
+        ]
+    }
+
+    /// Every number's range, by its name in the file: (name, value, the
+    /// most, whether 0 is allowed). Every number must be finite and inside
+    /// a range a display can use.
+    fn ranges(&self) -> Vec<(&'static str, f64, f64, bool)> {
         let g = &self.guidance;
         let (sm, fu) = (&self.smoothing, &self.smoothing.fusion);
         let pos = |name: &'static str, v: f64, most: f64| (name, v, most, false);
         let non_neg = |name: &'static str, v: f64, most: f64| (name, v, most, true);
-        let ranges = [
+        vec![
             pos("arrow.within_m", self.arrow.within_m, 10_000.0),
             pos("arrow.width_fraction", self.arrow.width_fraction, 1.0),
             pos("arrow.min_width_m", self.arrow.min_width_m, 50.0),
@@ -569,22 +593,15 @@ impl Style {
                 fu.max_speed_m_per_s,
                 1e4,
             ),
-        ];
-        for (name, v, hi, zero_ok) in ranges {
-            let above = if zero_ok { v >= 0.0 } else { v > 0.0 };
-            if !(v.is_finite() && above && v <= hi) {
-                let kind = if !v.is_finite() {
-                    "is not a finite number".to_string()
-                } else if v > hi {
-                    format!("is more than {hi}")
-                } else if zero_ok {
-                    "is negative".to_string()
-                } else {
-                    "is not positive".to_string()
-                };
-                return Err(StyleError::Range(format!("{name} {v} {kind}")));
-            }
-        }
+        ]
+    }
+
+    /// The thresholds that come in pairs are in order: each way out of a
+    /// guidance state no nearer than its way in, each confidence marker's
+    /// show below its hide, the arrow's least size and width below its
+    /// most.
+    fn check_orders(&self) -> Result<(), StyleError> {
+        let g = &self.guidance;
         for (enter, exit, a, b) in [
             (
                 "guidance.rejoin_m",

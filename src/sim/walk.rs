@@ -10,7 +10,7 @@ use glam::DVec2;
 use crate::frame::{bearing_deg, bearing_diff_deg};
 use crate::map::Map;
 use crate::pose::Pose;
-use crate::route::Route;
+use crate::route::{Route, Turn};
 
 /// True poses for a walk at 10 Hz, as a localiser streams them: at the
 /// start, a second standing facing away from the route's first leg and a
@@ -113,18 +113,10 @@ pub fn walk_poses_with(
     destination_centre: Option<DVec2>,
     options: &WalkOptions,
 ) -> Vec<(Pose, bool)> {
-    let dt = 1.0 / options.rate_hz.clamp(RATE_RANGE_HZ.0, RATE_RANGE_HZ.1);
     let speed = options
         .speed_mps
         .clamp(SPEED_RANGE_MPS.0, SPEED_RANGE_MPS.1);
-    // Frames for a span of seconds, and the head's step for a turning
-    // speed in degrees a second.
-    let frames = |seconds: f64| (seconds / dt).round().max(1.0) as usize;
-    let step = |deg_per_s: f64| deg_per_s * dt;
-    let measure_every = frames(0.2);
-    const WRONG_TURN_M: f64 = 22.0;
-    let mut out = Vec::new();
-    let mut t = 0.0;
+    let mut w = Walker::new(options.rate_hz);
     let mut s = 0.0;
     let len = route.length_m();
     let n = route.turns.len();
@@ -144,43 +136,8 @@ pub fn walk_poses_with(
     let mut glanced = vec![false; glances.len()];
     let mut next_dest_look = len - 60.0;
     let mut since = f64::INFINITY;
-    let pose = |t: f64, p: DVec2, h: f64, pitch: f64| Pose::from_angles(t, p, 1.6, h, pitch, 0.0);
-    // The head from `from` by `by` degrees in steps of `step`, measured
-    // every `every` steps.
-    let turn_head = |out: &mut Vec<(Pose, bool)>,
-                     t: &mut f64,
-                     p: DVec2,
-                     from: f64,
-                     by: f64,
-                     step: f64,
-                     every: usize| {
-        let k = (by.abs() / step).ceil().max(1.0) as usize;
-        for i in 1..=k {
-            let h = from + by * i as f64 / k as f64;
-            out.push((pose(*t, p, h, -3.0), i % every == 0));
-            *t += dt;
-        }
-    };
     if options.look_arounds && len > 0.0 {
-        // The start, facing away from the first leg, then turning to it.
-        let (p, h) = (route.point_at(0.0), route.bearing_at(0.0));
-        let half_second = frames(0.5);
-        for i in 0..frames(1.0) {
-            out.push((
-                pose(t, p, h + 180.0, -3.0),
-                i % half_second == half_second - 1,
-            ));
-            t += dt;
-        }
-        turn_head(
-            &mut out,
-            &mut t,
-            p,
-            h + 180.0,
-            -180.0,
-            step(90.0),
-            measure_every,
-        );
+        w.start_facing_away(route.point_at(0.0), route.bearing_at(0.0));
     }
     while s <= len {
         let p = route.point_at(s);
@@ -189,33 +146,13 @@ pub fn walk_poses_with(
         if measure {
             since = 0.0;
         }
-        out.push((pose(t, p, h, -3.0), measure));
-        t += dt;
+        w.push(p, h, -3.0, measure);
         for (k, turn) in route.turns.iter().enumerate() {
             let d = turn.distance_m;
             if !looked_before[k] && s >= d - 15.0 {
                 looked_before[k] = true;
                 if options.look_arounds {
-                    // 0 -> -60 -> +60 -> 0 at 60 degrees a second.
-                    turn_head(&mut out, &mut t, p, h, -60.0, step(60.0), measure_every);
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        h - 60.0,
-                        120.0,
-                        step(60.0),
-                        measure_every,
-                    );
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        h + 60.0,
-                        -60.0,
-                        step(60.0),
-                        measure_every,
-                    );
+                    w.look_around(p, h, -60.0);
                 }
             }
             if !paused[k] && s >= d {
@@ -223,115 +160,163 @@ pub fn walk_poses_with(
                 if !options.wrong_turns {
                     continue;
                 }
-                let h_in = route.bearing_at(d - 1.0);
-                let half_second = frames(0.5);
-                for i in 0..frames(2.0) {
-                    out.push((pose(t, p, h_in, -3.0), i % half_second == half_second - 1));
-                    t += dt;
-                }
-                // The wrong turn: the arm nearest straight on that the
-                // route does not take.
-                let isect = &map.intersections[turn.intersection];
-                let wrong = isect
-                    .arms
-                    .iter()
-                    .enumerate()
-                    .filter(|(ai, _)| Some(*ai) != turn.in_arm && *ai != turn.out_arm)
-                    .min_by(|a, b| {
-                        bearing_diff_deg(h_in, a.1.bearing_deg)
-                            .abs()
-                            .total_cmp(&bearing_diff_deg(h_in, b.1.bearing_deg).abs())
-                    })
-                    .map(|(_, a)| a.bearing_deg);
-                if let Some(b) = wrong {
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        h_in,
-                        bearing_diff_deg(h_in, b),
-                        step(90.0),
-                        measure_every,
-                    );
-                    let dir = crate::frame::dir_from_bearing(b);
-                    let steps = (WRONG_TURN_M / (speed * dt)).ceil() as usize;
-                    let every = ((1.0 / (speed * dt)).round() as usize).max(1);
-                    for i in 1..=steps {
-                        let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
-                        out.push((pose(t, q, b, -3.0), i % every == 0));
-                        t += dt;
-                    }
-                    let end = p + dir * WRONG_TURN_M;
-                    turn_head(&mut out, &mut t, end, b, 180.0, step(180.0), measure_every);
-                    for i in 1..=steps {
-                        let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
-                        out.push((pose(t, q, b + 180.0, -3.0), i % every == 0));
-                        t += dt;
-                    }
-                    let h_out = route.bearing_at(d + 1.0);
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        b + 180.0,
-                        bearing_diff_deg(b + 180.0, h_out),
-                        step(90.0),
-                        measure_every,
-                    );
-                }
+                w.wrong_turn(map, route, turn, p, speed);
             }
             if !looked_after[k] && s >= d + 10.0 && d + 10.0 < len {
                 looked_after[k] = true;
                 if options.look_arounds {
-                    turn_head(&mut out, &mut t, p, h, 60.0, step(60.0), measure_every);
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        h + 60.0,
-                        -120.0,
-                        step(60.0),
-                        measure_every,
-                    );
-                    turn_head(
-                        &mut out,
-                        &mut t,
-                        p,
-                        h - 60.0,
-                        60.0,
-                        step(60.0),
-                        measure_every,
-                    );
+                    w.look_around(p, h, 60.0);
                 }
             }
         }
         for (gi, &g) in glances.iter().enumerate() {
             if !glanced[gi] && s >= g && options.look_arounds {
                 glanced[gi] = true;
-                let by = if gi % 2 == 0 { 170.0 } else { -170.0 };
-                turn_head(&mut out, &mut t, p, h, by, step(120.0), measure_every);
-                let hold = frames(0.5);
-                for i in 0..hold {
-                    out.push((pose(t, p, h + by, -3.0), i == hold - 1));
-                    t += dt;
-                }
-                turn_head(&mut out, &mut t, p, h + by, -by, step(120.0), measure_every);
+                w.glance_back(p, h, if gi % 2 == 0 { 170.0 } else { -170.0 });
             }
         }
         if let Some(c) = destination_centre.filter(|_| options.look_arounds) {
             if s >= next_dest_look {
                 next_dest_look += 15.0;
-                let hold = frames(2.0);
-                for i in 0..hold {
-                    out.push((pose(t, p, bearing_deg(c - p), 4.0), i == hold - 1));
-                    t += dt;
-                }
+                w.hold_last_measured(p, bearing_deg(c - p), 4.0, 2.0);
             }
         }
-        s += speed * dt;
-        since += speed * dt;
+        s += speed * w.dt;
+        since += speed * w.dt;
     }
-    out
+    w.out
+}
+
+/// How far a wrong turn goes into the arm, metres.
+const WRONG_TURN_M: f64 = 22.0;
+
+/// The walk being made: its poses (with whether each is measured), the
+/// clock and its step.
+struct Walker {
+    out: Vec<(Pose, bool)>,
+    t: f64,
+    dt: f64,
+    /// Turning, every how many steps a pose is measured (one a fifth of a
+    /// second).
+    measure_every: usize,
+}
+
+impl Walker {
+    fn new(rate_hz: f64) -> Self {
+        let dt = 1.0 / rate_hz.clamp(RATE_RANGE_HZ.0, RATE_RANGE_HZ.1);
+        let mut w = Self {
+            out: Vec::new(),
+            t: 0.0,
+            dt,
+            measure_every: 1,
+        };
+        w.measure_every = w.frames(0.2);
+        w
+    }
+
+    /// Frames for a span of seconds (at least one).
+    fn frames(&self, seconds: f64) -> usize {
+        (seconds / self.dt).round().max(1.0) as usize
+    }
+
+    /// One pose at `p` (the eye 1.6 m up), heading `h` and `pitch`, and
+    /// the clock on.
+    fn push(&mut self, p: DVec2, h: f64, pitch: f64, measured: bool) {
+        let pose = Pose::from_angles(self.t, p, 1.6, h, pitch, 0.0);
+        self.out.push((pose, measured));
+        self.t += self.dt;
+    }
+
+    /// The head from `from` by `by` degrees at `deg_per_s`, measured every
+    /// [`Walker::measure_every`] steps.
+    fn turn_head(&mut self, p: DVec2, from: f64, by: f64, deg_per_s: f64) {
+        let step = deg_per_s * self.dt;
+        let k = (by.abs() / step).ceil().max(1.0) as usize;
+        for i in 1..=k {
+            let h = from + by * i as f64 / k as f64;
+            self.push(p, h, -3.0, i % self.measure_every == 0);
+        }
+    }
+
+    /// Standing still for `seconds`, measured every half second.
+    fn stand(&mut self, p: DVec2, h: f64, seconds: f64) {
+        let half_second = self.frames(0.5);
+        for i in 0..self.frames(seconds) {
+            self.push(p, h, -3.0, i % half_second == half_second - 1);
+        }
+    }
+
+    /// Holding a look for `seconds`, its last pose measured.
+    fn hold_last_measured(&mut self, p: DVec2, h: f64, pitch: f64, seconds: f64) {
+        let hold = self.frames(seconds);
+        for i in 0..hold {
+            self.push(p, h, pitch, i == hold - 1);
+        }
+    }
+
+    /// The start: facing away from the first leg for a second, then
+    /// turning to it at 90 degrees a second.
+    fn start_facing_away(&mut self, p: DVec2, h: f64) {
+        self.stand(p, h + 180.0, 1.0);
+        self.turn_head(p, h + 180.0, -180.0, 90.0);
+    }
+
+    /// A look-around at 60 degrees a second: 0 -> `first` -> -`first` ->
+    /// 0 (degrees from `h`).
+    fn look_around(&mut self, p: DVec2, h: f64, first: f64) {
+        self.turn_head(p, h, first, 60.0);
+        self.turn_head(p, h + first, -2.0 * first, 60.0);
+        self.turn_head(p, h - first, first, 60.0);
+    }
+
+    /// A glance back: the head by `by` degrees at 120 a second, held half
+    /// a second, and back.
+    fn glance_back(&mut self, p: DVec2, h: f64, by: f64) {
+        self.turn_head(p, h, by, 120.0);
+        self.hold_last_measured(p, h + by, -3.0, 0.5);
+        self.turn_head(p, h + by, -by, 120.0);
+    }
+
+    /// At `turn` (standing at `p`): a pause of two seconds, then a wrong
+    /// turn [`WRONG_TURN_M`] into the arm nearest straight on that the
+    /// route does not take (where it has one), a half turn, and back,
+    /// facing the way the route leaves.
+    fn wrong_turn(&mut self, map: &Map, route: &Route, turn: &Turn, p: DVec2, speed: f64) {
+        let d = turn.distance_m;
+        let h_in = route.bearing_at(d - 1.0);
+        self.stand(p, h_in, 2.0);
+        let isect = &map.intersections[turn.intersection];
+        let wrong = isect
+            .arms
+            .iter()
+            .enumerate()
+            .filter(|(ai, _)| Some(*ai) != turn.in_arm && *ai != turn.out_arm)
+            .min_by(|a, b| {
+                bearing_diff_deg(h_in, a.1.bearing_deg)
+                    .abs()
+                    .total_cmp(&bearing_diff_deg(h_in, b.1.bearing_deg).abs())
+            })
+            .map(|(_, a)| a.bearing_deg);
+        let Some(b) = wrong else {
+            return;
+        };
+        self.turn_head(p, h_in, bearing_diff_deg(h_in, b), 90.0);
+        let dir = crate::frame::dir_from_bearing(b);
+        let steps = (WRONG_TURN_M / (speed * self.dt)).ceil() as usize;
+        let every = ((1.0 / (speed * self.dt)).round() as usize).max(1);
+        for i in 1..=steps {
+            let q = p + dir * (WRONG_TURN_M * i as f64 / steps as f64);
+            self.push(q, b, -3.0, i % every == 0);
+        }
+        let end = p + dir * WRONG_TURN_M;
+        self.turn_head(end, b, 180.0, 180.0);
+        for i in 1..=steps {
+            let q = end - dir * (WRONG_TURN_M * i as f64 / steps as f64);
+            self.push(q, b + 180.0, -3.0, i % every == 0);
+        }
+        let h_out = route.bearing_at(d + 1.0);
+        self.turn_head(p, b + 180.0, bearing_diff_deg(b + 180.0, h_out), 90.0);
+    }
 }
 
 /// The centre of the route's destination building, if any.
