@@ -451,158 +451,11 @@ impl OverlayScene {
         previous: Option<&OverlayScene>,
     ) -> Self {
         let destination = route.destination.as_ref().and_then(|d| d.building);
-        // Per building: its top as the panorama with the most of its
-        // points saw it, and that number of points.
-        let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
-            std::collections::HashMap::new();
-        for &(b, n, top) in layers.iter().flat_map(|l| l.building_tops.iter()) {
-            let e = tops.entry(b).or_insert((0, None));
-            if n > e.0 {
-                *e = (n, top);
-            }
-        }
-        let mut contours = std::collections::HashMap::new();
-        for (pi, l) in layers.iter().enumerate() {
-            for (k, ring) in l.contours.iter() {
-                contours.insert((pi, *k), ring.clone());
-            }
-        }
-        // Where the panoramas put each building: the alignment whose
-        // points pin its shift down best in the weakest direction, over all
-        // panoramas (a panorama that sees two walls beats one that sees a
-        // single wall with more points: along that wall the shift is free;
-        // and one whose points fit the moved outline closely beats one with
-        // more points that fit it loosely).
-        // A building's misregistration is the map's, not one view's, so the
-        // best view of it places it for every pose.
-        let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
-            std::collections::HashMap::new();
-        for a in layers.iter().flat_map(|l| l.segmentation.alignments.iter()) {
-            let e = best.entry(a.building).or_insert(*a);
-            if (a.shift_precision(), a.points) > (e.shift_precision(), e.points) {
-                *e = *a;
-            }
-        }
-        // The buildings with a silhouette: those some panorama aligned,
-        // and those some panorama's walls confirm where they are mapped,
-        // whose outline is as good as an aligned one.
-        let mut has_silhouette = vec![false; map.buildings.len()];
-        for b in best.keys().copied().chain(
-            layers
-                .iter()
-                .flat_map(|l| l.segmentation.confirmed.iter().copied()),
-        ) {
-            if let Some(s) = has_silhouette.get_mut(b) {
-                *s = true;
-            }
-        }
-        // Extruded buildings: as mapped, and as aligned, in tiles by where
-        // their footprints lie.
-        let mut cells: std::collections::BTreeMap<(i64, i64), Vec<usize>> = Default::default();
-        for (i, b) in map.buildings.iter().enumerate() {
-            use geo::BoundingRect;
-            let at = b.footprint.bounding_rect().map_or((0, 0), |r| {
-                let c = r.center();
-                ((c.x / TILE_M).floor() as i64, (c.y / TILE_M).floor() as i64)
-            });
-            cells.entry(at).or_default().push(i);
-        }
-        let grey = [0.78, 0.76, 0.72, 1.0];
-        let mut tiles = std::collections::BTreeMap::new();
-        for (at, members) in cells {
-            let signature: TileSignature = members
-                .iter()
-                .map(|&i| {
-                    (
-                        i,
-                        best.get(&i).copied(),
-                        tops.get(&i).and_then(|t| t.1),
-                        has_silhouette[i],
-                    )
-                })
-                .collect();
-            if let Some(kept) = previous
-                .and_then(|p| p.tiles.get(&at))
-                .filter(|t| t.signature == signature)
-            {
-                tiles.insert(at, kept.clone());
-                continue;
-            }
-            let mut t = Tile::default();
-            for &(i, aligned, top, silhouette) in &signature {
-                let b = &map.buildings[i];
-                let aligned = aligned.map(|a| a.apply_footprint(&b.footprint));
-                let placed = aligned.as_ref().unwrap_or(&b.footprint);
-                // Its top as the panorama with the most of its points saw
-                // it.
-                let top = top.unwrap_or(b.height_m);
-                extrude(
-                    placed,
-                    b.min_height_m,
-                    top,
-                    grey,
-                    true,
-                    &mut t.vv,
-                    &mut t.vi,
-                );
-                // Where the panoramas put it, once: an occluder (but the
-                // destination) and, where it has one, its silhouette, which
-                // clips its splats.
-                let (mut pv, mut pi) = (Vec::new(), Vec::new());
-                extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
-                if silhouette {
-                    let base = t.sv.len() as u32;
-                    t.si.extend(pi.iter().map(|k| k + base));
-                    t.sv.extend(pv.iter().map(|v| SilhouetteVertex {
-                        pos: v.pos,
-                        building: i as u32 + 1,
-                    }));
-                }
-                if Some(i) != destination {
-                    extrude(
-                        &b.footprint,
-                        b.min_height_m,
-                        b.height_m,
-                        grey,
-                        false,
-                        &mut t.ov,
-                        &mut t.oi,
-                    );
-                    let base = t.av.len() as u32;
-                    t.ai.extend(pi.iter().map(|k| k + base));
-                    t.av.extend(pv);
-                }
-            }
-            let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| {
-                (!i.is_empty()).then(|| Mesh {
-                    key: Some(new_key()),
-                    vertices: Arc::new(v),
-                    indices: Arc::new(i),
-                    // Extrusions.
-                    closed: true,
-                })
-            };
-            // The mapped occluders do not depend on the panoramas.
-            let mapped = previous
-                .and_then(|p| p.tiles.get(&at))
-                .map(|t| t.mapped.clone())
-                .unwrap_or_else(|| keyed(t.ov, t.oi));
-            tiles.insert(
-                at,
-                TileMeshes {
-                    signature,
-                    shaded: keyed(t.vv, t.vi),
-                    mapped,
-                    placed: keyed(t.av, t.ai),
-                    silhouettes: (!t.si.is_empty()).then(|| SilhouetteMesh {
-                        key: Some(new_key()),
-                        vertices: Arc::new(t.sv),
-                        indices: Arc::new(t.si),
-                        closed: true,
-                    }),
-                },
-            );
-        }
+        let tops = best_tops(&layers);
+        let contours = contours_of(&layers);
+        let best = best_placements(&layers);
+        let has_silhouette = silhouetted(map, &best, &layers);
+        let tiles = building_tiles(map, destination, (&best, &tops, &has_silhouette), previous);
         let list = |f: fn(&TileMeshes) -> Option<Mesh>| tiles.values().filter_map(f).collect();
         let buildings_virtual = list(|t| t.shaded.clone());
         let buildings_occluders = list(|t| t.mapped.clone());
@@ -977,6 +830,198 @@ fn sparse_walls(
         }
     }
     (!i.is_empty()).then_some((v, i))
+}
+
+/// Per building: its top as the panorama with the most of its points saw
+/// it, and that number of points.
+fn best_tops(layers: &[PanoLayer]) -> std::collections::HashMap<usize, (usize, Option<f64>)> {
+    let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
+        std::collections::HashMap::new();
+    for &(b, n, top) in layers.iter().flat_map(|l| l.building_tops.iter()) {
+        let e = tops.entry(b).or_insert((0, None));
+        if n > e.0 {
+            *e = (n, top);
+        }
+    }
+    tops
+}
+
+/// Every panorama's intersection contours, by (panorama, intersection).
+#[allow(clippy::type_complexity)]
+fn contours_of(layers: &[PanoLayer]) -> std::collections::HashMap<(usize, usize), Vec<DVec2>> {
+    let mut contours = std::collections::HashMap::new();
+    for (pi, l) in layers.iter().enumerate() {
+        for (k, ring) in l.contours.iter() {
+            contours.insert((pi, *k), ring.clone());
+        }
+    }
+    contours
+}
+
+/// Where the panoramas put each building: the alignment whose points pin
+/// its shift down best in the weakest direction, over all panoramas (a
+/// panorama that sees two walls beats one that sees a single wall with
+/// more points: along that wall the shift is free; and one whose points
+/// fit the moved outline closely beats one with more points that fit it
+/// loosely). A building's misregistration is the map's, not one view's,
+/// so the best view of it places it for every pose.
+fn best_placements(
+    layers: &[PanoLayer],
+) -> std::collections::HashMap<usize, crate::segment::align::Alignment> {
+    let mut best: std::collections::HashMap<usize, crate::segment::align::Alignment> =
+        std::collections::HashMap::new();
+    for a in layers.iter().flat_map(|l| l.segmentation.alignments.iter()) {
+        let e = best.entry(a.building).or_insert(*a);
+        if (a.shift_precision(), a.points) > (e.shift_precision(), e.points) {
+            *e = *a;
+        }
+    }
+    best
+}
+
+/// The buildings with a silhouette: those some panorama aligned, and
+/// those some panorama's walls confirm where they are mapped, whose
+/// outline is as good as an aligned one.
+fn silhouetted(
+    map: &Map,
+    best: &std::collections::HashMap<usize, crate::segment::align::Alignment>,
+    layers: &[PanoLayer],
+) -> Vec<bool> {
+    let mut has_silhouette = vec![false; map.buildings.len()];
+    for b in best.keys().copied().chain(
+        layers
+            .iter()
+            .flat_map(|l| l.segmentation.confirmed.iter().copied()),
+    ) {
+        if let Some(s) = has_silhouette.get_mut(b) {
+            *s = true;
+        }
+    }
+    has_silhouette
+}
+
+/// The buildings extruded in tiles by where their footprints lie: as
+/// mapped, and as the panoramas placed them (`best`, at their seen
+/// `tops`, with silhouettes where `has_silhouette`). A tile whose
+/// buildings are placed as in `previous` is kept from it, and the mapped
+/// occluders (which do not depend on the panoramas) always are.
+#[allow(clippy::type_complexity)]
+fn building_tiles(
+    map: &Map,
+    destination: Option<usize>,
+    (best, tops, has_silhouette): (
+        &std::collections::HashMap<usize, crate::segment::align::Alignment>,
+        &std::collections::HashMap<usize, (usize, Option<f64>)>,
+        &[bool],
+    ),
+    previous: Option<&OverlayScene>,
+) -> std::collections::BTreeMap<(i64, i64), TileMeshes> {
+    let mut cells: std::collections::BTreeMap<(i64, i64), Vec<usize>> = Default::default();
+    for (i, b) in map.buildings.iter().enumerate() {
+        use geo::BoundingRect;
+        let at = b.footprint.bounding_rect().map_or((0, 0), |r| {
+            let c = r.center();
+            ((c.x / TILE_M).floor() as i64, (c.y / TILE_M).floor() as i64)
+        });
+        cells.entry(at).or_default().push(i);
+    }
+    let grey = [0.78, 0.76, 0.72, 1.0];
+    let mut tiles = std::collections::BTreeMap::new();
+    for (at, members) in cells {
+        let signature: TileSignature = members
+            .iter()
+            .map(|&i| {
+                (
+                    i,
+                    best.get(&i).copied(),
+                    tops.get(&i).and_then(|t| t.1),
+                    has_silhouette[i],
+                )
+            })
+            .collect();
+        if let Some(kept) = previous
+            .and_then(|p| p.tiles.get(&at))
+            .filter(|t| t.signature == signature)
+        {
+            tiles.insert(at, kept.clone());
+            continue;
+        }
+        let mut t = Tile::default();
+        for &(i, aligned, top, silhouette) in &signature {
+            let b = &map.buildings[i];
+            let aligned = aligned.map(|a| a.apply_footprint(&b.footprint));
+            let placed = aligned.as_ref().unwrap_or(&b.footprint);
+            // Its top as the panorama with the most of its points saw
+            // it.
+            let top = top.unwrap_or(b.height_m);
+            extrude(
+                placed,
+                b.min_height_m,
+                top,
+                grey,
+                true,
+                &mut t.vv,
+                &mut t.vi,
+            );
+            // Where the panoramas put it, once: an occluder (but the
+            // destination) and, where it has one, its silhouette, which
+            // clips its splats.
+            let (mut pv, mut pi) = (Vec::new(), Vec::new());
+            extrude(placed, b.min_height_m, top, grey, false, &mut pv, &mut pi);
+            if silhouette {
+                let base = t.sv.len() as u32;
+                t.si.extend(pi.iter().map(|k| k + base));
+                t.sv.extend(pv.iter().map(|v| SilhouetteVertex {
+                    pos: v.pos,
+                    building: i as u32 + 1,
+                }));
+            }
+            if Some(i) != destination {
+                extrude(
+                    &b.footprint,
+                    b.min_height_m,
+                    b.height_m,
+                    grey,
+                    false,
+                    &mut t.ov,
+                    &mut t.oi,
+                );
+                let base = t.av.len() as u32;
+                t.ai.extend(pi.iter().map(|k| k + base));
+                t.av.extend(pv);
+            }
+        }
+        let keyed = |v: Vec<MeshVertex>, i: Vec<u32>| {
+            (!i.is_empty()).then(|| Mesh {
+                key: Some(new_key()),
+                vertices: Arc::new(v),
+                indices: Arc::new(i),
+                // Extrusions.
+                closed: true,
+            })
+        };
+        // The mapped occluders do not depend on the panoramas.
+        let mapped = previous
+            .and_then(|p| p.tiles.get(&at))
+            .map(|t| t.mapped.clone())
+            .unwrap_or_else(|| keyed(t.ov, t.oi));
+        tiles.insert(
+            at,
+            TileMeshes {
+                signature,
+                shaded: keyed(t.vv, t.vi),
+                mapped,
+                placed: keyed(t.av, t.ai),
+                silhouettes: (!t.si.is_empty()).then(|| SilhouetteMesh {
+                    key: Some(new_key()),
+                    vertices: Arc::new(t.sv),
+                    indices: Arc::new(t.si),
+                    closed: true,
+                }),
+            },
+        );
+    }
+    tiles
 }
 
 #[cfg(test)]

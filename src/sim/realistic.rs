@@ -571,17 +571,7 @@ pub fn realistic_world(
     // The ground: the map's streets, moved.
     let mut ground_map = map.clone();
     if let Some(k) = realism.streets {
-        let mut rng = stream(1);
-        let phase = [0, 1, 2, 3].map(|_| rng.random_range(0.0..std::f64::consts::TAU));
-        for n in &mut ground_map.graph.nodes {
-            n.pos_enu += field(n.pos_enu, k.shift_m, phase);
-        }
-        for s in &mut ground_map.streets {
-            s.width_m *= 1.0 + rng.random_range(-k.width_fraction..=k.width_fraction);
-        }
-        for x in &mut ground_map.intersections {
-            x.centre_enu += field(x.centre_enu, k.shift_m, phase);
-        }
+        move_streets(&mut ground_map, &k, &mut stream(1));
     }
     // The junctions' paving, the world's own: not the pipeline's junction
     // polygons (`map::intersections`), which the pipeline segments with,
@@ -591,54 +581,14 @@ pub fn realistic_world(
     let ground = GroundIndex::for_map(&ground_map);
 
     // Buildings: detailed outlines, then moved as structures.
-    let mut stands_for: Vec<Option<usize>> = Vec::new();
-    let mut buildings: Vec<Building> = Vec::new();
     let geometry = realism.geometry;
     let mut rng = stream(2);
-    for (i, b) in map.buildings.iter().enumerate() {
-        if let Some(k) = geometry {
-            if Some(i) != keep && rng.random::<f64>() < k.absent_fraction {
-                continue;
-            }
-        }
-        let mut out = b.clone();
-        if let Some(k) = geometry {
-            out.footprint = geo::MultiPolygon(
-                b.footprint
-                    .0
-                    .iter()
-                    .map(|p| detail_polygon(p, &k, &mut rng))
-                    .collect(),
-            );
-        }
-        buildings.push(out);
-        stands_for.push(Some(i));
-    }
+    let (mut buildings, mut stands_for) =
+        detailed_buildings(map, geometry.as_ref(), keep, &mut rng);
     let rigid = geometry.map_or(WorldError::default(), |k| k.rigid);
     buildings = perturb_world(&buildings, &rigid, seed);
     if let Some(k) = geometry {
-        // Set-back tops.
-        let mut tops = Vec::new();
-        for (b, s) in buildings.iter().zip(&stands_for) {
-            if b.height_m < 9.0 || rng.random::<f64>() >= k.setback_probability {
-                continue;
-            }
-            let Some(c) = b.footprint.centroid() else {
-                continue;
-            };
-            let inset = rng.random_range(1.5..3.0);
-            let size = b.footprint.unsigned_area().sqrt().max(1.0);
-            let f = (1.0 - 2.0 * inset / size).clamp(0.4, 0.9);
-            let mut top = b.clone();
-            top.footprint = b.footprint.scale_around_point(f, f, c);
-            top.min_height_m = b.height_m;
-            top.height_m = b.height_m + rng.random_range(2.5..4.0);
-            tops.push((top, *s));
-        }
-        for (t, s) in tops {
-            buildings.push(t);
-            stands_for.push(s);
-        }
+        add_setback_tops(&mut buildings, &mut stands_for, &k, &mut rng);
     }
     let terrain = realism.terrain.map(|k| {
         let a: f64 = stream(3).random_range(0.0..std::f64::consts::TAU);
@@ -650,97 +600,23 @@ pub fn realistic_world(
 
     // Along the streets near the route: unmapped structures and clutter.
     let tree = building_tree(&buildings);
-    let near: Vec<(DVec2, DVec2, f64, bool)> =
-        ground_map
-            .graph
-            .edges
-            .iter()
-            .filter_map(|e| {
-                let (a, b) = (ground_map.graph.pos(e.a), ground_map.graph.pos(e.b));
-                let s = &ground_map.streets[e.street as usize];
-                ((a - b).length() > 1.0 && dist_to_route(route, 0.5 * (a + b)) <= 150.0)
-                    .then_some((a, b, 0.5 * s.width_m, s.is_footway))
-            })
-            .collect();
+    let near = streets_near(&ground_map, route);
     let height_at =
         |p: DVec2, carriageway: bool| terrain.map_or(0.0, |t| t.surface_at(p, carriageway));
     let plain = |p: DVec2| matches!(ground.classify(p), GroundClass::Plain);
     if let Some(k) = geometry {
-        let mut rng = stream(4);
-        let total_km: f64 = near
-            .iter()
-            .map(|(a, b, ..)| (*a - *b).length())
-            .sum::<f64>()
-            / 1000.0;
-        let count = (k.unmapped_per_km * total_km).round() as usize;
-        let mut added = 0;
-        for _ in 0..count * 4 {
-            if added >= count || near.is_empty() {
-                break;
-            }
-            let (a, b, hw, _) = near[rng.random_range(0..near.len())];
-            let dir = (b - a).normalize();
-            let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
-            let (w, d): (f64, f64) = (rng.random_range(2.5..4.0), rng.random_range(2.5..3.5));
-            let across = DVec2::new(-dir.y, dir.x) * side;
-            let c = a + (b - a) * rng.random::<f64>() + across * (hw + 2.5 + 0.5 * d);
-            if !plain(c) || inside_any(&tree, &buildings, c, 0.5 * w.max(d) + 0.5) {
-                continue;
-            }
-            let ax = dir * (0.5 * w);
-            let ac = DVec2::new(-dir.y, dir.x) * (0.5 * d);
-            let corners = [
-                c - ax - ac,
-                c + ax - ac,
-                c + ax + ac,
-                c - ax - ac + 2.0 * ac,
-            ];
-            let mut ring: Vec<Coord<f64>> =
-                corners.iter().map(|p| Coord { x: p.x, y: p.y }).collect();
-            ring.push(ring[0]);
-            let poly = Polygon::new(LineString::new(ring), vec![]);
-            let poly = geo::Orient::orient(&poly, geo::orient::Direction::Default);
-            buildings.push(Building {
-                osm_id: OsmId::Way(-1 - added as i64),
-                name: None,
-                names: Default::default(),
-                kind: "kiosk".into(),
-                height_m: rng.random_range(2.6..3.5),
-                height_source: HeightSource::Default,
-                min_height_m: 0.0,
-                footprint: geo::MultiPolygon(vec![poly]),
-                entrances_enu: Vec::new(),
-            });
-            stands_for.push(None);
-            added += 1;
-        }
+        let inside = |buildings: &[Building], c: DVec2, r: f64| inside_any(&tree, buildings, c, r);
+        add_unmapped(
+            &mut buildings,
+            &mut stands_for,
+            &k,
+            &near,
+            (&plain, &inside),
+            &mut stream(4),
+        );
     }
-    // Heights onto the terrain: a building's top and any raised bottom
-    // from the ground at its centroid; a bottom on the ground sunk to the
-    // lowest ground under its outline.
     if let Some(t) = terrain {
-        for b in &mut buildings {
-            let Some(c) = b.footprint.centroid() else {
-                continue;
-            };
-            let g = t.height_at(DVec2::new(c.x(), c.y()));
-            let low = b
-                .footprint
-                .0
-                .iter()
-                .flat_map(|p| p.exterior().0.iter())
-                .map(|v| t.height_at(DVec2::new(v.x, v.y)))
-                .fold(f64::INFINITY, f64::min)
-                .min(g)
-                - t.kerb_m
-                - 0.2;
-            b.height_m += g;
-            b.min_height_m = if b.min_height_m > 0.0 {
-                b.min_height_m + g
-            } else {
-                low
-            };
-        }
+        onto_terrain(&mut buildings, &t);
     }
 
     let clutter = match realism.clutter {
@@ -762,6 +638,196 @@ pub fn realistic_world(
         ground,
         terrain,
         clutter,
+    }
+}
+
+/// The world's streets: the map's nodes and junction centres moved by a
+/// smooth field of `k.shift_m`, each street's width scaled by up to
+/// `k.width_fraction`.
+fn move_streets(ground_map: &mut Map, k: &StreetKnobs, rng: &mut ChaCha8Rng) {
+    let phase = [0, 1, 2, 3].map(|_| rng.random_range(0.0..std::f64::consts::TAU));
+    for n in &mut ground_map.graph.nodes {
+        n.pos_enu += field(n.pos_enu, k.shift_m, phase);
+    }
+    for s in &mut ground_map.streets {
+        s.width_m *= 1.0 + rng.random_range(-k.width_fraction..=k.width_fraction);
+    }
+    for x in &mut ground_map.intersections {
+        x.centre_enu += field(x.centre_enu, k.shift_m, phase);
+    }
+}
+
+/// The map's buildings with detailed outlines (some left out as absent,
+/// never `keep`), each with the map building it stands for.
+fn detailed_buildings(
+    map: &Map,
+    geometry: Option<&GeometryKnobs>,
+    keep: Option<usize>,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<Building>, Vec<Option<usize>>) {
+    let mut stands_for: Vec<Option<usize>> = Vec::new();
+    let mut buildings: Vec<Building> = Vec::new();
+    for (i, b) in map.buildings.iter().enumerate() {
+        if let Some(k) = geometry {
+            if Some(i) != keep && rng.random::<f64>() < k.absent_fraction {
+                continue;
+            }
+        }
+        let mut out = b.clone();
+        if let Some(k) = geometry {
+            out.footprint = geo::MultiPolygon(
+                b.footprint
+                    .0
+                    .iter()
+                    .map(|p| detail_polygon(p, k, rng))
+                    .collect(),
+            );
+        }
+        buildings.push(out);
+        stands_for.push(Some(i));
+    }
+    (buildings, stands_for)
+}
+
+/// Set-back tops on some buildings of 9 m or more: a smaller storey
+/// inset by 1.5-3 m on the roof.
+fn add_setback_tops(
+    buildings: &mut Vec<Building>,
+    stands_for: &mut Vec<Option<usize>>,
+    k: &GeometryKnobs,
+    rng: &mut ChaCha8Rng,
+) {
+    let mut tops = Vec::new();
+    for (b, s) in buildings.iter().zip(stands_for.iter()) {
+        if b.height_m < 9.0 || rng.random::<f64>() >= k.setback_probability {
+            continue;
+        }
+        let Some(c) = b.footprint.centroid() else {
+            continue;
+        };
+        let inset = rng.random_range(1.5..3.0);
+        let size = b.footprint.unsigned_area().sqrt().max(1.0);
+        let f = (1.0 - 2.0 * inset / size).clamp(0.4, 0.9);
+        let mut top = b.clone();
+        top.footprint = b.footprint.scale_around_point(f, f, c);
+        top.min_height_m = b.height_m;
+        top.height_m = b.height_m + rng.random_range(2.5..4.0);
+        tops.push((top, *s));
+    }
+    for (t, s) in tops {
+        buildings.push(t);
+        stands_for.push(s);
+    }
+}
+
+/// The world's streets within 150 m of the route: each edge's ends, its
+/// half width and whether it is a footway.
+fn streets_near(ground_map: &Map, route: &Route) -> Vec<(DVec2, DVec2, f64, bool)> {
+    ground_map
+        .graph
+        .edges
+        .iter()
+        .filter_map(|e| {
+            let (a, b) = (ground_map.graph.pos(e.a), ground_map.graph.pos(e.b));
+            let s = &ground_map.streets[e.street as usize];
+            ((a - b).length() > 1.0 && dist_to_route(route, 0.5 * (a + b)) <= 150.0).then_some((
+                a,
+                b,
+                0.5 * s.width_m,
+                s.is_footway,
+            ))
+        })
+        .collect()
+}
+
+/// Unmapped structures (kiosks, 2.5-4 m) beside the streets near the
+/// route, `k.unmapped_per_km` of them, on plain ground and clear of every
+/// building.
+#[allow(clippy::type_complexity)]
+fn add_unmapped(
+    buildings: &mut Vec<Building>,
+    stands_for: &mut Vec<Option<usize>>,
+    k: &GeometryKnobs,
+    near: &[(DVec2, DVec2, f64, bool)],
+    (plain, inside): (
+        &dyn Fn(DVec2) -> bool,
+        &dyn Fn(&[Building], DVec2, f64) -> bool,
+    ),
+    rng: &mut ChaCha8Rng,
+) {
+    let total_km: f64 = near
+        .iter()
+        .map(|(a, b, ..)| (*a - *b).length())
+        .sum::<f64>()
+        / 1000.0;
+    let count = (k.unmapped_per_km * total_km).round() as usize;
+    let mut added = 0;
+    for _ in 0..count * 4 {
+        if added >= count || near.is_empty() {
+            break;
+        }
+        let (a, b, hw, _) = near[rng.random_range(0..near.len())];
+        let dir = (b - a).normalize();
+        let side = if rng.random::<bool>() { 1.0 } else { -1.0 };
+        let (w, d): (f64, f64) = (rng.random_range(2.5..4.0), rng.random_range(2.5..3.5));
+        let across = DVec2::new(-dir.y, dir.x) * side;
+        let c = a + (b - a) * rng.random::<f64>() + across * (hw + 2.5 + 0.5 * d);
+        if !plain(c) || inside(buildings, c, 0.5 * w.max(d) + 0.5) {
+            continue;
+        }
+        let ax = dir * (0.5 * w);
+        let ac = DVec2::new(-dir.y, dir.x) * (0.5 * d);
+        let corners = [
+            c - ax - ac,
+            c + ax - ac,
+            c + ax + ac,
+            c - ax - ac + 2.0 * ac,
+        ];
+        let mut ring: Vec<Coord<f64>> = corners.iter().map(|p| Coord { x: p.x, y: p.y }).collect();
+        ring.push(ring[0]);
+        let poly = Polygon::new(LineString::new(ring), vec![]);
+        let poly = geo::Orient::orient(&poly, geo::orient::Direction::Default);
+        buildings.push(Building {
+            osm_id: OsmId::Way(-1 - added as i64),
+            name: None,
+            names: Default::default(),
+            kind: "kiosk".into(),
+            height_m: rng.random_range(2.6..3.5),
+            height_source: HeightSource::Default,
+            min_height_m: 0.0,
+            footprint: geo::MultiPolygon(vec![poly]),
+            entrances_enu: Vec::new(),
+        });
+        stands_for.push(None);
+        added += 1;
+    }
+}
+
+/// Heights onto the terrain: a building's top and any raised bottom from
+/// the ground at its centroid; a bottom on the ground sunk to the lowest
+/// ground under its outline (and a kerb and 0.2 m more).
+fn onto_terrain(buildings: &mut [Building], t: &Terrain) {
+    for b in buildings.iter_mut() {
+        let Some(c) = b.footprint.centroid() else {
+            continue;
+        };
+        let g = t.height_at(DVec2::new(c.x(), c.y()));
+        let low = b
+            .footprint
+            .0
+            .iter()
+            .flat_map(|p| p.exterior().0.iter())
+            .map(|v| t.height_at(DVec2::new(v.x, v.y)))
+            .fold(f64::INFINITY, f64::min)
+            .min(g)
+            - t.kerb_m
+            - 0.2;
+        b.height_m += g;
+        b.min_height_m = if b.min_height_m > 0.0 {
+            b.min_height_m + g
+        } else {
+            low
+        };
     }
 }
 

@@ -254,6 +254,16 @@ enum Surface {
     },
 }
 
+/// A ray that is not vertical, seen in plan: its origin, its horizontal
+/// direction (unit) and its rise per horizontal metre. Distances along it
+/// are horizontal metres.
+struct Ray2 {
+    origin: DVec3,
+    o2: DVec2,
+    d2: DVec2,
+    slope: f64,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Hit {
     t: f64,
@@ -651,41 +661,78 @@ impl SynthScene {
             }
         };
         if horiz < 1e-9 {
-            // Straight up or down.
-            if dir.z < 0.0 {
-                let o2 = DVec2::new(origin.x, origin.y);
-                let (z, surface) = match &self.terrain {
-                    Some(t) if t.kerb_m > 0.0 && self.is_carriageway(o2) => {
-                        (t.surface_at(o2, true), Surface::LowGround)
-                    }
-                    _ => (self.ground_height_at(o2), Surface::Ground),
-                };
-                return Some(Hit {
-                    t: origin.z - z,
-                    surface,
-                    point: DVec3::new(origin.x, origin.y, z),
-                });
-            }
-            return under
-                .iter()
-                .map(|&b| (self.buildings[b as usize].z0 - origin.z, b))
-                .filter(|(t, _)| *t > 0.0)
-                .min_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(t, b)| Hit {
-                    t,
-                    surface: Surface::Cap {
-                        building: b,
-                        up: false,
-                    },
-                    point: origin + dir * t,
-                });
+            return self.cast_vertical(origin, dir, under);
         }
-        let d2 = DVec2::new(dir.x, dir.y) / horiz;
-        let slope = dir.z / horiz;
-        let o2 = DVec2::new(origin.x, origin.y);
+        let ray = Ray2 {
+            origin,
+            o2: DVec2::new(origin.x, origin.y),
+            d2: DVec2::new(dir.x, dir.y) / horiz,
+            slope: dir.z / horiz,
+        };
         let s_max = max_range_m.min(ground_s);
+        let mut best = self.underside(&ray, under);
+        self.traverse(&ray, s_max, day, &mut best);
+        if let Some((s, surface)) = best {
+            if s <= s_max {
+                return Some(hit_at(s, surface));
+            }
+        }
+        if ground_s <= max_range_m {
+            let mut h = hit_at(
+                ground_s,
+                if low {
+                    Surface::LowGround
+                } else {
+                    Surface::Ground
+                },
+            );
+            h.point.z = match &self.terrain {
+                None => 0.0,
+                Some(t) => t.surface_at(DVec2::new(h.point.x, h.point.y), low),
+            };
+            return Some(h);
+        }
+        None
+    }
+
+    /// [`SynthScene::cast`] for a ray straight up or down: the ground (or
+    /// the carriageway) below, or the nearest underside of the buildings
+    /// overhead.
+    fn cast_vertical(&self, origin: DVec3, dir: DVec3, under: &[u32]) -> Option<Hit> {
+        if dir.z < 0.0 {
+            let o2 = DVec2::new(origin.x, origin.y);
+            let (z, surface) = match &self.terrain {
+                Some(t) if t.kerb_m > 0.0 && self.is_carriageway(o2) => {
+                    (t.surface_at(o2, true), Surface::LowGround)
+                }
+                _ => (self.ground_height_at(o2), Surface::Ground),
+            };
+            return Some(Hit {
+                t: origin.z - z,
+                surface,
+                point: DVec3::new(origin.x, origin.y, z),
+            });
+        }
+        under
+            .iter()
+            .map(|&b| (self.buildings[b as usize].z0 - origin.z, b))
+            .filter(|(t, _)| *t > 0.0)
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(t, b)| Hit {
+                t,
+                surface: Surface::Cap {
+                    building: b,
+                    up: false,
+                },
+                point: origin + dir * t,
+            })
+    }
+
+    /// The nearest underside of the buildings the camera stands under that
+    /// a rising ray meets inside its footprint.
+    fn underside(&self, ray: &Ray2, under: &[u32]) -> Option<(f64, Surface)> {
+        let (origin, o2, d2, slope) = (ray.origin, ray.o2, ray.d2, ray.slope);
         let mut best: Option<(f64, Surface)> = None;
-        // Undersides of buildings the camera stands under.
         if slope > 0.0 {
             for &b in under {
                 let sb = &self.buildings[b as usize];
@@ -704,6 +751,14 @@ impl SynthScene {
                 }
             }
         }
+        best
+    }
+
+    /// Amanatides-Woo traversal of the wall grid along `ray` up to
+    /// `s_max`: the nearest wall, cap or (with `day`) clutter hit into
+    /// `best`, stopping once a cell's exit is past it.
+    fn traverse(&self, ray: &Ray2, s_max: f64, day: u8, best: &mut Option<(f64, Surface)>) {
+        let (o2, d2) = (ray.o2, ray.d2);
         // Amanatides-Woo traversal of the wall grid.
         let rel = (o2 - self.grid_min) / CELL_M;
         let (mut cx, mut cy) = (rel.x.floor() as i64, rel.y.floor() as i64);
@@ -728,70 +783,9 @@ impl SynthScene {
             let inside_grid = cx >= 0 && cy >= 0 && cx < gw && cy < gh;
             if inside_grid {
                 let cell = (cy * gw + cx) as usize;
-                let walls = &self.cell_walls
-                    [self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
-                for &wi in walls {
-                    let w = &self.walls[wi as usize];
-                    let e = w.b - w.a;
-                    let denom = d2.perp_dot(e);
-                    if denom.abs() < 1e-12 {
-                        continue;
-                    }
-                    let q = w.a - o2;
-                    let s = q.perp_dot(e) / denom;
-                    let u = q.perp_dot(d2) / denom;
-                    if !(0.0..=1.0).contains(&u) || s <= 1e-6 || s < s_in - 1e-6 || s > s_out + 1e-6
-                    {
-                        continue;
-                    }
-                    if best.is_some_and(|(b, _)| s >= b) {
-                        continue;
-                    }
-                    let z = origin.z + s * slope;
-                    if z >= w.z0 && z <= w.z1 {
-                        best = Some((s, Surface::Wall(wi)));
-                    } else if d2.dot(w.normal) < 0.0 {
-                        // Entering the footprint above its roof or below its
-                        // bottom: the ray may meet the cap inside it.
-                        let cap = if z > w.z1 && slope < 0.0 {
-                            Some(((origin.z - w.z1) / -slope, true))
-                        } else if z < w.z0 && slope > 0.0 {
-                            Some(((w.z0 - origin.z) / slope, false))
-                        } else {
-                            None
-                        };
-                        if let Some((sc, up)) = cap {
-                            let p = o2 + d2 * sc;
-                            let sb = &self.buildings[w.building as usize];
-                            if sc > s
-                                && best.is_none_or(|(b, _)| sc < b)
-                                && sb.footprint.contains(&geo::Point::new(p.x, p.y))
-                            {
-                                best = Some((
-                                    sc,
-                                    Surface::Cap {
-                                        building: w.building,
-                                        up,
-                                    },
-                                ));
-                            }
-                        }
-                    }
-                }
+                self.walls_hit(ray, cell, (s_in, s_out), best);
                 if day != 0 {
-                    let parts = &self.cell_clutter[self.cell_clutter_start[cell] as usize
-                        ..self.cell_clutter_start[cell + 1] as usize];
-                    for &ci in parts {
-                        let c = &self.clutter[ci as usize];
-                        if c.days & day == 0 {
-                            continue;
-                        }
-                        if let Some((s, normal)) = c.shape.hit(origin, d2, slope) {
-                            if s <= s_max && best.is_none_or(|(b, _)| s < b) {
-                                best = Some((s, Surface::Clutter { part: ci, normal }));
-                            }
-                        }
-                    }
+                    self.clutter_hit(ray, cell, s_max, day, best);
                 }
             }
             if best.is_some_and(|(b, _)| b <= s_out) || s_out >= s_max {
@@ -814,27 +808,93 @@ impl SynthScene {
                 cy += step_y;
             }
         }
-        if let Some((s, surface)) = best {
-            if s <= s_max {
-                return Some(hit_at(s, surface));
+    }
+
+    /// The walls of `cell` (and the caps entered over them) that `ray`
+    /// meets between `s_in` and `s_out`, nearer than `best`.
+    fn walls_hit(
+        &self,
+        ray: &Ray2,
+        cell: usize,
+        (s_in, s_out): (f64, f64),
+        best: &mut Option<(f64, Surface)>,
+    ) {
+        let (origin, o2, d2, slope) = (ray.origin, ray.o2, ray.d2, ray.slope);
+        let walls =
+            &self.cell_walls[self.cell_start[cell] as usize..self.cell_start[cell + 1] as usize];
+        for &wi in walls {
+            let w = &self.walls[wi as usize];
+            let e = w.b - w.a;
+            let denom = d2.perp_dot(e);
+            if denom.abs() < 1e-12 {
+                continue;
+            }
+            let q = w.a - o2;
+            let s = q.perp_dot(e) / denom;
+            let u = q.perp_dot(d2) / denom;
+            if !(0.0..=1.0).contains(&u) || s <= 1e-6 || s < s_in - 1e-6 || s > s_out + 1e-6 {
+                continue;
+            }
+            if best.is_some_and(|(b, _)| s >= b) {
+                continue;
+            }
+            let z = origin.z + s * slope;
+            if z >= w.z0 && z <= w.z1 {
+                *best = Some((s, Surface::Wall(wi)));
+            } else if d2.dot(w.normal) < 0.0 {
+                // Entering the footprint above its roof or below its
+                // bottom: the ray may meet the cap inside it.
+                let cap = if z > w.z1 && slope < 0.0 {
+                    Some(((origin.z - w.z1) / -slope, true))
+                } else if z < w.z0 && slope > 0.0 {
+                    Some(((w.z0 - origin.z) / slope, false))
+                } else {
+                    None
+                };
+                if let Some((sc, up)) = cap {
+                    let p = o2 + d2 * sc;
+                    let sb = &self.buildings[w.building as usize];
+                    if sc > s
+                        && best.is_none_or(|(b, _)| sc < b)
+                        && sb.footprint.contains(&geo::Point::new(p.x, p.y))
+                    {
+                        *best = Some((
+                            sc,
+                            Surface::Cap {
+                                building: w.building,
+                                up,
+                            },
+                        ));
+                    }
+                }
             }
         }
-        if ground_s <= max_range_m {
-            let mut h = hit_at(
-                ground_s,
-                if low {
-                    Surface::LowGround
-                } else {
-                    Surface::Ground
-                },
-            );
-            h.point.z = match &self.terrain {
-                None => 0.0,
-                Some(t) => t.surface_at(DVec2::new(h.point.x, h.point.y), low),
-            };
-            return Some(h);
+    }
+
+    /// The clutter of `cell` present on `day` that `ray` meets within
+    /// `s_max`, nearer than `best`.
+    fn clutter_hit(
+        &self,
+        ray: &Ray2,
+        cell: usize,
+        s_max: f64,
+        day: u8,
+        best: &mut Option<(f64, Surface)>,
+    ) {
+        let (origin, d2, slope) = (ray.origin, ray.d2, ray.slope);
+        let parts = &self.cell_clutter
+            [self.cell_clutter_start[cell] as usize..self.cell_clutter_start[cell + 1] as usize];
+        for &ci in parts {
+            let c = &self.clutter[ci as usize];
+            if c.days & day == 0 {
+                continue;
+            }
+            if let Some((s, normal)) = c.shape.hit(origin, d2, slope) {
+                if s <= s_max && best.is_none_or(|(b, _)| s < b) {
+                    *best = Some((s, Surface::Clutter { part: ci, normal }));
+                }
+            }
         }
-        None
     }
 
     /// Where a ray (not vertical; `horiz` its horizontal length) meets a
