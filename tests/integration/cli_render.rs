@@ -820,3 +820,23 @@ fn background_names_are_one_set_with_aliases() {
     assert_eq!(c, 2);
     assert!(e.contains("see-through (or transparent)"), "{e}");
 }
+
+/// The layer names the commands' help lists are `overlay::Layer`'s, in
+/// drawing order: the help's text is the one place beside that table they
+/// are written, and this keeps the two together.
+#[test]
+fn the_help_lists_the_layers_of_the_layer_table() {
+    let names = wayglass::overlay::Layers::ALL.to_string();
+    for cmd in ["render", "stream", "demo"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_wayglass"))
+            .args([cmd, "--help"])
+            .output()
+            .unwrap();
+        let help = String::from_utf8_lossy(&out.stdout).replace('\n', " ");
+        let help = help.split_whitespace().collect::<Vec<_>>().join(" ");
+        assert!(
+            help.contains(&names),
+            "{cmd} --help lacks {names:?}: {help}"
+        );
+    }
+}

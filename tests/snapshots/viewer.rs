@@ -310,7 +310,10 @@ fn right_clicking_a_building_makes_it_the_destination_and_exports_work() {
     let (dir, n) = h.state_mut().export_walk().unwrap();
     let rows = std::fs::read_to_string(dir.join("frames.jsonl")).unwrap();
     assert_eq!(rows.lines().count(), n);
-    assert!(n >= 2, "{n}");
+    // The walk a person makes (no detours, as `render --walk`): the start
+    // was clicked inside Ateneum, so the route is a few metres at most,
+    // a frame every 0.7 m at 2 Hz.
+    assert!((1..=20).contains(&n), "{n}");
     let first = image::open(dir.join("frame_000000.png")).unwrap();
     assert_eq!((first.width(), first.height()), (160, 90));
     let gj = h.state().export_geojson().unwrap();
