@@ -163,6 +163,59 @@ impl RenderContext {
 }
 
 impl RenderContext {
+    /// A context on a device and queue the caller already has (a display
+    /// pipeline that owns the GPU): `adapter_info` is the adapter they came
+    /// from, `samples` the samples per pixel (`None`: [`samples_for`] its
+    /// device type). The device must meet the limits the renderer's
+    /// pipelines need, those of `wgpu::Limits::downlevel_webgl2_defaults`
+    /// with textures of at least 1024 a side; [`RenderError::DeviceLacks`]
+    /// names each it falls short of. Depth is float where the device has
+    /// `DEPTH32FLOAT_STENCIL8`, else 24-bit; a frame wider or taller than
+    /// the device's textures is [`RenderError::TooLargeForDevice`].
+    pub fn from_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter_info: wgpu::AdapterInfo,
+        samples: Option<u32>,
+    ) -> Result<Self, RenderError> {
+        let needed = required_limits();
+        let mut lacks = Vec::new();
+        needed.check_limits_with_fail_fn(&device.limits(), false, |name, need, have| {
+            lacks.push(format!("{name} is {have}, the renderer needs {need}"));
+        });
+        if let Some(n) = samples.filter(|n| ![1, 4].contains(n)) {
+            lacks.push(format!(
+                "{n} samples a pixel: the renderer draws with 1 or 4"
+            ));
+        }
+        if !lacks.is_empty() {
+            return Err(RenderError::DeviceLacks {
+                adapter: adapter_info.name.clone(),
+                lacks: lacks.join("; "),
+            });
+        }
+        let float_depth = device
+            .features()
+            .contains(wgpu::Features::DEPTH32FLOAT_STENCIL8);
+        let samples = samples.unwrap_or_else(|| {
+            samples_for(
+                adapter_info.device_type,
+                std::env::var("WAYGLASS_MSAA").ok().as_deref(),
+            )
+        });
+        Ok(Self {
+            device,
+            queue,
+            samples,
+            adapter_info,
+            depth_format: if float_depth {
+                wgpu::TextureFormat::Depth32FloatStencil8
+            } else {
+                wgpu::TextureFormat::Depth24PlusStencil8
+            },
+        })
+    }
+
     /// Waits for the queue's work.
     pub(super) fn wait(&self) -> Result<(), RenderError> {
         self.device
@@ -172,5 +225,16 @@ impl RenderContext {
             })
             .map(|_| ())
             .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+}
+
+/// The limits the renderer's pipelines need of a device: WebGL 2's, with
+/// textures of at least 1024 a side (the text atlas). Frames need their
+/// own size, checked as each is drawn.
+pub fn required_limits() -> wgpu::Limits {
+    wgpu::Limits {
+        max_texture_dimension_1d: 1024,
+        max_texture_dimension_2d: 1024,
+        ..wgpu::Limits::downlevel_webgl2_defaults()
     }
 }

@@ -68,7 +68,7 @@ pub use crate::draw::{
     quad, rgba8, FrameDraw, Mesh, MeshVertex, PointInstance, PointSet, SilhouetteMesh,
     SilhouetteVertex, TriangleMesh, Vertex2d,
 };
-pub use context::{samples_for, AdapterPreference, RenderContext};
+pub use context::{required_limits, samples_for, AdapterPreference, RenderContext};
 pub use mesh::MeshMode;
 pub use pipeline::{overlay_pipeline, stencil_state, PassState, StencilUse};
 pub use points::PointMode;
@@ -108,6 +108,25 @@ pub enum RenderError {
     /// The GPU reported an error.
     #[error("the GPU reported an error: {0}")]
     Gpu(String),
+    /// A device given to [`RenderContext::from_device`] falls short of
+    /// what the renderer needs.
+    #[error("the device on {adapter} cannot run the renderer: {lacks}")]
+    DeviceLacks {
+        /// The adapter's name.
+        adapter: String,
+        /// What it lacks, each with what it has and what is needed.
+        lacks: String,
+    },
+    /// A frame larger than the device's textures.
+    #[error("frame size {width} x {height} is past the device's {max} pixels a side (max_texture_dimension_2d)")]
+    TooLargeForDevice {
+        /// The frame's width.
+        width: u32,
+        /// Its height.
+        height: u32,
+        /// The device's largest texture side.
+        max: u32,
+    },
     /// Reading the frame back failed.
     #[error("reading the frame back failed: {0}")]
     Readback(String),
@@ -318,6 +337,14 @@ impl Renderer {
             || w as u64 * h as u64 > crate::limits::MAX_FRAME_PIXELS
         {
             return Err(RenderError::BadSize(w, h));
+        }
+        let max = self.ctx.device.limits().max_texture_dimension_2d;
+        if w > max || h > max {
+            return Err(RenderError::TooLargeForDevice {
+                width: w,
+                height: h,
+                max,
+            });
         }
         if self
             .targets

@@ -551,3 +551,103 @@ fn closed_solids_are_culled_one_sided_only_where_asked() {
         assert_eq!(px(&img, 200, 150)[3], 0, "its inner wall hides it");
     }
 }
+
+/// A display pipeline's own device: the renderer runs on a device and
+/// queue the caller opened (`RenderContext::from_device`) and draws the
+/// same frame as on one it opens itself; a device short of a limit the
+/// pipelines need is refused, the limit named; a frame past the device's
+/// textures is an error, not a GPU panic.
+#[test]
+fn a_callers_device_draws_the_same_frame_or_is_refused_with_what_it_lacks() {
+    use wayglass::render::{required_limits, RenderContext, RenderError};
+    // A device with `limits`, its texture sides raised to the adapter's
+    // where `raise`.
+    let open = |backends: wgpu::Backends, limits: wgpu::Limits, raise: bool| {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let adapters = pollster::block_on(instance.enumerate_adapters(backends));
+        let adapter = adapters
+            .into_iter()
+            .find(|a| a.get_info().device_type == wgpu::DeviceType::Cpu)?;
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            required_limits: if raise {
+                limits.using_resolution(adapter.limits())
+            } else {
+                limits
+            },
+            ..Default::default()
+        }))
+        .ok()?;
+        Some((device, queue, info))
+    };
+    let mut d = FrameDraw::new(camera());
+    d.overlay_meshes.push(wall(10.0, 1.3, [255, 120, 0, 200]));
+    d.highlight_meshes.push(wall(12.0, 2.0, [255, 0, 255, 255]));
+    d.highlight_colour = [1.0, 0.0, 1.0, 0.5];
+    d.texts.push(TextItem {
+        text: "Ateneum".into(),
+        origin_px: [20.0, 280.0],
+        size_px: 20.0,
+        colour: [1.0; 4],
+        weight: Weight::Regular,
+    });
+    let mut ran = Vec::new();
+    for backend in backends::ALL {
+        let Some(mut own) = backend.renderer() else {
+            continue;
+        };
+        let Some((device, queue, info)) = open(backend.backends, required_limits(), true) else {
+            continue;
+        };
+        ran.push(backend.name);
+        // Its features are not the renderer's own device's (no float
+        // depth asked for): 24-bit depth, the same picture.
+        let ctx =
+            RenderContext::from_device(device, queue, info, Some(own.context().samples)).unwrap();
+        assert_eq!(ctx.depth_format, wgpu::TextureFormat::Depth24PlusStencil8);
+        let mut theirs = Renderer::with_context(ctx, Fonts::shipped());
+        let a = own.render(&d).unwrap();
+        let b = theirs.render(&d).unwrap();
+        assert!(
+            a == b,
+            "{}: the caller's device drew another picture",
+            backend.name
+        );
+        assert_eq!(theirs.take_errors(), None);
+
+        // Short of bind groups: refused, the limit named.
+        let short = wgpu::Limits {
+            max_bind_groups: 1,
+            ..required_limits()
+        };
+        let (device, queue, info) = open(backend.backends, short, true).unwrap();
+        match RenderContext::from_device(device, queue, info, None) {
+            Err(RenderError::DeviceLacks { lacks, .. }) => {
+                assert!(lacks.contains("max_bind_groups is 1"), "{lacks}")
+            }
+            Err(e) => panic!("{e}"),
+            Ok(_) => panic!("a device with one bind group was taken"),
+        }
+        // Textures of 1024 a side at most: a 1280-wide frame is refused.
+        let small = wgpu::Limits {
+            max_texture_dimension_2d: 1024,
+            ..required_limits()
+        };
+        let (device, queue, info) = open(backend.backends, small, false).unwrap();
+        assert_eq!(device.limits().max_texture_dimension_2d, 1024);
+        {
+            let ctx = RenderContext::from_device(device, queue, info, None).unwrap();
+            let mut r = Renderer::with_context(ctx, Fonts::shipped());
+            let mut wide = FrameDraw::new(camera());
+            wide.camera.intrinsics.width = 1280;
+            assert!(matches!(
+                r.render(&wide),
+                Err(RenderError::TooLargeForDevice { width: 1280, .. })
+            ));
+        }
+    }
+    eprintln!("on {ran:?}");
+    assert!(ran.contains(&"gl"), "{ran:?}");
+}
