@@ -138,21 +138,9 @@ impl RenderContext {
             adapter: adapter_info.name.clone(),
             reason: e.to_string(),
         })?;
-        let samples = samples_for(
-            adapter_info.device_type,
-            std::env::var("WAYGLASS_MSAA").ok().as_deref(),
-        );
-        Ok(Self {
-            device,
-            queue,
-            samples,
-            adapter_info,
-            depth_format: if float_depth {
-                wgpu::TextureFormat::Depth32FloatStencil8
-            } else {
-                wgpu::TextureFormat::Depth24PlusStencil8
-            },
-        })
+        // What it was asked for is what the renderer needs: the checks
+        // pass, and the depth and samples are chosen as for any device.
+        Self::from_device(device, queue, adapter_info, None)
     }
 
     /// "name (backend, type)", for logs.

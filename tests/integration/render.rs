@@ -71,6 +71,17 @@ fn wall(d: f32, s: f32, colour: [u8; 4]) -> Mesh {
     )
 }
 
+/// A line of white regular text, 20 px, at the frame's bottom left.
+fn caption(text: &str) -> TextItem {
+    TextItem {
+        text: text.into(),
+        origin_px: [20.0, 280.0],
+        size_px: 20.0,
+        colour: [1.0; 4],
+        weight: Weight::Regular,
+    }
+}
+
 fn px(img: &image::RgbaImage, x: u32, y: u32) -> [u8; 4] {
     img.get_pixel(x, y).0
 }
@@ -382,13 +393,7 @@ fn rendering_is_deterministic() {
         eprintln!("on {}", backend.name);
         let mut d = FrameDraw::new(camera());
         d.overlay_meshes.push(wall(10.0, 1.3, [255, 120, 0, 200]));
-        d.texts.push(TextItem {
-            text: "Käännä vasemmalle".into(),
-            origin_px: [20.0, 280.0],
-            size_px: 20.0,
-            colour: [1.0; 4],
-            weight: Weight::Regular,
-        });
+        d.texts.push(caption("Käännä vasemmalle"));
         let a = r.render(&d).unwrap();
         let b = r.render(&d).unwrap();
         let mut r2 = renderer_on(&backend).unwrap();
@@ -419,13 +424,7 @@ fn a_profiled_frame_times_each_pass_and_draws_the_same_picture() {
         d.highlight_meshes.push(wall(12.0, 2.0, [255, 0, 255, 255]));
         d.highlight_colour = [1.0, 0.0, 1.0, 0.5];
         d.overlay_meshes.push(wall(6.0, 0.3, [255, 120, 0, 200]));
-        d.texts.push(TextItem {
-            text: "Ateneum".into(),
-            origin_px: [20.0, 280.0],
-            size_px: 20.0,
-            colour: [1.0; 4],
-            weight: Weight::Regular,
-        });
+        d.texts.push(caption("Ateneum"));
         let plain = r.render(&d).unwrap();
         assert!(
             r.last_timings().passes.is_empty(),
@@ -586,13 +585,7 @@ fn a_callers_device_draws_the_same_frame_or_is_refused_with_what_it_lacks() {
     d.overlay_meshes.push(wall(10.0, 1.3, [255, 120, 0, 200]));
     d.highlight_meshes.push(wall(12.0, 2.0, [255, 0, 255, 255]));
     d.highlight_colour = [1.0, 0.0, 1.0, 0.5];
-    d.texts.push(TextItem {
-        text: "Ateneum".into(),
-        origin_px: [20.0, 280.0],
-        size_px: 20.0,
-        colour: [1.0; 4],
-        weight: Weight::Regular,
-    });
+    d.texts.push(caption("Ateneum"));
     let mut ran = Vec::new();
     for backend in backends::ALL {
         let Some(mut own) = backend.renderer() else {
