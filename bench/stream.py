@@ -12,7 +12,7 @@ The first `--warmup` frames (default 20) are dropped.
     bench/stream.py [--poses 240] [--display moverio-bt300] [--layers all]
                     [--background transparent] [--no-pano] [--runs 3]
                     [--in-flight 1] [--peer] [--all-panoramas] [--resident N]
-                    [--hz 60 --walk-speed 1.4]
+                    [--hz 60 --walk-speed 1.4] [--stereo]
 
 By default the walk covers the route in N frames, as fast as the stream
 draws them: about 1.4 m a frame, some 50 times a walker's pace, so a
@@ -59,6 +59,8 @@ ap.add_argument("--profile", help="the stream's --profile file (of the last run)
 ap.add_argument("--profile-passes", action="store_true", help="with --profile, each pass's GPU time too")
 ap.add_argument("--copy", action="store_true",
                 help="without the stream's --zero-copy (frames copied into the pipe: the stream's default, and an older binary's only way)")
+ap.add_argument("--stereo", action="store_true",
+                help="both eyes (stream --stereo): a line's frame is the pair, left then right, and its latency until the right eye's last byte")
 ap.add_argument("--bin", default="target/release/wayglass")
 ap.add_argument("--keep", help="keep the route and panoramas in this folder")
 a = ap.parse_args()
@@ -118,7 +120,7 @@ def size_of(display):
 
 
 w, h = size_of(a.display)
-frame_bytes = w * h * 4
+frame_bytes = w * h * 4 * (2 if a.stereo else 1)
 
 
 def peak_mib(pid):
@@ -140,6 +142,8 @@ def run_once():
             cmd += ["--resident", str(a.resident)]
     if not a.copy:
         cmd += ["--zero-copy"]
+    if a.stereo:
+        cmd += ["--stereo"]
     if a.profile:
         cmd += ["--profile", a.profile]
         if a.profile_passes:

@@ -83,3 +83,6 @@ pub mod sim;
 pub mod eval;
 #[cfg(feature = "viewer")]
 pub mod viewer;
+
+/// wayglass's version (the crate's).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -4,8 +4,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
-use wayglass::map::osm_file::{parse_osm, read_osm, OsmFormat};
-use wayglass::map::{export, sample, Map, MapOptions};
+use wayglass::map::osm_file::OsmFormat;
+use wayglass::map::{export, Map};
 
 use super::write_output;
 
@@ -20,12 +20,8 @@ pub fn load_map(osm: Option<&Path>) -> Result<(Map, f64)> {
 /// [`load_map`], with the format the file was in.
 pub fn load_map_with_format(osm: Option<&Path>) -> Result<(Map, OsmFormat, f64)> {
     let t0 = Instant::now();
-    let (data, format) = match osm {
-        Some(p) => read_osm(p)?,
-        None => parse_osm(sample::HELSINKI_PBF)?,
-    };
+    let (map, format) = wayglass::session::setup::load_map(osm)?;
     let name = osm_name(osm);
-    let map = Map::build(&data, &MapOptions::default(), &name)?;
     for m in map.missing() {
         eprintln!("warning: {name} holds {m}");
     }
@@ -34,10 +30,7 @@ pub fn load_map_with_format(osm: Option<&Path>) -> Result<(Map, OsmFormat, f64)>
 
 /// How a map source is named in messages and records.
 pub fn osm_name(osm: Option<&Path>) -> String {
-    match osm {
-        Some(p) => p.display().to_string(),
-        None => sample::SAMPLE_NAME.to_owned(),
-    }
+    wayglass::session::setup::osm_name(osm)
 }
 
 pub fn info(osm: Option<&Path>, json: bool) -> Result<()> {

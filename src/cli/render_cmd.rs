@@ -6,26 +6,25 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use wayglass::camera::{DisplayProfile, Intrinsics};
+use wayglass::camera::Intrinsics;
 use wayglass::cloud::CloudOptions;
 use wayglass::frame::LatLon;
 use wayglass::map::Map;
-use wayglass::overlay::{Background, Layer, Layers, Style};
-use wayglass::panorama::folder::{read_pano_folder, DepthChoice};
+use wayglass::overlay::{Background, Layer, Style};
 use wayglass::panorama::Panorama;
 use wayglass::pose::adapters::{read_poses, ModelTransform, PoseFormat, PoseLine};
 use wayglass::pose::{read_pose_line, Pose};
 use wayglass::register::RegisterOptions;
 use wayglass::render::AdapterPreference;
-use wayglass::route::io::read_route_file;
 use wayglass::route::Route;
-use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::session::{
-    frame_file_name, frame_row, prepare_panorama, refine_panorama_poses, registration_row, Frame,
-    PixelCounts, PreparedPano, Session, SessionConfig,
+    frame_file_name, frame_row, registration_row, Frame, PixelCounts, PreparedPano, Session,
+    SessionConfig,
 };
 use wayglass::sim::synth::{prepare_synthetic, synth_along_route};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
+
+use wayglass::session::setup;
 
 use super::map_cmd::load_map;
 use super::route_cmd::make_route;
@@ -153,96 +152,43 @@ pub struct RouteSource {
 
 /// `--adapter`: gpu or cpu.
 pub fn parse_adapter(s: &str) -> Result<AdapterPreference> {
-    match s {
-        "gpu" => Ok(AdapterPreference::Gpu),
-        "cpu" => Ok(AdapterPreference::Cpu),
-        s => bail!("unknown adapter preference {s:?}: use gpu or cpu"),
-    }
+    Ok(setup::parse_adapter(s)?)
 }
 
 pub fn load_style(path: Option<&Path>) -> Result<Style> {
-    match path {
-        Some(p) => {
-            let text =
-                wayglass::limits::read_text(p, wayglass::limits::MAX_STYLE_BYTES, "a style")?;
-            Style::parse(&text).with_context(|| p.display().to_string())
+    Ok(setup::load_style(path)?)
+}
+
+impl FrameArgs {
+    /// The options as the library's [`setup::FrameSpec`].
+    pub fn spec(&self) -> setup::FrameSpec {
+        setup::FrameSpec {
+            display: self.display.clone(),
+            stereo: self.stereo,
+            background: self.background.clone(),
+            layers: self.layers.clone(),
+            style: self.style.clone(),
+            adapter: self.adapter.clone(),
         }
-        None => Ok(Style::default()),
     }
 }
 
 pub fn session_config(a: &FrameArgs) -> Result<SessionConfig> {
-    let display: DisplayProfile = a.display.parse()?;
-    let layers: Layers = a.layers.parse().map_err(anyhow::Error::msg)?;
-    let background = match a.background.as_str() {
-        "see-through" | "transparent" => Background::Transparent,
-        "black" | "additive" => Background::Black,
-        "virtual" => Background::Virtual,
-        s => match s.strip_prefix("image:") {
-            Some(path) => {
-                // Decoded to at most the frame's size (it is stretched to
-                // the frame): a 16384 x 8192 picture never held whole.
-                let k = display.intrinsics();
-                let img = wayglass::limits::read_image_fitted(Path::new(path), k.width, k.height)
-                    .context("cannot use the background image")?;
-                Background::Image(Arc::new(img))
-            }
-            None => {
-                bail!("unknown background {s:?}: use see-through (or transparent), black (or additive), virtual or image:PATH")
-            }
-        },
-    };
-    if let Some(ipd) = a.stereo {
-        if !(ipd.is_finite() && (0.0..=0.2).contains(&ipd)) {
-            bail!("--stereo {ipd} m is not an interpupillary distance (0 to 0.2 m)");
-        }
-    }
-    let adapter = parse_adapter(&a.adapter)?;
-    Ok(SessionConfig {
-        display,
-        stereo_ipd_m: a.stereo,
-        background,
-        layers,
-        adapter,
-        style: load_style(a.style.as_deref())?,
-        ..SessionConfig::default()
-    })
+    Ok(a.spec().config()?)
 }
 
 pub fn load_route(map: &Map, src: &RouteSource) -> Result<Route> {
-    match (&src.route, &src.from, &src.to) {
-        (Some(f), None, None) => Ok(read_route_file(f, map)?),
-        (None, Some(_), Some(to)) => make_route(map, src.from, Some(to), None, None),
-        _ => bail!("give the route as --route FILE, or as --from LAT,LON --to NAME"),
-    }
+    Ok(setup::load_route(
+        map,
+        src.route.as_deref(),
+        src.from,
+        src.to.as_deref(),
+    )?)
 }
 
 /// Panorama folders: each given folder, or its `pano_*` subfolders.
 fn pano_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for d in dirs {
-        if d.join("pano.json").exists() {
-            out.push(d.clone());
-            continue;
-        }
-        if !d.is_dir() {
-            bail!("{}: no such panorama folder", d.display());
-        }
-        let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
-            .with_context(|| format!("cannot read {}", d.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.join("pano.json").exists())
-            .collect();
-        subs.sort();
-        if subs.is_empty() {
-            bail!(
-                "{}: neither a panorama folder (no pano.json) nor a folder of them",
-                d.display()
-            );
-        }
-        out.extend(subs);
-    }
-    Ok(out)
+    Ok(setup::pano_dirs(dirs)?)
 }
 
 /// The panoramas prepared and, with `keep`, the panoramas themselves (to
@@ -252,35 +198,16 @@ fn load_panos(
     dirs: &[PathBuf],
     keep: bool,
 ) -> Result<(Vec<PreparedPano>, Vec<Arc<Panorama>>)> {
-    let dirs = pano_dirs(dirs)?;
-    let mut kept = Vec::new();
-    if dirs.is_empty() {
-        return Ok((Vec::new(), kept));
+    let loaded = setup::load_panos(map, dirs)?;
+    for w in &loaded.warnings {
+        eprintln!("wayglass: warning: {w}");
     }
-    let segmenter = Segmenter::new(map, &map.buildings, &SegmentOptions::default())?;
-    let mut out = Vec::with_capacity(dirs.len());
-    let mut all = Vec::with_capacity(dirs.len());
-    for d in dirs {
-        let loaded = read_pano_folder(&d, DepthChoice::Auto)?;
-        if let Some(w) = loaded.meta.other_origin_warning(&d, map.frame.origin()) {
-            eprintln!("wayglass: warning: {w}");
-        }
-        let p = prepare_panorama(&loaded.panorama, map, &segmenter, &CloudOptions::default())
-            .with_context(|| d.display().to_string())?;
-        out.push(p);
-        all.push(Arc::new(loaded.panorama));
-    }
-    // Their poses, corrected together by the buildings they saw.
-    let refs: Vec<&wayglass::panorama::Panorama> = all.iter().map(|p| p.as_ref()).collect();
-    refine_panorama_poses(&mut out, &refs, map, &segmenter, &CloudOptions::default())
-        .context("cannot refine the panoramas' poses")?;
-    if keep {
-        kept = all;
-    }
-    Ok((out, kept))
+    let kept = if keep { loaded.panoramas } else { Vec::new() };
+    Ok((loaded.prepared, kept))
 }
 
-/// What the camera frame given with a pose did, for `frames.jsonl`.
+/// A pose file's poses (in its format, through the model transform if one
+/// is given).
 fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
     let text = wayglass::limits::read_text(path, wayglass::limits::MAX_POSES_BYTES, "poses")?;
     let t = match transform {

@@ -56,11 +56,8 @@ pub fn make_route(
 ) -> Result<Route> {
     let from = from.context("give the start with --from LAT,LON")?;
     for (flag, p) in [("--from", Some(from)), ("--to-point", to_point)] {
-        let Some(p) = p else { continue };
-        if let Some(swapped) = wayglass::route::router::swapped_lat_lon(map, p) {
-            bail!(
-                "{flag} {p} lies off the map, but {swapped} is on it: latitude and longitude swapped? (give LAT,LON)"
-            );
+        if let Some(p) = p {
+            wayglass::session::setup::check_lat_lon(map, flag, p)?;
         }
     }
     let target = match (to, to_id, to_point) {

@@ -22,7 +22,10 @@
 //!    highlight, overlays and screen, each group scissored to where it may
 //!    draw;
 //! 4. the read-back ([`readback`]): copied to the CPU, anti-aliased
-//!    ([`fxaa`]) with one sample a pixel, to straight alpha.
+//!    ([`fxaa`]) with one sample a pixel, to straight alpha; or, for a
+//!    display pipeline that composes on its own GPU
+//!    ([`Renderer::render_to_texture`]), the output pass ([`output`]) into
+//!    the caller's texture, in its format and alpha convention.
 //!
 //! A pipeline per draw-data kind, each paired with its shader: splats
 //! ([`points`]), meshes ([`mesh`]), screen-space shapes and text
@@ -48,6 +51,7 @@ mod frame_pass;
 pub mod fxaa;
 pub mod mesh;
 pub mod overlay2d;
+pub mod output;
 mod pipeline;
 pub mod points;
 mod prepare;
@@ -70,6 +74,7 @@ pub use crate::draw::{
 };
 pub use context::{required_limits, samples_for, AdapterPreference, RenderContext};
 pub use mesh::MeshMode;
+pub use output::{OutputAlpha, OutputBlend, OutputTarget, OUTPUT_FORMATS};
 pub use pipeline::{overlay_pipeline, stencil_state, PassState, StencilUse};
 pub use points::PointMode;
 pub use profile::{PassTiming, RenderTimings};
@@ -127,9 +132,23 @@ pub enum RenderError {
         /// The device's largest texture side.
         max: u32,
     },
+    /// A caller's texture given to [`Renderer::render_to_texture`] cannot
+    /// take the frame.
+    #[error("the texture given to draw into cannot take the frame: {0}")]
+    BadTarget(String),
     /// Reading the frame back failed.
     #[error("reading the frame back failed: {0}")]
     Readback(String),
+}
+
+/// A frame's passes recorded, not yet submitted
+/// ([`Renderer::record_passes`]).
+struct Recorded<'d> {
+    encoder: wgpu::CommandEncoder,
+    plan: prepare::Prepared<'d>,
+    timings: RenderTimings,
+    profiler: Profiler,
+    started: std::time::Instant,
 }
 
 /// The long-lived renderer.
@@ -142,6 +161,7 @@ pub struct Renderer {
     silhouettes: silhouettes::SilhouettesPipeline,
     mesh: mesh::MeshPipeline,
     overlay: overlay2d::Overlay2dPipeline,
+    output: output::OutputPipeline,
     targets: Option<Targets>,
     point_cache: HashMap<u64, GpuPoints>,
     mesh_cache: HashMap<u64, GpuMesh>,
@@ -199,6 +219,7 @@ impl Renderer {
         let points = points::PointsPipeline::new(&ctx.device, &frame, &silhouettes, df, n);
         let mesh = mesh::MeshPipeline::new(&ctx.device, &frame, df, n);
         let overlay = overlay2d::Overlay2dPipeline::new(&ctx.device, &frame, df, n);
+        let output = output::OutputPipeline::new(&ctx.device, &frame);
         let white_img = image::RgbaImage::from_pixel(1, 1, image::Rgba([255, 255, 255, 255]));
         let white_view = upload::texture_from_image(&ctx, &white_img, "white");
         let white = overlay.bind(&ctx.device, &white_view);
@@ -210,6 +231,7 @@ impl Renderer {
             silhouettes,
             mesh,
             overlay,
+            output,
             targets: None,
             point_cache: HashMap::new(),
             mesh_cache: HashMap::new(),
@@ -275,6 +297,68 @@ impl Renderer {
         draw: &FrameDraw,
         out: &mut image::RgbaImage,
     ) -> Result<(), RenderError> {
+        let mut rec = self.record_passes(draw)?;
+        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(0, 0))?;
+        readback::copy_to_readback(&mut rec.encoder, targets);
+        rec.timings.encode_ms = ms_since(rec.started) - rec.timings.upload_ms;
+        let submitted = std::time::Instant::now();
+        self.ctx.queue.submit([rec.encoder.finish()]);
+        readback::wait_mapped(&self.ctx, targets)?;
+        rec.timings.gpu_ms = ms_since(submitted);
+        rec.profiler.add("copy", rec.timings.gpu_ms);
+        let converting = std::time::Instant::now();
+        readback::resolve_into(targets, &rec.plan, out)?;
+        rec.timings.readback_ms = ms_since(converting);
+        rec.timings.passes = rec.profiler.finish();
+        self.timings = rec.timings;
+        match self.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// Renders a frame straight into a caller's texture ([`OutputTarget`]:
+    /// the frame's size, one of [`OUTPUT_FORMATS`], on this renderer's
+    /// device), with no read-back: the passes and the output pass are
+    /// submitted and not waited for, so the caller's next submission on
+    /// the queue sees the frame. [`RenderTimings::gpu_ms`] is then the
+    /// submission's alone.
+    ///
+    /// With one sample a pixel (a CPU rasteriser's default,
+    /// [`RenderContext::samples`]), edges are not smoothed: the read-back
+    /// path's anti-aliasing ([`fxaa`]) runs on the CPU. A context with 4
+    /// samples gives the read-back path's pixels.
+    pub fn render_to_texture(
+        &mut self,
+        draw: &FrameDraw,
+        target: &OutputTarget<'_>,
+    ) -> Result<(), RenderError> {
+        let size = (draw.camera.intrinsics.width, draw.camera.intrinsics.height);
+        target.check(size)?;
+        let mut rec = self.record_passes(draw)?;
+        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(0, 0))?;
+        let (device, frame, output) = (&self.ctx.device, &self.frame, &mut self.output);
+        let resolved = (&targets.resolve, &targets.output_bind);
+        rec.profiler
+            .pass(&self.ctx, &mut rec.encoder, "output", |e| {
+                output.record(device, e, frame, resolved, target)
+            })?;
+        rec.timings.encode_ms = ms_since(rec.started) - rec.timings.upload_ms;
+        let submitted = std::time::Instant::now();
+        self.ctx.queue.submit([rec.encoder.finish()]);
+        rec.timings.gpu_ms = ms_since(submitted);
+        rec.timings.passes = rec.profiler.finish();
+        self.timings = rec.timings;
+        match self.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// What both ends of a frame share: the uniform written, the draw
+    /// data prepared, and the silhouettes' and frame passes recorded (with
+    /// profiling, submitted one by one) into the encoder they give.
+    fn record_passes<'d>(&mut self, draw: &'d FrameDraw) -> Result<Recorded<'d>, RenderError> {
         let started = std::time::Instant::now();
         let size = self.frame_targets(draw)?;
         let uniform = FrameUniform::of(draw, size);
@@ -282,7 +366,7 @@ impl Renderer {
             .queue
             .write_buffer(&self.frame.buffer, 0, bytemuck::bytes_of(&uniform));
         let plan = self.prepare(draw, size);
-        let mut timings = RenderTimings {
+        let timings = RenderTimings {
             upload_ms: ms_since(started),
             overlay_px: plan.overlay_px(),
             points_drawn: plan.points_drawn(),
@@ -308,22 +392,13 @@ impl Renderer {
                 self.record_frame_pass(e, targets, &plan, &groups, run)
             })?;
         }
-        readback::copy_to_readback(&mut encoder, targets);
-        timings.encode_ms = ms_since(started) - timings.upload_ms;
-        let submitted = std::time::Instant::now();
-        self.ctx.queue.submit([encoder.finish()]);
-        readback::wait_mapped(&self.ctx, targets)?;
-        timings.gpu_ms = ms_since(submitted);
-        profiler.add("copy", timings.gpu_ms);
-        let converting = std::time::Instant::now();
-        readback::resolve_into(targets, &plan, out)?;
-        timings.readback_ms = ms_since(converting);
-        timings.passes = profiler.finish();
-        self.timings = timings;
-        match self.take_errors() {
-            Some(e) => Err(RenderError::Gpu(e)),
-            None => Ok(()),
-        }
+        Ok(Recorded {
+            encoder,
+            plan,
+            timings,
+            profiler,
+            started,
+        })
     }
 
     /// Checks the size of `draw`'s frame, and makes targets of that size
@@ -351,7 +426,13 @@ impl Renderer {
             .as_ref()
             .is_none_or(|t| t.size != (w, h) || t.samples != self.ctx.samples)
         {
-            self.targets = Some(Targets::new(&self.ctx, &self.silhouettes, w, h));
+            self.targets = Some(Targets::new(
+                &self.ctx,
+                &self.silhouettes,
+                &self.output,
+                w,
+                h,
+            ));
         }
         Ok((w, h))
     }

@@ -112,6 +112,8 @@ pub struct Targets {
     pub(super) ids_bind: wgpu::BindGroup,
     pub(super) resolve: wgpu::Texture,
     pub(super) resolve_view: wgpu::TextureView,
+    /// The output pass's bind group reading `resolve`.
+    pub(super) output_bind: wgpu::BindGroup,
     pub(super) readback: wgpu::Buffer,
     pub(super) padded_row: u32,
 }
@@ -125,6 +127,7 @@ impl Targets {
     pub(super) fn new(
         ctx: &RenderContext,
         silhouettes: &silhouettes::SilhouettesPipeline,
+        output: &super::output::OutputPipeline,
         w: u32,
         h: u32,
     ) -> Self {
@@ -184,8 +187,11 @@ impl Targets {
             "resolve",
             Self::COLOUR_FORMAT,
             1,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::TEXTURE_BINDING,
         );
+        let resolve_view = resolve.create_view(&Default::default());
         let padded_row = (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
@@ -202,7 +208,8 @@ impl Targets {
             ids,
             ids_depth,
             ids_bind,
-            resolve_view: resolve.create_view(&Default::default()),
+            output_bind: output.bind(device, &resolve_view),
+            resolve_view,
             resolve,
             readback,
             padded_row,

@@ -15,6 +15,7 @@
 
 pub mod feed;
 pub mod observe;
+pub mod setup;
 
 pub use observe::{FrameObserver, PixelCounts};
 
@@ -37,7 +38,7 @@ use crate::register::{
     RegisterOptions, Registrar, RegistrarError, Registration, REGISTER_PANO_RADIUS_M,
 };
 use crate::render::text::Fonts;
-use crate::render::{AdapterPreference, RenderError, Renderer};
+use crate::render::{AdapterPreference, OutputTarget, RenderError, Renderer};
 use crate::route::Route;
 use crate::segment::{Segmentation, Segmenter};
 
@@ -262,9 +263,26 @@ pub enum FrameError {
         /// The last pose's time.
         last: f64,
     },
+    /// [`Session::frame_into`] was given a texture count other than the
+    /// eyes'.
+    #[error("{given} textures given to draw into, for {eyes} eyes")]
+    Targets {
+        /// How many were given.
+        given: usize,
+        /// How many eyes the session draws.
+        eyes: usize,
+    },
     /// The renderer failed.
     #[error(transparent)]
     Render(#[from] RenderError),
+}
+
+/// Where [`Session`]'s frames go: read back into images, or drawn into
+/// the caller's textures, one per eye.
+#[derive(Clone, Copy)]
+enum Sink<'s, 't> {
+    Images,
+    Textures(&'s [OutputTarget<'t>]),
 }
 
 /// One rendered frame.
@@ -659,6 +677,11 @@ impl<'a> Session<'a> {
         }
     }
 
+    /// The map the session draws on.
+    pub fn map(&self) -> &'a Map {
+        self.map
+    }
+
     /// The renderer's adapter, for logs.
     pub fn adapter(&self) -> String {
         self.renderer.get_ref().context().describe()
@@ -674,7 +697,44 @@ impl<'a> Session<'a> {
 
     /// The frame of the next pose.
     pub fn frame(&mut self, pose: &Pose) -> Result<Frame, FrameError> {
-        self.frame_inner(pose, None, None)
+        self.frame_inner(pose, None, None, Sink::Images)
+    }
+
+    /// The frame of the next pose drawn straight into the caller's
+    /// textures, one per eye (left then right in stereo), with no
+    /// read-back: [`Frame::images`] is empty and the rest is
+    /// [`Session::frame`]'s. Each texture is the display's size, one of
+    /// [`crate::render::OUTPUT_FORMATS`], on the renderer's device (a
+    /// session [`Session::on_renderer`] of one made with
+    /// [`crate::render::RenderContext::from_device`]), and says its alpha
+    /// convention and blending ([`OutputTarget`]). The frames are
+    /// submitted on the queue and not waited for. Drawn whatever
+    /// [`SessionConfig::render`] says.
+    ///
+    /// Too few or too many textures for the eyes is
+    /// [`FrameError::Targets`]; a texture that cannot take the frame,
+    /// [`RenderError::BadTarget`].
+    pub fn frame_into(
+        &mut self,
+        pose: &Pose,
+        targets: &[OutputTarget<'_>],
+    ) -> Result<Frame, FrameError> {
+        let eyes = self.eyes().len();
+        if targets.len() != eyes {
+            return Err(FrameError::Targets {
+                given: targets.len(),
+                eyes,
+            });
+        }
+        self.frame_inner(pose, None, None, Sink::Textures(targets))
+    }
+
+    /// The eyes a frame is drawn for: both in stereo, else one.
+    fn eyes(&self) -> &'static [Eye] {
+        match self.config.stereo_ipd_m {
+            Some(_) => &[Eye::Left, Eye::Right],
+            None => &[Eye::Mono],
+        }
     }
 
     /// The frame of the next pose (with the glasses' camera frame taken at
@@ -687,7 +747,7 @@ impl<'a> Session<'a> {
         camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
         observer: &mut dyn FrameObserver,
     ) -> Result<Frame, FrameError> {
-        self.frame_inner(pose, camera_frame, Some(observer))
+        self.frame_inner(pose, camera_frame, Some(observer), Sink::Images)
     }
 
     /// Gives a frame's images back to be rendered into by the next frames:
@@ -726,7 +786,7 @@ impl<'a> Session<'a> {
         image: &image::RgbImage,
         k: &crate::camera::Intrinsics,
     ) -> Result<Frame, FrameError> {
-        self.frame_inner(pose, Some((image, k)), None)
+        self.frame_inner(pose, Some((image, k)), None, Sink::Images)
     }
 
     fn frame_inner(
@@ -734,6 +794,7 @@ impl<'a> Session<'a> {
         pose: &Pose,
         camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
         mut observer: Option<&mut dyn FrameObserver>,
+        sink: Sink<'_, '_>,
     ) -> Result<Frame, FrameError> {
         let finite =
             pose.t.is_finite() && pose.pos_enu.is_finite() && pose.world_from_camera.is_finite();
@@ -796,10 +857,7 @@ impl<'a> Session<'a> {
         if let Some(o) = observer.as_deref_mut() {
             o.begin_frame();
         }
-        let eyes: &[Eye] = match self.config.stereo_ipd_m {
-            Some(_) => &[Eye::Left, Eye::Right],
-            None => &[Eye::Mono],
-        };
+        let eyes = self.eyes();
         let ipd = self.config.stereo_ipd_m.unwrap_or(DEFAULT_IPD_M);
         let intrinsics = self.config.display.intrinsics();
         let mut images = Vec::with_capacity(eyes.len());
@@ -810,7 +868,7 @@ impl<'a> Session<'a> {
         let mut anchors = Vec::new();
         let mut records = Vec::new();
         let mut timings = Vec::new();
-        for &eye in eyes {
+        for (i, &eye) in eyes.iter().enumerate() {
             let scene_started = std::time::Instant::now();
             let req = FrameRequest::for_eye(pose, intrinsics, eye, ipd, guidance.clone())
                 .with_background(self.config.background.clone())
@@ -832,7 +890,17 @@ impl<'a> Session<'a> {
             let renderer = self.renderer.get();
             renderer.set_profiling(self.config.profile_passes);
             let mut record = built.records;
-            if self.config.render {
+            if let Sink::Textures(targets) = sink {
+                let target = targets.get(i).ok_or(FrameError::Targets {
+                    given: targets.len(),
+                    eyes: eyes.len(),
+                })?;
+                renderer.render_to_texture(&built.draw, target)?;
+                timing.render = renderer.last_timings().clone();
+                if let Some(o) = observer.as_deref_mut() {
+                    o.rendered(eye, &built.draw, &mut record, renderer)?;
+                }
+            } else if self.config.render {
                 let mut img = self
                     .spare_images
                     .pop()

@@ -5,7 +5,9 @@
 //! sample map is embedded), and must succeed; any other line (`cargo
 //! test`, `cargo install`, a script) names a cargo subcommand or a script
 //! that is there, and is not run (it is this test suite, an install, or a
-//! fuzzing session). The README's demo writes its contact sheet.
+//! fuzzing session); `cargo run --release --example NAME` names an example
+//! that is there (it opens a window). ```console blocks (the C example's
+//! build, which `capi/tests/c_example.rs` runs) are not taken. The README's demo writes its contact sheet.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -88,6 +90,12 @@ fn every_shell_example_runs() {
                 let args: Vec<&str> = match w.iter().map(String::as_str).collect::<Vec<_>>()[..] {
                     ["wayglass", ref rest @ ..] => rest.to_vec(),
                     ["cargo", "run", "--release", "--", ref rest @ ..] => rest.to_vec(),
+                    // An example opens a window: it is there, and not run.
+                    ["cargo", "run", "--release", "--example", name, ..] => {
+                        let file = root.join("examples").join(format!("{name}.rs"));
+                        assert!(file.is_file(), "{}: {line}", doc.display());
+                        continue;
+                    }
                     ["cargo", sub, ..] => {
                         assert!(
                             ["test", "install", "build", "bench"].contains(&sub),

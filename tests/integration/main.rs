@@ -14,6 +14,7 @@ mod cli_render;
 mod cli_route;
 mod cli_segment;
 mod docs_examples;
+mod embedding;
 mod eval;
 mod feed;
 mod fuzz_corpus;
