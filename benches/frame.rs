@@ -5,7 +5,7 @@
 //! frames); on whatever adapter the
 //! machine has (llvmpipe here: one sample a pixel and FXAA on the CPU).
 //! Targets (issue 24): 1280 x 720 p50 <= 16 ms and p99 <= 25 ms including
-//! read-back, virtual view p50 <= 25 ms, M100 p50 <= 4 ms; CPU-side scene
+//! read-back (issue 45: the stereo pair p50 <= 16.7 ms, p99 <= 25 ms), virtual view p50 <= 25 ms, M100 p50 <= 4 ms; CPU-side scene
 //! building <= 2 ms. Criterion gives the medians; p50 and p99 over 300
 //! frames, and the stages of the last frame, are printed after.
 //! `bench/stream.py` measures the same end to end through `stream`.
@@ -133,6 +133,17 @@ fn bench(c: &mut Criterion) {
     }
     session.config.background = Background::Transparent;
     session.config.display = DisplayProfile::MoverioBt300;
+    // Both eyes (issue 45: the pair at 1280 x 720 an eye, p50 <= 16.7 ms
+    // and p99 <= 25 ms), beside the mono frame above: their ratio is what
+    // the second eye costs.
+    session.config.stereo_ipd_m = Some(0.063);
+    g.bench_function("frame_1280x720_stereo_pair", |b| {
+        b.iter(|| {
+            let f = session.frame(&next()).unwrap();
+            session.recycle(f);
+        })
+    });
+    session.config.stereo_ipd_m = None;
     // 17 m before the first turn, looking 28 degrees right of the route
     // at its gap through the corner's building: the arrow wholly hidden,
     // drawn as its ghost (a walk's render there counts 0 pixels seen and

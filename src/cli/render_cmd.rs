@@ -642,29 +642,36 @@ fn draw_stream(
             });
         let pose = read_pose_line(&line, &map.frame).map_err(|e| e.to_string());
         let pose_ms = ms_since(started);
+        // Each eye goes to the writer as soon as it is read back: in
+        // stereo the left eye is written while the right is drawn.
+        let mut handed = 0;
+        let mut writer_gone = false;
+        let mut hand = |_eye, img| {
+            handed += 1;
+            writer_gone |= to_writer.send(vec![img]).is_err();
+        };
         let frame = pose.and_then(|p| {
-            match &camera_frame {
-                Some((k, img)) => session.frame_with_camera(&p, img, k),
-                None => session.frame(&p),
-            }
-            .map_err(|e| e.to_string())
+            let camera = camera_frame.as_ref().map(|(k, img)| (img, k));
+            session
+                .frame_handed(&p, camera, &mut hand)
+                .map_err(|e| e.to_string())
         });
         let handed_started = std::time::Instant::now();
-        let (images, timings) = match frame {
-            Ok(mut f) => {
-                let images = f.images.drain(..).map(|(_, img)| img).collect();
-                (images, std::mem::take(&mut f.timings))
-            }
+        let timings = match frame {
+            Ok(mut f) => std::mem::take(&mut f.timings),
             Err(e) => {
-                // One frame per pose line, always: a transparent one.
+                // One frame per eye per pose line, always: transparent
+                // ones for the eyes not sent.
                 eprintln!(
                     "wayglass: warning: stdin:{}: {e}; sent a blank frame",
                     i + 1
                 );
-                (blanks(), Vec::new())
+                let rest = blanks().split_off(handed.min(eyes));
+                writer_gone |= to_writer.send(rest).is_err();
+                Vec::new()
             }
         };
-        if to_writer.send(images).is_err() {
+        if writer_gone {
             return Ok(());
         }
         if let Some(p) = profile.as_mut() {

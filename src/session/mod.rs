@@ -277,11 +277,12 @@ pub enum FrameError {
     Render(#[from] RenderError),
 }
 
-/// Where [`Session`]'s frames go: read back into images, or drawn into
-/// the caller's textures, one per eye.
-#[derive(Clone, Copy)]
+/// Where [`Session`]'s frames go: read back into images (kept in the
+/// [`Frame`], or handed on as each eye is done), or drawn into the
+/// caller's textures, one per eye.
 enum Sink<'s, 't> {
     Images,
+    Handed(&'s mut dyn FnMut(Eye, image::RgbaImage)),
     Textures(&'s [OutputTarget<'t>]),
 }
 
@@ -729,6 +730,21 @@ impl<'a> Session<'a> {
         self.frame_inner(pose, None, None, Sink::Textures(targets))
     }
 
+    /// The frame of the next pose (with the glasses' camera frame taken at
+    /// it, where there is one), each eye's image handed to `on_eye` as
+    /// soon as it is read back, before the next eye is drawn: a stream
+    /// sends the left eye on while the right is drawn. [`Frame::images`]
+    /// is empty; the rest is [`Session::frame`]'s. On an error no further
+    /// eye is handed on (those handed stay handed).
+    pub fn frame_handed(
+        &mut self,
+        pose: &Pose,
+        camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
+        on_eye: &mut dyn FnMut(Eye, image::RgbaImage),
+    ) -> Result<Frame, FrameError> {
+        self.frame_inner(pose, camera_frame, None, Sink::Handed(on_eye))
+    }
+
     /// The eyes a frame is drawn for: both in stereo, else one.
     fn eyes(&self) -> &'static [Eye] {
         match self.config.stereo_ipd_m {
@@ -794,7 +810,7 @@ impl<'a> Session<'a> {
         pose: &Pose,
         camera_frame: Option<(&image::RgbImage, &crate::camera::Intrinsics)>,
         mut observer: Option<&mut dyn FrameObserver>,
-        sink: Sink<'_, '_>,
+        mut sink: Sink<'_, '_>,
     ) -> Result<Frame, FrameError> {
         let finite =
             pose.t.is_finite() && pose.pos_enu.is_finite() && pose.world_from_camera.is_finite();
@@ -890,7 +906,7 @@ impl<'a> Session<'a> {
             let renderer = self.renderer.get();
             renderer.set_profiling(self.config.profile_passes);
             let mut record = built.records;
-            if let Sink::Textures(targets) = sink {
+            if let Sink::Textures(targets) = &sink {
                 let target = targets.get(i).ok_or(FrameError::Targets {
                     given: targets.len(),
                     eyes: eyes.len(),
@@ -907,9 +923,12 @@ impl<'a> Session<'a> {
                     .unwrap_or_else(|| image::RgbaImage::new(0, 0));
                 renderer.render_into(&built.draw, &mut img)?;
                 timing.render = renderer.last_timings().clone();
-                images.push((eye, img));
                 if let Some(o) = observer.as_deref_mut() {
                     o.rendered(eye, &built.draw, &mut record, renderer)?;
+                }
+                match &mut sink {
+                    Sink::Handed(hand) => hand(eye, img),
+                    _ => images.push((eye, img)),
                 }
             }
             timings.push(timing);
