@@ -204,7 +204,18 @@ impl RenderContext {
         })
     }
 
-    /// Waits for the queue's work.
+    /// Waits for one submission's work (not those after it).
+    pub(super) fn wait_for(&self, submission: wgpu::SubmissionIndex) -> Result<(), RenderError> {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(submission),
+                timeout: None,
+            })
+            .map(|_| ())
+            .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+
+    /// Waits for all the queue's work.
     pub(super) fn wait(&self) -> Result<(), RenderError> {
         self.device
             .poll(wgpu::PollType::Wait {

@@ -151,6 +151,17 @@ struct Recorded<'d> {
     started: std::time::Instant,
 }
 
+/// A frame submitted with the copy into a read-back buffer, not yet
+/// waited for.
+struct Submitted<'d> {
+    plan: prepare::Prepared<'d>,
+    timings: RenderTimings,
+    profiler: Profiler,
+    slot: usize,
+    index: wgpu::SubmissionIndex,
+    submitted: std::time::Instant,
+}
+
 /// The long-lived renderer.
 pub struct Renderer {
     ctx: RenderContext,
@@ -297,24 +308,112 @@ impl Renderer {
         draw: &FrameDraw,
         out: &mut image::RgbaImage,
     ) -> Result<(), RenderError> {
-        let mut rec = self.record_passes(draw)?;
-        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(0, 0))?;
-        readback::copy_to_readback(&mut rec.encoder, targets);
-        rec.timings.encode_ms = ms_since(rec.started) - rec.timings.upload_ms;
-        let submitted = std::time::Instant::now();
-        self.ctx.queue.submit([rec.encoder.finish()]);
-        readback::wait_mapped(&self.ctx, targets)?;
-        rec.timings.gpu_ms = ms_since(submitted);
-        rec.profiler.add("copy", rec.timings.gpu_ms);
-        let converting = std::time::Instant::now();
-        readback::resolve_into(targets, &rec.plan, out)?;
-        rec.timings.readback_ms = ms_since(converting);
-        rec.timings.passes = rec.profiler.finish();
-        self.timings = rec.timings;
+        let rec = self.record_passes(draw)?;
+        let submitted = self.submit_for_readback(rec, 0)?;
+        self.timings = self.read_back(submitted, out)?;
         match self.take_errors() {
             Some(e) => Err(RenderError::Gpu(e)),
             None => Ok(()),
         }
+    }
+
+    /// Renders a stereo pair (two frames of one size) and reads each back
+    /// (straight alpha), handing each eye's image to `on_eye` (0, then 1,
+    /// with its timings) as soon as it is read back. Both are submitted
+    /// before either is waited for: the first eye's read-back and
+    /// anti-aliasing run while the second is drawn. The images are
+    /// [`Renderer::render_into`]'s, byte for byte.
+    ///
+    /// With profiling on, or frames of two sizes, the eyes go one after
+    /// the other.
+    pub fn render_pair(
+        &mut self,
+        draws: [&FrameDraw; 2],
+        images: [image::RgbaImage; 2],
+        on_eye: &mut dyn FnMut(usize, image::RgbaImage, &RenderTimings),
+    ) -> Result<(), RenderError> {
+        let size = |d: &FrameDraw| (d.camera.intrinsics.width, d.camera.intrinsics.height);
+        let [mut first, mut second] = images;
+        if self.profiling || size(draws[0]) != size(draws[1]) {
+            for (i, (draw, mut img)) in draws.into_iter().zip([first, second]).enumerate() {
+                self.render_into(draw, &mut img)?;
+                on_eye(i, img, &self.timings);
+            }
+            return Ok(());
+        }
+        // The second eye's passes are recorded after the first's are
+        // submitted: they share the targets and the frame's uniform, whose
+        // writes the queue orders between the two submissions.
+        let rec = self.record_passes(draws[0])?;
+        if let Some(t) = self.targets.as_mut() {
+            t.ensure_readbacks(&self.ctx.device, 2);
+        }
+        let left = self.submit_for_readback(rec, 0)?;
+        let rec = self.record_passes(draws[1])?;
+        let right = self.submit_for_readback(rec, 1)?;
+        let timings = self.read_back(left, &mut first)?;
+        on_eye(0, first, &timings);
+        self.timings = self.read_back(right, &mut second)?;
+        on_eye(1, second, &self.timings);
+        match self.take_errors() {
+            Some(e) => Err(RenderError::Gpu(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// Records the copy of a frame's passes into read-back buffer `slot`
+    /// and submits them.
+    fn submit_for_readback<'d>(
+        &mut self,
+        rec: Recorded<'d>,
+        slot: usize,
+    ) -> Result<Submitted<'d>, RenderError> {
+        let Recorded {
+            mut encoder,
+            plan,
+            mut timings,
+            profiler,
+            started,
+        } = rec;
+        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(0, 0))?;
+        readback::copy_to_readback(&mut encoder, targets, slot);
+        timings.encode_ms = ms_since(started) - timings.upload_ms;
+        let submitted = std::time::Instant::now();
+        let index = self.ctx.queue.submit([encoder.finish()]);
+        Ok(Submitted {
+            plan,
+            timings,
+            profiler,
+            slot,
+            index,
+            submitted,
+        })
+    }
+
+    /// Waits for a submitted frame and reads it back into `out`; its
+    /// timings.
+    fn read_back(
+        &self,
+        s: Submitted<'_>,
+        out: &mut image::RgbaImage,
+    ) -> Result<RenderTimings, RenderError> {
+        let Submitted {
+            plan,
+            mut timings,
+            mut profiler,
+            slot,
+            index,
+            submitted,
+        } = s;
+        let targets = self.targets.as_ref().ok_or(RenderError::BadSize(0, 0))?;
+        readback::wait_mapped(&self.ctx, targets, slot, index)?;
+        timings.gpu_ms = ms_since(submitted);
+        profiler.add("copy", timings.gpu_ms);
+        let converting = std::time::Instant::now();
+        readback::resolve_into(targets, slot, &plan, out)?;
+        timings.readback_ms = ms_since(converting);
+        timings.passes = profiler.finish();
+        Ok(timings)
     }
 
     /// Renders a frame straight into a caller's texture ([`OutputTarget`]:

@@ -10,8 +10,9 @@ use super::fxaa::{self, PixelRect};
 use super::prepare::Prepared;
 use super::{RenderContext, RenderError, Targets};
 
-/// Records the copy of the resolved frame into the read-back buffer.
-pub(super) fn copy_to_readback(encoder: &mut wgpu::CommandEncoder, targets: &Targets) {
+/// Records the copy of the resolved frame into read-back buffer `slot`
+/// (0, or 1 for a pair's second eye).
+pub(super) fn copy_to_readback(encoder: &mut wgpu::CommandEncoder, targets: &Targets, slot: usize) {
     let (w, h) = targets.size;
     encoder.copy_texture_to_buffer(
         wgpu::TexelCopyTextureInfo {
@@ -21,7 +22,7 @@ pub(super) fn copy_to_readback(encoder: &mut wgpu::CommandEncoder, targets: &Tar
             aspect: wgpu::TextureAspect::All,
         },
         wgpu::TexelCopyBufferInfo {
-            buffer: &targets.readback,
+            buffer: &targets.readback[slot],
             layout: wgpu::TexelCopyBufferLayout {
                 offset: 0,
                 bytes_per_row: Some(targets.padded_row),
@@ -36,25 +37,31 @@ pub(super) fn copy_to_readback(encoder: &mut wgpu::CommandEncoder, targets: &Tar
     );
 }
 
-/// Maps the read-back buffer once the queue has done its work (waits).
-pub(super) fn wait_mapped(ctx: &RenderContext, targets: &Targets) -> Result<(), RenderError> {
+/// Maps read-back buffer `slot` once the queue has done `submission`
+/// (waits for it alone: a later submission may still be drawing).
+pub(super) fn wait_mapped(
+    ctx: &RenderContext,
+    targets: &Targets,
+    slot: usize,
+    submission: wgpu::SubmissionIndex,
+) -> Result<(), RenderError> {
     let (tx, rx) = std::sync::mpsc::channel();
-    targets
-        .readback
+    targets.readback[slot]
         .slice(..)
         .map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-    ctx.wait()?;
+    ctx.wait_for(submission)?;
     rx.recv()
         .map_err(|e| RenderError::Readback(e.to_string()))?
         .map_err(|e| RenderError::Readback(e.to_string()))
 }
 
-/// Converts the mapped frame into `out` (resized only when its size
-/// differs) and unmaps it.
+/// Converts the frame mapped in read-back buffer `slot` into `out`
+/// (resized only when its size differs) and unmaps it.
 pub(super) fn resolve_into(
     targets: &Targets,
+    slot: usize,
     p: &Prepared<'_>,
     out: &mut image::RgbaImage,
 ) -> Result<(), RenderError> {
@@ -80,8 +87,7 @@ pub(super) fn resolve_into(
         *out = image::RgbaImage::new(w, h);
     }
     {
-        let data = targets
-            .readback
+        let data = targets.readback[slot]
             .slice(..)
             .get_mapped_range()
             .map_err(|e| RenderError::Readback(e.to_string()))?;
@@ -95,6 +101,6 @@ pub(super) fn resolve_into(
             out,
         );
     }
-    targets.readback.unmap();
+    targets.readback[slot].unmap();
     Ok(())
 }

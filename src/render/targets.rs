@@ -114,7 +114,10 @@ pub struct Targets {
     pub(super) resolve_view: wgpu::TextureView,
     /// The output pass's bind group reading `resolve`.
     pub(super) output_bind: wgpu::BindGroup,
-    pub(super) readback: wgpu::Buffer,
+    /// The read-back buffers: one, and a second once a stereo pair is
+    /// drawn (its second eye is copied there while the first is still
+    /// mapped and read: [`super::Renderer::render_pair`]).
+    pub(super) readback: Vec<wgpu::Buffer>,
     pub(super) padded_row: u32,
 }
 
@@ -194,12 +197,7 @@ impl Targets {
         let resolve_view = resolve.create_view(&Default::default());
         let padded_row = (w * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: padded_row as u64 * h as u64,
-            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
-            mapped_at_creation: false,
-        });
+        let readback = vec![readback_buffer(device, padded_row, h)];
         Self {
             size: (w, h),
             samples,
@@ -215,6 +213,27 @@ impl Targets {
             padded_row,
         }
     }
+}
+
+impl Targets {
+    /// Makes read-back buffers until there are `n`.
+    pub(super) fn ensure_readbacks(&mut self, device: &wgpu::Device, n: usize) {
+        while self.readback.len() < n {
+            let b = readback_buffer(device, self.padded_row, self.size.1);
+            self.readback.push(b);
+        }
+    }
+}
+
+/// A buffer to copy a frame of `h` rows of `padded_row` bytes into and
+/// map.
+fn readback_buffer(device: &wgpu::Device, padded_row: u32, h: u32) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size: padded_row as u64 * h as u64,
+        usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+        mapped_at_creation: false,
+    })
 }
 
 impl FrameUniform {

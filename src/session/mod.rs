@@ -884,7 +884,11 @@ impl<'a> Session<'a> {
         let mut anchors = Vec::new();
         let mut records = Vec::new();
         let mut timings = Vec::new();
-        for (i, &eye) in eyes.iter().enumerate() {
+        // The eyes' draw data first (the CPU side), then their rendering:
+        // a stereo pair read back goes to the GPU as two submissions
+        // before either is waited for (`Renderer::render_pair`).
+        let mut built_eyes = Vec::with_capacity(eyes.len());
+        for &eye in eyes {
             let scene_started = std::time::Instant::now();
             let req = FrameRequest::for_eye(pose, intrinsics, eye, ipd, guidance.clone())
                 .with_background(self.config.background.clone())
@@ -899,40 +903,71 @@ impl<'a> Session<'a> {
                 state,
                 &self.renderer.get_ref().fonts,
             );
-            let mut timing = FrameTimings {
+            let timing = FrameTimings {
                 scene_ms: scene_started.elapsed().as_secs_f64() * 1e3,
                 ..Default::default()
             };
-            let renderer = self.renderer.get();
-            renderer.set_profiling(self.config.profile_passes);
-            let mut record = built.records;
-            if let Sink::Textures(targets) = &sink {
-                let target = targets.get(i).ok_or(FrameError::Targets {
-                    given: targets.len(),
-                    eyes: eyes.len(),
-                })?;
-                renderer.render_to_texture(&built.draw, target)?;
-                timing.render = renderer.last_timings().clone();
-                if let Some(o) = observer.as_deref_mut() {
-                    o.rendered(eye, &built.draw, &mut record, renderer)?;
-                }
-            } else if self.config.render {
-                let mut img = self
-                    .spare_images
+            built_eyes.push((eye, built, timing));
+        }
+        let renderer = self.renderer.get();
+        renderer.set_profiling(self.config.profile_passes);
+        let paired = self.config.render
+            && observer.is_none()
+            && !matches!(sink, Sink::Textures(_))
+            && built_eyes.len() == 2;
+        if paired {
+            let mut spare = || {
+                self.spare_images
                     .pop()
-                    .unwrap_or_else(|| image::RgbaImage::new(0, 0));
-                renderer.render_into(&built.draw, &mut img)?;
-                timing.render = renderer.last_timings().clone();
-                if let Some(o) = observer.as_deref_mut() {
-                    o.rendered(eye, &built.draw, &mut record, renderer)?;
-                }
+                    .unwrap_or_else(|| image::RgbaImage::new(0, 0))
+            };
+            let imgs = [spare(), spare()];
+            let (left, right) = built_eyes.split_at_mut(1);
+            let (l, r) = (&mut left[0], &mut right[0]);
+            let mut render_timings = [None, None];
+            renderer.render_pair([&l.1.draw, &r.1.draw], imgs, &mut |i, img, t| {
+                render_timings[i] = Some(t.clone());
                 match &mut sink {
-                    Sink::Handed(hand) => hand(eye, img),
-                    _ => images.push((eye, img)),
+                    Sink::Handed(hand) => hand(eyes[i], img),
+                    _ => images.push((eyes[i], img)),
+                }
+            })?;
+            let [tl, tr] = render_timings;
+            l.2.render = tl.unwrap_or_default();
+            r.2.render = tr.unwrap_or_default();
+        } else {
+            for (i, (eye, built, timing)) in built_eyes.iter_mut().enumerate() {
+                let eye = *eye;
+                if let Sink::Textures(targets) = &sink {
+                    let target = targets.get(i).ok_or(FrameError::Targets {
+                        given: targets.len(),
+                        eyes: eyes.len(),
+                    })?;
+                    renderer.render_to_texture(&built.draw, target)?;
+                    timing.render = renderer.last_timings().clone();
+                    if let Some(o) = observer.as_deref_mut() {
+                        o.rendered(eye, &built.draw, &mut built.records, renderer)?;
+                    }
+                } else if self.config.render {
+                    let mut img = self
+                        .spare_images
+                        .pop()
+                        .unwrap_or_else(|| image::RgbaImage::new(0, 0));
+                    renderer.render_into(&built.draw, &mut img)?;
+                    timing.render = renderer.last_timings().clone();
+                    if let Some(o) = observer.as_deref_mut() {
+                        o.rendered(eye, &built.draw, &mut built.records, renderer)?;
+                    }
+                    match &mut sink {
+                        Sink::Handed(hand) => hand(eye, img),
+                        _ => images.push((eye, img)),
+                    }
                 }
             }
+        }
+        for (_, built, timing) in built_eyes {
             timings.push(timing);
-            records.push(record);
+            records.push(built.records);
             layers = layers.union(built.layers_drawn);
             pano = match &self.feed {
                 Some((_, sites)) => built.pano.and_then(|i| sites.get(i).copied()),

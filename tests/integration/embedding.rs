@@ -378,3 +378,94 @@ fn textures_that_cannot_take_the_frame_are_refused() {
         .frame_into(&pose, &[OutputTarget::new(&good)])
         .unwrap();
 }
+
+/// Watches nothing: a frame drawn with it goes the eye-by-eye way.
+struct Unwatched;
+
+impl wayglass::session::FrameObserver for Unwatched {
+    fn rendered(
+        &mut self,
+        _: wayglass::camera::Eye,
+        _: &wayglass::draw::FrameDraw,
+        _: &mut wayglass::overlay::LayerRecords,
+        _: &mut Renderer,
+    ) -> Result<(), RenderError> {
+        Ok(())
+    }
+}
+
+/// A stereo pair drawn as two submissions before either is waited for
+/// (`Renderer::render_pair`, what `Session::frame` does for two eyes) is,
+/// byte for byte, the pair drawn one eye after the other (an observed
+/// frame goes that way), at the Moverio's 1280 x 720 with the CPU's
+/// anti-aliasing (one sample), along the first turn and at arrival; on
+/// each of Mesa's CPU backends. And `frame_handed` hands the same images
+/// on, left eye first.
+#[test]
+fn a_pair_submitted_together_is_the_pair_drawn_eye_by_eye() {
+    let w = world();
+    let r = &w.route;
+    let mut ran = Vec::new();
+    for backend in backends::ALL {
+        let Some(ctx) = backend.context() else {
+            continue;
+        };
+        let mut renderer = Renderer::with_context(ctx, Fonts::shipped());
+        let config = SessionConfig {
+            stereo_ipd_m: Some(0.063),
+            ..SessionConfig::default()
+        };
+        let mut session = Session::on_renderer(&w.map, r, &w.panos, config, &mut renderer);
+        let t1 = r.turns[0].distance_m;
+        for (s, turn) in [
+            (t1 - 10.0, 0.0),
+            (t1 - 20.0, 90.0),
+            (r.length_m() - 15.0, 0.0),
+        ] {
+            let poses = walk(s, turn);
+            let mut runs = Vec::new();
+            for way in 0..3 {
+                session.reset();
+                let mut last = Vec::new();
+                for p in &poses {
+                    last = match way {
+                        0 => session.frame(p).unwrap().images,
+                        1 => {
+                            session
+                                .frame_observed(p, None, &mut Unwatched)
+                                .unwrap()
+                                .images
+                        }
+                        _ => {
+                            let mut handed = Vec::new();
+                            let f = session
+                                .frame_handed(p, None, &mut |eye, img| handed.push((eye, img)))
+                                .unwrap();
+                            assert!(f.images.is_empty());
+                            handed
+                        }
+                    };
+                }
+                runs.push(last);
+            }
+            let eyes: Vec<_> = runs[0].iter().map(|(e, _)| *e).collect();
+            assert_eq!(
+                eyes,
+                [wayglass::camera::Eye::Left, wayglass::camera::Eye::Right]
+            );
+            assert!(
+                runs[0][0].1.pixels().any(|p| p[3] > 0),
+                "{s}: nothing drawn"
+            );
+            for (way, run) in runs.iter().enumerate().skip(1) {
+                assert!(
+                    run == &runs[0],
+                    "{}: {s:.0} m: way {way} differs from the pair submitted together",
+                    backend.name
+                );
+            }
+        }
+        ran.push(backend.name);
+    }
+    assert!(ran.contains(&"gl"), "{ran:?}");
+}
