@@ -115,7 +115,12 @@ impl Present {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            // egui samples its textures as gamma-space bytes ("NOT
+            // sRGB-aware", egui-wgpu's shader) and blends premultiplied
+            // in gamma space: a plain Rgba8Unorm texture, premultiplied,
+            // is its convention. (An Rgba8UnormSrgb one would be decoded
+            // once more by the sampler and shown too dark.)
+            format: wgpu::TextureFormat::Rgba8Unorm,
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
             view_formats: &[],
         });
