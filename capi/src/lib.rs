@@ -300,11 +300,7 @@ fn open(config_json: &str) -> Result<wg_session, Failure> {
     let spec = StreamSpec::from_json(config_json).map_err(|e| Failure::bad(e.to_string()))?;
     let loaded = spec.load().map_err(|e| Failure::bad(e.to_string()))?;
     let k = loaded.config.display.intrinsics();
-    let eyes = if loaded.config.stereo_ipd_m.is_some() {
-        2
-    } else {
-        1
-    };
+    let eyes = loaded.config.eyes().len() as u32;
     let map: &'static Map = Box::leak(Box::new(loaded.map));
     let route: &'static Route = Box::leak(Box::new(loaded.route));
     let mut s = wg_session {
@@ -327,8 +323,8 @@ fn draw(s: &mut wg_session, line: &str, out: &mut [u8]) -> Result<(), Failure> {
         .session
         .as_mut()
         .ok_or_else(|| Failure(FAILED, "the session is not open".into()))?;
-    let pose = read_pose_line(line, &session_map(session).frame)
-        .map_err(|e| Failure::bad(e.to_string()))?;
+    let pose =
+        read_pose_line(line, &session.map().frame).map_err(|e| Failure::bad(e.to_string()))?;
     let frame = session.frame(&pose).map_err(|e| match e {
         FrameError::Render(e) => Failure(FAILED, e.to_string()),
         e => Failure::bad(e.to_string()),
@@ -347,9 +343,4 @@ fn draw(s: &mut wg_session, line: &str, out: &mut [u8]) -> Result<(), Failure> {
     }
     session.recycle(frame);
     Ok(())
-}
-
-/// The map a session draws on.
-fn session_map<'a>(session: &Session<'a>) -> &'a Map {
-    session.map()
 }

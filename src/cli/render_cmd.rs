@@ -543,11 +543,7 @@ fn stream_frames(
 ) -> Result<()> {
     let display_k = session.config.display.intrinsics();
     let (w, h) = (display_k.width, display_k.height);
-    let eyes = if session.config.stereo_ipd_m.is_some() {
-        2
-    } else {
-        1
-    };
+    let eyes = session.config.eyes().len();
     eprintln!(
         "wayglass: streaming {w} x {h} {} frames ({} per pose) on {}",
         if a.png { "PNG" } else { "RGBA" },
@@ -666,7 +662,7 @@ fn draw_stream(
                     "wayglass: warning: stdin:{}: {e}; sent a blank frame",
                     i + 1
                 );
-                let rest = blanks().split_off(handed.min(eyes));
+                let rest = vec![blank.clone(); eyes.saturating_sub(handed)];
                 writer_gone |= to_writer.send(rest).is_err();
                 Vec::new()
             }

@@ -75,6 +75,17 @@ pub struct SessionConfig {
     pub profile_passes: bool,
 }
 
+impl SessionConfig {
+    /// The eyes a frame is drawn for, in the order a frame's images come:
+    /// left then right in stereo, else the one.
+    pub fn eyes(&self) -> &'static [Eye] {
+        match self.stereo_ipd_m {
+            Some(_) => &[Eye::Left, Eye::Right],
+            None => &[Eye::Mono],
+        }
+    }
+}
+
 impl Default for SessionConfig {
     fn default() -> Self {
         Self {
@@ -284,6 +295,28 @@ enum Sink<'s, 't> {
     Images,
     Handed(&'s mut dyn FnMut(Eye, image::RgbaImage)),
     Textures(&'s [OutputTarget<'t>]),
+}
+
+impl Sink<'_, '_> {
+    /// Gives an eye's read-back image where this sink sends it: handed
+    /// on, or kept in `images` for the [`Frame`].
+    fn deliver(
+        &mut self,
+        eye: Eye,
+        img: image::RgbaImage,
+        images: &mut Vec<(Eye, image::RgbaImage)>,
+    ) {
+        match self {
+            Sink::Handed(hand) => hand(eye, img),
+            _ => images.push((eye, img)),
+        }
+    }
+}
+
+/// An image to read a frame back into: one given back
+/// ([`Session::recycle`]), else an empty one.
+fn spare_image(spare: &mut Vec<image::RgbaImage>) -> image::RgbaImage {
+    spare.pop().unwrap_or_else(|| image::RgbaImage::new(0, 0))
 }
 
 /// One rendered frame.
@@ -745,12 +778,9 @@ impl<'a> Session<'a> {
         self.frame_inner(pose, camera_frame, None, Sink::Handed(on_eye))
     }
 
-    /// The eyes a frame is drawn for: both in stereo, else one.
+    /// The eyes a frame is drawn for ([`SessionConfig::eyes`]).
     fn eyes(&self) -> &'static [Eye] {
-        match self.config.stereo_ipd_m {
-            Some(_) => &[Eye::Left, Eye::Right],
-            None => &[Eye::Mono],
-        }
+        self.config.eyes()
     }
 
     /// The frame of the next pose (with the glasses' camera frame taken at
@@ -916,21 +946,13 @@ impl<'a> Session<'a> {
             && !matches!(sink, Sink::Textures(_))
             && built_eyes.len() == 2;
         if paired {
-            let mut spare = || {
-                self.spare_images
-                    .pop()
-                    .unwrap_or_else(|| image::RgbaImage::new(0, 0))
-            };
-            let imgs = [spare(), spare()];
+            let imgs = [(); 2].map(|_| spare_image(&mut self.spare_images));
             let (left, right) = built_eyes.split_at_mut(1);
             let (l, r) = (&mut left[0], &mut right[0]);
             let mut render_timings = [None, None];
             renderer.render_pair([&l.1.draw, &r.1.draw], imgs, &mut |i, img, t| {
                 render_timings[i] = Some(t.clone());
-                match &mut sink {
-                    Sink::Handed(hand) => hand(eyes[i], img),
-                    _ => images.push((eyes[i], img)),
-                }
+                sink.deliver(eyes[i], img, &mut images);
             })?;
             let [tl, tr] = render_timings;
             l.2.render = tl.unwrap_or_default();
@@ -949,19 +971,13 @@ impl<'a> Session<'a> {
                         o.rendered(eye, &built.draw, &mut built.records, renderer)?;
                     }
                 } else if self.config.render {
-                    let mut img = self
-                        .spare_images
-                        .pop()
-                        .unwrap_or_else(|| image::RgbaImage::new(0, 0));
+                    let mut img = spare_image(&mut self.spare_images);
                     renderer.render_into(&built.draw, &mut img)?;
                     timing.render = renderer.last_timings().clone();
                     if let Some(o) = observer.as_deref_mut() {
                         o.rendered(eye, &built.draw, &mut built.records, renderer)?;
                     }
-                    match &mut sink {
-                        Sink::Handed(hand) => hand(eye, img),
-                        _ => images.push((eye, img)),
-                    }
+                    sink.deliver(eye, img, &mut images);
                 }
             }
         }
