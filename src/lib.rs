@@ -44,14 +44,20 @@
 //!     ([`session::Session::frame_with_camera`]). Its panoramas are
 //!     prepared up front, or by [`session::feed`] on a worker thread as
 //!     the walk reaches them (a few held at a time).
+//! 13. [`store`] and [`scenes`]: a prepared panorama as a versioned scene
+//!     file, kept in a folder or an S3 bucket, so that the glasses load a
+//!     prepared scene instead of preparing it as they walk (`--scenes`).
 //!
 //! After the pipeline, and never imported by it: [`sim`], the simulator
 //! (a world that is not the map, synthetic panoramas ray-cast in it, walks,
 //! localiser and tracker noise, the glasses' camera); [`eval`], which drives
 //! a [`session::Session`] with what `sim` makes and measures the frames it
 //! returns against the world's truth, and the guidance against a judge that
-//! sees only the true pose and the route ([`eval::judge`]); and `viewer`
-//! (feature `viewer`), the designers' egui app.
+//! sees only the true pose and the route ([`eval::judge`]); [`batch`],
+//! which plans a manifest of `prepare`, `eval` and `render` jobs into
+//! tasks and runs them a shard at a time (under Ray, a Kubernetes Indexed
+//! Job or a Slurm array) into a store; and `viewer` (feature `viewer`),
+//! the designers' egui app.
 //!
 //! # Conventions
 //!
@@ -79,8 +85,11 @@ pub mod draw;
 pub mod overlay;
 pub mod render;
 pub mod session;
+pub mod store;
+pub mod scenes;
 pub mod sim;
 pub mod eval;
+pub mod batch;
 #[cfg(feature = "viewer")]
 pub mod viewer;
 

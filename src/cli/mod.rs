@@ -22,11 +22,13 @@ macro_rules! out {
     }};
 }
 
+mod batch_cmd;
 mod eval_cmd;
 mod frame_out;
 mod matrix_cmd;
 mod map_cmd;
 mod pano_cmd;
+mod prepare_cmd;
 mod render_cmd;
 mod route_cmd;
 mod segment_cmd;
@@ -101,6 +103,11 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Stream frames for JSON Lines poses on stdin: raw RGBA (or PNG) on stdout, one per pose line.
     Stream(render_cmd::StreamArgs),
+    /// Batch work for a cluster: plan a manifest into tasks, run a shard of them, reduce, status.
+    #[command(subcommand)]
+    Batch(batch_cmd::BatchCommand),
+    /// Prepare panorama folders into a scene store, for --scenes.
+    Prepare(prepare_cmd::PrepareArgs),
     /// Measure the overlays against ground truth under localiser noise.
     Eval(eval_cmd::EvalArgs),
     /// The demo: central Helsinki from the railway station to Ateneum, offline.
@@ -142,6 +149,9 @@ struct ViewCli {
     /// Panorama folders to load (or folders of pano_* folders).
     #[arg(long = "pano")]
     panos: Vec<PathBuf>,
+    /// Load prepared panoramas from this scene store (a folder, file:///ABS/PATH or s3://BUCKET/PREFIX): those near the --route, else within 1 km of --from.
+    #[arg(long, conflicts_with = "panos")]
+    scenes: Option<String>,
     /// Do not generate synthetic panoramas along the route.
     #[arg(long)]
     no_synth: bool,
@@ -335,6 +345,8 @@ pub fn run() -> i32 {
         Command::Guide { osm, route, poses } => {
             route_cmd::run_guide(osm.as_deref(), &route, poses.as_deref())
         }
+        Command::Prepare(a) => prepare_cmd::run(&a),
+        Command::Batch(c) => batch_cmd::run(&c),
         Command::Render(a) => render_cmd::run_render(&a),
         Command::Stream(a) => render_cmd::run_stream(&a),
         Command::Eval(a) if a.matrix => matrix_cmd::run(&a),
@@ -347,6 +359,7 @@ pub fn run() -> i32 {
             from: v.route.from,
             to: v.route.to,
             panos: v.panos,
+            scenes: v.scenes,
             no_synth: v.no_synth,
             style: v.style,
             display: v.display,

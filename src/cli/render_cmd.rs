@@ -206,6 +206,30 @@ fn load_panos(
     Ok((loaded.prepared, kept))
 }
 
+/// The prepared scenes of the store at `url` within `radius_m` of the
+/// route, for the map read from `osm`.
+pub fn scenes_near(
+    url: &str,
+    osm: Option<&Path>,
+    map: &Map,
+    route: &wayglass::route::Route,
+    radius_m: f64,
+) -> Result<Vec<PreparedPano>> {
+    let store = wayglass::store::Store::open(url)?;
+    let sha = setup::map_sha256(osm)?;
+    wayglass::scenes::io::load_near(&store, map, &sha, &route.points_enu, radius_m)
+        .map_err(scenes_error)
+}
+
+/// A scene store's error: one that may pass on retry (the store
+/// unreachable) exits 1, the others (stale, corrupt, missing) 2.
+pub fn scenes_error(e: wayglass::scenes::io::LoadError) -> anyhow::Error {
+    match e {
+        wayglass::scenes::io::LoadError::Store(s) => super::prepare_cmd::store_error(s),
+        e => e.into(),
+    }
+}
+
 /// A pose file's poses (in its format, through the model transform if one
 /// is given).
 fn read_pose_input(path: &Path, map: &Map, transform: Option<&Path>) -> Result<Vec<PoseLine>> {
@@ -254,6 +278,9 @@ pub struct RenderArgs {
     /// Panorama folders (or folders of pano_* folders).
     #[arg(long = "pano")]
     pub panos: Vec<PathBuf>,
+    /// Load the panoramas prepared in this scene store (a folder, file:///ABS/PATH or s3://BUCKET/PREFIX, as `wayglass prepare` or `batch reduce` wrote it) instead of preparing them: those within the panorama radius of the route.
+    #[arg(long, conflicts_with_all = ["panos", "camera"])]
+    pub scenes: Option<String>,
     /// The glasses' camera frames: DIR/camera_NNNNNN.png for pose NNNNNN (numbered from 0 in the file), the camera calibrated to the display (its field of view at the image's size). Each is registered against the nearest --pano panorama, and the pose filter takes the heading it measures in. A pose without one is drawn as it is.
     #[arg(long)]
     pub camera: Option<PathBuf>,
@@ -333,7 +360,13 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     if poses.is_empty() {
         bail!("{source}: no poses");
     }
-    let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
+    let (panos, panoramas) = match &a.scenes {
+        Some(url) => (
+            scenes_near(url, a.osm.as_deref(), &map, &route, config.pano_radius_m)?,
+            Vec::new(),
+        ),
+        None => load_panos(&map, &a.panos, register.is_some())?,
+    };
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
     let mut session = Session::new(&map, &route, &panos, config)?;
@@ -422,6 +455,9 @@ pub struct StreamArgs {
     /// Panorama folders (or folders of pano_* folders).
     #[arg(long = "pano")]
     pub panos: Vec<PathBuf>,
+    /// Load the panoramas prepared in this scene store (a folder, file:///ABS/PATH or s3://BUCKET/PREFIX, as `wayglass prepare` or `batch reduce` wrote it) instead of preparing them: those within the panorama radius of the route.
+    #[arg(long, conflicts_with_all = ["panos", "camera"])]
+    pub scenes: Option<String>,
     /// Register the glasses' camera frames: a pose line may name its frame, "camera": "PATH" (PNG or JPEG; the camera calibrated to the display, its field of view at the image's size), registered against the nearest --pano panorama; the pose filter takes the heading it measures in.
     #[arg(long)]
     pub camera: bool,
@@ -477,12 +513,25 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         bail!("--prefetch-m {} is not a distance", a.prefetch_m);
     }
     let dirs = pano_dirs(&a.panos)?;
-    if register.is_none() && !a.all_panoramas && !dirs.is_empty() {
+    if register.is_none() && !a.all_panoramas && (!dirs.is_empty() || a.scenes.is_some()) {
         // Panoramas as the walk reaches them, off the frame loop.
-        let (source, warnings) = wayglass::session::feed::FolderSource::new(&map, dirs)?;
-        for w in warnings {
-            eprintln!("wayglass: warning: {w}");
-        }
+        let source: Box<dyn wayglass::session::feed::PanoramaSource + '_> = match &a.scenes {
+            Some(url) => Box::new(
+                wayglass::scenes::io::StoreSource::new(
+                    wayglass::store::Store::open(url)?,
+                    &map,
+                    &setup::map_sha256(a.osm.as_deref())?,
+                )
+                .map_err(scenes_error)?,
+            ),
+            None => {
+                let (source, warnings) = wayglass::session::feed::FolderSource::new(&map, dirs)?;
+                for w in warnings {
+                    eprintln!("wayglass: warning: {w}");
+                }
+                Box::new(source)
+            }
+        };
         let options = wayglass::session::feed::FeedOptions {
             resident: a.resident as usize,
             ahead_m: a.prefetch_m,
@@ -496,7 +545,7 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
                 scope,
                 &map,
                 &route,
-                &source,
+                source.as_ref(),
                 config.style.clone(),
                 options,
             );
@@ -525,7 +574,13 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             result
         });
     }
-    let (panos, panoramas) = load_panos(&map, &a.panos, register.is_some())?;
+    let (panos, panoramas) = match &a.scenes {
+        Some(url) => (
+            scenes_near(url, a.osm.as_deref(), &map, &route, config.pano_radius_m)?,
+            Vec::new(),
+        ),
+        None => load_panos(&map, &a.panos, register.is_some())?,
+    };
     let mut session = Session::new(&map, &route, &panos, config)?;
     if let Some(options) = register {
         session.enable_registration(panoramas, options)?;
@@ -739,6 +794,9 @@ pub struct DemoArgs {
     /// The folder to write.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// Load the route's panoramas from this scene store (as `wayglass prepare` or `batch reduce` wrote it) instead of ray-casting and preparing synthetic ones.
+    #[arg(long)]
+    pub scenes: Option<String>,
     #[command(flatten)]
     pub frame: FrameArgs,
 }
@@ -758,15 +816,29 @@ pub fn run_demo(a: &DemoArgs) -> Result<()> {
     );
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
-    // Synthetic street view every 12 m along the route.
-    let scene = SynthScene::from_map(&map);
-    let synth = synth_along_route(&map, &scene, &route, 12.0, &SynthOptions::default());
-    let panos = prepare_synthetic(&map, &synth, &CloudOptions::default())?;
-    eprintln!(
-        "demo: {} synthetic panoramas ({:.1} s)",
-        panos.len(),
-        t0.elapsed().as_secs_f64()
-    );
+    let panos = match &a.scenes {
+        Some(url) => {
+            let panos = scenes_near(url, None, &map, &route, config.pano_radius_m)?;
+            eprintln!(
+                "demo: {} prepared scenes from {url} ({:.1} s)",
+                panos.len(),
+                t0.elapsed().as_secs_f64()
+            );
+            panos
+        }
+        None => {
+            // Synthetic street view every 12 m along the route.
+            let scene = SynthScene::from_map(&map);
+            let synth = synth_along_route(&map, &scene, &route, 12.0, &SynthOptions::default());
+            let panos = prepare_synthetic(&map, &synth, &CloudOptions::default())?;
+            eprintln!(
+                "demo: {} synthetic panoramas ({:.1} s)",
+                panos.len(),
+                t0.elapsed().as_secs_f64()
+            );
+            panos
+        }
+    };
     let poses = demo_poses(&route);
     let mut sheet_tiles: Vec<(String, image::RgbaImage)> = Vec::new();
     let backgrounds = [

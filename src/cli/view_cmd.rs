@@ -20,6 +20,7 @@ pub struct ViewArgs {
     pub from: Option<LatLon>,
     pub to: Option<String>,
     pub panos: Vec<PathBuf>,
+    pub scenes: Option<String>,
     pub no_synth: bool,
     pub style: Option<PathBuf>,
     pub display: String,
@@ -60,7 +61,28 @@ pub fn run(a: &ViewArgs) -> Result<()> {
             bail!("--pano {}: not a folder", d.display());
         }
     }
+    // A store's scenes near the route given, else within a kilometre of
+    // the start, else all of them.
+    let prepared = match &a.scenes {
+        Some(url) => {
+            let store = wayglass::store::Store::open(url)?;
+            let sha = wayglass::session::setup::map_sha256(a.osm.as_deref())?;
+            let (near, radius_m) = match (&route, from) {
+                (Some(r), _) => (
+                    r.points_enu.clone(),
+                    wayglass::overlay::DEFAULT_PANO_RADIUS_M,
+                ),
+                (None, Some(p)) => (vec![map.frame.to_enu(p)], 1000.0),
+                (None, None) => (Vec::new(), 0.0),
+            };
+            let panos = wayglass::scenes::io::load_near(&store, &map, &sha, &near, radius_m)
+                .map_err(super::render_cmd::scenes_error)?;
+            Some((store.url().to_owned(), panos))
+        }
+        None => None,
+    };
     let options = ViewerOptions {
+        prepared,
         osm_path: osm,
         start: from,
         destination: to,

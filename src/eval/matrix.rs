@@ -150,7 +150,7 @@ impl Default for Matrix {
 }
 
 /// One evaluation of the matrix.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct MatrixRow {
     /// The route's name.
     pub route: String,

@@ -282,7 +282,7 @@ pub struct FrameRow {
 }
 
 /// Summary of an evaluation.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     /// Frames evaluated.
     pub frames: usize,
@@ -382,7 +382,7 @@ pub struct Summary {
 /// The layers' stereo depths over an evaluation: each from its disparity
 /// between the eyes ([`legibility::stereo_depths`]), medians over the
 /// frames that drew it.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct StereoSummary {
     /// Frames.
     pub frames: usize,

@@ -34,7 +34,7 @@ pub use depth::{DepthGrid, DepthMap};
 pub use gsv::PlaneDepthMap;
 
 /// Where and how a panorama was taken.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PanoramaPose {
     /// The camera's location.
     pub pos: LatLon,

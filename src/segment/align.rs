@@ -48,7 +48,7 @@ impl Default for AlignOptions {
 
 /// A building's footprint laid on the cloud: `p -> R(rotate) (p - pivot) +
 /// pivot + shift`.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Alignment {
     /// Index of the building.
     pub building: usize,
@@ -737,7 +737,7 @@ mod tests {
 /// A panorama's own pose error, as the buildings aligned on its cloud show
 /// it: the motion common to them all, a turn about the panorama's centre
 /// and a shift ([`panorama_motions`]).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CommonMotion {
     /// The shift, ENU metres: the cloud lies this far from where the map
     /// puts its buildings.

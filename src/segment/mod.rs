@@ -129,7 +129,7 @@ impl Default for SegmentOptions {
 }
 
 /// The estimated ground: `z = a x + b y + c` (ENU metres).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GroundPlane {
     /// Slope along east.
     pub a: f64,

@@ -43,6 +43,15 @@ pub trait PanoramaSource: Send + Sync {
     fn site_enu(&self, i: usize) -> DVec2;
     /// Reads the `i`-th; the message says what went wrong, and where.
     fn load(&self, i: usize) -> Result<Panorama, String>;
+    /// The `i`-th already prepared (a scene cache's, refined with its
+    /// tile), where the source has it so: the feed then neither reads nor
+    /// prepares the panorama, and only makes its layer. `None` (the
+    /// default): the feed reads it with [`PanoramaSource::load`] and
+    /// prepares it.
+    fn load_prepared(&self, i: usize) -> Option<Result<PreparedPano, String>> {
+        let _ = i;
+        None
+    }
 }
 
 /// How many panoramas a [`PanoramaFeed`] holds, and which.
@@ -361,6 +370,11 @@ impl Worker<'_> {
         segmenter: &Segmenter<'_>,
         alone: &[bool],
     ) -> Result<Held, String> {
+        if let Some(prepared) = self.source.load_prepared(i) {
+            let prepared = prepared?;
+            let layer = self.layer_of(&prepared, alone);
+            return Ok(Held { prepared, layer });
+        }
         let pano = self.source.load(i)?;
         let options = CloudOptions::default();
         let first =
@@ -371,7 +385,13 @@ impl Worker<'_> {
         raw.push(Some(&pano));
         refine_poses_of(&mut window, &raw, self.map, segmenter, &options).map_err(|e| chain(&e))?;
         let prepared = window.pop().ok_or("no panorama prepared")?;
-        let layer = PanoLayer::build(
+        let layer = self.layer_of(&prepared, alone);
+        Ok(Held { prepared, layer })
+    }
+
+    /// The route's layer of a prepared panorama.
+    fn layer_of(&self, prepared: &PreparedPano, alone: &[bool]) -> PanoLayer {
+        PanoLayer::build(
             self.map,
             self.route,
             &self.style,
@@ -382,8 +402,7 @@ impl Worker<'_> {
             ),
             alone,
             self.options.virtual_view,
-        );
-        Ok(Held { prepared, layer })
+        )
     }
 }
 

@@ -146,6 +146,26 @@ pub fn load_map(osm: Option<&Path>) -> Result<(Map, OsmFormat), SetupError> {
     Ok((map, format))
 }
 
+/// SHA-256 (hex) of the OSM extract's bytes (the embedded sample's when
+/// `None`): what a prepared scene records of its map
+/// ([`crate::scenes::Provenance`]), so that a scene made for another map
+/// is refused.
+pub fn map_sha256(osm: Option<&Path>) -> Result<String, SetupError> {
+    let bytes = match osm {
+        Some(p) => crate::limits::read_file(p, crate::limits::MAX_OSM_BYTES, "an OSM extract")
+            .map_err(|e| SetupError::Osm(OsmFileError::from(e)))?,
+        None => sample::HELSINKI_PBF.to_vec(),
+    };
+    Ok(sha256_hex(&bytes))
+}
+
+/// SHA-256 of `bytes`, as lowercase hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    let d = sha2::Sha256::digest(bytes);
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// A style file (TOML or JSON), or the default style.
 pub fn load_style(path: Option<&Path>) -> Result<Style, SetupError> {
     let Some(p) = path else {

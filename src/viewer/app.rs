@@ -34,6 +34,9 @@ pub struct ViewerOptions {
     pub route: Option<Route>,
     /// Panorama folders to load.
     pub pano_dirs: Vec<PathBuf>,
+    /// Panoramas prepared already (a scene store's, `--scenes`), with the
+    /// store's URL.
+    pub prepared: Option<(String, Vec<PreparedPano>)>,
     /// Whether to generate synthetic panoramas along each route.
     pub synthesize: bool,
     /// The style.
@@ -56,6 +59,7 @@ impl Default for ViewerOptions {
             destination: None,
             route: None,
             pano_dirs: Vec::new(),
+            prepared: None,
             synthesize: true,
             style: Style::default(),
             style_path: None,
@@ -165,7 +169,10 @@ impl ViewerApp {
             custom_display_text: "custom:1920,1080,1400,1400,960,540".into(),
             export_stereo: false,
         };
-        if !options.pano_dirs.is_empty() {
+        if let Some((url, panos)) = options.prepared {
+            app.pano_text = url.clone();
+            app.folder_job = Some(PanoJob::ready(panos, super::panos::PanoSource::Scenes(url)));
+        } else if !options.pano_dirs.is_empty() {
             app.pano_text = options.pano_dirs[0].display().to_string();
             app.folder_job = Some(PanoJob::folders(map, options.pano_dirs, || {}));
         }

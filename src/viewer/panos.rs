@@ -34,6 +34,8 @@ pub enum PanoSource {
     Synthetic,
     /// Panorama folders (each with `pano.json`, or folders of them).
     Folders(Vec<PathBuf>),
+    /// A scene store's prepared panoramas (`--scenes`), by its URL.
+    Scenes(String),
 }
 
 /// A background job making panoramas.
@@ -160,6 +162,17 @@ impl PanoJob {
             }
         });
         Self::new(rx, cancel, total, PanoSource::Folders(dirs))
+    }
+
+    /// A job already done: panoramas prepared before the viewer opened
+    /// (read from a scene store).
+    pub fn ready(panos: Vec<PreparedPano>, source: PanoSource) -> Self {
+        let (_, rx) = channel();
+        let total = panos.len();
+        let mut job = Self::new(rx, Arc::new(AtomicBool::new(false)), total, source);
+        job.done = total;
+        job.panos = panos;
+        job
     }
 
     fn new(

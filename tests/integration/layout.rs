@@ -11,7 +11,8 @@ use std::path::Path;
 /// The modules in the order data flows (as `lib.rs` lists them).
 const ORDER: &[&str] = &[
     "limits", "frame", "pose", "camera", "map", "panorama", "cloud", "segment", "register",
-    "route", "guidance", "draw", "overlay", "render", "session", "sim", "eval", "viewer",
+    "route", "guidance", "draw", "overlay", "render", "session", "store", "scenes", "sim", "eval",
+    "batch", "viewer",
 ];
 
 /// The identifier `s` starts with.
