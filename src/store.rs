@@ -323,35 +323,37 @@ fn open_s3(url: &str) -> Result<(Arc<dyn ObjectStore>, StorePath), StoreError> {
         url: url.to_owned(),
         why,
     };
-    let mut b = AmazonS3Builder::from_env().with_url(url);
     // The AWS CLI's name for a custom endpoint, where object_store's own
     // (AWS_ENDPOINT) is not set; plain http is allowed for such an
-    // endpoint (a local server).
+    // endpoint (a local server), or with AWS_ALLOW_HTTP=true.
     let endpoint = std::env::var("AWS_ENDPOINT")
         .or_else(|_| std::env::var("AWS_ENDPOINT_URL"))
         .ok();
-    if let Some(e) = endpoint {
-        if e.starts_with("http://") {
-            b = b.with_allow_http(true);
-        }
-        b = b.with_endpoint(e);
-    }
-    if std::env::var("AWS_REGION").is_err() && std::env::var("AWS_DEFAULT_REGION").is_err() {
-        b = b.with_region("us-east-1");
-    }
+    let allow_http = endpoint
+        .as_deref()
+        .is_some_and(|e| e.starts_with("http://"))
+        || std::env::var("AWS_ALLOW_HTTP").is_ok_and(|v| v == "true");
+    // Client options first: the builder keeps allow-http among them.
+    let client = object_store::ClientOptions::new()
+        .with_timeout(REQUEST_TIMEOUT)
+        .with_connect_timeout(CONNECT_TIMEOUT)
+        .with_allow_http(allow_http);
     let retry = object_store::RetryConfig {
         max_retries: RETRIES,
         retry_timeout: RETRY_TIMEOUT,
         ..Default::default()
     };
-    let client = object_store::ClientOptions::new()
-        .with_timeout(REQUEST_TIMEOUT)
-        .with_connect_timeout(CONNECT_TIMEOUT);
-    let store = b
-        .with_retry(retry)
+    let mut b = AmazonS3Builder::from_env()
         .with_client_options(client)
-        .build()
-        .map_err(|e| bad(e.to_string()))?;
+        .with_retry(retry)
+        .with_url(url);
+    if let Some(e) = endpoint {
+        b = b.with_endpoint(e);
+    }
+    if std::env::var("AWS_REGION").is_err() && std::env::var("AWS_DEFAULT_REGION").is_err() {
+        b = b.with_region("us-east-1");
+    }
+    let store = b.build().map_err(|e| bad(e.to_string()))?;
     let rest = url.trim_start_matches("s3://");
     let prefix = rest.split_once('/').map_or("", |(_, p)| p);
     let prefix = StorePath::parse(prefix).map_err(|e| bad(e.to_string()))?;

@@ -118,12 +118,12 @@ pub fn run(c: &BatchCommand) -> Result<()> {
             shards,
             store,
         } => {
-            let f = read_plan(plan)?;
             let shard: Shard = match shard {
                 Some(s) => s.parse().map_err(anyhow::Error::msg)?,
                 None => Shard::from_env(*shards, |k| std::env::var(k).ok())
                     .map_err(anyhow::Error::msg)?,
             };
+            let f = read_plan(plan)?;
             let s = open_store(store.as_deref().unwrap_or(&f.store))?;
             let t0 = std::time::Instant::now();
             let r = wayglass::batch::run::run_shard(&f, &s, shard, |msg| {

@@ -244,10 +244,12 @@ pub fn write_scenes(store: &Store, scenes: &[TileScene]) -> Result<(usize, usize
     Ok((written, there))
 }
 
-/// The index of `entries` (sorted by key, one entry per key).
+/// The index of `entries`, sorted by name (a folder's, as `--pano` reads
+/// folders in name order) then key, one entry per key.
 pub fn index_of(map_sha256: &str, mut entries: Vec<IndexEntry>) -> SceneIndex {
-    entries.sort_by(|a, b| a.key.cmp(&b.key));
-    entries.dedup_by(|a, b| a.key == b.key);
+    entries.sort_by(|a, b| (&a.name, &a.key).cmp(&(&b.name, &b.key)));
+    let mut seen = std::collections::BTreeSet::new();
+    entries.retain(|e| seen.insert(e.key.clone()));
     SceneIndex {
         format_version: FORMAT_VERSION,
         wayglass_version: crate::VERSION.to_owned(),

@@ -28,6 +28,7 @@ pub const TARGETS: &[&str] = &[
     "style",
     "pano_json",
     "registration",
+    "scene_file",
 ];
 
 /// A small panorama of the Helsinki sample's synthetic street view and its
@@ -146,6 +147,13 @@ pub fn run(target: &str, data: &[u8]) {
         }
         "image" => {
             let _ = wayglass::limits::decode_image(data);
+        }
+        "scene_file" => {
+            if let Ok(s) = wayglass::scenes::decode(data, "fuzz.wgscene") {
+                let m = map();
+                let expected = wayglass::scenes::io::expected_for(&s.header.provenance.map_sha256);
+                let _ = s.check(&expected, m.buildings.len(), m.intersections.len(), "fuzz");
+            }
         }
         "ply" => {
             let _ = wayglass::cloud::ply::read_ply(data);

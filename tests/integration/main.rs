@@ -8,6 +8,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod batch;
 mod cli_map;
 mod cli_pano;
 mod cli_render;
