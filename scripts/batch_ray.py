@@ -5,7 +5,10 @@
                                       [--shards N] [--store URL]
                                       [--wayglass PATH]
 
-Each Ray task (num_cpus=1) calls `wayglass batch run PLAN --shard I/N`.
+Each Ray task (num_cpus=--cpus-per-shard, 1) calls `wayglass batch run
+PLAN --shard I/N`, its thread pools (rayon's, llvmpipe's) held to as many
+threads as it has CPUs, so that N tasks on N cores do not each take them
+all.
 Exit status 1 from it (what may pass on retry: the store, the disk) raises
 an exception Ray retries (retry_exceptions, --retries times); exit 2 (bad
 input) raises one it does not, and the driver exits 2. When every shard
@@ -42,12 +45,16 @@ def shard_command(binary, plan, index, count, store):
 
 
 @ray.remote(num_cpus=1)
-def run_shard(binary, plan, index, count, store):
+def run_shard(binary, plan, index, count, store, cpus):
+    env = dict(os.environ)
+    for var in ("RAYON_NUM_THREADS", "LP_NUM_THREADS"):
+        env.setdefault(var, str(cpus))
     p = subprocess.run(
         shard_command(binary, plan, index, count, store),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        env=env,
     )
     tail = p.stderr[-4000:]
     if p.returncode == 0:
@@ -66,6 +73,8 @@ def main():
                     help="join this Ray cluster (auto: the one this runs in)")
     ap.add_argument("--shards", type=int, default=None,
                     help="shards (default: one per task, at most 10000)")
+    ap.add_argument("--cpus-per-shard", type=int, default=1,
+                    help="CPUs each shard's Ray task takes, and its threads (default 1)")
     ap.add_argument("--retries", type=int, default=3,
                     help="tries after the first for a shard that exits 1")
     ap.add_argument("--store", default=None, help="the store, in place of the plan's")
@@ -80,8 +89,13 @@ def main():
         ray.init(address=a.address)
     else:
         ray.init(num_cpus=a.workers, include_dashboard=False)
-    remote = run_shard.options(max_retries=a.retries, retry_exceptions=[Retryable])
-    pending = [remote.remote(a.wayglass, plan, i, shards, a.store) for i in range(shards)]
+    remote = run_shard.options(
+        num_cpus=a.cpus_per_shard, max_retries=a.retries, retry_exceptions=[Retryable]
+    )
+    pending = [
+        remote.remote(a.wayglass, plan, i, shards, a.store, a.cpus_per_shard)
+        for i in range(shards)
+    ]
     failed = []
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
