@@ -208,6 +208,11 @@ fn every_commands_options_are_in_its_section() {
         "cloud",
         "segment",
         "eval",
+        "prepare",
+        "batch plan",
+        "batch run",
+        "batch reduce",
+        "batch status",
     ];
     let mut missing = Vec::new();
     for c in commands {
