@@ -19,6 +19,7 @@
 //!   feature, a denied permission does not.
 
 use std::sync::Arc;
+#[cfg(feature = "aws")]
 use std::time::Duration;
 
 use object_store::path::Path as StorePath;
@@ -125,9 +126,13 @@ impl std::fmt::Debug for Store {
 
 /// How long one request to a remote store may take, and its retries:
 /// short, so that an unreachable endpoint fails in seconds, not minutes.
+#[cfg(feature = "aws")]
 const REQUEST_TIMEOUT: Duration = Duration::from_secs(30);
+#[cfg(feature = "aws")]
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+#[cfg(feature = "aws")]
 const RETRIES: usize = 3;
+#[cfg(feature = "aws")]
 const RETRY_TIMEOUT: Duration = Duration::from_secs(20);
 
 impl Store {

@@ -323,60 +323,65 @@ fn pano_folders() -> &'static Path {
     })
 }
 
+/// `wayglass prepare` of `panos` into `store`, tiles of `tile_m`; its
+/// stderr.
+fn prepare_scenes(panos: &Path, store: &Path, tile_m: &str) -> String {
+    let (code, err) = wayglass(&[
+        "prepare",
+        "--pano",
+        panos.to_str().unwrap(),
+        "--scenes",
+        store.to_str().unwrap(),
+        "--tile-m",
+        tile_m,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    err
+}
+
+/// `wayglass render` of the demo's walk at `hz` on the CPU into `out`,
+/// with `extra` options.
+fn render_walk(hz: &str, extra: &[&str], out: &Path) -> (i32, String) {
+    let mut args = vec![
+        "render",
+        "--from",
+        "60.17100,24.94210",
+        "--to",
+        "Ateneum",
+        "--walk",
+        "--walk-hz",
+        hz,
+        "--adapter",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    wayglass(&args)
+}
+
 #[test]
 fn frames_from_prepared_scenes_are_the_frames_from_the_panoramas() {
     let dir = tempfile::tempdir().unwrap();
     let panos = pano_folders();
     let store = dir.path().join("scenes");
     // One tile: refined together, as render refines the folders it reads.
-    let (code, err) = wayglass(&[
-        "prepare",
-        "--pano",
-        panos.to_str().unwrap(),
-        "--scenes",
-        store.to_str().unwrap(),
-        "--tile-m",
-        "10000",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let render = |extra: &[&str], out: &Path| {
-        let mut args = vec![
-            "render",
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--walk",
-            "--walk-hz",
-            "0.5",
-            "--adapter",
-            "cpu",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        args.extend_from_slice(extra);
-        let (code, err) = wayglass(&args);
-        assert_eq!(code, 0, "{err}");
-    };
+    prepare_scenes(panos, &store, "10000");
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    render(&["--pano", panos.to_str().unwrap()], &a);
-    render(&["--scenes", store.to_str().unwrap()], &b);
+    for (extra, out) in [
+        (["--pano", panos.to_str().unwrap()], &a),
+        (["--scenes", store.to_str().unwrap()], &b),
+    ] {
+        let (code, err) = render_walk("0.5", &extra, out);
+        assert_eq!(code, 0, "{err}");
+    }
     let (ta, tb) = (tree(&a), tree(&b));
     assert!(ta.len() > 10, "{} frames", ta.len());
     assert_eq!(ta, tb, "frames differ between --pano and --scenes");
     let rows = std::fs::read_to_string(b.join("frames.jsonl")).unwrap();
     assert!(rows.contains("\"pano\":0"), "no frame drew a panorama");
     // A rerun of prepare writes no scene again.
-    let (code, err) = wayglass(&[
-        "prepare",
-        "--pano",
-        panos.to_str().unwrap(),
-        "--scenes",
-        store.to_str().unwrap(),
-        "--tile-m",
-        "10000",
-    ]);
-    assert_eq!(code, 0, "{err}");
+    let err = prepare_scenes(panos, &store, "10000");
     assert!(err.contains("0 scenes written"), "{err}");
 }
 
@@ -385,14 +390,7 @@ fn broken_and_stale_scenes_are_refused_naming_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let panos = pano_folders();
     let store = dir.path().join("scenes");
-    let (code, err) = wayglass(&[
-        "prepare",
-        "--pano",
-        panos.to_str().unwrap(),
-        "--scenes",
-        store.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{err}");
+    prepare_scenes(panos, &store, "100");
     let scene = std::fs::read_dir(store.join("scenes"))
         .unwrap()
         .map(|e| e.unwrap().path())
@@ -400,22 +398,8 @@ fn broken_and_stale_scenes_are_refused_naming_the_file() {
         .unwrap();
     let good = std::fs::read(&scene).unwrap();
     let name = scene.file_name().unwrap().to_string_lossy().into_owned();
-    let render = || {
-        wayglass(&[
-            "render",
-            "--from",
-            "60.17100,24.94210",
-            "--to",
-            "Ateneum",
-            "--walk",
-            "--adapter",
-            "cpu",
-            "--scenes",
-            store.to_str().unwrap(),
-            "--out",
-            dir.path().join("f").to_str().unwrap(),
-        ])
-    };
+    let out = dir.path().join("f");
+    let render = || render_walk("1", &["--scenes", store.to_str().unwrap()], &out);
     let mut flipped = good.clone();
     let mid = flipped.len() / 2;
     flipped[mid] ^= 0x55;
