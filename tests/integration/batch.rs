@@ -100,19 +100,25 @@ noise = ["imago"]
 sensors = ["fixes"]
 "#;
 
+/// `wayglass batch plan MANIFEST --store STORE --out OUT`.
+fn plan_cmd(manifest: &Path, store: &Path, out: &Path) -> (i32, String) {
+    wayglass(&[
+        "batch",
+        "plan",
+        manifest.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+/// The plan of `manifest` (its text) for `store`, in `dir`.
 fn plan(dir: &Path, manifest: &str, store: &Path) -> PathBuf {
     let m = dir.join("m.toml");
     std::fs::write(&m, manifest).unwrap();
     let plan = dir.join("plan.json");
-    let (code, err) = wayglass(&[
-        "batch",
-        "plan",
-        m.to_str().unwrap(),
-        "--store",
-        store.to_str().unwrap(),
-        "--out",
-        plan.to_str().unwrap(),
-    ]);
+    let (code, err) = plan_cmd(&m, store, &plan);
     assert_eq!(code, 0, "{err}");
     plan
 }
@@ -146,15 +152,7 @@ fn bad_manifests_are_refused_at_planning() {
         let m = dir.path().join("m.toml");
         std::fs::write(&m, &manifest).unwrap();
         let out = dir.path().join("plan.json");
-        let (code, err) = wayglass(&[
-            "batch",
-            "plan",
-            m.to_str().unwrap(),
-            "--store",
-            store.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (code, err) = plan_cmd(&m, &store, &out);
         assert_eq!(code, 2, "{why}: {err}");
         assert!(err.contains(why), "{why}: {err}");
         assert!(!out.exists(), "{why}: a plan was written");
@@ -593,15 +591,7 @@ fn the_small_batch_runs_on_ray_and_in_a_loop_to_the_same_bytes() {
     let ray_store = dir.path().join("ray");
     let manifest = root().join("examples/batch/small.toml");
     let plan = dir.path().join("plan.json");
-    let (code, err) = wayglass(&[
-        "batch",
-        "plan",
-        manifest.to_str().unwrap(),
-        "--store",
-        ray_store.to_str().unwrap(),
-        "--out",
-        plan.to_str().unwrap(),
-    ]);
+    let (code, err) = plan_cmd(&manifest, &ray_store, &plan);
     assert_eq!(code, 0, "{err}");
     let tasks: serde_json::Value = serde_json::from_slice(&std::fs::read(&plan).unwrap()).unwrap();
     let n = tasks["tasks"].as_array().unwrap().len();
