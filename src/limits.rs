@@ -533,6 +533,19 @@ impl<R: BufRead> Iterator for BoundedLines<R> {
     }
 }
 
+/// An error with its causes, `: `-joined (whole: a caller quoting it to a
+/// person cuts it with [`clip_message`]).
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -291,12 +291,8 @@ impl Worker<'_> {
             other => return Err(bad(format!("unknown source {other:?}"))),
         };
         let (map, sha) = self.map(osm)?;
-        let scenes = crate::scenes::prepare_tile(map, &sha, &inputs).map_err(|e| {
-            bad(crate::limits::clip_message(&format!(
-                "{e}: {:?}",
-                std::error::Error::source(&e).map(|s| s.to_string())
-            )))
-        })?;
+        let scenes = crate::scenes::prepare_tile(map, &sha, &inputs)
+            .map_err(|e| bad(crate::limits::clip_message(&crate::limits::error_chain(&e))))?;
         let entries: Vec<crate::scenes::IndexEntry> = scenes
             .iter()
             .map(|s| crate::scenes::IndexEntry {
@@ -350,13 +346,17 @@ impl Worker<'_> {
             );
             let prepared =
                 crate::eval::prepare(map, &route, &Matrix::options(world, seed, noise0, sensors0))
-                    .map_err(|e| bad(e.to_string()))?;
+                    .map_err(|e| {
+                        bad(crate::limits::clip_message(&crate::limits::error_chain(&e)))
+                    })?;
             let mut rows = Vec::new();
             for (noise, sensors) in cells {
                 let options = Matrix::options(world, seed, noise, sensors);
                 let rep =
                     crate::eval::evaluate(map, &route, &prepared, &poses, &options, &mut renderer)
-                        .map_err(|e| bad(e.to_string()))?;
+                        .map_err(|e| {
+                            bad(crate::limits::clip_message(&crate::limits::error_chain(&e)))
+                        })?;
                 rows.push(MatrixRow {
                     route: name.clone(),
                     world: if world.is_some() {

@@ -24,6 +24,7 @@ use glam::DVec2;
 
 use super::{prepare_panorama, refine_poses_of, PreparedPano};
 use crate::cloud::CloudOptions;
+use crate::limits::error_chain as chain;
 use crate::map::Map;
 use crate::overlay::{alone_buildings, OverlayScene, PanoLayer, Style};
 use crate::panorama::{Panorama, PanoramaPose};
@@ -449,18 +450,6 @@ pub fn wanted_sites(
         .take(options.resident.max(1))
         .map(|(_, i)| i)
         .collect()
-}
-
-/// An error with its causes, `: `-joined.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        s.push_str(": ");
-        s.push_str(&c.to_string());
-        cause = c.source();
-    }
-    s
 }
 
 /// Panorama folders as a [`PanoramaSource`]: where each stands is read
