@@ -24,9 +24,9 @@ cargo +nightly fuzz build -O -s none >"$LOGS/build.log" 2>&1 || { echo "build fa
 # Run copies of the binaries, so that later edits and builds do not touch
 # the runs in flight.
 BIN=$(mktemp -d)
-cp target/x86_64-unknown-linux-gnu/release/{pbf,osm,gsv_depth,depth_png,image,ply,poses_jsonl,poses_csv,poses_colmap,poses_nvm,model_transform,gpx,geojson_route,osrm,style,pano_json,registration} "$BIN/"
+cp target/x86_64-unknown-linux-gnu/release/{pbf,osm,gsv_depth,depth_png,image,ply,poses_jsonl,poses_csv,poses_colmap,poses_nvm,model_transform,gpx,geojson_route,osrm,style,pano_json,registration,scene_file} "$BIN/"
 ( run pbf 900; run gsv_depth 900; run ply 900 ) &
-( run osm 300; for t in depth_png image poses_jsonl poses_csv poses_colmap poses_nvm model_transform gpx geojson_route osrm style pano_json registration; do run "$t" 180; done ) &
+( run osm 300; for t in depth_png image poses_jsonl poses_csv poses_colmap poses_nvm model_transform gpx geojson_route osrm style pano_json registration scene_file; do run "$t" 180; done ) &
 wait
 # Minimise: the union of what was found and the old corpus, into corpus/.
 for t in $(ls work); do

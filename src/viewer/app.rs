@@ -537,6 +537,10 @@ impl ViewerApp {
             ("folders", &self.folder_job),
         ] {
             if let Some(j) = job {
+                let what = match j.source {
+                    super::panos::PanoSource::Scenes(_) => "prepared scenes",
+                    _ => what,
+                };
                 let text = format!("{what}: {} of {}", j.panos.len(), j.total);
                 ui.add(egui::ProgressBar::new(j.progress()).text(text));
                 for e in j.errors.iter().take(3) {
