@@ -149,10 +149,22 @@ pub fn run(target: &str, data: &[u8]) {
             let _ = wayglass::limits::decode_image(data);
         }
         "scene_file" => {
-            if let Ok(s) = wayglass::scenes::decode(data, "fuzz.wgscene") {
-                let m = map();
-                let expected = wayglass::scenes::io::expected_for(&s.header.provenance.map_sha256);
-                let _ = s.check(&expected, m.buildings.len(), m.intersections.len(), "fuzz");
+            // As it is, and resealed (its checksum made good again), so
+            // that the header's and body's checks are reached, not only
+            // the checksum's.
+            let mut resealed = data.to_vec();
+            if resealed.len() >= 4 {
+                let n = resealed.len() - 4;
+                let crc = crc32fast::hash(&resealed[..n]);
+                resealed[n..].copy_from_slice(&crc.to_le_bytes());
+            }
+            for bytes in [data, &resealed[..]] {
+                if let Ok(s) = wayglass::scenes::decode(bytes, "fuzz.wgscene") {
+                    let m = map();
+                    let expected =
+                        wayglass::scenes::io::expected_for(&s.header.provenance.map_sha256);
+                    let _ = s.check(&expected, m.buildings.len(), m.intersections.len(), "fuzz");
+                }
             }
         }
         "ply" => {
