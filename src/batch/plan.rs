@@ -116,10 +116,6 @@ fn target_text(map: &Map, t: &Target) -> String {
     }
 }
 
-fn tile_of(p: DVec2, tile_m: f64) -> (i64, i64) {
-    ((p.x / tile_m).floor() as i64, (p.y / tile_m).floor() as i64)
-}
-
 fn prepare_tasks(
     job: &Job,
     p: &PrepareJob,
@@ -130,12 +126,8 @@ fn prepare_tasks(
     match &p.synthetic {
         None => {
             let dirs = setup::pano_dirs(&p.pano).map_err(|e| e.to_string())?;
-            let mut tiles: BTreeMap<(i64, i64), Vec<std::path::PathBuf>> = BTreeMap::new();
-            for d in dirs {
-                let meta = crate::panorama::folder::read_meta(&d).map_err(|e| e.to_string())?;
-                let site = map.frame.to_enu(LatLon::new(meta.lat, meta.lon));
-                tiles.entry(tile_of(site, p.tile_m)).or_default().push(d);
-            }
+            let tiles =
+                crate::scenes::io::folder_tiles(map, dirs, p.tile_m).map_err(|e| e.to_string())?;
             for (cell, dirs) in tiles {
                 let mut inputs = vec![osm.clone()];
                 for d in &dirs {
@@ -166,7 +158,7 @@ fn prepare_tasks(
             for (pos, heading) in sites {
                 let ll = map.frame.to_latlon(pos);
                 tiles
-                    .entry(tile_of(pos, p.tile_m))
+                    .entry(crate::scenes::tile_of(pos, p.tile_m))
                     .or_default()
                     .push([ll.lat, ll.lon, heading]);
             }

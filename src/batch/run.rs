@@ -20,7 +20,7 @@ use super::{
     Task, PLAN_FORMAT,
 };
 use super::{noise_preset, render_walk, sensors_of};
-use crate::eval::matrix::{Matrix, MatrixRow, NoisePreset, Sensors};
+use crate::eval::matrix::{NoisePreset, Sensors, WorldCells};
 use crate::frame::LatLon;
 use crate::map::Map;
 use crate::render::{AdapterPreference, Renderer};
@@ -180,17 +180,16 @@ fn hash_input(path: &str) -> Result<String, BatchError> {
 }
 
 /// What a shard keeps between its tasks: maps, renderers, hashes.
-struct Worker<'p> {
+struct Worker {
     maps: BTreeMap<String, (Map, String)>,
     renderers: BTreeMap<&'static str, Renderer>,
     hashed: BTreeMap<String, String>,
-    plan: &'p Plan,
 }
 
 /// A task's outputs: store keys (relative to the store) and bytes.
 type Outputs = Vec<(String, Vec<u8>)>;
 
-impl Worker<'_> {
+impl Worker {
     fn map(&mut self, osm: &Input) -> Result<(&Map, String), BatchError> {
         if !self.maps.contains_key(&osm.path) {
             let path =
@@ -249,12 +248,21 @@ impl Worker<'_> {
                         crate::panorama::folder::DepthChoice::Auto,
                     )
                     .map_err(|e| bad(e.to_string()))?;
-                    let inputs = crate::scenes::io::hash_folder(dir)
-                        .map_err(|e| BatchError::Transient(format!("{f}: {e}")))?;
+                    // Its files' hashes as planned, checked just before
+                    // ([`verify_inputs`]): not read and hashed again.
+                    let inputs = t
+                        .inputs
+                        .iter()
+                        .filter_map(|i| {
+                            let path = std::path::Path::new(&i.path);
+                            (path.parent() == Some(dir)).then(|| {
+                                let name = path.file_name()?.to_string_lossy().into_owned();
+                                Some((name, i.sha256.clone()))
+                            })?
+                        })
+                        .collect();
                     v.push(crate::scenes::TileInput {
-                        name: dir
-                            .file_name()
-                            .map_or(f.clone(), |n| n.to_string_lossy().into_owned()),
+                        name: crate::scenes::io::folder_name(dir),
                         panorama: loaded.panorama,
                         inputs,
                     });
@@ -331,9 +339,9 @@ impl Worker<'_> {
             .map(|[n, s]| Ok((noise_preset(n)?, sensors_of(s)?)))
             .collect::<Result<_, String>>()
             .map_err(bad)?;
-        let Some(&(noise0, sensors0)) = cells.first() else {
+        if cells.is_empty() {
             return Err(bad("no cells".into()));
-        };
+        }
         let adapter = p["adapter"].as_str().unwrap_or("cpu").to_owned();
         let mut renderer = self.renderer(&adapter)?;
         let result = (|| {
@@ -344,33 +352,16 @@ impl Worker<'_> {
                 &route,
                 crate::sim::walk::destination_centre(map, &route),
             );
-            let prepared =
-                crate::eval::prepare(map, &route, &Matrix::options(world, seed, noise0, sensors0))
-                    .map_err(|e| {
-                        bad(crate::limits::clip_message(&crate::limits::error_chain(&e)))
-                    })?;
-            let mut rows = Vec::new();
-            for (noise, sensors) in cells {
-                let options = Matrix::options(world, seed, noise, sensors);
-                let rep =
-                    crate::eval::evaluate(map, &route, &prepared, &poses, &options, &mut renderer)
-                        .map_err(|e| {
-                            bad(crate::limits::clip_message(&crate::limits::error_chain(&e)))
-                        })?;
-                rows.push(MatrixRow {
-                    route: name.clone(),
-                    world: if world.is_some() {
-                        "realistic"
-                    } else {
-                        "ideal"
-                    }
-                    .into(),
-                    seed,
-                    noise: noise.name().into(),
-                    sensors: sensors.name().into(),
-                    summary: rep.summary,
-                });
+            let rows = WorldCells {
+                name: &name,
+                route: &route,
+                poses: &poses,
+                world,
+                seed,
+                cells: &cells,
             }
+            .evaluate(map, &mut renderer)
+            .map_err(|e| bad(crate::limits::clip_message(&crate::limits::error_chain(&e))))?;
             Ok(vec![(out_key(&t.key, "rows.json"), json_bytes(&rows))])
         })();
         self.give_back(&adapter, renderer);
@@ -491,7 +482,6 @@ pub fn run_shard(
         maps: BTreeMap::new(),
         renderers: BTreeMap::new(),
         hashed: BTreeMap::new(),
-        plan,
     };
     let mut report = ShardReport::default();
     let mut worst: Option<BatchError> = None;
@@ -520,7 +510,7 @@ pub fn run_shard(
             "peak_rss_mib": peak_rss_mib(),
             "ok": result.is_ok(),
             "error": result.as_ref().err().map(|e| e.to_string()),
-            "tasks_in_plan": worker.plan.tasks.len(),
+            "tasks_in_plan": plan.tasks.len(),
         });
         // The log is best effort: a store that refuses it refuses the
         // outputs too, and that is reported.

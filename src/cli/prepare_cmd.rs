@@ -1,10 +1,11 @@
 //! `wayglass prepare`: panorama folders prepared into a scene store.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use wayglass::scenes::io::{hash_folder, index_of, read_index, write_index, write_scenes};
+use wayglass::scenes::io::{
+    folder_name, folder_tiles, hash_folder, index_of, read_index, write_index, write_scenes,
+};
 use wayglass::scenes::{prepare_tile, IndexEntry, TileInput};
 use wayglass::session::setup;
 use wayglass::store::Store;
@@ -37,18 +38,7 @@ pub fn run(a: &PrepareArgs) -> Result<()> {
     let dirs = setup::pano_dirs(&a.panos)?;
     let store = Store::open(&a.scenes)?;
     // Tiles: the grid squares the panoramas' sites fall in.
-    let mut tiles: BTreeMap<(i64, i64), Vec<PathBuf>> = BTreeMap::new();
-    for d in &dirs {
-        let meta = wayglass::panorama::folder::read_meta(d)?;
-        let site = map
-            .frame
-            .to_enu(wayglass::frame::LatLon::new(meta.lat, meta.lon));
-        let cell = (
-            (site.x / a.tile_m).floor() as i64,
-            (site.y / a.tile_m).floor() as i64,
-        );
-        tiles.entry(cell).or_default().push(d.clone());
-    }
+    let tiles = folder_tiles(&map, dirs, a.tile_m)?;
     let mut entries = match read_index(&store) {
         Ok(index) if index.map_sha256 == map_sha && index.wayglass_version == wayglass::VERSION => {
             index.scenes
@@ -64,11 +54,8 @@ pub fn run(a: &PrepareArgs) -> Result<()> {
                 wayglass::panorama::folder::DepthChoice::Auto,
             )?;
             let hashes = hash_folder(d).with_context(|| format!("cannot read {}", d.display()))?;
-            let name = d
-                .file_name()
-                .map_or_else(|| d.display().to_string(), |n| n.to_string_lossy().into());
             inputs.push(TileInput {
-                name,
+                name: folder_name(d),
                 panorama: loaded.panorama,
                 inputs: hashes,
             });

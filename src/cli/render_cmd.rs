@@ -206,6 +206,22 @@ fn load_panos(
     Ok((loaded.prepared, kept))
 }
 
+/// The panoramas of the scene store at `scenes` (within `radius_m` of the
+/// route) where one is given, else those of the folders `dirs`, prepared
+/// now (with `keep`, the panoramas themselves too, as [`load_panos`]).
+fn panos_or_scenes(
+    scenes: Option<&str>,
+    osm: Option<&Path>,
+    (map, route): (&Map, &wayglass::route::Route),
+    radius_m: f64,
+    (dirs, keep): (&[PathBuf], bool),
+) -> Result<(Vec<PreparedPano>, Vec<Arc<Panorama>>)> {
+    match scenes {
+        Some(url) => Ok((scenes_near(url, osm, map, route, radius_m)?, Vec::new())),
+        None => load_panos(map, dirs, keep),
+    }
+}
+
 /// The prepared scenes of the store at `url` within `radius_m` of the
 /// route, for the map read from `osm`.
 pub fn scenes_near(
@@ -360,13 +376,13 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     if poses.is_empty() {
         bail!("{source}: no poses");
     }
-    let (panos, panoramas) = match &a.scenes {
-        Some(url) => (
-            scenes_near(url, a.osm.as_deref(), &map, &route, config.pano_radius_m)?,
-            Vec::new(),
-        ),
-        None => load_panos(&map, &a.panos, register.is_some())?,
-    };
+    let (panos, panoramas) = panos_or_scenes(
+        a.scenes.as_deref(),
+        a.osm.as_deref(),
+        (&map, &route),
+        config.pano_radius_m,
+        (&a.panos, register.is_some()),
+    )?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
     let mut session = Session::new(&map, &route, &panos, config)?;
@@ -574,13 +590,13 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             result
         });
     }
-    let (panos, panoramas) = match &a.scenes {
-        Some(url) => (
-            scenes_near(url, a.osm.as_deref(), &map, &route, config.pano_radius_m)?,
-            Vec::new(),
-        ),
-        None => load_panos(&map, &a.panos, register.is_some())?,
-    };
+    let (panos, panoramas) = panos_or_scenes(
+        a.scenes.as_deref(),
+        a.osm.as_deref(),
+        (&map, &route),
+        config.pano_radius_m,
+        (&a.panos, register.is_some()),
+    )?;
     let mut session = Session::new(&map, &route, &panos, config)?;
     if let Some(options) = register {
         session.enable_registration(panoramas, options)?;

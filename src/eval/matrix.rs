@@ -267,39 +267,79 @@ impl Matrix {
                         .flat_map(|n| self.sensors.iter().map(move |s| (*n, *s)))
                         .filter(|(n, s)| wanted(world_name(world), n.name(), s.name()))
                         .collect();
-                    if cells.is_empty() {
-                        continue;
-                    }
-                    // The world depends on the world and its seed alone.
-                    let prepared = prepare(
-                        map,
-                        &r,
-                        &Self::options(*world, seed, cells[0].0, cells[0].1),
-                    )
-                    .map_err(|source| MatrixError::Prepare {
-                        name: mr.name.clone(),
-                        source,
-                    })?;
-                    for (noise, sensors) in cells {
-                        let options = Self::options(*world, seed, noise, sensors);
-                        let rep = evaluate(map, &r, &prepared, &poses, &options, renderer)
-                            .map_err(|source| MatrixError::Eval {
-                                name: mr.name.clone(),
-                                source,
-                            })?;
-                        let row = MatrixRow {
-                            route: mr.name.clone(),
-                            world: world_name(world).into(),
-                            seed,
-                            noise: noise.name().into(),
-                            sensors: sensors.name().into(),
-                            summary: rep.summary,
-                        };
+                    let cell = WorldCells {
+                        name: &mr.name,
+                        route: &r,
+                        poses: &poses,
+                        world: *world,
+                        seed,
+                        cells: &cells,
+                    };
+                    for row in cell.evaluate(map, renderer)? {
                         progress(&row);
                         rows.push(row);
                     }
                 }
             }
+        }
+        Ok(rows)
+    }
+}
+
+/// One route's world and seed, evaluated under noise and sensor sets: the
+/// world is made once and shared by them (it depends on the world and its
+/// seed alone).
+pub struct WorldCells<'a> {
+    /// The route's name in the rows.
+    pub name: &'a str,
+    /// The route.
+    pub route: &'a crate::route::Route,
+    /// Its walk ([`walk_poses`]).
+    pub poses: &'a [(crate::pose::Pose, bool)],
+    /// `None` the ideal world, else the realistic one with these knobs.
+    pub world: Option<Realism>,
+    /// The world's (and the noise's) seed.
+    pub seed: u64,
+    /// The noise and sensor sets.
+    pub cells: &'a [(NoisePreset, Sensors)],
+}
+
+impl WorldCells<'_> {
+    /// A row per cell, in their order (none without cells).
+    pub fn evaluate(
+        &self,
+        map: &Map,
+        renderer: &mut Renderer,
+    ) -> Result<Vec<MatrixRow>, MatrixError> {
+        let Some(&(noise0, sensors0)) = self.cells.first() else {
+            return Ok(Vec::new());
+        };
+        let (world, seed) = (self.world, self.seed);
+        let prepared = prepare(
+            map,
+            self.route,
+            &Matrix::options(world, seed, noise0, sensors0),
+        )
+        .map_err(|source| MatrixError::Prepare {
+            name: self.name.to_owned(),
+            source,
+        })?;
+        let mut rows = Vec::with_capacity(self.cells.len());
+        for &(noise, sensors) in self.cells {
+            let options = Matrix::options(world, seed, noise, sensors);
+            let rep = evaluate(map, self.route, &prepared, self.poses, &options, renderer)
+                .map_err(|source| MatrixError::Eval {
+                    name: self.name.to_owned(),
+                    source,
+                })?;
+            rows.push(MatrixRow {
+                route: self.name.to_owned(),
+                world: world_name(&world).into(),
+                seed,
+                noise: noise.name().into(),
+                sensors: sensors.name().into(),
+                summary: rep.summary,
+            });
         }
         Ok(rows)
     }

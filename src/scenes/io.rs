@@ -141,23 +141,17 @@ fn check_index(index: &SceneIndex, store: &Store, map_sha256: &str) -> Result<()
     Ok(())
 }
 
-/// Distance from `p` to the polyline `line`, metres.
+/// Distance from `p` to the polyline `line` (a point, or more), metres.
 fn distance_to_polyline(p: DVec2, line: &[DVec2]) -> f64 {
-    if line.len() == 1 {
-        return p.distance(line[0]);
+    use geo::{Distance, Euclidean};
+    let point = geo::Point::new(p.x, p.y);
+    match line {
+        [only] => p.distance(*only),
+        _ => Euclidean.distance(
+            &point,
+            &geo::LineString::from(line.iter().map(|q| (q.x, q.y)).collect::<Vec<_>>()),
+        ),
     }
-    line.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let ab = b - a;
-            let t = if ab.length_squared() > 0.0 {
-                ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            p.distance(a + ab * t)
-        })
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// A store's scenes as the feed's source: where each stands is read from
@@ -207,6 +201,35 @@ impl PanoramaSource for StoreSource<'_> {
         let key = self.keys.get(i)?;
         Some(load_scene(&self.store, key, self.map, &self.expected).map_err(|e| e.to_string()))
     }
+}
+
+/// Panorama folders grouped by the tile their `pano.json` puts them in
+/// ([`super::tile_of`]), tiles in order, folders in the order given.
+pub fn folder_tiles(
+    map: &Map,
+    dirs: Vec<std::path::PathBuf>,
+    tile_m: f64,
+) -> Result<BTreeMap<(i64, i64), Vec<std::path::PathBuf>>, crate::panorama::folder::FolderError> {
+    let mut tiles: BTreeMap<(i64, i64), Vec<std::path::PathBuf>> = BTreeMap::new();
+    for d in dirs {
+        let meta = crate::panorama::folder::read_meta(&d)?;
+        let site = map
+            .frame
+            .to_enu(crate::frame::LatLon::new(meta.lat, meta.lon));
+        tiles
+            .entry(super::tile_of(site, tile_m))
+            .or_default()
+            .push(d);
+    }
+    Ok(tiles)
+}
+
+/// A panorama folder's name, as its scene is named.
+pub fn folder_name(dir: &Path) -> String {
+    dir.file_name().map_or_else(
+        || dir.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// Each file of a panorama folder (by name, sorted) with its SHA-256:

@@ -550,6 +550,15 @@ pub struct TileScene {
     pub bytes: Vec<u8>,
 }
 
+/// The tile a panorama standing at `site_enu` falls in: the grid square
+/// of side `tile_m` metres (its panoramas are refined together).
+pub fn tile_of(site_enu: glam::DVec2, tile_m: f64) -> (i64, i64) {
+    (
+        (site_enu.x / tile_m).floor() as i64,
+        (site_enu.y / tile_m).floor() as i64,
+    )
+}
+
 /// The options a scene is prepared with, as its provenance records them.
 pub fn prepare_options() -> serde_json::Value {
     let c = crate::cloud::CloudOptions::default();

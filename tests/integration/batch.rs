@@ -718,3 +718,35 @@ fn the_small_batch_runs_on_ray_and_in_a_loop_to_the_same_bytes() {
     );
     assert_eq!(s3.get(k, 10).unwrap().unwrap(), b"1");
 }
+
+/// A batch's prepare job of panorama folders makes the scenes, keys and
+/// index `wayglass prepare` makes of them (its inputs' hashes are the
+/// plan's, not read again).
+#[test]
+fn a_batch_prepare_of_folders_is_wayglass_prepare() {
+    let dir = tempfile::tempdir().unwrap();
+    let panos = pano_folders();
+    let batch_store = dir.path().join("batch");
+    let manifest = format!(
+        "[[job]]\nname = \"f\"\nkind = \"prepare\"\npano = [{:?}]\ntile_m = 100\n",
+        panos.display().to_string()
+    );
+    let p = plan(dir.path(), &manifest, &batch_store);
+    for args in [
+        ["batch", "run", p.to_str().unwrap(), "--shard", "0/1"].as_slice(),
+        ["batch", "reduce", p.to_str().unwrap()].as_slice(),
+    ] {
+        let (code, err) = wayglass(args);
+        assert_eq!(code, 0, "{err}");
+    }
+    let cli_store = dir.path().join("cli");
+    prepare_scenes(panos, &cli_store, "100");
+    let scenes = |store: &Path| {
+        let mut t = tree(store);
+        t.retain(|k, _| k.starts_with("scenes/"));
+        t
+    };
+    let from_batch = scenes(&batch_store);
+    assert!(from_batch.len() > 2, "{from_batch:?}");
+    assert_eq!(from_batch, scenes(&cli_store));
+}
