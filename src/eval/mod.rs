@@ -880,7 +880,7 @@ pub fn evaluate_with(
         background: Background::Transparent,
         layers: Layers::ALL,
         style: options.style.clone(),
-        registration_references: world.panoramas.len(),
+        registration_references: world.panoramas.len().min(EVAL_REFERENCES_KEPT),
         ..SessionConfig::default()
     };
     let walk_inputs = (map, route, world, true_poses, options);
@@ -955,8 +955,9 @@ fn walk(
     };
     let mut session = Session::on_renderer(map, route, &world.panos, config.clone(), renderer);
     if let Some(ro) = options.register {
-        // All references kept: the walk's look-arounds come back to a
-        // panorama. Cannot fail: the panoramas are the prepared ones'.
+        // The last EVAL_REFERENCES_KEPT references used are kept (the
+        // walk's look-arounds come back to a panorama). Cannot fail: the
+        // panoramas are the prepared ones'.
         session.enable_registration(world.panoramas.clone(), ro)?;
     }
     for (fi, ((tp, measured), reported)) in true_poses.iter().zip(&reported_poses).enumerate() {
@@ -1095,6 +1096,14 @@ fn row_of(
 /// covers enough of it, near enough) the drawn highlight (`alone`, the
 /// highlight rendered alone) scored against it. Gives the truth of an
 /// eligible frame, for the OSM-only highlight.
+/// How many panoramas' registration references an evaluation keeps, the
+/// most recently used: the walk's look-arounds and glances back come back
+/// to the last few panoramas, never to one 80 m behind. A reference is
+/// built again the same when it is needed again, so the frames do not
+/// depend on it; keeping every one held 0.5 GB more on the matrix's
+/// longest realistic route (Kiasma: 1.1 GiB a worker), over the batch's 1 GB.
+const EVAL_REFERENCES_KEPT: usize = 8;
+
 fn measure_destination(
     row: &mut FrameRow,
     (map, world, options): (&Map, &EvalWorld, &EvalOptions),
