@@ -1091,19 +1091,20 @@ fn row_of(
     }
 }
 
+/// How many panoramas' registration references an evaluation keeps, the
+/// most recently used: the walk's look-arounds and glances back come back
+/// to the last few panoramas, never to one 80 m behind. A reference is
+/// built again the same when it is needed again, so the frames do not
+/// depend on it; keeping every one held 380 MB more at the peak on the
+/// matrix's longest realistic route (Kiasma: 1.1 GiB a worker, over the
+/// batch's 1 GB).
+const EVAL_REFERENCES_KEPT: usize = 8;
+
 /// The destination `d` in a measured frame: its truth ray-cast from the
 /// true camera `tcam`, and where the frame is eligible (the building
 /// covers enough of it, near enough) the drawn highlight (`alone`, the
 /// highlight rendered alone) scored against it. Gives the truth of an
 /// eligible frame, for the OSM-only highlight.
-/// How many panoramas' registration references an evaluation keeps, the
-/// most recently used: the walk's look-arounds and glances back come back
-/// to the last few panoramas, never to one 80 m behind. A reference is
-/// built again the same when it is needed again, so the frames do not
-/// depend on it; keeping every one held 0.5 GB more on the matrix's
-/// longest realistic route (Kiasma: 1.1 GiB a worker), over the batch's 1 GB.
-const EVAL_REFERENCES_KEPT: usize = 8;
-
 fn measure_destination(
     row: &mut FrameRow,
     (map, world, options): (&Map, &EvalWorld, &EvalOptions),
