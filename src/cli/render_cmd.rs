@@ -206,20 +206,29 @@ fn load_panos(
     Ok((loaded.prepared, kept))
 }
 
-/// The panoramas of the scene store at `scenes` (within `radius_m` of the
-/// route) where one is given, else those of the folders `dirs`, prepared
-/// now (with `keep`, the panoramas themselves too, as [`load_panos`]).
-fn panos_or_scenes(
-    scenes: Option<&str>,
-    osm: Option<&Path>,
-    (map, route): (&Map, &wayglass::route::Route),
-    radius_m: f64,
-    (dirs, keep): (&[PathBuf], bool),
-) -> Result<(Vec<PreparedPano>, Vec<Arc<Panorama>>)> {
-    match scenes {
-        Some(url) => Ok((scenes_near(url, osm, map, route, radius_m)?, Vec::new())),
-        None => load_panos(map, dirs, keep),
+/// `render`'s and `stream`'s session: the panoramas of the scene store at
+/// `scenes` (within the config's panorama radius of the route) where one
+/// is given, else those of the folders `dirs`, prepared now ([`load_panos`],
+/// keeping the panoramas themselves where `register` asks for the camera,
+/// which is then registered against them).
+fn open_session<'a>(
+    (map, route): (&'a Map, &'a Route),
+    config: SessionConfig,
+    register: Option<RegisterOptions>,
+    (scenes, osm, dirs): (Option<&str>, Option<&Path>, &[PathBuf]),
+) -> Result<Session<'a>> {
+    let (panos, panoramas) = match scenes {
+        Some(url) => (
+            scenes_near(url, osm, map, route, config.pano_radius_m)?,
+            Vec::new(),
+        ),
+        None => load_panos(map, dirs, register.is_some())?,
+    };
+    let mut session = Session::new(map, route, &panos, config)?;
+    if let Some(options) = register {
+        session.enable_registration(panoramas, options)?;
     }
+    Ok(session)
 }
 
 /// The prepared scenes of the store at `url` within `radius_m` of the
@@ -376,19 +385,14 @@ pub fn run_render(a: &RenderArgs) -> Result<()> {
     if poses.is_empty() {
         bail!("{source}: no poses");
     }
-    let (panos, panoramas) = panos_or_scenes(
-        a.scenes.as_deref(),
-        a.osm.as_deref(),
+    let mut session = open_session(
         (&map, &route),
-        config.pano_radius_m,
-        (&a.panos, register.is_some()),
+        config,
+        register,
+        (a.scenes.as_deref(), a.osm.as_deref(), &a.panos),
     )?;
     std::fs::create_dir_all(&a.out)
         .map_err(|e| Internal(format!("cannot create {}: {e}", a.out.display())))?;
-    let mut session = Session::new(&map, &route, &panos, config)?;
-    if let Some(options) = register {
-        session.enable_registration(panoramas, options)?;
-    }
     eprintln!("wayglass: rendering on {}", session.adapter());
     let bar = indicatif::ProgressBar::new(poses.len() as u64);
     bar.set_style(
@@ -590,17 +594,12 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
             result
         });
     }
-    let (panos, panoramas) = panos_or_scenes(
-        a.scenes.as_deref(),
-        a.osm.as_deref(),
+    let mut session = open_session(
         (&map, &route),
-        config.pano_radius_m,
-        (&a.panos, register.is_some()),
+        config,
+        register,
+        (a.scenes.as_deref(), a.osm.as_deref(), &a.panos),
     )?;
-    let mut session = Session::new(&map, &route, &panos, config)?;
-    if let Some(options) = register {
-        session.enable_registration(panoramas, options)?;
-    }
     stream_frames(a, &map, walk.as_deref(), &mut session, profile.as_mut())
 }
 
