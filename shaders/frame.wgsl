@@ -14,8 +14,19 @@ struct Frame {
     // (premultiplied; the fill quad's colour, its alpha times
     // `highlight_alpha`): what its surfaces write straight on a frame
     // cleared transparent with nothing under them.
-    // (The struct rounds up to 112 bytes, its mat4x4's alignment.)
     highlight_rgba: vec4<f32>,
+    // The frame's ground, z = a x + b y + c as (a, b, c, 0): a vertex on
+    // the ground (`on_ground`) is lifted by its weight times the ground's
+    // height at its ground point.
+    ground_plane: vec4<f32>,
 };
+
+// `v`'s position with its height on the frame's ground: `ground` is the
+// vertex's ground point (x, y) and weight (0: an absolute height).
+fn on_ground(pos: vec3<f32>, ground: vec3<f32>) -> vec3<f32> {
+    let g = frame.ground_plane;
+    let lift = ground.z * (g.x * ground.x + g.y * ground.y + g.z);
+    return vec3<f32>(pos.xy, pos.z + lift);
+}
 
 @group(0) @binding(0) var<uniform> frame: Frame;

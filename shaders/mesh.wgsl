@@ -9,6 +9,8 @@
 struct MeshIn {
     @location(0) pos: vec3<f32>,
     @location(1) colour: vec4<f32>,
+    // Where it stands on the frame's ground, and how much (`on_ground`).
+    @location(2) ground: vec3<f32>,
 };
 
 struct VsOut {
@@ -18,7 +20,7 @@ struct VsOut {
 
 fn transform(v: MeshIn) -> VsOut {
     var out: VsOut;
-    out.clip = frame.clip_from_world * vec4<f32>(v.pos, 1.0);
+    out.clip = frame.clip_from_world * vec4<f32>(on_ground(v.pos, v.ground), 1.0);
     out.colour = v.colour;
     return out;
 }

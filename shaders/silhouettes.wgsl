@@ -13,6 +13,8 @@
 struct SilhouetteIn {
     @location(0) pos: vec3<f32>,
     @location(1) building: u32,
+    // Where it stands on the frame's ground (`on_ground`).
+    @location(2) ground: vec3<f32>,
 };
 
 struct VsOut {
@@ -23,7 +25,7 @@ struct VsOut {
 @vertex
 fn vs_main(v: SilhouetteIn) -> VsOut {
     var out: VsOut;
-    out.clip = frame.clip_from_world * vec4<f32>(v.pos, 1.0);
+    out.clip = frame.clip_from_world * vec4<f32>(on_ground(v.pos, v.ground), 1.0);
     out.building = v.building;
     return out;
 }

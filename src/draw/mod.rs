@@ -19,13 +19,49 @@ use text::TextItem;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct MeshVertex {
-    /// Position, ENU metres.
+    /// Position, ENU metres: its height absolute, or above the frame's
+    /// ground (see `ground`).
     pub pos: [f32; 3],
     /// Colour, straight RGBA.
     pub colour: [u8; 4],
+    /// Where the vertex stands on the frame's ground
+    /// ([`FrameDraw::ground_plane`]): `[x, y, w]`, the renderer adding `w`
+    /// times the ground's height at `(x, y)` to the height. `w` is 0 for a
+    /// height that is absolute (the overlays on the ground, placed on it
+    /// already), 1 for a building's: its roof on the ground under its
+    /// centroid, its foot on the ground under the foot.
+    pub ground: [f32; 3],
 }
 
-const _: () = assert!(std::mem::size_of::<MeshVertex>() == 16);
+const _: () = assert!(std::mem::size_of::<MeshVertex>() == 28);
+
+impl MeshVertex {
+    /// A vertex at an absolute position.
+    pub fn new(pos: [f32; 3], colour: [u8; 4]) -> Self {
+        Self {
+            pos,
+            colour,
+            ground: [0.0; 3],
+        }
+    }
+
+    /// A vertex whose height is above the frame's ground at `on` (ENU
+    /// metres).
+    pub fn on_ground(pos: [f32; 3], colour: [u8; 4], on: [f32; 2]) -> Self {
+        Self {
+            pos,
+            colour,
+            ground: [on[0], on[1], 1.0],
+        }
+    }
+}
+
+/// A vertex's position on a frame's ground plane `[a, b, c]` (`z = a x +
+/// b y + c`, [`FrameDraw::ground_plane`]): what the shaders compute.
+pub fn grounded_pos(pos: [f32; 3], ground: [f32; 3], plane: [f32; 3]) -> [f32; 3] {
+    let lift = ground[2] * (plane[0] * ground[0] + plane[1] * ground[1] + plane[2]);
+    [pos[0], pos[1], pos[2] + lift]
+}
 
 /// One vertex: keep in sync with `V2` in `shaders/overlay2d.wgsl`.
 #[repr(C)]
@@ -64,29 +100,45 @@ const _: () = assert!(std::mem::size_of::<PointInstance>() == 24);
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct SilhouetteVertex {
-    /// Position, ENU metres.
+    /// Position, ENU metres, as [`MeshVertex::pos`].
     pub pos: [f32; 3],
     /// The building's index in the map plus one (0: none).
     pub building: u32,
+    /// Where it stands on the frame's ground, as [`MeshVertex::ground`].
+    pub ground: [f32; 3],
 }
 
-const _: () = assert!(std::mem::size_of::<SilhouetteVertex>() == 16);
+const _: () = assert!(std::mem::size_of::<SilhouetteVertex>() == 28);
 
 /// A vertex's position (ENU metres): what the renderer bounds a mesh by.
 pub trait VertexPosition {
-    /// The position.
+    /// The position as stored (its height above the ground where
+    /// [`VertexPosition::ground`]'s weight is not 0).
     fn pos_enu(&self) -> [f32; 3];
+    /// Where it stands on the frame's ground, `[x, y, w]`
+    /// ([`MeshVertex::ground`]).
+    fn ground(&self) -> [f32; 3];
+    /// Its position on the frame's ground `plane` ([`grounded_pos`]).
+    fn pos_on(&self, plane: [f32; 3]) -> [f32; 3] {
+        grounded_pos(self.pos_enu(), self.ground(), plane)
+    }
 }
 
 impl VertexPosition for MeshVertex {
     fn pos_enu(&self) -> [f32; 3] {
         self.pos
     }
+    fn ground(&self) -> [f32; 3] {
+        self.ground
+    }
 }
 
 impl VertexPosition for SilhouetteVertex {
     fn pos_enu(&self) -> [f32; 3] {
         self.pos
+    }
+    fn ground(&self) -> [f32; 3] {
+        self.ground
     }
 }
 
@@ -290,6 +342,10 @@ pub struct FrameDraw {
     pub background_image: Option<Arc<image::RgbaImage>>,
     /// Multiplier of the splats' size.
     pub point_scale: f32,
+    /// The frame's ground, `[a, b, c]`: `z = a x + b y + c` (ENU metres),
+    /// the plane the heights of meshes on the ground stand on
+    /// ([`MeshVertex::ground`]); flat at 0 by default.
+    pub ground_plane: [f32; 3],
     /// Opaque meshes drawn first, under everything (the virtual view's
     /// ground plane).
     pub colour_under: Vec<Mesh>,
@@ -358,6 +414,7 @@ impl FrameDraw {
             clear: [0.0; 4],
             background_image: None,
             point_scale: 1.0,
+            ground_plane: [0.0; 3],
             colour_under: Vec::new(),
             flat_points: Vec::new(),
             colour_points: Vec::new(),
@@ -388,6 +445,7 @@ impl FrameDraw {
     pub fn highlight_alone(&self) -> FrameDraw {
         let mut d = FrameDraw::new(self.camera);
         d.point_scale = self.point_scale;
+        d.ground_plane = self.ground_plane;
         d.silhouettes = self.silhouettes.clone();
         d.occluder_points = self.occluder_points.clone();
         d.occluder_points.extend(self.colour_points.iter().cloned());

@@ -93,10 +93,10 @@ pub(super) fn draw(f: &FrameContext, alarm_drawn: bool, out: &mut FrameOut) {
                     let base = v.len() as u32;
                     for p in tri {
                         let p = p + dz;
-                        v.push(MeshVertex {
-                            pos: [p.x as f32, p.y as f32, p.z as f32],
+                        v.push(MeshVertex::new(
+                            [p.x as f32, p.y as f32, p.z as f32],
                             colour,
-                        });
+                        ));
                     }
                     i.extend_from_slice(&[base, base + 1, base + 2]);
                 }
@@ -241,10 +241,10 @@ fn raised(f: &FrameContext, t: &NextTurn, turn: &Turn, out: &mut FrameOut) {
     let (mut v, mut i) = (Vec::new(), Vec::new());
     let push = |pts: &[DVec3], colour: [u8; 4], v: &mut Vec<MeshVertex>, i: &mut Vec<u32>| {
         let base = v.len() as u32;
-        v.extend(pts.iter().map(|p| MeshVertex {
-            pos: [p.x as f32, p.y as f32, p.z as f32],
-            colour,
-        }));
+        v.extend(
+            pts.iter()
+                .map(|p| MeshVertex::new([p.x as f32, p.y as f32, p.z as f32], colour)),
+        );
         for k in 1..pts.len() as u32 - 1 {
             i.extend_from_slice(&[base, base + k, base + k + 1]);
         }

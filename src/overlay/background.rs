@@ -46,10 +46,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             let c = DVec2::new(cam.centre_enu.x, cam.centre_enu.y);
             let v = |dx: f64, dy: f64| {
                 let p = c + DVec2::new(dx, dy);
-                MeshVertex {
-                    pos: [p.x as f32, p.y as f32, (ground_z(p) - 0.02) as f32],
-                    colour: col,
-                }
+                MeshVertex::new([p.x as f32, p.y as f32, (ground_z(p) - 0.02) as f32], col)
             };
             draw.colour_under.push(Mesh::new(
                 vec![

@@ -11,29 +11,51 @@ pub fn c8(c: [f32; 4]) -> [u8; 4] {
     crate::draw::rgba8(c)
 }
 
-/// Appends the vertical quad over the ground segment `a`-`b` from height
-/// `z0` to `z1` (two triangles).
+/// A building's vertex at `p`, `z` metres above the frame's ground: a
+/// foot (`z` at 0 or below) on the ground under itself, anything higher
+/// on the ground under the building's `centroid` (a flat roof, as a
+/// building on a slope has; [`MeshVertex::on_ground`]).
+pub fn building_vertex(p: DVec2, z: f64, centroid: DVec2, colour: [u8; 4]) -> MeshVertex {
+    let on = if z <= 0.0 { p } else { centroid };
+    MeshVertex::on_ground(
+        [p.x as f32, p.y as f32, z as f32],
+        colour,
+        [on.x as f32, on.y as f32],
+    )
+}
+
+/// Appends the vertical quad of a building's wall over the ground segment
+/// `a`-`b` from `z0` to `z1` metres above the ground (two triangles; its
+/// vertices as [`building_vertex`] places them, about the building's
+/// `centroid`).
+#[allow(clippy::too_many_arguments)]
 pub fn push_wall_quad(
     a: DVec2,
     b: DVec2,
     z0: f64,
     z1: f64,
+    centroid: DVec2,
     colour: [u8; 4],
     vertices: &mut Vec<MeshVertex>,
     indices: &mut Vec<u32>,
 ) {
     let base = vertices.len() as u32;
     for (p, z) in [(a, z0), (b, z0), (b, z1), (a, z1)] {
-        vertices.push(MeshVertex {
-            pos: [p.x as f32, p.y as f32, z as f32],
-            colour,
-        });
+        vertices.push(building_vertex(p, z, centroid, colour));
     }
     indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
 }
 
+/// A footprint's centroid (ENU metres; the origin for an empty one).
+pub fn centroid_of(footprint: &MultiPolygon<f64>) -> DVec2 {
+    geo::Centroid::centroid(footprint).map_or(DVec2::ZERO, |c| DVec2::new(c.x(), c.y()))
+}
+
 /// Appends the walls and the roof of a footprint extruded from `z0` to
-/// `z1`; walls shaded by their orientation when `shade` is set. Every
+/// `z1` metres above the frame's ground (a building's: its foot on the
+/// ground, its roof flat over the ground under its centroid,
+/// [`building_vertex`]); walls shaded by their orientation when `shade`
+/// is set. Every
 /// triangle winds counter-clockwise seen from outside the solid (the
 /// footprint oriented first, the roof's triangles facing up), so that the
 /// mesh may be drawn one-sided ([`crate::draw::TriangleMesh::closed`]).
@@ -50,6 +72,7 @@ pub fn extrude(
     // Exterior counter-clockwise, holes clockwise: each wall's outside on
     // its right.
     let footprint = geo::Orient::orient(footprint, geo::orient::Direction::Default);
+    let centroid = centroid_of(&footprint);
     for poly in &footprint.0 {
         for ring in std::iter::once(poly.exterior()).chain(poly.interiors()) {
             for l in ring.lines() {
@@ -68,7 +91,7 @@ pub fn extrude(
                     1.0
                 };
                 let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
-                push_wall_quad(a, b, z0, z1, c, vertices, indices);
+                push_wall_quad(a, b, z0, z1, centroid, c, vertices, indices);
             }
         }
         // The roof: earcut over the exterior and holes.
@@ -77,10 +100,7 @@ pub fn extrude(
             let f = if shade { 0.85 } else { 1.0 };
             let c = c8([colour[0] * f, colour[1] * f, colour[2] * f, colour[3]]);
             for p in flat.chunks_exact(2) {
-                vertices.push(MeshVertex {
-                    pos: [p[0] as f32, p[1] as f32, z1 as f32],
-                    colour: c,
-                });
+                vertices.push(building_vertex(DVec2::new(p[0], p[1]), z1, centroid, c));
             }
             // Facing up: counter-clockwise seen from above.
             for t in tris.chunks_exact(3) {
@@ -178,14 +198,14 @@ pub fn ribbon_widths(
         let cos = normal.dot(DVec2::new(-d_out.y, d_out.x)).abs().max(0.35);
         let off = normal * (0.5 * width_m(i) / cos);
         for s in [1.0, -1.0] {
-            vertices.push(MeshVertex {
-                pos: [
+            vertices.push(MeshVertex::new(
+                [
                     (p.x + off.x * s) as f32,
                     (p.y + off.y * s) as f32,
                     p.z as f32,
                 ],
                 colour,
-            });
+            ));
         }
     }
     let segs = if closed { n } else { n - 1 };
@@ -450,10 +470,10 @@ pub fn screen_lines(
             b2 - side * hb,
             b2 + side * hb,
         ] {
-            vertices.push(MeshVertex {
-                pos: [p.x as f32, p.y as f32, p.z as f32],
+            vertices.push(MeshVertex::new(
+                [p.x as f32, p.y as f32, p.z as f32],
                 colour,
-            });
+            ));
         }
         indices.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
     }

@@ -34,8 +34,10 @@ pub(super) fn destination_in_view(f: &FrameContext) -> bool {
         &geo::Point::new(f.ground_pos.x, f.ground_pos.y),
         &b.footprint,
     );
-    let zs = base_middle_top(b);
     let footprint = f.destination_footprint(b);
+    // Above the frame's ground under it.
+    let dz = f.ground_z(super::geometry::centroid_of(footprint));
+    let zs = base_middle_top(b).map(|z| z + dz);
     let max_m = f.style.highlight.max_distance_m;
     dist <= max_m
         && (footprint
@@ -101,12 +103,12 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             // as mapped.
             let footprint = f.destination_footprint(b);
             // The map's heights are above the building's own ground: the
-            // panoramas' ground under its centre (0 on flat ground, and
-            // where the scene has no panorama).
-            let dz = geo::Centroid::centroid(footprint)
-                .map_or(0.0, |c| ground_z(DVec2::new(c.x(), c.y())));
+            // frame's ground under its centre (0 on flat ground, and where
+            // the scene has no panorama). Its meshes stand on it as every
+            // building's do (the renderer lifts them); the outline and the
+            // label are placed here.
+            let dz = ground_z(geometry::centroid_of(footprint));
             let zs = base_middle_top(b).map(|z| z + dz);
-            let raised = |m: &crate::draw::Mesh| raise_mesh(m, dz);
             let in_view = destination_in_view(f);
             if in_view {
                 // The panorama's own points of the destination are its true
@@ -129,11 +131,11 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         draw.highlight_points.push(l.destination.clone());
                         // Its skirt closes the steps at the bottom.
                         if let Some(m) = &scene.destination_skirt {
-                            draw.highlight_meshes.push(raised(m));
+                            draw.highlight_meshes.push(m.clone());
                         }
                         anchors.highlight_source = Some(HighlightSource::Cloud);
                         if let Some(m) = aligned {
-                            draw.highlight_meshes.push(raised(m));
+                            draw.highlight_meshes.push(m.clone());
                             anchors.highlight_source =
                                 Some(HighlightSource::CloudAndAlignedExtrusion);
                         } else if let Some(patch) = l
@@ -147,7 +149,7 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
                         }
                     }
                     None => {
-                        draw.highlight_meshes.push(raised(aligned.unwrap_or(mesh)));
+                        draw.highlight_meshes.push(aligned.unwrap_or(mesh).clone());
                         anchors.highlight_source = Some(match aligned {
                             Some(_) => HighlightSource::AlignedExtrusion,
                             None => HighlightSource::Extrusion,
@@ -253,26 +255,6 @@ pub(super) fn draw(f: &FrameContext, out: &mut FrameOut) {
             }
         }
     }
-}
-
-/// `m` raised by `dz` metres: a copy, uploaded afresh (no cache key); `m`
-/// itself when `dz` is nil.
-fn raise_mesh(m: &crate::draw::Mesh, dz: f64) -> crate::draw::Mesh {
-    let mut out = m.clone();
-    if dz.abs() > 1e-4 && dz.is_finite() {
-        out.key = None;
-        out.vertices = std::sync::Arc::new(
-            m.vertices
-                .iter()
-                .map(|v| {
-                    let mut v = *v;
-                    v.pos[2] += dz as f32;
-                    v
-                })
-                .collect(),
-        );
-    }
-    out
 }
 
 #[cfg(test)]

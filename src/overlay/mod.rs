@@ -714,6 +714,9 @@ struct FrameContext<'a> {
     /// The panorama whose cloud the frame uses.
     pano_index: Option<usize>,
     pano: Option<&'a PanoLayer>,
+    /// The frame's ground ([`frame_ground`]): what everything the frame
+    /// places on the ground stands on.
+    ground: Option<crate::segment::GroundPlane>,
     /// Whether the request uses panoramas at all (zero radius: the map as
     /// mapped).
     use_panoramas: bool,
@@ -777,20 +780,35 @@ impl<'a> FrameContext<'a> {
             .unwrap_or(&b.footprint)
     }
 
-    /// The ground's height at `p` ([`ground_z_at`] with this frame's
-    /// panorama).
+    /// The ground's height at `p`, on the frame's ground.
     fn ground_z(&self, p: DVec2) -> f64 {
-        ground_z_at(self.scene, self.pano, p)
+        ground_z_on(self.ground.as_ref(), p)
     }
 }
 
-/// The ground's height at `p`: `pano`'s ground plane, else the scene's
-/// terrain (the nearest panorama's plane, else 0).
-fn ground_z_at(scene: &OverlayScene, pano: Option<&PanoLayer>, p: DVec2) -> f64 {
-    pano.map_or_else(
-        || scene.terrain_z(p),
-        |l| l.segmentation.ground.z_at(p.x, p.y),
-    )
+/// The frame's ground: the ground plane of the panorama the frame uses,
+/// else of the panorama nearest the pose (a scene drawn from the map with
+/// the panoramas' planes), else none (flat at 0). One plane for the whole
+/// frame: the eye, the overlays on the ground and the buildings (lifted
+/// by the renderer, [`crate::draw::MeshVertex::ground`]) stand on the same
+/// ground. Each panorama's heights count from its own ground (its cloud
+/// has no other datum), so that the planes of two panoramas do not agree
+/// where a slope lies between them: a frame that took each building's
+/// ground from the panorama nearest it would stand a building up a 3%
+/// grade 3 m too low, 100 m off.
+fn frame_ground(
+    scene: &OverlayScene,
+    pano: Option<&PanoLayer>,
+    ground_pos: DVec2,
+) -> Option<crate::segment::GroundPlane> {
+    pano.map(|l| l.segmentation.ground)
+        .or_else(|| scene.ground_plane_near(ground_pos))
+}
+
+/// The height at `p` of `ground`, 0 where there is none (or it is not
+/// finite there).
+fn ground_z_on(ground: Option<&crate::segment::GroundPlane>, p: DVec2) -> f64 {
+    ground.map_or(0.0, |g| g.z_at(p.x, p.y)).clamp(-1e4, 1e4)
 }
 
 /// What the layers give, each adding to it.
@@ -818,7 +836,8 @@ pub fn build_frame(
     // panorama's ground plane is not at 0 there.
     let mut lifted = req.camera;
     let pano = pano_index.map(|i| &scene.panos[i]);
-    lifted.centre_enu.z += ground_z_at(scene, pano, ground_pos);
+    let ground = frame_ground(scene, pano, ground_pos);
+    lifted.centre_enu.z += ground_z_on(ground.as_ref(), ground_pos);
     let cam = &lifted;
     let mut head_cam = lifted;
     head_cam.centre_enu -= req.camera.world_from_camera * DVec3::new(req.eye_offset_m, 0.0, 0.0);
@@ -839,6 +858,7 @@ pub fn build_frame(
         stereo_margin_px: vergence_dx.abs(),
         pano_index,
         pano,
+        ground,
         use_panoramas: req.pano_radius_m > 0.0,
         confidence: Confidence::of(req, &scene.style, state),
         turn: g
@@ -856,6 +876,9 @@ pub fn build_frame(
     };
     let mut draw = FrameDraw::new(*cam);
     draw.one_sided = !scene.inside_a_building(map, ground_pos);
+    draw.ground_plane = ground
+        .filter(|g| g.a.is_finite() && g.b.is_finite() && g.c.is_finite())
+        .map_or([0.0; 3], |g| [g.a as f32, g.b as f32, g.c as f32]);
     let mut out = FrameOut {
         draw,
         drawn: Layers::NONE,
@@ -1064,12 +1087,51 @@ mod tests {
             .collect()
     }
 
-    fn top(points: &[[f32; 3]], others: &[[f32; 3]]) -> Option<f64> {
+    /// Ground rising `north` metres a metre northward, 0 under the
+    /// panorama.
+    fn ground(north: f64) -> crate::segment::GroundPlane {
+        crate::segment::GroundPlane {
+            a: 0.0,
+            b: north,
+            c: 0.0,
+            tolerance_m: 0.2,
+            sigma_m: 0.02,
+        }
+    }
+
+    fn top_on(points: &[[f32; 3]], others: &[[f32; 3]], north: f64) -> Option<f64> {
         let centre = DVec3::new(0.0, 0.0, 2.5);
         let all: Vec<[f32; 3]> = points.iter().chain(others).copied().collect();
         // Cells of 1.4 degrees: the walls' points fill every one.
         let seen = seen::RangeGrid::new(&all, centre, 256.0);
-        seen_top_m(&building(), points, &seen, centre, true)
+        seen_top_m(&building(), points, &seen, (centre, &ground(north)), true)
+    }
+
+    fn top(points: &[[f32; 3]], others: &[[f32; 3]]) -> Option<f64> {
+        top_on(points, others, 0.0)
+    }
+
+    #[test]
+    fn a_top_is_counted_from_the_ground_under_the_building() {
+        // A 5% rise northward: the building's centroid (y = 25 m) stands
+        // on ground 1.25 m above the panorama's. A wall 15 m tall there
+        // reaches 16.25 m in the panorama's heights: 15 m above its ground.
+        let wall_on_slope: Vec<[f32; 3]> = wall(20.0, (-5.0, 5.0), (0.0, 15.0))
+            .into_iter()
+            .map(|[x, y, z]| [x, y, z + 1.25])
+            .collect();
+        let t = top_on(&wall_on_slope, &[], 0.05).unwrap();
+        assert!((t - 15.0).abs() < 0.25, "{t}");
+        // Read on flat ground, the same points would be 16.25 m tall.
+        let t = top(&wall_on_slope, &[]).unwrap();
+        assert!((t - 16.25).abs() < 0.25, "{t}");
+        // And a wall 19.5 m above a ground 1.25 m up is as mapped (within
+        // half a metre of 20 m), not 20.75 m.
+        let as_mapped: Vec<[f32; 3]> = wall(20.0, (-5.0, 5.0), (0.0, 19.8))
+            .into_iter()
+            .map(|[x, y, z]| [x, y, z + 1.25])
+            .collect();
+        assert_eq!(top_on(&as_mapped, &[], 0.05), None);
     }
 
     #[test]
@@ -1084,7 +1146,10 @@ mod tests {
         let points = wall(20.0, (-5.0, 5.0), (0.0, 24.0));
         let centre = DVec3::new(0.0, 0.0, 2.5);
         let seen = seen::RangeGrid::new(&points, centre, 256.0);
-        assert_eq!(seen_top_m(&building(), &points, &seen, centre, false), None);
+        assert_eq!(
+            seen_top_m(&building(), &points, &seen, (centre, &ground(0.0)), false),
+            None
+        );
         // Within half a metre of the map: as mapped.
         assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]), None);
     }
@@ -1094,7 +1159,7 @@ mod tests {
         let seen_with = |points: &[[f32; 3]], samples: f64| {
             let centre = DVec3::new(0.0, 0.0, 2.5);
             let seen = seen::RangeGrid::new(points, centre, samples);
-            seen_top_m(&building(), points, &seen, centre, true)
+            seen_top_m(&building(), points, &seen, (centre, &ground(0.0)), true)
         };
         // At 2048 cells a turn a cell is 3.07 mrad: 20 m out and 17.1 m up
         // (range 26.3 m, cos of the elevation 0.76) that is 0.106 m of

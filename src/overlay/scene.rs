@@ -96,8 +96,9 @@ pub struct OverlayScene {
     /// The destination building (index in the map).
     pub destination: Option<usize>,
     /// The panoramas' fitted ground planes, each with its panorama's
-    /// centre (ENU metres): the terrain the eye and the OSM extrusions
-    /// stand on ([`OverlayScene::terrain_z`]). Filled from `panos`, or
+    /// centre (ENU metres): where a frame without a panorama of its own
+    /// finds its ground ([`OverlayScene::ground_plane_near`]). Filled from
+    /// `panos`, or
     /// given alone ([`OverlayScene::set_ground_planes`]) to a scene that
     /// draws from the map only.
     pub ground_planes: Vec<(DVec2, crate::segment::GroundPlane)>,
@@ -303,6 +304,7 @@ impl PanoLayer {
                     points: &dest,
                     seen: &seen,
                     alignment: seg.alignment_of(d),
+                    ground: &seg.ground,
                 },
                 style.highlight.colour,
             )
@@ -324,7 +326,7 @@ impl PanoLayer {
                     &map.buildings[bi],
                     pts,
                     &seen,
-                    centre,
+                    (centre, &seg.ground),
                     alone.get(bi).copied().unwrap_or(true),
                 );
                 if Some(bi) == destination {
@@ -558,16 +560,14 @@ impl OverlayScene {
         self.style = style;
     }
 
-    /// The ground's height at `p` (ENU metres): the fitted ground plane of
-    /// the panorama nearest `p` ([`OverlayScene::ground_planes`]), 0 with
-    /// none.
-    pub fn terrain_z(&self, p: DVec2) -> f64 {
+    /// The fitted ground plane of the panorama nearest `p`
+    /// ([`OverlayScene::ground_planes`]), if the scene has any.
+    pub fn ground_plane_near(&self, p: DVec2) -> Option<crate::segment::GroundPlane> {
         self.ground_planes
             .iter()
             .map(|(c, g)| ((*c - p).length_squared(), g))
             .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map_or(0.0, |(_, g)| g.z_at(p.x, p.y))
-            .clamp(-1e4, 1e4)
+            .map(|(_, g)| *g)
     }
 
     /// Gives a scene the panoramas' ground planes without their clouds
@@ -617,9 +617,10 @@ fn highlight_extrusion(
     }
 }
 
-/// The top of building `b` (ENU z, metres) as a panorama at `centre` saw
-/// it through the building's `points`: their top where it stands above the
-/// mapped height (the points are the wall; only if `may_rise`), or below it
+/// The top of building `b` (metres above the panorama's `ground` under its
+/// centroid, as the map's heights are and its roof is drawn) as a
+/// panorama at `centre` saw it through the building's `points` (ENU, the
+/// panorama's heights): their top where it stands above the mapped height (the points are the wall; only if `may_rise`), or below it
 /// where the panorama saw past the mapped wall above most of the topmost
 /// points (sky, or something further); `None` where the points say nothing
 /// else than the map (too few, or the top hidden behind something nearer).
@@ -637,7 +638,7 @@ pub(super) fn seen_top_m(
     b: &crate::map::Building,
     points: &[[f32; 3]],
     seen: &seen::RangeGrid,
-    centre: DVec3,
+    (centre, ground): (DVec3, &crate::segment::GroundPlane),
     may_rise: bool,
 ) -> Option<f64> {
     if points.len() < MIN_DESTINATION_POINTS {
@@ -647,21 +648,27 @@ pub(super) fn seen_top_m(
     by_z.sort_by(|a, b| a[2].total_cmp(&b[2]));
     // The top but for one point in 200 (stray labels).
     let top_point = by_z[by_z.len() - 1 - by_z.len() / 200];
-    let top = top_point[2] as f64;
+    let top_z = top_point[2] as f64;
+    // Above the ground under the building (where its roof stands).
+    let at = geometry::centroid_of(&b.footprint);
+    let top = top_z - ground.z_at(at.x, at.y);
+    if !top.is_finite() {
+        return None;
+    }
     if top > b.height_m + TOP_MARGIN_M {
         return may_rise.then_some(top);
     }
-    let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top) - centre;
+    let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top_z) - centre;
     let cos_el = (to_top.truncate().length() / to_top.length().max(1e-6)).max(0.1);
     let cell_m = to_top.length() * seen.step_rad() / cos_el;
     if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) || top <= b.min_height_m {
         return None;
     }
     // Two cells above each of the topmost points, within the cloud's range.
-    let probe_z = top + 2.0 * cell_m;
+    let probe_z = top_z + 2.0 * cell_m;
     let mut looked = 0;
     let mut through = 0;
-    for p in points.iter().filter(|p| p[2] as f64 > top - 1.0) {
+    for p in points.iter().filter(|p| p[2] as f64 > top_z - 1.0) {
         let q = DVec3::new(p[0] as f64, p[1] as f64, probe_z);
         if (q - centre).length() > 0.9 * PATCH_MAX_RANGE_M {
             continue;
@@ -727,6 +734,8 @@ struct PatchView<'a> {
     /// How the segmentation moved the destination's footprint onto the
     /// cloud, if it did: the patch stands where the walls are.
     alignment: Option<&'a crate::segment::align::Alignment>,
+    /// The panorama's ground, which the walls stand on.
+    ground: &'a crate::segment::GroundPlane,
 }
 
 fn sparse_walls(
@@ -744,6 +753,11 @@ fn sparse_walls(
     };
     let step = std::f64::consts::TAU / samples.max(1.0);
     let c2 = DVec2::new(centre.x, centre.y);
+    // The walls stand on the panorama's ground (their heights above it, as
+    // the renderer lifts them; what is probed in the panorama is at its
+    // own heights): the foot under each piece, the rest under the centroid.
+    let centroid = geometry::centroid_of(&footprint);
+    let roof_ground = view.ground.z_at(centroid.x, centroid.y);
     // A party wall (another building just outside it) is nobody's facade.
     let shared = |p: DVec2| {
         use geo::Contains;
@@ -794,8 +808,13 @@ fn sparse_walls(
                 }
                 let cos = n.dot(to_cam) / r;
                 let cols = (len / pieces as f64) * cos / r / step;
-                let up =
-                    ((b.height_m - centre.z) / r).atan() - ((b.min_height_m - centre.z) / r).atan();
+                let foot_ground = if b.min_height_m > 0.0 {
+                    roof_ground
+                } else {
+                    view.ground.z_at(mid.x, mid.y)
+                };
+                let up = ((b.height_m + roof_ground - centre.z) / r).atan()
+                    - ((b.min_height_m + foot_ground - centre.z) / r).atan();
                 let rows = up / step;
                 let expected = (cols * rows).max(0.0);
                 // Seen this obliquely, the points stand further apart along
@@ -815,7 +834,8 @@ fn sparse_walls(
                 for lv in 0..levels {
                     let z0 = b.min_height_m + span * lv as f64 / levels as f64;
                     let z1 = b.min_height_m + span * (lv + 1) as f64 / levels as f64;
-                    let probe = DVec3::new(mid.x, mid.y, 0.5 * (z0 + z1));
+                    let probe_ground = if lv == 0 { foot_ground } else { roof_ground };
+                    let probe = DVec3::new(mid.x, mid.y, 0.5 * (z0 + z1) + probe_ground);
                     let free = match seen.sight(probe, PATCH_SIGHT_MARGIN_M) {
                         seen::Sight::Through => true,
                         seen::Sight::Nothing => r <= max_range_m,
@@ -824,7 +844,7 @@ fn sparse_walls(
                     if free {
                         continue;
                     }
-                    geometry::push_wall_quad(pa, pe, z0, z1, col, &mut v, &mut i);
+                    geometry::push_wall_quad(pa, pe, z0, z1, centroid, col, &mut v, &mut i);
                 }
             }
         }
@@ -974,6 +994,7 @@ fn building_tiles(
                 t.sv.extend(pv.iter().map(|v| SilhouetteVertex {
                     pos: v.pos,
                     building: i as u32 + 1,
+                    ground: v.ground,
                 }));
             }
             if Some(i) != destination {

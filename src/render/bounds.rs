@@ -78,6 +78,9 @@ pub(crate) struct Projection {
     size: Vec2,
     focal_px: f32,
     point_scale: f32,
+    /// The frame's ground ([`FrameDraw::ground_plane`]), which lifts the
+    /// meshes on it.
+    pub(crate) ground_plane: [f32; 3],
 }
 
 impl Projection {
@@ -112,7 +115,10 @@ impl Projection {
         let clip: Vec<Vec4> = m
             .vertices
             .iter()
-            .map(|v| self.clip_from_world * Vec3::from(v.pos).extend(1.0))
+            .map(|v| {
+                let p = crate::draw::VertexPosition::pos_on(v, self.ground_plane);
+                self.clip_from_world * Vec3::from(p).extend(1.0)
+            })
             .collect();
         for t in m.indices.chunks_exact(3) {
             let get = |i: u32| clip.get(i as usize).copied();
@@ -267,6 +273,7 @@ impl Projection {
             size: Vec2::new(w as f32, h as f32),
             focal_px: draw.camera.intrinsics.fx as f32,
             point_scale: draw.point_scale,
+            ground_plane: draw.ground_plane,
         }
     }
 }
@@ -314,10 +321,7 @@ mod tests {
     }
 
     fn tri(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> Mesh {
-        let v = |pos| MeshVertex {
-            pos,
-            colour: [255; 4],
-        };
+        let v = |pos| MeshVertex::new(pos, [255; 4]);
         Mesh {
             key: None,
             vertices: Arc::new(vec![v(a), v(b), v(c)]),

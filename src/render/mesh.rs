@@ -118,7 +118,7 @@ impl MeshPipeline {
             bind_group_layouts: &[Some(&frame.layout)],
             immediate_size: 0,
         });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4, 2 => Float32x3];
         let make = |mode: MeshMode, cull_back: bool| {
             let buffers = [Some(wgpu::VertexBufferLayout {
                 array_stride: std::mem::size_of::<MeshVertex>() as u64,

@@ -37,8 +37,36 @@ pub(super) struct GpuMesh {
     pub(super) count: u32,
     /// A closed solid: drawn one-sided where the pipeline may.
     pub(super) closed: bool,
-    /// The box of its vertices (ENU metres): smallest and largest corner.
+    /// The box of its vertices as stored (ENU metres): smallest and
+    /// largest corner.
     pub(super) bounds_enu: ([f32; 3], [f32; 3]),
+    /// The box of where its vertices on the ground stand (their
+    /// [`crate::draw::VertexPosition::ground`] points), if any do.
+    pub(super) ground_xy: Option<([f32; 2], [f32; 2])>,
+}
+
+impl GpuMesh {
+    /// Its box on the frame's ground `plane` ([`FrameDraw::ground_plane`]):
+    /// the stored box with its heights moved by the least and the most the
+    /// plane lifts a vertex on the ground (a plane's extremes over a box
+    /// are at its corners), and by nothing for the others.
+    pub(super) fn bounds_on(&self, plane: [f32; 3]) -> ([f32; 3], [f32; 3]) {
+        let (mut lo, mut hi) = self.bounds_enu;
+        if let Some((g0, g1)) = self.ground_xy {
+            let lifts = [
+                [g0[0], g0[1]],
+                [g1[0], g0[1]],
+                [g0[0], g1[1]],
+                [g1[0], g1[1]],
+            ]
+            .map(|[x, y]| plane[0] * x + plane[1] * y + plane[2]);
+            let least = lifts.iter().copied().fold(0.0f32, f32::min);
+            let most = lifts.iter().copied().fold(0.0f32, f32::max);
+            lo[2] += least;
+            hi[2] += most;
+        }
+        (lo, hi)
+    }
 }
 
 /// Where [`Renderer::triangle_refs`] put a list: in `cache` under its key,
@@ -292,7 +320,10 @@ impl Renderer {
                 return Vec::new();
             };
             refs.into_iter()
-                .filter(|r| view.box_reaches(gpu_mesh(cache, transient, r).bounds_enu, rect))
+                .filter(|r| {
+                    let bounds = gpu_mesh(cache, transient, r).bounds_on(view.ground_plane);
+                    view.box_reaches(bounds, rect)
+                })
                 .collect()
         };
         let meshes = &self.mesh_cache;
@@ -382,6 +413,18 @@ impl Renderer {
             ),
             count: m.indices.len() as u32,
             closed: m.closed,
+            ground_xy: m
+                .vertices
+                .iter()
+                .map(|v| v.ground())
+                .filter(|g| g[2] != 0.0)
+                .fold(None, |b: Option<([f32; 2], [f32; 2])>, g| {
+                    let (lo, hi) = b.unwrap_or(([g[0], g[1]], [g[0], g[1]]));
+                    Some((
+                        [lo[0].min(g[0]), lo[1].min(g[1])],
+                        [hi[0].max(g[0]), hi[1].max(g[1])],
+                    ))
+                }),
             bounds_enu: m.vertices.iter().fold(
                 ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]),
                 |(lo, hi), v| {

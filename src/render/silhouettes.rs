@@ -51,7 +51,7 @@ impl SilhouettesPipeline {
             bind_group_layouts: &[Some(&frame.layout)],
             immediate_size: 0,
         });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32];
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Uint32, 2 => Float32x3];
         let make = |cull_mode| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("silhouettes"),

@@ -29,9 +29,13 @@ pub struct FrameUniform {
     /// The highlight's fill as it lands on a transparent pixel,
     /// premultiplied ([`MeshMode::Highlight`]).
     pub highlight_rgba: [f32; 4],
+    /// The frame's ground `[a, b, c, 0]`, `z = a x + b y + c`
+    /// ([`FrameDraw::ground_plane`]): what lifts the vertices standing on
+    /// it.
+    pub ground_plane: [f32; 4],
 }
 
-const _: () = assert!(std::mem::size_of::<FrameUniform>() == 112);
+const _: () = assert!(std::mem::size_of::<FrameUniform>() == 128);
 
 /// `shaders/frame.wgsl`: the [`FrameUniform`] and its binding, joined
 /// before every pipeline's shader.
@@ -248,6 +252,10 @@ impl FrameUniform {
             highlight_alpha: draw.highlight_alpha.clamp(0.0, 1.0),
             _pad: [0.0; 3],
             highlight_rgba: highlight_rgba(draw.highlight_colour, draw.highlight_alpha),
+            ground_plane: {
+                let [a, b, c] = draw.ground_plane;
+                [a, b, c, 0.0]
+            },
         }
     }
 }

@@ -536,3 +536,68 @@ fn frames_inside_a_building_draw_two_sided() {
     assert!(!s.inside_a_building(&w.map, street));
     assert!(!one_sided(canopy) && !one_sided(mall) && one_sided(street));
 }
+
+/// A frame stands on one ground: its panorama's plane, else (a scene of
+/// the map alone with the panoramas' planes) the plane of the panorama
+/// nearest the pose, whose datum the eye is in, never each point's
+/// nearest; the renderer lifts the buildings onto the same plane.
+#[test]
+fn a_frame_stands_on_one_ground() {
+    use wayglass::segment::GroundPlane;
+    let w = world();
+    let fonts = Fonts::shipped();
+    let style = Style::default();
+    let plane = |p: &GroundPlane| [p.a as f32, p.b as f32, p.c as f32];
+    let built = |scene: &OverlayScene, at: DVec2| {
+        let pose = Pose::from_angles(0.0, at, 1.6, 90.0, 0.0, 0.0);
+        let g = Guide::new(&w.map, &w.route, style.guidance).update(pose.pos_enu(), 90.0);
+        let req = FrameRequest::for_eye(
+            &pose,
+            DisplayProfile::MoverioBt300.intrinsics(),
+            Eye::Mono,
+            0.063,
+            g,
+        );
+        build_frame(
+            scene,
+            &w.map,
+            &w.route,
+            &req,
+            &mut FrameState::default(),
+            &fonts,
+        )
+        .draw
+    };
+    // With its panoramas: the plane of the one the frame uses.
+    let s = scene();
+    let first = &s.panos[0];
+    let at = DVec2::new(first.centre_enu.x, first.centre_enu.y) + DVec2::new(1.0, 0.5);
+    let d = built(s, at);
+    let own = first.segmentation.ground;
+    assert_eq!(d.ground_plane, plane(&own));
+    assert!((d.camera.centre_enu.z - (1.6 + own.z_at(at.x, at.y))).abs() < 1e-9);
+    // The map alone, two panoramas' planes rising 3% northward, each at
+    // 0 under its own panorama (their datums 3 m apart, 100 m apart).
+    let (a, b) = (DVec2::new(0.0, 0.0), DVec2::new(0.0, 100.0));
+    let rising_from = |c: DVec2| GroundPlane {
+        a: 0.0,
+        b: 0.03,
+        c: -0.03 * c.y,
+        tolerance_m: 0.2,
+        sigma_m: 0.02,
+    };
+    let mut alone = OverlayScene::new(&w.map, &w.route, style.clone(), Vec::new());
+    assert_eq!(built(&alone, a + DVec2::X).ground_plane, [0.0; 3]);
+    alone.set_ground_planes(vec![(a, rising_from(a)), (b, rising_from(b))]);
+    for (near, far) in [(a, b), (b, a)] {
+        let at = near + DVec2::new(2.0, 4.0);
+        let d = built(&alone, at);
+        assert_eq!(d.ground_plane, plane(&rising_from(near)), "not {far}'s");
+        // 4 m north of its panorama: the eye 0.12 m higher.
+        assert!(
+            (d.camera.centre_enu.z - 1.72).abs() < 1e-9,
+            "{}",
+            d.camera.centre_enu.z
+        );
+    }
+}

@@ -61,10 +61,7 @@ fn camera() -> Camera {
 /// A vertical square facing the camera, `d` m north, `s` m wide, centred
 /// at eye height.
 fn wall(d: f32, s: f32, colour: [u8; 4]) -> Mesh {
-    let v = |x: f32, z: f32| MeshVertex {
-        pos: [x, d, 1.6 + z],
-        colour,
-    };
+    let v = |x: f32, z: f32| MeshVertex::new([x, d, 1.6 + z], colour);
     Mesh::new(
         vec![v(-s, -s), v(s, -s), v(s, s), v(-s, s)],
         vec![0, 1, 2, 0, 2, 3],
@@ -124,10 +121,7 @@ fn occluders_hide_overlays_behind_them_not_in_front() {
         let mut d = FrameDraw::new(camera());
         // A wall 8 m away hides the left half; the overlay square is at 10 m.
         let occ = {
-            let v = |x: f32, z: f32| MeshVertex {
-                pos: [x, 8.0, 1.6 + z],
-                colour: [0; 4],
-            };
+            let v = |x: f32, z: f32| MeshVertex::new([x, 8.0, 1.6 + z], [0; 4]);
             Mesh::new(
                 vec![v(-5.0, -5.0), v(0.0, -5.0), v(0.0, 5.0), v(-5.0, 5.0)],
                 vec![0, 1, 2, 0, 2, 3],
@@ -136,10 +130,7 @@ fn occluders_hide_overlays_behind_them_not_in_front() {
         d.occluder_meshes.push(occ);
         d.overlay_meshes.push(wall(10.0, 1.0, [0, 255, 0, 255]));
         // And one in front of the occluder, at 5 m, low.
-        let v = |x: f32, z: f32| MeshVertex {
-            pos: [x, 5.0, 1.6 + z],
-            colour: [0, 0, 255, 255],
-        };
+        let v = |x: f32, z: f32| MeshVertex::new([x, 5.0, 1.6 + z], [0, 0, 255, 255]);
         d.overlay_meshes.push(Mesh::new(
             vec![v(-0.5, -0.9), v(0.0, -0.9), v(0.0, -0.6), v(-0.5, -0.6)],
             vec![0, 1, 2, 0, 2, 3],
@@ -297,6 +288,7 @@ fn splats_are_clipped_at_their_buildings_silhouette() {
             let v = |x: f32, z: f32| SilhouetteVertex {
                 pos: [x, 10.0, 1.6 + z],
                 building: 5,
+                ground: [0.0; 3],
             };
             SilhouetteMesh {
                 key: None,
@@ -643,4 +635,57 @@ fn a_callers_device_draws_the_same_frame_or_is_refused_with_what_it_lacks() {
     }
     eprintln!("on {ran:?}");
     assert!(ran.contains(&"gl"), "{ran:?}");
+}
+
+#[test]
+fn meshes_on_the_ground_stand_on_the_frames_ground() {
+    // A wall 2 m wide, 2 m tall above the ground, 10 m north; the frame's
+    // ground rises 0.1 m a metre northward (z = 0.1 y): at y = 10 it is
+    // 1 m up, so the wall spans 1-3 m, rows 150 + 300 (1.6 - z) / 10:
+    // 168 down to 108 (on flat ground, 0-2 m: rows 198 to 138).
+    let on_ground = |top_on: [f32; 2]| {
+        let foot = |x: f32| MeshVertex::on_ground([x, 10.0, 0.0], [0, 255, 0, 255], [x, 10.0]);
+        let top = |x: f32| MeshVertex::on_ground([x, 10.0, 2.0], [0, 255, 0, 255], top_on);
+        Mesh::new(
+            vec![foot(-1.0), foot(1.0), top(1.0), top(-1.0)],
+            vec![0, 1, 2, 0, 2, 3],
+        )
+    };
+    for (backend, mut r) in renderers() {
+        eprintln!("on {}", backend.name);
+        let green = |img: &image::RgbaImage, y: u32| px(img, 200, y) == [0, 255, 0, 255];
+        // Flat (the default plane): as stored.
+        let mut d = FrameDraw::new(camera());
+        d.overlay_meshes.push(on_ground([0.0, 10.0]));
+        let img = r.render(&d).unwrap();
+        assert!(green(&img, 195) && green(&img, 141), "flat: rows 138-198");
+        assert!(!green(&img, 135) && !green(&img, 201));
+        // On the rising ground: lifted by 1 m.
+        d.ground_plane = [0.0, 0.1, 0.0];
+        let img = r.render(&d).unwrap();
+        assert!(green(&img, 165) && green(&img, 111), "lifted: rows 108-168");
+        assert!(!green(&img, 171) && !green(&img, 105));
+        // The top standing on the ground at y = 20 (a roof over a centroid
+        // further north, 2 m up): 4 m, row 78; the foot stays at row 168.
+        let mut d2 = FrameDraw::new(camera());
+        d2.ground_plane = [0.0, 0.1, 0.0];
+        d2.overlay_meshes.push(on_ground([0.0, 20.0]));
+        let img = r.render(&d2).unwrap();
+        assert!(green(&img, 81) && green(&img, 165), "rows 78-168");
+        assert!(!green(&img, 75) && !green(&img, 171));
+        // The plane's height term lifts alike (0.5 m: rows 183 to 123),
+        // and a vertex with an absolute height is not lifted at all.
+        let mut d3 = FrameDraw::new(camera());
+        d3.ground_plane = [0.0, 0.0, 0.5];
+        d3.overlay_meshes.push(on_ground([0.0, 10.0]));
+        let img = r.render(&d3).unwrap();
+        assert!(green(&img, 180) && green(&img, 126) && !green(&img, 120) && !green(&img, 186));
+        let mut d4 = FrameDraw::new(camera());
+        d4.ground_plane = [0.0, 0.1, 0.5];
+        d4.overlay_meshes.push(wall(10.0, 1.0, [0, 255, 0, 255]));
+        let img = r.render(&d4).unwrap();
+        // `wall` is absolute: 1.6 +- 1 m, rows 120 to 180, as on flat ground.
+        assert!(green(&img, 177) && green(&img, 123) && !green(&img, 117) && !green(&img, 183));
+        assert_eq!(r.take_errors(), None);
+    }
 }

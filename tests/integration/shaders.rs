@@ -82,6 +82,10 @@ fn the_frame_uniform_is_laid_out_as_the_rust_struct() {
             "highlight_rgba",
             std::mem::offset_of!(FrameUniform, highlight_rgba),
         ),
+        (
+            "ground_plane",
+            std::mem::offset_of!(FrameUniform, ground_plane),
+        ),
     ];
     let wgsl: Vec<(String, usize)> = members
         .iter()
