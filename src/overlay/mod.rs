@@ -12,11 +12,15 @@
 //! The scene's analysis, done once per panorama (the clouds split for
 //! drawing, the buildings placed, the destination's seen tops and sparse
 //! walls), is [`scene`]. Per frame, [`build_frame`] works out the frame's
-//! context once (the panorama used, the confidence, the turn) and calls the
+//! context once (the panorama used, its ground, the confidence, the turn)
+//! and calls the
 //! layers in their drawing order, each in its own file: `background`,
 //! `occluders`, `alarm` (decided before the arrow, drawn after the
 //! contour), `arrow`, `contour`, `highlight`, `hud`. The draw data they
-//! give is [`crate::draw`]'s.
+//! give is [`crate::draw`]'s. A frame stands on one ground plane (its
+//! panorama's, see `frame_ground`): the eye and the overlays on the ground
+//! are placed on it here, the buildings' meshes carry heights above it
+//! and the renderer lifts them ([`crate::draw::MeshVertex::ground`]).
 
 mod alarm;
 mod arrow;

@@ -651,41 +651,49 @@ fn meshes_on_the_ground_stand_on_the_frames_ground() {
             vec![0, 1, 2, 0, 2, 3],
         )
     };
+    // (the frame's ground, where the wall's top stands on it (none: the
+    // absolute `wall`), the rows it should span, why)
+    let cases = [
+        ([0.0; 3], Some([0.0, 10.0]), (138, 198), "flat: as stored"),
+        ([0.0, 0.1, 0.0], Some([0.0, 10.0]), (108, 168), "lifted 1 m"),
+        // The top standing on the ground at y = 20 (a roof over a
+        // centroid further north, 2 m up): 4 m, row 78; the foot at 168.
+        (
+            [0.0, 0.1, 0.0],
+            Some([0.0, 20.0]),
+            (78, 168),
+            "a roof's lift",
+        ),
+        // The plane's height term lifts alike (0.5 m).
+        (
+            [0.0, 0.0, 0.5],
+            Some([0.0, 10.0]),
+            (123, 183),
+            "lifted 0.5 m",
+        ),
+        // `wall` is absolute (1.6 +- 1 m): not lifted at all.
+        ([0.0, 0.1, 0.5], None, (120, 180), "absolute"),
+    ];
     for (backend, mut r) in renderers() {
         eprintln!("on {}", backend.name);
-        let green = |img: &image::RgbaImage, y: u32| px(img, 200, y) == [0, 255, 0, 255];
-        // Flat (the default plane): as stored.
-        let mut d = FrameDraw::new(camera());
-        d.overlay_meshes.push(on_ground([0.0, 10.0]));
-        let img = r.render(&d).unwrap();
-        assert!(green(&img, 195) && green(&img, 141), "flat: rows 138-198");
-        assert!(!green(&img, 135) && !green(&img, 201));
-        // On the rising ground: lifted by 1 m.
-        d.ground_plane = [0.0, 0.1, 0.0];
-        let img = r.render(&d).unwrap();
-        assert!(green(&img, 165) && green(&img, 111), "lifted: rows 108-168");
-        assert!(!green(&img, 171) && !green(&img, 105));
-        // The top standing on the ground at y = 20 (a roof over a centroid
-        // further north, 2 m up): 4 m, row 78; the foot stays at row 168.
-        let mut d2 = FrameDraw::new(camera());
-        d2.ground_plane = [0.0, 0.1, 0.0];
-        d2.overlay_meshes.push(on_ground([0.0, 20.0]));
-        let img = r.render(&d2).unwrap();
-        assert!(green(&img, 81) && green(&img, 165), "rows 78-168");
-        assert!(!green(&img, 75) && !green(&img, 171));
-        // The plane's height term lifts alike (0.5 m: rows 183 to 123),
-        // and a vertex with an absolute height is not lifted at all.
-        let mut d3 = FrameDraw::new(camera());
-        d3.ground_plane = [0.0, 0.0, 0.5];
-        d3.overlay_meshes.push(on_ground([0.0, 10.0]));
-        let img = r.render(&d3).unwrap();
-        assert!(green(&img, 180) && green(&img, 126) && !green(&img, 120) && !green(&img, 186));
-        let mut d4 = FrameDraw::new(camera());
-        d4.ground_plane = [0.0, 0.1, 0.5];
-        d4.overlay_meshes.push(wall(10.0, 1.0, [0, 255, 0, 255]));
-        let img = r.render(&d4).unwrap();
-        // `wall` is absolute: 1.6 +- 1 m, rows 120 to 180, as on flat ground.
-        assert!(green(&img, 177) && green(&img, 123) && !green(&img, 117) && !green(&img, 183));
+        for (plane, top_on, (top, bottom), why) in &cases {
+            let mut d = FrameDraw::new(camera());
+            d.ground_plane = *plane;
+            d.overlay_meshes.push(match top_on {
+                Some(on) => on_ground(*on),
+                None => wall(10.0, 1.0, [0, 255, 0, 255]),
+            });
+            let img = r.render(&d).unwrap();
+            // The wall's rows in the middle column (edges antialiased).
+            let rows: Vec<u32> = (0..300)
+                .filter(|&y| px(&img, 200, y) == [0, 255, 0, 255])
+                .collect();
+            let (first, last) = (rows[0], rows[rows.len() - 1]);
+            assert!(
+                first.abs_diff(*top) <= 1 && last.abs_diff(*bottom) <= 1,
+                "{why}: rows {first}-{last}, not {top}-{bottom}"
+            );
+        }
         assert_eq!(r.take_errors(), None);
     }
 }
