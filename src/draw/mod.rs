@@ -56,13 +56,6 @@ impl MeshVertex {
     }
 }
 
-/// A vertex's position on a frame's ground plane `[a, b, c]` (`z = a x +
-/// b y + c`, [`FrameDraw::ground_plane`]): what the shaders compute.
-pub fn grounded_pos(pos: [f32; 3], ground: [f32; 3], plane: [f32; 3]) -> [f32; 3] {
-    let lift = ground[2] * (plane[0] * ground[0] + plane[1] * ground[1] + plane[2]);
-    [pos[0], pos[1], pos[2] + lift]
-}
-
 /// One vertex: keep in sync with `V2` in `shaders/overlay2d.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -118,9 +111,13 @@ pub trait VertexPosition {
     /// Where it stands on the frame's ground, `[x, y, w]`
     /// ([`MeshVertex::ground`]).
     fn ground(&self) -> [f32; 3];
-    /// Its position on the frame's ground `plane` ([`grounded_pos`]).
+    /// Its position on a frame's ground `plane` `[a, b, c]`
+    /// (`z = a x + b y + c`, [`FrameDraw::ground_plane`]): what the
+    /// shaders' `on_ground` computes.
     fn pos_on(&self, plane: [f32; 3]) -> [f32; 3] {
-        grounded_pos(self.pos_enu(), self.ground(), plane)
+        let (pos, g) = (self.pos_enu(), self.ground());
+        let lift = g[2] * (plane[0] * g[0] + plane[1] * g[1] + plane[2]);
+        [pos[0], pos[1], pos[2] + lift]
     }
 }
 

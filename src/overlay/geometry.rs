@@ -55,10 +55,9 @@ pub fn centroid_of(footprint: &MultiPolygon<f64>) -> DVec2 {
 /// `z1` metres above the frame's ground (a building's: its foot on the
 /// ground, its roof flat over the ground under its centroid,
 /// [`building_vertex`]); walls shaded by their orientation when `shade`
-/// is set. Every
-/// triangle winds counter-clockwise seen from outside the solid (the
-/// footprint oriented first, the roof's triangles facing up), so that the
-/// mesh may be drawn one-sided ([`crate::draw::TriangleMesh::closed`]).
+/// is set. Every triangle winds counter-clockwise seen from outside the
+/// solid (the footprint oriented first, the roof's triangles facing up),
+/// so that the mesh may be drawn one-sided ([`crate::draw::TriangleMesh::closed`]).
 pub fn extrude(
     footprint: &MultiPolygon<f64>,
     z0: f64,

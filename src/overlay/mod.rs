@@ -13,10 +13,9 @@
 //! drawing, the buildings placed, the destination's seen tops and sparse
 //! walls), is [`scene`]. Per frame, [`build_frame`] works out the frame's
 //! context once (the panorama used, its ground, the confidence, the turn)
-//! and calls the
-//! layers in their drawing order, each in its own file: `background`,
-//! `occluders`, `alarm` (decided before the arrow, drawn after the
-//! contour), `arrow`, `contour`, `highlight`, `hud`. The draw data they
+//! and calls the layers in their drawing order, each in its own file:
+//! `background`, `occluders`, `alarm` (decided before the arrow, drawn
+//! after the contour), `arrow`, `contour`, `highlight`, `hud`. The draw data they
 //! give is [`crate::draw`]'s. A frame stands on one ground plane (its
 //! panorama's, see `frame_ground`): the eye and the overlays on the ground
 //! are placed on it here, the buildings' meshes carry heights above it
@@ -792,7 +791,8 @@ impl<'a> FrameContext<'a> {
 
 /// The frame's ground: the ground plane of the panorama the frame uses,
 /// else of the panorama nearest the pose (a scene drawn from the map with
-/// the panoramas' planes), else none (flat at 0). One plane for the whole
+/// the panoramas' planes), else none (flat at 0; also for a plane that is
+/// not finite). One plane for the whole
 /// frame: the eye, the overlays on the ground and the buildings (lifted
 /// by the renderer, [`crate::draw::MeshVertex::ground`]) stand on the same
 /// ground. Each panorama's heights count from its own ground (its cloud
@@ -807,10 +807,11 @@ fn frame_ground(
 ) -> Option<crate::segment::GroundPlane> {
     pano.map(|l| l.segmentation.ground)
         .or_else(|| scene.ground_plane_near(ground_pos))
+        .filter(|g| g.a.is_finite() && g.b.is_finite() && g.c.is_finite())
 }
 
-/// The height at `p` of `ground`, 0 where there is none (or it is not
-/// finite there).
+/// The height at `p` of `ground` (bounded to 10 km either way), 0 where
+/// there is none.
 fn ground_z_on(ground: Option<&crate::segment::GroundPlane>, p: DVec2) -> f64 {
     ground.map_or(0.0, |g| g.z_at(p.x, p.y)).clamp(-1e4, 1e4)
 }
@@ -880,9 +881,7 @@ pub fn build_frame(
     };
     let mut draw = FrameDraw::new(*cam);
     draw.one_sided = !scene.inside_a_building(map, ground_pos);
-    draw.ground_plane = ground
-        .filter(|g| g.a.is_finite() && g.b.is_finite() && g.c.is_finite())
-        .map_or([0.0; 3], |g| [g.a as f32, g.b as f32, g.c as f32]);
+    draw.ground_plane = ground.map_or([0.0; 3], |g| [g.a as f32, g.b as f32, g.c as f32]);
     let mut out = FrameOut {
         draw,
         drawn: Layers::NONE,

@@ -98,9 +98,8 @@ pub struct OverlayScene {
     /// The panoramas' fitted ground planes, each with its panorama's
     /// centre (ENU metres): where a frame without a panorama of its own
     /// finds its ground ([`OverlayScene::ground_plane_near`]). Filled from
-    /// `panos`, or
-    /// given alone ([`OverlayScene::set_ground_planes`]) to a scene that
-    /// draws from the map only.
+    /// `panos`, or given alone ([`OverlayScene::set_ground_planes`]) to a
+    /// scene that draws from the map only.
     pub ground_planes: Vec<(DVec2, crate::segment::GroundPlane)>,
     /// The buildings extruded, shaded (the virtual view), in tiles of
     /// [`TILE_M`] (the renderer draws only the tiles a frame can see).
@@ -620,7 +619,8 @@ fn highlight_extrusion(
 /// The top of building `b` (metres above the panorama's `ground` under its
 /// centroid, as the map's heights are and its roof is drawn) as a
 /// panorama at `centre` saw it through the building's `points` (ENU, the
-/// panorama's heights): their top where it stands above the mapped height (the points are the wall; only if `may_rise`), or below it
+/// panorama's heights): their top where it stands above the mapped height
+/// (the points are the wall; only if `may_rise`), or below it
 /// where the panorama saw past the mapped wall above most of the topmost
 /// points (sky, or something further); `None` where the points say nothing
 /// else than the map (too few, or the top hidden behind something nearer).
