@@ -1,12 +1,15 @@
 //! Segmentation speed. Targets: label a 131 k-point cloud against all
 //! Helsinki polygons in <= 5 ms, a 5.5 M-point cloud in <= 200 ms. Measured
 //! per cloud with a long-lived `Segmenter` (ground estimation and
-//! labelling); building the map-wide indexes is measured on its own.
+//! labelling); building the map-wide indexes is measured on its own; and
+//! two panoramas' clouds registered to each other (no target: it runs on
+//! the feed's worker thread, off the frame loop).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use wayglass::cloud::{cloud_from_panorama, CloudOptions};
 use wayglass::frame::LatLon;
 use wayglass::map::{Map, MapOptions};
+use wayglass::segment::pairs::{register_pair, WallPoints};
 use wayglass::segment::{SegmentOptions, Segmenter};
 use wayglass::sim::synth::{SynthOptions, SynthScene};
 
@@ -62,6 +65,39 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("segment_full_cloud", |b| {
         b.iter(|| segmenter.segment(&full, None).unwrap())
+    });
+    // Two panoramas 10 m apart on Aleksanterinkatu, their clouds (as
+    // `small`) registered to each other: the walls taken from
+    // each segmentation, then the ICP (the feed does it for every
+    // panorama within 25 m of a new one).
+    let at2 = at + glam::DVec2::new(10.0, 0.0);
+    let pano2 = scene.render(
+        &map.frame,
+        at2,
+        80.0,
+        &SynthOptions {
+            size: (3328, 1664),
+            ..SynthOptions::default()
+        },
+    );
+    let small2 = cloud_from_panorama(
+        &pano2.panorama,
+        &map.frame,
+        &CloudOptions {
+            step: Some(6),
+            max_range_m: 200.0,
+        },
+    )
+    .unwrap();
+    let sa = segmenter.segment(&small, None).unwrap();
+    let sb = segmenter.segment(&small2, None).unwrap();
+    g.sample_size(20);
+    g.bench_function("register_pair_10m", |b| {
+        b.iter(|| {
+            let wa = WallPoints::of(&sa, at);
+            let wb = WallPoints::of(&sb, at2);
+            register_pair((0, &wa, at), (1, &wb, at2)).unwrap()
+        })
     });
     g.finish();
 }

@@ -24,7 +24,9 @@
 //! 5. [`cloud`]: a panorama -> its point cloud in the map's frame (PLY I/O).
 //! 6. [`segment`]: the footprints laid on the cloud's walls, then the cloud
 //!    labelled with the map's ground, intersection, street and building
-//!    polygons (and scored against truth).
+//!    polygons (and scored against truth); overlapping panoramas' clouds
+//!    registered to each other ([`segment::pairs`]), for their poses'
+//!    joint correction.
 //! 7. [`register`]: the glasses' camera frame matched against the nearest
 //!    panorama, measuring the pose's heading (and optionally position).
 //! 8. [`route`] and [`guidance`]: a walking route on the street graph (or a

@@ -327,6 +327,7 @@ fn run_random(a: &EvalArgs, n: usize) -> Result<()> {
             length_m: r.route.length_m(),
             turns: r.route.turns.len(),
             guidance: GuidanceRates::of(&report.summary),
+            pano_pose_errors: report.pano_pose_errors,
             summary: report.summary,
         };
         eprintln!(
@@ -368,6 +369,9 @@ struct RandomRouteRow {
     length_m: f64,
     turns: usize,
     guidance: GuidanceRates,
+    /// The panoramas' pose errors, as their metadata has them and as the
+    /// pipeline corrected them (none where there are no panoramas).
+    pano_pose_errors: Option<wayglass::eval::PanoPoseErrors>,
     summary: wayglass::eval::Summary,
 }
 

@@ -994,9 +994,14 @@ fn walk(
         let mut row = row_of(fi, tp, tg.state, &frame, verdict);
         if let Some(d) = seen {
             let alone = counts.first_highlight_image();
-            if let Some(truth) =
-                measure_destination(&mut row, (map, world, options), &tcam, d, &frame, alone)
-            {
+            if let Some(truth) = measure_destination(
+                &mut row,
+                (map, world, options),
+                (&tcam, &eye),
+                d,
+                &frame,
+                alone,
+            ) {
                 if let Some(last) = drawn.last_mut() {
                     last.1 = true;
                 }
@@ -1108,7 +1113,7 @@ const EVAL_REFERENCES_KEPT: usize = 8;
 fn measure_destination(
     row: &mut FrameRow,
     (map, world, options): (&Map, &EvalWorld, &EvalOptions),
-    tcam: &Camera,
+    (tcam, eye): (&Camera, &Pose),
     d: usize,
     frame: &Frame,
     alone: Option<&image::RgbaImage>,
@@ -1139,6 +1144,19 @@ fn measure_destination(
         }
         let name = format!("dest_{:05}.png", row.frame);
         let _ = img.save(std::path::Path::new(&dir).join(name));
+        // What the walker sees: the world from the true eye, the frame
+        // drawn over it (straight alpha).
+        if let Some((_, over)) = frame.images.first() {
+            let mut view = simulate_camera_frame(&world.scene, eye, k, 0);
+            for (px, o) in view.pixels_mut().zip(over.pixels()) {
+                let a = o[3] as f32 / 255.0;
+                for c in 0..3 {
+                    px[c] = (px[c] as f32 * (1.0 - a) + o[c] as f32 * a).round() as u8;
+                }
+            }
+            let name = format!("view_{:05}.png", row.frame);
+            let _ = view.save(std::path::Path::new(&dir).join(name));
+        }
     }
     if !row.destination_eligible {
         return None;

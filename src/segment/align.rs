@@ -711,6 +711,54 @@ mod tests {
     }
 
     #[test]
+    fn a_chain_of_registered_panoramas_keeps_only_the_mean_of_their_errors() {
+        // Eight panoramas 10 m apart, each off by its own shift; each
+        // neighbour pair registered to the centimetre, no building seen.
+        // The pairs fix every difference, the equal priors the rest: the
+        // least-squares solution is each error less the errors' mean, so
+        // what is left of each panorama's error is that mean.
+        let errs = [
+            (0.8, -0.5),
+            (-1.1, 0.3),
+            (0.4, 1.2),
+            (-0.3, -0.9),
+            (1.3, 0.6),
+            (-0.6, 0.7),
+            (0.9, -1.0),
+            (-0.7, 0.4),
+        ];
+        let errs: Vec<DVec2> = errs.iter().map(|&(x, y)| DVec2::new(x, y)).collect();
+        let centres: Vec<DVec2> = (0..8).map(|i| DVec2::new(10.0 * i as f64, 0.0)).collect();
+        let pairs: Vec<crate::segment::pairs::PanoPair> = (0..7)
+            .map(|i| crate::segment::pairs::PanoPair {
+                a: i,
+                b: i + 1,
+                pivot_enu: 0.5 * (centres[i] + centres[i + 1]),
+                shift_enu: errs[i] - errs[i + 1],
+                rotate_rad: 0.0,
+                information: [[1e4, 0.0, 0.0], [0.0, 1e4, 0.0], [0.0, 0.0, 1e6]],
+                matches: 500,
+                rms_m: 0.01,
+            })
+            .collect();
+        let m = panorama_motions_with(&[], &pairs, &centres);
+        let mean = errs.iter().copied().sum::<DVec2>() / 8.0;
+        assert!(mean.length() > 0.1, "{mean}");
+        for (p, e) in errs.iter().enumerate() {
+            let got = m[p].expect("paired");
+            let want = *e - mean;
+            let got_shift = DVec2::from(got.shift_enu);
+            assert!(
+                (got_shift - want).length() < 0.01,
+                "{p}: {got:?} want {want}"
+            );
+            assert!(got.rotate_deg.abs() < 0.01, "{got:?}");
+        }
+        // Alone (no pairs, no buildings), nothing is known of any of them.
+        assert!(panorama_motions(&[], &centres).iter().all(|m| m.is_none()));
+    }
+
+    #[test]
     fn one_facade_does_not_slide_along_itself() {
         // Only the south facade seen, 1 m north of the map's: the shift is
         // north, nothing along the facade.
@@ -816,68 +864,240 @@ const SHIFT_SIGMA_M: f64 = 0.3;
 /// assert!(m[0].unwrap().shift_enu[0].abs() < 0.2);
 /// ```
 pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Option<CommonMotion>> {
+    panorama_motions_with(obs, &[], centres)
+}
+
+/// [`panorama_motions`] with the panoramas' clouds registered to each
+/// other too ([`super::pairs::register_pair`]): each pair says how much
+/// the two panoramas' errors differ (its shift and turn, weighed by its
+/// information), so that panoramas that see the same walls are corrected
+/// together and the metadata's independent errors average out along the
+/// chain, where alone each panorama keeps whatever its few buildings'
+/// offsets make of it. The model is linear: the buildings' offsets are
+/// eliminated (each is seen only by its own observations), the
+/// panoramas' motions solved at once, and the robust weights (Huber on
+/// the observations, on the pairs' Mahalanobis distances) refined over
+/// a few rounds. Gives, per panorama seen in `obs` or a pair, its motion.
+///
+/// ```
+/// # use glam::DVec2;
+/// # use wayglass::segment::align::{panorama_motions_with, PanoObservation};
+/// # use wayglass::segment::pairs::PanoPair;
+/// // Panorama 0 sees a building 15 m east and is off by 1 m east;
+/// // panorama 1, 10 m north, sees another 15 m east of it, whose own
+/// // footprint is 1 m west of the map's, and is exact. Their clouds,
+/// // registered, say that 0 is 1 m east of 1.
+/// let obs = [
+///     PanoObservation { pano: 0, building: 0, pivot_enu: DVec2::new(15.0, 0.0), shift_enu: DVec2::new(1.0, 0.0) },
+///     PanoObservation { pano: 1, building: 1, pivot_enu: DVec2::new(15.0, 10.0), shift_enu: DVec2::new(-1.0, 0.0) },
+/// ];
+/// let pair = PanoPair {
+///     a: 0,
+///     b: 1,
+///     pivot_enu: DVec2::new(0.0, 5.0),
+///     shift_enu: DVec2::new(1.0, 0.0),
+///     rotate_rad: 0.0,
+///     information: [[400.0, 0.0, 0.0], [0.0, 400.0, 0.0], [0.0, 0.0, 1e5]],
+///     matches: 500,
+///     rms_m: 0.02,
+/// };
+/// let centres = [DVec2::ZERO, DVec2::new(0.0, 10.0)];
+/// let m = panorama_motions_with(&obs, &[pair], &centres);
+/// let (m0, m1) = (m[0].unwrap(), m[1].unwrap());
+/// // The pair keeps them 1 m apart...
+/// assert!((m0.shift_enu[0] - m1.shift_enu[0] - 1.0).abs() < 0.05, "{m0:?} {m1:?}");
+/// // ...and alone, each would have taken its building's shift.
+/// let alone = wayglass::segment::align::panorama_motions(&obs, &centres);
+/// assert!(alone[1].unwrap().shift_enu[0] < -0.5);
+/// ```
+pub fn panorama_motions_with(
+    obs: &[PanoObservation],
+    pairs: &[super::pairs::PanoPair],
+    centres: &[DVec2],
+) -> Vec<Option<CommonMotion>> {
+    use nalgebra::{DMatrix, DVector};
     let np = centres.len();
     let nb = obs.iter().map(|o| o.building + 1).max().unwrap_or(0);
     let obs: Vec<&PanoObservation> = obs
         .iter()
         .filter(|o| o.pano < np && o.pivot_enu.is_finite() && o.shift_enu.is_finite())
         .collect();
-    let mut motion = vec![[0.0f64; 3]; np];
-    let mut own = vec![DVec2::ZERO; nb];
-    let mut weight = vec![1.0f64; obs.len()];
-    let model = |m: &[f64; 3], o: &PanoObservation| {
+    let pairs: Vec<&super::pairs::PanoPair> = pairs
+        .iter()
+        .filter(|q| {
+            q.a < np
+                && q.b < np
+                && q.a != q.b
+                && q.pivot_enu.is_finite()
+                && q.shift_enu.is_finite()
+                && q.rotate_rad.is_finite()
+                && q.information.iter().flatten().all(|v| v.is_finite())
+        })
+        .collect();
+    let mut by_building: Vec<Vec<usize>> = vec![Vec::new(); nb];
+    for (i, o) in obs.iter().enumerate() {
+        by_building[o.building].push(i);
+    }
+    // An observation's rows: its shift is J m_p + own_b.
+    let jac = |o: &PanoObservation| {
         let d = o.pivot_enu - centres[o.pano];
-        DVec2::new(m[0] - m[2] * d.y, m[1] + m[2] * d.x)
+        [[1.0, 0.0, -d.y], [0.0, 1.0, d.x]]
+    };
+    // A pair's rows: its motion is K_a m_a - K_b m_b.
+    let kmat = |pivot: DVec2, p: usize| {
+        let d = pivot - centres[p];
+        [[1.0, 0.0, -d.y], [0.0, 1.0, d.x], [0.0, 0.0, 1.0]]
     };
     let ws = 1.0 / (SHIFT_SIGMA_M * SHIFT_SIGMA_M);
+    let own_prior = OWN_OFFSET_SIGMA_M.powi(-2);
     let prior = [
         PANO_SHIFT_SIGMA_M.powi(-2),
         PANO_SHIFT_SIGMA_M.powi(-2),
         PANO_TURN_SIGMA_DEG.to_radians().powi(-2),
     ];
-    for _ in 0..40 {
-        // Each panorama's motion, the buildings' offsets held.
-        let mut s = vec![[[0.0f64; 3]; 3]; np];
-        let mut r = vec![[0.0f64; 3]; np];
-        for (o, w) in obs.iter().zip(&weight) {
-            let d = o.pivot_enu - centres[o.pano];
-            let target = o.shift_enu - own[o.building];
-            for (row, rhs) in [([1.0, 0.0, -d.y], target.x), ([0.0, 1.0, d.x], target.y)] {
-                for i in 0..3 {
-                    for j in 0..3 {
-                        s[o.pano][i][j] += ws * w * row[i] * row[j];
+    let mut motion = vec![[0.0f64; 3]; np];
+    let mut own = vec![DVec2::ZERO; nb];
+    let mut weight = vec![1.0f64; obs.len()];
+    let mut pair_weight = vec![1.0f64; pairs.len()];
+    let n = 3 * np;
+    for _ in 0..12 {
+        let mut s = DMatrix::<f64>::zeros(n, n);
+        let mut r = DVector::<f64>::zeros(n);
+        for p in 0..np {
+            for (i, v) in prior.iter().enumerate() {
+                s[(3 * p + i, 3 * p + i)] += v;
+            }
+        }
+        // The buildings, their offsets eliminated: own_b = (g_b - sum W J
+        // m) / d_b.
+        for list in &by_building {
+            if list.is_empty() {
+                continue;
+            }
+            let d_b: f64 = list.iter().map(|&i| ws * weight[i]).sum::<f64>() + own_prior;
+            let g_b: DVec2 = list
+                .iter()
+                .map(|&i| obs[i].shift_enu * ws * weight[i])
+                .sum();
+            for &i in list {
+                let (o, w) = (obs[i], ws * weight[i]);
+                let j = jac(o);
+                let p = o.pano;
+                let rhs = o.shift_enu - g_b / d_b;
+                for a in 0..3 {
+                    r[3 * p + a] += w * (j[0][a] * rhs.x + j[1][a] * rhs.y);
+                    for b in 0..3 {
+                        s[(3 * p + a, 3 * p + b)] += w * (j[0][a] * j[0][b] + j[1][a] * j[1][b]);
                     }
-                    r[o.pano][i] += ws * w * row[i] * rhs;
+                }
+                for &k in list {
+                    let (o2, w2) = (obs[k], ws * weight[k]);
+                    let j2 = jac(o2);
+                    let q = o2.pano;
+                    let f = w * w2 / d_b;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            s[(3 * p + a, 3 * q + b)] -=
+                                f * (j[0][a] * j2[0][b] + j[1][a] * j2[1][b]);
+                        }
+                    }
                 }
             }
         }
-        for p in 0..np {
-            for (i, v) in prior.iter().enumerate() {
-                s[p][i][i] += v;
-            }
-            if let Some(x) = crate::segment::solve3(s[p], r[p]) {
-                motion[p] = x;
+        for (q, &w) in pairs.iter().zip(&pair_weight) {
+            let (ka, kb) = (kmat(q.pivot_enu, q.a), kmat(q.pivot_enu, q.b));
+            let h = q.information.map(|row| row.map(|v| v * w));
+            let delta = [q.shift_enu.x, q.shift_enu.y, q.rotate_rad];
+            // K^T H for each side.
+            let kth = |k: &[[f64; 3]; 3]| {
+                let mut m = [[0.0f64; 3]; 3];
+                for a in 0..3 {
+                    for b in 0..3 {
+                        m[a][b] = (0..3).map(|c| k[c][a] * h[c][b]).sum();
+                    }
+                }
+                m
+            };
+            let (kta, ktb) = (kth(&ka), kth(&kb));
+            for a in 0..3 {
+                let hd_a: f64 = (0..3).map(|c| kta[a][c] * delta[c]).sum();
+                let hd_b: f64 = (0..3).map(|c| ktb[a][c] * delta[c]).sum();
+                r[3 * q.a + a] += hd_a;
+                r[3 * q.b + a] -= hd_b;
+                for b in 0..3 {
+                    let aa: f64 = (0..3).map(|c| kta[a][c] * ka[c][b]).sum();
+                    let bb: f64 = (0..3).map(|c| ktb[a][c] * kb[c][b]).sum();
+                    let ab: f64 = (0..3).map(|c| kta[a][c] * kb[c][b]).sum();
+                    let ba: f64 = (0..3).map(|c| ktb[a][c] * ka[c][b]).sum();
+                    s[(3 * q.a + a, 3 * q.a + b)] += aa;
+                    s[(3 * q.b + a, 3 * q.b + b)] += bb;
+                    s[(3 * q.a + a, 3 * q.b + b)] -= ab;
+                    s[(3 * q.b + a, 3 * q.a + b)] -= ba;
+                }
             }
         }
-        // Each building's offset, the panoramas' motions held.
-        let mut sum = vec![DVec2::ZERO; nb];
-        let mut n = vec![0.0f64; nb];
-        for (o, w) in obs.iter().zip(&weight) {
-            sum[o.building] += (o.shift_enu - model(&motion[o.pano], o)) * ws * *w;
-            n[o.building] += ws * *w;
+        let Some(x) = s.cholesky().map(|c| c.solve(&r)) else {
+            break;
+        };
+        if x.iter().any(|v| !v.is_finite()) {
+            break;
         }
-        for b in 0..nb {
-            own[b] = sum[b] / (n[b] + OWN_OFFSET_SIGMA_M.powi(-2));
+        for (p, m) in motion.iter_mut().enumerate() {
+            *m = [x[3 * p], x[3 * p + 1], x[3 * p + 2]];
+        }
+        let model = |o: &PanoObservation| {
+            let j = jac(o);
+            let m = &motion[o.pano];
+            DVec2::new(
+                (0..3).map(|c| j[0][c] * m[c]).sum(),
+                (0..3).map(|c| j[1][c] * m[c]).sum(),
+            )
+        };
+        for (b, list) in by_building.iter().enumerate() {
+            let d_b: f64 = list.iter().map(|&i| ws * weight[i]).sum::<f64>() + own_prior;
+            let sum: DVec2 = list
+                .iter()
+                .map(|&i| (obs[i].shift_enu - model(obs[i])) * ws * weight[i])
+                .sum();
+            own[b] = sum / d_b;
         }
         for (o, w) in obs.iter().zip(weight.iter_mut()) {
-            let e = (o.shift_enu - model(&motion[o.pano], o) - own[o.building]).length();
+            let e = (o.shift_enu - model(o) - own[o.building]).length();
             *w = if e <= 2.0 * SHIFT_SIGMA_M {
                 1.0
             } else {
                 2.0 * SHIFT_SIGMA_M / e
             };
         }
+        for (q, w) in pairs.iter().zip(pair_weight.iter_mut()) {
+            let (ka, kb) = (kmat(q.pivot_enu, q.a), kmat(q.pivot_enu, q.b));
+            let (ma, mb) = (&motion[q.a], &motion[q.b]);
+            let e: Vec<f64> = (0..3)
+                .map(|c| {
+                    let d = [q.shift_enu.x, q.shift_enu.y, q.rotate_rad][c];
+                    d - (0..3)
+                        .map(|k| ka[c][k] * ma[k] - kb[c][k] * mb[k])
+                        .sum::<f64>()
+                })
+                .collect();
+            let chi2: f64 = (0..3)
+                .map(|a| {
+                    (0..3)
+                        .map(|b| e[a] * q.information[a][b] * e[b])
+                        .sum::<f64>()
+                })
+                .sum();
+            let m = chi2.max(0.0).sqrt();
+            *w = if m <= PAIR_HUBER { 1.0 } else { PAIR_HUBER / m };
+        }
     }
+    let model = |m: &[f64; 3], o: &PanoObservation| {
+        let d = o.pivot_enu - centres[o.pano];
+        DVec2::new(m[0] - m[2] * d.y, m[1] + m[2] * d.x)
+    };
+    let paired: Vec<bool> = (0..np)
+        .map(|p| pairs.iter().any(|q| q.a == p || q.b == p))
+        .collect();
     (0..np)
         .map(|p| {
             let mine: Vec<f64> = obs
@@ -885,7 +1105,7 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
                 .filter(|o| o.pano == p)
                 .map(|o| (o.shift_enu - model(&motion[p], o) - own[o.building]).length())
                 .collect();
-            if mine.is_empty() {
+            if mine.is_empty() && !paired[p] {
                 return None;
             }
             let mut sorted = mine;
@@ -894,8 +1114,12 @@ pub fn panorama_motions(obs: &[PanoObservation], centres: &[DVec2]) -> Vec<Optio
                 shift_enu: [motion[p][0], motion[p][1]],
                 rotate_deg: motion[p][2].to_degrees(),
                 buildings: sorted.len(),
-                residual_m: 1.4826 * sorted[sorted.len() / 2],
+                residual_m: sorted.get(sorted.len() / 2).map_or(0.0, |m| 1.4826 * m),
             })
         })
         .collect()
 }
+
+/// A pair's Mahalanobis distance beyond which it weighs less (Huber, in
+/// standard deviations).
+const PAIR_HUBER: f64 = 3.0;

@@ -29,11 +29,15 @@
 //! 5. **Other**: everything else (trees, cars, noise).
 //!
 //! Optional outlier removal ([`outliers`]) runs first; [`eval`] scores a
-//! segmentation against a synthetic panorama's truth.
+//! segmentation against a synthetic panorama's truth. Across panoramas,
+//! [`pairs`] registers two segmentations' walls to each other, and
+//! [`align::panorama_motions_with`] solves the panoramas' pose errors from
+//! those pairs and every panorama's alignments together.
 
 pub mod align;
 pub mod eval;
 pub mod outliers;
+pub mod pairs;
 pub mod report;
 
 use std::time::Instant;

@@ -180,7 +180,7 @@ pub fn refine_poses_of(
     segmenter: &Segmenter<'_>,
     options: &CloudOptions,
 ) -> Result<(), PrepareError> {
-    use crate::segment::align::{panorama_motions, PanoObservation};
+    use crate::segment::align::{panorama_motions_with, PanoObservation};
     let centroid = |b: usize| {
         map.buildings
             .get(b)
@@ -213,7 +213,8 @@ pub fn refine_poses_of(
         .iter()
         .map(|p| DVec2::new(p.centre_enu.x, p.centre_enu.y))
         .collect();
-    let motions = panorama_motions(&obs, &centres);
+    let pairs = panorama_pairs(prepared, panos);
+    let motions = panorama_motions_with(&obs, &pairs, &centres);
     for ((pp, pano), m) in prepared.iter_mut().zip(panos).zip(motions) {
         let (Some(m), Some(pano)) = (m, pano) else {
             continue;
@@ -239,6 +240,46 @@ pub fn refine_poses_of(
         *pp = fixed;
     }
     Ok(())
+}
+
+/// The prepared panoramas' clouds registered pairwise
+/// ([`crate::segment::pairs::register_pair`]): every two within
+/// [`crate::segment::pairs::MAX_PAIR_M`] of each other of which one at
+/// least may be corrected (`Some` in `panos`), in parallel.
+fn panorama_pairs(
+    prepared: &[PreparedPano],
+    panos: &[Option<&Panorama>],
+) -> Vec<crate::segment::pairs::PanoPair> {
+    use crate::segment::pairs::{register_pair, WallPoints, MAX_PAIR_M};
+    use rayon::prelude::*;
+    let centre = |p: &PreparedPano| DVec2::new(p.centre_enu.x, p.centre_enu.y);
+    let correctable = |i: usize| panos.get(i).is_some_and(|p| p.is_some());
+    let mut wanted = Vec::new();
+    for i in 0..prepared.len() {
+        for j in i + 1..prepared.len() {
+            let near = (centre(&prepared[i]) - centre(&prepared[j])).length() <= MAX_PAIR_M;
+            if near && (correctable(i) || correctable(j)) {
+                wanted.push((i, j));
+            }
+        }
+    }
+    let mut used = vec![false; prepared.len()];
+    for &(i, j) in &wanted {
+        used[i] = true;
+        used[j] = true;
+    }
+    let walls: Vec<Option<WallPoints>> = prepared
+        .par_iter()
+        .zip(used.par_iter())
+        .map(|(p, &u)| u.then(|| WallPoints::of(&p.segmentation, centre(p))))
+        .collect();
+    wanted
+        .par_iter()
+        .filter_map(|&(i, j)| {
+            let (a, b) = (walls[i].as_ref()?, walls[j].as_ref()?);
+            register_pair((i, a, centre(&prepared[i])), (j, b, centre(&prepared[j])))
+        })
+        .collect()
 }
 
 /// A panorama that could not be prepared.

@@ -32,10 +32,11 @@ use crate::common::helsinki as map;
 fn three_routes_without_noise_and_one_with_imago_noise() {
     let map = map();
     let mut renderer = Renderer::new(AdapterPreference::Cpu, Fonts::shipped()).unwrap();
-    // (from, to, destination success floor)
+    // (from, to, destination success floor, the panoramas' largest RMS
+    // position error after their correction, metres)
     let routes = [
-        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95),
-        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.95),
+        (LatLon::new(60.17100, 24.94210), "Ateneum", 0.95, 0.05),
+        (LatLon::new(60.16866, 24.94550), "Stockmann", 0.95, 0.05),
         // A regression check, not the 95% target: the panoramas' poses,
         // refined together by the buildings they saw, take some of this
         // world's building offsets for the panoramas' own (19 of 44
@@ -43,9 +44,16 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
         // measured, 100% before; in the realistic world, where the
         // panoramas are a metre off, the refinement takes Ateneum from
         // 31.6% to 55.8%.
-        (LatLon::new(60.16866, 24.94550), "tuomiokirkko", 0.85),
+        //
+        // With the clouds registered to each other too (December 24),
+        // Tuomiokirkko's panoramas move less (14 of 44, 0.32 m RMS, a
+        // regression ceiling of 0.35 m) and Ateneum's and Stockmann's
+        // not at all (2 of Ateneum's moved before); a block of this
+        // world's buildings moved as one still pulls the panoramas that
+        // see only it.
+        (LatLon::new(60.16866, 24.94550), "tuomiokirkko", 0.85, 0.35),
     ];
-    for (from, to, dest_floor) in routes {
+    for (from, to, dest_floor, pano_ceiling_m) in routes {
         let r = route(&map, map.frame.to_enu(from), &Target::Name(to.into())).unwrap();
         let options = EvalOptions::default();
         let world = prepare(&map, &r, &options).unwrap();
@@ -53,6 +61,13 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
         let rep = evaluate(&map, &r, &world, &poses, &options, &mut renderer).unwrap();
         let s = &rep.summary;
         eprintln!("{to}: {}", serde_json::to_string(s).unwrap());
+        // The panoramas were taken where their metadata says, and the
+        // joint correction (their clouds registered to each other and to
+        // the buildings) should leave them there: truth from the
+        // stations.
+        let e = rep.pano_pose_errors.expect("the world has panoramas");
+        eprintln!("{to}: panoramas' pose errors {e:?}");
+        assert!(e.corrected_m <= pano_ceiling_m, "{to}: {e:?}");
         assert!(
             s.destination_eligible >= 20,
             "{to}: {} eligible frames",

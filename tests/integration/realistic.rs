@@ -261,16 +261,30 @@ fn realistic_world_figures_regression_floors() {
         "realistic, imago + tracking: {}",
         serde_json::to_string(s).unwrap()
     );
-    // Regression floors, one draw, just under what was measured (35.9%
-    // destination success; the target, 80%, is not met: see docs/evaluation.md's
-    // "The realistic world"). This draw is fragile: it was 57.8% before
+    let e = rep
+        .pano_pose_errors
+        .expect("the realistic world's panoramas have errors");
+    eprintln!("panoramas' pose errors: {e:?}");
+    // The panoramas' poses against the stations' truth. Regression
+    // floors just over what was measured: the metadata 1.37 m and 1.14
+    // degrees RMS off, corrected to 0.50 m and 0.84 degrees with the
+    // clouds registered to each other (0.59 m and 0.94 degrees with the
+    // buildings alone).
+    assert!(e.recorded_m > 1.0 && e.recorded_deg > 0.8, "{e:?}");
+    assert!(e.corrected_m <= 0.55, "{e:?}");
+    assert!(e.corrected_deg <= 0.9, "{e:?}");
+    // Regression floors, one draw, just under what was measured (56.7%
+    // destination success on December 24, one ground a frame, the
+    // clouds registered to each other or not; 35.9% before the ground;
+    // the target, 80%, is not met: see docs/evaluation.md's "The
+    // realistic world"). This draw is fragile: it was 57.8% before
     // pedestrian streets and roads closed to all stopped counting as
     // traffic in the junction model, which moved the junction polygons by
     // Ateneum, and with them this world's carriageway and kerbs (the world
     // reads the map's junction polygons); the overlaps at arrival fell 5-10
     // points. Seeds 2 and 3 (46.7%, 57.3%) did not move by a frame.
     assert!(s.destination_eligible >= 60, "{s:?}");
-    assert!(s.destination_success_rate.unwrap() >= 0.33, "{s:?}");
+    assert!(s.destination_success_rate.unwrap() >= 0.53, "{s:?}");
     assert_eq!(s.stale_turn_rate, Some(0.0), "{s:?}");
     assert!(s.hud_direction_consistent_rate.unwrap() >= 0.99, "{s:?}");
     assert!(s.off_route_detected_rate.unwrap() >= 0.99, "{s:?}");
