@@ -20,35 +20,29 @@ fn bench(c: &mut Criterion) {
     let scene = SynthScene::from_map(&map);
     // On Aleksanterinkatu; bench/peers/run.sh makes the same cloud with the CLI.
     let at = map.frame.to_enu(LatLon::new(60.16866, 24.94550));
-    let big = scene.render(
-        &map.frame,
-        at,
-        80.0,
-        &SynthOptions {
-            size: (3328, 1664),
-            ..SynthOptions::default()
-        },
-    );
+    let render = |p| {
+        scene.render(
+            &map.frame,
+            p,
+            80.0,
+            &SynthOptions {
+                size: (3328, 1664),
+                ..SynthOptions::default()
+            },
+        )
+    };
     // 512 x 256 samples (131 k rays, sky dropped) and every pixel (5.5 M
     // rays) with a 200 m range so that few are dropped.
-    let small = cloud_from_panorama(
-        &big.panorama,
-        &map.frame,
-        &CloudOptions {
-            step: Some(6),
+    let cloud = |pano: &wayglass::panorama::Panorama, step| {
+        let options = CloudOptions {
+            step: Some(step),
             max_range_m: 200.0,
-        },
-    )
-    .unwrap();
-    let full = cloud_from_panorama(
-        &big.panorama,
-        &map.frame,
-        &CloudOptions {
-            step: Some(1),
-            max_range_m: 200.0,
-        },
-    )
-    .unwrap();
+        };
+        cloud_from_panorama(pano, &map.frame, &options).unwrap()
+    };
+    let big = render(at);
+    let small = cloud(&big.panorama, 6);
+    let full = cloud(&big.panorama, 1);
     eprintln!("clouds: {} and {} points", small.len(), full.len());
     let o = SegmentOptions::default();
     let mut g = c.benchmark_group("segment");
@@ -71,24 +65,7 @@ fn bench(c: &mut Criterion) {
     // each segmentation, then the ICP (the feed does it for every
     // panorama within 25 m of a new one).
     let at2 = at + glam::DVec2::new(10.0, 0.0);
-    let pano2 = scene.render(
-        &map.frame,
-        at2,
-        80.0,
-        &SynthOptions {
-            size: (3328, 1664),
-            ..SynthOptions::default()
-        },
-    );
-    let small2 = cloud_from_panorama(
-        &pano2.panorama,
-        &map.frame,
-        &CloudOptions {
-            step: Some(6),
-            max_range_m: 200.0,
-        },
-    )
-    .unwrap();
+    let small2 = cloud(&render(at2).panorama, 6);
     let sa = segmenter.segment(&small, None).unwrap();
     let sb = segmenter.segment(&small2, None).unwrap();
     g.sample_size(20);

@@ -167,25 +167,13 @@ fn targets(a: &WallPoints) -> (Vec<Target>, RTree<Indexed>) {
             sxy += d.x * d.y;
             syy += d.y * d.y;
         }
-        // The 2 x 2 scatter's eigenvalues; the normal is the smaller's
-        // eigenvector.
-        let tr = sxx + syy;
-        let det = sxx * syy - sxy * sxy;
-        let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
-        let (big, small) = (0.5 * tr + disc, 0.5 * tr - disc);
+        // The scatter's directions: a wall's points spread along it, its
+        // normal is across.
+        let (big, small, along) = eigen2(sxx, sxy, syy);
         if big <= 0.0 || small > 0.05 * big {
             continue;
         }
-        // (A - small I) v = 0: v, the direction of least spread, is the
-        // wall's normal.
-        let n = if sxy.abs() > 1e-12 {
-            DVec2::new(sxy, small - sxx).normalize()
-        } else if sxx >= syy {
-            DVec2::Y
-        } else {
-            DVec2::X
-        };
-        out.push(Target { p, n });
+        out.push(Target { p, n: perp(along) });
     }
     let tree = RTree::bulk_load(
         out.iter()
@@ -205,18 +193,7 @@ fn targets(a: &WallPoints) -> (Vec<Target>, RTree<Indexed>) {
 /// distance, shared by all its points), the shift and the turn taken as
 /// independent.
 fn floored_information(h: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let (a, b, c) = (h[0][0], h[0][1], h[1][1]);
-    let tr = a + c;
-    let disc = (0.25 * (a - c) * (a - c) + b * b).sqrt();
-    let (big, small) = (0.5 * tr + disc, 0.5 * tr - disc);
-    // The strong direction: the big eigenvalue's vector.
-    let strong = if b.abs() > 1e-12 {
-        DVec2::new(b, big - a).normalize()
-    } else if a >= c {
-        DVec2::X
-    } else {
-        DVec2::Y
-    };
+    let (big, small, strong) = eigen2(h[0][0], h[0][1], h[1][1]);
     let weak = perp(strong);
     let floor = |lambda: f64, f: f64| {
         if lambda > 0.0 {
@@ -254,6 +231,23 @@ const SHIFT_FLOOR_M: f64 = 0.1;
 /// The least error of a pair's turn, degrees: each facade's plane is
 /// tilted by its fit, and a pair sees a few facades.
 const TURN_FLOOR_DEG: f64 = 0.4;
+
+/// The eigenvalues of the symmetric 2 x 2 matrix `[[a, b], [b, c]]`, the
+/// larger first, and the larger's unit eigenvector (the smaller's is it
+/// turned a quarter).
+fn eigen2(a: f64, b: f64, c: f64) -> (f64, f64, DVec2) {
+    let disc = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    let (big, small) = (0.5 * (a + c) + disc, 0.5 * (a + c) - disc);
+    // (M - big I) v = 0 gives v = (b, big - a).
+    let v = if b.abs() > 1e-12 {
+        DVec2::new(b, big - a).normalize()
+    } else if a >= c {
+        DVec2::X
+    } else {
+        DVec2::Y
+    };
+    (big, small, v)
+}
 
 /// `v` turned a quarter counter-clockwise.
 fn perp(v: DVec2) -> DVec2 {
@@ -430,6 +424,20 @@ mod tests {
         assert!((pair.shift_enu.y + 0.5).abs() < 0.02, "{pair:?}");
         let i = pair.information;
         assert!(i[0][0] < 1e-3 * i[1][1], "{i:?}");
+    }
+
+    #[test]
+    fn a_symmetric_two_by_two_s_eigen_pairs() {
+        // [[2, 1], [1, 2]]: 3 along (1, 1), 1 across.
+        let (big, small, v) = eigen2(2.0, 1.0, 2.0);
+        assert!((big - 3.0).abs() < 1e-12 && (small - 1.0).abs() < 1e-12);
+        assert!(
+            (v - DVec2::new(1.0, 1.0).normalize()).length() < 1e-12,
+            "{v}"
+        );
+        // Diagonal: the larger entry's axis.
+        assert_eq!(eigen2(1.0, 0.0, 4.0), (4.0, 1.0, DVec2::Y));
+        assert_eq!(eigen2(4.0, 0.0, 1.0), (4.0, 1.0, DVec2::X));
     }
 
     #[test]
