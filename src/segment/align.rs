@@ -19,6 +19,7 @@
 
 use geo::{BoundingRect, MapCoords};
 use glam::DVec2;
+use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
 
 use crate::map::Building;
 
@@ -915,7 +916,6 @@ pub fn panorama_motions_with(
     pairs: &[super::pairs::PanoPair],
     centres: &[DVec2],
 ) -> Vec<Option<CommonMotion>> {
-    use nalgebra::{DMatrix, DVector};
     let np = centres.len();
     let nb = obs.iter().map(|o| o.building + 1).max().unwrap_or(0);
     let obs: Vec<&PanoObservation> = obs
@@ -938,25 +938,22 @@ pub fn panorama_motions_with(
     for (i, o) in obs.iter().enumerate() {
         by_building[o.building].push(i);
     }
-    // An observation's rows: its shift is J m_p + own_b.
-    let jac = |o: &PanoObservation| {
-        let d = o.pivot_enu - centres[o.pano];
-        [[1.0, 0.0, -d.y], [0.0, 1.0, d.x]]
-    };
-    // A pair's rows: its motion is K_a m_a - K_b m_b.
-    let kmat = |pivot: DVec2, p: usize| {
-        let d = pivot - centres[p];
-        [[1.0, 0.0, -d.y], [0.0, 1.0, d.x], [0.0, 0.0, 1.0]]
-    };
+    // An observation's rows: its shift is J m_p + own_b, J the lever's
+    // first two rows.
+    let jac = |o: &PanoObservation| lever(o.pivot_enu, centres[o.pano]).remove_row(2);
+    let pair_delta =
+        |q: &super::pairs::PanoPair| Vector3::new(q.shift_enu.x, q.shift_enu.y, q.rotate_rad);
+    let pair_information =
+        |q: &super::pairs::PanoPair| Matrix3::from_fn(|a, b| q.information[a][b]);
     let ws = 1.0 / (SHIFT_SIGMA_M * SHIFT_SIGMA_M);
     let own_prior = OWN_OFFSET_SIGMA_M.powi(-2);
-    let prior = [
+    let prior = Matrix3::from_diagonal(&Vector3::new(
         PANO_SHIFT_SIGMA_M.powi(-2),
         PANO_SHIFT_SIGMA_M.powi(-2),
         PANO_TURN_SIGMA_DEG.to_radians().powi(-2),
-    ];
-    let mut motion = vec![[0.0f64; 3]; np];
-    let mut own = vec![DVec2::ZERO; nb];
+    ));
+    let mut motion = vec![Vector3::zeros(); np];
+    let mut own = vec![Vector2::zeros(); nb];
     let mut weight = vec![1.0f64; obs.len()];
     let mut pair_weight = vec![1.0f64; pairs.len()];
     let n = 3 * np;
@@ -964,9 +961,7 @@ pub fn panorama_motions_with(
         let mut s = DMatrix::<f64>::zeros(n, n);
         let mut r = DVector::<f64>::zeros(n);
         for p in 0..np {
-            for (i, v) in prior.iter().enumerate() {
-                s[(3 * p + i, 3 * p + i)] += v;
-            }
+            add_block(&mut s, (p, p), &prior);
         }
         // The buildings, their offsets eliminated: own_b = (g_b - sum W J
         // m) / d_b.
@@ -975,66 +970,35 @@ pub fn panorama_motions_with(
                 continue;
             }
             let d_b: f64 = list.iter().map(|&i| ws * weight[i]).sum::<f64>() + own_prior;
-            let g_b: DVec2 = list
+            let g_b: Vector2<f64> = list
                 .iter()
-                .map(|&i| obs[i].shift_enu * ws * weight[i])
+                .map(|&i| vec2(obs[i].shift_enu) * (ws * weight[i]))
                 .sum();
             for &i in list {
                 let (o, w) = (obs[i], ws * weight[i]);
-                let j = jac(o);
-                let p = o.pano;
-                let rhs = o.shift_enu - g_b / d_b;
-                for a in 0..3 {
-                    r[3 * p + a] += w * (j[0][a] * rhs.x + j[1][a] * rhs.y);
-                    for b in 0..3 {
-                        s[(3 * p + a, 3 * p + b)] += w * (j[0][a] * j[0][b] + j[1][a] * j[1][b]);
-                    }
-                }
+                let jt = jac(o).transpose();
+                add_rows(&mut r, o.pano, &(jt * (vec2(o.shift_enu) - g_b / d_b) * w));
+                add_block(&mut s, (o.pano, o.pano), &(jt * jac(o) * w));
                 for &k in list {
-                    let (o2, w2) = (obs[k], ws * weight[k]);
-                    let j2 = jac(o2);
-                    let q = o2.pano;
-                    let f = w * w2 / d_b;
-                    for a in 0..3 {
-                        for b in 0..3 {
-                            s[(3 * p + a, 3 * q + b)] -=
-                                f * (j[0][a] * j2[0][b] + j[1][a] * j2[1][b]);
-                        }
-                    }
+                    let f = w * ws * weight[k] / d_b;
+                    add_block(&mut s, (o.pano, obs[k].pano), &(jt * jac(obs[k]) * -f));
                 }
             }
         }
         for (q, &w) in pairs.iter().zip(&pair_weight) {
-            let (ka, kb) = (kmat(q.pivot_enu, q.a), kmat(q.pivot_enu, q.b));
-            let h = q.information.map(|row| row.map(|v| v * w));
-            let delta = [q.shift_enu.x, q.shift_enu.y, q.rotate_rad];
-            // K^T H for each side.
-            let kth = |k: &[[f64; 3]; 3]| {
-                let mut m = [[0.0f64; 3]; 3];
-                for a in 0..3 {
-                    for b in 0..3 {
-                        m[a][b] = (0..3).map(|c| k[c][a] * h[c][b]).sum();
-                    }
-                }
-                m
-            };
-            let (kta, ktb) = (kth(&ka), kth(&kb));
-            for a in 0..3 {
-                let hd_a: f64 = (0..3).map(|c| kta[a][c] * delta[c]).sum();
-                let hd_b: f64 = (0..3).map(|c| ktb[a][c] * delta[c]).sum();
-                r[3 * q.a + a] += hd_a;
-                r[3 * q.b + a] -= hd_b;
-                for b in 0..3 {
-                    let aa: f64 = (0..3).map(|c| kta[a][c] * ka[c][b]).sum();
-                    let bb: f64 = (0..3).map(|c| ktb[a][c] * kb[c][b]).sum();
-                    let ab: f64 = (0..3).map(|c| kta[a][c] * kb[c][b]).sum();
-                    let ba: f64 = (0..3).map(|c| ktb[a][c] * ka[c][b]).sum();
-                    s[(3 * q.a + a, 3 * q.a + b)] += aa;
-                    s[(3 * q.b + a, 3 * q.b + b)] += bb;
-                    s[(3 * q.a + a, 3 * q.b + b)] -= ab;
-                    s[(3 * q.b + a, 3 * q.a + b)] -= ba;
-                }
-            }
+            let (ka, kb) = (
+                lever(q.pivot_enu, centres[q.a]),
+                lever(q.pivot_enu, centres[q.b]),
+            );
+            let h = pair_information(q) * w;
+            let (kta, ktb) = (ka.transpose() * h, kb.transpose() * h);
+            let delta = pair_delta(q);
+            add_rows(&mut r, q.a, &(kta * delta));
+            add_rows(&mut r, q.b, &(ktb * delta * -1.0));
+            add_block(&mut s, (q.a, q.a), &(kta * ka));
+            add_block(&mut s, (q.b, q.b), &(ktb * kb));
+            add_block(&mut s, (q.a, q.b), &(kta * kb * -1.0));
+            add_block(&mut s, (q.b, q.a), &(ktb * ka * -1.0));
         }
         let Some(x) = s.cholesky().map(|c| c.solve(&r)) else {
             break;
@@ -1043,26 +1007,20 @@ pub fn panorama_motions_with(
             break;
         }
         for (p, m) in motion.iter_mut().enumerate() {
-            *m = [x[3 * p], x[3 * p + 1], x[3 * p + 2]];
+            *m = Vector3::new(x[3 * p], x[3 * p + 1], x[3 * p + 2]);
         }
-        let model = |o: &PanoObservation| {
-            let j = jac(o);
-            let m = &motion[o.pano];
-            DVec2::new(
-                (0..3).map(|c| j[0][c] * m[c]).sum(),
-                (0..3).map(|c| j[1][c] * m[c]).sum(),
-            )
-        };
         for (b, list) in by_building.iter().enumerate() {
             let d_b: f64 = list.iter().map(|&i| ws * weight[i]).sum::<f64>() + own_prior;
-            let sum: DVec2 = list
+            let sum: Vector2<f64> = list
                 .iter()
-                .map(|&i| (obs[i].shift_enu - model(obs[i])) * ws * weight[i])
+                .map(|&i| {
+                    (vec2(obs[i].shift_enu) - jac(obs[i]) * motion[obs[i].pano]) * (ws * weight[i])
+                })
                 .sum();
             own[b] = sum / d_b;
         }
         for (o, w) in obs.iter().zip(weight.iter_mut()) {
-            let e = (o.shift_enu - model(o) - own[o.building]).length();
+            let e = (vec2(o.shift_enu) - jac(o) * motion[o.pano] - own[o.building]).norm();
             *w = if e <= 2.0 * SHIFT_SIGMA_M {
                 1.0
             } else {
@@ -1070,54 +1028,67 @@ pub fn panorama_motions_with(
             };
         }
         for (q, w) in pairs.iter().zip(pair_weight.iter_mut()) {
-            let (ka, kb) = (kmat(q.pivot_enu, q.a), kmat(q.pivot_enu, q.b));
-            let (ma, mb) = (&motion[q.a], &motion[q.b]);
-            let e: Vec<f64> = (0..3)
-                .map(|c| {
-                    let d = [q.shift_enu.x, q.shift_enu.y, q.rotate_rad][c];
-                    d - (0..3)
-                        .map(|k| ka[c][k] * ma[k] - kb[c][k] * mb[k])
-                        .sum::<f64>()
-                })
-                .collect();
-            let chi2: f64 = (0..3)
-                .map(|a| {
-                    (0..3)
-                        .map(|b| e[a] * q.information[a][b] * e[b])
-                        .sum::<f64>()
-                })
-                .sum();
-            let m = chi2.max(0.0).sqrt();
+            let (ka, kb) = (
+                lever(q.pivot_enu, centres[q.a]),
+                lever(q.pivot_enu, centres[q.b]),
+            );
+            let e = pair_delta(q) - (ka * motion[q.a] - kb * motion[q.b]);
+            let m = (e.transpose() * pair_information(q) * e)[(0, 0)]
+                .max(0.0)
+                .sqrt();
             *w = if m <= PAIR_HUBER { 1.0 } else { PAIR_HUBER / m };
         }
     }
-    let model = |m: &[f64; 3], o: &PanoObservation| {
-        let d = o.pivot_enu - centres[o.pano];
-        DVec2::new(m[0] - m[2] * d.y, m[1] + m[2] * d.x)
-    };
     let paired: Vec<bool> = (0..np)
         .map(|p| pairs.iter().any(|q| q.a == p || q.b == p))
         .collect();
     (0..np)
         .map(|p| {
-            let mine: Vec<f64> = obs
+            let mut mine: Vec<f64> = obs
                 .iter()
                 .filter(|o| o.pano == p)
-                .map(|o| (o.shift_enu - model(&motion[p], o) - own[o.building]).length())
+                .map(|o| (vec2(o.shift_enu) - jac(o) * motion[p] - own[o.building]).norm())
                 .collect();
             if mine.is_empty() && !paired[p] {
                 return None;
             }
-            let mut sorted = mine;
-            sorted.sort_by(|a, b| a.total_cmp(b));
+            mine.sort_by(|a, b| a.total_cmp(b));
             Some(CommonMotion {
                 shift_enu: [motion[p][0], motion[p][1]],
                 rotate_deg: motion[p][2].to_degrees(),
-                buildings: sorted.len(),
-                residual_m: sorted.get(sorted.len() / 2).map_or(0.0, |m| 1.4826 * m),
+                buildings: mine.len(),
+                residual_m: mine.get(mine.len() / 2).map_or(0.0, |m| 1.4826 * m),
             })
         })
         .collect()
+}
+
+/// A panorama's motion `(t, theta)` (about its centre `centre`) as it is
+/// seen at `at`: the shift `t + theta x (at - centre)` there and the turn.
+fn lever(at: DVec2, centre: DVec2) -> Matrix3<f64> {
+    let d = at - centre;
+    Matrix3::new(1.0, 0.0, -d.y, 0.0, 1.0, d.x, 0.0, 0.0, 1.0)
+}
+
+/// `v` as nalgebra's.
+fn vec2(v: DVec2) -> Vector2<f64> {
+    Vector2::new(v.x, v.y)
+}
+
+/// Adds `m` to the 3 x 3 block of panoramas `(p, q)` of `s`.
+fn add_block(s: &mut DMatrix<f64>, (p, q): (usize, usize), m: &Matrix3<f64>) {
+    for a in 0..3 {
+        for b in 0..3 {
+            s[(3 * p + a, 3 * q + b)] += m[(a, b)];
+        }
+    }
+}
+
+/// Adds `v` to panorama `p`'s three rows of `r`.
+fn add_rows(r: &mut DVector<f64>, p: usize, v: &Vector3<f64>) {
+    for a in 0..3 {
+        r[3 * p + a] += v[a];
+    }
 }
 
 /// A pair's Mahalanobis distance beyond which it weighs less (Huber, in

@@ -31,11 +31,14 @@ use super::{Label, Segmentation};
 
 /// A panorama's wall points for [`register_pair`]: building points of its
 /// cloud between [`WALL_BAND_M`] above its ground, thinned to one a
-/// [`GRID_M`] cell, within [`MAX_RANGE_M`] of its centre.
+/// [`GRID_M`] cell, within [`MAX_RANGE_M`] of its centre; and those of
+/// them on a line (a wall) with its normal, indexed, for the pairs in
+/// which it is the first cloud (made once, whatever the pairs).
 #[derive(Debug, Clone, Default)]
 pub struct WallPoints {
-    /// The points, ENU xy metres.
-    pub points_enu: Vec<DVec2>,
+    points_enu: Vec<DVec2>,
+    targets: Vec<Target>,
+    index: RTree<Indexed>,
 }
 
 /// Heights above the cloud's ground counted as walls, metres: above the
@@ -128,30 +131,45 @@ impl WallPoints {
                 points_enu.push(q);
             }
         }
-        Self { points_enu }
+        Self::from_points(points_enu)
+    }
+
+    /// Wall points given as they are (ENU xy metres, thinned already).
+    pub fn from_points(points_enu: Vec<DVec2>) -> Self {
+        let (targets, index) = targets(&points_enu);
+        Self {
+            points_enu,
+            targets,
+            index,
+        }
+    }
+
+    /// The points, ENU xy metres.
+    pub fn points_enu(&self) -> &[DVec2] {
+        &self.points_enu
     }
 }
 
 type Indexed = GeomWithData<[f64; 2], usize>;
 
 /// A point of the first cloud with its wall's normal.
+#[derive(Debug, Clone, Copy)]
 struct Target {
     p: DVec2,
     n: DVec2,
 }
 
-/// The first cloud's points that lie on a line (a wall), with its normal,
-/// indexed.
-fn targets(a: &WallPoints) -> (Vec<Target>, RTree<Indexed>) {
+/// The points that lie on a line (a wall), with its normal, indexed.
+fn targets(points_enu: &[DVec2]) -> (Vec<Target>, RTree<Indexed>) {
     let all: RTree<Indexed> = RTree::bulk_load(
-        a.points_enu
+        points_enu
             .iter()
             .enumerate()
             .map(|(i, p)| GeomWithData::new([p.x, p.y], i))
             .collect(),
     );
     let mut out = Vec::new();
-    for &p in &a.points_enu {
+    for &p in points_enu {
         let near: Vec<DVec2> = all
             .locate_within_distance([p.x, p.y], NORMAL_RADIUS_M * NORMAL_RADIUS_M)
             .map(|g| DVec2::new(g.geom()[0], g.geom()[1]))
@@ -261,7 +279,7 @@ pub fn register_pair(
     (ia, a, ca): (usize, &WallPoints, DVec2),
     (ib, b, cb): (usize, &WallPoints, DVec2),
 ) -> Option<PanoPair> {
-    let (tg, tree) = targets(a);
+    let (tg, tree) = (&a.targets, &a.index);
     if tg.len() < MIN_MATCHES || b.points_enu.len() < MIN_MATCHES {
         return None;
     }
@@ -269,6 +287,7 @@ pub fn register_pair(
     let (mut shift, mut theta) = (DVec2::ZERO, 0.0f64);
     let mut last = None;
     for (round, &gate) in GATES_M.iter().enumerate() {
+        // The turn's sine and cosine once a round, not once a point.
         let (s, c) = theta.sin_cos();
         let mut h = [[0.0f64; 3]; 3];
         let mut g = [0.0f64; 3];
@@ -374,7 +393,7 @@ mod tests {
                 cells.insert(((q.x / GRID_M).floor() as i64, (q.y / GRID_M).floor() as i64))
             })
             .collect();
-        WallPoints { points_enu }
+        WallPoints::from_points(points_enu)
     }
 
     #[test]
@@ -414,8 +433,8 @@ mod tests {
     fn parallel_facades_leave_the_shift_along_them_free() {
         // Only the two long facades: the shift along x is not pinned,
         // across them it is.
-        let only = |w: WallPoints| WallPoints {
-            points_enu: w.points_enu.into_iter().filter(|p| p.x < 11.0).collect(),
+        let only = |w: WallPoints| {
+            WallPoints::from_points(w.points_enu.into_iter().filter(|p| p.x < 11.0).collect())
         };
         let (c0, c1) = (DVec2::new(-10.0, 0.0), DVec2::new(0.0, 0.0));
         let a = only(seen(c0, DVec2::ZERO, 0.0));
@@ -442,14 +461,13 @@ mod tests {
 
     #[test]
     fn clouds_with_no_walls_in_common_do_not_register() {
-        let a = WallPoints {
-            points_enu: (0..400).map(|i| DVec2::new(i as f64 * 0.05, 6.0)).collect(),
-        };
-        let b = WallPoints {
-            points_enu: (0..400)
+        let a =
+            WallPoints::from_points((0..400).map(|i| DVec2::new(i as f64 * 0.05, 6.0)).collect());
+        let b = WallPoints::from_points(
+            (0..400)
                 .map(|i| DVec2::new(i as f64 * 0.05, 16.0))
                 .collect(),
-        };
+        );
         assert!(register_pair((0, &a, DVec2::ZERO), (1, &b, DVec2::X)).is_none());
         let empty = WallPoints::default();
         assert!(register_pair((0, &empty, DVec2::ZERO), (1, &b, DVec2::X)).is_none());

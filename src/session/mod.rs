@@ -213,7 +213,7 @@ pub fn refine_poses_of(
         .iter()
         .map(|p| DVec2::new(p.centre_enu.x, p.centre_enu.y))
         .collect();
-    let pairs = panorama_pairs(prepared, panos);
+    let pairs = panorama_pairs(prepared, &centres, panos);
     let motions = panorama_motions_with(&obs, &pairs, &centres);
     for ((pp, pano), m) in prepared.iter_mut().zip(panos).zip(motions) {
         let (Some(m), Some(pano)) = (m, pano) else {
@@ -248,16 +248,16 @@ pub fn refine_poses_of(
 /// least may be corrected (`Some` in `panos`), in parallel.
 fn panorama_pairs(
     prepared: &[PreparedPano],
+    centres: &[DVec2],
     panos: &[Option<&Panorama>],
 ) -> Vec<crate::segment::pairs::PanoPair> {
     use crate::segment::pairs::{register_pair, WallPoints, MAX_PAIR_M};
     use rayon::prelude::*;
-    let centre = |p: &PreparedPano| DVec2::new(p.centre_enu.x, p.centre_enu.y);
     let correctable = |i: usize| panos.get(i).is_some_and(|p| p.is_some());
     let mut wanted = Vec::new();
     for i in 0..prepared.len() {
         for j in i + 1..prepared.len() {
-            let near = (centre(&prepared[i]) - centre(&prepared[j])).length() <= MAX_PAIR_M;
+            let near = (centres[i] - centres[j]).length() <= MAX_PAIR_M;
             if near && (correctable(i) || correctable(j)) {
                 wanted.push((i, j));
             }
@@ -270,14 +270,15 @@ fn panorama_pairs(
     }
     let walls: Vec<Option<WallPoints>> = prepared
         .par_iter()
+        .zip(centres)
         .zip(used.par_iter())
-        .map(|(p, &u)| u.then(|| WallPoints::of(&p.segmentation, centre(p))))
+        .map(|((p, &c), &u)| u.then(|| WallPoints::of(&p.segmentation, c)))
         .collect();
     wanted
         .par_iter()
         .filter_map(|&(i, j)| {
             let (a, b) = (walls[i].as_ref()?, walls[j].as_ref()?);
-            register_pair((i, a, centre(&prepared[i])), (j, b, centre(&prepared[j])))
+            register_pair((i, a, centres[i]), (j, b, centres[j]))
         })
         .collect()
 }
