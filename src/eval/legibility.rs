@@ -35,7 +35,7 @@ pub fn contrast_ratio(a: f64, b: f64) -> f64 {
 
 /// A pixel of a straight-alpha overlay composited over an opaque
 /// background colour.
-fn over(p: &image::Rgba<u8>, bg: [u8; 3]) -> [u8; 3] {
+pub(super) fn over(p: &image::Rgba<u8>, bg: [u8; 3]) -> [u8; 3] {
     let a = f64::from(p[3]) / 255.0;
     [0, 1, 2].map(|c| (f64::from(p[c]) * a + f64::from(bg[c]) * (1.0 - a)).round() as u8)
 }

@@ -1149,10 +1149,7 @@ fn measure_destination(
         if let Some((_, over)) = frame.images.first() {
             let mut view = simulate_camera_frame(&world.scene, eye, k, 0);
             for (px, o) in view.pixels_mut().zip(over.pixels()) {
-                let a = o[3] as f32 / 255.0;
-                for c in 0..3 {
-                    px[c] = (px[c] as f32 * (1.0 - a) + o[c] as f32 * a).round() as u8;
-                }
+                px.0 = legibility::over(o, px.0);
             }
             let name = format!("view_{:05}.png", row.frame);
             let _ = view.save(std::path::Path::new(&dir).join(name));
