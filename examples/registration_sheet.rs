@@ -7,19 +7,26 @@
 //! Along a route of the matrix (default "Ateneum"; world seed 1), every
 //! 25th frame of the walk with a panorama within 25 m is registered from
 //! a pose off the truth by IMAGO-sized errors (0.5 m and 2 degrees, drawn
-//! per frame) against the nearest panorama (its metadata pose, as the
-//! stream would use it before refinement). Each tile: the camera frame at
-//! the view's scale with its matches (green: inliers, red: the rest), the
-//! panorama seen from the predicted pose with its features (yellow), and a
-//! line of text on stderr with the registration's outcome and its error
-//! against the true eye. `OUT_DIR/registration_sheet.png` holds the three
-//! best accepted, the three worst accepted and three refusals (green and
-//! red borders); the errors go to `OUT_DIR/registration_errors.csv`.
+//! per frame) against the nearest panorama, at its pose as the pipeline
+//! refined it, which is what a session registers against
+//! (`REGISTRATION_SHEET_METADATA=1`: its metadata pose). Each tile: the
+//! camera frame at the view's scale with its matches (green: inliers,
+//! red: the rest), the panorama seen from the predicted pose with its
+//! features (yellow), and a line of text on stderr with the
+//! registration's outcome and its error against the true eye.
+//! `OUT_DIR/registration_sheet.png` holds the three best accepted, the
+//! three worst accepted and three refusals (green and red borders); the
+//! errors go to `OUT_DIR/registration_errors.csv`: against the true eye,
+//! and against the true eye carried into the reference's frame
+//! (`pos_err_rel_m`, `heading_err_rel_deg`: the station's truth moved as
+//! the reference's pose is off), which is the registration's own error,
+//! apart from its reference's.
 //! `REGISTRATION_SHEET_IDEAL=1` uses the ideal world's exact panoramas
 //! (the realistic camera still), `REGISTRATION_SHEET_WITHOUT=GROUPS` the
 //! realistic world with groups switched off, `REGISTRATION_SHEET_EXACT=1`
-//! the true pose as the prediction, `REGISTRATION_SHEET_OPTIONS=JSON`
-//! other registration options.
+//! the true pose as the prediction, `REGISTRATION_SHEET_K1=K` the camera's
+//! radial distortion (default the realistic camera's -0.06),
+//! `REGISTRATION_SHEET_OPTIONS=JSON` other registration options.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -83,7 +90,10 @@ fn main() -> Result<()> {
     );
     let world = prepare(&map, &r, &options)?;
     let poses = walk_poses(&map, &r, destination_centre(&map, &r));
-    let camera = Realism::default().camera.context("camera knobs")?;
+    let mut camera = Realism::default().camera.context("camera knobs")?;
+    if let Ok(k1) = std::env::var("REGISTRATION_SHEET_K1") {
+        camera.k1 = k1.parse().context("REGISTRATION_SHEET_K1")?;
+    }
     // Options to try, as JSON (`REGISTRATION_SHEET_OPTIONS='{"pose": {"min_score": 0.5}}'`).
     let ro: RegisterOptions = match std::env::var("REGISTRATION_SHEET_OPTIONS") {
         Ok(j) => serde_json::from_str(&j).context("REGISTRATION_SHEET_OPTIONS")?,
@@ -94,9 +104,10 @@ fn main() -> Result<()> {
     let mut csv = std::fs::File::create(out.join("registration_errors.csv"))?;
     writeln!(
         csv,
-        "frame,outcome,pos_err_before_m,pos_err_after_m,heading_err_before_deg,heading_err_after_deg,height_err_after_m,inliers,matches"
+        "frame,outcome,pos_err_before_m,pos_err_after_m,heading_err_before_deg,heading_err_after_deg,height_err_after_m,inliers,matches,pos_err_rel_m,heading_err_rel_deg"
     )?;
     let mut references: Vec<Option<PanoramaReference>> = vec![None; world.panoramas.len()];
+    let metadata = std::env::var_os("REGISTRATION_SHEET_METADATA").is_some();
     for (i, (tp, _)) in poses.iter().enumerate().step_by(25) {
         let eye = world.scene.on_ground(tp);
         let g = DVec2::new(eye.pos_enu.x, eye.pos_enu.y);
@@ -116,7 +127,13 @@ fn main() -> Result<()> {
             continue;
         }
         if references[pi].is_none() {
-            references[pi] = Some(PanoramaReference::new(&world.panoramas[pi], &map.frame)?);
+            // The pose the pipeline registers against: the refined one,
+            // unless `REGISTRATION_SHEET_METADATA` asks for the metadata's.
+            let mut pano = (*world.panoramas[pi]).clone();
+            if !metadata {
+                pano.pose = world.panos[pi].pose;
+            }
+            references[pi] = Some(PanoramaReference::new(&pano, &map.frame)?);
         }
         let reference = references[pi].as_ref().context("reference")?;
         let (img, kc) = glasses_camera_frame(&world.scene, &eye, 0.0, &camera, i as u64);
@@ -144,6 +161,28 @@ fn main() -> Result<()> {
         pred.accuracy_m = Some(0.5);
         pred.heading_accuracy_deg = Some(2.0);
         let (res, trace) = register_pose_traced(&img, &kc, &pred, reference, &ro);
+        // The true eye carried into the reference's frame: where the eye
+        // stands relative to the panorama as its pose places it (the
+        // station's truth moved as the reference is off), which is what a
+        // registration against it can find and what its cloud is drawn
+        // from.
+        let station = &world.stations[pi];
+        let placed = if metadata {
+            (
+                map.frame.to_enu(world.panoramas[pi].pose.pos),
+                world.panoramas[pi].pose.heading_deg,
+            )
+        } else {
+            (
+                map.frame.to_enu(world.panos[pi].pose.pos),
+                world.panos[pi].pose.heading_deg,
+            )
+        };
+        let turn = (placed.1 - station.heading_deg).to_radians();
+        let (s_t, c_t) = turn.sin_cos();
+        let v = g - station.pos_enu;
+        let g_rel = placed.0 + DVec2::new(v.x * c_t + v.y * s_t, -v.x * s_t + v.y * c_t);
+        let heading_rel = eye.heading_deg() + turn.to_degrees();
         let (outcome, rank, err_after) = match &res {
             Ok(reg) => {
                 let h = pred.heading_deg() + reg.heading_offset_deg;
@@ -153,9 +192,11 @@ fn main() -> Result<()> {
                     .map_or(0.0, |f| pred.pos_enu.z + f.height_offset_m - true_z);
                 let eh = wayglass::frame::bearing_diff_deg(eye.heading_deg(), h);
                 let ep = (p - g).length();
+                let ep_rel = (p - g_rel).length();
+                let eh_rel = wayglass::frame::bearing_diff_deg(heading_rel, h);
                 writeln!(
                     csv,
-                    "{i},ok,{:.3},{ep:.3},{:.3},{eh:.3},{dz:.3},{},{}",
+                    "{i},ok,{:.3},{ep:.3},{:.3},{eh:.3},{dz:.3},{},{},{ep_rel:.3},{eh_rel:.3}",
                     dp.length(),
                     dh,
                     reg.full.map_or(0, |f| f.inliers),
@@ -164,7 +205,7 @@ fn main() -> Result<()> {
                 (format!("ok: heading error {dh:+.2} -> {eh:+.2} deg, position {:.2} -> {ep:.2} m, height {dz:+.2} m", dp.length()), 0u8, ep + eh.abs() * 0.2)
             }
             Err(e) => {
-                writeln!(csv, "{i},refused,{:.3},,{:.3},,,,", dp.length(), dh)?;
+                writeln!(csv, "{i},refused,{:.3},,{:.3},,,,,,", dp.length(), dh)?;
                 (format!("refused: {e}"), 1u8, 0.0)
             }
         };

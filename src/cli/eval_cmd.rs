@@ -97,11 +97,14 @@ pub struct EvalArgs {
     #[arg(long)]
     pub register: bool,
     /// With --register, what is measured: heading (the heading alone, by correlating brightness over azimuth; the default) or pose (six degrees of freedom: features matched against the panorama seen from the predicted pose, P3P in RANSAC, the heading alone where that is refused).
-    #[arg(long, default_value = "heading", value_parser = ["pose", "heading"])]
-    pub register_method: String,
+    #[arg(long, value_parser = ["pose", "heading"])]
+    pub register_method: Option<String>,
     /// With --register-method heading, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-    #[arg(long, default_value_t = 0.0)]
-    pub register_position_step_m: f64,
+    #[arg(long)]
+    pub register_position_step_m: Option<f64>,
+    /// With --register, the registration's parameters as JSON (RegisterOptions' fields, the full pose's under "pose"; a field left out keeps its default), for example '{"pose": {"cells": [20, 12]}}'; --register-method and --register-position-step-m apply over it.
+    #[arg(long)]
+    pub register_options: Option<String>,
     /// How the world differs from the map: default (1.5 m, 2 deg, 20%), none, or SHIFT_M,ROTATE_DEG,HEIGHT_FRACTION.
     #[arg(long, default_value = "default")]
     pub world_error: String,
@@ -249,15 +252,35 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
             })
         }
     };
-    if !(0.0..=5.0).contains(&a.register_position_step_m) {
-        bail!(
-            "--register-position-step-m {} is out of range 0..=5 metres",
-            a.register_position_step_m
-        );
+    let step_m = a.register_position_step_m.unwrap_or(0.0);
+    if !(0.0..=5.0).contains(&step_m) {
+        bail!("--register-position-step-m {step_m} is out of range 0..=5 metres");
     }
-    if a.register_position_step_m > 0.0 && !a.register {
+    if step_m > 0.0 && !a.register {
         bail!("--register-position-step-m needs --register");
     }
+    if a.register_options.is_some() && !a.register {
+        bail!("--register-options needs --register");
+    }
+    let mut register = wayglass::register::RegisterOptions::default();
+    if realism.is_none() {
+        // The ideal world's panoramas are exact.
+        register = register.with_survey_grade_panoramas();
+    }
+    if let Some(json) = &a.register_options {
+        register = over_options(register, json).context("--register-options")?;
+    }
+    if let Some(step_m) = a.register_position_step_m {
+        register.position_search_m = step_m;
+    }
+    if let Some(method) = &a.register_method {
+        register.method = if method == "heading" {
+            wayglass::register::RegisterMethod::Heading
+        } else {
+            wayglass::register::RegisterMethod::Pose
+        };
+    }
+    register.validate().context("--register-options")?;
     let display: DisplayProfile = a.display.parse()?;
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let options = EvalOptions {
@@ -268,15 +291,7 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
         faults,
         seed: a.seed,
         world_seed: a.world_seed,
-        register: a.register.then(|| wayglass::register::RegisterOptions {
-            position_search_m: a.register_position_step_m,
-            method: if a.register_method == "heading" {
-                wayglass::register::RegisterMethod::Heading
-            } else {
-                wayglass::register::RegisterMethod::Pose
-            },
-            ..Default::default()
-        }),
+        register: a.register.then_some(register),
         world_error,
         realism,
         intrinsics: display.intrinsics(),
@@ -284,6 +299,36 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
         ..EvalOptions::default()
     };
     Ok((options, adapter))
+}
+
+/// `base` with the fields `json` (an object of `RegisterOptions`' fields,
+/// the full pose's under `pose`) sets, each one over the base's.
+fn over_options(
+    base: wayglass::register::RegisterOptions,
+    json: &str,
+) -> Result<wayglass::register::RegisterOptions> {
+    fn merge(into: &mut serde_json::Value, from: serde_json::Value) {
+        match (into, from) {
+            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+                for (k, v) in b {
+                    match a.get_mut(&k) {
+                        Some(slot) => merge(slot, v),
+                        None => {
+                            a.insert(k, v);
+                        }
+                    }
+                }
+            }
+            (slot, v) => *slot = v,
+        }
+    }
+    let given: serde_json::Value = serde_json::from_str(json)?;
+    if !given.is_object() {
+        bail!("not a JSON object");
+    }
+    let mut value = serde_json::to_value(base)?;
+    merge(&mut value, given);
+    Ok(serde_json::from_value(value)?)
 }
 
 /// `--routes random:N`: N, 1 to 1000.

@@ -221,7 +221,12 @@ impl Matrix {
             fix_interval_s: if realistic { 1.0 } else { 0.0 },
             faults: realistic.then(Faults::realistic),
             motion,
-            register: (sensors == Sensors::Camera).then(RegisterOptions::default),
+            // The ideal world's panoramas are exact; the realistic
+            // world's are Street View's, as the default has them.
+            register: (sensors == Sensors::Camera).then(|| match world {
+                None => RegisterOptions::default().with_survey_grade_panoramas(),
+                Some(_) => RegisterOptions::default(),
+            }),
             seed,
             realism: world,
             ..EvalOptions::default()

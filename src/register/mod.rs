@@ -273,6 +273,17 @@ pub struct RegisterOptions {
     /// heading sigma taken as that much larger: a pose that claims more
     /// than it has is caught rather than refused for ever. 1: no retry.
     pub edge_retry_factor: f64,
+    /// The reference panorama's own position uncertainty, metres (one
+    /// sigma per axis): added to what either method measures, since a
+    /// frame is placed against the panorama no better than the panorama
+    /// is placed. The default is what the panoramas' poses are off by in
+    /// the realistic world after the pipeline's correction, Street View's
+    /// as the pipeline meets it: 0.83 m RMS over the matrix's four routes
+    /// and two world seeds (0.5-1.4 m a route), 0.59 m an axis.
+    pub reference_sigma_m: f64,
+    /// The reference panorama's own heading uncertainty, degrees: 0.69
+    /// degrees RMS there (0.48-0.95 a route).
+    pub reference_sigma_deg: f64,
     /// What is measured: the heading alone, or the full pose.
     pub method: RegisterMethod,
     /// The full pose's parameters.
@@ -313,6 +324,8 @@ impl Default for RegisterOptions {
             position_search_m: 0.0,
             position_match_sigma_m: 0.3,
             edge_retry_factor: 3.0,
+            reference_sigma_m: 0.6,
+            reference_sigma_deg: 0.7,
             method: RegisterMethod::default(),
             pose: six_dof::PoseRegisterOptions::default(),
         }
@@ -738,7 +751,58 @@ fn claimed_sigmas(pose: &Pose, o: &RegisterOptions) -> (f64, f64) {
     )
 }
 
+impl RegisterOptions {
+    /// The panoramas' pose uncertainty a survey-grade capture has (0.2 m
+    /// an axis, 0.2 degrees: what a match against an exact panorama is
+    /// left with), in place of the default's, which is Street View's after
+    /// the pipeline's correction. `eval`'s ideal world, whose panoramas
+    /// are exact, registers with it; the realistic world's Street View
+    /// panoramas with the default.
+    pub fn with_survey_grade_panoramas(self) -> Self {
+        Self {
+            reference_sigma_m: 0.2,
+            reference_sigma_deg: 0.2,
+            ..self
+        }
+    }
+
+    /// Checks every parameter (the full pose's too) is a number in its
+    /// range: [`RegisterError::BadOption`] names the first that is not.
+    /// Every registration checks its options; a program that takes them
+    /// from its user checks them once, up front.
+    ///
+    /// ```
+    /// use wayglass::register::{RegisterError, RegisterOptions};
+    /// let o = RegisterOptions::default();
+    /// assert!(o.validate().is_ok());
+    /// let survey = o.with_survey_grade_panoramas();
+    /// assert!(survey.reference_sigma_deg < o.reference_sigma_deg);
+    /// let bad = RegisterOptions { reference_sigma_m: -1.0, ..o };
+    /// assert!(matches!(bad.validate(), Err(RegisterError::BadOption(_))));
+    /// let mut bad_pose = o;
+    /// bad_pose.pose.cells = [0, 8];
+    /// assert_eq!(bad_pose.validate(), Err(RegisterError::BadOption("pose")));
+    /// ```
+    pub fn validate(&self) -> Result<(), RegisterError> {
+        validate_options(self)?;
+        self.pose.check()
+    }
+}
+
 fn check_options(o: &RegisterOptions, k: &Intrinsics) -> Result<(), RegisterError> {
+    validate_options(o)?;
+    let k_ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
+        && k.fx > 0.0
+        && k.fy > 0.0
+        && k.width > 1
+        && k.height > 1;
+    if !k_ok {
+        return Err(RegisterError::BadInput("intrinsics"));
+    }
+    Ok(())
+}
+
+fn validate_options(o: &RegisterOptions) -> Result<(), RegisterError> {
     if !(o.cell_deg.is_finite() && o.cell_deg >= 0.005 && o.cell_deg <= 5.0) {
         return Err(RegisterError::BadOption("cell_deg"));
     }
@@ -765,17 +829,13 @@ fn check_options(o: &RegisterOptions, k: &Intrinsics) -> Result<(), RegisterErro
         && o.position_match_sigma_m.is_finite()
         && o.position_match_sigma_m > 0.0
         && o.edge_retry_factor.is_finite()
-        && (1.0..=10.0).contains(&o.edge_retry_factor))
+        && (1.0..=10.0).contains(&o.edge_retry_factor)
+        && o.reference_sigma_m.is_finite()
+        && o.reference_sigma_m >= 0.0
+        && o.reference_sigma_deg.is_finite()
+        && o.reference_sigma_deg >= 0.0)
     {
         return Err(RegisterError::BadOption("score thresholds"));
-    }
-    let k_ok = [k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite())
-        && k.fx > 0.0
-        && k.fy > 0.0
-        && k.width > 1
-        && k.height > 1;
-    if !k_ok {
-        return Err(RegisterError::BadInput("intrinsics"));
     }
     Ok(())
 }
@@ -1077,7 +1137,7 @@ pub fn register_heading(
         prior_sigma_deg: sigma,
         position_offset_enu: [eye.x - pose.pos_enu.x, eye.y - pose.pos_enu.y],
         position_sigma_m: if o.position_search_m > 0.0 {
-            o.position_match_sigma_m
+            o.position_match_sigma_m.hypot(o.reference_sigma_m)
         } else {
             0.0
         },
@@ -1085,10 +1145,12 @@ pub fn register_heading(
         median_range_m: 1.0 / inverse_range_per_m,
         full: None,
     };
-    // What is left of the position's error shows as parallax.
+    // What is left of the position's error shows as parallax; the
+    // panorama's own heading error is the match's too.
     reg.sigma_deg = o
         .match_sigma_deg
-        .hypot(o.parallax_deg_per_m * reg.fused_position().1);
+        .hypot(o.parallax_deg_per_m * reg.fused_position().1)
+        .hypot(o.reference_sigma_deg);
     Ok(reg)
 }
 

@@ -33,8 +33,8 @@
 //!    system, and it gives the covariance the crates do not). The
 //!    covariance is the reprojection error's variance through the normal
 //!    equations, plus the reference's own pose uncertainty
-//!    ([`PoseRegisterOptions::reference_sigma_m`],
-//!    [`PoseRegisterOptions::reference_sigma_deg`]): the frame is placed
+//!    ([`RegisterOptions::reference_sigma_m`],
+//!    [`RegisterOptions::reference_sigma_deg`]): the frame is placed
 //!    against the panorama, no better than the panorama is placed.
 //!
 //! A match is refused with its reason when the frame or the view has too
@@ -109,11 +109,6 @@ pub struct PoseRegisterOptions {
     /// The reprojection error's sigma is taken as at least this, view
     /// pixels.
     pub min_pixel_sigma_px: f64,
-    /// The reference panorama's own position uncertainty, metres (one
-    /// sigma per axis): added to the measurement's.
-    pub reference_sigma_m: f64,
-    /// The reference panorama's own heading uncertainty, degrees.
-    pub reference_sigma_deg: f64,
     /// The pitch and roll the glasses' gravity sensor gives, one sigma,
     /// degrees: what the camera's tilt is weighed against.
     pub gravity_tilt_sigma_deg: f64,
@@ -142,8 +137,6 @@ impl Default for PoseRegisterOptions {
             max_correction_deg: 12.0,
             max_sigma_m: 2.0,
             min_pixel_sigma_px: 0.3,
-            reference_sigma_m: 0.2,
-            reference_sigma_deg: 0.2,
             gravity_tilt_sigma_deg: 0.5,
             search_sigmas: 3.0,
             max_search_deg: 10.0,
@@ -152,7 +145,7 @@ impl Default for PoseRegisterOptions {
 }
 
 impl PoseRegisterOptions {
-    fn check(&self) -> Result<(), RegisterError> {
+    pub(super) fn check(&self) -> Result<(), RegisterError> {
         let ok = self.downsample <= 64
             && (1..=64).contains(&self.cells[0])
             && (1..=64).contains(&self.cells[1])
@@ -174,10 +167,6 @@ impl PoseRegisterOptions {
             && self.max_sigma_m > 0.0
             && self.min_pixel_sigma_px.is_finite()
             && self.min_pixel_sigma_px > 0.0
-            && self.reference_sigma_m.is_finite()
-            && self.reference_sigma_m >= 0.0
-            && self.reference_sigma_deg.is_finite()
-            && self.reference_sigma_deg >= 0.0
             && self.gravity_tilt_sigma_deg.is_finite()
             && self.gravity_tilt_sigma_deg > 0.0
             && self.search_sigmas.is_finite()
@@ -996,6 +985,7 @@ fn register_inner(
             search_deg,
             prior_sigma_deg: sigma_deg,
             prior_accuracy_m: accuracy_m,
+            reference_sigma: (options.reference_sigma_m, options.reference_sigma_deg),
         },
         o,
     )
@@ -1013,6 +1003,8 @@ struct Measured<'a> {
     search_deg: f64,
     prior_sigma_deg: f64,
     prior_accuracy_m: f64,
+    /// The reference's own pose uncertainty, metres per axis and degrees.
+    reference_sigma: (f64, f64),
 }
 
 /// The view's downsampling factor.
@@ -1055,6 +1047,7 @@ fn full_registration(
         search_deg,
         prior_sigma_deg,
         prior_accuracy_m,
+        reference_sigma: (reference_sigma_m, reference_sigma_deg),
     } = m;
     let heading_offset_deg = bearing_diff_deg(pose.heading_deg(), measured.heading_deg());
     let d = measured.pos_enu - pose.pos_enu;
@@ -1075,8 +1068,8 @@ fn full_registration(
     }
     // Heading is minus the turn about Up (clockwise positive).
     let deg = 1f64.to_degrees();
-    let ref_deg2 = o.reference_sigma_deg.powi(2);
-    let ref_m2 = o.reference_sigma_m.powi(2);
+    let ref_deg2 = reference_sigma_deg.powi(2);
+    let ref_m2 = reference_sigma_m.powi(2);
     let c = |i: usize, j: usize| cov[(i, j)];
     let covariance = [
         [
@@ -1120,10 +1113,10 @@ fn full_registration(
         full: Some(FullPose {
             covariance,
             tilt_offset_deg: [turn_cam.x.to_degrees(), turn_cam.z.to_degrees()],
-            tilt_sigma_deg: tilt_sigma_deg.hypot(o.reference_sigma_deg),
+            tilt_sigma_deg: tilt_sigma_deg.hypot(reference_sigma_deg),
             prior_tilt_sigma_deg: o.gravity_tilt_sigma_deg,
             height_offset_m: d.z,
-            height_sigma_m: c(5, 5).sqrt().hypot(o.reference_sigma_m),
+            height_sigma_m: c(5, 5).sqrt().hypot(reference_sigma_m),
             matches: matches.len(),
             inliers: inliers.len(),
             reprojection_px,

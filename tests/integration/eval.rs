@@ -117,7 +117,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
         // measured 98.9% / 98.1% / 90.3% (without the camera 98.9% /
         // 93.5% / 87.1%).
         let camera = EvalOptions {
-            register: Some(RegisterOptions::default()),
+            register: Some(RegisterOptions::default().with_survey_grade_panoramas()),
             ..fused.clone()
         };
         // Tuomiokirkko's is a regression check (90.3% as measured): its
@@ -165,7 +165,7 @@ fn three_routes_without_noise_and_one_with_imago_noise() {
             // position's 0.5 m, as parallax, and the odd wrong match):
             // measured 85.7% against 63.3%.
             let camera = EvalOptions {
-                register: Some(RegisterOptions::default()),
+                register: Some(RegisterOptions::default().with_survey_grade_panoramas()),
                 ..noisy.clone()
             };
             let registered = under_noise(&mut renderer, &camera, "imago + camera", 0.8);
@@ -334,6 +334,26 @@ fn noise_presets_and_bad_arguments() {
         (
             &["--register", "--register-method", "full"][..],
             "invalid value 'full' for '--register-method",
+        ),
+        (
+            &["--register-options", "{}"][..],
+            "--register-options needs --register",
+        ),
+        (
+            &[
+                "--register",
+                "--register-options",
+                "{\"pose\": {\"cells\": [0, 8]}}",
+            ][..],
+            "registration option pose is out of range",
+        ),
+        (
+            &["--register", "--register-options", "{\"cel_deg\": 1}"][..],
+            "unknown field `cel_deg`",
+        ),
+        (
+            &["--register", "--register-options", "cells=20"][..],
+            "--register-options",
         ),
         (
             &["--routes", "random:0"],

@@ -45,6 +45,12 @@ fn fixture() -> &'static Fixture {
     })
 }
 
+/// The options for this file's panoramas, which are exact (ray-cast in
+/// the scene the frames are ray-cast in): survey-grade, not Street View's.
+fn exact_panoramas() -> RegisterOptions {
+    RegisterOptions::default().with_survey_grade_panoramas()
+}
+
 /// The Moverio's field of view at 320 pixels across, as `eval` uses it.
 fn moverio_320() -> Intrinsics {
     DisplayProfile::MoverioBt300
@@ -97,7 +103,7 @@ fn a_known_heading_error_is_measured_to_a_tenth_of_a_degree() {
                 &k,
                 &reported(&truth, error),
                 &f.reference,
-                &RegisterOptions::default(),
+                &exact_panoramas(),
             )
             .unwrap_or_else(|e| panic!("turn {turn}, error {error}: {e}"));
             assert!(
@@ -131,7 +137,7 @@ fn exposure_does_not_move_the_match() {
         }
     }
     let pose = reported(&truth, 1.2);
-    let o = RegisterOptions::default();
+    let o = exact_panoramas();
     let a = register_heading(&frame, &k, &pose, &f.reference, &o).unwrap();
     let b = register_heading(&dim, &k, &pose, &f.reference, &o).unwrap();
     assert!(
@@ -156,7 +162,7 @@ fn the_search_spans_three_claimed_sigmas_and_widens_at_its_end() {
     pose.heading_accuracy_deg = Some(0.4);
     let once = RegisterOptions {
         edge_retry_factor: 1.0,
-        ..RegisterOptions::default()
+        ..exact_panoramas()
     };
     let r = register_heading(&frame, &k, &pose, &f.reference, &once);
     // 3 x 0.4 = 1.2 < 1.5: the true offset lies outside, and the best
@@ -167,7 +173,7 @@ fn the_search_spans_three_claimed_sigmas_and_widens_at_its_end() {
     );
     // Searched again over 3.6 degrees, as if the pose claimed 1.2: found,
     // and weighed against that larger prior.
-    let r = register_heading(&frame, &k, &pose, &f.reference, &RegisterOptions::default()).unwrap();
+    let r = register_heading(&frame, &k, &pose, &f.reference, &exact_panoramas()).unwrap();
     assert!((r.heading_offset_deg + 1.5).abs() <= 0.1, "{r:?}");
     assert!((r.search_deg - 3.6).abs() < 1e-9, "{r:?}");
     assert!((r.prior_sigma_deg - 1.2).abs() < 1e-9, "{r:?}");
@@ -181,7 +187,7 @@ fn what_cannot_be_matched_is_refused() {
     let k = moverio_320();
     let f = fixture();
     let truth = true_pose(0.0);
-    let o = RegisterOptions::default();
+    let o = exact_panoramas();
     // A featureless frame (a lens cap, fog) correlates with nothing.
     let grey = image::RgbImage::from_pixel(k.width, k.height, image::Rgb([128, 128, 128]));
     let r = register_heading(&grey, &k, &truth, &f.reference, &o);
@@ -250,7 +256,7 @@ fn the_simulated_camera_is_seeded() {
         &k,
         &reported(&truth, -2.5),
         &fixture().reference,
-        &RegisterOptions::default(),
+        &exact_panoramas(),
     )
     .unwrap();
     assert!((r.heading_offset_deg - 2.5).abs() <= 0.15, "{r:?}");
@@ -307,10 +313,10 @@ fn the_position_search_moves_the_pose_towards_the_truth() {
         };
         let o = RegisterOptions {
             position_search_m: 0.4,
-            ..RegisterOptions::default()
+            ..exact_panoramas()
         };
         let (Ok(heading_only), Ok(r)) = (
-            register_heading(&frame, &k, &pose, &reference, &RegisterOptions::default()),
+            register_heading(&frame, &k, &pose, &reference, &exact_panoramas()),
             register_heading(&frame, &k, &pose, &reference, &o),
         ) else {
             refused += 1;
@@ -381,14 +387,14 @@ fn a_session_draws_with_the_heading_its_camera_measured() {
 
     // The panoramas must be the session's.
     assert_eq!(
-        session.enable_registration(w.panoramas[..1].to_vec(), RegisterOptions::default()),
+        session.enable_registration(w.panoramas[..1].to_vec(), exact_panoramas()),
         Err(PanoramaCountError {
             given: 1,
             prepared: w.panos.len()
         })
     );
     session
-        .enable_registration(w.panoramas.clone(), RegisterOptions::default())
+        .enable_registration(w.panoramas.clone(), exact_panoramas())
         .unwrap();
     session.reset();
     let registered = session.frame_with_camera(&rep, &image, &k).unwrap();
@@ -460,7 +466,7 @@ fn a_known_pose_error_is_measured_in_six_degrees_of_freedom() {
             (0.5, DVec2::new(-0.3, 0.3)),
         ] {
             let from = reported_6dof(&truth, error_deg, error_m);
-            let r = register_pose(&frame, &k, &from, &f.reference, &RegisterOptions::default())
+            let r = register_pose(&frame, &k, &from, &f.reference, &exact_panoramas())
                 .unwrap_or_else(|e| panic!("turn {turn}, error {error_deg}, {error_m}: {e}"));
             let full = r.full.expect("a full pose");
             let heading_err = r.heading_offset_deg + error_deg;
@@ -495,7 +501,7 @@ fn bad_camera_frames_are_refused_with_a_reason() {
     let f = fixture();
     let truth = true_pose(0.0);
     let from = reported_6dof(&truth, 1.0, DVec2::new(0.2, 0.0));
-    let o = RegisterOptions::default();
+    let o = exact_panoramas();
     let k = glasses_480();
     let refuse = |frame: &image::RgbImage, k: &Intrinsics| {
         let r = register_pose(frame, k, &from, &f.reference, &o);
