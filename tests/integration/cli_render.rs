@@ -587,8 +587,12 @@ fn render_registers_the_cameras_frames() {
         .as_f64()
         .unwrap_or_else(|| panic!("{r}"));
     assert!((offset + 1.5).abs() <= 0.15, "measured {offset}");
+    // The match claims Street View's panoramas (the default: 0.7 degrees
+    // of the panorama's own, beside 0.375 of parallax) against the pose's
+    // 2 degrees, so the heading drawn keeps 0.63 / 4.63 = 14% of the
+    // error, 0.2 degrees, and the match's own.
     let drawn = l[0]["drawn"]["heading_deg"].as_f64().unwrap();
-    assert!((drawn - 120.0).abs() < 0.2, "drawn at {drawn}");
+    assert!((drawn - 120.0).abs() < 0.3, "drawn at {drawn}");
     assert!(l[1]["registration"].is_null());
     let refused = l[2]["registration"]["refused"].as_str().unwrap();
     assert!(refused.contains("cannot read"), "{refused}");
