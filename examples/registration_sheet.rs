@@ -108,6 +108,13 @@ fn main() -> Result<()> {
     )?;
     let mut references: Vec<Option<PanoramaReference>> = vec![None; world.panoramas.len()];
     let metadata = std::env::var_os("REGISTRATION_SHEET_METADATA").is_some();
+    let reference_pose = |pi: usize| {
+        if metadata {
+            world.panoramas[pi].pose
+        } else {
+            world.panos[pi].pose
+        }
+    };
     for (i, (tp, _)) in poses.iter().enumerate().step_by(25) {
         let eye = world.scene.on_ground(tp);
         let g = DVec2::new(eye.pos_enu.x, eye.pos_enu.y);
@@ -130,9 +137,7 @@ fn main() -> Result<()> {
             // The pose the pipeline registers against: the refined one,
             // unless `REGISTRATION_SHEET_METADATA` asks for the metadata's.
             let mut pano = (*world.panoramas[pi]).clone();
-            if !metadata {
-                pano.pose = world.panos[pi].pose;
-            }
+            pano.pose = reference_pose(pi);
             references[pi] = Some(PanoramaReference::new(&pano, &map.frame)?);
         }
         let reference = references[pi].as_ref().context("reference")?;
@@ -167,22 +172,11 @@ fn main() -> Result<()> {
         // registration against it can find and what its cloud is drawn
         // from.
         let station = &world.stations[pi];
-        let placed = if metadata {
-            (
-                map.frame.to_enu(world.panoramas[pi].pose.pos),
-                world.panoramas[pi].pose.heading_deg,
-            )
-        } else {
-            (
-                map.frame.to_enu(world.panos[pi].pose.pos),
-                world.panos[pi].pose.heading_deg,
-            )
-        };
-        let turn = (placed.1 - station.heading_deg).to_radians();
-        let (s_t, c_t) = turn.sin_cos();
-        let v = g - station.pos_enu;
-        let g_rel = placed.0 + DVec2::new(v.x * c_t + v.y * s_t, -v.x * s_t + v.y * c_t);
-        let heading_rel = eye.heading_deg() + turn.to_degrees();
+        let placed = reference_pose(pi);
+        let turn_deg = placed.heading_deg - station.heading_deg;
+        let g_rel = map.frame.to_enu(placed.pos)
+            + wayglass::frame::rotate_cw_deg(g - station.pos_enu, turn_deg);
+        let heading_rel = eye.heading_deg() + turn_deg;
         let (outcome, rank, err_after) = match &res {
             Ok(reg) => {
                 let h = pred.heading_deg() + reg.heading_offset_deg;

@@ -262,11 +262,7 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
     if a.register_options.is_some() && !a.register {
         bail!("--register-options needs --register");
     }
-    let mut register = wayglass::register::RegisterOptions::default();
-    if realism.is_none() {
-        // The ideal world's panoramas are exact.
-        register = register.with_survey_grade_panoramas();
-    }
+    let mut register = wayglass::eval::register_options_for(realism.as_ref());
     if let Some(json) = &a.register_options {
         register = over_options(register, json).context("--register-options")?;
     }

@@ -9,10 +9,9 @@
 
 use serde::Serialize;
 
-use super::{evaluate, prepare, EvalError, EvalOptions, Summary};
+use super::{evaluate, prepare, register_options_for, EvalError, EvalOptions, Summary};
 use crate::frame::LatLon;
 use crate::map::Map;
-use crate::register::RegisterOptions;
 use crate::render::Renderer;
 use crate::route::router::{route, Target};
 use crate::route::RouteError;
@@ -221,12 +220,7 @@ impl Matrix {
             fix_interval_s: if realistic { 1.0 } else { 0.0 },
             faults: realistic.then(Faults::realistic),
             motion,
-            // The ideal world's panoramas are exact; the realistic
-            // world's are Street View's, as the default has them.
-            register: (sensors == Sensors::Camera).then(|| match world {
-                None => RegisterOptions::default().with_survey_grade_panoramas(),
-                Some(_) => RegisterOptions::default(),
-            }),
+            register: (sensors == Sensors::Camera).then(|| register_options_for(world.as_ref())),
             seed,
             realism: world,
             ..EvalOptions::default()

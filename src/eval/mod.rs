@@ -56,6 +56,17 @@ use crate::sim::realistic::{glasses_camera_frame, realistic_world, street_view_s
 use crate::sim::synth::{prepare_synthetic, Station, SynthOptions, SynthScene, TruthLabel};
 use crate::sim::world::{World, WorldError};
 
+/// The camera's registration options for a world: the ideal world's
+/// panoramas are exact, so it registers against them as survey-grade
+/// ([`RegisterOptions::with_survey_grade_panoramas`]); the realistic
+/// world's are Street View's, as the default has them.
+pub fn register_options_for(realism: Option<&Realism>) -> RegisterOptions {
+    match realism {
+        None => RegisterOptions::default().with_survey_grade_panoramas(),
+        Some(_) => RegisterOptions::default(),
+    }
+}
+
 /// Options of an evaluation.
 #[derive(Debug, Clone)]
 pub struct EvalOptions {
