@@ -264,7 +264,7 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
     }
     let mut register = wayglass::eval::register_options_for(realism.as_ref());
     if let Some(json) = &a.register_options {
-        register = over_options(register, json).context("--register-options")?;
+        register = super::render_cmd::over_options(register, json).context("--register-options")?;
     }
     if let Some(step_m) = a.register_position_step_m {
         register.position_search_m = step_m;
@@ -295,36 +295,6 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
         ..EvalOptions::default()
     };
     Ok((options, adapter))
-}
-
-/// `base` with the fields `json` (an object of `RegisterOptions`' fields,
-/// the full pose's under `pose`) sets, each one over the base's.
-fn over_options(
-    base: wayglass::register::RegisterOptions,
-    json: &str,
-) -> Result<wayglass::register::RegisterOptions> {
-    fn merge(into: &mut serde_json::Value, from: serde_json::Value) {
-        match (into, from) {
-            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
-                for (k, v) in b {
-                    match a.get_mut(&k) {
-                        Some(slot) => merge(slot, v),
-                        None => {
-                            a.insert(k, v);
-                        }
-                    }
-                }
-            }
-            (slot, v) => *slot = v,
-        }
-    }
-    let given: serde_json::Value = serde_json::from_str(json)?;
-    if !given.is_object() {
-        bail!("not a JSON object");
-    }
-    let mut value = serde_json::to_value(base)?;
-    merge(&mut value, given);
-    Ok(serde_json::from_value(value)?)
 }
 
 /// `--routes random:N`: N, 1 to 1000.

@@ -309,6 +309,9 @@ pub struct RenderArgs {
     /// The glasses' camera frames: DIR/camera_NNNNNN.png for pose NNNNNN (numbered from 0 in the file), the camera calibrated to the display (its field of view at the image's size). Each is registered against the nearest --pano panorama, and the pose filter takes the heading it measures in. A pose without one is drawn as it is.
     #[arg(long)]
     pub camera: Option<PathBuf>,
+    /// With --camera, the registration's parameters as JSON (RegisterOptions' fields, the full pose's under "pose"; a field left out keeps its default): '{"method": "pose"}' measures the full pose; '{"reference_sigma_m": 0.2, "reference_sigma_deg": 0.2}' says the panoramas are where they claim to be (survey grade; the default weighs them as Street View's, 0.6 m and 0.7 degrees); --register-position-step-m applies over it.
+    #[arg(long)]
+    pub register_options: Option<String>,
     /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
     #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
@@ -319,10 +322,12 @@ pub struct RenderArgs {
     pub out: PathBuf,
 }
 
-/// The registration options `--camera` and `--register-position-step-m`
-/// ask for (`None` without `--camera`), checked.
+/// The registration options `--camera`, `--register-options` and
+/// `--register-position-step-m` ask for (`None` without `--camera`),
+/// checked.
 fn camera_options(
     camera: bool,
+    options_json: Option<&str>,
     position_step_m: f64,
     panos: &[PathBuf],
 ) -> Result<Option<RegisterOptions>> {
@@ -333,15 +338,50 @@ fn camera_options(
         if position_step_m > 0.0 {
             bail!("--register-position-step-m needs --camera");
         }
+        if options_json.is_some() {
+            bail!("--register-options needs --camera");
+        }
         return Ok(None);
     }
     if panos.is_empty() {
         bail!("--camera needs --pano panoramas to register its frames against");
     }
-    Ok(Some(RegisterOptions {
-        position_search_m: position_step_m,
-        ..RegisterOptions::default()
-    }))
+    let mut options = RegisterOptions::default();
+    if let Some(json) = options_json {
+        options = over_options(options, json).context("--register-options")?;
+    }
+    if position_step_m > 0.0 {
+        options.position_search_m = position_step_m;
+    }
+    options.validate().context("--register-options")?;
+    Ok(Some(options))
+}
+
+/// `base` with the fields `json` (an object of `RegisterOptions`' fields,
+/// the full pose's under `pose`) sets, each one over the base's.
+pub(super) fn over_options(base: RegisterOptions, json: &str) -> Result<RegisterOptions> {
+    fn merge(into: &mut serde_json::Value, from: serde_json::Value) {
+        match (into, from) {
+            (serde_json::Value::Object(a), serde_json::Value::Object(b)) => {
+                for (k, v) in b {
+                    match a.get_mut(&k) {
+                        Some(slot) => merge(slot, v),
+                        None => {
+                            a.insert(k, v);
+                        }
+                    }
+                }
+            }
+            (slot, v) => *slot = v,
+        }
+    }
+    let given: serde_json::Value = serde_json::from_str(json)?;
+    if !given.is_object() {
+        bail!("not a JSON object");
+    }
+    let mut value = serde_json::to_value(base)?;
+    merge(&mut value, given);
+    Ok(serde_json::from_value(value)?)
 }
 
 /// A camera frame read for registration, with the display's intrinsics at
@@ -358,7 +398,12 @@ fn read_camera_frame(
 
 pub fn run_render(a: &RenderArgs) -> Result<()> {
     let config = session_config(&a.frame)?;
-    let register = camera_options(a.camera.is_some(), a.register_position_step_m, &a.panos)?;
+    let register = camera_options(
+        a.camera.is_some(),
+        a.register_options.as_deref(),
+        a.register_position_step_m,
+        &a.panos,
+    )?;
     if let Some(dir) = &a.camera {
         if !dir.is_dir() {
             bail!("--camera {}: no such folder", dir.display());
@@ -481,6 +526,9 @@ pub struct StreamArgs {
     /// Register the glasses' camera frames: a pose line may name its frame, "camera": "PATH" (PNG or JPEG; the camera calibrated to the display, its field of view at the image's size), registered against the nearest --pano panorama; the pose filter takes the heading it measures in.
     #[arg(long)]
     pub camera: bool,
+    /// With --camera, the registration's parameters as JSON (RegisterOptions' fields, the full pose's under "pose"; a field left out keeps its default): '{"method": "pose"}' measures the full pose; '{"reference_sigma_m": 0.2, "reference_sigma_deg": 0.2}' says the panoramas are where they claim to be (survey grade; the default weighs them as Street View's, 0.6 m and 0.7 degrees); --register-position-step-m applies over it.
+    #[arg(long)]
+    pub register_options: Option<String>,
     /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
     #[arg(long, default_value_t = 0.0)]
     pub register_position_step_m: f64,
@@ -522,7 +570,12 @@ pub fn run_stream(a: &StreamArgs) -> Result<()> {
         )),
         None => None,
     };
-    let register = camera_options(a.camera, a.register_position_step_m, &a.panos)?;
+    let register = camera_options(
+        a.camera,
+        a.register_options.as_deref(),
+        a.register_position_step_m,
+        &a.panos,
+    )?;
     let (map, _) = load_map(a.osm.as_deref())?;
     let route = load_route(&map, &a.route)?;
     let walk: Option<Vec<wayglass::pose::Pose>> = a

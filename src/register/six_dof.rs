@@ -382,7 +382,9 @@ fn features(
                     c += iy * iy;
                 }
             }
-            // The smaller eigenvalue of [[a, b], [b, c]].
+            // The smaller eigenvalue of [[a, b], [b, c]] (Shi-Tomasi), in
+            // f32 per pixel: `segment::pairs` solves the same matrix in f64
+            // for its eigenvector, which this hot loop does not need.
             let half_tr = 0.5 * (a + c);
             strength[y * w + x] = half_tr - (0.25 * (a - c) * (a - c) + b * b).sqrt();
         }

@@ -593,6 +593,29 @@ fn render_registers_the_cameras_frames() {
     // error, 0.2 degrees, and the match's own.
     let drawn = l[0]["drawn"]["heading_deg"].as_f64().unwrap();
     assert!((drawn - 120.0).abs() < 0.3, "drawn at {drawn}");
+    // Told its panorama is where it claims to be (survey grade, 0.2
+    // degrees), the match weighs 0.43 against the pose's 2: the drawn
+    // heading keeps 0.18 / 4.18 = 4% of the error, 0.07 degrees, and the
+    // match's own.
+    let survey_dir = tmp.path().join("survey");
+    let (c, e, survey) = render(
+        &survey_dir,
+        &poses,
+        &[
+            "--pano",
+            pano.to_str().unwrap(),
+            "--camera",
+            camera_dir.to_str().unwrap(),
+            "--register-options",
+            r#"{"reference_sigma_m": 0.2, "reference_sigma_deg": 0.2}"#,
+        ],
+    );
+    assert_eq!(c, 0, "{e}");
+    let survey_drawn = lines(&survey)[0]["drawn"]["heading_deg"].as_f64().unwrap();
+    assert!(
+        (survey_drawn - 120.0).abs() < 0.15 && (survey_drawn - 120.0).abs() < (drawn - 120.0).abs(),
+        "survey grade drawn at {survey_drawn}, Street View's at {drawn}"
+    );
     assert!(l[1]["registration"].is_null());
     let refused = l[2]["registration"]["refused"].as_str().unwrap();
     assert!(refused.contains("cannot read"), "{refused}");
@@ -652,6 +675,27 @@ fn render_registers_the_cameras_frames() {
         "no such folder",
     );
     bad(&["--register-position-step-m", "0.4"], "needs --camera");
+    bad(&["--register-options", "{}"], "needs --camera");
+    let with_camera = |options: &'static str| {
+        [
+            "--camera",
+            camera_dir.to_str().unwrap(),
+            "--pano",
+            pano.to_str().unwrap(),
+            "--register-options",
+            options,
+        ]
+        .map(str::to_owned)
+    };
+    for (options, expect) in [
+        ("[1]", "not a JSON object"),
+        ("{\"reference_sigma_deg\": -1}", "--register-options"),
+        ("{\"no_such_field\": 1}", "unknown field"),
+        ("{not json", "--register-options"),
+    ] {
+        let args = with_camera(options);
+        bad(&args.iter().map(String::as_str).collect::<Vec<_>>(), expect);
+    }
     bad(
         &[
             "--camera",
