@@ -33,7 +33,7 @@ pub mod scene;
 pub mod seen;
 pub mod style;
 
-pub use scene::{alone_buildings, OverlayScene, PanoLayer, MIN_DESTINATION_POINTS};
+pub use scene::{alone_buildings, OverlayScene, PanoLayer, SeenTop, MIN_DESTINATION_POINTS};
 
 use std::sync::Arc;
 
@@ -1102,7 +1102,7 @@ mod tests {
         }
     }
 
-    fn top_on(points: &[[f32; 3]], others: &[[f32; 3]], north: f64) -> Option<f64> {
+    fn top_on(points: &[[f32; 3]], others: &[[f32; 3]], north: f64) -> SeenTop {
         let centre = DVec3::new(0.0, 0.0, 2.5);
         let all: Vec<[f32; 3]> = points.iter().chain(others).copied().collect();
         // Cells of 1.4 degrees: the walls' points fill every one.
@@ -1110,7 +1110,7 @@ mod tests {
         seen_top_m(&building(), points, &seen, (centre, &ground(north)), true)
     }
 
-    fn top(points: &[[f32; 3]], others: &[[f32; 3]]) -> Option<f64> {
+    fn top(points: &[[f32; 3]], others: &[[f32; 3]]) -> SeenTop {
         top_on(points, others, 0.0)
     }
 
@@ -1123,10 +1123,10 @@ mod tests {
             .into_iter()
             .map(|[x, y, z]| [x, y, z + 1.25])
             .collect();
-        let t = top_on(&wall_on_slope, &[], 0.05).unwrap();
+        let t = top_on(&wall_on_slope, &[], 0.05).height_m().unwrap();
         assert!((t - 15.0).abs() < 0.25, "{t}");
         // Read on flat ground, the same points would be 16.25 m tall.
-        let t = top(&wall_on_slope, &[]).unwrap();
+        let t = top(&wall_on_slope, &[]).height_m().unwrap();
         assert!((t - 16.25).abs() < 0.25, "{t}");
         // And a wall 19.5 m above a ground 1.25 m up is as mapped (within
         // half a metre of 20 m), not 20.75 m.
@@ -1134,16 +1134,20 @@ mod tests {
             .into_iter()
             .map(|[x, y, z]| [x, y, z + 1.25])
             .collect();
-        assert_eq!(top_on(&as_mapped, &[], 0.05), None);
+        assert_eq!(top_on(&as_mapped, &[], 0.05), SeenTop::AsMapped);
     }
 
     #[test]
     fn a_top_seen_against_the_sky_replaces_the_mapped_height() {
         // Shorter than mapped, with nothing above: 15 m.
-        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &[]).unwrap();
+        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &[])
+            .height_m()
+            .unwrap();
         assert!((t - 15.0).abs() < 0.25, "{t}");
         // Taller than mapped: the wall's points are the wall.
-        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 24.0)), &[]).unwrap();
+        let t = top(&wall(20.0, (-5.0, 5.0), (0.0, 24.0)), &[])
+            .height_m()
+            .unwrap();
         assert!((t - 24.0).abs() < 0.25, "{t}");
         // Not where the building overlaps another, whose points these may be.
         let points = wall(20.0, (-5.0, 5.0), (0.0, 24.0));
@@ -1151,10 +1155,13 @@ mod tests {
         let seen = seen::RangeGrid::new(&points, centre, 256.0);
         assert_eq!(
             seen_top_m(&building(), &points, &seen, (centre, &ground(0.0)), false),
-            None
+            SeenTop::Unknown
         );
         // Within half a metre of the map: as mapped.
-        assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]), None);
+        assert_eq!(
+            top(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), &[]),
+            SeenTop::AsMapped
+        );
     }
 
     #[test]
@@ -1168,16 +1175,36 @@ mod tests {
         // (range 26.3 m, cos of the elevation 0.76) that is 0.106 m of
         // wall, so a top 0.4 m under the map's 20 m is seen (margin 0.26 m).
         let wall_19_6 = wall(20.0, (-5.0, 5.0), (0.0, 19.6));
-        let t = seen_with(&wall_19_6, 2048.0).unwrap();
+        let t = seen_with(&wall_19_6, 2048.0).height_m().unwrap();
         assert!((t - 19.6).abs() < 0.01, "{t}");
         // At 256 a cell is 0.85 m there: the same top may be the points'
         // sampling, and the map stands.
-        assert_eq!(seen_with(&wall_19_6, 256.0), None);
+        assert_eq!(seen_with(&wall_19_6, 256.0), SeenTop::AsMapped);
         // Within two cells and the slack of the map: as mapped.
         assert_eq!(
             seen_with(&wall(20.0, (-5.0, 5.0), (0.0, 19.8)), 2048.0),
-            None
+            SeenTop::AsMapped
         );
+    }
+
+    #[test]
+    fn the_top_comes_from_the_panorama_that_saw_most_of_it() {
+        // Building 0: a near panorama has 900 of its points and its top
+        // hidden; one further off has 300 and saw it at 17 m, another 200
+        // and 27 m. Building 1: 500 points as mapped beat 400 at 15 m.
+        let seen = [
+            (0, 900, SeenTop::Unknown),
+            (0, 300, SeenTop::At(17.0)),
+            (0, 200, SeenTop::At(27.0)),
+            (1, 400, SeenTop::At(15.0)),
+            (1, 500, SeenTop::AsMapped),
+            (2, 800, SeenTop::Unknown),
+        ];
+        let tops = best_tops(&seen);
+        assert_eq!(tops[&0], (300, Some(17.0)));
+        assert_eq!(tops[&1], (500, None));
+        // Nothing said of building 2's top: the map's stands.
+        assert!(!tops.contains_key(&2));
     }
 
     #[test]
@@ -1185,8 +1212,14 @@ mod tests {
         // A wall 10 m out hides the view above 15 m at 20 m (rays to
         // 17.5 m up the wall pass it at 10 m).
         let screen = wall(10.0, (-4.0, 4.0), (8.0, 12.0));
-        assert_eq!(top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &screen), None);
+        assert_eq!(
+            top(&wall(20.0, (-5.0, 5.0), (0.0, 15.0)), &screen),
+            SeenTop::Unknown
+        );
         // Too few points say nothing either.
-        assert_eq!(top(&wall(20.0, (-1.0, 1.0), (0.0, 1.0)), &[]), None);
+        assert_eq!(
+            top(&wall(20.0, (-1.0, 1.0), (0.0, 1.0)), &[]),
+            SeenTop::Unknown
+        );
     }
 }

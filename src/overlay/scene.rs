@@ -62,7 +62,31 @@ pub struct PanoLayer {
     pub contours: Arc<Vec<(usize, Vec<DVec2>)>>,
     /// Each building its cloud has points of: (building, points, its top
     /// as those points show it), by building.
-    pub building_tops: Arc<Vec<(usize, usize, Option<f64>)>>,
+    pub building_tops: Arc<Vec<(usize, usize, SeenTop)>>,
+}
+
+/// A building's top as one panorama's points of it show it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SeenTop {
+    /// The points say nothing of it: too few, the top hidden behind
+    /// something nearer, or points above the mapped top that may be
+    /// another building's.
+    Unknown,
+    /// The points reach the mapped top, and no higher.
+    AsMapped,
+    /// The top stands this high above the ground under the building,
+    /// metres, where the map has it otherwise.
+    At(f64),
+}
+
+impl SeenTop {
+    /// The height seen where it is not the map's.
+    pub fn height_m(self) -> Option<f64> {
+        match self {
+            SeenTop::At(t) => Some(t),
+            SeenTop::Unknown | SeenTop::AsMapped => None,
+        }
+    }
 }
 
 /// The side of the squares the buildings' meshes are tiled by, metres.
@@ -318,7 +342,7 @@ impl PanoLayer {
         // Each building's top as this panorama saw it, with how many of
         // its points it had.
         let mut destination_top_m = None;
-        let mut tops: Vec<(usize, usize, Option<f64>)> = by_building
+        let mut tops: Vec<(usize, usize, SeenTop)> = by_building
             .iter()
             .map(|(&bi, pts)| {
                 let top = seen_top_m(
@@ -329,7 +353,7 @@ impl PanoLayer {
                     alone.get(bi).copied().unwrap_or(true),
                 );
                 if Some(bi) == destination {
-                    destination_top_m = top;
+                    destination_top_m = top.height_m();
                 }
                 (bi, pts.len(), top)
             })
@@ -452,7 +476,7 @@ impl OverlayScene {
         previous: Option<&OverlayScene>,
     ) -> Self {
         let destination = route.destination.as_ref().and_then(|d| d.building);
-        let tops = best_tops(&layers);
+        let tops = best_tops(layers.iter().flat_map(|l| l.building_tops.iter()));
         let contours = contours_of(&layers);
         let best = best_placements(&layers);
         let has_silhouette = silhouetted(map, &best, &layers);
@@ -622,8 +646,10 @@ fn highlight_extrusion(
 /// panorama's heights): their top where it stands above the mapped height
 /// (the points are the wall; only if `may_rise`), or below it
 /// where the panorama saw past the mapped wall above most of the topmost
-/// points (sky, or something further); `None` where the points say nothing
-/// else than the map (too few, or the top hidden behind something nearer).
+/// points (sky, or something further); [`SeenTop::AsMapped`] where the
+/// points reach the mapped top, and [`SeenTop::Unknown`] where they say
+/// nothing (too few, the top hidden behind something nearer, or a rise
+/// where it may not).
 ///
 /// The cloud has one point per cell of `seen`, so the wall's top lies up
 /// to a cell above the points'; a top lower than mapped counts from two
@@ -640,9 +666,9 @@ pub(super) fn seen_top_m(
     seen: &seen::RangeGrid,
     (centre, ground): (DVec3, &crate::segment::GroundPlane),
     may_rise: bool,
-) -> Option<f64> {
+) -> SeenTop {
     if points.len() < MIN_DESTINATION_POINTS {
-        return None;
+        return SeenTop::Unknown;
     }
     let mut by_z: Vec<&[f32; 3]> = points.iter().collect();
     by_z.sort_by(|a, b| a[2].total_cmp(&b[2]));
@@ -653,16 +679,23 @@ pub(super) fn seen_top_m(
     let at = geometry::centroid_of(&b.footprint);
     let top = top_z - ground.z_at(at.x, at.y);
     if !top.is_finite() {
-        return None;
+        return SeenTop::Unknown;
     }
     if top > b.height_m + TOP_MARGIN_M {
-        return may_rise.then_some(top);
+        return if may_rise {
+            SeenTop::At(top)
+        } else {
+            SeenTop::Unknown
+        };
     }
     let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top_z) - centre;
     let cos_el = (to_top.truncate().length() / to_top.length().max(1e-6)).max(0.1);
     let cell_m = to_top.length() * seen.step_rad() / cos_el;
-    if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) || top <= b.min_height_m {
-        return None;
+    if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) {
+        return SeenTop::AsMapped;
+    }
+    if top <= b.min_height_m {
+        return SeenTop::Unknown;
     }
     // Two cells above each of the topmost points, within the cloud's range.
     let probe_z = top_z + 2.0 * cell_m;
@@ -679,7 +712,11 @@ pub(super) fn seen_top_m(
             seen::Sight::Through | seen::Sight::Nothing
         ) as usize;
     }
-    (looked >= 5 && 2 * through > looked).then_some(top)
+    if looked >= 5 && 2 * through > looked {
+        SeenTop::At(top)
+    } else {
+        SeenTop::Unknown
+    }
 }
 
 /// How far the points' top must stand above the mapped height to replace
@@ -853,14 +890,23 @@ fn sparse_walls(
 }
 
 /// Per building: its top as the panorama with the most of its points saw
-/// it, and that number of points.
-fn best_tops(layers: &[PanoLayer]) -> std::collections::HashMap<usize, (usize, Option<f64>)> {
+/// it (its height where not the map's), and that number of points. Only
+/// a panorama whose points say something of the top counts: one that
+/// has many points of the lower floors and none of the top, hidden behind
+/// something nearer, does not keep the map's height over another that
+/// saw the top.
+pub(super) fn best_tops<'a>(
+    seen: impl IntoIterator<Item = &'a (usize, usize, SeenTop)>,
+) -> std::collections::HashMap<usize, (usize, Option<f64>)> {
     let mut tops: std::collections::HashMap<usize, (usize, Option<f64>)> =
         std::collections::HashMap::new();
-    for &(b, n, top) in layers.iter().flat_map(|l| l.building_tops.iter()) {
+    for &(b, n, top) in seen {
+        if top == SeenTop::Unknown {
+            continue;
+        }
         let e = tops.entry(b).or_insert((0, None));
         if n > e.0 {
-            *e = (n, top);
+            *e = (n, top.height_m());
         }
     }
     tops
