@@ -252,31 +252,23 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
             })
         }
     };
-    let step_m = a.register_position_step_m.unwrap_or(0.0);
-    if !(0.0..=5.0).contains(&step_m) {
-        bail!("--register-position-step-m {step_m} is out of range 0..=5 metres");
-    }
-    if step_m > 0.0 && !a.register {
-        bail!("--register-position-step-m needs --register");
-    }
-    if a.register_options.is_some() && !a.register {
-        bail!("--register-options needs --register");
-    }
-    let mut register = wayglass::eval::register_options_for(realism.as_ref());
-    if let Some(json) = &a.register_options {
-        register = super::render_cmd::over_options(register, json).context("--register-options")?;
-    }
-    if let Some(step_m) = a.register_position_step_m {
-        register.position_search_m = step_m;
-    }
-    if let Some(method) = &a.register_method {
-        register.method = if method == "heading" {
-            wayglass::register::RegisterMethod::Heading
-        } else {
-            wayglass::register::RegisterMethod::Pose
-        };
-    }
-    register.validate().context("--register-options")?;
+    let register = super::render_cmd::registration_options(
+        "--register",
+        a.register,
+        wayglass::eval::register_options_for(realism.as_ref()),
+        a.register_options.as_deref(),
+        a.register_position_step_m,
+    )?
+    .map(|mut register| {
+        if let Some(method) = &a.register_method {
+            register.method = if method == "heading" {
+                wayglass::register::RegisterMethod::Heading
+            } else {
+                wayglass::register::RegisterMethod::Pose
+            };
+        }
+        register
+    });
     let display: DisplayProfile = a.display.parse()?;
     let adapter = super::render_cmd::parse_adapter(&a.adapter)?;
     let options = EvalOptions {
@@ -287,7 +279,7 @@ fn eval_options(a: &EvalArgs) -> Result<(EvalOptions, wayglass::render::AdapterP
         faults,
         seed: a.seed,
         world_seed: a.world_seed,
-        register: a.register.then_some(register),
+        register,
         world_error,
         realism,
         intrinsics: display.intrinsics(),

@@ -312,9 +312,9 @@ pub struct RenderArgs {
     /// With --camera, the registration's parameters as JSON (RegisterOptions' fields, the full pose's under "pose"; a field left out keeps its default): '{"method": "pose"}' measures the full pose; '{"reference_sigma_m": 0.2, "reference_sigma_deg": 0.2}' says the panoramas are where they claim to be (survey grade; the default weighs them as Street View's, 0.6 m and 0.7 degrees); --register-position-step-m applies over it.
     #[arg(long)]
     pub register_options: Option<String>,
-    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-    #[arg(long, default_value_t = 0.0)]
-    pub register_position_step_m: f64,
+    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it; the default: --register-options' position_search_m, 0 unless it says).
+    #[arg(long)]
+    pub register_position_step_m: Option<f64>,
     #[command(flatten)]
     pub frame: FrameArgs,
     /// The folder to write.
@@ -328,30 +328,54 @@ pub struct RenderArgs {
 fn camera_options(
     camera: bool,
     options_json: Option<&str>,
-    position_step_m: f64,
+    position_step_m: Option<f64>,
     panos: &[PathBuf],
 ) -> Result<Option<RegisterOptions>> {
-    if !(0.0..=5.0).contains(&position_step_m) {
-        bail!("--register-position-step-m {position_step_m} is out of range 0..=5 metres");
+    let options = registration_options(
+        "--camera",
+        camera,
+        RegisterOptions::default(),
+        options_json,
+        position_step_m,
+    )?;
+    if options.is_some() && panos.is_empty() {
+        bail!("--camera needs --pano panoramas to register its frames against");
     }
-    if !camera {
-        if position_step_m > 0.0 {
-            bail!("--register-position-step-m needs --camera");
+    Ok(options)
+}
+
+/// The registration's options a command's flags ask for, checked: `None`
+/// unless `enabled` (by `flag`: `--register`, `--camera`); else `base`
+/// with `--register-options`' JSON laid over it and
+/// `--register-position-step-m` over that. Either flag without `flag`,
+/// a step out of 0..=5 metres or an option out of its range is an error.
+pub(super) fn registration_options(
+    flag: &str,
+    enabled: bool,
+    base: RegisterOptions,
+    options_json: Option<&str>,
+    position_step_m: Option<f64>,
+) -> Result<Option<RegisterOptions>> {
+    if let Some(step_m) = position_step_m {
+        if !(0.0..=5.0).contains(&step_m) {
+            bail!("--register-position-step-m {step_m} is out of range 0..=5 metres");
+        }
+    }
+    if !enabled {
+        if position_step_m.is_some_and(|m| m > 0.0) {
+            bail!("--register-position-step-m needs {flag}");
         }
         if options_json.is_some() {
-            bail!("--register-options needs --camera");
+            bail!("--register-options needs {flag}");
         }
         return Ok(None);
     }
-    if panos.is_empty() {
-        bail!("--camera needs --pano panoramas to register its frames against");
-    }
-    let mut options = RegisterOptions::default();
+    let mut options = base;
     if let Some(json) = options_json {
         options = over_options(options, json).context("--register-options")?;
     }
-    if position_step_m > 0.0 {
-        options.position_search_m = position_step_m;
+    if let Some(step_m) = position_step_m {
+        options.position_search_m = step_m;
     }
     options.validate().context("--register-options")?;
     Ok(Some(options))
@@ -529,9 +553,9 @@ pub struct StreamArgs {
     /// With --camera, the registration's parameters as JSON (RegisterOptions' fields, the full pose's under "pose"; a field left out keeps its default): '{"method": "pose"}' measures the full pose; '{"reference_sigma_m": 0.2, "reference_sigma_deg": 0.2}' says the panoramas are where they claim to be (survey grade; the default weighs them as Street View's, 0.6 m and 0.7 degrees); --register-position-step-m applies over it.
     #[arg(long)]
     pub register_options: Option<String>,
-    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it).
-    #[arg(long, default_value_t = 0.0)]
-    pub register_position_step_m: f64,
+    /// With --camera, search the ground position too, from this step in metres down to a quarter of it (0: the position as the filter gives it; the default: --register-options' position_search_m, 0 unless it says).
+    #[arg(long)]
+    pub register_position_step_m: Option<f64>,
     #[command(flatten)]
     pub frame: FrameArgs,
     /// Draw the walk's poses instead of reading pose lines from stdin (for tests and previews: the frames come as fast as they are drawn).
