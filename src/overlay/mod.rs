@@ -1165,6 +1165,23 @@ mod tests {
     }
 
     #[test]
+    fn points_no_higher_than_the_base_say_nothing_of_the_top() {
+        // A part 1.5 m thick, 18.5-20 m up (a bridge between wings): at 256
+        // cells a turn the band read as mapped is 1.75 m deep there, down
+        // past its base. The wall under it, up to 18.4 m, is not its.
+        let mut part = building();
+        part.min_height_m = 18.5;
+        let points = wall(20.0, (-5.0, 5.0), (0.0, 18.4));
+        let centre = DVec3::new(0.0, 0.0, 2.5);
+        let seen = seen::RangeGrid::new(&points, centre, 256.0);
+        let at =
+            |b: &crate::map::Building| seen_top_m(b, &points, &seen, (centre, &ground(0.0)), true);
+        assert_eq!(at(&part), SeenTop::Unknown);
+        // The same points on the whole building: within the band, as mapped.
+        assert_eq!(at(&building()), SeenTop::AsMapped);
+    }
+
+    #[test]
     fn a_finely_sampled_top_counts_from_two_cells_below_the_map() {
         let seen_with = |points: &[[f32; 3]], samples: f64| {
             let centre = DVec3::new(0.0, 0.0, 2.5);

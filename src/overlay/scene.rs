@@ -688,14 +688,17 @@ pub(super) fn seen_top_m(
             SeenTop::Unknown
         };
     }
+    // Points no higher than its base say nothing of its top (checked
+    // first: on a part thinner than the band below, they would read as
+    // mapped).
+    if top <= b.min_height_m {
+        return SeenTop::Unknown;
+    }
     let to_top = DVec3::new(top_point[0] as f64, top_point[1] as f64, top_z) - centre;
     let cos_el = (to_top.truncate().length() / to_top.length().max(1e-6)).max(0.1);
     let cell_m = to_top.length() * seen.step_rad() / cos_el;
     if top >= b.height_m - (2.0 * cell_m + TOP_SLACK_M) {
         return SeenTop::AsMapped;
-    }
-    if top <= b.min_height_m {
-        return SeenTop::Unknown;
     }
     // Two cells above each of the topmost points, within the cloud's range.
     let probe_z = top_z + 2.0 * cell_m;
